@@ -1,0 +1,644 @@
+//! The AIR-Act2Act `.joint` file: Kinect v2 frames of six body slots, read and written.
+//!
+//! A file is a JSON array of frames; a frame is an array of exactly [`SLOTS`] body slots; a slot
+//! is `null` or `{"type": .., "joints": [25 joints]}`; a joint has at least `x, y, z` (metres,
+//! Kinect camera space) and usually `depthX, depthY, colorX, colorY` (pixels). Unknown fields are
+//! ignored. A joint at exactly (0, 0, 0) was not tracked.
+//!
+//! The parser is a streaming serde visitor: it never builds a generic JSON tree, and it keeps
+//! track of where it is (frame, body, joint, field) so that every error names the place.
+
+use std::cell::Cell;
+use std::fmt::{self, Write as _};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use glam::DVec3;
+use serde::de::{self, DeserializeSeed, IgnoredAny, MapAccess, SeqAccess, Visitor};
+
+/// Body slots per frame, as the Kinect v2 SDK reports them.
+pub const SLOTS: usize = 6;
+/// Joints per body (Kinect v2).
+pub const JOINTS: usize = 25;
+
+/// The 25 Kinect v2 joints, in file order. The one source of truth for joint indices.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum KinectJoint {
+    SpineBase = 0,
+    SpineMid = 1,
+    Neck = 2,
+    Head = 3,
+    ShoulderLeft = 4,
+    ElbowLeft = 5,
+    WristLeft = 6,
+    HandLeft = 7,
+    ShoulderRight = 8,
+    ElbowRight = 9,
+    WristRight = 10,
+    HandRight = 11,
+    HipLeft = 12,
+    KneeLeft = 13,
+    AnkleLeft = 14,
+    FootLeft = 15,
+    HipRight = 16,
+    KneeRight = 17,
+    AnkleRight = 18,
+    FootRight = 19,
+    SpineShoulder = 20,
+    HandTipLeft = 21,
+    ThumbLeft = 22,
+    HandTipRight = 23,
+    ThumbRight = 24,
+}
+
+impl KinectJoint {
+    pub const ALL: [KinectJoint; JOINTS] = {
+        use KinectJoint::*;
+        [
+            SpineBase, SpineMid, Neck, Head, ShoulderLeft, ElbowLeft, WristLeft, HandLeft,
+            ShoulderRight, ElbowRight, WristRight, HandRight, HipLeft, KneeLeft, AnkleLeft,
+            FootLeft, HipRight, KneeRight, AnkleRight, FootRight, SpineShoulder, HandTipLeft,
+            ThumbLeft, HandTipRight, ThumbRight,
+        ]
+    };
+
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    pub fn name(self) -> &'static str {
+        JOINT_NAMES[self as usize]
+    }
+
+    /// Bones of the Kinect skeleton (parent, child), for drawing.
+    pub const BONES: [(KinectJoint, KinectJoint); 24] = {
+        use KinectJoint::*;
+        [
+            (SpineBase, SpineMid), (SpineMid, SpineShoulder), (SpineShoulder, Neck), (Neck, Head),
+            (SpineShoulder, ShoulderLeft), (ShoulderLeft, ElbowLeft), (ElbowLeft, WristLeft),
+            (WristLeft, HandLeft), (HandLeft, HandTipLeft), (WristLeft, ThumbLeft),
+            (SpineShoulder, ShoulderRight), (ShoulderRight, ElbowRight), (ElbowRight, WristRight),
+            (WristRight, HandRight), (HandRight, HandTipRight), (WristRight, ThumbRight),
+            (SpineBase, HipLeft), (HipLeft, KneeLeft), (KneeLeft, AnkleLeft), (AnkleLeft, FootLeft),
+            (SpineBase, HipRight), (HipRight, KneeRight), (KneeRight, AnkleRight),
+            (AnkleRight, FootRight),
+        ]
+    };
+}
+
+const JOINT_NAMES: [&str; JOINTS] = [
+    "SpineBase", "SpineMid", "Neck", "Head", "ShoulderLeft", "ElbowLeft", "WristLeft", "HandLeft",
+    "ShoulderRight", "ElbowRight", "WristRight", "HandRight", "HipLeft", "KneeLeft", "AnkleLeft",
+    "FootLeft", "HipRight", "KneeRight", "AnkleRight", "FootRight", "SpineShoulder", "HandTipLeft",
+    "ThumbLeft", "HandTipRight", "ThumbRight",
+];
+
+/// One tracked (or untracked) joint as stored in the file.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Joint {
+    /// Camera space, metres: x to the sensor's left, y up, z away from the sensor.
+    pub x: f32,
+    pub y: f32,
+    pub z: f32,
+    /// Depth image position, pixels (512 × 424).
+    pub depth_x: f32,
+    pub depth_y: f32,
+    /// Colour image position, pixels (1920 × 1080).
+    pub color_x: f32,
+    pub color_y: f32,
+}
+
+impl Joint {
+    /// The Kinect marks an untracked joint by placing it at exactly the origin.
+    pub fn is_tracked(&self) -> bool {
+        !(self.x == 0.0 && self.y == 0.0 && self.z == 0.0)
+    }
+
+    pub fn position(&self) -> DVec3 {
+        DVec3::new(self.x as f64, self.y as f64, self.z as f64)
+    }
+}
+
+/// One body in one slot of one frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Body {
+    /// The file's `type` field, kept so that a file is written back as it was read.
+    pub body_type: Option<String>,
+    pub joints: [Joint; JOINTS],
+}
+
+impl Body {
+    pub fn joint(&self, joint: KinectJoint) -> &Joint {
+        &self.joints[joint.index()]
+    }
+}
+
+/// One Kinect frame: six body slots, each empty or holding a body.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct Frame {
+    pub bodies: [Option<Box<Body>>; SLOTS],
+}
+
+impl Frame {
+    pub fn body(&self, slot: usize) -> Option<&Body> {
+        self.bodies.get(slot).and_then(|b| b.as_deref())
+    }
+}
+
+/// A whole `.joint` file.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct JointFile {
+    pub frames: Vec<Frame>,
+}
+
+/// Where in a file something went wrong. Every field is optional: a truncated file may fail
+/// before the first frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Place {
+    pub frame: Option<usize>,
+    pub body: Option<usize>,
+    pub joint: Option<usize>,
+    pub field: Option<&'static str>,
+}
+
+impl fmt::Display for Place {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let mut parts: Vec<String> = Vec::new();
+        if let Some(frame) = self.frame {
+            parts.push(format!("frame {frame}"));
+        }
+        if let Some(body) = self.body {
+            parts.push(format!("body {body}"));
+        }
+        if let Some(joint) = self.joint {
+            let name = JOINT_NAMES.get(joint).copied().unwrap_or("?");
+            parts.push(format!("joint {joint} ({name})"));
+        }
+        if let Some(field) = self.field {
+            parts.push(format!("field `{field}`"));
+        }
+        f.write_str(&parts.join(", "))
+    }
+}
+
+/// A `.joint` file that could not be read: the file, the place in it and the cause, on one line.
+#[derive(Debug, thiserror::Error)]
+pub enum FormatError {
+    #[error("{path}: cannot read: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {}{message}", place_prefix(.place))]
+    Invalid { path: PathBuf, place: Place, message: String },
+}
+
+fn place_prefix(place: &Place) -> String {
+    let p = place.to_string();
+    if p.is_empty() { p } else { format!("{p}: ") }
+}
+
+impl FormatError {
+    pub fn place(&self) -> Option<Place> {
+        match self {
+            FormatError::Io { .. } => None,
+            FormatError::Invalid { place, .. } => Some(*place),
+        }
+    }
+}
+
+impl JointFile {
+    /// Reads and parses a `.joint` file.
+    pub fn read(path: &Path) -> Result<JointFile, FormatError> {
+        let bytes = std::fs::read(path)
+            .map_err(|source| FormatError::Io { path: path.to_path_buf(), source })?;
+        Self::parse(&bytes).map_err(|(place, message)| FormatError::Invalid {
+            path: path.to_path_buf(),
+            place,
+            message,
+        })
+    }
+
+    /// Parses the bytes of a `.joint` file. The error names the place and the cause.
+    pub fn parse(bytes: &[u8]) -> Result<JointFile, (Place, String)> {
+        if bytes.iter().all(|b| b.is_ascii_whitespace()) {
+            return Err((Place::default(), "file is empty".into()));
+        }
+        let tracker = Tracker::default();
+        let mut de = serde_json::Deserializer::from_slice(bytes);
+        let parsed = FileSeed { at: &tracker }.deserialize(&mut de).and_then(|f| de.end().map(|()| f));
+        parsed.map_err(|e| (tracker.place(), describe(&e)))
+    }
+
+    /// Writes the file in the AIR-Act2Act layout, compact, with shortest round-trip numbers.
+    pub fn write_to(&self, out: &mut impl Write) -> std::io::Result<()> {
+        let mut buf = String::with_capacity(4096);
+        out.write_all(b"[")?;
+        for (i, frame) in self.frames.iter().enumerate() {
+            buf.clear();
+            if i > 0 {
+                buf.push(',');
+            }
+            write_frame(&mut buf, frame);
+            out.write_all(buf.as_bytes())?;
+        }
+        out.write_all(b"]\n")
+    }
+
+    /// Writes the file atomically: a temporary file beside `path`, then a rename, so a reader
+    /// never sees half a file and an interrupted write leaves nothing behind under `path`.
+    pub fn write(&self, path: &Path) -> std::io::Result<()> {
+        crate::fsutil::write_atomically(path, |w| self.write_to(w))
+    }
+}
+
+fn write_frame(buf: &mut String, frame: &Frame) {
+    buf.push('[');
+    for (s, slot) in frame.bodies.iter().enumerate() {
+        if s > 0 {
+            buf.push(',');
+        }
+        match slot {
+            None => buf.push_str("null"),
+            Some(body) => {
+                buf.push_str("{\"type\":");
+                match &body.body_type {
+                    // serde_json escapes whatever string the file held.
+                    Some(t) => buf.push_str(&serde_json::to_string(t).unwrap_or_else(|_| "null".into())),
+                    None => buf.push_str("null"),
+                }
+                buf.push_str(",\"joints\":[");
+                for (j, joint) in body.joints.iter().enumerate() {
+                    if j > 0 {
+                        buf.push(',');
+                    }
+                    // Rust's float Display is the shortest string that parses back to the same
+                    // f32 and never uses an exponent, so it is valid JSON and round-trips.
+                    let _ = write!(
+                        buf,
+                        "{{\"x\":{},\"y\":{},\"z\":{},\"depthX\":{},\"depthY\":{},\"colorX\":{},\"colorY\":{}}}",
+                        finite(joint.x), finite(joint.y), finite(joint.z), finite(joint.depth_x),
+                        finite(joint.depth_y), finite(joint.color_x), finite(joint.color_y)
+                    );
+                }
+                buf.push_str("]}");
+            }
+        }
+    }
+    buf.push(']');
+}
+
+/// JSON has no NaN or infinity; an untracked value is written as 0.
+fn finite(v: f32) -> f32 {
+    if v.is_finite() { v } else { 0.0 }
+}
+
+/// serde_json appends " at line L column C"; we report the place ourselves, then the position.
+fn describe(e: &serde_json::Error) -> String {
+    let full = e.to_string();
+    let suffix = format!(" at line {} column {}", e.line(), e.column());
+    let msg = full.strip_suffix(&suffix).unwrap_or(&full);
+    if e.line() == 0 {
+        msg.to_string()
+    } else {
+        format!("{msg} (line {}, column {})", e.line(), e.column())
+    }
+}
+
+/// The parser's current position, updated as it descends, read when an error surfaces.
+#[derive(Default)]
+struct Tracker {
+    frame: Cell<Option<usize>>,
+    body: Cell<Option<usize>>,
+    joint: Cell<Option<usize>>,
+    field: Cell<Option<&'static str>>,
+}
+
+impl Tracker {
+    fn place(&self) -> Place {
+        Place {
+            frame: self.frame.get(),
+            body: self.body.get(),
+            joint: self.joint.get(),
+            field: self.field.get(),
+        }
+    }
+    fn enter_frame(&self, i: usize) {
+        self.frame.set(Some(i));
+        self.body.set(None);
+        self.joint.set(None);
+        self.field.set(None);
+    }
+    fn enter_body(&self, i: Option<usize>) {
+        self.body.set(i);
+        self.joint.set(None);
+        self.field.set(None);
+    }
+    fn enter_joint(&self, i: Option<usize>) {
+        self.joint.set(i);
+        self.field.set(None);
+    }
+}
+
+struct FileSeed<'a> {
+    at: &'a Tracker,
+}
+
+impl<'de> DeserializeSeed<'de> for FileSeed<'_> {
+    type Value = JointFile;
+    fn deserialize<D: de::Deserializer<'de>>(self, d: D) -> Result<JointFile, D::Error> {
+        d.deserialize_seq(self)
+    }
+}
+
+impl<'de> Visitor<'de> for FileSeed<'_> {
+    type Value = JointFile;
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str("a JSON array of frames")
+    }
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<JointFile, A::Error> {
+        let mut frames = Vec::with_capacity(seq.size_hint().unwrap_or(256));
+        loop {
+            self.at.enter_frame(frames.len());
+            match seq.next_element_seed(FrameSeed { at: self.at })? {
+                Some(frame) => frames.push(frame),
+                None => break,
+            }
+        }
+        self.at.frame.set(None);
+        Ok(JointFile { frames })
+    }
+}
+
+struct FrameSeed<'a> {
+    at: &'a Tracker,
+}
+
+impl<'de> DeserializeSeed<'de> for FrameSeed<'_> {
+    type Value = Frame;
+    fn deserialize<D: de::Deserializer<'de>>(self, d: D) -> Result<Frame, D::Error> {
+        d.deserialize_seq(self)
+    }
+}
+
+impl<'de> Visitor<'de> for FrameSeed<'_> {
+    type Value = Frame;
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        write!(f, "an array of {SLOTS} body slots")
+    }
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Frame, A::Error> {
+        let mut frame = Frame::default();
+        let mut n = 0usize;
+        loop {
+            self.at.enter_body(Some(n));
+            let Some(body) = seq.next_element_seed(SlotSeed { at: self.at })? else { break };
+            if n < SLOTS {
+                frame.bodies[n] = body;
+            }
+            n += 1;
+        }
+        self.at.enter_body(None);
+        if n != SLOTS {
+            return Err(de::Error::custom(format!("has {n} body slots, expected {SLOTS}")));
+        }
+        Ok(frame)
+    }
+}
+
+struct SlotSeed<'a> {
+    at: &'a Tracker,
+}
+
+impl<'de> DeserializeSeed<'de> for SlotSeed<'_> {
+    type Value = Option<Box<Body>>;
+    fn deserialize<D: de::Deserializer<'de>>(self, d: D) -> Result<Self::Value, D::Error> {
+        d.deserialize_option(self)
+    }
+}
+
+impl<'de> Visitor<'de> for SlotSeed<'_> {
+    type Value = Option<Box<Body>>;
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str("null or a body object")
+    }
+    fn visit_none<E: de::Error>(self) -> Result<Self::Value, E> {
+        Ok(None)
+    }
+    fn visit_unit<E: de::Error>(self) -> Result<Self::Value, E> {
+        Ok(None)
+    }
+    fn visit_some<D: de::Deserializer<'de>>(self, d: D) -> Result<Self::Value, D::Error> {
+        d.deserialize_map(BodyVisitor { at: self.at }).map(|b| Some(Box::new(b)))
+    }
+}
+
+struct BodyVisitor<'a> {
+    at: &'a Tracker,
+}
+
+impl<'de> Visitor<'de> for BodyVisitor<'_> {
+    type Value = Body;
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str("a body object with `joints`")
+    }
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Body, A::Error> {
+        let mut body_type = None;
+        let mut joints = None;
+        while let Some(key) = map.next_key::<std::borrow::Cow<'de, str>>()? {
+            match key.as_ref() {
+                "type" => {
+                    self.at.field.set(Some("type"));
+                    body_type = map.next_value::<TypeField>()?.0;
+                    self.at.field.set(None);
+                }
+                "joints" => {
+                    self.at.field.set(Some("joints"));
+                    joints = Some(map.next_value_seed(JointsSeed { at: self.at })?);
+                    self.at.enter_joint(None);
+                }
+                _ => {
+                    map.next_value::<IgnoredAny>()?;
+                }
+            }
+        }
+        let Some(joints) = joints else {
+            return Err(de::Error::custom("body has no `joints`"));
+        };
+        Ok(Body { body_type, joints })
+    }
+}
+
+/// The body's `type`: kept when it is a string, ignored otherwise.
+struct TypeField(Option<String>);
+
+impl<'de> de::Deserialize<'de> for TypeField {
+    fn deserialize<D: de::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let v = <serde_json::Value as de::Deserialize>::deserialize(d)?;
+        Ok(TypeField(match v {
+            serde_json::Value::String(s) => Some(s),
+            serde_json::Value::Null => None,
+            other => Some(other.to_string()),
+        }))
+    }
+}
+
+
+struct JointsSeed<'a> {
+    at: &'a Tracker,
+}
+
+impl<'de> DeserializeSeed<'de> for JointsSeed<'_> {
+    type Value = [Joint; JOINTS];
+    fn deserialize<D: de::Deserializer<'de>>(self, d: D) -> Result<Self::Value, D::Error> {
+        d.deserialize_seq(self)
+    }
+}
+
+impl<'de> Visitor<'de> for JointsSeed<'_> {
+    type Value = [Joint; JOINTS];
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        write!(f, "an array of {JOINTS} joints")
+    }
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Self::Value, A::Error> {
+        let mut joints = [Joint::default(); JOINTS];
+        let mut n = 0usize;
+        loop {
+            self.at.enter_joint(Some(n));
+            let Some(joint) = seq.next_element_seed(JointSeed { at: self.at })? else { break };
+            if n < JOINTS {
+                joints[n] = joint;
+            }
+            n += 1;
+        }
+        self.at.enter_joint(None);
+        if n != JOINTS {
+            return Err(de::Error::custom(format!("body has {n} joints, expected {JOINTS}")));
+        }
+        Ok(joints)
+    }
+}
+
+struct JointSeed<'a> {
+    at: &'a Tracker,
+}
+
+impl<'de> DeserializeSeed<'de> for JointSeed<'_> {
+    type Value = Joint;
+    fn deserialize<D: de::Deserializer<'de>>(self, d: D) -> Result<Joint, D::Error> {
+        d.deserialize_map(self)
+    }
+}
+
+impl<'de> Visitor<'de> for JointSeed<'_> {
+    type Value = Joint;
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str("a joint object with x, y, z")
+    }
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Joint, A::Error> {
+        let mut j = Joint::default();
+        let mut seen = [false; 3];
+        while let Some(key) = map.next_key::<std::borrow::Cow<'de, str>>()? {
+            let (name, slot): (&'static str, Option<&mut f32>) = match key.as_ref() {
+                "x" => ("x", Some(&mut j.x)),
+                "y" => ("y", Some(&mut j.y)),
+                "z" => ("z", Some(&mut j.z)),
+                "depthX" => ("depthX", Some(&mut j.depth_x)),
+                "depthY" => ("depthY", Some(&mut j.depth_y)),
+                "colorX" => ("colorX", Some(&mut j.color_x)),
+                "colorY" => ("colorY", Some(&mut j.color_y)),
+                _ => ("", None),
+            };
+            let Some(slot) = slot else {
+                map.next_value::<IgnoredAny>()?;
+                continue;
+            };
+            self.at.field.set(Some(name));
+            let v: f64 = map.next_value()?;
+            if !v.is_finite() || v.abs() > f32::MAX as f64 {
+                return Err(de::Error::custom(format!("{v} is not a finite coordinate")));
+            }
+            *slot = v as f32;
+            match name {
+                "x" => seen[0] = true,
+                "y" => seen[1] = true,
+                "z" => seen[2] = true,
+                _ => {}
+            }
+            self.at.field.set(None);
+        }
+        for (ok, name) in seen.iter().zip(["x", "y", "z"]) {
+            if !ok {
+                self.at.field.set(Some(name));
+                return Err(de::Error::custom(format!("missing field `{name}`")));
+            }
+        }
+        Ok(j)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn joint_json(x: f32, y: f32, z: f32) -> String {
+        format!("{{\"x\":{x},\"y\":{y},\"z\":{z},\"depthX\":1,\"depthY\":2,\"colorX\":3,\"colorY\":4,\"trackingState\":2}}")
+    }
+
+    fn body_json() -> String {
+        let joints: Vec<String> = (0..JOINTS).map(|i| joint_json(i as f32 * 0.01, 0.5, 2.0)).collect();
+        format!("{{\"type\":\"body\",\"extra\":[1,2,{{}}],\"joints\":[{}]}}", joints.join(","))
+    }
+
+    fn frame_json(slot1: bool) -> String {
+        let b = if slot1 { body_json() } else { "null".into() };
+        format!("[null,{b},null,null,null,null]")
+    }
+
+    #[test]
+    fn parses_bodies_nulls_and_ignores_unknown_fields() {
+        let text = format!("[{},{}]", frame_json(true), frame_json(false));
+        let file = JointFile::parse(text.as_bytes()).unwrap();
+        assert_eq!(file.frames.len(), 2);
+        let body = file.frames[0].body(1).unwrap();
+        assert_eq!(body.body_type.as_deref(), Some("body"));
+        assert!((body.joint(KinectJoint::Head).x - 0.03).abs() < 1e-7);
+        assert_eq!(body.joints[0].color_y, 4.0);
+        assert!(file.frames[0].body(0).is_none());
+        assert!(file.frames[1].body(1).is_none());
+    }
+
+    #[test]
+    fn write_then_parse_round_trips_exactly() {
+        let text = format!("[{},{}]", frame_json(true), frame_json(false));
+        let file = JointFile::parse(text.as_bytes()).unwrap();
+        let mut out = Vec::new();
+        file.write_to(&mut out).unwrap();
+        assert_eq!(JointFile::parse(&out).unwrap(), file);
+    }
+
+    #[test]
+    fn untracked_joint_is_the_origin() {
+        assert!(!Joint::default().is_tracked());
+        assert!(Joint { z: 1.0, ..Default::default() }.is_tracked());
+    }
+
+    #[test]
+    fn five_slots_name_the_frame() {
+        let text = format!("[{},[null,null,null,null,null]]", frame_json(true));
+        let (place, msg) = JointFile::parse(text.as_bytes()).unwrap_err();
+        assert_eq!(place.frame, Some(1));
+        assert!(msg.contains("5 body slots"), "{msg}");
+    }
+
+    #[test]
+    fn wrong_type_names_frame_body_joint_and_field() {
+        let bad = frame_json(true).replacen("\"y\":0.5", "\"y\":\"high\"", 4);
+        let text = format!("[{},{bad}]", frame_json(true));
+        let (place, msg) = JointFile::parse(text.as_bytes()).unwrap_err();
+        assert_eq!((place.frame, place.body, place.joint, place.field), (Some(1), Some(1), Some(0), Some("y")));
+        assert!(msg.contains("invalid type"), "{msg}");
+    }
+
+    #[test]
+    fn place_reads_as_a_sentence() {
+        let p = Place { frame: Some(3), body: Some(1), joint: Some(3), field: Some("y") };
+        assert_eq!(p.to_string(), "frame 3, body 1, joint 3 (Head), field `y`");
+    }
+}

@@ -1,0 +1,342 @@
+//! Synthetic human–human interactions in the AIR-Act2Act format (SPEC §1.2): the seven
+//! scenarios of the paper, performed by people of varied proportions and styles, filmed by
+//! three Kinect-like cameras with their noise, dropouts and field of view.
+//!
+//! The real dataset cannot ship, so this is the project's default data. Everything is
+//! deterministic from a seed: a sample depends only on (seed, sample ID), a performer's body and
+//! style only on (seed, performer), so samples can be generated one at a time and streamed.
+
+pub mod human;
+pub mod scenes;
+
+use std::path::Path;
+
+use glam::{DMat3, DVec3};
+
+use self::human::{HumanPose, Proportions};
+use self::scenes::{Actor, HandshakeTarget, Scene, Style};
+use crate::data::extraction::SOURCE_HZ;
+use crate::data::format::{Body, Frame, JOINTS, Joint, JointFile, KinectJoint};
+use crate::data::scenario::PAPER_SCENARIOS;
+use crate::data::{Camera, RESPONDER_SLOT, Sample, SampleId, ScenarioId, USER_SLOT};
+use crate::rng::Rng;
+
+/// AIR-Act2Act has 50 performer pairs; sample k of a scenario is performer k mod 50 + 1,
+/// setup k div 50 + 1.
+pub const PERFORMERS: usize = 50;
+
+/// What to generate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SynthConfig {
+    pub seed: u64,
+    pub per_scenario: usize,
+    pub scenarios: Vec<ScenarioId>,
+}
+
+impl SynthConfig {
+    /// The embedded default dataset: 20 samples of each of the paper's seven scenarios.
+    pub fn embedded() -> SynthConfig {
+        SynthConfig { seed: 1, per_scenario: 20, scenarios: PAPER_SCENARIOS.to_vec() }
+    }
+
+    pub fn ids(&self) -> Vec<SampleId> {
+        let mut ids = Vec::with_capacity(self.per_scenario * self.scenarios.len());
+        for &scenario in &self.scenarios {
+            for k in 0..self.per_scenario {
+                ids.push(SampleId { performer: (k % PERFORMERS + 1) as u16, scenario, setup: (k / PERFORMERS + 1) as u16 });
+            }
+        }
+        ids
+    }
+
+    pub fn describe(&self) -> String {
+        format!("embedded synthetic set (seed {}, {} per scenario, {} scenarios)", self.seed, self.per_scenario, self.scenarios.len())
+    }
+}
+
+/// A scenario the generator has no script for.
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[error("scenario {0} cannot be synthesised (known: A001, A002, A005, A006, A008, A010, A011)")]
+pub struct UnsupportedScenario(pub ScenarioId);
+
+/// The two people of a performer pair, stable across scenarios and setups.
+pub fn cast(seed: u64, performer: u16) -> (Actor, Actor) {
+    let mut rng = Rng::derive(seed, &[0xB0D1, performer as u64]);
+    let actor = |rng: &mut Rng| {
+        let height = rng.uniform(1.5, 1.9);
+        Actor { body: Proportions::from_height(height, rng), style: Style::draw(rng) }
+    };
+    let initiator = actor(&mut rng);
+    let responder = actor(&mut rng);
+    (initiator, responder)
+}
+
+/// The scripted scene of one sample.
+pub fn scene(seed: u64, id: SampleId) -> Result<Scene, UnsupportedScenario> {
+    let (init, resp) = cast(seed, id.performer);
+    let mut rng = sample_rng(seed, id);
+    let (init, resp) = (vary(init, &mut rng), vary(resp, &mut rng));
+    scenes::build(id.scenario, init, resp, &mut rng).ok_or(UnsupportedScenario(id.scenario))
+}
+
+fn sample_rng(seed: u64, id: SampleId) -> Rng {
+    Rng::derive(seed, &[id.scenario.0 as u64, id.performer as u64, id.setup as u64])
+}
+
+/// A person is not the same twice: small per-sample changes of style.
+fn vary(mut a: Actor, rng: &mut Rng) -> Actor {
+    a.style.tempo *= rng.uniform(0.93, 1.07);
+    a.style.amplitude *= rng.uniform(0.93, 1.07);
+    a.style.delay_s = (a.style.delay_s + rng.uniform(-0.1, 0.1)).clamp(0.3, 1.0);
+    a
+}
+
+/// One synthetic sample: the scene filmed by the three cameras.
+pub fn generate(seed: u64, id: SampleId) -> Result<Sample, UnsupportedScenario> {
+    let scene = scene(seed, id)?;
+    let mut rng = sample_rng(seed, id);
+    // Skip the draws the scene made: the filming uses its own stream.
+    let mut film = Rng::derive(rng.next_u64(), &[0xF11A]);
+    Ok(film_scene(&scene, id, &mut film))
+}
+
+/// A sample of the handshake scenario with the initiator's hand going to `target` — the
+/// parametric "lift arm to shake hands" user, for demonstrations and sweeps.
+pub fn handshake_sample(seed: u64, id: SampleId, target: HandshakeTarget) -> Sample {
+    let (init, resp) = cast(seed, id.performer);
+    let mut rng = sample_rng(seed, id);
+    let duration = rng.normal_clamped(5.0, 0.6, 2.0);
+    let scene = scenes::handshake(init, resp, duration, target, &mut rng);
+    let mut film = Rng::derive(rng.next_u64(), &[0xF11A]);
+    film_scene(&scene, id, &mut film)
+}
+
+/// A Kinect v2 camera: position and axes in the world (rows: x = the sensor's left, y = up,
+/// z = away from the sensor).
+#[derive(Clone, Copy, Debug)]
+struct Kinect {
+    position: DVec3,
+    rotation: DMat3,
+}
+
+/// Kinect v2 depth intrinsics (512 × 424) and colour intrinsics (1920 × 1080), approximately.
+const DEPTH: (f64, f64, f64) = (365.5, 256.0, 212.0);
+const COLOR: (f64, f64, f64) = (1081.4, 960.0, 540.0);
+
+impl Kinect {
+    fn looking(position: DVec3, target: DVec3) -> Kinect {
+        let f = (target - position).normalize();
+        let x = DVec3::Y.cross(f).normalize();
+        let y = f.cross(x);
+        Kinect { position, rotation: DMat3::from_cols(x, y, f).transpose() }
+    }
+
+    fn to_camera(&self, p: DVec3) -> DVec3 {
+        self.rotation * (p - self.position)
+    }
+
+    /// Whether a body whose torso is at `p` (world) is tracked: inside the 70° × 60° field of
+    /// view and the 0.5–4.5 m range.
+    fn sees(&self, p: DVec3) -> bool {
+        let c = self.to_camera(p);
+        (0.5..=4.5).contains(&c.z) && c.x.abs() < c.z * 0.66 && c.y.abs() < c.z * 0.55
+    }
+
+    fn joint(&self, p: DVec3) -> Joint {
+        let c = self.to_camera(p);
+        let z = c.z.max(0.05);
+        // Kinect images are mirrored: the sensor's left (+x) is the image's right.
+        let px = |(f, cx, cy): (f64, f64, f64)| ((cx + f * c.x / z) as f32, (cy - f * c.y / z) as f32);
+        let (dx, dy) = px(DEPTH);
+        let (cx, cy) = px(COLOR);
+        Joint { x: c.x as f32, y: c.y as f32, z: c.z as f32, depth_x: dx, depth_y: dy, color_x: cx, color_y: cy }
+    }
+}
+
+/// The three cameras of a sample, placed as in AIR-Act2Act (SPEC §1.1) with per-sample jitter:
+/// C001 beside the responder filming the initiator, C002 beside the initiator filming the
+/// responder, C003 from the side.
+fn cameras(rng: &mut Rng, meet_z: f64) -> [Kinect; 3] {
+    let side = if rng.chance(0.5) { 1.0 } else { -1.0 };
+    let height = |rng: &mut Rng| rng.uniform(0.8, 1.1);
+    let c001 = Kinect::looking(
+        DVec3::new(side * rng.uniform(0.3, 0.5), height(rng), rng.uniform(0.0, 0.15)),
+        DVec3::new(rng.uniform(-0.15, 0.15), rng.uniform(0.8, 1.0), meet_z + 0.6),
+    );
+    let c002 = Kinect::looking(
+        DVec3::new(-side * rng.uniform(0.35, 0.55), height(rng), meet_z + rng.uniform(0.15, 0.35)),
+        DVec3::new(rng.uniform(-0.1, 0.1), rng.uniform(0.8, 1.0), 0.0),
+    );
+    let c003 = Kinect::looking(
+        DVec3::new(side * rng.uniform(2.2, 3.0), height(rng) + 0.15, meet_z * 0.5),
+        DVec3::new(0.0, 0.9, meet_z * 0.5),
+    );
+    [c001, c002, c003]
+}
+
+/// Depth noise of a Kinect: temporally correlated (AR(1)), larger along the viewing axis and at
+/// the extremities, a few millimetres.
+struct Noise {
+    sigma_m: f64,
+    state: Vec<DVec3>,
+}
+
+impl Noise {
+    fn new(rng: &mut Rng) -> Noise {
+        Noise { sigma_m: rng.uniform(0.005, 0.01), state: vec![DVec3::ZERO; JOINTS] }
+    }
+
+    fn step(&mut self, rng: &mut Rng) {
+        const RHO: f64 = 0.6;
+        let k = (1.0 - RHO * RHO).sqrt();
+        for (j, s) in self.state.iter_mut().enumerate() {
+            let extremity = if is_extremity(j) { 1.5 } else { 1.0 };
+            let sd = self.sigma_m * extremity;
+            let e = DVec3::new(rng.normal(), rng.normal(), 1.5 * rng.normal()) * sd;
+            *s = *s * RHO + e * k;
+        }
+    }
+}
+
+fn is_extremity(j: usize) -> bool {
+    use KinectJoint::*;
+    [HandLeft, HandRight, HandTipLeft, HandTipRight, ThumbLeft, ThumbRight, FootLeft, FootRight, AnkleLeft, AnkleRight]
+        .iter()
+        .any(|k| k.index() == j)
+}
+
+/// Body dropouts: a tracked body sometimes vanishes for a few frames.
+struct Dropout {
+    left: usize,
+}
+
+impl Dropout {
+    fn lost(&mut self, rng: &mut Rng) -> bool {
+        if self.left > 0 {
+            self.left -= 1;
+            return true;
+        }
+        if rng.chance(0.003) {
+            self.left = rng.below(4);
+            return true;
+        }
+        false
+    }
+}
+
+/// One person as one camera sees it in one frame.
+fn observe(cam: &Kinect, joints: &[DVec3; JOINTS], noise: &Noise, rng: &mut Rng) -> Box<Body> {
+    let mut out = [Joint::default(); JOINTS];
+    for (j, p) in joints.iter().enumerate() {
+        // Noise is in camera space: rotate it out of the camera into the world.
+        let noisy = *p + cam.rotation.transpose() * noise.state[j];
+        let untracked = if is_extremity(j) { rng.chance(0.004) } else { rng.chance(0.0003) };
+        out[j] = if untracked { Joint::default() } else { cam.joint(noisy) };
+    }
+    Box::new(Body { body_type: Some("body".into()), joints: out })
+}
+
+fn film_scene(scene: &Scene, id: SampleId, rng: &mut Rng) -> Sample {
+    let frames = (scene.duration_s * SOURCE_HZ as f64).round().max(2.0) as usize;
+    let (_, resp0) = (scene.poses)(0.0);
+    let (init_mid, _) = (scene.poses)(scene.duration_s * 0.5);
+    let meet_z = (init_mid.root.z - resp0.root.z).clamp(0.8, 2.5);
+    let cams = cameras(rng, meet_z);
+    let mut files = [JointFile::default(), JointFile::default(), JointFile::default()];
+    // Per camera and person: (noise, dropout).
+    let mut noise: Vec<Noise> = (0..6).map(|_| Noise::new(rng)).collect();
+    let mut drops: Vec<Dropout> = (0..6).map(|_| Dropout { left: 0 }).collect();
+    for f in 0..frames {
+        let t = f as f64 / SOURCE_HZ as f64;
+        let (initiator, responder) = (scene.poses)(t);
+        let people: [(usize, &HumanPose, &Proportions); 2] =
+            [(RESPONDER_SLOT, &responder, &scene.responder.body), (USER_SLOT, &initiator, &scene.initiator.body)];
+        for (c, cam) in cams.iter().enumerate() {
+            let mut frame = Frame::default();
+            for (p, (slot, pose, body)) in people.iter().enumerate() {
+                let k = c * 2 + p;
+                noise[k].step(rng);
+                let lost = drops[k].lost(rng);
+                if lost || !cam.sees(pose.root) {
+                    continue;
+                }
+                frame.bodies[*slot] = Some(observe(cam, &pose.joints(body), &noise[k], rng));
+            }
+            files[c].frames.push(frame);
+        }
+    }
+    let [c001, c002, c003] = files;
+    Sample {
+        id,
+        c001,
+        c002,
+        c003: Some(c003),
+        sources: Camera::ALL.map(|c| format!("embedded:{}", c.file_name(id))),
+    }
+}
+
+/// Generates every sample of `config`, in order, handing each to `sink` as soon as it exists
+/// (so the paper-sized set never sits in memory at once).
+pub fn for_each_sample<E>(
+    config: &SynthConfig,
+    mut sink: impl FnMut(Sample) -> Result<(), E>,
+) -> Result<(), E>
+where
+    E: From<UnsupportedScenario>,
+{
+    for id in config.ids() {
+        sink(generate(config.seed, id)?)?;
+    }
+    Ok(())
+}
+
+/// Writes one sample's three views into `dir` (atomically, file by file).
+pub fn write_sample(sample: &Sample, dir: &Path) -> std::io::Result<()> {
+    for cam in Camera::ALL {
+        if let Some(view) = sample.view(cam) {
+            view.write(&dir.join(cam.file_name(sample.id)))?;
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn same_seed_same_sample_other_seed_other_sample() {
+        let id = SampleId { performer: 3, scenario: ScenarioId(5), setup: 1 };
+        let a = generate(1, id).unwrap();
+        let b = generate(1, id).unwrap();
+        assert_eq!(a, b);
+        assert_ne!(generate(2, id).unwrap().c002, a.c002);
+    }
+
+    #[test]
+    fn performers_keep_their_bodies_across_scenarios() {
+        let (i1, r1) = cast(1, 4);
+        let (i2, _) = cast(1, 5);
+        assert_eq!(cast(1, 4).0.body, i1.body);
+        assert_ne!(i1.body, i2.body);
+        assert!((1.5..=1.9).contains(&i1.body.height) && (1.5..=1.9).contains(&r1.body.height));
+    }
+
+    #[test]
+    fn unknown_scenarios_are_refused() {
+        let id = SampleId { performer: 1, scenario: ScenarioId(42), setup: 1 };
+        assert_eq!(generate(1, id).unwrap_err(), UnsupportedScenario(ScenarioId(42)));
+    }
+
+    #[test]
+    fn slots_follow_the_dataset_conventions() {
+        let id = SampleId { performer: 2, scenario: ScenarioId(2), setup: 1 };
+        let s = generate(1, id).unwrap();
+        let tracked = |f: &JointFile, slot: usize| f.frames.iter().filter(|fr| fr.body(slot).is_some()).count();
+        let n = s.c001.frames.len();
+        assert!(tracked(&s.c001, USER_SLOT) > n * 9 / 10, "C001 films the user in slot 1");
+        assert!(tracked(&s.c002, RESPONDER_SLOT) > n * 9 / 10, "C002 films the responder in slot 0");
+        let c003 = s.c003.as_ref().unwrap();
+        assert!(tracked(c003, 0) > n * 9 / 10 && tracked(c003, 1) > n * 9 / 10, "C003 sees both");
+    }
+}

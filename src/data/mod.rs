@@ -18,12 +18,25 @@ pub use dataset::{Dataset, DatasetSample};
 pub use format::{Body, Frame, JointFile, KinectJoint};
 pub use scenario::ScenarioId;
 
-/// One interaction's identity: performer (pair) P, scenario A, setup/repetition S.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+/// One interaction's identity: performer (pair) P, scenario A, setup/repetition S. Samples sort
+/// by scenario first, then performer and setup.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct SampleId {
     pub performer: u16,
     pub scenario: ScenarioId,
     pub setup: u16,
+}
+
+impl Ord for SampleId {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        (self.scenario, self.performer, self.setup).cmp(&(other.scenario, other.performer, other.setup))
+    }
+}
+
+impl PartialOrd for SampleId {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
 }
 
 impl fmt::Display for SampleId {

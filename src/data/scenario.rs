@@ -74,7 +74,7 @@ impl ScenarioId {
     /// "A005 shake hands" style label; unknown IDs are just their ID.
     pub fn label(self) -> String {
         match self.info() {
-            Some(i) => format!("{self} {} → {}", i.initiator, i.responder),
+            Some(i) => format!("{self} {} -> {}", i.initiator, i.responder),
             None => self.to_string(),
         }
     }

@@ -191,32 +191,73 @@ impl HumanPose {
     }
 
     /// Arm angles (trunk frame) that put this side's wrist at `target` (world), by two-link IK
-    /// with the elbow hanging down and slightly out; out-of-reach targets are approached as far
-    /// as the arm goes.
-    pub fn reach(&self, body: &Proportions, side: Side, target: DVec3) -> ArmAngles {
+    /// with the elbow hanging down and out; out-of-reach targets are approached as far as the
+    /// arm goes. With `pepper_range`, the elbow is turned about the shoulder–wrist axis as
+    /// little as needed to keep the angles inside Pepper's limits (for the responder, whose
+    /// motion becomes the robot's).
+    pub fn reach(&self, body: &Proportions, side: Side, target: DVec3, pepper_range: bool) -> ArmAngles {
         let trunk = self.trunk_rotation();
         let to_trunk = trunk.transpose();
         let shoulder = self.shoulder(body, side);
         let (a, b) = (body.upper_arm, body.forearm);
         let delta = target - shoulder;
         let axis = if delta.length() > 1e-6 { delta.normalize() } else { trunk * DVec3::NEG_Z };
-        let d = delta.length().clamp((a - b).abs() + 0.02, a + b - 0.005);
+        // Neither straight (elbow yaw undefined) nor folded past what an elbow comfortably does.
+        let folded = (a * a + b * b + 2.0 * a * b * MAX_ELBOW_BEND.cos()).sqrt();
+        let d = delta.length().clamp(folded, a + b - 0.005);
         let along = (a * a - b * b + d * d) / (2.0 * d);
         let radius = (a * a - along * along).max(0.0).sqrt();
         let outward = match side {
             Side::Left => trunk * DVec3::NEG_X,
             Side::Right => trunk * DVec3::X,
         };
-        let hint = DVec3::NEG_Y + outward * 0.6;
-        let mut swivel = hint - axis * hint.dot(axis);
-        if swivel.length() < 1e-6 {
-            swivel = trunk * DVec3::Z - axis * axis.z;
+        // Elbow down and out: the upper arm stays outside the shoulder, the forearm comes in.
+        let hint = DVec3::NEG_Y + outward * 1.0;
+        let mut base = hint - axis * hint.dot(axis);
+        if base.length() < 1e-6 {
+            base = trunk * DVec3::Z - axis * axis.z;
         }
-        let elbow = shoulder + axis * along + swivel.normalize() * radius;
+        let base = base.normalize();
         let wrist = shoulder + axis * d;
-        ArmAngles::from_directions(to_trunk * (elbow - shoulder), to_trunk * (wrist - elbow), side)
+        // Of the elbow positions on the circle around the shoulder–wrist axis, take the most
+        // natural one whose angles stay well inside Pepper's range (the data is for Pepper).
+        let mut best = (f64::INFINITY, ArmAngles::default());
+        let turns = if pepper_range { 72 } else { 1 };
+        for k in 0..turns {
+            let swivel = if pepper_range { (k as f64 - 36.0) * std::f64::consts::PI / 36.0 } else { 0.0 };
+            let dir = glam::DQuat::from_axis_angle(axis, swivel) * base;
+            let elbow = shoulder + axis * along + dir * radius;
+            let angles = ArmAngles::from_directions(to_trunk * (elbow - shoulder), to_trunk * (wrist - elbow), side);
+            let cost = limit_excess(&angles, side) + 0.02 * swivel.abs();
+            if cost < best.0 {
+                best = (cost, angles);
+            }
+        }
+        best.1
     }
 }
+
+/// How far (radians, summed) an arm pose is beyond Pepper's limits less a safety margin.
+fn limit_excess(a: &ArmAngles, side: Side) -> f64 {
+    use crate::robot::PepperJoint as J;
+    const MARGIN: f64 = 0.08;
+    let joints = match side {
+        Side::Left => [J::LShoulderPitch, J::LShoulderRoll, J::LElbowYaw, J::LElbowRoll],
+        Side::Right => [J::RShoulderPitch, J::RShoulderRoll, J::RElbowYaw, J::RElbowRoll],
+    };
+    let values = [a.shoulder_pitch, a.shoulder_roll, a.elbow_yaw, a.elbow_roll];
+    joints
+        .iter()
+        .zip(values)
+        .map(|(j, v)| {
+            let (lo, hi) = j.limits();
+            (lo + MARGIN - v).max(0.0) + (v - (hi - MARGIN)).max(0.0)
+        })
+        .sum()
+}
+
+/// The most an IK solution bends the elbow (radians between upper arm and forearm).
+const MAX_ELBOW_BEND: f64 = 1.35;
 
 /// Minimum-jerk progress from 0 to 1 as `t` goes from `t0` to `t1` (0 before, 1 after).
 pub fn min_jerk(t: f64, t0: f64, t1: f64) -> f64 {
@@ -371,7 +412,7 @@ mod tests {
         let b = body();
         let mut pose = standing(&b);
         let target = pose.shoulder(&b, Side::Right) + DVec3::new(0.05, -0.2, 0.4);
-        pose.right_arm = pose.reach(&b, Side::Right, target);
+        pose.right_arm = pose.reach(&b, Side::Right, target, false);
         let wrist = pose.joints(&b)[KinectJoint::WristRight.index()];
         assert!((wrist - target).length() < 1e-6, "{}", (wrist - target).length());
     }

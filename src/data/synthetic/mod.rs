@@ -46,6 +46,8 @@ impl SynthConfig {
                 ids.push(SampleId { performer: (k % PERFORMERS + 1) as u16, scenario, setup: (k / PERFORMERS + 1) as u16 });
             }
         }
+        ids.sort();
+        ids.dedup();
         ids
     }
 
@@ -156,20 +158,21 @@ impl Kinect {
 /// The three cameras of a sample, placed as in AIR-Act2Act (SPEC §1.1) with per-sample jitter:
 /// C001 beside the responder filming the initiator, C002 beside the initiator filming the
 /// responder, C003 from the side.
-fn cameras(rng: &mut Rng, meet_z: f64) -> [Kinect; 3] {
+fn cameras(rng: &mut Rng, initiator: DVec3) -> [Kinect; 3] {
     let side = if rng.chance(0.5) { 1.0 } else { -1.0 };
     let height = |rng: &mut Rng| rng.uniform(0.8, 1.1);
+    let gap = initiator.z.clamp(0.8, 3.0);
     let c001 = Kinect::looking(
-        DVec3::new(side * rng.uniform(0.3, 0.5), height(rng), rng.uniform(0.0, 0.15)),
-        DVec3::new(rng.uniform(-0.15, 0.15), rng.uniform(0.8, 1.0), meet_z + 0.6),
+        DVec3::new(side * rng.uniform(0.25, 0.45), height(rng), -rng.uniform(0.1, 0.3)),
+        DVec3::new(initiator.x + rng.uniform(-0.15, 0.15), rng.uniform(0.8, 1.0), gap + 0.3),
     );
     let c002 = Kinect::looking(
-        DVec3::new(-side * rng.uniform(0.35, 0.55), height(rng), meet_z + rng.uniform(0.15, 0.35)),
+        DVec3::new(initiator.x - side * rng.uniform(0.35, 0.55), height(rng), gap + rng.uniform(0.15, 0.35)),
         DVec3::new(rng.uniform(-0.1, 0.1), rng.uniform(0.8, 1.0), 0.0),
     );
     let c003 = Kinect::looking(
-        DVec3::new(side * rng.uniform(2.2, 3.0), height(rng) + 0.15, meet_z * 0.5),
-        DVec3::new(0.0, 0.9, meet_z * 0.5),
+        DVec3::new(side * rng.uniform(2.2, 3.0), height(rng) + 0.15, gap * 0.5),
+        DVec3::new(0.0, 0.9, gap * 0.5),
     );
     [c001, c002, c003]
 }
@@ -238,10 +241,8 @@ fn observe(cam: &Kinect, joints: &[DVec3; JOINTS], noise: &Noise, rng: &mut Rng)
 
 fn film_scene(scene: &Scene, id: SampleId, rng: &mut Rng) -> Sample {
     let frames = (scene.duration_s * SOURCE_HZ as f64).round().max(2.0) as usize;
-    let (_, resp0) = (scene.poses)(0.0);
     let (init_mid, _) = (scene.poses)(scene.duration_s * 0.5);
-    let meet_z = (init_mid.root.z - resp0.root.z).clamp(0.8, 2.5);
-    let cams = cameras(rng, meet_z);
+    let cams = cameras(rng, init_mid.root);
     let mut files = [JointFile::default(), JointFile::default(), JointFile::default()];
     // Per camera and person: (noise, dropout).
     let mut noise: Vec<Noise> = (0..6).map(|_| Noise::new(rng)).collect();

@@ -35,8 +35,8 @@ impl Style {
     pub fn draw(rng: &mut Rng) -> Style {
         let pitch = rng.uniform(1.42, 1.56);
         let roll = rng.uniform(0.14, 0.26);
-        let yaw = rng.uniform(1.2, 1.6);
-        let bend = rng.uniform(0.28, 0.5);
+        let yaw = rng.uniform(1.0, 1.45);
+        let bend = rng.uniform(0.35, 0.6);
         let mut phases = [0.0; 6];
         for p in &mut phases {
             *p = rng.uniform(0.0, TAU);
@@ -140,9 +140,9 @@ impl HandshakeTarget {
     pub fn draw(rng: &mut Rng, responder: &Proportions) -> HandshakeTarget {
         let h = responder.height / 1.7;
         HandshakeTarget {
-            right_m: rng.uniform(-0.16, 0.22),
-            height_m: rng.uniform(0.88, 1.2) * h,
-            forward_m: rng.uniform(0.3, 0.42) * h,
+            right_m: rng.uniform(0.1, 0.32) * h,
+            height_m: rng.uniform(0.95, 1.15) * h,
+            forward_m: rng.uniform(0.34, 0.46) * h,
         }
     }
 }
@@ -349,9 +349,26 @@ fn walk_around_and_stare(init: Actor, resp: Actor, duration: f64, rng: &mut Rng)
 /// The initiator lifts its right hand to `target` and shakes; the responder's right wrist goes
 /// to where the initiator's hand is (arm IK, solved every frame on the hand it sees).
 pub fn handshake(init: Actor, resp: Actor, duration: f64, target: HandshakeTarget, rng: &mut Rng) -> Scene {
-    let meet = target.world();
-    // The initiator stands so that the meeting point is comfortably within its reach.
-    let stand = DVec3::new(meet.x - 0.12 * init.body.height / 1.7, 0.0, meet.z + rng.uniform(0.32, 0.42) * init.body.height / 1.7);
+    // A responder does not step: a target beyond its comfortable reach is met where its arm
+    // comfortably gets to.
+    let shoulder = resp.rest(DVec3::ZERO, 0.0).shoulder(&resp.body, Side::Right);
+    let mut meet = target.world();
+    let comfortable = 0.92 * resp.body.reach();
+    if (meet - shoulder).length() > comfortable {
+        meet = shoulder + (meet - shoulder).normalize() * comfortable;
+    }
+    // The initiator stands where the meeting point is comfortably within its reach: its right
+    // shoulder a little outside the point, its wrist a hand short of it.
+    let reach_share = rng.uniform(0.8, 0.9);
+    let stand = {
+        let probe = init.rest(DVec3::ZERO, FACING_RESPONDER);
+        let s = probe.shoulder(&init.body, Side::Right);
+        let lateral = rng.uniform(0.0, 0.08);
+        let wrist = meet + DVec3::Z * init.body.hand * 0.8;
+        let drop = s.y - wrist.y;
+        let ahead = ((reach_share * init.body.reach()).powi(2) - drop * drop - lateral * lateral).max(0.04).sqrt();
+        DVec3::new(wrist.x - s.x - lateral, 0.0, wrist.z + ahead)
+    };
     let t_lift = rng.uniform(0.5, 1.1);
     let lift = rng.uniform(0.9, 1.2) * init.style.tempo;
     let shake = rng.uniform(1.2, 1.8);
@@ -373,7 +390,7 @@ pub fn handshake(init: Actor, resp: Actor, duration: f64, target: HandshakeTarge
         a.trunk_pitch -= 0.06 * hold;
         // The initiator's wrist stops a hand's length short so that the hand itself meets.
         let wrist_goal = point + DVec3::Z * init.body.hand * 0.8;
-        let reach = a.reach(&init.body, Side::Right, wrist_goal);
+        let reach = a.reach(&init.body, Side::Right, wrist_goal, false);
         a.right_arm = lerp_arm(&a.right_arm, &reach, hold);
 
         let mut b = resp.rest(DVec3::ZERO, 0.0);
@@ -383,7 +400,7 @@ pub fn handshake(init: Actor, resp: Actor, duration: f64, target: HandshakeTarge
         b.head_pitch = b.head_pitch * (1.0 - 0.5 * s) + 0.5 * s * 0.3;
         let hand = a.joints(&init.body)[KinectJoint::HandRight.index()];
         let grip = hand - DVec3::Z * 0.03;
-        let ik = b.reach(&resp.body, Side::Right, grip);
+        let ik = b.reach(&resp.body, Side::Right, grip, true);
         b.right_arm = lerp_arm(&b.right_arm, &ik, s);
         (a, b)
     };
@@ -420,7 +437,7 @@ fn cry_and_hug(init: Actor, resp: Actor, duration: f64, rng: &mut Rng) -> Scene 
         let right = super::human::body_rotation(a.yaw) * DVec3::X;
         for (side, lateral) in [(Side::Left, -0.05), (Side::Right, 0.05)] {
             let goal = head + forward * 0.12 + right * lateral - DVec3::Y * 0.08;
-            let ik = a.reach(&init.body, side, goal);
+            let ik = a.reach(&init.body, side, goal, false);
             let rest = *a.arm(side);
             *a.arm_mut(side) = lerp_arm(&rest, &ik, s);
         }

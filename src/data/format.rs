@@ -5,16 +5,14 @@
 //! Kinect camera space) and usually `depthX, depthY, colorX, colorY` (pixels). Unknown fields are
 //! ignored. A joint at exactly (0, 0, 0) was not tracked.
 //!
-//! The parser is a streaming serde visitor: it never builds a generic JSON tree, and it keeps
-//! track of where it is (frame, body, joint, field) so that every error names the place.
+//! The parser is written for this layout: it never builds a generic JSON tree, and it keeps track
+//! of where it is (frame, body, joint, field) so that every error names the place.
 
-use std::cell::Cell;
 use std::fmt::{self, Write as _};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use glam::DVec3;
-use serde::de::{self, DeserializeSeed, IgnoredAny, MapAccess, SeqAccess, Visitor};
 
 /// Body slots per frame, as the Kinect v2 SDK reports them.
 pub const SLOTS: usize = 6;
@@ -221,10 +219,8 @@ impl JointFile {
         if bytes.iter().all(|b| b.is_ascii_whitespace()) {
             return Err((Place::default(), "file is empty".into()));
         }
-        let tracker = Tracker::default();
-        let mut de = serde_json::Deserializer::from_slice(bytes);
-        let parsed = FileSeed { at: &tracker }.deserialize(&mut de).and_then(|f| de.end().map(|()| f));
-        parsed.map_err(|e| (tracker.place(), describe(&e)))
+        let mut parser = Parser::new(bytes);
+        parser.file().map_err(|message| parser.located(message))
     }
 
     /// Writes the file in the AIR-Act2Act layout, compact, with shortest round-trip numbers.
@@ -290,283 +286,520 @@ fn finite(v: f32) -> f32 {
     if v.is_finite() { v } else { 0.0 }
 }
 
-/// serde_json appends " at line L column C"; we report the place ourselves, then the position.
-fn describe(e: &serde_json::Error) -> String {
-    let full = e.to_string();
-    let suffix = format!(" at line {} column {}", e.line(), e.column());
-    let msg = full.strip_suffix(&suffix).unwrap_or(&full);
-    if e.line() == 0 {
-        msg.to_string()
-    } else {
-        format!("{msg} (line {}, column {})", e.line(), e.column())
-    }
-}
+/// Exact powers of ten in f64 (10^22 is the largest that is exact).
+const POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+];
 
-/// The parser's current position, updated as it descends, read when an error surfaces.
-#[derive(Default)]
-struct Tracker {
-    frame: Cell<Option<usize>>,
-    body: Cell<Option<usize>>,
-    joint: Cell<Option<usize>>,
-    field: Cell<Option<&'static str>>,
-}
-
-impl Tracker {
-    fn place(&self) -> Place {
-        Place {
-            frame: self.frame.get(),
-            body: self.body.get(),
-            joint: self.joint.get(),
-            field: self.field.get(),
+/// The leading ASCII digits of `bytes` appended to `acc` (wrapping: callers only trust the
+/// value for at most 19 digits in all), and how many there were.
+fn digits(bytes: &[u8], mut acc: u64) -> (u64, usize) {
+    let mut n = 0;
+    for &c in bytes {
+        let d = c.wrapping_sub(b'0');
+        if d > 9 {
+            break;
         }
+        acc = acc.wrapping_mul(10).wrapping_add(d as u64);
+        n += 1;
     }
-    fn enter_frame(&self, i: usize) {
-        self.frame.set(Some(i));
-        self.body.set(None);
-        self.joint.set(None);
-        self.field.set(None);
-    }
-    fn enter_body(&self, i: Option<usize>) {
-        self.body.set(i);
-        self.joint.set(None);
-        self.field.set(None);
-    }
-    fn enter_joint(&self, i: Option<usize>) {
-        self.joint.set(i);
-        self.field.set(None);
-    }
+    (acc, n)
 }
 
-struct FileSeed<'a> {
-    at: &'a Tracker,
+/// mantissa × 10^exp10 as a correctly rounded f32, when that is cheap to get exactly (Clinger's
+/// fast path): mantissa ≤ 2^53 and |exp10| ≤ 22 give the correctly rounded f64 with one
+/// operation; rounding that to f32 is then correct unless it lies exactly halfway between two
+/// f32 (any f32 midpoint strictly between the decimal and its f64 would be a closer f64), in
+/// which case — and for f32 subnormals — `None` sends the caller to the general algorithm.
+fn fast_f32(mantissa: u64, exp10: i32, negative: bool) -> Option<f32> {
+    if mantissa > 1 << 53 || exp10.unsigned_abs() > 22 {
+        return None;
+    }
+    let m = mantissa as f64;
+    let x = if exp10 >= 0 { m * POW10[exp10 as usize] } else { m / POW10[(-exp10) as usize] };
+    // An f64 halfway between two normal f32 has exactly bit 28 set in its low 29 bits.
+    if (x.to_bits() & 0x1FFF_FFFF) == 0x1000_0000 || (x != 0.0 && x < f32::MIN_POSITIVE as f64) {
+        return None;
+    }
+    let f = x as f32;
+    Some(if negative { -f } else { f })
 }
 
-impl<'de> DeserializeSeed<'de> for FileSeed<'_> {
-    type Value = JointFile;
-    fn deserialize<D: de::Deserializer<'de>>(self, d: D) -> Result<JointFile, D::Error> {
-        d.deserialize_seq(self)
-    }
+/// The parser: a cursor over the bytes that knows the current frame, body, joint and field.
+///
+/// It is written for this one layout (arrays of slots of bodies of joints) rather than through a
+/// generic JSON tree, which makes it several times faster than a generic parser; anything it
+/// does not know (other fields, any JSON value) is skipped by a complete JSON skipper.
+struct Parser<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+    place: Place,
 }
 
-impl<'de> Visitor<'de> for FileSeed<'_> {
-    type Value = JointFile;
-    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
-        f.write_str("a JSON array of frames")
+/// Nesting beyond this inside an ignored field is refused (no stack overflow on hostile input).
+const MAX_DEPTH: usize = 128;
+
+type Parse<T> = Result<T, String>;
+
+impl<'a> Parser<'a> {
+    fn new(bytes: &'a [u8]) -> Parser<'a> {
+        Parser { bytes, pos: 0, place: Place::default() }
     }
-    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<JointFile, A::Error> {
-        let mut frames = Vec::with_capacity(seq.size_hint().unwrap_or(256));
-        loop {
-            self.at.enter_frame(frames.len());
-            match seq.next_element_seed(FrameSeed { at: self.at })? {
-                Some(frame) => frames.push(frame),
-                None => break,
+
+    /// The error with the position appended, as (place, message).
+    fn located(&self, message: String) -> (Place, String) {
+        let upto = &self.bytes[..self.pos.min(self.bytes.len())];
+        let line = upto.iter().filter(|&&b| b == b'\n').count() + 1;
+        let column = upto.iter().rev().take_while(|&&b| b != b'\n').count() + 1;
+        (self.place, format!("{message} (line {line}, column {column})"))
+    }
+
+    fn ws(&mut self) {
+        while let Some(&b) = self.bytes.get(self.pos) {
+            if b == b' ' || b == b'\n' || b == b'\r' || b == b'\t' {
+                self.pos += 1;
+            } else {
+                break;
             }
         }
-        self.at.frame.set(None);
+    }
+
+    fn peek(&mut self) -> Option<u8> {
+        self.ws();
+        self.bytes.get(self.pos).copied()
+    }
+
+    fn eof(what: &str) -> String {
+        format!("the file ends early (EOF while parsing {what})")
+    }
+
+    fn found(&self) -> &'static str {
+        match self.bytes.get(self.pos) {
+            None => "the end of the file",
+            Some(b'"') => "a string",
+            Some(b'{') => "an object",
+            Some(b'[') => "an array",
+            Some(b't') | Some(b'f') => "a boolean",
+            Some(b'n') => "null",
+            Some(b'-' | b'0'..=b'9') => "a number",
+            Some(_) => "an invalid character",
+        }
+    }
+
+    fn expect(&mut self, byte: u8, what: &str) -> Parse<()> {
+        match self.peek() {
+            Some(b) if b == byte => {
+                self.pos += 1;
+                Ok(())
+            }
+            None => Err(Self::eof(what)),
+            Some(_) => Err(format!("expected `{}` in {what}, found {}", byte as char, self.found())),
+        }
+    }
+
+    /// After an element of a list: `true` if another follows, `false` at `close`.
+    fn more(&mut self, close: u8, what: &str) -> Parse<bool> {
+        match self.peek() {
+            Some(b',') => {
+                self.pos += 1;
+                Ok(true)
+            }
+            Some(b) if b == close => {
+                self.pos += 1;
+                Ok(false)
+            }
+            None => Err(Self::eof(what)),
+            Some(_) => Err(format!("expected `,` or `{}` in {what}, found {}", close as char, self.found())),
+        }
+    }
+
+    fn literal(&mut self, word: &[u8]) -> bool {
+        if self.bytes[self.pos..].starts_with(word) {
+            self.pos += word.len();
+            true
+        } else {
+            false
+        }
+    }
+
+    /// A string's raw bytes between the quotes (escapes left in), and whether it had any.
+    fn raw_string(&mut self) -> Parse<(&'a [u8], bool)> {
+        self.expect(b'"', "a string")?;
+        let start = self.pos;
+        let mut escaped = false;
+        loop {
+            let rest = &self.bytes[self.pos.min(self.bytes.len())..];
+            let Some(i) = rest.iter().position(|&b| b == b'"' || b == b'\\' || b < 0x20) else {
+                self.pos = self.bytes.len();
+                return Err(Self::eof("a string"));
+            };
+            self.pos += i;
+            match self.bytes[self.pos] {
+                b'"' => {
+                    self.pos += 1;
+                    return Ok((&self.bytes[start..self.pos - 1], escaped));
+                }
+                b'\\' => {
+                    escaped = true;
+                    self.pos += 2;
+                }
+                _ => return Err("control character inside a string".into()),
+            }
+        }
+    }
+
+    fn string(&mut self) -> Parse<String> {
+        let start = self.pos;
+        let (raw, escaped) = self.raw_string()?;
+        if escaped {
+            // Rare: let serde_json apply the escapes exactly.
+            return serde_json::from_slice(&self.bytes[start..self.pos]).map_err(|e| format!("invalid string: {e}"));
+        }
+        std::str::from_utf8(raw).map(str::to_owned).map_err(|_| "string is not UTF-8".into())
+    }
+
+    /// A JSON number as f32 (correctly rounded); NaN, infinities and overflow are refused.
+    fn number(&mut self) -> Parse<f32> {
+        self.ws();
+        let start = self.pos;
+        let b = self.bytes;
+        let mut p = start;
+        let negative = b.get(p) == Some(&b'-');
+        if negative {
+            p += 1;
+        }
+        // Scan per the JSON grammar, gathering the digits into one integer on the way.
+        let (mantissa, n_int) = digits(&b[p..], 0);
+        p += n_int;
+        if n_int == 0 {
+            return Err(match b.get(start) {
+                Some(b'N' | b'I' | b'-') => {
+                    let word: String = b[start..].iter().take(9).take_while(|c| c.is_ascii_alphanumeric() || **c == b'-').map(|&c| c as char).collect();
+                    format!("invalid number `{word}`: a coordinate must be a finite number")
+                }
+                _ => format!("invalid type: expected a number, found {}", self.found()),
+            });
+        }
+        let (mut mantissa, mut n_digits, mut exp10) = (mantissa, n_int, 0i32);
+        if b.get(p) == Some(&b'.') {
+            p += 1;
+            let (m, n_frac) = digits(&b[p..], mantissa);
+            if n_frac == 0 {
+                self.pos = p;
+                return Err("invalid number: digits expected after `.`".into());
+            }
+            p += n_frac;
+            mantissa = m;
+            n_digits += n_frac;
+            exp10 = -(n_frac as i32);
+        }
+        if matches!(b.get(p), Some(b'e' | b'E')) {
+            p += 1;
+            let negative_exp = b.get(p) == Some(&b'-');
+            if matches!(b.get(p), Some(b'+' | b'-')) {
+                p += 1;
+            }
+            let (e, n_exp) = digits(&b[p..], 0);
+            if n_exp == 0 {
+                self.pos = p;
+                return Err("invalid number: digits expected in the exponent".into());
+            }
+            p += n_exp;
+            // Beyond 4 exponent digits the value is 0 or out of range anyway: leave it to std.
+            let e = if n_exp > 4 { 99_999 } else { e as i32 };
+            exp10 += if negative_exp { -e } else { e };
+        }
+        // Up to 19 digits fit in a u64 exactly; longer numbers take the general algorithm.
+        let fast = if n_digits <= 19 { fast_f32(mantissa, exp10, negative) } else { None };
+        let v = match fast {
+            Some(v) => v,
+            None => {
+                // The scanned bytes are ASCII digits, signs, `.` and `e`: always UTF-8.
+                let text = std::str::from_utf8(&b[start..p]).unwrap_or("");
+                text.parse().map_err(|_| format!("invalid number `{text}`"))?
+            }
+        };
+        if !v.is_finite() {
+            let text = String::from_utf8_lossy(&b[start..p]);
+            return Err(format!("{text} is not a finite coordinate (out of range)"));
+        }
+        self.pos = p;
+        Ok(v)
+    }
+
+    /// Skips any JSON value.
+    fn skip_value(&mut self, depth: usize) -> Parse<()> {
+        if depth > MAX_DEPTH {
+            return Err(format!("nested more than {MAX_DEPTH} levels deep"));
+        }
+        match self.peek() {
+            None => Err(Self::eof("a value")),
+            Some(b'{') => {
+                self.pos += 1;
+                if self.peek() == Some(b'}') {
+                    self.pos += 1;
+                    return Ok(());
+                }
+                loop {
+                    self.raw_string()?;
+                    self.expect(b':', "an object")?;
+                    self.skip_value(depth + 1)?;
+                    if !self.more(b'}', "an object")? {
+                        return Ok(());
+                    }
+                }
+            }
+            Some(b'[') => {
+                self.pos += 1;
+                if self.peek() == Some(b']') {
+                    self.pos += 1;
+                    return Ok(());
+                }
+                loop {
+                    self.skip_value(depth + 1)?;
+                    if !self.more(b']', "an array")? {
+                        return Ok(());
+                    }
+                }
+            }
+            Some(b'"') => self.raw_string().map(|_| ()),
+            Some(b'-' | b'0'..=b'9') => self.number().map(|_| ()),
+            Some(_) => {
+                if self.literal(b"true") || self.literal(b"false") || self.literal(b"null") {
+                    Ok(())
+                } else {
+                    Err(format!("expected a value, found {}", self.found()))
+                }
+            }
+        }
+    }
+
+    fn file(&mut self) -> Parse<JointFile> {
+        if self.peek() != Some(b'[') {
+            return Err(format!("expected a JSON array of frames, found {}", self.found()));
+        }
+        self.pos += 1;
+        let mut frames = Vec::with_capacity(256);
+        if self.peek() == Some(b']') {
+            self.pos += 1;
+        } else {
+            loop {
+                self.place = Place { frame: Some(frames.len()), ..Place::default() };
+                frames.push(self.frame()?);
+                self.place = Place::default();
+                if !self.more(b']', "the array of frames")? {
+                    break;
+                }
+            }
+        }
+        if self.peek().is_some() {
+            return Err(format!("unexpected {} after the array of frames", self.found()));
+        }
         Ok(JointFile { frames })
     }
-}
 
-struct FrameSeed<'a> {
-    at: &'a Tracker,
-}
-
-impl<'de> DeserializeSeed<'de> for FrameSeed<'_> {
-    type Value = Frame;
-    fn deserialize<D: de::Deserializer<'de>>(self, d: D) -> Result<Frame, D::Error> {
-        d.deserialize_seq(self)
-    }
-}
-
-impl<'de> Visitor<'de> for FrameSeed<'_> {
-    type Value = Frame;
-    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
-        write!(f, "an array of {SLOTS} body slots")
-    }
-    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Frame, A::Error> {
+    fn frame(&mut self) -> Parse<Frame> {
+        if self.peek() != Some(b'[') {
+            return Err(format!("invalid type: expected an array of {SLOTS} body slots, found {}", self.found()));
+        }
+        self.pos += 1;
         let mut frame = Frame::default();
         let mut n = 0usize;
-        loop {
-            self.at.enter_body(Some(n));
-            let Some(body) = seq.next_element_seed(SlotSeed { at: self.at })? else { break };
-            if n < SLOTS {
-                frame.bodies[n] = body;
+        if self.peek() != Some(b']') {
+            loop {
+                self.place.body = Some(n);
+                let body = self.slot()?;
+                if n < SLOTS {
+                    frame.bodies[n] = body;
+                }
+                n += 1;
+                self.place.body = None;
+                if !self.more(b']', "a frame")? {
+                    break;
+                }
             }
-            n += 1;
+        } else {
+            self.pos += 1;
         }
-        self.at.enter_body(None);
         if n != SLOTS {
-            return Err(de::Error::custom(format!("has {n} body slots, expected {SLOTS}")));
+            return Err(format!("has {n} body slots, expected {SLOTS}"));
         }
         Ok(frame)
     }
-}
 
-struct SlotSeed<'a> {
-    at: &'a Tracker,
-}
+    fn slot(&mut self) -> Parse<Option<Box<Body>>> {
+        match self.peek() {
+            Some(b'n') if self.literal(b"null") => Ok(None),
+            Some(b'{') => self.body().map(|b| Some(Box::new(b))),
+            None => Err(Self::eof("a frame")),
+            Some(_) => Err(format!("invalid type: expected null or a body object, found {}", self.found())),
+        }
+    }
 
-impl<'de> DeserializeSeed<'de> for SlotSeed<'_> {
-    type Value = Option<Box<Body>>;
-    fn deserialize<D: de::Deserializer<'de>>(self, d: D) -> Result<Self::Value, D::Error> {
-        d.deserialize_option(self)
-    }
-}
-
-impl<'de> Visitor<'de> for SlotSeed<'_> {
-    type Value = Option<Box<Body>>;
-    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
-        f.write_str("null or a body object")
-    }
-    fn visit_none<E: de::Error>(self) -> Result<Self::Value, E> {
-        Ok(None)
-    }
-    fn visit_unit<E: de::Error>(self) -> Result<Self::Value, E> {
-        Ok(None)
-    }
-    fn visit_some<D: de::Deserializer<'de>>(self, d: D) -> Result<Self::Value, D::Error> {
-        d.deserialize_map(BodyVisitor { at: self.at }).map(|b| Some(Box::new(b)))
-    }
-}
-
-struct BodyVisitor<'a> {
-    at: &'a Tracker,
-}
-
-impl<'de> Visitor<'de> for BodyVisitor<'_> {
-    type Value = Body;
-    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
-        f.write_str("a body object with `joints`")
-    }
-    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Body, A::Error> {
+    fn body(&mut self) -> Parse<Body> {
+        self.expect(b'{', "a body")?;
         let mut body_type = None;
         let mut joints = None;
-        while let Some(key) = map.next_key::<std::borrow::Cow<'de, str>>()? {
-            match key.as_ref() {
-                "type" => {
-                    self.at.field.set(Some("type"));
-                    body_type = map.next_value::<TypeField>()?.0;
-                    self.at.field.set(None);
+        if self.peek() == Some(b'}') {
+            self.pos += 1;
+        } else {
+            loop {
+                let key = self.key()?;
+                self.expect(b':', "a body")?;
+                match key {
+                    b"joints" => {
+                        self.place.field = Some("joints");
+                        joints = Some(self.joints()?);
+                        self.place.field = None;
+                        self.place.joint = None;
+                    }
+                    b"type" => {
+                        self.place.field = Some("type");
+                        body_type = match self.peek() {
+                            Some(b'"') => Some(self.string()?),
+                            _ => {
+                                let start = self.pos;
+                                self.skip_value(1)?;
+                                let raw = String::from_utf8_lossy(&self.bytes[start..self.pos]).into_owned();
+                                (raw != "null").then_some(raw)
+                            }
+                        };
+                        self.place.field = None;
+                    }
+                    _ => self.skip_value(1)?,
                 }
-                "joints" => {
-                    self.at.field.set(Some("joints"));
-                    joints = Some(map.next_value_seed(JointsSeed { at: self.at })?);
-                    self.at.enter_joint(None);
-                }
-                _ => {
-                    map.next_value::<IgnoredAny>()?;
+                if !self.more(b'}', "a body")? {
+                    break;
                 }
             }
         }
         let Some(joints) = joints else {
-            return Err(de::Error::custom("body has no `joints`"));
+            return Err("body has no `joints`".into());
         };
         Ok(Body { body_type, joints })
     }
-}
 
-/// The body's `type`: kept when it is a string, ignored otherwise.
-struct TypeField(Option<String>);
-
-impl<'de> de::Deserialize<'de> for TypeField {
-    fn deserialize<D: de::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let v = <serde_json::Value as de::Deserialize>::deserialize(d)?;
-        Ok(TypeField(match v {
-            serde_json::Value::String(s) => Some(s),
-            serde_json::Value::Null => None,
-            other => Some(other.to_string()),
-        }))
+    /// An object key (escapes in keys are kept raw: no known key has any).
+    fn key(&mut self) -> Parse<&'a [u8]> {
+        match self.peek() {
+            Some(b'"') => self.raw_string().map(|(k, _)| k),
+            None => Err(Self::eof("an object")),
+            Some(_) => Err(format!("expected a field name, found {}", self.found())),
+        }
     }
-}
 
-
-struct JointsSeed<'a> {
-    at: &'a Tracker,
-}
-
-impl<'de> DeserializeSeed<'de> for JointsSeed<'_> {
-    type Value = [Joint; JOINTS];
-    fn deserialize<D: de::Deserializer<'de>>(self, d: D) -> Result<Self::Value, D::Error> {
-        d.deserialize_seq(self)
-    }
-}
-
-impl<'de> Visitor<'de> for JointsSeed<'_> {
-    type Value = [Joint; JOINTS];
-    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
-        write!(f, "an array of {JOINTS} joints")
-    }
-    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Self::Value, A::Error> {
+    fn joints(&mut self) -> Parse<[Joint; JOINTS]> {
+        if self.peek() != Some(b'[') {
+            return Err(format!("invalid type: expected an array of {JOINTS} joints, found {}", self.found()));
+        }
+        self.pos += 1;
         let mut joints = [Joint::default(); JOINTS];
         let mut n = 0usize;
-        loop {
-            self.at.enter_joint(Some(n));
-            let Some(joint) = seq.next_element_seed(JointSeed { at: self.at })? else { break };
-            if n < JOINTS {
-                joints[n] = joint;
+        if self.peek() == Some(b']') {
+            self.pos += 1;
+        } else {
+            loop {
+                self.place.joint = Some(n);
+                let joint = self.joint()?;
+                if n < JOINTS {
+                    joints[n] = joint;
+                }
+                n += 1;
+                if !self.more(b']', "the joints")? {
+                    break;
+                }
             }
-            n += 1;
         }
-        self.at.enter_joint(None);
+        self.place.joint = None;
         if n != JOINTS {
-            return Err(de::Error::custom(format!("body has {n} joints, expected {JOINTS}")));
+            return Err(format!("body has {n} joints, expected {JOINTS}"));
         }
         Ok(joints)
     }
-}
 
-struct JointSeed<'a> {
-    at: &'a Tracker,
-}
-
-impl<'de> DeserializeSeed<'de> for JointSeed<'_> {
-    type Value = Joint;
-    fn deserialize<D: de::Deserializer<'de>>(self, d: D) -> Result<Joint, D::Error> {
-        d.deserialize_map(self)
+    /// The usual layout, `{"x":…,"y":…,"z":…,"depthX":…,"depthY":…,"colorX":…,"colorY":…}`
+    /// (any whitespace), read without a general key lookup; anything else goes back to the
+    /// general path, which also reports errors.
+    fn canonical_joint(&mut self) -> Option<Joint> {
+        const KEYS: [&[u8]; 7] = [b"\"x\"", b"\"y\"", b"\"z\"", b"\"depthX\"", b"\"depthY\"", b"\"colorX\"", b"\"colorY\""];
+        let save = self.pos;
+        let mut v = [0.0f32; 7];
+        for (i, (slot, key)) in v.iter_mut().zip(KEYS).enumerate() {
+            let open = if i == 0 { b'{' } else { b',' };
+            let ok = self.peek() == Some(open) && {
+                self.pos += 1;
+                self.ws();
+                self.bytes[self.pos..].starts_with(key)
+            } && {
+                self.pos += key.len();
+                self.peek() == Some(b':')
+            } && {
+                self.pos += 1;
+                self.number().map(|x| *slot = x).is_ok()
+            };
+            if !ok {
+                self.pos = save;
+                return None;
+            }
+        }
+        if self.peek() != Some(b'}') {
+            self.pos = save;
+            return None;
+        }
+        self.pos += 1;
+        Some(Joint { x: v[0], y: v[1], z: v[2], depth_x: v[3], depth_y: v[4], color_x: v[5], color_y: v[6] })
     }
-}
 
-impl<'de> Visitor<'de> for JointSeed<'_> {
-    type Value = Joint;
-    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
-        f.write_str("a joint object with x, y, z")
-    }
-    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Joint, A::Error> {
+    fn joint(&mut self) -> Parse<Joint> {
+        if self.peek() != Some(b'{') {
+            return Err(format!("invalid type: expected a joint object with x, y, z, found {}", self.found()));
+        }
+        if let Some(j) = self.canonical_joint() {
+            return Ok(j);
+        }
+        self.pos += 1;
         let mut j = Joint::default();
         let mut seen = [false; 3];
-        while let Some(key) = map.next_key::<std::borrow::Cow<'de, str>>()? {
-            let (name, slot): (&'static str, Option<&mut f32>) = match key.as_ref() {
-                "x" => ("x", Some(&mut j.x)),
-                "y" => ("y", Some(&mut j.y)),
-                "z" => ("z", Some(&mut j.z)),
-                "depthX" => ("depthX", Some(&mut j.depth_x)),
-                "depthY" => ("depthY", Some(&mut j.depth_y)),
-                "colorX" => ("colorX", Some(&mut j.color_x)),
-                "colorY" => ("colorY", Some(&mut j.color_y)),
-                _ => ("", None),
-            };
-            let Some(slot) = slot else {
-                map.next_value::<IgnoredAny>()?;
-                continue;
-            };
-            self.at.field.set(Some(name));
-            let v: f64 = map.next_value()?;
-            if !v.is_finite() || v.abs() > f32::MAX as f64 {
-                return Err(de::Error::custom(format!("{v} is not a finite coordinate")));
+        if self.peek() == Some(b'}') {
+            self.pos += 1;
+        } else {
+            loop {
+                let key = self.key()?;
+                self.expect(b':', "a joint")?;
+                let (name, slot): (&'static str, Option<&mut f32>) = match key {
+                    b"x" => ("x", Some(&mut j.x)),
+                    b"y" => ("y", Some(&mut j.y)),
+                    b"z" => ("z", Some(&mut j.z)),
+                    b"depthX" => ("depthX", Some(&mut j.depth_x)),
+                    b"depthY" => ("depthY", Some(&mut j.depth_y)),
+                    b"colorX" => ("colorX", Some(&mut j.color_x)),
+                    b"colorY" => ("colorY", Some(&mut j.color_y)),
+                    _ => ("", None),
+                };
+                match slot {
+                    Some(slot) => {
+                        self.place.field = Some(name);
+                        *slot = self.number()?;
+                        self.place.field = None;
+                        match name {
+                            "x" => seen[0] = true,
+                            "y" => seen[1] = true,
+                            "z" => seen[2] = true,
+                            _ => {}
+                        }
+                    }
+                    None => self.skip_value(1)?,
+                }
+                if !self.more(b'}', "a joint")? {
+                    break;
+                }
             }
-            *slot = v as f32;
-            match name {
-                "x" => seen[0] = true,
-                "y" => seen[1] = true,
-                "z" => seen[2] = true,
-                _ => {}
-            }
-            self.at.field.set(None);
         }
         for (ok, name) in seen.iter().zip(["x", "y", "z"]) {
             if !ok {
-                self.at.field.set(Some(name));
-                return Err(de::Error::custom(format!("missing field `{name}`")));
+                self.place.field = Some(name);
+                return Err(format!("missing field `{name}`"));
             }
         }
         Ok(j)
@@ -634,6 +867,36 @@ mod tests {
         let (place, msg) = JointFile::parse(text.as_bytes()).unwrap_err();
         assert_eq!((place.frame, place.body, place.joint, place.field), (Some(1), Some(1), Some(0), Some("y")));
         assert!(msg.contains("invalid type"), "{msg}");
+    }
+
+    #[test]
+    fn number_parsing_matches_the_standard_library_exactly() {
+        let mut rng = crate::rng::Rng::new(17);
+        let mut texts: Vec<String> = Vec::new();
+        for _ in 0..20000 {
+            // Shortest representations of random f32 (what files hold) …
+            let v = f32::from_bits(rng.next_u64() as u32);
+            if v.is_finite() && v.abs() < 1e30 && v.abs() > 1e-30 {
+                texts.push(format!("{v}"));
+            }
+            // … and arbitrary decimals, including halfway cases and long mantissas.
+            let digits: String = (0..1 + rng.below(22)).map(|_| char::from(b'0' + rng.below(10) as u8)).collect();
+            let point = rng.below(digits.len() + 1);
+            let int = if point == 0 { "0" } else { &digits[..point] };
+            let frac = if point == digits.len() { "0" } else { &digits[point..] };
+            texts.push(format!("{int}.{frac}e{}", rng.below(40) as i32 - 20));
+        }
+        texts.extend(["0", "-0", "1", "16777217", "0.1", "3.4028235e38", "1e-45", "8388608.5", "16777216.000000001"].map(String::from));
+        for t in texts {
+            let mut p = Parser::new(t.as_bytes());
+            let ours = p.number();
+            let std: Result<f32, _> = t.parse();
+            match (ours, std) {
+                (Ok(a), Ok(b)) => assert_eq!(a.to_bits(), b.to_bits(), "{t}"),
+                (Err(_), Ok(b)) => assert!(!b.is_finite(), "{t}"),
+                (a, b) => panic!("{t}: {a:?} vs {b:?}"),
+            }
+        }
     }
 
     #[test]

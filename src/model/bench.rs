@@ -1,0 +1,80 @@
+//! `behave bench`: the workload of `shared/bench/pytorch_reference.py`, so that the two can be
+//! compared on one machine. Training: batch 100, full variant, one rollout of 7 windows
+//! (l = 30, n = 5: 7 encoder passes, 35 decoder steps) with teacher forcing on the first, one D
+//! step and one G step with Adam and global norm clipping. Generation: one closed-loop step at
+//! batch 1 (encode 15 user poses, decode one pose, read it back), fed back into the next.
+
+use std::time::Instant;
+
+use burn::module::Module;
+use burn::tensor::{Device, Distribution, Tensor};
+use serde::Serialize;
+
+use super::batch::Batch;
+use super::training::{TrainConfig, Trainer};
+use super::{ModelConfig, Variant};
+
+/// What `behave bench` prints.
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchReport {
+    pub backend: String,
+    pub train_ms_per_iter: f64,
+    pub generate_ms_per_step: f64,
+    pub peak_rss_mb: f64,
+    pub iterations: usize,
+}
+
+/// Peak resident memory of this process (Linux; 0 elsewhere).
+pub fn peak_rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok()))
+        .map(|kb| kb / 1024.0)
+        .unwrap_or(0.0)
+}
+
+/// Runs the benchmark on `device`: one warm-up iteration, then `iterations` timed ones (their
+/// mean, as the PyTorch script reports); generation: 10 warm-up steps, 200 timed.
+pub fn run(device: Device, backend: &str, iterations: usize) -> BenchReport {
+    let model = ModelConfig::paper(Variant::Full);
+    let mut trainer = Trainer::new(model, TrainConfig::paper(), device.clone());
+    let ad = device.clone().autodiff();
+    let (b, m, n, l) = (100, model.windows.m, model.windows.n, model.windows.l);
+    let uniform = Distribution::Uniform(0.0, 1.0);
+    let batch = || Batch {
+        users: Tensor::random([b, m + l, model.user_dim], uniform, &ad),
+        seed: Tensor::random([b, model.robot_dim], uniform, &ad),
+        target: Tensor::random([b, n, model.robot_dim], uniform, &ad),
+        future: Tensor::random([b, n, model.robot_dim], uniform, &ad),
+    };
+    trainer.step(batch());
+    let started = Instant::now();
+    for _ in 0..iterations {
+        trainer.step(batch());
+    }
+    let _ = device.sync();
+    let train_ms = started.elapsed().as_secs_f64() * 1000.0 / iterations.max(1) as f64;
+
+    let g = trainer.generator.valid();
+    let users = Tensor::<3>::random([1, m, model.user_dim], uniform, &device);
+    let mut pose = Tensor::<2>::random([1, model.robot_dim], uniform, &device);
+    for _ in 0..10 {
+        pose = g.step(users.clone(), pose);
+        let _ = pose.to_data();
+    }
+    let steps = 200;
+    let started = Instant::now();
+    for _ in 0..steps {
+        pose = g.step(users.clone(), pose);
+        // A robot needs the pose every tick: reading it back is part of the step.
+        let _ = pose.to_data();
+    }
+    let gen_ms = started.elapsed().as_secs_f64() * 1000.0 / steps as f64;
+    BenchReport {
+        backend: backend.to_string(),
+        train_ms_per_iter: train_ms,
+        generate_ms_per_step: gen_ms,
+        peak_rss_mb: peak_rss_mb(),
+        iterations,
+    }
+}

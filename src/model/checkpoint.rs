@@ -1,0 +1,237 @@
+//! Checkpoint files: one file holding the configuration (variant, sizes, pose scaling, window
+//! sizes, training settings, data summary, epoch) as a JSON header, then the generator, the
+//! discriminator and both optimizers' state as burnpack sections. Burnpack stores plain
+//! tensors, so a checkpoint saved on one backend loads on any other.
+//!
+//! Layout: the magic line `BEHAVE-CHECKPOINT 1\n`, a u32 (little endian) header length, the
+//! JSON header, then the sections back to back with the lengths the header records. Files are
+//! written atomically (temporary file + rename); a truncated or foreign file is an error.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use burn::module::Module;
+use burn::optim::ModuleOptimizer;
+use burn::store::ModuleRecord;
+use burn::tensor::{Bytes, Device};
+use serde::{Deserialize, Serialize};
+
+use super::ModelConfig;
+use super::network::{Discriminator, Generator};
+use super::training::TrainConfig;
+
+const MAGIC: &[u8] = b"BEHAVE-CHECKPOINT 1\n";
+
+/// How the robot pose is scaled for the network (stored so that a reader knows how to undo it).
+pub const ROBOT_SCALING: &str = "pepper angles clamped to the URDF limits, each limit range mapped linearly onto [-1, 1]";
+
+/// What a model was trained on.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct DataSummary {
+    pub dataset: String,
+    pub scenarios: Vec<String>,
+    pub train_samples: usize,
+    pub train_windows: usize,
+    pub test_samples: usize,
+    pub test_windows: usize,
+}
+
+/// The sizes of the binary sections (bytes; 0 = absent).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Sections {
+    pub generator: u64,
+    pub discriminator: u64,
+    pub generator_optimizer: u64,
+    pub discriminator_optimizer: u64,
+}
+
+impl Sections {
+    fn total(&self) -> u64 {
+        self.generator + self.discriminator + self.generator_optimizer + self.discriminator_optimizer
+    }
+}
+
+/// Everything a checkpoint says about itself.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointHeader {
+    pub model: ModelConfig,
+    /// Epochs completed.
+    pub epoch: usize,
+    /// Closed-loop validation error of this model (see `training`), if measured.
+    pub validation: Option<f64>,
+    pub train: TrainConfig,
+    pub data: DataSummary,
+    pub robot_scaling: String,
+    pub created_by: String,
+    pub sections: Sections,
+}
+
+/// A checkpoint that could not be read or does not fit; each message names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: not a behave checkpoint")]
+    Foreign { path: PathBuf },
+    #[error("{path}: truncated checkpoint ({found} bytes, the header promises {expected})")]
+    Truncated { path: PathBuf, expected: u64, found: u64 },
+    #[error("{path}: unreadable checkpoint header: {message}")]
+    Header { path: PathBuf, message: String },
+    #[error("{path}: checkpoint does not match: {}", .differences.join("; "))]
+    Mismatch { path: PathBuf, differences: Vec<String> },
+    #[error("{path}: cannot read the {section}: {message}")]
+    Section { path: PathBuf, section: &'static str, message: String },
+    #[error("{path}: cannot write the {section}: {message}")]
+    Encode { path: PathBuf, section: &'static str, message: String },
+}
+
+/// A loaded checkpoint.
+pub struct Checkpoint {
+    pub header: CheckpointHeader,
+    pub generator: Generator,
+    pub discriminator: Option<Discriminator>,
+    /// Optimizer states, loaded by [`Checkpoint::restore_optimizers`].
+    optimizer_bytes: [Option<Vec<u8>>; 2],
+}
+
+fn module_bytes<M: Module>(m: &M, path: &Path, section: &'static str) -> Result<Vec<u8>, CheckpointError> {
+    let bytes = m.clone().into_record().into_bytes().map_err(|e| CheckpointError::Encode { path: path.into(), section, message: e.to_string() })?;
+    Ok(bytes.to_vec())
+}
+
+fn optimizer_bytes(o: &ModuleOptimizer, path: &Path, section: &'static str) -> Result<Vec<u8>, CheckpointError> {
+    let bytes = o.into_bytes().map_err(|e| CheckpointError::Encode { path: path.into(), section, message: e.to_string() })?;
+    Ok(bytes.to_vec())
+}
+
+/// What to save: the header (its `sections` are filled in here) and the parts.
+pub struct Parts<'a> {
+    pub generator: &'a Generator,
+    pub discriminator: Option<&'a Discriminator>,
+    pub optimizers: Option<(&'a ModuleOptimizer, Option<&'a ModuleOptimizer>)>,
+}
+
+/// Writes a checkpoint atomically.
+pub fn save(path: &Path, mut header: CheckpointHeader, parts: Parts<'_>) -> Result<(), CheckpointError> {
+    let g = module_bytes(parts.generator, path, "generator")?;
+    let d = match parts.discriminator {
+        Some(d) => module_bytes(d, path, "discriminator")?,
+        None => Vec::new(),
+    };
+    let (og, od) = match parts.optimizers {
+        Some((og, od)) => (
+            optimizer_bytes(og, path, "generator optimizer")?,
+            match od {
+                Some(od) => optimizer_bytes(od, path, "discriminator optimizer")?,
+                None => Vec::new(),
+            },
+        ),
+        None => (Vec::new(), Vec::new()),
+    };
+    header.sections = Sections {
+        generator: g.len() as u64,
+        discriminator: d.len() as u64,
+        generator_optimizer: og.len() as u64,
+        discriminator_optimizer: od.len() as u64,
+    };
+    let json = serde_json::to_vec(&header).map_err(|e| CheckpointError::Header { path: path.into(), message: e.to_string() })?;
+    crate::fsutil::write_atomically(path, |w| {
+        w.write_all(MAGIC)?;
+        w.write_all(&(json.len() as u32).to_le_bytes())?;
+        w.write_all(&json)?;
+        for s in [&g, &d, &og, &od] {
+            w.write_all(s)?;
+        }
+        Ok(())
+    })
+    .map_err(|source| CheckpointError::Io { path: path.into(), source })
+}
+
+/// Reads only the header (cheap: for listings and compatibility checks).
+pub fn read_header(path: &Path) -> Result<CheckpointHeader, CheckpointError> {
+    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.into(), source })?;
+    parse(path, &bytes).map(|(h, _)| h)
+}
+
+fn parse<'a>(path: &Path, bytes: &'a [u8]) -> Result<(CheckpointHeader, &'a [u8]), CheckpointError> {
+    let Some(rest) = bytes.strip_prefix(MAGIC) else {
+        return Err(CheckpointError::Foreign { path: path.into() });
+    };
+    let truncated = |expected: u64| CheckpointError::Truncated { path: path.into(), expected, found: bytes.len() as u64 };
+    let Some(len) = rest.get(..4) else { return Err(truncated(MAGIC.len() as u64 + 4)) };
+    let len = u32::from_le_bytes([len[0], len[1], len[2], len[3]]) as usize;
+    let Some(json) = rest.get(4..4 + len) else { return Err(truncated((MAGIC.len() + 4 + len) as u64)) };
+    let header: CheckpointHeader =
+        serde_json::from_slice(json).map_err(|e| CheckpointError::Header { path: path.into(), message: e.to_string() })?;
+    let body = &rest[4 + len..];
+    let expected = (MAGIC.len() + 4 + len) as u64 + header.sections.total();
+    if (body.len() as u64) != header.sections.total() {
+        return Err(truncated(expected));
+    }
+    Ok((header, body))
+}
+
+/// Loads a checkpoint onto `device`. With `expect`, a checkpoint of another variant or of other
+/// sizes is refused with what differs.
+pub fn load(path: &Path, device: &Device, expect: Option<&ModelConfig>) -> Result<Checkpoint, CheckpointError> {
+    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.into(), source })?;
+    let (header, body) = parse(path, &bytes)?;
+    let code = ModelConfig::paper(header.model.variant);
+    let mut differences = header.model.differences(&code);
+    if let Some(want) = expect {
+        differences = want.differences(&header.model).into_iter().map(|d| format!("requested {d} (checkpoint)")).chain(differences).collect();
+    }
+    if !differences.is_empty() {
+        return Err(CheckpointError::Mismatch { path: path.into(), differences });
+    }
+    let s = header.sections;
+    let (g, rest) = body.split_at(s.generator as usize);
+    let (d, rest) = rest.split_at(s.discriminator as usize);
+    let (og, od) = rest.split_at(s.generator_optimizer as usize);
+    let record = |section: &'static str, b: &[u8]| {
+        ModuleRecord::from_bytes(Bytes::from_bytes_vec(b.to_vec()))
+            .map_err(|e| CheckpointError::Section { path: path.into(), section, message: e.to_string() })
+    };
+    let generator = Generator::new(&header.model, device)
+        .try_load_record(record("generator", g)?)
+        .map_err(|e| CheckpointError::Section { path: path.into(), section: "generator", message: e.to_string() })?;
+    let discriminator = if d.is_empty() {
+        None
+    } else {
+        Some(
+            Discriminator::new(&header.model, device)
+                .try_load_record(record("discriminator", d)?)
+                .map_err(|e| CheckpointError::Section { path: path.into(), section: "discriminator", message: e.to_string() })?,
+        )
+    };
+    let keep = |b: &[u8]| (!b.is_empty()).then(|| b.to_vec());
+    Ok(Checkpoint { header, generator, discriminator, optimizer_bytes: [keep(og), keep(od)] })
+}
+
+impl Checkpoint {
+    /// Whether the file carries optimizer state (a training checkpoint, not a bundled model).
+    pub fn can_resume(&self) -> bool {
+        self.optimizer_bytes[0].is_some()
+    }
+
+    /// Restores the optimizers' state into freshly configured optimizers.
+    pub fn restore_optimizers(
+        &self,
+        path: &Path,
+        generator: ModuleOptimizer,
+        discriminator: Option<ModuleOptimizer>,
+    ) -> Result<(ModuleOptimizer, Option<ModuleOptimizer>), CheckpointError> {
+        let restore = |o: ModuleOptimizer, b: &Option<Vec<u8>>, section: &'static str| match b {
+            Some(b) => o
+                .from_bytes(Bytes::from_bytes_vec(b.clone()))
+                .map_err(|e| CheckpointError::Section { path: path.into(), section, message: e.to_string() }),
+            None => Ok(o),
+        };
+        let g = restore(generator, &self.optimizer_bytes[0], "generator optimizer")?;
+        let d = match discriminator {
+            Some(d) => Some(restore(d, &self.optimizer_bytes[1], "discriminator optimizer")?),
+            None => None,
+        };
+        Ok((g, d))
+    }
+}

@@ -1,0 +1,214 @@
+//! The behaviour generator of the paper (§3.5–3.6) on burn: an LSTM encoder of the user's
+//! behaviour, an LSTM decoder of the robot's next behaviour, an LSTM discriminator, their GAN
+//! training, and checkpoints that carry their configuration.
+//!
+//! - [`lstm`]: a fused LSTM cell (one input projection per sequence, one hidden matmul a step);
+//! - [`network`]: encoder, decoder, generator rollout and discriminator at the paper's sizes;
+//! - [`batch`]: training windows as tensors;
+//! - [`training`]: the two-optimizer training loop, presets and the per-epoch log;
+//! - [`checkpoint`]: backend-independent checkpoint files;
+//! - [`bench`]: the training and generation benchmark of `behave bench`.
+
+pub mod batch;
+pub mod bench;
+pub mod checkpoint;
+pub mod lstm;
+pub mod network;
+pub mod training;
+
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+
+use crate::data::windows::{RobotEncoding, UserEncoding, WindowConfig};
+
+/// The architectures compared in the paper's §4.3.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Variant {
+    /// The proposed network: the discriminator judges the future window l = 30 ahead.
+    Full,
+    /// A GAN whose discriminator judges the current window (l = 0).
+    OriginalGan,
+    /// The generator alone, trained on the MSE term only.
+    NoGan,
+    /// The user pose as raw 3D coordinates (27) instead of bone vectors.
+    User3d,
+    /// The robot pose as 3D bone vectors (24) instead of Pepper angles.
+    Robot3d,
+}
+
+impl Variant {
+    pub const ALL: [Variant; 5] = [Variant::Full, Variant::OriginalGan, Variant::NoGan, Variant::User3d, Variant::Robot3d];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Full => "full",
+            Variant::OriginalGan => "original-gan",
+            Variant::NoGan => "no-gan",
+            Variant::User3d => "user-3d",
+            Variant::Robot3d => "robot-3d",
+        }
+    }
+
+    pub fn user_encoding(self) -> UserEncoding {
+        match self {
+            Variant::User3d => UserEncoding::Coords,
+            _ => UserEncoding::Vectors,
+        }
+    }
+
+    pub fn robot_encoding(self) -> RobotEncoding {
+        match self {
+            Variant::Robot3d => RobotEncoding::Vectors,
+            _ => RobotEncoding::Angles,
+        }
+    }
+
+    pub fn has_discriminator(self) -> bool {
+        self != Variant::NoGan
+    }
+
+    /// How far ahead the discriminator looks (l).
+    pub fn future_offset(self, windows: &WindowConfig) -> usize {
+        match self {
+            Variant::OriginalGan | Variant::NoGan => 0,
+            _ => windows.l,
+        }
+    }
+}
+
+impl fmt::Display for Variant {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Every size of the network (paper §3.5); a checkpoint carries it and is refused when it does
+/// not match what the code expects.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ModelConfig {
+    pub variant: Variant,
+    /// User pose size (25, or 27 for user-3d).
+    pub user_dim: usize,
+    /// Robot pose size (10 angles, or 24 for robot-3d).
+    pub robot_dim: usize,
+    /// Encoder LSTM hidden size (256).
+    pub encoder_hidden: usize,
+    /// Size of z (128).
+    pub z_dim: usize,
+    /// Decoder LSTM hidden size (512).
+    pub decoder_hidden: usize,
+    /// Discriminator LSTM hidden size (512).
+    pub discriminator_hidden: usize,
+    /// Window sizes m, n, l.
+    pub windows: WindowConfig,
+}
+
+impl ModelConfig {
+    /// The paper's sizes for a variant.
+    pub fn paper(variant: Variant) -> ModelConfig {
+        ModelConfig {
+            variant,
+            user_dim: variant.user_encoding().dim(),
+            robot_dim: variant.robot_encoding().dim(),
+            encoder_hidden: 256,
+            z_dim: 128,
+            decoder_hidden: 512,
+            discriminator_hidden: 512,
+            windows: WindowConfig::default(),
+        }
+    }
+
+    /// Windows in one rollout: the current one and, for a GAN with l > 0, the closed-loop
+    /// windows up to the future one (1 + l / n).
+    pub fn rollout_windows(&self) -> usize {
+        1 + self.variant.future_offset(&self.windows) / self.windows.n
+    }
+
+    /// User frames one rollout reads (m + l).
+    pub fn rollout_user_frames(&self) -> usize {
+        self.windows.m + self.variant.future_offset(&self.windows)
+    }
+
+    /// What differs from `other`, as "field: a vs b" phrases (empty when equal).
+    pub fn differences(&self, other: &ModelConfig) -> Vec<String> {
+        let mut d = Vec::new();
+        let mut check = |name: &str, a: String, b: String| {
+            if a != b {
+                d.push(format!("{name}: {a} vs {b}"));
+            }
+        };
+        check("variant", self.variant.to_string(), other.variant.to_string());
+        check("user pose size", self.user_dim.to_string(), other.user_dim.to_string());
+        check("robot pose size", self.robot_dim.to_string(), other.robot_dim.to_string());
+        check("encoder hidden", self.encoder_hidden.to_string(), other.encoder_hidden.to_string());
+        check("z size", self.z_dim.to_string(), other.z_dim.to_string());
+        check("decoder hidden", self.decoder_hidden.to_string(), other.decoder_hidden.to_string());
+        check("discriminator hidden", self.discriminator_hidden.to_string(), other.discriminator_hidden.to_string());
+        check("windows (m, n, l)", format!("{:?}", self.windows), format!("{:?}", other.windows));
+        d
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn variants_choose_their_pose_sizes() {
+        assert_eq!(ModelConfig::paper(Variant::Full).user_dim, 25);
+        assert_eq!(ModelConfig::paper(Variant::User3d).user_dim, 27);
+        assert_eq!(ModelConfig::paper(Variant::Robot3d).robot_dim, 24);
+        assert_eq!(ModelConfig::paper(Variant::Full).robot_dim, 10);
+    }
+
+    #[test]
+    fn the_full_rollout_has_seven_windows_over_45_user_frames() {
+        let c = ModelConfig::paper(Variant::Full);
+        assert_eq!(c.rollout_windows(), 7);
+        assert_eq!(c.rollout_user_frames(), 45);
+        assert_eq!(ModelConfig::paper(Variant::OriginalGan).rollout_windows(), 1);
+        assert_eq!(ModelConfig::paper(Variant::NoGan).rollout_windows(), 1);
+    }
+
+    #[test]
+    fn differences_name_the_field() {
+        let a = ModelConfig::paper(Variant::Full);
+        let b = ModelConfig::paper(Variant::Robot3d);
+        let d = a.differences(&b);
+        assert!(d.iter().any(|s| s == "variant: full vs robot-3d"), "{d:?}");
+        assert!(d.iter().any(|s| s == "robot pose size: 10 vs 24"), "{d:?}");
+        assert!(a.differences(&a).is_empty());
+    }
+}
+
+/// Where the network runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Backend {
+    /// burn's pure-Rust CPU backend (flex, multi-threaded).
+    Cpu,
+    /// burn's wgpu backend: a GPU through Vulkan/Metal/DX12 (or a software Vulkan device).
+    Wgpu,
+}
+
+impl Backend {
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Cpu => "cpu",
+            Backend::Wgpu => "wgpu",
+        }
+    }
+
+    /// The device, or why there is none (no GPU adapter). `CUBECL_WGPU_DEFAULT_DEVICE=Cpu`
+    /// picks a software Vulkan device such as Mesa's lavapipe.
+    pub fn device(self) -> Result<burn::tensor::Device, String> {
+        match self {
+            Backend::Cpu => Ok(burn::tensor::Device::flex()),
+            Backend::Wgpu => burn::tensor::Device::wgpu_options()
+                .init()
+                .map_err(|e| format!("no wgpu device: {e} (install a Vulkan driver, e.g. mesa-vulkan-drivers, or use --backend cpu)")),
+        }
+    }
+}

@@ -1,0 +1,198 @@
+//! The paper's network (§3.5): encoder, decoder (together the generator G) and discriminator D.
+//!
+//! - Encoder: LSTM(user pose → 256) over U_t; the last output → Linear → z (128).
+//! - Decoder: (h, c) = split(tanh(Linear(z))); an LSTM(512) whose input at every step is
+//!   [previous robot pose, z] (the paper's skip connection from the input to all LSTM units);
+//!   each output → Linear → one robot pose. The seed is R_t. The input map of [pose, z] is kept
+//!   as its two blocks so that z's part is computed once per window.
+//! - Discriminator: LSTM(robot pose → 512) over n poses; the last output → Linear → a logit.
+//!
+//! Parameter counts (full variant): encoder 321,664, decoder 1,470,474, generator 1,792,138,
+//! discriminator 1,071,617. (PyTorch's LSTMs carry two bias vectors per layer where one is
+//! enough: its counts are higher by 4H per LSTM.)
+
+use burn::module::Module;
+use burn::nn::{Linear, LinearConfig};
+use burn::tensor::activation::tanh;
+use burn::tensor::{Device, Tensor};
+
+use super::ModelConfig;
+use super::lstm::{FusedLstm, FusedLstmConfig, LstmState};
+
+#[derive(Module, Debug)]
+pub struct Encoder {
+    pub lstm: FusedLstm,
+    pub to_z: Linear,
+}
+
+#[derive(Module, Debug)]
+pub struct Decoder {
+    /// z → (h, c) of the first step.
+    pub init: Linear,
+    /// The LSTM; its input map takes the previous pose.
+    pub lstm: FusedLstm,
+    /// The z block of the input map (no bias: the pose block has it).
+    pub from_z: Linear,
+    /// Hidden state → robot pose.
+    pub out: Linear,
+}
+
+/// The generator G: encoder and decoder.
+#[derive(Module, Debug)]
+pub struct Generator {
+    pub encoder: Encoder,
+    pub decoder: Decoder,
+}
+
+#[derive(Module, Debug)]
+pub struct Discriminator {
+    pub lstm: FusedLstm,
+    pub fc: Linear,
+}
+
+impl Generator {
+    pub fn new(config: &ModelConfig, device: &Device) -> Generator {
+        let lstm = |d_input, d_hidden| FusedLstmConfig { d_input, d_hidden }.init(device);
+        Generator {
+            encoder: Encoder {
+                lstm: lstm(config.user_dim, config.encoder_hidden),
+                to_z: LinearConfig::new(config.encoder_hidden, config.z_dim).init(device),
+            },
+            decoder: Decoder {
+                init: LinearConfig::new(config.z_dim, 2 * config.decoder_hidden).init(device),
+                lstm: lstm(config.robot_dim, config.decoder_hidden),
+                from_z: LinearConfig::new(config.z_dim, 4 * config.decoder_hidden).with_bias(false).init(device),
+                out: LinearConfig::new(config.decoder_hidden, config.robot_dim).init(device),
+            },
+        }
+    }
+
+    /// z of one user window whose input projection is already computed ([B, m, 4H]).
+    fn encode_projected(&self, projected: Tensor<3>) -> Tensor<2> {
+        self.encoder.to_z.forward(self.encoder.lstm.run(projected, None).h)
+    }
+
+    /// z of a user window [B, m, U].
+    pub fn encode(&self, users: Tensor<3>) -> Tensor<2> {
+        self.encode_projected(self.encoder.lstm.project(users))
+    }
+
+    fn initial_state(&self, z: &Tensor<2>) -> LstmState {
+        let [b, _] = z.dims();
+        let h = self.decoder.lstm.hidden_size();
+        let hc = tanh(self.decoder.init.forward(z.clone()));
+        LstmState { h: hc.clone().slice([0..b, 0..h]), c: hc.slice([0..b, h..2 * h]) }
+    }
+
+    /// Decodes `steps` poses after `seed` [B, R] given z; where `teacher` is given, step s + 1
+    /// is fed the target pose s instead of the generated one when `force[s]`.
+    pub fn decode(&self, z: Tensor<2>, seed: Tensor<2>, steps: usize, teacher: Option<(&Tensor<3>, &[bool])>) -> Tensor<3> {
+        let zx = self.decoder.from_z.forward(z.clone());
+        let mut state = self.initial_state(&z);
+        let mut prev = seed;
+        let mut outs = Vec::with_capacity(steps);
+        for s in 0..steps {
+            let gates = self.decoder.lstm.input.forward(prev) + zx.clone();
+            state = self.decoder.lstm.cell(gates, state);
+            let y = self.decoder.out.forward(state.h.clone());
+            prev = match teacher {
+                Some((target, force)) if s + 1 < steps && force.get(s).copied().unwrap_or(false) => {
+                    let [b, _, r] = target.dims();
+                    target.clone().slice([0..b, s..s + 1, 0..r]).reshape([b, r])
+                }
+                _ => y.clone(),
+            };
+            outs.push(y);
+        }
+        Tensor::stack(outs, 1)
+    }
+
+    /// One training rollout (paper §3.5, SPEC §4): the current window R̄_t (teacher forced
+    /// where `force` says), then closed-loop windows — the user window shifted by n each time,
+    /// seeded by the last generated pose — until the window l ahead. `users` is [B, m + l, U],
+    /// frames t−m+1 … t+l. Returns (R̄_t, R̄_{t+l}); with one window both are R̄_t.
+    pub fn rollout(&self, config: &ModelConfig, users: Tensor<3>, seed: Tensor<2>, target: &Tensor<3>, force: &[bool]) -> (Tensor<3>, Tensor<3>) {
+        let (m, n) = (config.windows.m, config.windows.n);
+        let projected = self.encoder.lstm.project(users);
+        let [b, _, g] = projected.dims();
+        let window_z = |k: usize| self.encode_projected(projected.clone().slice([0..b, n * k..n * k + m, 0..g]));
+        let first = self.decode(window_z(0), seed, n, Some((target, force)));
+        let mut last = first.clone();
+        for k in 1..config.rollout_windows() {
+            let [_, _, r] = last.dims();
+            let prev = last.clone().slice([0..b, n - 1..n, 0..r]).reshape([b, r]);
+            last = self.decode(window_z(k), prev, n, None);
+        }
+        (first, last)
+    }
+
+    /// One step of generation in operation (n = 1): the next pose [B, R] after `prev` given the
+    /// last m user poses [B, m, U].
+    pub fn step(&self, users: Tensor<3>, prev: Tensor<2>) -> Tensor<2> {
+        let z = self.encode(users);
+        let out = self.decode(z, prev, 1, None);
+        let [b, _, r] = out.dims();
+        out.reshape([b, r])
+    }
+}
+
+impl Discriminator {
+    pub fn new(config: &ModelConfig, device: &Device) -> Discriminator {
+        Discriminator {
+            lstm: FusedLstmConfig { d_input: config.robot_dim, d_hidden: config.discriminator_hidden }.init(device),
+            fc: LinearConfig::new(config.discriminator_hidden, 1).init(device),
+        }
+    }
+
+    /// The logit that a window of robot poses [B, n, R] is real.
+    pub fn forward(&self, poses: Tensor<3>) -> Tensor<2> {
+        self.fc.forward(self.lstm.last_hidden(poses))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Variant;
+
+    fn cpu() -> Device {
+        Device::flex()
+    }
+
+    #[test]
+    fn parameter_counts_match_the_papers_sizes() {
+        let dev = cpu();
+        let c = ModelConfig::paper(Variant::Full);
+        let g = Generator::new(&c, &dev);
+        let d = Discriminator::new(&c, &dev);
+        // Encoder: LSTM 25→256 (25·1024 + 1024 + 256·1024) + Linear 256→128.
+        assert_eq!(g.encoder.num_params(), 25 * 1024 + 1024 + 256 * 1024 + 256 * 128 + 128);
+        assert_eq!(g.encoder.num_params(), 321_664);
+        // Decoder: init 128→1024, LSTM [10 + 128]→512, out 512→10.
+        assert_eq!(g.decoder.num_params(), 128 * 1024 + 1024 + (10 + 128) * 2048 + 2048 + 512 * 2048 + 512 * 10 + 10);
+        assert_eq!(g.decoder.num_params(), 1_470_474);
+        assert_eq!(g.num_params(), 1_792_138);
+        assert_eq!(d.num_params(), 10 * 2048 + 2048 + 512 * 2048 + 512 + 1);
+        assert_eq!(d.num_params(), 1_071_617);
+    }
+
+    #[test]
+    fn shapes_follow_the_variant() {
+        let dev = cpu();
+        for v in Variant::ALL {
+            let c = ModelConfig::paper(v);
+            let g = Generator::new(&c, &dev);
+            let b = 3;
+            let users = Tensor::<3>::zeros([b, c.rollout_user_frames(), c.user_dim], &dev);
+            let seed = Tensor::<2>::zeros([b, c.robot_dim], &dev);
+            let target = Tensor::<3>::zeros([b, c.windows.n, c.robot_dim], &dev);
+            let (first, last) = g.rollout(&c, users, seed.clone(), &target, &[true, false, true, false]);
+            assert_eq!(first.dims(), [b, 5, c.robot_dim], "{v}");
+            assert_eq!(last.dims(), [b, 5, c.robot_dim], "{v}");
+            let d = Discriminator::new(&c, &dev);
+            assert_eq!(d.forward(last).dims(), [b, 1]);
+            let step = g.step(Tensor::zeros([1, c.windows.m, c.user_dim], &dev), Tensor::zeros([1, c.robot_dim], &dev));
+            assert_eq!(step.dims(), [1, c.robot_dim]);
+        }
+    }
+}

@@ -1,0 +1,514 @@
+//! Training (paper §3.6): the generator G (encoder + decoder) and the discriminator D, trained in
+//! alternation with two Adam optimizers.
+//!
+//! One iteration, reading like the paper:
+//! 1. roll G out on a batch of windows: the current window R̄_t with teacher forcing
+//!    (p = 0.5 per step, from a seeded host RNG), then closed-loop windows up to R̄_{t+l};
+//! 2. D step: L_D = 0.5·BCE(D(R̄_{t+l} gt), 1) + 0.5·BCE(D(R̄_{t+l} gen, detached), 0);
+//! 3. G step: L_G = 100·MSE(R̄_t gt, R̄_t gen) + 10·BCE(D(R̄_{t+l} gen), 1), with the updated D.
+//!
+//! Each model's gradient is clipped to a global norm of 1.0 over all its parameters together
+//! (like PyTorch's `clip_grad_norm_`; burn's built-in clipping works per tensor). `no-gan` has no
+//! D and trains on the MSE term; `original-gan` lets D judge R̄_t itself (l = 0).
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Tensor};
+use serde::{Deserialize, Serialize};
+
+use super::batch::{Batch, WindowSet};
+use super::checkpoint::{self, CheckpointHeader, DataSummary, Parts, ROBOT_SCALING};
+use super::network::{Discriminator, Generator};
+use super::ModelConfig;
+use crate::rng::Rng;
+
+/// Every training setting, with the paper's values as defaults. A TOML file or the command
+/// line may override any of them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Passes over the training windows (paper: 300).
+    pub epochs: usize,
+    /// Windows per batch (paper: 100).
+    pub batch_size: usize,
+    /// Adam learning rate of G (paper: 1e-5).
+    pub lr_generator: f64,
+    /// Adam learning rate of D (paper: 1e-5).
+    pub lr_discriminator: f64,
+    pub adam_beta1: f32,
+    pub adam_beta2: f32,
+    /// Adam's ε (PyTorch's 1e-8, as the paper used; burn's default is 1e-5).
+    pub adam_epsilon: f32,
+    /// Global gradient norm limit per model (paper: 1.0).
+    pub clip_norm: f64,
+    /// Probability of feeding the ground-truth pose to the next decoder step (paper: 0.5).
+    pub teacher_forcing: f64,
+    /// α1, the weight of the MSE term of L_G (paper: 100).
+    pub mse_weight: f64,
+    /// α2, the weight of the adversarial term of L_G (paper: 10).
+    pub adversarial_weight: f64,
+    /// β1 = β2, the weights of L_D's two terms (paper: 0.5).
+    pub discriminator_weight: f64,
+    /// Seed of parameter initialisation, shuffling and teacher forcing.
+    pub seed: u64,
+    /// Stop an epoch after this many batches (0 = all): for short runs and tests.
+    pub max_batches: usize,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig::paper()
+    }
+}
+
+/// Named sets of training settings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Preset {
+    /// The paper's settings (300 epochs, lr 1e-5, batch 100).
+    Paper,
+    /// Converges on the embedded synthetic set on a CPU in well under an hour.
+    Quick,
+}
+
+impl TrainConfig {
+    pub fn paper() -> TrainConfig {
+        TrainConfig {
+            epochs: 300,
+            batch_size: 100,
+            lr_generator: 1e-5,
+            lr_discriminator: 1e-5,
+            adam_beta1: 0.9,
+            adam_beta2: 0.999,
+            adam_epsilon: 1e-8,
+            clip_norm: 1.0,
+            teacher_forcing: 0.5,
+            mse_weight: 100.0,
+            adversarial_weight: 10.0,
+            discriminator_weight: 0.5,
+            seed: 1,
+            max_batches: 0,
+        }
+    }
+
+    /// A larger learning rate and fewer epochs: what a 2-core CPU can do in minutes.
+    pub fn quick() -> TrainConfig {
+        TrainConfig { epochs: 30, lr_generator: 1e-3, lr_discriminator: 2e-4, ..TrainConfig::paper() }
+    }
+
+    pub fn preset(p: Preset) -> TrainConfig {
+        match p {
+            Preset::Paper => TrainConfig::paper(),
+            Preset::Quick => TrainConfig::quick(),
+        }
+    }
+
+    fn adam(&self) -> ModuleOptimizer {
+        AdamConfig::new().with_beta_1(self.adam_beta1).with_beta_2(self.adam_beta2).with_epsilon(self.adam_epsilon).init()
+    }
+}
+
+/// Losses of one iteration (or their mean over an epoch).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Losses {
+    /// L_G.
+    pub generator: f64,
+    /// L_D (0 without a discriminator).
+    pub discriminator: f64,
+    /// The MSE term of L_G (before weighting).
+    pub mse: f64,
+    /// The adversarial BCE term of L_G (before weighting).
+    pub adversarial: f64,
+}
+
+impl Losses {
+    fn finite(&self) -> bool {
+        [self.generator, self.discriminator, self.mse, self.adversarial].iter().all(|v| v.is_finite())
+    }
+}
+
+/// Training stopped for a reason the user must hear about.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error("training diverged at epoch {epoch}, batch {batch}: a loss became {value} ({losses:?}); the last good checkpoint is kept")]
+    Diverged { epoch: usize, batch: usize, value: f64, losses: Losses },
+    #[error("no training windows (the training split is empty)")]
+    NoWindows,
+    #[error(transparent)]
+    Checkpoint(#[from] checkpoint::CheckpointError),
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+}
+
+/// BCE of logits against an all-ones (`real`) or all-zeros target, numerically stable:
+/// softplus(∓x) = max(∓x, 0) + log(1 + e^−|x|).
+fn bce_with_logits(logits: Tensor<2>, real: bool) -> Tensor<1> {
+    let x = if real { logits.neg() } else { logits };
+    let soft = x.clone().clamp_min(0.0) + x.abs().neg().exp().log1p();
+    soft.mean()
+}
+
+fn mse(a: Tensor<3>, b: Tensor<3>) -> Tensor<1> {
+    (a - b).square().mean()
+}
+
+/// Sum of squared gradients of a module's parameters.
+struct SquaredNorm<'a> {
+    grads: &'a GradientsParams,
+    total: Option<Tensor<1>>,
+}
+
+impl ModuleVisitor for SquaredNorm<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        if let Some(g) = self.grads.get::<D>(param.id) {
+            let s = g.square().sum();
+            self.total = Some(match self.total.take() {
+                Some(t) => t + s,
+                None => s,
+            });
+        }
+    }
+}
+
+struct Scale<'a> {
+    grads: &'a mut GradientsParams,
+    factor: f64,
+}
+
+impl ModuleVisitor for Scale<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        if let Some(g) = self.grads.remove::<D>(param.id) {
+            self.grads.register(param.id, g.mul_scalar(self.factor));
+        }
+    }
+}
+
+/// Scales all of `module`'s gradients together so that their global L2 norm is at most
+/// `max_norm`; returns the norm before clipping.
+pub fn clip_global_norm<M: Module>(module: &M, mut grads: GradientsParams, max_norm: f64) -> (GradientsParams, f64) {
+    let mut norm = SquaredNorm { grads: &grads, total: None };
+    module.visit(&mut norm);
+    let total = norm.total.map(|t| t.into_scalar::<f32>() as f64).unwrap_or(0.0).sqrt();
+    if total > max_norm && total.is_finite() {
+        let mut scale = Scale { grads: &mut grads, factor: max_norm / (total + 1e-6) };
+        module.visit(&mut scale);
+    }
+    (grads, total)
+}
+
+/// The models, their optimizers and where training stands.
+pub struct Trainer {
+    pub model: ModelConfig,
+    pub config: TrainConfig,
+    /// The plain device (inference, validation).
+    pub device: Device,
+    /// The same device with autodiff (training).
+    train_device: Device,
+    pub generator: Generator,
+    pub discriminator: Option<Discriminator>,
+    opt_g: ModuleOptimizer,
+    opt_d: Option<ModuleOptimizer>,
+    rng: Rng,
+    /// Epochs completed.
+    pub epoch: usize,
+}
+
+impl Trainer {
+    pub fn new(model: ModelConfig, config: TrainConfig, device: Device) -> Trainer {
+        let train_device = device.clone().autodiff();
+        train_device.seed(config.seed);
+        let generator = Generator::new(&model, &train_device);
+        let discriminator = model.variant.has_discriminator().then(|| Discriminator::new(&model, &train_device));
+        let opt_d = discriminator.as_ref().map(|_| config.adam());
+        Trainer {
+            opt_g: config.adam(),
+            opt_d,
+            rng: Rng::derive(config.seed, &[0x7EAC]),
+            model,
+            config,
+            device,
+            train_device,
+            generator,
+            discriminator,
+            epoch: 0,
+        }
+    }
+
+    /// Continues from a training checkpoint: models, optimizer state and epoch count.
+    pub fn resume(path: &Path, config: TrainConfig, device: Device, expect: &ModelConfig) -> Result<Trainer, TrainError> {
+        let train_device = device.clone().autodiff();
+        let ck = checkpoint::load(path, &train_device, Some(expect))?;
+        let mut t = Trainer::new(ck.header.model, config, device);
+        let (og, od) = ck.restore_optimizers(path, t.config.adam(), t.discriminator.as_ref().map(|_| t.config.adam()))?;
+        t.generator = ck.generator;
+        if let (Some(d), true) = (ck.discriminator, t.discriminator.is_some()) {
+            t.discriminator = Some(d);
+        }
+        t.opt_g = og;
+        t.opt_d = od;
+        t.epoch = ck.header.epoch;
+        // A different stream per epoch, so a resumed run does not repeat the first epochs' draws.
+        t.rng = Rng::derive(t.config.seed, &[0x7EAC, t.epoch as u64]);
+        Ok(t)
+    }
+
+    pub fn batch(&self, set: &WindowSet, indices: &[usize]) -> Batch {
+        set.batch(indices, &self.train_device)
+    }
+
+    /// One iteration: rollout, D step, G step. Returns the losses (before the updates).
+    pub fn step(&mut self, batch: Batch) -> Losses {
+        let c = self.config.clone();
+        let n = self.model.windows.n;
+        let force: Vec<bool> = (0..n.saturating_sub(1)).map(|_| self.rng.chance(c.teacher_forcing)).collect();
+        let (first, future) = self.generator.rollout(&self.model, batch.users, batch.seed, &batch.target, &force);
+        let mut losses = Losses::default();
+
+        if let (Some(d), Some(opt_d)) = (self.discriminator.clone(), self.opt_d.as_mut()) {
+            let real = bce_with_logits(d.forward(batch.future), true);
+            let fake = bce_with_logits(d.forward(future.clone().detach()), false);
+            let loss_d = (real + fake).mul_scalar(c.discriminator_weight);
+            losses.discriminator = loss_d.clone().into_scalar::<f32>() as f64;
+            let grads = GradientsParams::from_grads(loss_d.backward(), &d);
+            let (grads, _) = clip_global_norm(&d, grads, c.clip_norm);
+            self.discriminator = Some(opt_d.step(c.lr_discriminator, d, grads));
+        }
+
+        let mse_term = mse(first, batch.target);
+        let mut loss_g = mse_term.clone().mul_scalar(c.mse_weight);
+        if let Some(d) = &self.discriminator {
+            let adv = bce_with_logits(d.forward(future), true);
+            losses.adversarial = adv.clone().into_scalar::<f32>() as f64;
+            loss_g = loss_g + adv.mul_scalar(c.adversarial_weight);
+        }
+        losses.mse = mse_term.into_scalar::<f32>() as f64;
+        losses.generator = loss_g.clone().into_scalar::<f32>() as f64;
+        let g = self.generator.clone();
+        let grads = GradientsParams::from_grads(loss_g.backward(), &g);
+        let (grads, _) = clip_global_norm(&g, grads, c.clip_norm);
+        self.generator = self.opt_g.step(c.lr_generator, g, grads);
+        losses
+    }
+
+    /// Closed-loop validation error: the mean squared error of R̄_t generated without teacher
+    /// forcing, in the network's units, over every window of `set`.
+    pub fn validate(&self, set: &WindowSet) -> f64 {
+        if set.is_empty() {
+            return f64::NAN;
+        }
+        let g = self.generator.valid();
+        let (mut sum, mut count) = (0.0, 0usize);
+        let indices: Vec<usize> = (0..set.len()).collect();
+        for chunk in indices.chunks(self.config.batch_size.max(1) * 4) {
+            let b = set.batch(chunk, &self.device);
+            let m = self.model.windows.m;
+            let [bs, frames, u] = b.users.dims();
+            // The current window's users are the first m of the rollout's frames.
+            let users = b.users.slice([0..bs, 0..m.min(frames), 0..u]);
+            let out = g.decode(g.encode(users), b.seed, self.model.windows.n, None);
+            sum += mse(out, b.target).into_scalar::<f32>() as f64 * chunk.len() as f64;
+            count += chunk.len();
+        }
+        sum / count as f64
+    }
+
+    /// The header a checkpoint of this trainer carries.
+    pub fn header(&self, data: &DataSummary, validation: Option<f64>) -> CheckpointHeader {
+        CheckpointHeader {
+            model: self.model,
+            epoch: self.epoch,
+            validation,
+            train: self.config.clone(),
+            data: data.clone(),
+            robot_scaling: ROBOT_SCALING.into(),
+            created_by: format!("behave {}", env!("CARGO_PKG_VERSION")),
+            sections: Default::default(),
+        }
+    }
+
+    /// Saves a training checkpoint (models and optimizer state).
+    pub fn save(&self, path: &Path, data: &DataSummary, validation: Option<f64>) -> Result<(), TrainError> {
+        let parts = Parts {
+            generator: &self.generator,
+            discriminator: self.discriminator.as_ref(),
+            optimizers: Some((&self.opt_g, self.opt_d.as_ref())),
+        };
+        Ok(checkpoint::save(path, self.header(data, validation), parts)?)
+    }
+
+    /// Saves the generator alone (what generation needs; the bundled checkpoint).
+    pub fn save_generator(&self, path: &Path, data: &DataSummary, validation: Option<f64>) -> Result<(), TrainError> {
+        let parts = Parts { generator: &self.generator, discriminator: None, optimizers: None };
+        Ok(checkpoint::save(path, self.header(data, validation), parts)?)
+    }
+
+    /// Shuffled batches of one epoch.
+    fn epoch_batches(&mut self, windows: usize) -> Vec<Vec<usize>> {
+        let mut order: Vec<usize> = (0..windows).collect();
+        for i in (1..order.len()).rev() {
+            order.swap(i, self.rng.below(i + 1));
+        }
+        let mut batches: Vec<Vec<usize>> = order.chunks(self.config.batch_size.max(1)).map(<[usize]>::to_vec).collect();
+        if self.config.max_batches > 0 {
+            batches.truncate(self.config.max_batches);
+        }
+        batches
+    }
+}
+
+/// What the training loop reports as it goes.
+#[derive(Clone, Debug)]
+pub enum Progress {
+    /// A run starts (or resumes) at `epoch` of `epochs`, with `batches` per epoch.
+    Start { epoch: usize, epochs: usize, batches: usize },
+    Batch { epoch: usize, batch: usize, batches: usize, losses: Losses },
+    Epoch(EpochRecord),
+    /// Ctrl-C (or a cancel) was honoured after a finished step; the state is saved.
+    Stopped { epoch: usize },
+}
+
+/// One line of the training log (`train.jsonl`).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EpochRecord {
+    pub epoch: usize,
+    pub loss_generator: f64,
+    pub loss_discriminator: f64,
+    pub mse: f64,
+    pub adversarial: f64,
+    /// Closed-loop MSE on the test windows (network units).
+    pub validation_mse: f64,
+    pub best: bool,
+    pub seconds: f64,
+    pub windows_per_second: f64,
+}
+
+/// A training run: data, where to write, and when to stop.
+pub struct Run<'a> {
+    pub train: &'a WindowSet,
+    pub test: &'a WindowSet,
+    pub data: DataSummary,
+    pub out: &'a Path,
+    /// Set (by Ctrl-C or a cancel button) to stop after the current step.
+    pub stop: &'a AtomicBool,
+}
+
+/// Trains until the configured number of epochs: after each epoch it validates, appends a line
+/// to `out/train.jsonl`, and writes `out/last.ckpt` (training state) and, when validation
+/// improves, `out/best.ckpt` (generator only) — each atomically. A non-finite loss stops with
+/// an error and leaves the checkpoints of the last good epoch.
+pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progress)) -> Result<(), TrainError> {
+    if run.train.is_empty() {
+        return Err(TrainError::NoWindows);
+    }
+    std::fs::create_dir_all(run.out).map_err(|source| TrainError::Io { path: run.out.into(), source })?;
+    let log_path = run.out.join("train.jsonl");
+    let mut best = best_so_far(&run.out.join("best.ckpt"));
+    let batches_per_epoch = {
+        let n = run.train.len().div_ceil(trainer.config.batch_size.max(1));
+        if trainer.config.max_batches > 0 { n.min(trainer.config.max_batches) } else { n }
+    };
+    progress(Progress::Start { epoch: trainer.epoch, epochs: trainer.config.epochs, batches: batches_per_epoch });
+    while trainer.epoch < trainer.config.epochs {
+        let started = Instant::now();
+        let batches = trainer.epoch_batches(run.train.len());
+        let mut sum = Losses::default();
+        let mut windows = 0usize;
+        for (i, idx) in batches.iter().enumerate() {
+            let batch = trainer.batch(run.train, idx);
+            let losses = trainer.step(batch);
+            if !losses.finite() {
+                let value = [losses.generator, losses.discriminator, losses.mse, losses.adversarial]
+                    .into_iter()
+                    .find(|v| !v.is_finite())
+                    .unwrap_or(f64::NAN);
+                return Err(TrainError::Diverged { epoch: trainer.epoch + 1, batch: i + 1, value, losses });
+            }
+            sum.generator += losses.generator;
+            sum.discriminator += losses.discriminator;
+            sum.mse += losses.mse;
+            sum.adversarial += losses.adversarial;
+            windows += idx.len();
+            progress(Progress::Batch { epoch: trainer.epoch + 1, batch: i + 1, batches: batches.len(), losses });
+            if run.stop.load(Ordering::SeqCst) {
+                // The epoch is not complete: the saved state restarts it on resume.
+                trainer.save(&run.out.join("last.ckpt"), &run.data, None)?;
+                progress(Progress::Stopped { epoch: trainer.epoch });
+                return Ok(());
+            }
+        }
+        trainer.epoch += 1;
+        let k = batches.len().max(1) as f64;
+        let validation = trainer.validate(run.test);
+        let improved = validation.is_finite() && best.is_none_or(|b| validation < b);
+        let seconds = started.elapsed().as_secs_f64();
+        let record = EpochRecord {
+            epoch: trainer.epoch,
+            loss_generator: sum.generator / k,
+            loss_discriminator: sum.discriminator / k,
+            mse: sum.mse / k,
+            adversarial: sum.adversarial / k,
+            validation_mse: validation,
+            best: improved,
+            seconds,
+            windows_per_second: windows as f64 / seconds.max(1e-9),
+        };
+        trainer.save(&run.out.join("last.ckpt"), &run.data, validation.is_finite().then_some(validation))?;
+        if improved {
+            best = Some(validation);
+            trainer.save_generator(&run.out.join("best.ckpt"), &run.data, Some(validation))?;
+        }
+        append_line(&log_path, &record)?;
+        progress(Progress::Epoch(record));
+    }
+    Ok(())
+}
+
+/// The validation error of an existing best checkpoint (so a resumed run keeps the real best).
+fn best_so_far(path: &Path) -> Option<f64> {
+    checkpoint::read_header(path).ok().and_then(|h| h.validation)
+}
+
+fn append_line(path: &Path, record: &EpochRecord) -> Result<(), TrainError> {
+    use std::io::Write;
+    let line = serde_json::to_string(record).unwrap_or_default();
+    let io = |source| TrainError::Io { path: path.into(), source };
+    let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path).map_err(io)?;
+    writeln!(f, "{line}").map_err(io)?;
+    f.sync_data().map_err(io)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bce_matches_its_definition() {
+        let dev = Device::flex();
+        let logits = Tensor::<2>::from_floats([[0.0], [2.0], [-3.0]], &dev);
+        let real = bce_with_logits(logits.clone(), true).into_scalar::<f32>() as f64;
+        let fake = bce_with_logits(logits, false).into_scalar::<f32>() as f64;
+        let sig = |x: f64| 1.0 / (1.0 + (-x).exp());
+        let want_real = -([0.0, 2.0, -3.0].iter().map(|&x| sig(x).ln()).sum::<f64>()) / 3.0;
+        let want_fake = -([0.0, 2.0, -3.0].iter().map(|&x| (1.0 - sig(x)).ln()).sum::<f64>()) / 3.0;
+        assert!((real - want_real).abs() < 1e-5, "{real} {want_real}");
+        assert!((fake - want_fake).abs() < 1e-5, "{fake} {want_fake}");
+    }
+
+    #[test]
+    fn presets_differ_where_documented() {
+        let p = TrainConfig::paper();
+        assert_eq!((p.epochs, p.batch_size, p.lr_generator, p.adam_epsilon), (300, 100, 1e-5, 1e-8));
+        assert!(TrainConfig::quick().epochs < p.epochs);
+    }
+
+    #[test]
+    fn toml_overrides_any_value_and_rejects_unknown_ones() {
+        let c: TrainConfig = toml::from_str("epochs = 3\nlr_generator = 0.01").unwrap();
+        assert_eq!((c.epochs, c.lr_generator, c.batch_size), (3, 0.01, 100));
+        assert!(toml::from_str::<TrainConfig>("epoch = 3").is_err());
+    }
+}

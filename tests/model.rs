@@ -1,0 +1,241 @@
+//! The network trains, saves and loads on the CPU (flex) and on wgpu (in CI: Mesa's software
+//! Vulkan device). With `BEHAVE_REQUIRE_GPU=1` a missing wgpu adapter fails these tests instead
+//! of skipping the wgpu parts.
+
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+use behave::data::synthetic::SynthConfig;
+use behave::data::{Dataset, ScenarioId};
+use behave::model::batch::WindowSet;
+use behave::model::checkpoint::{self, CheckpointError, DataSummary};
+use behave::model::training::{self, Progress, Run, TrainConfig, Trainer};
+use behave::model::{Backend, ModelConfig, Variant};
+use burn::module::Module;
+use burn::tensor::{Device, Tensor, TensorData};
+
+fn wgpu() -> Option<Device> {
+    match Backend::Wgpu.device() {
+        Ok(d) => Some(d),
+        Err(e) => {
+            assert!(std::env::var("BEHAVE_REQUIRE_GPU").as_deref() != Ok("1"), "BEHAVE_REQUIRE_GPU=1 but {e}");
+            eprintln!("skipping the wgpu part: {e}");
+            None
+        }
+    }
+}
+
+fn small_dataset() -> Dataset {
+    let config = SynthConfig { seed: 5, per_scenario: 3, scenarios: vec![ScenarioId(5), ScenarioId(8)] };
+    Dataset::synthetic(&config).unwrap()
+}
+
+fn windows(ds: &Dataset, model: &ModelConfig) -> WindowSet {
+    WindowSet::new(ds.samples.iter().map(|s| &s.features), model)
+}
+
+fn quick(lr: f64) -> TrainConfig {
+    TrainConfig { lr_generator: lr, lr_discriminator: lr * 0.2, batch_size: 16, ..TrainConfig::paper() }
+}
+
+/// Trains `iterations` steps on one fixed batch; returns the MSE term before and after.
+fn overfit(device: Device, iterations: usize) -> (f64, f64) {
+    let model = ModelConfig::paper(Variant::Full);
+    let ds = small_dataset();
+    let set = windows(&ds, &model);
+    let mut trainer = Trainer::new(model, quick(2e-3), device);
+    let idx: Vec<usize> = (0..16).map(|i| i * 7).collect();
+    let first = trainer.step(trainer.batch(&set, &idx)).mse;
+    let mut last = first;
+    for _ in 0..iterations {
+        last = trainer.step(trainer.batch(&set, &idx)).mse;
+    }
+    (first, last)
+}
+
+#[test]
+fn a_fixed_batch_is_learned_on_the_cpu() {
+    let (first, last) = overfit(Device::flex(), 40);
+    eprintln!("cpu: mse {first:.5} -> {last:.5}");
+    assert!(last < first / 5.0, "mse {first} -> {last}");
+}
+
+#[test]
+fn a_fixed_batch_is_learned_on_wgpu() {
+    let Some(device) = wgpu() else { return };
+    let (first, last) = overfit(device, 40);
+    eprintln!("wgpu: mse {first:.5} -> {last:.5}");
+    assert!(last < first / 5.0, "mse {first} -> {last}");
+}
+
+fn outputs(g: &behave::model::network::Generator, model: &ModelConfig, device: &Device) -> Vec<f32> {
+    let u: Vec<f32> = (0..model.windows.m * model.user_dim).map(|i| ((i * 37 % 101) as f32 / 101.0) - 0.5).collect();
+    let r: Vec<f32> = (0..model.robot_dim).map(|i| i as f32 / 20.0).collect();
+    let users = Tensor::<3>::from_data(TensorData::new(u, [1, model.windows.m, model.user_dim]), device);
+    let mut pose = Tensor::<2>::from_data(TensorData::new(r, [1, model.robot_dim]), device);
+    let mut out = Vec::new();
+    for _ in 0..5 {
+        pose = g.step(users.clone(), pose);
+        out.extend(pose.to_data().try_to_vec::<f32>().unwrap());
+    }
+    out
+}
+
+fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+}
+
+fn summary() -> DataSummary {
+    DataSummary { dataset: "test".into(), ..Default::default() }
+}
+
+/// Outputs agree across backends to 1e-4 (float32 kernels differ in summation order).
+const ACROSS_BACKENDS: f32 = 1e-4;
+
+#[test]
+fn checkpoints_load_on_the_other_backend_with_the_same_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = ModelConfig::paper(Variant::Full);
+    let ds = small_dataset();
+    let set = windows(&ds, &model);
+    let cpu = Device::flex();
+    let mut trainer = Trainer::new(model, quick(1e-3), cpu.clone());
+    for k in 0..3 {
+        let idx: Vec<usize> = (k * 10..k * 10 + 8).collect();
+        trainer.step(trainer.batch(&set, &idx));
+    }
+    let path = dir.path().join("cpu.ckpt");
+    trainer.save_generator(&path, &summary(), None).unwrap();
+    let want = outputs(&trainer.generator.valid(), &model, &cpu);
+    let on_cpu = checkpoint::load(&path, &cpu, Some(&model)).unwrap();
+    assert_eq!(max_diff(&outputs(&on_cpu.generator, &model, &cpu), &want), 0.0, "same backend: identical");
+    assert!(on_cpu.discriminator.is_none() && !on_cpu.can_resume());
+    if let Some(gpu) = wgpu() {
+        let on_gpu = checkpoint::load(&path, &gpu, Some(&model)).unwrap();
+        let got = outputs(&on_gpu.generator, &model, &gpu);
+        assert!(max_diff(&got, &want) < ACROSS_BACKENDS, "cpu → wgpu: {}", max_diff(&got, &want));
+        // And back: saved on wgpu, loaded on the CPU.
+        let back = dir.path().join("gpu.ckpt");
+        let header = trainer.header(&summary(), None);
+        let parts = checkpoint::Parts { generator: &on_gpu.generator, discriminator: None, optimizers: None };
+        checkpoint::save(&back, header, parts).unwrap();
+        let again = checkpoint::load(&back, &cpu, Some(&model)).unwrap();
+        assert!(max_diff(&outputs(&again.generator, &model, &cpu), &want) < ACROSS_BACKENDS);
+    }
+}
+
+#[test]
+fn a_checkpoint_of_another_variant_or_size_is_refused_with_what_differs() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = ModelConfig::paper(Variant::Full);
+    let trainer = Trainer::new(model, TrainConfig::paper(), Device::flex());
+    let path = dir.path().join("full.ckpt");
+    trainer.save_generator(&path, &summary(), None).unwrap();
+    let err = checkpoint::load(&path, &Device::flex(), Some(&ModelConfig::paper(Variant::Robot3d))).err().unwrap();
+    let msg = err.to_string();
+    assert!(msg.contains("full.ckpt") && msg.contains("variant: robot-3d vs full") && msg.contains("robot pose size: 24 vs 10"), "{msg}");
+    // A checkpoint whose sizes are not the code's (an older or edited file).
+    let mut header = trainer.header(&summary(), None);
+    header.model.decoder_hidden = 256;
+    let odd = dir.path().join("odd.ckpt");
+    let small = ModelConfig { decoder_hidden: 256, ..model };
+    let g = behave::model::network::Generator::new(&small, &Device::flex());
+    checkpoint::save(&odd, header, checkpoint::Parts { generator: &g, discriminator: None, optimizers: None }).unwrap();
+    let msg = checkpoint::load(&odd, &Device::flex(), None).err().unwrap().to_string();
+    assert!(msg.contains("decoder hidden: 256 vs 512"), "{msg}");
+}
+
+#[test]
+fn truncated_or_foreign_files_are_errors_not_panics() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = ModelConfig::paper(Variant::NoGan);
+    let trainer = Trainer::new(model, TrainConfig::paper(), Device::flex());
+    let path = dir.path().join("a.ckpt");
+    trainer.save(&path, &summary(), None).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    for cut in [0, 5, 20, 30, 200, bytes.len() / 2, bytes.len() - 1] {
+        let p = dir.path().join(format!("cut{cut}.ckpt"));
+        std::fs::write(&p, &bytes[..cut]).unwrap();
+        let err = checkpoint::load(&p, &Device::flex(), None).err().unwrap_or_else(|| panic!("cut {cut} loaded"));
+        assert!(matches!(err, CheckpointError::Truncated { .. } | CheckpointError::Foreign { .. } | CheckpointError::Header { .. }), "{err}");
+    }
+    // Damaged inside a section (right length, wrong bytes).
+    let mut bad = bytes.clone();
+    let n = bad.len();
+    for b in &mut bad[n - 4000..n - 3000] {
+        *b ^= 0x5A;
+    }
+    let p = dir.path().join("damaged.ckpt");
+    std::fs::write(&p, &bad).unwrap();
+    let _ = checkpoint::load(&p, &Device::flex(), None).map(|c| c.header.epoch);
+    let p = dir.path().join("text.ckpt");
+    std::fs::write(&p, "hello").unwrap();
+    assert!(matches!(checkpoint::load(&p, &Device::flex(), None), Err(CheckpointError::Foreign { .. })));
+}
+
+/// Every parameter value, in module order.
+fn params(g: &behave::model::network::Generator) -> Vec<f32> {
+    struct Collect(Vec<f32>);
+    impl burn::module::ModuleVisitor for Collect {
+        fn visit_float<const D: usize>(&mut self, p: &burn::module::Param<Tensor<D>>) {
+            self.0.extend(p.val().to_data().try_to_vec::<f32>().unwrap());
+        }
+    }
+    let mut c = Collect(Vec::new());
+    g.visit(&mut c);
+    c.0
+}
+
+#[test]
+fn resume_continues_from_the_saved_epoch_with_the_same_optimizer_state() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = ModelConfig::paper(Variant::Full);
+    let ds = small_dataset();
+    let set = windows(&ds, &model);
+    // Deterministic steps: always teacher forcing, no shuffling influence on the compared step.
+    let config = TrainConfig { teacher_forcing: 1.0, epochs: 2, max_batches: 2, ..quick(1e-3) };
+    let mut original = Trainer::new(model, config.clone(), Device::flex());
+    let stop = AtomicBool::new(false);
+    let run = Run { train: &set, test: &set, data: summary(), out: dir.path(), stop: &stop };
+    let mut epochs = Vec::new();
+    training::train(&mut original, run, |p| {
+        if let Progress::Epoch(r) = p {
+            epochs.push(r.epoch)
+        }
+    })
+    .unwrap();
+    assert_eq!(epochs, [1, 2]);
+    let log = std::fs::read_to_string(dir.path().join("train.jsonl")).unwrap();
+    assert_eq!(log.lines().count(), 2);
+    assert!(dir.path().join("best.ckpt").exists());
+
+    let last = dir.path().join("last.ckpt");
+    let mut resumed = Trainer::resume(&last, config.clone(), Device::flex(), &model).unwrap();
+    assert_eq!(resumed.epoch, 2);
+    // The same step on the original and on the resumed trainer gives the same parameters …
+    let idx: Vec<usize> = (0..8).collect();
+    original.step(original.batch(&set, &idx));
+    resumed.step(resumed.batch(&set, &idx));
+    let (a, b) = (params(&original.generator), params(&resumed.generator));
+    assert!(max_diff(&a, &b) < 1e-6, "resumed step differs by {}", max_diff(&a, &b));
+    // … which fresh optimizers (Adam moments lost) would not.
+    let ck = checkpoint::load(&last, &Device::flex().autodiff(), Some(&model)).unwrap();
+    let mut fresh = Trainer::new(model, config, Device::flex());
+    fresh.generator = ck.generator;
+    fresh.discriminator = ck.discriminator;
+    fresh.step(fresh.batch(&set, &idx));
+    assert!(max_diff(&a, &params(&fresh.generator)) > 1e-5, "the optimizer state must matter");
+    // Extending the run continues at epoch 3.
+    let more = TrainConfig { epochs: 3, ..resumed.config.clone() };
+    let mut cont = Trainer::resume(&last, more, Device::flex(), &model).unwrap();
+    let run = Run { train: &set, test: &set, data: summary(), out: dir.path(), stop: &stop };
+    let mut seen = Vec::new();
+    training::train(&mut cont, run, |p| {
+        if let Progress::Epoch(r) = p {
+            seen.push(r.epoch)
+        }
+    })
+    .unwrap();
+    assert_eq!(seen, [3]);
+    assert_eq!(checkpoint::read_header(Path::new(&last)).unwrap().epoch, 3);
+}

@@ -408,8 +408,9 @@ fn train(args: TrainArgs) -> Result<()> {
             bar.set_message(format!("L_G {:.3} L_D {:.3} mse {:.4}", losses.generator, losses.discriminator, losses.mse));
             bar.inc(1);
         }
-        Progress::Epoch(r) => {
-            bar.println(format!(
+        // Printed through the bar (which hides itself when stderr is not a terminal).
+        Progress::Epoch(r) => bar.suspend(|| {
+            eprintln!(
                 "epoch {:>3}: L_G {:.4}  L_D {:.4}  mse {:.5}  val {:.5}{}  {:.1} s",
                 r.epoch,
                 r.loss_generator,
@@ -418,11 +419,11 @@ fn train(args: TrainArgs) -> Result<()> {
                 r.validation_mse,
                 if r.best { " (best)" } else { "" },
                 r.seconds
-            ));
-        }
-        Progress::Stopped { epoch } => {
-            bar.println(format!("stopped; saved {} at {epoch} complete epochs (resume with --resume)", last.display()));
-        }
+            );
+        }),
+        Progress::Stopped { epoch } => bar.suspend(|| {
+            eprintln!("stopped; saved {} at {epoch} complete epochs (resume with --resume)", last.display());
+        }),
     });
     bar.finish_and_clear();
     result?;

@@ -206,9 +206,16 @@ impl Backend {
     pub fn device(self) -> Result<burn::tensor::Device, String> {
         match self {
             Backend::Cpu => Ok(burn::tensor::Device::flex()),
-            Backend::Wgpu => burn::tensor::Device::wgpu_options()
-                .init()
-                .map_err(|e| format!("no wgpu device: {e} (install a Vulkan driver, e.g. mesa-vulkan-drivers, or use --backend cpu)")),
+            // burn registers its wgpu runtime once per process: keep the first answer.
+            Backend::Wgpu => {
+                static WGPU: std::sync::OnceLock<Result<burn::tensor::Device, String>> = std::sync::OnceLock::new();
+                WGPU.get_or_init(|| {
+                    burn::tensor::Device::wgpu_options().init().map_err(|e| {
+                        format!("no wgpu device: {e} (install a Vulkan driver, e.g. mesa-vulkan-drivers, or use --backend cpu)")
+                    })
+                })
+                .clone()
+            }
         }
     }
 }

@@ -67,14 +67,9 @@ impl Generator {
         }
     }
 
-    /// z of one user window whose input projection is already computed ([B, m, 4H]).
-    fn encode_projected(&self, projected: Tensor<3>) -> Tensor<2> {
-        self.encoder.to_z.forward(self.encoder.lstm.run(projected, None).h)
-    }
-
     /// z of a user window [B, m, U].
     pub fn encode(&self, users: Tensor<3>) -> Tensor<2> {
-        self.encode_projected(self.encoder.lstm.project(users))
+        self.encoder.to_z.forward(self.encoder.lstm.last_hidden(users))
     }
 
     fn initial_state(&self, z: &Tensor<2>) -> LstmState {
@@ -113,15 +108,20 @@ impl Generator {
     /// frames t−m+1 … t+l. Returns (R̄_t, R̄_{t+l}); with one window both are R̄_t.
     pub fn rollout(&self, config: &ModelConfig, users: Tensor<3>, seed: Tensor<2>, target: &Tensor<3>, force: &[bool]) -> (Tensor<3>, Tensor<3>) {
         let (m, n) = (config.windows.m, config.windows.n);
-        let projected = self.encoder.lstm.project(users);
-        let [b, _, g] = projected.dims();
-        let window_z = |k: usize| self.encode_projected(projected.clone().slice([0..b, n * k..n * k + m, 0..g]));
+        let k = config.rollout_windows();
+        let [b, _, u] = users.dims();
+        // The user windows do not depend on the generated poses: encode all k of them as one
+        // batch of k·B sequences (15 recurrent steps instead of 15·k).
+        let windows: Vec<Tensor<3>> = (0..k).map(|w| users.clone().slice([0..b, n * w..n * w + m, 0..u])).collect();
+        let z_all = self.encode(Tensor::cat(windows, 0));
+        let [_, zd] = z_all.dims();
+        let window_z = |w: usize| z_all.clone().slice([w * b..(w + 1) * b, 0..zd]);
         let first = self.decode(window_z(0), seed, n, Some((target, force)));
         let mut last = first.clone();
-        for k in 1..config.rollout_windows() {
+        for w in 1..k {
             let [_, _, r] = last.dims();
             let prev = last.clone().slice([0..b, n - 1..n, 0..r]).reshape([b, r]);
-            last = self.decode(window_z(k), prev, n, None);
+            last = self.decode(window_z(w), prev, n, None);
         }
         (first, last)
     }

@@ -97,7 +97,7 @@ impl TrainConfig {
 
     /// A larger learning rate and fewer epochs: what a 2-core CPU can do in minutes.
     pub fn quick() -> TrainConfig {
-        TrainConfig { epochs: 30, lr_generator: 1e-3, lr_discriminator: 2e-4, ..TrainConfig::paper() }
+        TrainConfig { epochs: 12, lr_generator: 1e-3, lr_discriminator: 2e-4, ..TrainConfig::paper() }
     }
 
     pub fn preset(p: Preset) -> TrainConfig {
@@ -269,8 +269,11 @@ impl Trainer {
         let mut losses = Losses::default();
 
         if let (Some(d), Some(opt_d)) = (self.discriminator.clone(), self.opt_d.as_mut()) {
-            let real = bce_with_logits(d.forward(batch.future), true);
-            let fake = bce_with_logits(d.forward(future.clone().detach()), false);
+            // Real and generated windows through D as one batch of 2B.
+            let [b, _, _] = future.dims();
+            let logits = d.forward(Tensor::cat(vec![batch.future, future.clone().detach()], 0));
+            let real = bce_with_logits(logits.clone().slice([0..b, 0..1]), true);
+            let fake = bce_with_logits(logits.slice([b..2 * b, 0..1]), false);
             let loss_d = (real + fake).mul_scalar(c.discriminator_weight);
             losses.discriminator = loss_d.clone().into_scalar::<f32>() as f64;
             let grads = GradientsParams::from_grads(loss_d.backward(), &d);

@@ -1,0 +1,72 @@
+//! `behave train` end to end on the embedded synthetic set (a few batches): the files of a run,
+//! refusing to overwrite, resuming, and stopping with the last good checkpoint on divergence.
+
+use std::process::Command;
+
+use behave::model::checkpoint;
+
+fn behave(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_behave")).args(args).env("BURN_DEVICE", "flex").output().unwrap()
+}
+
+#[test]
+fn a_run_writes_its_log_and_checkpoints_resumes_and_survives_divergence() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let out_s = out.to_str().unwrap();
+    let base = ["train", "--out", out_s, "--quiet", "--set", "max_batches=2", "--set", "batch_size=32"];
+
+    let first = behave(&[&base[..], &["--epochs", "1"]].concat());
+    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    for f in ["run.json", "train.jsonl", "last.ckpt", "best.ckpt"] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    let log = std::fs::read_to_string(out.join("train.jsonl")).unwrap();
+    let line: serde_json::Value = serde_json::from_str(log.lines().next().unwrap()).unwrap();
+    assert_eq!(line["epoch"], 1);
+    assert!(line["validation_mse"].as_f64().unwrap().is_finite());
+    let best = checkpoint::read_header(&out.join("best.ckpt")).unwrap();
+    assert_eq!(best.epoch, 1);
+    assert_eq!(best.data.train_windows, 7843, "trained on the embedded set's training split");
+    assert_eq!(best.sections.discriminator, 0, "best.ckpt is the generator alone");
+
+    // The run is not overwritten by accident.
+    let again = behave(&[&base[..], &["--epochs", "1"]].concat());
+    assert_eq!(again.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--resume"));
+
+    // Resume and extend.
+    let resumed = behave(&[&base[..], &["--epochs", "2", "--resume"]].concat());
+    assert!(resumed.status.success(), "{}", String::from_utf8_lossy(&resumed.stderr));
+    assert_eq!(std::fs::read_to_string(out.join("train.jsonl")).unwrap().lines().count(), 2);
+    assert_eq!(checkpoint::read_header(&out.join("last.ckpt")).unwrap().epoch, 2);
+
+    // An absurd learning rate makes the losses explode: training stops with a clear message and
+    // the last good checkpoint (epoch 2) stays loadable.
+    let wild = behave(&[&base[..], &["--epochs", "3", "--resume", "--set", "lr_generator=1e30", "--set", "lr_discriminator=1e30", "--set", "max_batches=6"]].concat());
+    let stderr = String::from_utf8_lossy(&wild.stderr);
+    assert_eq!(wild.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("diverged at epoch 3"), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 2, "the start line and one error line: {stderr}");
+    let last = checkpoint::load(&out.join("last.ckpt"), &burn::tensor::Device::flex(), None).unwrap();
+    assert_eq!(last.header.epoch, 2);
+}
+
+#[test]
+fn bad_training_options_are_one_line_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x");
+    let o = out.to_str().unwrap();
+    for (args, needle) in [
+        (vec!["train", "--out", o, "--set", "epochz=3"], "unknown setting `epochz`"),
+        (vec!["train", "--out", o, "--set", "epochs"], "expected KEY=VALUE"),
+        (vec!["train", "--out", o, "--scenarios", "A042"], "no samples of scenario"),
+        (vec!["train", "--out", o, "--resume"], "last.ckpt"),
+    ] {
+        let r = behave(&args);
+        let stderr = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(1), "{args:?}: {stderr}");
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+    }
+}

@@ -235,3 +235,9 @@ impl Checkpoint {
         Ok((g, d))
     }
 }
+
+/// The checkpoint shipped with the project (full variant, trained on the embedded synthetic set;
+/// see docs/model.md), found through the source tree the binary was built from.
+pub fn bundled_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/checkpoints/full.ckpt")
+}

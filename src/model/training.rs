@@ -297,26 +297,9 @@ impl Trainer {
         losses
     }
 
-    /// Closed-loop validation error: the mean squared error of R̄_t generated without teacher
-    /// forcing, in the network's units, over every window of `set`.
+    /// Closed-loop validation error of the current generator (see [`validation_mse`]).
     pub fn validate(&self, set: &WindowSet) -> f64 {
-        if set.is_empty() {
-            return f64::NAN;
-        }
-        let g = self.generator.valid();
-        let (mut sum, mut count) = (0.0, 0usize);
-        let indices: Vec<usize> = (0..set.len()).collect();
-        for chunk in indices.chunks(self.config.batch_size.max(1) * 4) {
-            let b = set.batch(chunk, &self.device);
-            let m = self.model.windows.m;
-            let [bs, frames, u] = b.users.dims();
-            // The current window's users are the first m of the rollout's frames.
-            let users = b.users.slice([0..bs, 0..m.min(frames), 0..u]);
-            let out = g.decode(g.encode(users), b.seed, self.model.windows.n, None);
-            sum += mse(out, b.target).into_scalar::<f32>() as f64 * chunk.len() as f64;
-            count += chunk.len();
-        }
-        sum / count as f64
+        validation_mse(&self.generator.valid(), &self.model, set, &self.device)
     }
 
     /// The header a checkpoint of this trainer carries.
@@ -361,6 +344,27 @@ impl Trainer {
         }
         batches
     }
+}
+
+/// Closed-loop validation error: the mean squared error of R̄_t generated without teacher
+/// forcing, in the network's units, over every window of `set` (NaN for an empty set).
+pub fn validation_mse(g: &Generator, model: &ModelConfig, set: &WindowSet, device: &Device) -> f64 {
+    if set.is_empty() {
+        return f64::NAN;
+    }
+    let (mut sum, mut count) = (0.0, 0usize);
+    let indices: Vec<usize> = (0..set.len()).collect();
+    for chunk in indices.chunks(400) {
+        let b = set.batch(chunk, device);
+        let m = model.windows.m;
+        let [bs, frames, u] = b.users.dims();
+        // The current window's users are the first m of the rollout's frames.
+        let users = b.users.slice([0..bs, 0..m.min(frames), 0..u]);
+        let out = g.decode(g.encode(users), b.seed, model.windows.n, None);
+        sum += mse(out, b.target).into_scalar::<f32>() as f64 * chunk.len() as f64;
+        count += chunk.len();
+    }
+    sum / count as f64
 }
 
 /// What the training loop reports as it goes.

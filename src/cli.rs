@@ -14,7 +14,12 @@ use crate::data::format::{JointFile, SLOTS};
 use crate::data::scenario::{PAPER_SCENARIOS, ScenarioId};
 use crate::data::synthetic::{self, SynthConfig};
 use crate::data::{Dataset, RESPONDER_SLOT, USER_SLOT};
+use crate::data::SampleId;
+use crate::eval::{CheckpointInfo, EvalRequest, SplitChoice, Stage};
+use crate::generate::Behaviour;
+use crate::generate::baselines::Baseline;
 use crate::model::batch::WindowSet;
+use crate::model::checkpoint::{self, Checkpoint};
 use crate::model::checkpoint::DataSummary;
 use crate::model::training::{self, Preset, Progress, Run, TrainConfig, Trainer};
 use crate::model::{Backend, ModelConfig, Variant};
@@ -61,6 +66,100 @@ in alternation, with two Adam optimizers and global gradient-norm clipping. Afte
 split (closed-loop MSE of the next 5 poses), appends a line to OUT/train.jsonl and writes OUT/last.ckpt (to resume) \
 and OUT/best.ckpt (the best generator so far), atomically. Ctrl-C finishes the current step, saves and exits 0.")]
     Train(TrainArgs),
+    /// Generate the robot's behaviour for one interaction in closed loop (10 Hz, as on the robot).
+    #[command(long_about = "Generate the robot's behaviour for one interaction in closed loop, as on the robot: at \
+every 10 Hz step the encoder reads the user's last 15 poses, the decoder is seeded with the previously generated pose \
+(the first seed is the ground truth's first pose) and outputs the next one, clamped into Pepper's limits.\n\n\
+--sample NAME takes a sample of the dataset (and also writes its ground truth and the S1-S3 measures); --user FILE \
+takes a C001 .joint file alone (the first seed is the responder's first pose from the C002 file beside it, or Pepper's \
+rest pose). --out F.json writes the angles, FK positions and per-frame flags; --out F.csv one row per step.")]
+    Generate {
+        /// Checkpoint (default: the bundled one).
+        #[arg(long)]
+        checkpoint: Option<PathBuf>,
+        /// A sample of the dataset, e.g. P001A005S001.
+        #[arg(long, conflicts_with = "user", required_unless_present = "user")]
+        sample: Option<SampleId>,
+        /// An AIR-Act2Act folder holding the sample (default: the embedded synthetic set).
+        #[arg(long, conflicts_with = "user")]
+        data: Option<PathBuf>,
+        /// A C001 .joint file: generate for this user alone.
+        #[arg(long)]
+        user: Option<PathBuf>,
+        /// Output file: .json or .csv.
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, value_enum, default_value_t = Backend::Cpu)]
+        backend: Backend,
+    },
+    /// Evaluate a checkpoint the way the paper does: S1-S3 per scenario (Table 3), with baselines.
+    #[command(long_about = "Evaluate a checkpoint the way the paper does (section 4): generate every sample of the \
+split in closed loop, compute the key poses and S1 (RMSE of all joints over all frames), S2 (key-pose error of head and \
+wrists) and S3 (final-pose error) on FK positions relative to the torso, and print them per scenario in the layout of \
+the paper's Table 3 with the overall mean (the mean of the scenario rows). The baselines stand-still, mean-behaviour \
+and nearest-neighbour (fitted on the training split) are scored the same way. The split is the one training uses \
+(90/10 by performer x scenario). --json and --csv add the per-sample results. See docs/metrics.md.")]
+    Eval {
+        /// Checkpoint (default: the bundled one).
+        #[arg(long)]
+        checkpoint: Option<PathBuf>,
+        /// An AIR-Act2Act folder (default: the embedded synthetic set).
+        #[arg(long)]
+        data: Option<PathBuf>,
+        #[arg(long, value_enum, default_value_t = SplitChoice::Test)]
+        split: SplitChoice,
+        /// Only these scenarios, comma-separated.
+        #[arg(long, value_delimiter = ',')]
+        scenarios: Vec<ScenarioId>,
+        /// Baselines to include (repeatable; default: all three).
+        #[arg(long, value_enum)]
+        baseline: Vec<Baseline>,
+        /// No baselines.
+        #[arg(long, conflicts_with = "baseline")]
+        no_baselines: bool,
+        /// Write the whole report (tables and per-sample results) as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Write the per-sample results as CSV.
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        /// Print the tables as markdown.
+        #[arg(long)]
+        markdown: bool,
+        #[arg(long, value_enum, default_value_t = Backend::Cpu)]
+        backend: Backend,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Compare checkpoints: the paper's variant comparison (Fig. 7) and single- vs multi-behaviour
+    /// training (Table 3), as markdown tables and PNG charts.
+    #[command(long_about = "Compare checkpoints the way the paper does: its Fig. 7 (the variants full, original-gan, \
+no-gan, user-3d, robot-3d) and its Table 3 (one model per scenario vs one model for all). Each input is a checkpoint \
+(evaluated here on the test split, on the scenarios it was trained on) or a report written by `behave eval --json`. \
+Writes OUT/compare.md (tables), OUT/compare.json (the reports), OUT/metrics.png (S1-S3 per input, with the baselines \
+in grey) and, when training logs exist (the train.jsonl beside each checkpoint, or --log), OUT/training.png \
+(validation per epoch). The markdown is also printed.")]
+    Compare {
+        /// Checkpoints (.ckpt) or evaluation reports (.json).
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+        /// An AIR-Act2Act folder (default: the embedded synthetic set).
+        #[arg(long)]
+        data: Option<PathBuf>,
+        #[arg(long, value_enum, default_value_t = SplitChoice::Test)]
+        split: SplitChoice,
+        /// Output folder.
+        #[arg(long, default_value = "runs/compare")]
+        out: PathBuf,
+        /// Training logs, one per input in the same order (default: train.jsonl beside each).
+        #[arg(long = "log")]
+        logs: Vec<PathBuf>,
+        #[arg(long, value_enum, default_value_t = Backend::Cpu)]
+        backend: Backend,
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Time training and generation (the workload of shared/bench/pytorch_reference.py).
     Bench {
         #[arg(long, value_enum, default_value_t = Backend::Cpu)]
@@ -128,6 +227,10 @@ pub struct TrainArgs {
     /// Continue from OUT/last.ckpt (models, optimizer state, epoch).
     #[arg(long)]
     resume: bool,
+    /// Start from the weights of this checkpoint (fresh optimizers, epoch 0): fine-tuning, e.g. a
+    /// multi-behaviour model on one scenario.
+    #[arg(long, conflicts_with = "resume")]
+    init: Option<PathBuf>,
     /// Number of epochs (overrides the preset).
     #[arg(long)]
     epochs: Option<usize>,
@@ -186,6 +289,13 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Features { user, robot, body } => features(user, robot, body),
         Command::Train(args) => train(args),
         Command::Bench { backend, iters, json } => bench(backend, iters, json),
+        Command::Generate { checkpoint, sample, data, user, out, backend } => generate(checkpoint, sample, data, user, &out, backend),
+        Command::Eval { checkpoint, data, split, scenarios, baseline, no_baselines, json, csv, markdown, backend, quiet } => {
+            let baselines = if no_baselines { Vec::new() } else if baseline.is_empty() { Baseline::ALL.to_vec() } else { baseline };
+            let opts = EvalArgs { checkpoint, data, split, scenarios, baselines, json, csv, markdown, backend, quiet };
+            eval(opts)
+        }
+        Command::Compare { inputs, data, split, out, logs, backend, quiet } => compare(CompareArgs { inputs, data, split, out, logs, backend, quiet }),
     }
 }
 
@@ -360,7 +470,11 @@ fn train(args: TrainArgs) -> Result<()> {
         if last.exists() {
             bail!("{}: a run is already here (pass --resume to continue it, or choose another --out)", last.display());
         }
-        Trainer::new(model, train_config(&args, TrainConfig::preset(args.preset))?, device)
+        let mut t = Trainer::new(model, train_config(&args, TrainConfig::preset(args.preset))?, device);
+        if let Some(init) = &args.init {
+            t.init_from(init)?;
+        }
+        t
     };
     std::fs::create_dir_all(&args.out).with_context(|| format!("{}: cannot create folder", args.out.display()))?;
     let run_info = serde_json::json!({
@@ -370,6 +484,7 @@ fn train(args: TrainArgs) -> Result<()> {
         "train": trainer.config,
         "data": data,
         "resumed_at_epoch": args.resume.then_some(trainer.epoch),
+        "initialised_from": args.init.as_ref().map(|p| p.display().to_string()),
     });
     crate::fsutil::write_atomically(&args.out.join("run.json"), |w| {
         serde_json::to_writer_pretty(&mut *w, &run_info).map_err(std::io::Error::other)?;
@@ -398,7 +513,21 @@ fn train(args: TrainArgs) -> Result<()> {
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let epochs = trainer.config.epochs;
-    let run = Run { train: &train_set, test: &test_set, data, out: &args.out, stop: &STOP };
+    // The paper's model selection: S1 + S2 + S3 of closed-loop generation on the test samples.
+    let test_features: Vec<&extraction::Features> = pick(crate::data::windows::SplitSide::Test).collect();
+    let select_device = trainer.device.clone();
+    let select = |g: &crate::model::network::Generator| {
+        let s = crate::eval::selection_summary(g, &model, &test_features, &select_device);
+        [s.s1, s.s2, s.s3]
+    };
+    let run = Run {
+        train: &train_set,
+        test: &test_set,
+        data,
+        out: &args.out,
+        stop: &STOP,
+        select: (!test_features.is_empty()).then_some(&select as &dyn Fn(&crate::model::network::Generator) -> [f64; 3]),
+    };
     let result = training::train(&mut trainer, run, |p| match p {
         Progress::Start { epoch, epochs, batches } => {
             bar.set_length(((epochs - epoch.min(epochs)) * batches) as u64);
@@ -411,12 +540,13 @@ fn train(args: TrainArgs) -> Result<()> {
         // Printed through the bar (which hides itself when stderr is not a terminal).
         Progress::Epoch(r) => bar.suspend(|| {
             eprintln!(
-                "epoch {:>3}: L_G {:.4}  L_D {:.4}  mse {:.5}  val {:.5}{}  {:.1} s",
+                "epoch {:>3}: L_G {:.4}  L_D {:.4}  mse {:.5}  val mse {:.5}{}{}  {:.1} s",
                 r.epoch,
                 r.loss_generator,
                 r.loss_discriminator,
                 r.mse,
                 r.validation_mse,
+                r.validation_s.map(|s| format!("  S1 {:.3} S2 {:.3} S3 {:.3}", s[0], s[1], s[2])).unwrap_or_default(),
                 if r.best { " (best)" } else { "" },
                 r.seconds
             );
@@ -444,6 +574,231 @@ fn bench(backend: Backend, iters: usize, json: bool) -> Result<()> {
             "backend {}: train {:.1} ms/iteration (batch 100, {} iterations), generate {:.3} ms/step, peak RSS {:.0} MB",
             report.backend, report.train_ms_per_iter, report.iterations, report.generate_ms_per_step, report.peak_rss_mb
         )?;
+    }
+    Ok(())
+}
+
+/// The checkpoint to use: the given one, or the bundled one.
+fn load_checkpoint(path: Option<&Path>, device: &burn::tensor::Device) -> Result<(PathBuf, Checkpoint)> {
+    let path = path.map(Path::to_path_buf).unwrap_or_else(checkpoint::bundled_path);
+    let ck = checkpoint::load(&path, device, None)?;
+    Ok((path, ck))
+}
+
+fn checkpoint_info(path: &Path, ck: &Checkpoint) -> CheckpointInfo {
+    CheckpointInfo {
+        path: path.display().to_string(),
+        variant: Some(ck.header.model.variant),
+        epoch: ck.header.epoch,
+        trained_on: ck.header.data.scenarios.clone(),
+    }
+}
+
+/// Writes `fill` to `path` atomically, with the file named in any error.
+fn write_file(path: &Path, fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> Result<()> {
+    crate::fsutil::write_atomically(path, |w| fill(w)).with_context(|| format!("{}: cannot write", path.display()))
+}
+
+fn output_kind(path: &Path) -> Result<&'static str> {
+    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+        Some("json") => Ok("json"),
+        Some("csv") => Ok("csv"),
+        _ => bail!("{}: the output format is chosen by the extension: .json or .csv", path.display()),
+    }
+}
+
+fn generate(checkpoint: Option<PathBuf>, sample: Option<SampleId>, data: Option<PathBuf>, user: Option<PathBuf>, out: &Path, backend: Backend) -> Result<()> {
+    let kind = output_kind(out)?;
+    prefer_cpu_default(backend);
+    let device = backend.device().map_err(|e| anyhow::anyhow!(e))?;
+    let (ck_path, ck) = load_checkpoint(checkpoint.as_deref(), &device)?;
+    let model = ck.header.model;
+    // The interaction: a dataset sample (with its ground truth) or a user file alone.
+    let (features, source, with_truth) = if let Some(user) = &user {
+        let file = JointFile::read(user)?;
+        let name = user.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let id = crate::data::Camera::parse_file_name(&name).map(|(_, id)| id).unwrap_or(SampleId { performer: 0, scenario: ScenarioId(0), setup: 0 });
+        let start = responder_start(user).unwrap_or(crate::robot::PepperAngles::REST);
+        let f = extraction::Features::user_only(&file, &user.display().to_string(), USER_SLOT, id, start)?;
+        (f, serde_json::json!({ "user": user.display().to_string() }), false)
+    } else {
+        let Some(name) = sample else { bail!("give --sample NAME or --user FILE") };
+        let dataset = Dataset::open(data.as_deref())?;
+        let Some(i) = dataset.find(name) else {
+            bail!("{}: no sample {name} (see `behave data stats --json` for the names)", dataset.describe());
+        };
+        (dataset.samples[i].features.clone(), serde_json::json!({ "dataset": dataset.describe(), "sample": name.to_string() }), true)
+    };
+    let started = std::time::Instant::now();
+    let generated = crate::generate::generate(&ck.generator, &model, &[&features], &device, |_, _| {}).remove(0);
+    let seconds = started.elapsed().as_secs_f64();
+    let truth = with_truth.then(|| Behaviour::ground_truth(&features));
+    let scores = truth.as_ref().and_then(|t| crate::metrics::score(&t.trajectory(), &generated.trajectory()).ok());
+    match kind {
+        "csv" => write_file(out, |w| generated.write_csv(w))?,
+        _ => {
+            let doc = serde_json::json!({
+                "checkpoint": checkpoint_info(&ck_path, &ck),
+                "source": source,
+                "layout": crate::generate::layout_json(),
+                "frames": generated.frames_json(),
+                "ground_truth": truth.as_ref().map(Behaviour::frames_json),
+                "scores": scores,
+            });
+            write_file(out, |w| {
+                serde_json::to_writer(&mut *w, &doc).map_err(std::io::Error::other)?;
+                writeln!(w)
+            })?;
+        }
+    }
+    let realtime = generated.len() as f64 / crate::data::extraction::MODEL_HZ as f64 / seconds.max(1e-9);
+    eprintln!(
+        "{} steps ({:.1} s of interaction) generated in {:.3} s ({:.0}x real time){}; wrote {}",
+        generated.len(),
+        Behaviour::seconds(generated.len()),
+        seconds,
+        realtime,
+        scores.map(|s| format!("; S1 {:.3} S2 {:.3} S3 {:.3}", s.s1, s.s2, s.s3)).unwrap_or_default(),
+        out.display()
+    );
+    Ok(())
+}
+
+/// The responder's first pose from the C002 file beside a C001 file, if there is one.
+fn responder_start(user: &Path) -> Option<crate::robot::PepperAngles> {
+    let name = user.file_name()?.to_str()?;
+    let (cam, id) = crate::data::Camera::parse_file_name(name)?;
+    if cam != crate::data::Camera::C001 {
+        return None;
+    }
+    let c002 = user.with_file_name(crate::data::Camera::C002.file_name(id));
+    let file = JointFile::read(&c002).ok()?;
+    extraction::robot_angles(&file, RESPONDER_SLOT)?.into_iter().flatten().next()
+}
+
+struct EvalArgs {
+    checkpoint: Option<PathBuf>,
+    data: Option<PathBuf>,
+    split: SplitChoice,
+    scenarios: Vec<ScenarioId>,
+    baselines: Vec<Baseline>,
+    json: Option<PathBuf>,
+    csv: Option<PathBuf>,
+    markdown: bool,
+    backend: Backend,
+    quiet: bool,
+}
+
+fn eval(a: EvalArgs) -> Result<()> {
+    prefer_cpu_default(a.backend);
+    let device = a.backend.device().map_err(|e| anyhow::anyhow!(e))?;
+    let (ck_path, ck) = load_checkpoint(a.checkpoint.as_deref(), &device)?;
+    let dataset = Dataset::open(a.data.as_deref())?;
+    for w in &dataset.warnings {
+        eprintln!("{w}");
+    }
+    let req = EvalRequest { dataset: &dataset, split: a.split, scenarios: a.scenarios.clone(), baselines: a.baselines.clone() };
+    if crate::eval::select(&req).is_empty() {
+        bail!("{}: no samples in the {} split{}", dataset.describe(), a.split.name(), if a.scenarios.is_empty() { String::new() } else { " of the chosen scenarios".into() });
+    }
+    let trained: Vec<String> = ck.header.data.scenarios.clone();
+    let unseen: std::collections::BTreeSet<String> =
+        dataset.samples.iter().map(|s| s.id.scenario.to_string()).filter(|s| !trained.is_empty() && !trained.contains(s)).collect();
+    if !unseen.is_empty() && a.scenarios.is_empty() {
+        eprintln!("note: the checkpoint was not trained on {} (use --scenarios to leave them out)", unseen.into_iter().collect::<Vec<_>>().join(", "));
+    }
+    let bar = if a.quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(0) };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} samples | ETA {eta}").unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let evaluation = crate::eval::evaluate(&ck.generator, &ck.header.model, checkpoint_info(&ck_path, &ck), &req, &device, |stage| {
+        let (msg, done, total) = match stage {
+            Stage::Generating { done, total } => ("generating", done, total),
+            Stage::Scoring { done, total } => ("scoring", done, total),
+        };
+        bar.set_message(msg);
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    });
+    bar.finish_and_clear();
+    let report = &evaluation.report;
+    if let Some(path) = &a.json {
+        write_file(path, |w| {
+            serde_json::to_writer_pretty(&mut *w, report).map_err(std::io::Error::other)?;
+            writeln!(w)
+        })?;
+    }
+    if let Some(path) = &a.csv {
+        write_file(path, |w| crate::eval::write_csv(w, report))?;
+    }
+    let mut out = std::io::stdout().lock();
+    crate::eval::write_tables(&mut out, report, a.markdown)?;
+    writeln!(out, "\n{} samples evaluated in {:.2} s", report.samples.len(), report.seconds)?;
+    Ok(())
+}
+
+struct CompareArgs {
+    inputs: Vec<PathBuf>,
+    data: Option<PathBuf>,
+    split: SplitChoice,
+    out: PathBuf,
+    logs: Vec<PathBuf>,
+    backend: Backend,
+    quiet: bool,
+}
+
+/// Compares checkpoints (evaluated here) and `behave eval --json` reports (read as they are).
+fn compare(a: CompareArgs) -> Result<()> {
+    use crate::compare::{Entry, label_for, log_beside, read_log};
+    if a.inputs.is_empty() {
+        bail!("give at least one checkpoint (.ckpt) or evaluation report (.json)");
+    }
+    if !a.logs.is_empty() && a.logs.len() != a.inputs.len() {
+        bail!("--log: give one training log per input ({} inputs, {} logs), or none to use the train.jsonl beside each checkpoint", a.inputs.len(), a.logs.len());
+    }
+    prefer_cpu_default(a.backend);
+    let needs_model = a.inputs.iter().any(|p| p.extension().and_then(|e| e.to_str()) != Some("json"));
+    let device = if needs_model { Some(a.backend.device().map_err(|e| anyhow::anyhow!(e))?) } else { None };
+    let dataset = if needs_model { Some(Dataset::open(a.data.as_deref())?) } else { None };
+    let mut entries = Vec::new();
+    for (k, input) in a.inputs.iter().enumerate() {
+        let report: crate::eval::Report = if input.extension().and_then(|e| e.to_str()) == Some("json") {
+            let text = std::fs::read_to_string(input).with_context(|| format!("{}: cannot read", input.display()))?;
+            serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: not a `behave eval --json` report: {e}", input.display()))?
+        } else {
+            let (Some(device), Some(dataset)) = (&device, &dataset) else { bail!("internal: no device") };
+            let ck = checkpoint::load(input, device, None)?;
+            // Each run is evaluated on the scenarios it was trained on (a single-behaviour run on its own,
+            // as in the paper's Table 3).
+            let trained: Vec<ScenarioId> = ck.header.data.scenarios.iter().filter_map(|s| s.parse().ok()).collect();
+            let present: Vec<ScenarioId> = trained.iter().copied().filter(|s| dataset.samples.iter().any(|d| d.id.scenario == *s)).collect();
+            let scenarios = if !present.is_empty() && present.len() == trained.len() { present } else { Vec::new() };
+            let req = EvalRequest { dataset, split: a.split, scenarios, baselines: Baseline::ALL.to_vec() };
+            if !a.quiet {
+                eprintln!("evaluating {} …", input.display());
+            }
+            crate::eval::evaluate(&ck.generator, &ck.header.model, checkpoint_info(input, &ck), &req, device, |_| {}).report
+        };
+        let log_path = a.logs.get(k).cloned().or_else(|| log_beside(input));
+        let log = match &log_path {
+            Some(p) => read_log(p).map_err(|e| anyhow::anyhow!(e))?,
+            None => Vec::new(),
+        };
+        entries.push(Entry { label: label_for(input), report, log });
+    }
+    // Labels must tell the entries apart.
+    let mut seen = std::collections::HashMap::new();
+    for e in &mut entries {
+        let n = seen.entry(e.label.clone()).or_insert(0);
+        *n += 1;
+        if *n > 1 {
+            e.label = format!("{} ({})", e.label, n);
+        }
+    }
+    let files = crate::compare::write(&a.out, &entries).map_err(|e| anyhow::anyhow!(e))?;
+    print!("{}", crate::compare::markdown(&entries));
+    for f in files {
+        eprintln!("wrote {}", f.display());
     }
     Ok(())
 }

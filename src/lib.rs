@@ -7,11 +7,20 @@
 //!   and training windows;
 //! - [`robot`]: Pepper's joint angles, limits and kinematics;
 //! - [`model`]: the paper's network on burn, its GAN training and checkpoints;
+//! - [`generate`]: closed-loop generation of whole behaviours, and the baselines;
+//! - [`metrics`]: key poses, S1–S3 and the other measures, as pure functions;
+//! - [`eval`]: a checkpoint evaluated on a dataset (the paper's Table 3, with baselines);
+//! - [`compare`] and [`plot`]: comparisons of several checkpoints, as markdown and PNG charts;
 //! - [`cli`]: the `behave` command line.
 
 pub mod cli;
+pub mod compare;
 pub mod data;
+pub mod eval;
 pub mod fsutil;
+pub mod generate;
+pub mod metrics;
 pub mod model;
+pub mod plot;
 pub mod rng;
 pub mod robot;

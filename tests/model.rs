@@ -196,7 +196,7 @@ fn resume_continues_from_the_saved_epoch_with_the_same_optimizer_state() {
     let config = TrainConfig { teacher_forcing: 1.0, epochs: 2, max_batches: 2, ..quick(1e-3) };
     let mut original = Trainer::new(model, config.clone(), Device::flex());
     let stop = AtomicBool::new(false);
-    let run = Run { train: &set, test: &set, data: summary(), out: dir.path(), stop: &stop };
+    let run = Run { train: &set, test: &set, data: summary(), out: dir.path(), stop: &stop, select: None };
     let mut epochs = Vec::new();
     training::train(&mut original, run, |p| {
         if let Progress::Epoch(r) = p {
@@ -228,7 +228,7 @@ fn resume_continues_from_the_saved_epoch_with_the_same_optimizer_state() {
     // Extending the run continues at epoch 3.
     let more = TrainConfig { epochs: 3, ..resumed.config.clone() };
     let mut cont = Trainer::resume(&last, more, Device::flex(), &model).unwrap();
-    let run = Run { train: &set, test: &set, data: summary(), out: dir.path(), stop: &stop };
+    let run = Run { train: &set, test: &set, data: summary(), out: dir.path(), stop: &stop, select: None };
     let mut seen = Vec::new();
     training::train(&mut cont, run, |p| {
         if let Progress::Epoch(r) = p {

@@ -151,6 +151,35 @@ impl Features {
     }
 }
 
+impl Features {
+    /// The user's side of an interaction alone (generation from a C001 file without its
+    /// responder): user poses from `slot` of `file`, and `robot_start` — the robot's pose before
+    /// the interaction — at every robot frame (only the first is read, as the seed).
+    pub fn user_only(file: &JointFile, source: &str, slot: usize, id: SampleId, robot_start: PepperAngles) -> Result<Features, ExtractError> {
+        if file.frames.is_empty() {
+            return Err(ExtractError::NoFrames { file: source.to_string() });
+        }
+        let user_track = track(file, slot);
+        let picks = (0..file.frames.len()).step_by(DOWNSAMPLE).map(|i| user_track[i]);
+        let user_held = hold(picks);
+        if user_held.is_empty() {
+            return Err(ExtractError::NeverTracked { file: source.to_string(), who: "user", slot });
+        }
+        let n = user_held.len();
+        let robot_3d = robot_vectors(&robot_start.forward_kinematics(), &BodyFrame::IDENTITY);
+        Ok(Features {
+            id,
+            frames_30hz: file.frames.len(),
+            user: user_held.iter().map(|(ub, _)| user_pose(ub)).collect(),
+            user_3d: user_held.iter().map(|(ub, _)| user_coords(ub)).collect(),
+            robot: vec![robot_start; n],
+            robot_3d: vec![robot_3d; n],
+            user_tracked: user_held.iter().map(|(_, t)| *t).collect(),
+            robot_tracked: vec![false; n],
+        })
+    }
+}
+
 /// Fills untracked frames with the last tracked pose (leading ones with the first tracked
 /// pose); the flag says whether the frame was measured. Empty if nothing is tracked.
 fn hold(track: impl Iterator<Item = Option<UpperBody>>) -> Vec<(UpperBody, bool)> {

@@ -57,7 +57,8 @@ pub struct CheckpointHeader {
     pub model: ModelConfig,
     /// Epochs completed.
     pub epoch: usize,
-    /// Closed-loop validation error of this model (see `training`), if measured.
+    /// The validation measure the run selects by (see `training`): S1 + S2 + S3 on the test
+    /// samples when the run measured them, else the closed-loop MSE of the next 5 poses.
     pub validation: Option<f64>,
     pub train: TrainConfig,
     pub data: DataSummary,

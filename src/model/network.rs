@@ -136,6 +136,46 @@ impl Generator {
     }
 }
 
+impl Generator {
+    /// Closed-loop generation in operation (n = 1, SPEC §5) for S sequences at once.
+    /// `users` holds, step-major, the user window ending at each step t = 0..T−1
+    /// ([T·S, m, U]: rows t·S .. t·S + S are step t); `seed` is each sequence's first pose
+    /// [S, R]. Step t decodes one pose from z of window t, seeded by the pose of step t − 1
+    /// after `feedback` (e.g. clamping into the limits). Returns the raw outputs [T, S, R].
+    ///
+    /// The user windows do not depend on what is generated, so all of them are encoded (and
+    /// mapped to the decoder's initial state and z-gates) in large batches first; only the
+    /// single decoder step runs T times.
+    pub fn closed_loop(&self, users: Tensor<3>, seed: Tensor<2>, feedback: impl Fn(Tensor<2>) -> Tensor<2>) -> Tensor<3> {
+        const ENCODE_CHUNK: usize = 1024;
+        let [rows, m, u] = users.dims();
+        let [s, r] = seed.dims();
+        let steps = if s == 0 { 0 } else { rows / s };
+        if steps == 0 {
+            return Tensor::zeros([0, s, r], &seed.device());
+        }
+        let chunks: Vec<Tensor<2>> = (0..rows)
+            .step_by(ENCODE_CHUNK)
+            .map(|start| self.encode(users.clone().slice([start..(start + ENCODE_CHUNK).min(rows), 0..m, 0..u])))
+            .collect();
+        let z = Tensor::cat(chunks, 0);
+        let h = self.decoder.lstm.hidden_size();
+        let zx = self.decoder.from_z.forward(z.clone());
+        let hc = tanh(self.decoder.init.forward(z));
+        let mut prev = seed;
+        let mut outs = Vec::with_capacity(steps);
+        for t in 0..steps {
+            let rows = t * s..(t + 1) * s;
+            let state = LstmState { h: hc.clone().slice([rows.clone(), 0..h]), c: hc.clone().slice([rows.clone(), h..2 * h]) };
+            let gates = self.decoder.lstm.input.forward(prev) + zx.clone().slice([rows, 0..4 * h]);
+            let y = self.decoder.out.forward(self.decoder.lstm.cell(gates, state).h);
+            prev = feedback(y.clone());
+            outs.push(y);
+        }
+        Tensor::stack(outs, 0)
+    }
+}
+
 impl Discriminator {
     pub fn new(config: &ModelConfig, device: &Device) -> Discriminator {
         Discriminator {
@@ -174,6 +214,27 @@ mod tests {
         assert_eq!(g.num_params(), 1_792_138);
         assert_eq!(d.num_params(), 10 * 2048 + 2048 + 512 * 2048 + 512 + 1);
         assert_eq!(d.num_params(), 1_071_617);
+    }
+
+    #[test]
+    fn closed_loop_steps_match_single_steps() {
+        let dev = cpu();
+        let c = ModelConfig::paper(Variant::Full);
+        let g = Generator::new(&c, &dev);
+        let (steps, s) = (3, 2);
+        let users = Tensor::<3>::random([steps * s, c.windows.m, c.user_dim], burn::tensor::Distribution::Uniform(-1.0, 1.0), &dev);
+        let seed = Tensor::<2>::random([s, c.robot_dim], burn::tensor::Distribution::Uniform(-1.0, 1.0), &dev);
+        let all = g.closed_loop(users.clone(), seed.clone(), |y| y.clamp(-1.0, 1.0));
+        assert_eq!(all.dims(), [steps, s, c.robot_dim]);
+        let mut prev = seed;
+        for t in 0..steps {
+            let window = users.clone().slice([t * s..(t + 1) * s]);
+            let y = g.step(window, prev);
+            let from_loop = all.clone().slice([t..t + 1]).reshape([s, c.robot_dim]);
+            let diff = (y.clone() - from_loop).abs().max().into_scalar::<f32>();
+            assert!(diff < 1e-5, "step {t}: {diff}");
+            prev = y.clamp(-1.0, 1.0);
+        }
     }
 
     #[test]

@@ -256,6 +256,17 @@ impl Trainer {
         Ok(t)
     }
 
+    /// Takes the generator (and the discriminator, when the file has one) of a checkpoint of the
+    /// same model; the optimizers and the epoch stay fresh.
+    pub fn init_from(&mut self, path: &Path) -> Result<(), TrainError> {
+        let ck = checkpoint::load(path, &self.train_device, Some(&self.model))?;
+        self.generator = ck.generator;
+        if let (Some(d), true) = (ck.discriminator, self.discriminator.is_some()) {
+            self.discriminator = Some(d);
+        }
+        Ok(())
+    }
+
     pub fn batch(&self, set: &WindowSet, indices: &[usize]) -> Batch {
         set.batch(indices, &self.train_device)
     }
@@ -388,6 +399,11 @@ pub struct EpochRecord {
     pub adversarial: f64,
     /// Closed-loop MSE on the test windows (network units).
     pub validation_mse: f64,
+    /// S1, S2, S3 of closed-loop generation on the test samples (overall rows), when measured.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub validation_s: Option<[f64; 3]>,
+    /// Whether this epoch is the best so far: by S1 + S2 + S3 when measured (the paper's
+    /// selection), else by `validation_mse`.
     pub best: bool,
     pub seconds: f64,
     pub windows_per_second: f64,
@@ -401,6 +417,9 @@ pub struct Run<'a> {
     pub out: &'a Path,
     /// Set (by Ctrl-C or a cancel button) to stop after the current step.
     pub stop: &'a AtomicBool,
+    /// Measures S1, S2, S3 of a generator on the test samples (the evaluation's closed-loop
+    /// generation); when given, the best checkpoint is chosen by their sum.
+    pub select: Option<&'a dyn Fn(&Generator) -> [f64; 3]>,
 }
 
 /// Trains until the configured number of epochs: after each epoch it validates, appends a line
@@ -449,7 +468,12 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
         }
         trainer.epoch += 1;
         let k = batches.len().max(1) as f64;
-        let validation = trainer.validate(run.test);
+        let validation_mse = trainer.validate(run.test);
+        let validation_s = run.select.map(|f| f(&trainer.generator.valid()));
+        let validation = match validation_s {
+            Some(s) => s.iter().sum(),
+            None => validation_mse,
+        };
         let improved = validation.is_finite() && best.is_none_or(|b| validation < b);
         let seconds = started.elapsed().as_secs_f64();
         let record = EpochRecord {
@@ -458,7 +482,8 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
             loss_discriminator: sum.discriminator / k,
             mse: sum.mse / k,
             adversarial: sum.adversarial / k,
-            validation_mse: validation,
+            validation_mse,
+            validation_s,
             best: improved,
             seconds,
             windows_per_second: windows as f64 / seconds.max(1e-9),

@@ -84,6 +84,10 @@ const LIMITS: [(f64, f64); ANGLES] = [
 pub struct PepperAngles(pub [f64; ANGLES]);
 
 impl PepperAngles {
+    /// Pepper standing at rest: upright, head level, arms hanging with the forearms slightly
+    /// forward (close to NAOqi's "StandInit" posture).
+    pub const REST: PepperAngles = PepperAngles([0.0, 0.0, 1.58, 0.11, -1.71, -0.1, 1.58, -0.11, 1.71, 0.1]);
+
     pub fn get(&self, joint: PepperJoint) -> f64 {
         self.0[joint.index()]
     }

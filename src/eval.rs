@@ -1,0 +1,474 @@
+//! Evaluation of a generator on a dataset the way the paper reports it (§4.2–4.3, SPEC §6):
+//! closed-loop generation for every sample of a split, the metrics against the ground truth,
+//! per-scenario means in the layout of the paper's Table 3 with an overall row (the mean of the
+//! scenario rows, as the paper's), the same for each baseline, and per-sample results.
+
+use std::collections::BTreeMap;
+use std::io::Write;
+
+use burn::tensor::Device;
+use serde::{Deserialize, Serialize};
+
+use crate::data::Dataset;
+use crate::data::extraction::Features;
+use crate::data::scenario::ScenarioId;
+use crate::data::windows::SplitSide;
+use crate::generate::baselines::{Baseline, Baselines};
+use crate::generate::{self, Behaviour};
+use crate::metrics::{self, Scores, Summary};
+use crate::model::network::Generator;
+use crate::model::{ModelConfig, Variant};
+
+/// Which samples to evaluate.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum SplitChoice {
+    Test,
+    Train,
+    All,
+}
+
+impl SplitChoice {
+    pub fn name(self) -> &'static str {
+        match self {
+            SplitChoice::Test => "test",
+            SplitChoice::Train => "train",
+            SplitChoice::All => "all",
+        }
+    }
+
+    fn admits(self, side: SplitSide) -> bool {
+        match self {
+            SplitChoice::All => true,
+            SplitChoice::Test => side == SplitSide::Test,
+            SplitChoice::Train => side == SplitSide::Train,
+        }
+    }
+}
+
+/// What to evaluate on.
+pub struct EvalRequest<'a> {
+    pub dataset: &'a Dataset,
+    pub split: SplitChoice,
+    /// Only these scenarios (all when empty).
+    pub scenarios: Vec<ScenarioId>,
+    pub baselines: Vec<Baseline>,
+}
+
+/// Where an evaluation is.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Stage {
+    Generating { done: usize, total: usize },
+    /// Ground truth, baselines and metrics for sample `done` of `total`.
+    Scoring { done: usize, total: usize },
+}
+
+/// The checkpoint a report is about.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointInfo {
+    pub path: String,
+    pub variant: Option<Variant>,
+    pub epoch: usize,
+    /// The scenarios it was trained on.
+    pub trained_on: Vec<String>,
+}
+
+/// One method's table: per-scenario rows and the overall row.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MethodReport {
+    pub scenarios: BTreeMap<String, Summary>,
+    pub overall: Summary,
+}
+
+impl MethodReport {
+    fn from_scores<'a>(scores: impl IntoIterator<Item = (ScenarioId, &'a Scores)>) -> MethodReport {
+        let mut by: BTreeMap<ScenarioId, Vec<&Scores>> = BTreeMap::new();
+        for (sc, s) in scores {
+            by.entry(sc).or_default().push(s);
+        }
+        let rows: BTreeMap<ScenarioId, Summary> = by.into_iter().map(|(k, v)| (k, Summary::mean(v))).collect();
+        let overall = Summary::mean_of_rows(rows.values());
+        MethodReport { scenarios: rows.into_iter().map(|(k, v)| (k.to_string(), v)).collect(), overall }
+    }
+}
+
+/// One sample's results.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SampleReport {
+    pub name: String,
+    pub scenario: String,
+    pub performer: u16,
+    pub setup: u16,
+    pub split: String,
+    /// Frames at 10 Hz.
+    pub frames: usize,
+    #[serde(flatten)]
+    pub scores: Scores,
+    /// The baselines' scores on this sample.
+    pub baselines: BTreeMap<String, Scores>,
+}
+
+/// Everything `behave eval` reports. The JSON keeps this shape for scripts.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    pub checkpoint: CheckpointInfo,
+    pub dataset: String,
+    pub split: String,
+    /// The model's rows.
+    pub scenarios: BTreeMap<String, Summary>,
+    pub overall: Summary,
+    pub baselines: BTreeMap<String, MethodReport>,
+    pub samples: Vec<SampleReport>,
+    /// Samples that could not be scored, one line each.
+    pub warnings: Vec<String>,
+    /// Wall time of the evaluation (s).
+    pub seconds: f64,
+}
+
+/// One evaluated sample with its behaviours (what the workbench draws).
+pub struct SampleResult {
+    /// Index into the dataset's samples.
+    pub index: usize,
+    pub side: SplitSide,
+    pub ground_truth: Behaviour,
+    pub generated: Behaviour,
+    pub scores: Scores,
+    pub baselines: Vec<(Baseline, Behaviour, Scores)>,
+}
+
+/// A finished evaluation: the report and every sample's behaviours.
+pub struct Evaluation {
+    pub report: Report,
+    pub results: Vec<SampleResult>,
+}
+
+/// The indices of the dataset's samples that the request selects, with their split side.
+pub fn select(req: &EvalRequest<'_>) -> Vec<(usize, SplitSide)> {
+    let sides = req.dataset.splits();
+    (0..req.dataset.samples.len())
+        .filter(|&i| req.split.admits(sides[i]))
+        .filter(|&i| req.scenarios.is_empty() || req.scenarios.contains(&req.dataset.samples[i].id.scenario))
+        .map(|i| (i, sides[i]))
+        .collect()
+}
+
+/// The training side of the request's scenarios (what the baselines learn from).
+fn training_features<'a>(req: &EvalRequest<'a>) -> Vec<&'a Features> {
+    let sides = req.dataset.splits();
+    req.dataset
+        .samples
+        .iter()
+        .zip(sides)
+        .filter(|(s, side)| *side == SplitSide::Train && (req.scenarios.is_empty() || req.scenarios.contains(&s.id.scenario)))
+        .map(|(s, _)| &s.features)
+        .collect()
+}
+
+/// Evaluates `generator` on the request's samples; `progress` hears each stage.
+pub fn evaluate(
+    generator: &Generator,
+    model: &ModelConfig,
+    checkpoint: CheckpointInfo,
+    req: &EvalRequest<'_>,
+    device: &Device,
+    mut progress: impl FnMut(Stage),
+) -> Evaluation {
+    let started = std::time::Instant::now();
+    let picked = select(req);
+    let mut warnings = Vec::new();
+    // Samples the metrics cannot score are reported, not generated.
+    let scorable: Vec<(usize, SplitSide)> = picked
+        .into_iter()
+        .filter(|&(i, _)| {
+            let s = &req.dataset.samples[i];
+            let ok = s.features.len() >= 2;
+            if !ok {
+                warnings.push(format!("{}: skipped: {}", s.id, metrics::MetricError::TooShort(s.features.len())));
+            }
+            ok
+        })
+        .collect();
+    let features: Vec<&Features> = scorable.iter().map(|&(i, _)| &req.dataset.samples[i].features).collect();
+    let total = features.len();
+    let generated = generate::generate(generator, model, &features, device, |done, total| progress(Stage::Generating { done, total }));
+    let fitted = (!req.baselines.is_empty()).then(|| Baselines::fit(&training_features(req)));
+    let mut results = Vec::with_capacity(total);
+    for (k, ((&(index, side), f), generated)) in scorable.iter().zip(&features).zip(generated).enumerate() {
+        let ground_truth = Behaviour::ground_truth(f);
+        let score = |b: &Behaviour| metrics::score(&ground_truth.trajectory(), &b.trajectory());
+        let scores = match score(&generated) {
+            Ok(s) => s,
+            Err(e) => {
+                warnings.push(format!("{}: skipped: {e}", f.id));
+                continue;
+            }
+        };
+        let mut baselines = Vec::new();
+        if let Some(fitted) = &fitted {
+            for &b in &req.baselines {
+                let behaviour = fitted.behaviour(b, f);
+                if let Ok(s) = score(&behaviour) {
+                    baselines.push((b, behaviour, s));
+                }
+            }
+        }
+        results.push(SampleResult { index, side, ground_truth, generated, scores, baselines });
+        progress(Stage::Scoring { done: k + 1, total });
+    }
+    let report = build_report(checkpoint, req, &results, warnings, started.elapsed().as_secs_f64());
+    Evaluation { report, results }
+}
+
+fn build_report(checkpoint: CheckpointInfo, req: &EvalRequest<'_>, results: &[SampleResult], warnings: Vec<String>, seconds: f64) -> Report {
+    let id = |r: &SampleResult| req.dataset.samples[r.index].id;
+    let model = MethodReport::from_scores(results.iter().map(|r| (id(r).scenario, &r.scores)));
+    let baselines = req
+        .baselines
+        .iter()
+        .map(|&b| {
+            let scores = results.iter().filter_map(|r| r.baselines.iter().find(|x| x.0 == b).map(|x| (id(r).scenario, &x.2)));
+            (b.name().to_string(), MethodReport::from_scores(scores))
+        })
+        .collect();
+    let samples = results
+        .iter()
+        .map(|r| {
+            let sid = id(r);
+            SampleReport {
+                name: sid.to_string(),
+                scenario: sid.scenario.to_string(),
+                performer: sid.performer,
+                setup: sid.setup,
+                split: r.side.name().to_string(),
+                frames: r.generated.len(),
+                scores: r.scores,
+                baselines: r.baselines.iter().map(|(b, _, s)| (b.name().to_string(), *s)).collect(),
+            }
+        })
+        .collect();
+    Report {
+        checkpoint,
+        dataset: req.dataset.describe(),
+        split: req.split.name().to_string(),
+        scenarios: model.scenarios,
+        overall: model.overall,
+        baselines,
+        samples,
+        warnings,
+        seconds,
+    }
+}
+
+/// The model-selection measure of the paper (mean of the scenario rows of S1, S2, S3) on a set
+/// of samples: what training uses to keep its best checkpoint.
+pub fn selection_summary(generator: &Generator, model: &ModelConfig, samples: &[&Features], device: &Device) -> Summary {
+    let scorable: Vec<&Features> = samples.iter().copied().filter(|f| f.len() >= 2).collect();
+    let generated = generate::generate(generator, model, &scorable, device, |_, _| {});
+    let scores: Vec<(ScenarioId, Scores)> = scorable
+        .iter()
+        .zip(&generated)
+        .filter_map(|(f, g)| metrics::score(&Behaviour::ground_truth(f).trajectory(), &g.trajectory()).ok().map(|s| (f.id.scenario, s)))
+        .collect();
+    MethodReport::from_scores(scores.iter().map(|(k, s)| (*k, s))).overall
+}
+
+fn scenario_label(key: &str) -> String {
+    match key.parse::<ScenarioId>().ok().and_then(ScenarioId::info) {
+        Some(i) => format!("{key} {}", i.behaviour),
+        None => key.to_string(),
+    }
+}
+
+/// The columns of the paper's Table 3.
+const TABLE3: [&str; 9] = ["S1", "head", "L wrist", "R wrist", "S2", "head", "L wrist", "R wrist", "S3"];
+
+fn table3_values(s: &Summary) -> [f64; 9] {
+    [s.s1, s.s2_head, s.s2_lwrist, s.s2_rwrist, s.s2, s.s3_head, s.s3_lwrist, s.s3_rwrist, s.s3]
+}
+
+/// Writes a table of rows (label, values) as aligned text or as markdown.
+fn write_rows(out: &mut dyn Write, header: &[&str], rows: &[(String, Vec<String>)], markdown: bool) -> std::io::Result<()> {
+    if markdown {
+        writeln!(out, "| | {} |", header.join(" | "))?;
+        writeln!(out, "|---|{}", "---:|".repeat(header.len()))?;
+        for (label, values) in rows {
+            writeln!(out, "| {label} | {} |", values.join(" | "))?;
+        }
+    } else {
+        let w = rows.iter().map(|r| r.0.chars().count()).max().unwrap_or(8).max(8);
+        write!(out, "{:<w$}", "")?;
+        for h in header {
+            write!(out, " {h:>9}")?;
+        }
+        writeln!(out)?;
+        for (label, values) in rows {
+            write!(out, "{label:<w$}")?;
+            for v in values {
+                write!(out, " {v:>9}")?;
+            }
+            writeln!(out)?;
+        }
+    }
+    Ok(())
+}
+
+fn f3(v: f64) -> String {
+    format!("{v:.3}")
+}
+
+/// The report as tables: the model in the layout of Table 3, then the model against each
+/// baseline (S1 / S2 / S3 per scenario), then the other measures.
+pub fn write_tables(out: &mut dyn Write, r: &Report, markdown: bool) -> std::io::Result<()> {
+    let title = |out: &mut dyn Write, t: &str| if markdown { writeln!(out, "\n**{t}**\n") } else { writeln!(out, "\n{t}") };
+    let variant = r.checkpoint.variant.map(|v| v.to_string()).unwrap_or_default();
+    title(
+        out,
+        &format!(
+            "{} ({variant}, epoch {}) on {}, {} split: {} samples — metres, FK positions relative to the torso",
+            r.checkpoint.path, r.checkpoint.epoch, r.dataset, r.split, r.overall.samples
+        ),
+    )?;
+    let mut rows: Vec<(String, Vec<String>)> =
+        r.scenarios.iter().map(|(k, s)| (scenario_label(k), table3_values(s).iter().map(|v| f3(*v)).collect())).collect();
+    rows.push(("mean".into(), table3_values(&r.overall).iter().map(|v| f3(*v)).collect()));
+    write_rows(out, &TABLE3, &rows, markdown)?;
+    if !r.baselines.is_empty() {
+        title(out, "model vs baselines: S1 / S2 / S3")?;
+        let mut header: Vec<String> = vec!["model".into()];
+        header.extend(r.baselines.keys().cloned());
+        let cell = |s: &Summary| format!("{:.3}/{:.3}/{:.3}", s.s1, s.s2, s.s3);
+        let mut rows: Vec<(String, Vec<String>)> = r
+            .scenarios
+            .iter()
+            .map(|(k, s)| {
+                let mut v = vec![cell(s)];
+                v.extend(r.baselines.values().map(|b| b.scenarios.get(k).map(cell).unwrap_or_default()));
+                (scenario_label(k), v)
+            })
+            .collect();
+        let mut mean = vec![cell(&r.overall)];
+        mean.extend(r.baselines.values().map(|b| cell(&b.overall)));
+        rows.push(("mean".into(), mean));
+        let header: Vec<&str> = header.iter().map(String::as_str).collect();
+        let widen = |v: &str| format!("{v:>17}");
+        if markdown {
+            write_rows(out, &header, &rows, true)?;
+        } else {
+            let rows: Vec<(String, Vec<String>)> = rows.into_iter().map(|(l, v)| (l, v.iter().map(|x| widen(x)).collect())).collect();
+            let header: Vec<String> = header.iter().map(|h| widen(h)).collect();
+            write_rows(out, &header.iter().map(String::as_str).collect::<Vec<_>>(), &rows, false)?;
+        }
+    }
+    title(out, "other measures (mean of scenario rows)")?;
+    let mut rows = vec![other_row("model", &r.overall)];
+    rows.extend(r.baselines.iter().map(|(k, b)| other_row(k, &b.overall)));
+    write_rows(out, &["angle RMSE", "limits %", "jerk", "jerk gt", "key ±0.5s"], &rows, markdown)?;
+    for w in &r.warnings {
+        writeln!(out, "warning: {w}")?;
+    }
+    Ok(())
+}
+
+fn other_row(label: &str, s: &Summary) -> (String, Vec<String>) {
+    (
+        label.to_string(),
+        vec![f3(s.angle_rmse), format!("{:.2}", 100.0 * s.limit_share), format!("{:.2}", s.jerk_gen), format!("{:.2}", s.jerk_gt), format!("{:.2}", s.key_within_half_second)],
+    )
+}
+
+/// Per-sample rows as CSV (the model's measures, then S1/S2/S3 of each baseline).
+pub fn write_csv(out: &mut dyn Write, r: &Report) -> std::io::Result<()> {
+    let names: Vec<&String> = r.baselines.keys().collect();
+    write!(
+        out,
+        "name,scenario,performer,setup,split,frames,S1,S2_head,S2_lwrist,S2_rwrist,S2,S3_head,S3_lwrist,S3_rwrist,S3,key_gt,key_gen,angle_rmse,limit_share,jerk_gen,jerk_gt"
+    )?;
+    for n in &names {
+        write!(out, ",{n}_S1,{n}_S2,{n}_S3")?;
+    }
+    writeln!(out)?;
+    let opt = |v: Option<f64>| v.map(|x| format!("{x:.6}")).unwrap_or_default();
+    for s in &r.samples {
+        let c = &s.scores;
+        write!(
+            out,
+            "{},{},{},{},{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{},{},{:.6},{:.6},{},{}",
+            s.name,
+            s.scenario,
+            s.performer,
+            s.setup,
+            s.split,
+            s.frames,
+            c.s1,
+            c.s2_head,
+            c.s2_lwrist,
+            c.s2_rwrist,
+            c.s2,
+            c.s3_head,
+            c.s3_lwrist,
+            c.s3_rwrist,
+            c.s3,
+            c.key_gt,
+            c.key_gen,
+            c.angle_rmse,
+            c.limit_share,
+            opt(c.jerk_gen),
+            opt(c.jerk_gt)
+        )?;
+        for n in &names {
+            match s.baselines.get(*n) {
+                Some(b) => write!(out, ",{:.6},{:.6},{:.6}", b.s1, b.s2, b.s3)?,
+                None => write!(out, ",,,")?,
+            }
+        }
+        writeln!(out)?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::synthetic::SynthConfig;
+
+    #[test]
+    fn a_report_has_rows_per_scenario_and_baselines_and_writes_tables() {
+        let dev = Device::flex();
+        let data = Dataset::synthetic(&SynthConfig { seed: 9, per_scenario: 10, scenarios: vec![ScenarioId(1), ScenarioId(5)] }).unwrap();
+        let c = ModelConfig::paper(Variant::Full);
+        let g = Generator::new(&c, &dev);
+        let req = EvalRequest { dataset: &data, split: SplitChoice::Test, scenarios: vec![], baselines: Baseline::ALL.to_vec() };
+        let mut stages = 0;
+        let ev = evaluate(&g, &c, CheckpointInfo::default(), &req, &dev, |_| stages += 1);
+        let r = &ev.report;
+        assert!(stages > 0);
+        assert_eq!(r.scenarios.keys().cloned().collect::<Vec<_>>(), ["A001", "A005"]);
+        assert_eq!(r.baselines.len(), 3);
+        assert_eq!(r.samples.len(), select(&req).len());
+        assert!(r.samples.iter().all(|s| s.split == "test" && s.baselines.len() == 3));
+        let rows: Vec<&Summary> = r.scenarios.values().collect();
+        assert!((r.overall.s1 - (rows[0].s1 + rows[1].s1) / 2.0).abs() < 1e-12);
+        // Stand still scores S2 = S3 = 0 exactly where the ground truth does not move.
+        let still = &r.baselines["stand-still"].overall;
+        assert!(still.s1 > 0.0);
+        let json = serde_json::to_value(r).unwrap();
+        for key in ["S1", "S2", "S3", "S2_head", "S3_rwrist"] {
+            assert!(json["scenarios"]["A005"][key].is_number(), "{key}");
+            assert!(json["baselines"]["nearest-neighbour"]["overall"][key].is_number());
+        }
+        assert!(json["samples"][0]["name"].is_string());
+        assert!(json["samples"][0]["S1"].is_number());
+        let back: Report = serde_json::from_value(json).unwrap();
+        assert_eq!(&back, r);
+        let mut text = Vec::new();
+        write_tables(&mut text, r, false).unwrap();
+        let text = String::from_utf8(text).unwrap();
+        assert!(text.contains("A005 handshake") && text.contains("mean"), "{text}");
+        let mut csv = Vec::new();
+        write_csv(&mut csv, r).unwrap();
+        let csv = String::from_utf8(csv).unwrap();
+        assert_eq!(csv.lines().count(), r.samples.len() + 1);
+        let cols = csv.lines().next().unwrap().split(',').count();
+        assert!(csv.lines().all(|l| l.split(',').count() == cols));
+    }
+}

@@ -1,0 +1,125 @@
+//! `behave generate`, `behave eval` and `behave compare` end to end with the bundled checkpoint
+//! on the embedded synthetic set: outputs, their shapes, and one-line errors for bad input.
+
+use std::process::{Command, Output};
+
+fn behave(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_behave")).args(args).env("BURN_DEVICE", "flex").output().unwrap()
+}
+
+fn ok(o: &Output) -> String {
+    assert!(o.status.success(), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn fails_with(args: &[&str], needle: &str) {
+    let o = behave(args);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{args:?}: {stderr}");
+    assert!(stderr.contains(needle), "{args:?}: {stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "one line: {stderr}");
+}
+
+#[test]
+fn eval_writes_the_table_json_and_csv() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("report.json");
+    let csv = dir.path().join("samples.csv");
+    let out = ok(&behave(&["eval", "--quiet", "--json", json.to_str().unwrap(), "--csv", csv.to_str().unwrap()]));
+    for want in ["S1", "L wrist", "A005 handshake", "mean", "stand-still", "nearest-neighbour", "14 samples evaluated"] {
+        assert!(out.contains(want), "missing {want:?}:\n{out}");
+    }
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(r["split"], "test");
+    assert!(r["checkpoint"]["path"].as_str().unwrap().ends_with("full.ckpt"));
+    for sc in ["A001", "A002", "A005", "A006", "A008", "A010", "A011"] {
+        for k in ["S1", "S2", "S3", "S2_head", "S2_lwrist", "S2_rwrist", "S3_head", "S3_lwrist", "S3_rwrist"] {
+            assert!(r["scenarios"][sc][k].as_f64().is_some_and(f64::is_finite), "{sc} {k}");
+        }
+    }
+    for b in ["stand-still", "mean-behaviour", "nearest-neighbour"] {
+        assert!(r["baselines"][b]["overall"]["S2"].is_number(), "{b}");
+        assert!(r["baselines"][b]["scenarios"]["A005"]["S1"].is_number(), "{b}");
+    }
+    let samples = r["samples"].as_array().unwrap();
+    assert_eq!(samples.len(), 14);
+    assert!(samples.iter().all(|s| s["name"].is_string() && s["S1"].is_number() && s["key_gt"].is_u64()));
+    let csv = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(csv.lines().count(), 15);
+    assert!(csv.starts_with("name,scenario,performer,setup,split,frames,S1,"));
+
+    // The markdown form, one baseline, the training split of one scenario.
+    let md = ok(&behave(&["eval", "--quiet", "--markdown", "--baseline", "stand-still", "--split", "train", "--scenarios", "A002"]));
+    assert!(md.contains("| A002 stare |") && md.contains("stand-still") && !md.contains("nearest-neighbour"), "{md}");
+}
+
+#[test]
+fn generate_writes_json_and_csv_for_a_sample_and_for_a_user_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("gen.json");
+    let o = behave(&["generate", "--sample", "P010A005S001", "--out", json.to_str().unwrap()]);
+    ok(&o);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("real time"));
+    let g: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let frames = g["frames"].as_array().unwrap();
+    let truth = g["ground_truth"].as_array().unwrap();
+    assert_eq!(frames.len(), truth.len());
+    assert_eq!(frames[0]["angles"], truth[0]["angles"], "the first pose is the ground truth's");
+    assert_eq!(frames[0]["positions"].as_array().unwrap().len(), 9);
+    assert_eq!(g["layout"]["angle_names"][9], "RElbowRoll");
+    assert!(g["scores"]["S2"].is_number());
+    // Deterministic: the same command writes the same behaviour.
+    let again = dir.path().join("again.json");
+    ok(&behave(&["generate", "--sample", "P010A005S001", "--out", again.to_str().unwrap()]));
+    let g2: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&again).unwrap()).unwrap();
+    assert_eq!(g["frames"], g2["frames"]);
+
+    // A user file alone (written by `behave synth`), as CSV.
+    let data = dir.path().join("data");
+    ok(&behave(&["synth", "--out", data.to_str().unwrap(), "--per-scenario", "1", "--scenarios", "A005"]));
+    let user = std::fs::read_dir(&data).unwrap().map(|e| e.unwrap().path()).find(|p| p.file_name().unwrap().to_string_lossy().starts_with("C001")).unwrap();
+    let csv = dir.path().join("gen.csv");
+    ok(&behave(&["generate", "--user", user.to_str().unwrap(), "--out", csv.to_str().unwrap()]));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header = text.lines().next().unwrap();
+    assert!(header.starts_with("t,HipPitch,HeadPitch,") && header.ends_with("r_wrist_z"), "{header}");
+    let cols = header.split(',').count();
+    assert_eq!(cols, 1 + 10 + 1 + 27);
+    assert!(text.lines().skip(1).all(|l| l.split(',').count() == cols));
+    assert!(text.lines().count() > 20);
+}
+
+#[test]
+fn compare_reads_reports_and_writes_tables_and_charts() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("full.json");
+    ok(&behave(&["eval", "--quiet", "--json", a.to_str().unwrap()]));
+    let b = dir.path().join("full-stare-only.json");
+    ok(&behave(&["eval", "--quiet", "--scenarios", "A002", "--json", b.to_str().unwrap()]));
+    let out = dir.path().join("cmp");
+    let md = ok(&behave(&["compare", a.to_str().unwrap(), b.to_str().unwrap(), "--out", out.to_str().unwrap()]));
+    assert!(md.contains("| full |") && md.contains("| full-stare-only |"), "{md}");
+    for f in ["compare.md", "compare.json", "metrics.png"] {
+        assert!(out.join(f).metadata().unwrap().len() > 100, "{f}");
+    }
+}
+
+#[test]
+fn bad_input_is_a_one_line_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.json");
+    let o = out.to_str().unwrap();
+    fails_with(&["generate", "--sample", "P099A005S001", "--out", o], "no sample P099A005S001");
+    fails_with(&["generate", "--sample", "P010A005S001", "--out", dir.path().join("x.txt").to_str().unwrap()], ".json or .csv");
+    let truncated = dir.path().join("cut.ckpt");
+    let bytes = std::fs::read(behave::model::checkpoint::bundled_path()).unwrap();
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+    fails_with(&["eval", "--checkpoint", truncated.to_str().unwrap()], "truncated checkpoint");
+    fails_with(&["eval", "--scenarios", "A042"], "no samples");
+    let missing = dir.path().join("C001P001A005S001.joint");
+    fails_with(&["generate", "--user", missing.to_str().unwrap(), "--out", o], "C001P001A005S001.joint");
+    let not_report = dir.path().join("r.json");
+    std::fs::write(&not_report, "{\"x\": 1}").unwrap();
+    fails_with(&["compare", not_report.to_str().unwrap(), "--out", dir.path().join("c").to_str().unwrap()], "not a `behave eval --json` report");
+    assert!(!out.exists(), "nothing written on error");
+}

@@ -190,7 +190,7 @@ pub fn write(out: &Path, entries: &[Entry]) -> Result<Vec<PathBuf>, String> {
     };
     let panels = [bars("S1 (entire behaviour)", |s| s.s1), bars("S2 (key pose)", |s| s.s2), bars("S3 (final pose)", |s| s.s3)];
     let png = out.join("metrics.png");
-    plot::bar_panels(&png, &panels, (520, 420))?;
+    plot::bar_panels(&png, &panels, (560, 60 + 44 * (entries.len() as u32 + 3)))?;
     written.push(png);
 
     if has_logs {

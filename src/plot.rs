@@ -67,27 +67,29 @@ fn render(path: &Path, panels: usize, panel_size: (u32, u32), draw: impl FnOnce(
 pub fn bar_panels(path: &Path, panels: &[BarPanel], panel_size: (u32, u32)) -> Result<(), String> {
     render(path, panels.len(), panel_size, |areas| {
         for (panel, area) in panels.iter().zip(areas) {
+            // Horizontal bars, the first label on top: long labels fit on the left.
             let n = panel.bars.len().max(1);
-            let top = panel.bars.iter().map(|b| b.1).fold(0.0f64, f64::max).max(1e-6) * 1.15;
+            let right = panel.bars.iter().map(|b| b.1).fold(0.0f64, f64::max).max(1e-6) * 1.2;
+            let row = |i: usize| (n - 1 - i) as i32;
             let mut chart = ChartBuilder::on(area)
                 .caption(&panel.title, ("sans-serif", 22))
                 .margin(12)
-                .x_label_area_size(70)
-                .y_label_area_size(60)
-                .build_cartesian_2d((0..n as i32).into_segmented(), 0.0..top)
+                .x_label_area_size(40)
+                .y_label_area_size(130)
+                .build_cartesian_2d(0.0..right, (0..n as i32 - 1).into_segmented())
                 .map_err(draw_err)?;
             let labels: Vec<String> = panel.bars.iter().map(|b| b.0.clone()).collect();
             chart
                 .configure_mesh()
-                .disable_x_mesh()
-                .x_labels(n)
-                .x_label_style(("sans-serif", 14))
-                .x_label_formatter(&|v| match v {
-                    SegmentValue::CenterOf(i) => labels.get(*i as usize).cloned().unwrap_or_default(),
+                .disable_y_mesh()
+                .y_labels(n)
+                .y_label_style(("sans-serif", 15))
+                .y_label_formatter(&|v| match v {
+                    SegmentValue::CenterOf(r) => labels.get(n - 1 - *r as usize).cloned().unwrap_or_default(),
                     _ => String::new(),
                 })
-                .y_desc(&panel.y_label)
-                .y_label_formatter(&|v| format!("{v:.3}"))
+                .x_desc(&panel.y_label)
+                .x_label_formatter(&|v| format!("{v:.3}"))
                 .draw()
                 .map_err(draw_err)?;
             let mut colour = 0;
@@ -98,14 +100,11 @@ pub fn bar_panels(path: &Path, panels: &[BarPanel], panel_size: (u32, u32)) -> R
                     colour += 1;
                     PALETTE[(colour - 1) % PALETTE.len()]
                 };
+                let mut bar = Rectangle::new([(0.0, SegmentValue::Exact(row(i))), (*v, SegmentValue::Exact(row(i) + 1))], c.filled());
+                bar.set_margin(5, 5, 0, 0);
+                chart.draw_series(std::iter::once(bar)).map_err(draw_err)?;
                 chart
-                    .draw_series(std::iter::once(Rectangle::new(
-                        [(SegmentValue::Exact(i as i32), 0.0), (SegmentValue::Exact(i as i32 + 1), *v)],
-                        c.filled(),
-                    )))
-                    .map_err(draw_err)?;
-                chart
-                    .draw_series(std::iter::once(Text::new(format!("{v:.3}"), (SegmentValue::CenterOf(i as i32), *v + top * 0.02), ("sans-serif", 13))))
+                    .draw_series(std::iter::once(Text::new(format!(" {v:.3}"), (*v, SegmentValue::CenterOf(row(i))), ("sans-serif", 14))))
                     .map_err(draw_err)?;
             }
         }
@@ -140,6 +139,7 @@ pub fn line_panels(path: &Path, panels: &[LinePanel], panel_size: (u32, u32)) ->
             chart
                 .configure_mesh()
                 .x_desc(&panel.x_label)
+                .x_label_formatter(&|v| format!("{v:.0}"))
                 .y_desc(&panel.y_label)
                 .y_label_formatter(&|v| format!("{v:.3}"))
                 .draw()
@@ -155,6 +155,7 @@ pub fn line_panels(path: &Path, panels: &[LinePanel], panel_size: (u32, u32)) ->
             if !panel.lines.is_empty() {
                 chart
                     .configure_series_labels()
+                    .position(SeriesLabelPosition::UpperRight)
                     .background_style(WHITE.mix(0.85))
                     .border_style(BLACK)
                     .label_font(("sans-serif", 14))

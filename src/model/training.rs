@@ -256,10 +256,16 @@ impl Trainer {
         Ok(t)
     }
 
-    /// Takes the generator (and the discriminator, when the file has one) of a checkpoint of the
-    /// same model; the optimizers and the epoch stay fresh.
+    /// Takes the generator (and the discriminator, when the file has one) of a checkpoint with
+    /// the same sizes; the optimizers and the epoch stay fresh. The checkpoint may be of another
+    /// variant with the same pose encodings (e.g. a *no-gan* generator to start *full* GAN
+    /// training from, as GANs are often pretrained).
     pub fn init_from(&mut self, path: &Path) -> Result<(), TrainError> {
-        let ck = checkpoint::load(path, &self.train_device, Some(&self.model))?;
+        let theirs = checkpoint::read_header(path)?.model.variant;
+        let same_encodings = theirs.user_encoding() == self.model.variant.user_encoding()
+            && theirs.robot_encoding() == self.model.variant.robot_encoding();
+        let expect = if same_encodings { ModelConfig { variant: theirs, ..self.model } } else { self.model };
+        let ck = checkpoint::load(path, &self.train_device, Some(&expect))?;
         self.generator = ck.generator;
         if let (Some(d), true) = (ck.discriminator, self.discriminator.is_some()) {
             self.discriminator = Some(d);

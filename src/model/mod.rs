@@ -33,8 +33,12 @@ pub enum Variant {
     /// The generator alone, trained on the MSE term only.
     NoGan,
     /// The user pose as raw 3D coordinates (27) instead of bone vectors.
+    #[serde(rename = "user-3d", alias = "user3d")]
+    #[value(name = "user-3d", alias = "user3d")]
     User3d,
     /// The robot pose as 3D bone vectors (24) instead of Pepper angles.
+    #[serde(rename = "robot-3d", alias = "robot3d")]
+    #[value(name = "robot-3d", alias = "robot3d")]
     Robot3d,
 }
 
@@ -154,6 +158,19 @@ impl ModelConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn variant_names_agree_on_the_command_line_in_files_and_in_print() {
+        use clap::ValueEnum;
+        for v in Variant::ALL {
+            assert_eq!(serde_json::to_value(v).unwrap(), v.name(), "serde");
+            assert_eq!(Variant::from_str(v.name(), false).unwrap(), v, "clap");
+            assert_eq!(v.to_string(), v.name());
+        }
+        // Files written before the names were fixed still load.
+        assert_eq!(serde_json::from_str::<Variant>("\"user3d\"").unwrap(), Variant::User3d);
+        assert_eq!(Variant::from_str("robot3d", false).unwrap(), Variant::Robot3d);
+    }
 
     #[test]
     fn variants_choose_their_pose_sizes() {

@@ -18,11 +18,11 @@ use crate::data::SampleId;
 use crate::eval::{CheckpointInfo, EvalRequest, SplitChoice, Stage};
 use crate::generate::Behaviour;
 use crate::generate::baselines::Baseline;
-use crate::model::batch::WindowSet;
 use crate::model::checkpoint::{self, Checkpoint};
-use crate::model::checkpoint::DataSummary;
 use crate::model::training::{self, Preset, Progress, Run, TrainConfig, Trainer};
 use crate::model::{Backend, ModelConfig, Variant};
+
+mod view;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -170,7 +170,18 @@ in grey) and, when training logs exist (the train.jsonl beside each checkpoint, 
         /// Print JSON.
         #[arg(long)]
         json: bool,
+        /// Time the 3D viewport's offscreen render instead (1280×720, all three figures).
+        #[arg(long)]
+        render: bool,
     },
+    /// Open the workbench window: samples, 3D viewport, timeline, plots, training.
+    #[command(long_about = "Open the workbench window on a dataset folder (default: the embedded synthetic set) with a \
+checkpoint (default: the bundled one): sample browser with S1-S3 per sample, 3D viewport of the user, the ground-truth \
+and the generated Pepper behaviour, timeline with key poses, plots, and training on the GPU.\n\n\
+--screenshot F.png saves the window once everything is loaded and drawn, then exits (works under Xvfb).")]
+    View(view::ViewArgs),
+    /// Render the 3D viewport of one sample to PNG, headless (offscreen wgpu).
+    Render(view::RenderArgs),
     /// Inspect a dataset.
     Data {
         #[command(subcommand)]
@@ -288,7 +299,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Data { command: DataCommand::Stats { data, json } } => stats(data.as_deref(), json),
         Command::Features { user, robot, body } => features(user, robot, body),
         Command::Train(args) => train(args),
-        Command::Bench { backend, iters, json } => bench(backend, iters, json),
+        Command::Bench { render: true, iters, json, .. } => view::bench_render(iters.max(10), [1280, 720], json),
+        Command::Bench { backend, iters, json, .. } => bench(backend, iters, json),
         Command::Generate { checkpoint, sample, data, user, out, backend } => generate(checkpoint, sample, data, user, &out, backend),
         Command::Eval { checkpoint, data, split, scenarios, baseline, no_baselines, json, csv, markdown, backend, quiet } => {
             let baselines = if no_baselines { Vec::new() } else if baseline.is_empty() { Baseline::ALL.to_vec() } else { baseline };
@@ -296,6 +308,8 @@ pub fn run(cli: Cli) -> Result<()> {
             eval(opts)
         }
         Command::Compare { inputs, data, split, out, logs, backend, quiet } => compare(CompareArgs { inputs, data, split, out, logs, backend, quiet }),
+        Command::View(a) => view::view(a),
+        Command::Render(a) => view::render(a),
     }
 }
 
@@ -447,20 +461,8 @@ fn train(args: TrainArgs) -> Result<()> {
             bail!("{}: no samples of scenario(s) {}", dataset.describe(), args.scenarios.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "));
         }
     }
-    let sides = dataset.splits();
-    let pick = |side| dataset.samples.iter().zip(&sides).filter(move |(_, s)| **s == side).map(|(d, _)| &d.features);
-    let train_set = WindowSet::new(pick(crate::data::windows::SplitSide::Train), &model);
-    let test_set = WindowSet::new(pick(crate::data::windows::SplitSide::Test), &model);
-    let mut scenarios: Vec<String> = dataset.samples.iter().map(|s| s.id.scenario.to_string()).collect();
-    scenarios.dedup();
-    let data = DataSummary {
-        dataset: dataset.describe(),
-        scenarios,
-        train_samples: train_set.samples(),
-        train_windows: train_set.len(),
-        test_samples: test_set.samples(),
-        test_windows: test_set.len(),
-    };
+    let prepared = crate::model::job::TrainingData::new(&dataset, &model);
+    let (train_set, test_set, data) = (&prepared.train, &prepared.test, prepared.summary.clone());
     let last = args.out.join("last.ckpt");
     let mut trainer = if args.resume {
         let header = crate::model::checkpoint::read_header(&last)?;
@@ -514,19 +516,15 @@ fn train(args: TrainArgs) -> Result<()> {
     );
     let epochs = trainer.config.epochs;
     // The paper's model selection: S1 + S2 + S3 of closed-loop generation on the test samples.
-    let test_features: Vec<&extraction::Features> = pick(crate::data::windows::SplitSide::Test).collect();
     let select_device = trainer.device.clone();
-    let select = |g: &crate::model::network::Generator| {
-        let s = crate::eval::selection_summary(g, &model, &test_features, &select_device);
-        [s.s1, s.s2, s.s3]
-    };
+    let select = |g: &crate::model::network::Generator| prepared.selection(g, &model, &select_device);
     let run = Run {
-        train: &train_set,
-        test: &test_set,
+        train: train_set,
+        test: test_set,
         data,
         out: &args.out,
         stop: &STOP,
-        select: (!test_features.is_empty()).then_some(&select as &dyn Fn(&crate::model::network::Generator) -> [f64; 3]),
+        select: (!prepared.test_features.is_empty()).then_some(&select as &dyn Fn(&crate::model::network::Generator) -> [f64; 3]),
     };
     let result = training::train(&mut trainer, run, |p| match p {
         Progress::Start { epoch, epochs, batches } => {

@@ -11,16 +11,22 @@
 //! - [`metrics`]: key poses, S1–S3 and the other measures, as pure functions;
 //! - [`eval`]: a checkpoint evaluated on a dataset (the paper's Table 3, with baselines);
 //! - [`compare`] and [`plot`]: comparisons of several checkpoints, as markdown and PNG charts;
+//! - [`inspect`]: what the workbench shows of a sample (user skeleton, behaviours, curves);
+//! - [`render`]: the 3D viewport, rendered offscreen with wgpu (window, tests and PNG alike);
+//! - [`app`]: the workbench window (egui), which only shows and asks;
 //! - [`cli`]: the `behave` command line.
 
+pub mod app;
 pub mod cli;
 pub mod compare;
 pub mod data;
 pub mod eval;
 pub mod fsutil;
 pub mod generate;
+pub mod inspect;
 pub mod metrics;
 pub mod model;
 pub mod plot;
+pub mod render;
 pub mod rng;
 pub mod robot;

@@ -14,6 +14,7 @@ pub mod bench;
 pub mod checkpoint;
 pub mod lstm;
 pub mod network;
+pub mod job;
 pub mod training;
 
 use std::fmt;

@@ -286,30 +286,66 @@ impl PepperAngles {
     /// to the trunk; the shoulders sit on the leaning trunk; arm directions follow the arm
     /// angles in the body frame (the frame they were measured in).
     pub fn forward_kinematics(&self) -> UpperBody {
-        use link::*;
+        self.forward_kinematics_with(&Links::PAPER)
+    }
+
+    /// Forward kinematics with other link lengths (the workbench's Pepper body uses
+    /// [`Links::PEPPER`]); the same chain as [`Self::forward_kinematics`].
+    pub fn forward_kinematics_with(&self, links: &Links) -> UpperBody {
         let hip = self.get(PepperJoint::HipPitch);
         let trunk = DVec3::new(0.0, hip.cos(), hip.sin());
         let head_lean = hip - self.get(PepperJoint::HeadPitch);
         let head = DVec3::new(0.0, head_lean.cos(), head_lean.sin());
-        let spine = trunk * TORSO_TO_SPINE_SHOULDER;
-        let l_shoulder = spine - DVec3::X * SPINE_SHOULDER_TO_SHOULDER;
-        let r_shoulder = spine + DVec3::X * SPINE_SHOULDER_TO_SHOULDER;
+        let spine = trunk * links.trunk;
+        let l_shoulder = spine - DVec3::X * links.shoulder;
+        let r_shoulder = spine + DVec3::X * links.shoulder;
         let (lu, lf) = self.arm(Side::Left).directions();
         let (ru, rf) = self.arm(Side::Right).directions();
-        let l_elbow = l_shoulder + lu * UPPER_ARM;
-        let r_elbow = r_shoulder + ru * UPPER_ARM;
+        let l_elbow = l_shoulder + lu * links.upper_arm;
+        let r_elbow = r_shoulder + ru * links.upper_arm;
         UpperBody([
             DVec3::ZERO,
             spine,
-            spine + head * SPINE_SHOULDER_TO_HEAD,
+            spine + head * links.head,
             l_shoulder,
             l_elbow,
-            l_elbow + lf * FOREARM,
+            l_elbow + lf * links.forearm,
             r_shoulder,
             r_elbow,
-            r_elbow + rf * FOREARM,
+            r_elbow + rf * links.forearm,
         ])
     }
+}
+
+/// Link lengths of a kinematic chain (metres).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Links {
+    /// Torso (hip) → spine shoulder (the neck joint).
+    pub trunk: f64,
+    /// Spine shoulder → head centre.
+    pub head: f64,
+    /// Spine shoulder → each shoulder, sideways.
+    pub shoulder: f64,
+    pub upper_arm: f64,
+    /// Elbow → wrist.
+    pub forearm: f64,
+}
+
+impl Links {
+    /// The paper's lengths: what the metrics use.
+    pub const PAPER: Links = Links {
+        trunk: link::TORSO_TO_SPINE_SHOULDER,
+        head: link::SPINE_SHOULDER_TO_HEAD,
+        shoulder: link::SPINE_SHOULDER_TO_SHOULDER,
+        upper_arm: link::UPPER_ARM,
+        forearm: link::FOREARM,
+    };
+
+    /// Pepper's proportions, approximately, from the joint offsets of `ros-naoqi/pepper_robot`'s
+    /// URDF (Apache-2.0): shoulder pitch 0.150 m to the side of the trunk axis, elbow 0.181 m
+    /// down the upper arm, wrist 0.150 m down the forearm, the neck about 0.33 m above the hip
+    /// pitch joint. For drawing only.
+    pub const PEPPER: Links = Links { trunk: 0.33, head: 0.17, shoulder: 0.150, upper_arm: 0.181, forearm: 0.150 };
 }
 
 /// The *robot-3d* pose: the responder's eight unit bone vectors in its body frame (24 values).

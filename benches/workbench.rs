@@ -1,0 +1,59 @@
+//! Whole UI frames of the workbench (egui pass with the 3D viewport and the plots, then egui's
+//! wgpu render of the window), driven by egui_kittest on whatever adapter it picks (lavapipe on
+//! a machine without a GPU): while playing a sample, then while training runs in the
+//! background. `cargo bench --bench workbench`; prints medians in ms.
+
+use std::time::{Duration, Instant};
+
+use behave::app::{Startup, Workbench};
+use eframe::egui;
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+
+fn frames(h: &mut Harness<'static, Workbench>, n: usize) -> (f64, f64) {
+    let mut t: Vec<f64> = (0..n)
+        .map(|_| {
+            let s = Instant::now();
+            h.step();
+            h.render().expect("render");
+            s.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    (t[n / 2], t[n * 9 / 10])
+}
+
+fn main() {
+    let frames_n: usize = std::env::var("BEHAVE_BENCH_FRAMES").ok().and_then(|v| v.parse().ok()).unwrap_or(40);
+    let mut h = Harness::builder().with_size(egui::vec2(1600.0, 1000.0)).wgpu().build_eframe(|cc| Workbench::new(cc, Startup::default()));
+    let started = Instant::now();
+    while !(h.state().is_ready() && h.state().evaluation.is_some()) {
+        assert!(started.elapsed() < Duration::from_secs(300), "not ready: {:?}", h.state().messages);
+        h.step();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    h.get_by_label("Play").click();
+    h.step();
+    let (median, p90) = frames(&mut h, frames_n);
+    let viewport: Vec<f64> = {
+        let mut v: Vec<f64> = h.state().viewport.render_ms.iter().copied().collect();
+        v.sort_by(f64::total_cmp);
+        v
+    };
+    println!("ui frame while playing (1600×1000): median {median:.1} ms, p90 {p90:.1} ms over {frames_n} frames");
+    println!("  of which the viewport's render submission: median {:.1} ms", viewport[viewport.len() / 2]);
+
+    h.get_by_label("Training").click();
+    h.step();
+    h.get_by_label("Start training").click();
+    h.step();
+    // Let the training thread get going (first batches, wgpu warm-up).
+    let warm = Instant::now();
+    while warm.elapsed() < Duration::from_secs(20) {
+        h.step();
+    }
+    let (median, p90) = frames(&mut h, frames_n);
+    println!("ui frame while training in the background: median {median:.1} ms, p90 {p90:.1} ms over {frames_n} frames");
+    h.get_by_label("Cancel training").click();
+    h.step();
+}

@@ -1,0 +1,179 @@
+//! The sample browser: every sample with its scenario, performer, setup, length, split and
+//! S1/S2/S3, sortable by any column and filtered by scenario and text.
+
+use eframe::egui;
+
+use crate::data::{Dataset, ScenarioId};
+use crate::eval::Evaluation;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Column {
+    Name,
+    Scenario,
+    Performer,
+    Length,
+    S1,
+    S2,
+    S3,
+}
+
+pub struct Browser {
+    pub filter: String,
+    pub scenario: Option<ScenarioId>,
+    pub sort: Column,
+    pub ascending: bool,
+    /// Rows in display order (dataset indices), rebuilt when something changes.
+    rows: Option<Vec<usize>>,
+    key: (String, Option<ScenarioId>, Column, bool),
+}
+
+impl Default for Browser {
+    fn default() -> Self {
+        Browser { filter: String::new(), scenario: None, sort: Column::Name, ascending: true, rows: None, key: (String::new(), None, Column::Name, true) }
+    }
+}
+
+/// One row's values.
+struct Row {
+    name: String,
+    scenario: ScenarioId,
+    performer: u16,
+    setup: u16,
+    seconds: f64,
+    split: &'static str,
+    s: Option<[f64; 3]>,
+}
+
+fn row(data: &Dataset, eval: Option<&Evaluation>, result_of: &[Option<usize>], sides: &[crate::data::windows::SplitSide], i: usize) -> Row {
+    let s = &data.samples[i];
+    let scores = result_of.get(i).copied().flatten().and_then(|r| eval.map(|e| e.results[r].scores));
+    Row {
+        name: s.id.to_string(),
+        scenario: s.id.scenario,
+        performer: s.id.performer,
+        setup: s.id.setup,
+        seconds: s.features.len() as f64 / crate::data::extraction::MODEL_HZ as f64,
+        split: sides.get(i).map_or("", |x| x.name()),
+        s: scores.map(|x| [x.s1, x.s2, x.s3]),
+    }
+}
+
+impl Browser {
+    /// The data or the scores changed: rebuild the rows.
+    pub fn invalidate(&mut self) {
+        self.rows = None;
+    }
+
+    /// Draws the browser; returns the sample the user picked.
+    pub fn ui(&mut self, ui: &mut egui::Ui, data: Option<&Dataset>, eval: Option<&Evaluation>, result_of: &[Option<usize>], selected: Option<usize>) -> Option<usize> {
+        ui.heading("Samples");
+        let Some(data) = data else {
+            ui.label("No dataset loaded.");
+            return None;
+        };
+        let mut scenarios: Vec<ScenarioId> = data.samples.iter().map(|s| s.id.scenario).collect();
+        scenarios.sort();
+        scenarios.dedup();
+        ui.horizontal(|ui| {
+            ui.label("Scenario");
+            egui::ComboBox::from_id_salt("scenario filter")
+                .selected_text(self.scenario.map_or("all".to_string(), |s| s.to_string()))
+                .show_ui(ui, |ui| {
+                    ui.selectable_value(&mut self.scenario, None, "all");
+                    for s in &scenarios {
+                        ui.selectable_value(&mut self.scenario, Some(*s), s.label());
+                    }
+                });
+        });
+        ui.horizontal(|ui| {
+            ui.label("Find");
+            ui.add(egui::TextEdit::singleline(&mut self.filter).hint_text("e.g. P003 or A005").desired_width(150.0));
+            if !self.filter.is_empty() && ui.small_button("Clear").clicked() {
+                self.filter.clear();
+            }
+        });
+        let sides = data.splits();
+        let key = (self.filter.clone(), self.scenario, self.sort, self.ascending);
+        if self.rows.is_none() || key != self.key {
+            self.key = key;
+            let needle = self.filter.to_ascii_lowercase();
+            let mut rows: Vec<(usize, Row)> = (0..data.samples.len())
+                .map(|i| (i, row(data, eval, result_of, &sides, i)))
+                .filter(|(_, r)| self.scenario.is_none_or(|s| s == r.scenario))
+                .filter(|(_, r)| needle.is_empty() || r.name.to_ascii_lowercase().contains(&needle) || r.scenario.label().to_ascii_lowercase().contains(&needle))
+                .collect();
+            let f = |r: &Row| -> f64 {
+                match self.sort {
+                    Column::S1 => r.s.map_or(f64::INFINITY, |s| s[0]),
+                    Column::S2 => r.s.map_or(f64::INFINITY, |s| s[1]),
+                    Column::S3 => r.s.map_or(f64::INFINITY, |s| s[2]),
+                    Column::Length => r.seconds,
+                    Column::Performer => r.performer as f64,
+                    Column::Scenario => r.scenario.0 as f64,
+                    Column::Name => 0.0,
+                }
+            };
+            rows.sort_by(|(ia, a), (ib, b)| {
+                let o = f(a).total_cmp(&f(b)).then_with(|| data.samples[*ia].id.cmp(&data.samples[*ib].id));
+                if self.ascending { o } else { o.reverse() }
+            });
+            self.rows = Some(rows.into_iter().map(|(i, _)| i).collect());
+        }
+        let rows = self.rows.clone().unwrap_or_default();
+        ui.label(format!("{} of {} samples", rows.len(), data.samples.len()));
+        let mut picked = None;
+        egui::ScrollArea::both().auto_shrink([false, false]).show(ui, |ui| {
+            egui::Grid::new("samples").striped(true).num_columns(8).spacing([10.0, 3.0]).show(ui, |ui| {
+                for (col, title) in [
+                    (Column::Name, "Sample"),
+                    (Column::Scenario, "Scen."),
+                    (Column::Performer, "Perf."),
+                    (Column::Length, "Len s"),
+                ] {
+                    self.header(ui, col, title);
+                }
+                ui.strong("Split");
+                for (col, title) in [(Column::S1, "S1"), (Column::S2, "S2"), (Column::S3, "S3")] {
+                    self.header(ui, col, title);
+                }
+                ui.end_row();
+                for &i in &rows {
+                    let r = row(data, eval, result_of, &sides, i);
+                    if ui.selectable_label(selected == Some(i), r.name.as_str()).on_hover_text(r.scenario.label()).clicked() {
+                        picked = Some(i);
+                    }
+                    ui.label(r.scenario.to_string());
+                    ui.label(format!("{}", r.performer));
+                    ui.label(format!("{:.1}", r.seconds)).on_hover_text(format!("setup {}", r.setup));
+                    ui.label(r.split);
+                    match r.s {
+                        Some(s) => {
+                            for v in s {
+                                ui.monospace(format!("{v:.3}"));
+                            }
+                        }
+                        None => {
+                            for _ in 0..3 {
+                                ui.weak("–");
+                            }
+                        }
+                    }
+                    ui.end_row();
+                }
+            });
+        });
+        picked
+    }
+
+    fn header(&mut self, ui: &mut egui::Ui, col: Column, title: &str) {
+        let arrow = if self.sort == col { if self.ascending { " ⏶" } else { " ⏷" } } else { "" };
+        if ui.add(egui::Button::new(egui::RichText::new(format!("{title}{arrow}")).strong()).frame(false)).on_hover_text("Sort by this column").clicked() {
+            if self.sort == col {
+                self.ascending = !self.ascending;
+            } else {
+                self.sort = col;
+                self.ascending = true;
+            }
+        }
+    }
+}

@@ -1,0 +1,657 @@
+//! The workbench window (eframe/egui on wgpu): sample browser, 3D viewport, timeline, plots
+//! and training. It only shows and asks: loading, generation, metrics, rendering and training
+//! are the library's; long work runs on threads that report back through one channel.
+
+mod browser;
+pub mod dialogs;
+mod plots;
+pub mod settings;
+pub mod timeline;
+mod train;
+mod viewport;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::mpsc::{Receiver, Sender, channel};
+
+use eframe::egui;
+
+use crate::data::Dataset;
+use crate::eval::{Evaluation, Stage};
+use crate::generate::Behaviour;
+use crate::inspect::{self, LoadedModel};
+use crate::metrics::Scores;
+use crate::render::scene::UserSkeleton;
+use dialogs::{Dialogs, NativeDialogs, Pick};
+use settings::Settings;
+use timeline::Playback;
+
+/// How the window starts.
+#[derive(Default)]
+pub struct Startup {
+    /// A dataset folder; `None`: the embedded synthetic set.
+    pub data: Option<PathBuf>,
+    /// A checkpoint; `None`: the bundled one.
+    pub checkpoint: Option<PathBuf>,
+    /// Select this sample once loaded (its name, e.g. `P001A005S001`).
+    pub sample: Option<String>,
+    /// Then go to this frame (10 Hz); `None`: the generated key pose.
+    pub frame: Option<usize>,
+    /// Save a screenshot of the window here once everything is loaded and drawn, then close.
+    pub screenshot: Option<PathBuf>,
+    /// Where settings live; `None`: not remembered (tests).
+    pub settings_path: Option<PathBuf>,
+    /// File dialogs; `None`: the system's.
+    pub dialogs: Option<Arc<dyn Dialogs>>,
+}
+
+/// Everything background work reports.
+enum Msg {
+    Dataset(Result<Arc<Dataset>, String>),
+    Model(Result<Arc<LoadedModel>, String>),
+    Progress(u64, Stage),
+    Evaluated(u64, Arc<Evaluation>),
+    Baselines(u64, Arc<Evaluation>),
+    User(u64, usize, Result<Vec<Option<UserSkeleton>>, String>),
+    Picked(Pick, Option<PathBuf>),
+    Train(train::TrainMsg),
+    Screenshot(Arc<egui::ColorImage>),
+}
+
+/// The sample on screen.
+pub struct Current {
+    pub index: usize,
+    pub name: String,
+    pub ground_truth: Behaviour,
+    pub generated: Option<Behaviour>,
+    pub scores: Option<Scores>,
+    /// None until read (a folder's raw frames are read again in the background).
+    pub user: Option<Vec<Option<UserSkeleton>>>,
+}
+
+/// The workbench app.
+pub struct Workbench {
+    tx: Sender<Msg>,
+    rx: Receiver<Msg>,
+    ctx: egui::Context,
+    dialogs: Arc<dyn Dialogs>,
+    settings: Settings,
+    settings_path: Option<PathBuf>,
+
+    pub dataset: Option<Arc<Dataset>>,
+    dataset_loading: bool,
+    pub model: Option<Arc<LoadedModel>>,
+    model_loading: bool,
+    /// Bumped whenever the dataset or the model changes: results of older work are dropped.
+    generation: u64,
+    pub evaluation: Option<Arc<Evaluation>>,
+    /// The evaluation again, with the baselines (slower; it follows the first).
+    pub baselines: Option<Arc<Evaluation>>,
+    eval_progress: Option<Stage>,
+    /// Dataset sample index → index into the evaluation's results.
+    result_of: Vec<Option<usize>>,
+
+    pub current: Option<Current>,
+    pub playback: Playback,
+    browser: browser::Browser,
+    pub viewport: viewport::Viewport,
+    plots_tab: plots::Tab,
+    training: train::TrainPanel,
+
+    pending_sample: Option<String>,
+    pending_frame: Option<usize>,
+    screenshot: Option<PathBuf>,
+    screenshot_requested: bool,
+    frames_drawn: u64,
+    /// Errors and notes shown in the status bar (newest last).
+    pub messages: Vec<String>,
+}
+
+impl Workbench {
+    pub fn new(cc: &eframe::CreationContext<'_>, startup: Startup) -> Workbench {
+        let (tx, rx) = channel();
+        let (settings, note) = match &startup.settings_path {
+            Some(p) => Settings::load(p),
+            None => (Settings::default(), None),
+        };
+        let viewport = viewport::Viewport::new(cc.wgpu_render_state.as_ref(), &settings);
+        let mut app = Workbench {
+            tx,
+            rx,
+            ctx: cc.egui_ctx.clone(),
+            dialogs: startup.dialogs.clone().unwrap_or_else(|| Arc::new(NativeDialogs)),
+            playback: Playback::new(0, settings.speed, settings.looping),
+            settings,
+            settings_path: startup.settings_path.clone(),
+            dataset: None,
+            dataset_loading: false,
+            model: None,
+            model_loading: false,
+            generation: 0,
+            evaluation: None,
+            baselines: None,
+            eval_progress: None,
+            result_of: Vec::new(),
+            current: None,
+            browser: browser::Browser::default(),
+            viewport,
+            plots_tab: plots::Tab::Sample,
+            training: train::TrainPanel::default(),
+            pending_sample: startup.sample.clone(),
+            pending_frame: startup.frame,
+            screenshot: startup.screenshot.clone(),
+            screenshot_requested: false,
+            frames_drawn: 0,
+            messages: note.into_iter().collect(),
+        };
+        if app.viewport.error.is_some() {
+            app.messages.extend(app.viewport.error.clone());
+        }
+        app.open_data(startup.data.clone());
+        let ck = startup.checkpoint.clone().unwrap_or_else(crate::model::checkpoint::bundled_path);
+        app.open_checkpoint(ck);
+        app
+    }
+
+    /// Nothing loading or evaluating (the baselines may still be running): what tests wait for.
+    pub fn is_ready(&self) -> bool {
+        !self.dataset_loading
+            && !self.model_loading
+            && self.eval_progress.is_none()
+            && self.current.as_ref().is_none_or(|c| c.user.is_some())
+            && (self.model.is_none() || self.evaluation.is_some())
+    }
+
+    pub fn sample_names(&self) -> Vec<String> {
+        self.dataset.iter().flat_map(|d| d.samples.iter().map(|s| s.id.to_string())).collect()
+    }
+
+    fn spawn(&self, f: impl FnOnce(&Sender<Msg>) + Send + 'static) {
+        let tx = self.tx.clone();
+        let ctx = self.ctx.clone();
+        std::thread::spawn(move || {
+            f(&tx);
+            ctx.request_repaint();
+        });
+    }
+
+    fn ask(&self, what: Pick, start: Option<PathBuf>) {
+        let dialogs = self.dialogs.clone();
+        self.spawn(move |tx| {
+            let answer = dialogs.pick(what, start);
+            let _ = tx.send(Msg::Picked(what, answer));
+        });
+    }
+
+    /// Loads a dataset folder (or the embedded set) in the background.
+    pub fn open_data(&mut self, dir: Option<PathBuf>) {
+        self.dataset_loading = true;
+        if let Some(d) = &dir {
+            Settings::remember(&mut self.settings.recent_data, d);
+            self.save_settings();
+        }
+        self.spawn(move |tx| {
+            let r = Dataset::open(dir.as_deref()).map(Arc::new).map_err(|e| e.to_string());
+            let _ = tx.send(Msg::Dataset(r));
+        });
+    }
+
+    /// Loads a checkpoint in the background (on the CPU backend: the window generates there).
+    pub fn open_checkpoint(&mut self, path: PathBuf) {
+        self.model_loading = true;
+        if path != crate::model::checkpoint::bundled_path() {
+            Settings::remember(&mut self.settings.recent_checkpoints, &path);
+            self.save_settings();
+        }
+        self.spawn(move |tx| {
+            let r = LoadedModel::load(&path, &burn::tensor::Device::flex()).map(Arc::new).map_err(|e| e.to_string());
+            let _ = tx.send(Msg::Model(r));
+        });
+    }
+
+    /// Generation and metrics for every sample, then again with the baselines.
+    fn evaluate(&mut self) {
+        self.generation += 1;
+        self.evaluation = None;
+        self.baselines = None;
+        self.result_of.clear();
+        let (Some(model), Some(data)) = (self.model.clone(), self.dataset.clone()) else {
+            self.eval_progress = None;
+            return;
+        };
+        self.eval_progress = Some(Stage::Generating { done: 0, total: data.samples.len() });
+        let generation = self.generation;
+        let ctx = self.ctx.clone();
+        self.spawn(move |tx| {
+            let device = burn::tensor::Device::flex();
+            let req = crate::eval::EvalRequest { dataset: &data, split: crate::eval::SplitChoice::All, scenarios: Vec::new(), baselines: Vec::new() };
+            let ck = &model.checkpoint;
+            let e = crate::eval::evaluate(&ck.generator, &ck.header.model, model.info(), &req, &device, |s| {
+                let _ = tx.send(Msg::Progress(generation, s));
+                ctx.request_repaint();
+            });
+            let _ = tx.send(Msg::Evaluated(generation, Arc::new(e)));
+            ctx.request_repaint();
+            let with = inspect::evaluate_all(&model, &data, &device, |_| {});
+            let _ = tx.send(Msg::Baselines(generation, Arc::new(with)));
+        });
+    }
+
+    /// Shows sample `index` of the dataset.
+    pub fn select(&mut self, index: usize) {
+        let Some(data) = self.dataset.clone() else { return };
+        let Some(s) = data.samples.get(index) else { return };
+        let result = self.result_of.get(index).copied().flatten().and_then(|r| self.evaluation.as_ref().map(|e| &e.results[r]));
+        let current = Current {
+            index,
+            name: s.id.to_string(),
+            ground_truth: result.map(|r| r.ground_truth.clone()).unwrap_or_else(|| Behaviour::ground_truth(&s.features)),
+            generated: result.map(|r| r.generated.clone()),
+            scores: result.map(|r| r.scores),
+            user: None,
+        };
+        let frames = current.ground_truth.len();
+        let same = self.current.as_ref().is_some_and(|c| c.index == index);
+        let keep_time = same.then(|| self.playback.time);
+        self.playback = Playback { time: keep_time.unwrap_or(0.0), frames, playing: self.playback.playing && same, ..self.playback.clone() };
+        let user = if same { self.current.take().and_then(|c| c.user) } else { None };
+        self.current = Some(Current { user, ..current });
+        if self.current.as_ref().is_some_and(|c| c.user.is_none()) {
+            let generation = self.generation;
+            self.spawn(move |tx| {
+                let u = inspect::user_frames(&data, index, frames).map_err(|e| e.to_string());
+                let _ = tx.send(Msg::User(generation, index, u));
+            });
+        }
+    }
+
+    pub fn select_by_name(&mut self, name: &str) -> bool {
+        let found = self.dataset.as_ref().and_then(|d| d.samples.iter().position(|s| s.id.to_string() == name));
+        if let Some(i) = found {
+            self.select(i);
+        }
+        found.is_some()
+    }
+
+    pub fn key_poses(&self) -> (Option<usize>, Option<usize>) {
+        match self.current.as_ref().and_then(|c| c.scores) {
+            Some(s) => (Some(s.key_gt), Some(s.key_gen)),
+            None => (self.current.as_ref().and_then(|c| crate::metrics::key_pose(&c.ground_truth.positions).ok()), None),
+        }
+    }
+
+    fn save_settings(&mut self) {
+        self.settings.view = self.viewport.options;
+        self.settings.camera = self.viewport.camera.into();
+        self.settings.speed = self.playback.speed;
+        self.settings.looping = self.playback.looping;
+        if let Some(p) = &self.settings_path {
+            if let Err(e) = self.settings.save(p) {
+                self.messages.push(format!("{}: cannot save the settings: {e}", p.display()));
+            }
+        }
+    }
+
+    fn handle(&mut self, msg: Msg) {
+        match msg {
+            Msg::Dataset(r) => {
+                self.dataset_loading = false;
+                match r {
+                    Ok(d) => {
+                        self.messages.extend(d.warnings.iter().cloned());
+                        self.dataset = Some(d);
+                        self.current = None;
+                        self.browser.invalidate();
+                        self.evaluate();
+                        let first = self.pending_sample.clone().and_then(|n| self.dataset.as_ref()?.samples.iter().position(|s| s.id.to_string() == n));
+                        if self.pending_sample.is_some() && first.is_none() {
+                            self.messages.push(format!("no sample named {} in this dataset", self.pending_sample.take().unwrap_or_default()));
+                        }
+                        self.select(first.unwrap_or(0));
+                    }
+                    Err(e) => self.messages.push(e),
+                }
+            }
+            Msg::Model(r) => {
+                self.model_loading = false;
+                match r {
+                    Ok(m) => {
+                        self.model = Some(m);
+                        self.evaluate();
+                    }
+                    Err(e) => self.messages.push(e),
+                }
+            }
+            Msg::Progress(g, s) if g == self.generation => self.eval_progress = Some(s),
+            Msg::Evaluated(g, e) if g == self.generation => {
+                self.eval_progress = None;
+                let n = self.dataset.as_ref().map_or(0, |d| d.samples.len());
+                self.result_of = vec![None; n];
+                for (k, r) in e.results.iter().enumerate() {
+                    if r.index < n {
+                        self.result_of[r.index] = Some(k);
+                    }
+                }
+                self.messages.extend(e.report.warnings.iter().cloned());
+                self.evaluation = Some(e);
+                self.browser.invalidate();
+                if let Some(c) = &self.current {
+                    let i = c.index;
+                    self.select(i);
+                }
+                if self.pending_sample.take().is_some() || self.screenshot.is_some() {
+                    let (_, key_gen) = self.key_poses();
+                    if let Some(f) = self.pending_frame.take().or(key_gen) {
+                        self.playback.seek(f);
+                    }
+                }
+            }
+            Msg::Baselines(g, e) if g == self.generation => self.baselines = Some(e),
+            Msg::User(g, index, r) if g == self.generation => match r {
+                Ok(u) => {
+                    if let Some(c) = self.current.as_mut().filter(|c| c.index == index) {
+                        c.user = Some(u);
+                    }
+                }
+                Err(e) => {
+                    if let Some(c) = self.current.as_mut().filter(|c| c.index == index) {
+                        c.user = Some(Vec::new());
+                    }
+                    self.messages.push(e);
+                }
+            },
+            Msg::Picked(what, Some(path)) => match what {
+                Pick::DataFolder => self.open_data(Some(path)),
+                Pick::Checkpoint => self.open_checkpoint(path),
+                Pick::SavePng => {
+                    let msg = match self.viewport.save_png(&path) {
+                        Ok(()) => format!("saved {}", path.display()),
+                        Err(e) => e.to_string(),
+                    };
+                    self.messages.push(msg);
+                }
+                Pick::TrainingFolder => self.training.out = Some(path),
+            },
+            Msg::Picked(..) => {}
+            Msg::Train(m) => {
+                if let Some(best) = self.training.handle(m) {
+                    self.open_checkpoint(best);
+                }
+            }
+            Msg::Screenshot(image) => {
+                if let Some(path) = self.screenshot.take() {
+                    let [w, h] = image.size;
+                    let rgba: Vec<u8> = image.pixels.iter().flat_map(|c| c.to_array()).collect();
+                    match crate::render::write_png(&path, &rgba, [w as u32, h as u32]) {
+                        Ok(()) => eprintln!("screenshot: {} ({w}×{h})", path.display()),
+                        Err(e) => {
+                            eprintln!("{e}");
+                            SCREENSHOT_FAILED.store(true, std::sync::atomic::Ordering::SeqCst);
+                        }
+                    }
+                    self.ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+                }
+            }
+            // Results of work for an older dataset or model.
+            _ => {}
+        }
+    }
+
+    fn keyboard(&mut self, ui: &egui::Ui) {
+        if ui.ctx().egui_wants_keyboard_input() {
+            return;
+        }
+        let (space, left, right, home, end) = ui.input(|i| {
+            use egui::Key;
+            (i.key_pressed(Key::Space), i.key_pressed(Key::ArrowLeft), i.key_pressed(Key::ArrowRight), i.key_pressed(Key::Home), i.key_pressed(Key::End))
+        });
+        if space {
+            self.playback.toggle();
+        }
+        if left {
+            self.playback.step(-1);
+        }
+        if right {
+            self.playback.step(1);
+        }
+        if home {
+            self.playback.home();
+        }
+        if end {
+            self.playback.end();
+        }
+    }
+
+    fn dropped_files(&mut self, ui: &egui::Ui) {
+        let dropped: Vec<PathBuf> = ui.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty()).collect());
+        for p in dropped {
+            if p.is_dir() {
+                self.open_data(Some(p));
+            } else if p.extension().is_some_and(|e| e == "ckpt") {
+                self.open_checkpoint(p);
+            } else if p.file_name().is_some_and(|n| n.to_string_lossy().ends_with(".joint")) {
+                let dir = p.parent().map(Path::to_path_buf);
+                self.open_data(dir);
+            } else {
+                self.messages.push(format!("{}: drop a dataset folder, a .joint file or a .ckpt checkpoint", p.display()));
+            }
+        }
+    }
+
+    fn top_bar(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal_wrapped(|ui| {
+            ui.strong("behave");
+            ui.separator();
+            if ui.button("Open data…").on_hover_text("An AIR-Act2Act folder (or any folder of .joint files in its layout)").clicked() {
+                self.ask(Pick::DataFolder, self.settings.recent_data.first().cloned());
+            }
+            if ui.button("Embedded data").on_hover_text("The synthetic interactions built into behave").clicked() {
+                self.open_data(None);
+            }
+            ui.menu_button("Recent", |ui| {
+                let mut open_data = None;
+                let mut open_ck = None;
+                ui.label("Datasets");
+                for p in &self.settings.recent_data {
+                    if ui.button(p.display().to_string()).clicked() {
+                        open_data = Some(p.clone());
+                    }
+                }
+                ui.separator();
+                ui.label("Checkpoints");
+                for p in &self.settings.recent_checkpoints {
+                    if ui.button(p.display().to_string()).clicked() {
+                        open_ck = Some(p.clone());
+                    }
+                }
+                if let Some(p) = open_data {
+                    self.open_data(Some(p));
+                }
+                if let Some(p) = open_ck {
+                    self.open_checkpoint(p);
+                }
+            });
+            ui.separator();
+            if ui.button("Open checkpoint…").clicked() {
+                self.ask(Pick::Checkpoint, self.settings.recent_checkpoints.first().and_then(|p| p.parent().map(Path::to_path_buf)));
+            }
+            if ui.button("Bundled checkpoint").clicked() {
+                self.open_checkpoint(crate::model::checkpoint::bundled_path());
+            }
+            ui.separator();
+            match &self.dataset {
+                Some(d) => ui.label(format!("data: {} ({} samples)", short(&d.describe()), d.samples.len())),
+                None if self.dataset_loading => ui.label("loading data…"),
+                None => ui.label("no data"),
+            };
+            match &self.model {
+                Some(m) => ui.label(format!("model: {}", m.describe())),
+                None if self.model_loading => ui.label("loading checkpoint…"),
+                None => ui.label("no model"),
+            };
+            if let Some(stage) = self.eval_progress {
+                let (what, done, total) = match stage {
+                    Stage::Generating { done, total } => ("generating", done, total),
+                    Stage::Scoring { done, total } => ("scoring", done, total),
+                };
+                ui.add(egui::ProgressBar::new(done as f32 / total.max(1) as f32).desired_width(160.0).text(format!("{what} {done}/{total}")));
+            }
+        });
+    }
+
+    fn status_bar(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            if let Some(m) = self.messages.last() {
+                ui.colored_label(ui.visuals().warn_fg_color, m.as_str()).on_hover_text(self.messages.join("\n"));
+                if ui.small_button("Dismiss").clicked() {
+                    self.messages.pop();
+                }
+            } else {
+                ui.weak("Space play/pause · ←/→ step · Home/End · drag to orbit, right-drag to pan, scroll to zoom · drop a folder or checkpoint on the window");
+            }
+        });
+    }
+
+    fn transport(&mut self, ui: &mut egui::Ui) {
+        let (key_gt, key_gen) = self.key_poses();
+        ui.horizontal(|ui| {
+            let label = if self.playback.playing { "Pause" } else { "Play" };
+            if ui.button(label).clicked() {
+                self.playback.toggle();
+            }
+            if ui.button("Step back").clicked() {
+                self.playback.step(-1);
+            }
+            if ui.button("Step forward").clicked() {
+                self.playback.step(1);
+            }
+            ui.checkbox(&mut self.playback.looping, "Loop");
+            egui::ComboBox::from_id_salt("speed").selected_text(format!("{}×", self.playback.speed)).width(60.0).show_ui(ui, |ui| {
+                for s in timeline::SPEEDS {
+                    ui.selectable_value(&mut self.playback.speed, s, format!("{s}×"));
+                }
+            });
+            ui.separator();
+            ui.monospace(format!("{:6.1} s  frame {:>3}/{}", self.playback.seconds(), self.playback.frame(), self.playback.frames.saturating_sub(1)));
+            ui.separator();
+            if ui.add_enabled(key_gt.is_some(), egui::Button::new("Key pose (ground truth)")).clicked() {
+                self.playback.playing = false;
+                self.playback.seek(key_gt.unwrap_or(0));
+            }
+            if ui.add_enabled(key_gen.is_some(), egui::Button::new("Key pose (generated)")).clicked() {
+                self.playback.playing = false;
+                self.playback.seek(key_gen.unwrap_or(0));
+            }
+        });
+        let markers = timeline::Markers { ground_truth: key_gt, generated: key_gen, ranges: Vec::new() };
+        timeline::scrub_bar(ui, &mut self.playback, &markers);
+    }
+}
+
+/// Set when `--screenshot` could not write its file (the process then exits non-zero).
+pub static SCREENSHOT_FAILED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+fn short(s: &str) -> String {
+    if s.chars().count() <= 48 { s.to_string() } else { format!("…{}", s.chars().rev().take(47).collect::<Vec<_>>().into_iter().rev().collect::<String>()) }
+}
+
+impl eframe::App for Workbench {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        while let Ok(m) = self.rx.try_recv() {
+            self.handle(m);
+        }
+        let dt = ui.input(|i| i.stable_dt).min(0.1) as f64;
+        let was_playing = self.playback.playing;
+        self.playback.advance(dt);
+        self.keyboard(ui);
+        self.dropped_files(ui);
+
+        egui::Panel::top("top").show(ui, |ui| self.top_bar(ui));
+        egui::Panel::bottom("status").show(ui, |ui| self.status_bar(ui));
+        egui::Panel::bottom("timeline").resizable(true).default_size(300.0).show(ui, |ui| {
+            self.transport(ui);
+            ui.separator();
+            ui.horizontal(|ui| {
+                ui.selectable_value(&mut self.plots_tab, plots::Tab::Sample, "Sample curves");
+                ui.selectable_value(&mut self.plots_tab, plots::Tab::Scenarios, "Scenario scores");
+                ui.selectable_value(&mut self.plots_tab, plots::Tab::Training, "Training");
+            });
+            match self.plots_tab {
+                plots::Tab::Sample => plots::sample_curves(ui, self.current.as_ref(), &mut self.playback),
+                plots::Tab::Scenarios => plots::scenario_bars(ui, self.evaluation.as_deref(), self.baselines.as_deref()),
+                plots::Tab::Training => {
+                    let (dataset, tx, ctx) = (self.dataset.clone(), self.tx.clone(), self.ctx.clone());
+                    let dialogs_wanted = self.training.ui(ui, dataset, move |m| {
+                        let _ = tx.send(Msg::Train(m));
+                        ctx.request_repaint();
+                    });
+                    if dialogs_wanted {
+                        self.ask(Pick::TrainingFolder, None);
+                    }
+                }
+            }
+        });
+        let mut picked = None;
+        egui::Panel::left("browser").resizable(true).default_size(self.settings.browser_width).show(ui, |ui| {
+            picked = self.browser.ui(ui, self.dataset.as_deref(), self.evaluation.as_deref(), &self.result_of, self.current.as_ref().map(|c| c.index));
+        });
+        if let Some(i) = picked {
+            self.select(i);
+        }
+        egui::CentralPanel::default().show(ui, |ui| {
+            let (key_gt, key_gen) = self.key_poses();
+            let save = self.viewport.ui(ui, self.current.as_ref(), &self.playback, key_gt, key_gen);
+            if save {
+                self.ask(Pick::SavePng, None);
+            }
+        });
+
+        if self.playback.playing || was_playing {
+            ui.ctx().request_repaint();
+        }
+        if self.training.running() {
+            ui.ctx().request_repaint_after(std::time::Duration::from_millis(100));
+        }
+        self.frames_drawn += 1;
+        // The screenshot waits until everything is loaded and a few frames have settled.
+        if self.screenshot.is_some() && !self.screenshot_requested && self.is_ready() && self.frames_drawn > 5 {
+            let tx = self.tx.clone();
+            let ctx = ui.ctx().clone();
+            ui.ctx().request_screenshot(move |image| {
+                let _ = tx.send(Msg::Screenshot(image));
+                ctx.request_repaint();
+            });
+            self.screenshot_requested = true;
+        }
+        if self.screenshot.is_some() && !self.is_ready() {
+            ui.ctx().request_repaint_after(std::time::Duration::from_millis(50));
+        }
+        if self.frames_drawn % 600 == 0 {
+            self.save_settings();
+        }
+    }
+}
+
+impl Drop for Workbench {
+    fn drop(&mut self) {
+        self.save_settings();
+        self.training.cancel();
+    }
+}
+
+/// `behave view`: opens the window and runs until it is closed.
+pub fn run(startup: Startup) -> anyhow::Result<()> {
+    let screenshot = startup.screenshot.is_some();
+    let options = eframe::NativeOptions {
+        renderer: eframe::Renderer::Wgpu,
+        viewport: egui::ViewportBuilder::default().with_title("behave workbench").with_inner_size([1600.0, 1000.0]).with_drag_and_drop(true),
+        ..Default::default()
+    };
+    let startup = Startup { settings_path: startup.settings_path.or_else(Settings::default_path), ..startup };
+    eframe::run_native("behave", options, Box::new(move |cc| Ok(Box::new(Workbench::new(cc, startup)))))
+        .map_err(|e| anyhow::anyhow!("cannot open the workbench window: {e}"))?;
+    if screenshot && SCREENSHOT_FAILED.load(std::sync::atomic::Ordering::SeqCst) {
+        anyhow::bail!("the screenshot could not be written");
+    }
+    Ok(())
+}

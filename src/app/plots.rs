@@ -1,0 +1,147 @@
+//! The plots under the timeline (egui_plot): a sample's curves over time, linked to the
+//! timeline cursor; S1–S3 per scenario for the model and its baselines.
+
+use eframe::egui;
+use egui_plot::{Bar, BarChart, Legend, Line, Plot, PlotPoints, VLine};
+
+use super::Current;
+use super::timeline::Playback;
+use crate::data::extraction::MODEL_HZ;
+use crate::eval::Evaluation;
+use crate::inspect::key_joint_errors;
+use crate::robot::PepperJoint;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Tab {
+    Sample,
+    Scenarios,
+    Training,
+}
+
+const GT: egui::Color32 = egui::Color32::from_rgb(160, 162, 170);
+const GEN: egui::Color32 = egui::Color32::from_rgb(245, 120, 30);
+
+fn seconds(i: usize) -> f64 {
+    i as f64 / MODEL_HZ as f64
+}
+
+/// Per-joint error of head and wrists, and each angle of B_gt vs B_gen, over time; a click on
+/// a plot moves the timeline there.
+pub fn sample_curves(ui: &mut egui::Ui, current: Option<&Current>, playback: &mut Playback) {
+    let Some(c) = current else {
+        ui.label("Select a sample.");
+        return;
+    };
+    let cursor = seconds(playback.frame());
+    let strong = ui.visuals().strong_text_color();
+    let height = (ui.available_height() - 8.0).max(80.0);
+    let width = ui.available_width();
+    let mut seek = None;
+    ui.horizontal(|ui| {
+        ui.vertical(|ui| {
+            ui.set_width(width * 0.42);
+            ui.label("Distance ground truth ↔ generated (m)");
+            let plot = Plot::new("key joint errors").height(height - 20.0).legend(Legend::default()).allow_scroll(false).include_y(0.0).x_axis_label("s");
+            let r = plot.show(ui, |p| {
+                if let Some(generated) = &c.generated {
+                    let names = ["head", "L wrist", "R wrist"];
+                    let colors = [egui::Color32::from_rgb(90, 200, 120), egui::Color32::from_rgb(90, 150, 250), egui::Color32::from_rgb(240, 90, 90)];
+                    for ((e, name), color) in key_joint_errors(&c.ground_truth, generated).iter().zip(names).zip(colors) {
+                        let pts: PlotPoints = e.iter().enumerate().map(|(i, v)| [seconds(i), *v]).collect();
+                        p.line(Line::new(name, pts).color(color));
+                    }
+                }
+                p.vline(VLine::new("now", cursor).color(strong));
+                p.pointer_coordinate()
+            });
+            if r.response.clicked() {
+                seek = r.inner.map(|pt| pt.x);
+            }
+        });
+        ui.vertical(|ui| {
+            ui.label("Angles (rad): ground truth grey, generated orange");
+            let joints = PepperJoint::ALL;
+            let columns = 5;
+            let small_h = ((height - 20.0) / 2.0 - 14.0).max(40.0);
+            egui::Grid::new("angle plots").num_columns(columns).spacing([4.0, 2.0]).show(ui, |ui| {
+                for (k, j) in joints.iter().enumerate() {
+                    ui.vertical(|ui| {
+                        ui.small(j.name());
+                        let (lo, hi) = j.limits();
+                        let plot = Plot::new(("angle", k))
+                            .height(small_h)
+                            .width((ui.available_width().min(width * 0.58 / columns as f32) - 6.0).max(60.0))
+                            .show_axes([false, true])
+                            .allow_drag(false)
+                            .allow_zoom(false)
+                            .allow_scroll(false)
+                            .include_y(lo)
+                            .include_y(hi);
+                        let r = plot.show(ui, |p| {
+                            let series = |b: &crate::generate::Behaviour| -> PlotPoints { b.angles.iter().enumerate().map(|(i, a)| [seconds(i), a.0[k]]).collect() };
+                            p.line(Line::new("ground truth", series(&c.ground_truth)).color(GT));
+                            if let Some(g) = &c.generated {
+                                p.line(Line::new("generated", series(g)).color(GEN));
+                            }
+                            p.vline(VLine::new("now", cursor).color(strong));
+                            p.pointer_coordinate()
+                        });
+                        if r.response.clicked() {
+                            seek = r.inner.map(|pt| pt.x);
+                        }
+                    });
+                    if k % columns == columns - 1 {
+                        ui.end_row();
+                    }
+                }
+            });
+        });
+    });
+    if let Some(x) = seek {
+        playback.playing = false;
+        playback.seek((x.max(0.0) * MODEL_HZ as f64).round() as usize);
+    }
+}
+
+/// S1, S2, S3 per scenario: the model in colour, each baseline in grey beside it.
+pub fn scenario_bars(ui: &mut egui::Ui, eval: Option<&Evaluation>, baselines: Option<&Evaluation>) {
+    let Some(e) = eval else {
+        ui.label("No evaluation yet: open a checkpoint (generation and metrics run in the background).");
+        return;
+    };
+    let report = baselines.map_or(&e.report, |b| &b.report);
+    if baselines.is_none() {
+        ui.weak("baselines are being computed…");
+    }
+    let scenarios: Vec<&String> = report.scenarios.keys().collect();
+    let methods: Vec<(String, egui::Color32, &std::collections::BTreeMap<String, crate::metrics::Summary>)> = std::iter::once(("model".to_string(), GEN, &report.scenarios))
+        .chain(report.baselines.iter().enumerate().map(|(i, (name, m))| (name.clone(), egui::Color32::from_gray(110 + 40 * i as u8), &m.scenarios)))
+        .collect();
+    let width = (ui.available_width() / 3.0 - 8.0).max(120.0);
+    let height = (ui.available_height() - 24.0).max(80.0);
+    ui.horizontal(|ui| {
+        for (k, measure) in ["S1", "S2", "S3"].iter().enumerate() {
+            ui.vertical(|ui| {
+                ui.label(format!("{measure} per scenario (lower is better)"));
+                let group = methods.len() as f64 + 1.0;
+                Plot::new(("scenario bars", k)).width(width).height(height).legend(Legend::default()).allow_drag(false).allow_scroll(false).include_y(0.0).show_axes([false, true]).show(ui, |p| {
+                    for (m, (name, color, rows)) in methods.iter().enumerate() {
+                        let bars: Vec<Bar> = scenarios
+                            .iter()
+                            .enumerate()
+                            .filter_map(|(i, sc)| {
+                                let s = rows.get(*sc)?;
+                                let v = [s.errors.s1, s.errors.s2, s.errors.s3][k];
+                                Some(Bar::new(i as f64 * group + m as f64, v).width(0.9).name(format!("{sc} {name}")))
+                            })
+                            .collect();
+                        p.bar_chart(BarChart::new(name.as_str(), bars).color(*color));
+                    }
+                    for (i, sc) in scenarios.iter().enumerate() {
+                        p.text(egui_plot::Text::new(sc.as_str(), egui_plot::PlotPoint::new(i as f64 * group + (group - 2.0) / 2.0, 0.0), sc.as_str()).anchor(egui::Align2::CENTER_TOP));
+                    }
+                });
+            });
+        }
+    });
+}

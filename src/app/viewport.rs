@@ -1,0 +1,167 @@
+//! The 3D viewport panel: the offscreen render of [`crate::render`] shown as an egui image,
+//! orbit/pan/zoom with the mouse, and the view's options.
+
+use std::path::Path;
+
+use eframe::egui;
+use eframe::egui_wgpu::{self, wgpu};
+
+use super::Current;
+use super::settings::Settings;
+use super::timeline::Playback;
+use crate::inspect::Shown;
+use crate::render::scene::{BodyStyle, Layout, Scene, ViewOptions};
+use crate::render::{OrbitCamera, RenderError, Renderer};
+
+pub struct Viewport {
+    renderer: Option<Renderer>,
+    egui_renderer: Option<std::sync::Arc<egui::mutex::RwLock<egui_wgpu::Renderer>>>,
+    texture: Option<(egui::TextureId, [u32; 2])>,
+    pub camera: OrbitCamera,
+    pub options: ViewOptions,
+    pub filmstrip: bool,
+    /// The last scene drawn and its size (PNG export renders it again).
+    last: Option<(Scene, [u32; 2])>,
+    pub error: Option<String>,
+    /// Median-able frame times of the offscreen render (ms, CPU side incl. submission).
+    pub render_ms: std::collections::VecDeque<f64>,
+}
+
+impl Viewport {
+    pub fn new(state: Option<&egui_wgpu::RenderState>, settings: &Settings) -> Viewport {
+        let (renderer, egui_renderer, error) = match state {
+            Some(s) => (Some(Renderer::new(&s.device, &s.queue)), Some(s.renderer.clone()), None),
+            None => (None, None, Some("the 3D view needs the wgpu renderer".to_string())),
+        };
+        Viewport {
+            renderer,
+            egui_renderer,
+            texture: None,
+            camera: settings.camera.camera(),
+            options: settings.view,
+            filmstrip: false,
+            last: None,
+            error,
+            render_ms: Default::default(),
+        }
+    }
+
+    /// Renders the last scene again and writes it as PNG.
+    pub fn save_png(&mut self, path: &Path) -> Result<(), RenderError> {
+        let (Some(r), Some((scene, size))) = (self.renderer.as_mut(), self.last.as_ref()) else {
+            return Err(RenderError::Readback("nothing drawn yet".into()));
+        };
+        r.render(scene, &self.camera, *size);
+        let (rgba, size) = r.read_rgba()?;
+        crate::render::write_png(path, &rgba, size)
+    }
+
+    /// The toolbar and the view; returns whether "Save PNG…" was pressed.
+    pub fn ui(&mut self, ui: &mut egui::Ui, current: Option<&Current>, playback: &Playback, key_gt: Option<usize>, key_gen: Option<usize>) -> bool {
+        let mut save = false;
+        let mut reframe = false;
+        ui.horizontal_wrapped(|ui| {
+            ui.selectable_value(&mut self.options.layout, Layout::Overlay, "Overlay");
+            ui.selectable_value(&mut self.options.layout, Layout::SideBySide, "Side by side");
+            ui.separator();
+            ui.selectable_value(&mut self.options.style, BodyStyle::Pepper, "Pepper body");
+            ui.selectable_value(&mut self.options.style, BodyStyle::Stick, "Stick figure");
+            ui.separator();
+            if ui.toggle_value(&mut self.filmstrip, "Filmstrip").on_hover_text("Poses every 0.5 s, key poses thick (the paper's Fig. 5)").changed() {
+                reframe = true;
+            }
+            ui.separator();
+            ui.checkbox(&mut self.options.show_user, egui::RichText::new("User").color(egui::Color32::from_rgb(70, 130, 240)));
+            ui.checkbox(&mut self.options.show_ground_truth, egui::RichText::new("Ground truth").color(egui::Color32::from_rgb(170, 172, 180)));
+            ui.checkbox(&mut self.options.show_generated, egui::RichText::new("Generated").color(egui::Color32::from_rgb(245, 130, 40)));
+            ui.checkbox(&mut self.options.grid, "Floor");
+            ui.separator();
+            if ui.button("Reset camera").clicked() {
+                self.camera = OrbitCamera::default();
+                reframe = self.filmstrip;
+            }
+            if ui.button("Save PNG…").clicked() {
+                save = true;
+            }
+        });
+        let size = ui.available_size().max(egui::vec2(64.0, 64.0));
+        let (rect, response) = ui.allocate_exact_size(size, egui::Sense::click_and_drag());
+        if response.dragged_by(egui::PointerButton::Primary) {
+            let d = response.drag_delta();
+            self.camera.orbit(d.x, d.y);
+        }
+        if response.dragged_by(egui::PointerButton::Secondary) || response.dragged_by(egui::PointerButton::Middle) {
+            let d = response.drag_delta();
+            self.camera.pan(d.x, d.y, rect.height());
+        }
+        if response.hovered() {
+            let scroll = ui.input(|i| i.smooth_scroll_delta.y);
+            if scroll != 0.0 {
+                self.camera.zoom(scroll / 50.0);
+            }
+        }
+        if response.double_clicked() {
+            self.camera = OrbitCamera::default();
+        }
+        let Some(current) = current else {
+            ui.painter().text(rect.center(), egui::Align2::CENTER_CENTER, "Select a sample", egui::FontId::proportional(18.0), ui.visuals().weak_text_color());
+            return save;
+        };
+        let user = current.user.as_deref().unwrap_or(&[]);
+        let shown = Shown { user, ground_truth: &current.ground_truth, generated: current.generated.as_ref(), key_gt, key_gen };
+        let scene = shown.scene(playback.frame(), &self.options, self.filmstrip);
+        let ppp = ui.ctx().pixels_per_point();
+        let px = [(rect.width() * ppp).round() as u32, (rect.height() * ppp).round() as u32];
+        if reframe && self.filmstrip {
+            if let Some((lo, hi)) = scene.bounds() {
+                self.camera = OrbitCamera::filmstrip(lo, hi, rect.width() / rect.height());
+            }
+        } else if reframe {
+            self.camera = OrbitCamera::default();
+        }
+        let (Some(renderer), Some(egui_renderer)) = (self.renderer.as_mut(), self.egui_renderer.as_ref()) else {
+            ui.painter().text(rect.center(), egui::Align2::CENTER_CENTER, self.error.as_deref().unwrap_or(""), egui::FontId::proportional(16.0), ui.visuals().warn_fg_color);
+            return save;
+        };
+        let started = std::time::Instant::now();
+        renderer.render(&scene, &self.camera, px);
+        let Some(view) = renderer.texture_view() else { return save };
+        let id = match self.texture {
+            Some((id, s)) if s == px => {
+                // Same texture object, new contents: nothing to tell egui.
+                id
+            }
+            Some((id, _)) => {
+                egui_renderer.write().update_egui_texture_from_wgpu_texture(renderer.device(), view, wgpu::FilterMode::Linear, id);
+                id
+            }
+            None => egui_renderer.write().register_native_texture(renderer.device(), view, wgpu::FilterMode::Linear),
+        };
+        self.texture = Some((id, px));
+        self.render_ms.push_back(started.elapsed().as_secs_f64() * 1e3);
+        if self.render_ms.len() > 240 {
+            self.render_ms.pop_front();
+        }
+        ui.painter().image(id, rect, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
+        // Legend and key-pose note, drawn by egui over the image.
+        let mut legend = format!("{}  t = {:.1} s", current.name, playback.seconds());
+        if !self.filmstrip {
+            if key_gen == Some(playback.frame()) {
+                legend += "  · generated key pose";
+            }
+            if key_gt == Some(playback.frame()) {
+                legend += "  · ground-truth key pose";
+            }
+        }
+        ui.painter().text(rect.left_top() + egui::vec2(10.0, 8.0), egui::Align2::LEFT_TOP, legend, egui::FontId::proportional(15.0), egui::Color32::from_gray(230));
+        if self.options.layout == Layout::SideBySide && !self.filmstrip {
+            for (x, text) in [(-crate::render::scene::SIDE_BY_SIDE_M, "generated"), (crate::render::scene::SIDE_BY_SIDE_M, "ground truth")] {
+                if let Some([u, v]) = self.camera.project(glam::Vec3::new(x, 0.75, 0.0), rect.width(), rect.height()) {
+                    ui.painter().text(rect.min + egui::vec2(u, v), egui::Align2::CENTER_BOTTOM, text, egui::FontId::proportional(14.0), egui::Color32::from_gray(220));
+                }
+            }
+        }
+        self.last = Some((scene, px));
+        save
+    }
+}

@@ -1,0 +1,226 @@
+//! The offscreen viewport on the software Vulkan device: stored snapshots of a fixed sample and
+//! frame, checks that the comparison catches a missing or moved figure, and `behave render`.
+//!
+//! Snapshot tolerance: a pixel differs when any channel differs by more than 24 of 255; a
+//! snapshot fails when more than 0.1 % of its pixels differ. Generated and compared on lavapipe
+//! (other renderers differ by a few pixels); `UPDATE_SNAPSHOTS=1` rewrites them.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use behave::data::Dataset;
+use behave::generate::Behaviour;
+use behave::inspect::{self, Shown};
+use behave::render::scene::{BodyStyle, Layout, ViewOptions};
+use behave::render::{OrbitCamera, Renderer};
+use behave::robot::PepperAngles;
+
+const CHANNEL_TOLERANCE: u8 = 24;
+const MAX_DIFFERING: f64 = 0.001;
+const SIZE: [u32; 2] = [480, 320];
+const SAMPLE: &str = "P003A005S001";
+
+fn renderer() -> Option<Renderer> {
+    match Renderer::headless() {
+        Ok(r) => Some(r),
+        Err(e) => {
+            assert!(std::env::var("BEHAVE_REQUIRE_GPU").as_deref() != Ok("1"), "BEHAVE_REQUIRE_GPU=1 but {e}");
+            eprintln!("skipping: {e}");
+            None
+        }
+    }
+}
+
+fn snapshot_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/snapshots").join(format!("{name}.png"))
+}
+
+fn read_png(path: &Path) -> (Vec<u8>, [u32; 2]) {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    buf.truncate(info.buffer_size());
+    assert_eq!(info.color_type, png::ColorType::Rgba, "{}", path.display());
+    (buf, [info.width, info.height])
+}
+
+/// Share of pixels that differ by more than the channel tolerance.
+fn differing(a: &[u8], b: &[u8]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    let n = a.chunks(4).zip(b.chunks(4)).filter(|(p, q)| p.iter().zip(*q).any(|(x, y)| x.abs_diff(*y) > CHANNEL_TOLERANCE)).count();
+    n as f64 / (a.len() / 4) as f64
+}
+
+fn check_snapshot(name: &str, rgba: &[u8], size: [u32; 2]) {
+    let path = snapshot_path(name);
+    if std::env::var_os("UPDATE_SNAPSHOTS").is_some() || !path.exists() {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        behave::render::write_png(&path, rgba, size).unwrap();
+        eprintln!("wrote {}", path.display());
+        return;
+    }
+    let (want, want_size) = read_png(&path);
+    assert_eq!(want_size, size, "{name}: size");
+    let d = differing(&want, rgba);
+    if d > MAX_DIFFERING {
+        let failed = path.with_extension("new.png");
+        behave::render::write_png(&failed, rgba, size).unwrap();
+        panic!("{name}: {:.2} % of pixels differ (tolerance {:.2} %); see {}", d * 100.0, MAX_DIFFERING * 100.0, failed.display());
+    }
+}
+
+struct Fixture {
+    user: Vec<Option<behave::render::scene::UserSkeleton>>,
+    ground_truth: Behaviour,
+    generated: Behaviour,
+    frame: usize,
+}
+
+/// The sample's user and ground truth, and as "generated" a fixed, known behaviour (the ground
+/// truth with the right arm raised), so snapshots do not depend on the network's numbers.
+fn fixture() -> Fixture {
+    let data = Dataset::embedded().unwrap();
+    let i = data.find(SAMPLE.parse().unwrap()).unwrap();
+    let f = &data.samples[i].features;
+    let ground_truth = Behaviour::ground_truth(f);
+    let generated = Behaviour::from_raw_angles(f.robot.iter().map(|a| {
+        let mut a = *a;
+        a.set(behave::robot::PepperJoint::RShoulderPitch, -0.4);
+        a
+    }));
+    let frame = behave::metrics::key_pose(&ground_truth.positions).unwrap();
+    Fixture { user: inspect::user_frames(&data, i, ground_truth.len()).unwrap(), ground_truth, generated, frame }
+}
+
+fn draw(r: &mut Renderer, shown: &Shown<'_>, frame: usize, opts: &ViewOptions, filmstrip: bool) -> Vec<u8> {
+    let scene = shown.scene(frame, opts, filmstrip);
+    let camera = match (filmstrip, scene.bounds()) {
+        (true, Some((lo, hi))) => OrbitCamera::filmstrip(lo, hi, SIZE[0] as f32 / SIZE[1] as f32),
+        // Framed close so that every figure covers many pixels.
+        (false, Some((lo, hi))) => {
+            let d = OrbitCamera::default();
+            OrbitCamera::framing(lo, hi, d.yaw, d.pitch, SIZE[0] as f32 / SIZE[1] as f32, d.fov_y)
+        }
+        _ => OrbitCamera::default(),
+    };
+    r.render(&scene, &camera, SIZE);
+    r.read_rgba().unwrap().0
+}
+
+/// Pixels whose hue is clearly the user's blue / the generated orange (shading scales all
+/// channels, so compare ratios).
+fn blue(rgba: &[u8]) -> usize {
+    rgba.chunks(4).filter(|p| p[2] > 50 && p[2] as f32 > 1.6 * p[0] as f32 && p[2] as f32 > 1.2 * p[1] as f32).count()
+}
+
+fn orange(rgba: &[u8]) -> usize {
+    rgba.chunks(4).filter(|p| p[0] > 60 && p[0] as f32 > 1.12 * p[1] as f32 && p[1] as f32 > 1.05 * p[2] as f32).count()
+}
+
+#[test]
+fn viewport_snapshots_of_a_fixed_sample_and_frame() {
+    let Some(mut r) = renderer() else { return };
+    let fx = fixture();
+    let shown = Shown { user: &fx.user, ground_truth: &fx.ground_truth, generated: Some(&fx.generated), key_gt: Some(fx.frame), key_gen: None };
+    let cases = [
+        ("viewport-overlay-pepper", ViewOptions::default(), false),
+        ("viewport-side-by-side-stick", ViewOptions { layout: Layout::SideBySide, style: BodyStyle::Stick, ..Default::default() }, false),
+        ("viewport-filmstrip", ViewOptions::default(), true),
+    ];
+    for (name, opts, film) in cases {
+        let rgba = draw(&mut r, &shown, fx.frame, &opts, film);
+        assert!(blue(&rgba) > 300, "{name}: the user is drawn ({} blue pixels)", blue(&rgba));
+        assert!(orange(&rgba) > 300, "{name}: the generated pose is drawn ({} orange pixels)", orange(&rgba));
+        check_snapshot(name, &rgba, SIZE);
+    }
+}
+
+#[test]
+fn the_snapshot_comparison_catches_a_missing_or_moved_figure() {
+    let Some(mut r) = renderer() else { return };
+    let fx = fixture();
+    let shown = Shown { user: &fx.user, ground_truth: &fx.ground_truth, generated: Some(&fx.generated), key_gt: Some(fx.frame), key_gen: None };
+    let opts = ViewOptions { layout: Layout::SideBySide, style: BodyStyle::Stick, ..Default::default() };
+    let reference = draw(&mut r, &shown, fx.frame, &opts, false);
+    // Each figure missing in turn.
+    for (what, o) in [
+        ("user", ViewOptions { show_user: false, ..opts }),
+        ("ground truth", ViewOptions { show_ground_truth: false, ..opts }),
+        ("generated", ViewOptions { show_generated: false, ..opts }),
+    ] {
+        let d = differing(&reference, &draw(&mut r, &shown, fx.frame, &o, false));
+        assert!(d > MAX_DIFFERING, "without the {what} only {:.3} % differ", d * 100.0);
+    }
+    // The generated arm in another place.
+    let other = Behaviour::from_raw_angles(fx.generated.angles.iter().map(|a| {
+        let mut a = *a;
+        a.set(behave::robot::PepperJoint::RShoulderPitch, 1.0);
+        a
+    }));
+    let moved = Shown { generated: Some(&other), ..shown };
+    let d = differing(&reference, &draw(&mut r, &moved, fx.frame, &opts, false));
+    assert!(d > MAX_DIFFERING, "a moved arm changes only {:.3} %", d * 100.0);
+    // And the same thing twice is the same picture.
+    assert_eq!(differing(&reference, &draw(&mut r, &shown, fx.frame, &opts, false)), 0.0);
+}
+
+#[test]
+fn depth_hides_what_is_behind() {
+    let Some(mut r) = renderer() else { return };
+    // A big orange ball in front of a big blue one, seen from behind the robot: all orange.
+    let mut scene = behave::render::Scene::default();
+    let cam = OrbitCamera { target: glam::Vec3::ZERO, yaw: 0.0, pitch: 0.0, distance: 3.0, ..OrbitCamera::default() };
+    scene.ball(glam::Vec3::new(0.0, 0.0, -0.5), 0.5, [0.1, 0.2, 0.9, 1.0]);
+    scene.ball(glam::Vec3::new(0.0, 0.0, 0.5), 0.4, [0.95, 0.45, 0.08, 1.0]);
+    r.render(&scene, &cam, [64, 64]);
+    let (rgba, _) = r.read_rgba().unwrap();
+    let centre = &rgba[(32 * 64 + 32) * 4..(32 * 64 + 32) * 4 + 4];
+    assert!(centre[0] > centre[2], "the nearer (orange) ball covers the farther: {centre:?}");
+    // Drawn the other way round, the same.
+    let mut swapped = behave::render::Scene::default();
+    swapped.ellipsoids = scene.ellipsoids.iter().rev().copied().collect();
+    r.render(&swapped, &cam, [64, 64]);
+    let (rgba2, _) = r.read_rgba().unwrap();
+    assert_eq!(&rgba2[(32 * 64 + 32) * 4..(32 * 64 + 32) * 4 + 4], centre);
+    let _ = PepperAngles::REST;
+}
+
+#[test]
+fn behave_render_writes_a_png_of_the_asked_size_with_the_figures() {
+    if renderer().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("frame.png");
+    let o = Command::new(env!("CARGO_BIN_EXE_behave"))
+        .args(["render", "--sample", SAMPLE, "--size", "400x240", "--layout", "side-by-side", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (rgba, size) = read_png(&out);
+    assert_eq!(size, [400, 240]);
+    assert!(blue(&rgba) > 200 && orange(&rgba) > 200, "blue {} orange {}", blue(&rgba), orange(&rgba));
+    let film = dir.path().join("film.png");
+    let o = Command::new(env!("CARGO_BIN_EXE_behave"))
+        .args(["render", "--sample", SAMPLE, "--filmstrip", "--size", "640x200", "--out", film.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(read_png(&film).1, [640, 200]);
+    // Bad input: one line naming the problem, no file.
+    let bad = dir.path().join("bad.png");
+    for args in [
+        vec!["render", "--sample", "P999A005S001", "--out", bad.to_str().unwrap()],
+        vec!["render", "--sample", SAMPLE, "--frame", "100000", "--out", bad.to_str().unwrap()],
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_behave")).args(&args).output().unwrap();
+        assert!(!o.status.success(), "{args:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(!bad.exists());
+    }
+    let o = Command::new(env!("CARGO_BIN_EXE_behave")).args(["render", "--sample", SAMPLE, "--size", "12x12", "--out", bad.to_str().unwrap()]).output().unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("16 to 8192"));
+    assert!(!bad.exists());
+}

@@ -1,0 +1,128 @@
+//! The real workbench app driven headlessly with egui_kittest on the software Vulkan device:
+//! it opens on the embedded data with the bundled checkpoint, a sample is picked by its label,
+//! playback, stepping and key-pose jumps move the time as the metrics say, the layout toggles,
+//! and a file dialog's answer (scripted) saves the viewport as PNG.
+
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use behave::app::dialogs::{Pick, ScriptedDialogs};
+use behave::app::{Startup, Workbench};
+use behave::render::scene::Layout;
+use eframe::egui;
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+
+fn harness(answers: Vec<(Pick, Option<PathBuf>)>) -> Harness<'static, Workbench> {
+    let dialogs = Arc::new(ScriptedDialogs(Mutex::new(answers)));
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1500.0, 950.0))
+        .wgpu()
+        .build_eframe(move |cc| Workbench::new(cc, Startup { dialogs: Some(dialogs), ..Default::default() }));
+    wait_until(&mut h, "the data, the model and the evaluation", |w| w.is_ready() && w.dataset.is_some() && w.evaluation.is_some());
+    h
+}
+
+fn wait_until(h: &mut Harness<'static, Workbench>, what: &str, done: impl Fn(&Workbench) -> bool) {
+    let started = Instant::now();
+    while !done(h.state()) {
+        assert!(started.elapsed() < Duration::from_secs(300), "timed out waiting for {what}; messages: {:?}", h.state().messages);
+        h.step();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    h.step();
+}
+
+#[test]
+fn the_workbench_opens_plays_steps_and_jumps_to_key_poses() {
+    let mut h = harness(Vec::new());
+    {
+        let w = h.state();
+        assert_eq!(w.sample_names().len(), 140, "the embedded set");
+        assert!(w.model.is_some(), "the bundled checkpoint: {:?}", w.messages);
+        assert!(w.current.is_some(), "a sample is shown from the start");
+    }
+
+    // Pick a sample by its label in the browser.
+    let name = h.state().sample_names()[23].clone();
+    h.get_by_label(&name).click();
+    wait_until(&mut h, "the sample's user skeleton", |w| w.current.as_ref().is_some_and(|c| c.name == name && c.user.is_some()));
+    let frames = h.state().playback.frames;
+    assert!(frames > 10);
+    assert_eq!(h.state().playback.frame(), 0);
+
+    // Play advances the time.
+    h.get_by_label("Play").click();
+    h.run_steps(4);
+    let played = h.state().playback.frame();
+    assert!(played > 0 && h.state().playback.playing, "frame {played}");
+    h.get_by_label("Pause").click();
+    h.run_steps(1);
+    assert!(!h.state().playback.playing);
+
+    // Step moves exactly one frame.
+    let before = h.state().playback.frame();
+    h.get_by_label("Step forward").click();
+    h.run_steps(1);
+    assert_eq!(h.state().playback.frame(), (before + 1).min(frames - 1));
+    h.get_by_label("Step back").click();
+    h.run_steps(1);
+    assert_eq!(h.state().playback.frame(), before);
+
+    // Key-pose jumps land where the metrics module puts the key poses.
+    let (gt, generated) = {
+        let c = h.state().current.as_ref().unwrap();
+        (behave::metrics::key_pose(&c.ground_truth.positions).unwrap(), behave::metrics::key_pose(&c.generated.as_ref().unwrap().positions).unwrap())
+    };
+    h.get_by_label("Key pose (generated)").click();
+    h.run_steps(1);
+    assert_eq!(h.state().playback.frame(), generated);
+    h.get_by_label("Key pose (ground truth)").click();
+    h.run_steps(1);
+    assert_eq!(h.state().playback.frame(), gt);
+
+    // The keyboard: End, Home, →.
+    h.key_press(egui::Key::End);
+    h.run_steps(1);
+    assert_eq!(h.state().playback.frame(), frames - 1);
+    h.key_press(egui::Key::Home);
+    h.run_steps(1);
+    assert_eq!(h.state().playback.frame(), 0);
+    h.key_press(egui::Key::ArrowRight);
+    h.run_steps(1);
+    assert_eq!(h.state().playback.frame(), 1);
+
+    // The viewport toggles overlay / side by side.
+    assert_eq!(h.state().viewport.options.layout, Layout::Overlay);
+    h.get_by_label("Side by side").click();
+    h.run_steps(1);
+    assert_eq!(h.state().viewport.options.layout, Layout::SideBySide);
+    h.get_by_label("Overlay").click();
+    h.run_steps(1);
+    assert_eq!(h.state().viewport.options.layout, Layout::Overlay);
+}
+
+#[test]
+fn save_png_writes_the_viewport_through_the_dialog() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("view.png");
+    let mut h = harness(vec![(Pick::SavePng, Some(out.clone()))]);
+    h.get_by_label("Save PNG…").click();
+    wait_until(&mut h, "the PNG", |_| out.exists());
+    let bytes = std::fs::read(&out).unwrap();
+    assert_eq!(&bytes[1..4], b"PNG");
+    assert!(h.state().messages.iter().any(|m| m.contains("saved")), "{:?}", h.state().messages);
+}
+
+#[test]
+fn a_dataset_that_fails_to_load_is_reported_in_the_window() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("C001P001A005S001.joint"), b"[{not json").unwrap();
+    std::fs::write(dir.path().join("C002P001A005S001.joint"), b"[]").unwrap();
+    let mut h = harness(vec![(Pick::DataFolder, Some(dir.path().to_path_buf()))]);
+    h.get_by_label("Open data…").click();
+    wait_until(&mut h, "the error", |w| w.messages.iter().any(|m| m.contains("C001P001A005S001.joint")));
+    // The embedded data is still there.
+    assert_eq!(h.state().sample_names().len(), 140);
+}

@@ -10,37 +10,42 @@ use eframe::egui;
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 
-fn frames(h: &mut Harness<'static, Workbench>, n: usize) -> (f64, f64) {
+/// Median and p90 of whole frames, and the median of the egui pass alone (ms).
+fn frames(h: &mut Harness<'static, Workbench>, n: usize) -> (f64, f64, f64) {
+    let mut pass = Vec::with_capacity(n);
     let mut t: Vec<f64> = (0..n)
         .map(|_| {
             let s = Instant::now();
             h.step();
+            pass.push(s.elapsed().as_secs_f64() * 1e3);
             h.render().expect("render");
             s.elapsed().as_secs_f64() * 1e3
         })
         .collect();
     t.sort_by(f64::total_cmp);
-    (t[n / 2], t[n * 9 / 10])
+    pass.sort_by(f64::total_cmp);
+    (t[n / 2], t[n * 9 / 10], pass[n / 2])
 }
 
 fn main() {
     let frames_n: usize = std::env::var("BEHAVE_BENCH_FRAMES").ok().and_then(|v| v.parse().ok()).unwrap_or(40);
     let mut h = Harness::builder().with_size(egui::vec2(1600.0, 1000.0)).wgpu().build_eframe(|cc| Workbench::new(cc, Startup::default()));
     let started = Instant::now();
-    while !(h.state().is_ready() && h.state().evaluation.is_some()) {
+    // Everything loaded, including the baselines (their thread would take a core).
+    while !(h.state().is_ready() && h.state().evaluation.is_some() && h.state().baselines.is_some()) {
         assert!(started.elapsed() < Duration::from_secs(300), "not ready: {:?}", h.state().messages);
         h.step();
         std::thread::sleep(Duration::from_millis(20));
     }
     h.get_by_label("Play").click();
     h.step();
-    let (median, p90) = frames(&mut h, frames_n);
+    let (median, p90, pass) = frames(&mut h, frames_n);
     let viewport: Vec<f64> = {
         let mut v: Vec<f64> = h.state().viewport.render_ms.iter().copied().collect();
         v.sort_by(f64::total_cmp);
         v
     };
-    println!("ui frame while playing (1600×1000): median {median:.1} ms, p90 {p90:.1} ms over {frames_n} frames");
+    println!("ui frame while playing (1600×1000): median {median:.1} ms, p90 {p90:.1} ms over {frames_n} frames (egui pass alone: median {pass:.1} ms)");
     println!("  of which the viewport's render submission: median {:.1} ms", viewport[viewport.len() / 2]);
 
     h.get_by_label("Training").click();
@@ -52,8 +57,8 @@ fn main() {
     while warm.elapsed() < Duration::from_secs(20) {
         h.step();
     }
-    let (median, p90) = frames(&mut h, frames_n);
-    println!("ui frame while training in the background: median {median:.1} ms, p90 {p90:.1} ms over {frames_n} frames");
+    let (median, p90, pass) = frames(&mut h, frames_n);
+    println!("ui frame while training in the background: median {median:.1} ms, p90 {p90:.1} ms over {frames_n} frames (egui pass alone: median {pass:.1} ms)");
     h.get_by_label("Cancel training").click();
     h.step();
 }

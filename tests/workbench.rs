@@ -19,7 +19,7 @@ fn harness(answers: Vec<(Pick, Option<PathBuf>)>) -> Harness<'static, Workbench>
     let mut h = Harness::builder()
         .with_size(egui::vec2(1500.0, 950.0))
         .wgpu()
-        .build_eframe(move |cc| Workbench::new(cc, Startup { dialogs: Some(dialogs), ..Default::default() }));
+        .build_eframe(move |cc| Workbench::new(cc, Startup { dialogs: Some(dialogs), skip_baselines: true, ..Default::default() }));
     wait_until(&mut h, "the data, the model and the evaluation", |w| w.is_ready() && w.dataset.is_some() && w.evaluation.is_some());
     h
 }
@@ -45,7 +45,8 @@ fn the_workbench_opens_plays_steps_and_jumps_to_key_poses() {
     }
 
     // Pick a sample by its label in the browser.
-    let name = h.state().sample_names()[23].clone();
+    // (One of the first rows: a click lands where the row is drawn, inside the scroll area.)
+    let name = h.state().sample_names()[3].clone();
     h.get_by_label(&name).click();
     wait_until(&mut h, "the sample's user skeleton", |w| w.current.as_ref().is_some_and(|c| c.name == name && c.user.is_some()));
     let frames = h.state().playback.frames;

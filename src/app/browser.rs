@@ -22,6 +22,8 @@ pub struct Browser {
     pub scenario: Option<ScenarioId>,
     pub sort: Column,
     pub ascending: bool,
+    /// Bring the selected row into view on the next frame (set when the selection changes).
+    pub scroll_to_selection: bool,
     /// Rows in display order (dataset indices), rebuilt when something changes.
     rows: Option<Vec<usize>>,
     key: (String, Option<ScenarioId>, Column, bool),
@@ -29,7 +31,7 @@ pub struct Browser {
 
 impl Default for Browser {
     fn default() -> Self {
-        Browser { filter: String::new(), scenario: None, sort: Column::Name, ascending: true, rows: None, key: (String::new(), None, Column::Name, true) }
+        Browser { filter: String::new(), scenario: None, sort: Column::Name, ascending: true, scroll_to_selection: false, rows: None, key: (String::new(), None, Column::Name, true) }
     }
 }
 
@@ -75,8 +77,7 @@ impl Browser {
         scenarios.sort();
         scenarios.dedup();
         ui.horizontal(|ui| {
-            ui.label("Scenario");
-            egui::ComboBox::from_id_salt("scenario filter")
+            egui::ComboBox::from_label("Scenario")
                 .selected_text(self.scenario.map_or("all".to_string(), |s| s.to_string()))
                 .show_ui(ui, |ui| {
                     ui.selectable_value(&mut self.scenario, None, "all");
@@ -139,8 +140,12 @@ impl Browser {
                 ui.end_row();
                 for &i in &rows {
                     let r = row(data, eval, result_of, &sides, i);
-                    if ui.selectable_label(selected == Some(i), r.name.as_str()).on_hover_text(r.scenario.label()).clicked() {
+                    let response = ui.selectable_label(selected == Some(i), r.name.as_str()).on_hover_text(r.scenario.label());
+                    if response.clicked() {
                         picked = Some(i);
+                    }
+                    if selected == Some(i) && std::mem::take(&mut self.scroll_to_selection) && picked.is_none() {
+                        response.scroll_to_me(Some(egui::Align::Center));
                     }
                     ui.label(r.scenario.to_string());
                     ui.label(format!("{}", r.performer));
@@ -166,7 +171,7 @@ impl Browser {
     }
 
     fn header(&mut self, ui: &mut egui::Ui, col: Column, title: &str) {
-        let arrow = if self.sort == col { if self.ascending { " ⏶" } else { " ⏷" } } else { "" };
+        let arrow = if self.sort == col { if self.ascending { " ^" } else { " v" } } else { "" };
         if ui.add(egui::Button::new(egui::RichText::new(format!("{title}{arrow}")).strong()).frame(false)).on_hover_text("Sort by this column").clicked() {
             if self.sort == col {
                 self.ascending = !self.ascending;

@@ -43,6 +43,23 @@ pub struct Startup {
     pub settings_path: Option<PathBuf>,
     /// File dialogs; `None`: the system's.
     pub dialogs: Option<Arc<dyn Dialogs>>,
+    /// Do not compute the baselines after the evaluation (tests: they only cost time there).
+    pub skip_baselines: bool,
+    /// Once loaded, play for this many frames, print the frame times, and close.
+    pub measure_frames: Option<usize>,
+    /// ... while a training run goes on in the background (wgpu backend).
+    pub measure_while_training: bool,
+}
+
+/// Frame-time measurement of `behave view --measure N`.
+struct Measure {
+    frames: usize,
+    while_training: bool,
+    /// Started (and warmed up) at.
+    started: Option<std::time::Instant>,
+    last: Option<std::time::Instant>,
+    intervals_ms: Vec<f64>,
+    cpu_ms: Vec<f64>,
 }
 
 /// Everything background work reports.
@@ -102,6 +119,8 @@ pub struct Workbench {
     pending_frame: Option<usize>,
     screenshot: Option<PathBuf>,
     screenshot_requested: bool,
+    skip_baselines: bool,
+    measure: Option<Measure>,
     frames_drawn: u64,
     /// Errors and notes shown in the status bar (newest last).
     pub messages: Vec<String>,
@@ -141,6 +160,15 @@ impl Workbench {
             pending_frame: startup.frame,
             screenshot: startup.screenshot.clone(),
             screenshot_requested: false,
+            skip_baselines: startup.skip_baselines,
+            measure: startup.measure_frames.map(|frames| Measure {
+                frames,
+                while_training: startup.measure_while_training,
+                started: None,
+                last: None,
+                intervals_ms: Vec::new(),
+                cpu_ms: Vec::new(),
+            }),
             frames_drawn: 0,
             messages: note.into_iter().collect(),
         };
@@ -222,6 +250,7 @@ impl Workbench {
         self.eval_progress = Some(Stage::Generating { done: 0, total: data.samples.len() });
         let generation = self.generation;
         let ctx = self.ctx.clone();
+        let baselines = !self.skip_baselines;
         self.spawn(move |tx| {
             let device = burn::tensor::Device::flex();
             let req = crate::eval::EvalRequest { dataset: &data, split: crate::eval::SplitChoice::All, scenarios: Vec::new(), baselines: Vec::new() };
@@ -232,6 +261,9 @@ impl Workbench {
             });
             let _ = tx.send(Msg::Evaluated(generation, Arc::new(e)));
             ctx.request_repaint();
+            if !baselines {
+                return;
+            }
             let with = inspect::evaluate_all(&model, &data, &device, |_| {});
             let _ = tx.send(Msg::Baselines(generation, Arc::new(with)));
         });
@@ -255,6 +287,9 @@ impl Workbench {
         let keep_time = same.then(|| self.playback.time);
         self.playback = Playback { time: keep_time.unwrap_or(0.0), frames, playing: self.playback.playing && same, ..self.playback.clone() };
         let user = if same { self.current.take().and_then(|c| c.user) } else { None };
+        if !same {
+            self.browser.scroll_to_selection = true;
+        }
         self.current = Some(Current { user, ..current });
         if self.current.as_ref().is_some_and(|c| c.user.is_none()) {
             let generation = self.generation;
@@ -507,7 +542,7 @@ impl Workbench {
                     self.messages.pop();
                 }
             } else {
-                ui.weak("Space play/pause · ←/→ step · Home/End · drag to orbit, right-drag to pan, scroll to zoom · drop a folder or checkpoint on the window");
+                ui.weak("Space play/pause · Left/Right step · Home/End · drag to orbit, right-drag to pan, scroll to zoom · drop a folder or checkpoint on the window");
             }
         });
     }
@@ -526,7 +561,7 @@ impl Workbench {
                 self.playback.step(1);
             }
             ui.checkbox(&mut self.playback.looping, "Loop");
-            egui::ComboBox::from_id_salt("speed").selected_text(format!("{}×", self.playback.speed)).width(60.0).show_ui(ui, |ui| {
+            egui::ComboBox::from_label("Speed").selected_text(format!("{}×", self.playback.speed)).width(60.0).show_ui(ui, |ui| {
                 for s in timeline::SPEEDS {
                     ui.selectable_value(&mut self.playback.speed, s, format!("{s}×"));
                 }
@@ -548,6 +583,66 @@ impl Workbench {
     }
 }
 
+impl Workbench {
+    /// `--measure`: once ready (and, with training, 20 s into the run) play the sample and
+    /// record the interval between frames and eframe's CPU time per frame.
+    fn measure_step(&mut self, ui: &egui::Ui, frame: &eframe::Frame) {
+        if self.measure.is_none() {
+            return;
+        }
+        ui.ctx().request_repaint();
+        if !self.is_ready() || self.baselines.is_none() && !self.skip_baselines {
+            return;
+        }
+        let Some(m) = self.measure.as_mut() else { return };
+        let now = std::time::Instant::now();
+        let Some(started) = m.started else {
+            m.started = Some(now);
+            if m.while_training {
+                if let Some(d) = self.dataset.clone() {
+                    let (tx, ctx) = (self.tx.clone(), self.ctx.clone());
+                    self.training.start(d, move |msg| {
+                        let _ = tx.send(Msg::Train(msg));
+                        ctx.request_repaint();
+                    });
+                }
+            }
+            return;
+        };
+        let warm_up = if m.while_training { 20.0 } else { 1.0 };
+        if now.duration_since(started).as_secs_f64() < warm_up {
+            return;
+        }
+        if !self.playback.playing {
+            self.playback.looping = true;
+            self.playback.toggle();
+        }
+        if let Some(last) = m.last {
+            m.intervals_ms.push(now.duration_since(last).as_secs_f64() * 1e3);
+            m.cpu_ms.push(frame.info().cpu_usage.unwrap_or(0.0) as f64 * 1e3);
+        }
+        m.last = Some(now);
+        if m.intervals_ms.len() >= m.frames {
+            let stats = |v: &mut Vec<f64>| {
+                v.sort_by(f64::total_cmp);
+                (v[v.len() / 2], v[(v.len() * 9 / 10).min(v.len() - 1)])
+            };
+            let (median, p90) = stats(&mut m.intervals_ms);
+            let (cpu, cpu90) = stats(&mut m.cpu_ms);
+            let vp: Vec<f64> = self.viewport.render_ms.iter().copied().collect();
+            let (vp_median, _) = stats(&mut vp.clone());
+            println!(
+                "{}: {} frames, interval median {median:.1} ms (p90 {p90:.1}), eframe CPU per frame median {cpu:.1} ms (p90 {cpu90:.1}), viewport submission median {vp_median:.2} ms",
+                if m.while_training { "while training" } else { "playing" },
+                m.intervals_ms.len()
+            );
+            self.training.cancel();
+            self.ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+            self.measure = None;
+        }
+    }
+}
+
 /// Set when `--screenshot` could not write its file (the process then exits non-zero).
 pub static SCREENSHOT_FAILED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
@@ -556,7 +651,8 @@ fn short(s: &str) -> String {
 }
 
 impl eframe::App for Workbench {
-    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
+        self.measure_step(ui, frame);
         while let Ok(m) = self.rx.try_recv() {
             self.handle(m);
         }
@@ -592,7 +688,7 @@ impl eframe::App for Workbench {
             }
         });
         let mut picked = None;
-        egui::Panel::left("browser").resizable(true).default_size(self.settings.browser_width).show(ui, |ui| {
+        egui::Panel::left("browser").resizable(true).default_size(self.settings.browser_width).min_size(280.0).show(ui, |ui| {
             picked = self.browser.ui(ui, self.dataset.as_deref(), self.evaluation.as_deref(), &self.result_of, self.current.as_ref().map(|c| c.index));
         });
         if let Some(i) = picked {
@@ -635,7 +731,13 @@ impl eframe::App for Workbench {
 impl Drop for Workbench {
     fn drop(&mut self) {
         self.save_settings();
-        self.training.cancel();
+        if !self.training.cancel_and_wait(std::time::Duration::from_secs(15)) {
+            // Still in its first step (kernel compilation on a software GPU). Leave now rather
+            // than tear the GPU down under it; the run's files of its last epoch are intact
+            // (every write is atomic).
+            eprintln!("training did not stop within 15 s; its last finished epoch is saved in its folder");
+            std::process::exit(0);
+        }
     }
 }
 
@@ -647,6 +749,10 @@ pub fn run(startup: Startup) -> anyhow::Result<()> {
         viewport: egui::ViewportBuilder::default().with_title("behave workbench").with_inner_size([1600.0, 1000.0]).with_drag_and_drop(true),
         ..Default::default()
     };
+    let mut options = options;
+    if std::env::var_os("BEHAVE_NO_VSYNC").is_some() {
+        options.wgpu_options.surface.present_mode = eframe::egui_wgpu::wgpu::PresentMode::AutoNoVsync;
+    }
     let startup = Startup { settings_path: startup.settings_path.or_else(Settings::default_path), ..startup };
     eframe::run_native("behave", options, Box::new(move |cc| Ok(Box::new(Workbench::new(cc, startup)))))
         .map_err(|e| anyhow::anyhow!("cannot open the workbench window: {e}"))?;

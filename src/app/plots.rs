@@ -40,7 +40,7 @@ pub fn sample_curves(ui: &mut egui::Ui, current: Option<&Current>, playback: &mu
     ui.horizontal(|ui| {
         ui.vertical(|ui| {
             ui.set_width(width * 0.42);
-            ui.label("Distance ground truth ↔ generated (m)");
+            ui.label("Distance between ground truth and generated (m)");
             let plot = Plot::new("key joint errors").height(height - 20.0).legend(Legend::default()).allow_scroll(false).include_y(0.0).x_axis_label("s");
             let r = plot.show(ui, |p| {
                 if let Some(generated) = &c.generated {
@@ -63,6 +63,7 @@ pub fn sample_curves(ui: &mut egui::Ui, current: Option<&Current>, playback: &mu
             let joints = PepperJoint::ALL;
             let columns = 5;
             let small_h = ((height - 20.0) / 2.0 - 14.0).max(40.0);
+            let small_w = ((ui.available_width() - 4.0 * columns as f32) / columns as f32).max(60.0);
             egui::Grid::new("angle plots").num_columns(columns).spacing([4.0, 2.0]).show(ui, |ui| {
                 for (k, j) in joints.iter().enumerate() {
                     ui.vertical(|ui| {
@@ -70,7 +71,7 @@ pub fn sample_curves(ui: &mut egui::Ui, current: Option<&Current>, playback: &mu
                         let (lo, hi) = j.limits();
                         let plot = Plot::new(("angle", k))
                             .height(small_h)
-                            .width((ui.available_width().min(width * 0.58 / columns as f32) - 6.0).max(60.0))
+                            .width(small_w)
                             .show_axes([false, true])
                             .allow_drag(false)
                             .allow_zoom(false)

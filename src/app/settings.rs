@@ -67,7 +67,7 @@ impl Default for Settings {
             looping: true,
             show_browser: true,
             show_plots: true,
-            browser_width: 330.0,
+            browser_width: 440.0,
         }
     }
 }

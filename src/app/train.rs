@@ -25,6 +25,7 @@ pub struct TrainPanel {
     pub epochs: usize,
     pub out: Option<PathBuf>,
     stop: Option<Arc<AtomicBool>>,
+    thread: Option<std::thread::JoinHandle<()>>,
     /// (batch number over the run, L_G, L_D, MSE term).
     pub batches: Vec<[f64; 4]>,
     pub epochs_done: Vec<training::EpochRecord>,
@@ -41,6 +42,7 @@ impl Default for TrainPanel {
             epochs: TrainConfig::quick().epochs,
             out: None,
             stop: None,
+            thread: None,
             batches: Vec::new(),
             epochs_done: Vec::new(),
             progress: None,
@@ -58,6 +60,23 @@ impl TrainPanel {
         if let Some(s) = &self.stop {
             s.store(true, Ordering::SeqCst);
         }
+    }
+
+    /// Cancels a run and waits up to `limit` for its thread to finish the step, save and end
+    /// (the window is closing: the GPU device must not go away under a training step). Returns
+    /// whether it ended; a first step on a software GPU can take minutes compiling kernels.
+    pub fn cancel_and_wait(&mut self, limit: std::time::Duration) -> bool {
+        self.cancel();
+        let Some(t) = self.thread.take() else { return true };
+        let started = std::time::Instant::now();
+        while !t.is_finished() {
+            if started.elapsed() > limit {
+                return false;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        let _ = t.join();
+        true
     }
 
     /// Takes a message from the training thread; returns the checkpoint to load when done.
@@ -118,7 +137,7 @@ impl TrainPanel {
         self.status = format!("training {} into {}", self.variant, out.display());
         let (variant, backend) = (self.variant, self.backend);
         let config = TrainConfig { epochs: self.epochs.max(1), ..TrainConfig::preset(self.preset) };
-        std::thread::spawn(move || {
+        self.thread = Some(std::thread::spawn(move || {
             let result = (|| -> Result<PathBuf, String> {
                 let model = ModelConfig::paper(variant);
                 let device = backend.device()?;
@@ -137,7 +156,7 @@ impl TrainPanel {
                 Ok(out.join("best.ckpt"))
             })();
             send(TrainMsg::Finished(result));
-        });
+        }));
     }
 
     /// The panel; returns whether the user asked to choose the output folder.

@@ -27,6 +27,12 @@ pub struct ViewArgs {
     /// Save a screenshot of the window to this PNG once everything is loaded and drawn, then exit.
     #[arg(long)]
     pub screenshot: Option<PathBuf>,
+    /// Benchmark: once loaded, play the sample for N frames, print the frame times, exit.
+    #[arg(long, value_name = "N")]
+    pub measure: Option<usize>,
+    /// With --measure: while a training run (quick preset, wgpu) goes on in the background.
+    #[arg(long, requires = "measure")]
+    pub while_training: bool,
 }
 
 pub fn view(a: ViewArgs) -> Result<()> {
@@ -41,6 +47,8 @@ pub fn view(a: ViewArgs) -> Result<()> {
         sample: a.sample,
         frame: a.frame,
         screenshot: a.screenshot,
+        measure_frames: a.measure.map(|n| n.max(10)),
+        measure_while_training: a.while_training,
         ..Default::default()
     })
 }
@@ -155,8 +163,15 @@ pub fn render(a: RenderArgs) -> Result<()> {
 /// figures, Pepper bodies, floor) at `size`, waiting for the GPU each frame; the time cycles
 /// through the sample so every frame differs.
 pub fn bench_render(frames: usize, size: [u32; 2], json: bool) -> Result<()> {
+    for samples in [crate::render::DEFAULT_SAMPLES, 1] {
+        bench_render_with(frames, size, samples, json)?;
+    }
+    Ok(())
+}
+
+fn bench_render_with(frames: usize, size: [u32; 2], samples: u32, json: bool) -> Result<()> {
     let p = prepare(None, None, false, "P003A005S001")?;
-    let mut r = Renderer::headless()?;
+    let mut r = Renderer::headless_with_samples(samples)?;
     let opts = ViewOptions::default();
     let camera = OrbitCamera::default();
     let shown = p.shown();
@@ -178,9 +193,9 @@ pub fn bench_render(frames: usize, size: [u32; 2], json: bool) -> Result<()> {
     let p90 = times[(times.len() * 9 / 10).min(times.len() - 1)];
     let adapter = r.adapter.clone().unwrap_or_default();
     if json {
-        println!("{}", serde_json::json!({"render": adapter, "size": size, "frames": times.len(), "primitives": primitives, "median_ms": median, "p90_ms": p90}));
+        println!("{}", serde_json::json!({"render": adapter, "size": size, "msaa": samples, "frames": times.len(), "primitives": primitives, "median_ms": median, "p90_ms": p90}));
     } else {
-        println!("viewport {}×{} on {adapter}: median {median:.2} ms, p90 {p90:.2} ms over {} frames ({primitives} primitives)", size[0], size[1], times.len());
+        println!("viewport {}×{} ×{samples} MSAA on {adapter}: median {median:.2} ms, p90 {p90:.2} ms over {} frames ({primitives} primitives)", size[0], size[1], times.len());
     }
     Ok(())
 }

@@ -1,5 +1,5 @@
 //! The 3D viewport rendered offscreen with wgpu (shaders in `shaders/`): a colour + depth
-//! target with 4× MSAA resolved into an `Rgba8Unorm` texture, so the same frame is shown in the
+//! target with 4× MSAA (optional) resolved into an `Rgba8Unorm` texture, so the same frame is shown in the
 //! window (as an egui image), in kittest, and written to PNG.
 
 pub mod camera;
@@ -17,7 +17,8 @@ pub use scene::Scene;
 /// The colour format of rendered frames (what PNG export and egui read).
 pub const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
-const SAMPLES: u32 = 4;
+/// Multisampling of the window and PNG renders (anti-aliasing).
+pub const DEFAULT_SAMPLES: u32 = 4;
 /// Floats per instance: a (xyz, radius), b (xyz, radius), colour.
 const INSTANCE_FLOATS: usize = 12;
 
@@ -51,11 +52,13 @@ pub struct Renderer {
     instances: Option<(wgpu::Buffer, u64)>,
     /// The adapter's name and backend, when this renderer opened it.
     pub adapter: Option<String>,
+    samples: u32,
 }
 
 struct Target {
     size: [u32; 2],
-    msaa: wgpu::TextureView,
+    /// The multisampled colour target (None without multisampling: draw into `resolved`).
+    msaa: Option<wgpu::TextureView>,
     depth: wgpu::TextureView,
     resolved: wgpu::Texture,
     resolved_view: wgpu::TextureView,
@@ -86,6 +89,10 @@ impl Renderer {
     /// A renderer on its own device: the first adapter wgpu offers (the environment's
     /// `WGPU_BACKEND`/`WGPU_ADAPTER_NAME` respected), for `behave render` and tests.
     pub fn headless() -> Result<Renderer, RenderError> {
+        Renderer::headless_with_samples(DEFAULT_SAMPLES)
+    }
+
+    pub fn headless_with_samples(samples: u32) -> Result<Renderer, RenderError> {
         let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let adapter = block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::from_env().unwrap_or(wgpu::PowerPreference::HighPerformance),
@@ -101,10 +108,16 @@ impl Renderer {
         }))
         .map_err(|e| RenderError::Device(e.to_string()))?;
         let info = adapter.get_info();
-        Ok(Renderer { adapter: Some(format!("{} ({:?})", info.name, info.backend)), ..Renderer::new(&device, &queue) })
+        Ok(Renderer { adapter: Some(format!("{} ({:?})", info.name, info.backend)), ..Renderer::with_samples(&device, &queue, samples) })
     }
 
     pub fn new(device: &wgpu::Device, queue: &wgpu::Queue) -> Renderer {
+        Renderer::with_samples(device, queue, DEFAULT_SAMPLES)
+    }
+
+    /// A renderer with `samples` × MSAA (1: none; 4: what the window uses).
+    pub fn with_samples(device: &wgpu::Device, queue: &wgpu::Queue, samples: u32) -> Renderer {
+        let samples = if samples > 1 { 4 } else { 1 };
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("scene.wgsl"),
             source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/scene.wgsl").into()),
@@ -167,7 +180,7 @@ impl Renderer {
                     stencil: Default::default(),
                     bias: Default::default(),
                 }),
-                multisample: wgpu::MultisampleState { count: SAMPLES, ..Default::default() },
+                multisample: wgpu::MultisampleState { count: samples, ..Default::default() },
                 fragment: Some(wgpu::FragmentState {
                     module: &shader,
                     entry_point: Some("fs_main"),
@@ -196,12 +209,13 @@ impl Renderer {
             queue: queue.clone(),
             globals,
             bind_group,
-            frustum_mesh: mesh("frustum", frustum_mesh(20)),
-            ellipsoid_mesh: mesh("ellipsoid", ellipsoid_mesh(18, 12)),
+            frustum_mesh: mesh("frustum", frustum_mesh(10)),
+            ellipsoid_mesh: mesh("ellipsoid", ellipsoid_mesh(10, 6)),
             pipelines,
             target: None,
             instances: None,
             adapter: None,
+            samples,
         }
     }
 
@@ -215,7 +229,7 @@ impl Renderer {
     pub fn render(&mut self, scene: &Scene, camera: &OrbitCamera, size: [u32; 2]) -> &wgpu::TextureView {
         let size = [size[0].clamp(16, 8192), size[1].clamp(16, 8192)];
         if self.target.as_ref().is_none_or(|t| t.size != size) {
-            self.target = Some(Target::new(&self.device, size));
+            self.target = Some(Target::new(&self.device, size, self.samples));
         }
         let mut g = camera.view_proj(size[0] as f32 / size[1] as f32).to_cols_array().to_vec();
         g.extend(camera.eye().extend(1.0).to_array());
@@ -265,10 +279,13 @@ impl Renderer {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("viewport"),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &target.msaa,
+                    view: target.msaa.as_ref().unwrap_or(&target.resolved_view),
                     depth_slice: None,
-                    resolve_target: Some(&target.resolved_view),
-                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a }), store: wgpu::StoreOp::Discard },
+                    resolve_target: target.msaa.as_ref().map(|_| &target.resolved_view),
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a }),
+                        store: if target.msaa.is_some() { wgpu::StoreOp::Discard } else { wgpu::StoreOp::Store },
+                    },
                 })],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                     view: &target.depth,
@@ -347,7 +364,7 @@ impl Renderer {
 }
 
 impl Target {
-    fn new(device: &wgpu::Device, size: [u32; 2]) -> Target {
+    fn new(device: &wgpu::Device, size: [u32; 2], samples: u32) -> Target {
         let extent = wgpu::Extent3d { width: size[0], height: size[1], depth_or_array_layers: 1 };
         let texture = |label, format, samples, usage| {
             device.create_texture(&wgpu::TextureDescriptor {
@@ -361,8 +378,8 @@ impl Target {
                 view_formats: &[],
             })
         };
-        let msaa = texture("viewport msaa", COLOR_FORMAT, SAMPLES, wgpu::TextureUsages::RENDER_ATTACHMENT);
-        let depth = texture("viewport depth", DEPTH_FORMAT, SAMPLES, wgpu::TextureUsages::RENDER_ATTACHMENT);
+        let msaa = (samples > 1).then(|| texture("viewport msaa", COLOR_FORMAT, samples, wgpu::TextureUsages::RENDER_ATTACHMENT));
+        let depth = texture("viewport depth", DEPTH_FORMAT, samples, wgpu::TextureUsages::RENDER_ATTACHMENT);
         let resolved = texture(
             "viewport",
             COLOR_FORMAT,
@@ -371,7 +388,7 @@ impl Target {
         );
         Target {
             size,
-            msaa: msaa.create_view(&Default::default()),
+            msaa: msaa.map(|t| t.create_view(&Default::default())),
             depth: depth.create_view(&Default::default()),
             resolved_view: resolved.create_view(&Default::default()),
             resolved,
@@ -458,14 +475,14 @@ mod tests {
 
     #[test]
     fn meshes_are_closed_and_face_outward() {
-        let sphere: Vec<[f32; 3]> = ellipsoid_mesh(18, 12).iter().map(|v| [v[0], v[1], v[2]]).collect();
+        let sphere: Vec<[f32; 3]> = ellipsoid_mesh(10, 6).iter().map(|v| [v[0], v[1], v[2]]).collect();
         let v = volume(&sphere);
         assert!((v - 4.0 / 3.0 * std::f32::consts::PI).abs() < 0.3, "sphere volume {v}");
         // The frustum as the shader places it with a = 0, b = (0, 0, 1), r = 1: u × w = d.
         let d = glam::Vec3::Z;
         let u = d.cross(glam::Vec3::Y).normalize();
         let w = d.cross(u);
-        let cyl: Vec<[f32; 3]> = frustum_mesh(20).iter().map(|v| (u * v[0] + w * v[1] + d * v[2]).to_array()).collect();
+        let cyl: Vec<[f32; 3]> = frustum_mesh(10).iter().map(|v| (u * v[0] + w * v[1] + d * v[2]).to_array()).collect();
         let v = volume(&cyl);
         assert!((v - std::f32::consts::PI).abs() < 0.2, "cylinder volume {v}");
     }

@@ -22,6 +22,9 @@ use crate::model::checkpoint::{self, Checkpoint};
 use crate::model::training::{self, Preset, Progress, Run, TrainConfig, Trainer};
 use crate::model::{Backend, ModelConfig, Variant};
 
+mod annotations;
+mod export;
+mod handshake;
 mod view;
 
 #[derive(Parser, Debug)]
@@ -182,6 +185,26 @@ and the generated Pepper behaviour, timeline with key poses, plots, and training
     View(view::ViewArgs),
     /// Render the 3D viewport of one sample to PNG, headless (offscreen wgpu).
     Render(view::RenderArgs),
+    /// Export a generated (or ground-truth) behaviour: a NAOqi script for a real Pepper, CSV or JSON.
+    #[command(long_about = "Export the generated (or, with --ground-truth, the recorded) behaviour of one sample.\n\n\
+--format naoqi writes a Python script that plays it on a Pepper through ALMotion.angleInterpolation(names, angleLists, \
+timeLists, True), and a JSON file with the same content beside it: NAOqi joint names, angles clamped to Pepper's limits, \
+key times at 10 Hz stretched wherever a joint would exceed 80 % of its URDF velocity limit (the script's header says \
+how many steps), starting from and ending at the rest pose. --format csv|json: time, the ten angles, the FK positions.")]
+    Export(export::ExportArgs),
+    /// Does the generated handshake follow the user's hand? A grid of hand targets, closed-loop generation, slope and r per axis.
+    #[command(long_about = "For a grid of user hand targets (to the robot's right x height above the floor, 0.40 m in front \
+of it), synthesise the 'lift arm to shake hands' user with the embedded data's generator, generate the robot's response \
+in closed loop, and record its right wrist at its key pose. Prints the least-squares slope and Pearson r of robot wrist \
+vs user hand for the lateral and the vertical axis and the mean and max distance between the hands, for the model and \
+for the recorded responders (what the data teaches). --json keeps {lateral:{slope,r}, vertical:{slope,r}, gap_mean_m, \
+gap_max_m, points:[...]}.")]
+    HandshakeSweep(handshake::SweepArgs),
+    /// List or export the failure-case annotations of a dataset.
+    Annotations {
+        #[command(subcommand)]
+        command: annotations::AnnotationsCommand,
+    },
     /// Inspect a dataset.
     Data {
         #[command(subcommand)]
@@ -310,6 +333,9 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Compare { inputs, data, split, out, logs, backend, quiet } => compare(CompareArgs { inputs, data, split, out, logs, backend, quiet }),
         Command::View(a) => view::view(a),
         Command::Render(a) => view::render(a),
+        Command::Export(a) => export::export(a),
+        Command::Annotations { command } => annotations::run(command),
+        Command::HandshakeSweep(a) => handshake::sweep(a),
     }
 }
 

@@ -9,20 +9,26 @@
 //! - [`model`]: the paper's network on burn, its GAN training and checkpoints;
 //! - [`generate`]: closed-loop generation of whole behaviours, and the baselines;
 //! - [`metrics`]: key poses, S1–S3 and the other measures, as pure functions;
+//! - [`handshake`]: the handshake sweep (robot wrist vs user hand, the paper's Fig. 6);
 //! - [`eval`]: a checkpoint evaluated on a dataset (the paper's Table 3, with baselines);
+//! - [`annotate`]: failure-case annotations, stored safely beside the dataset;
+//! - [`export`]: a behaviour as a NAOqi `angleInterpolation` script for a real Pepper;
 //! - [`compare`] and [`plot`]: comparisons of several checkpoints, as markdown and PNG charts;
 //! - [`inspect`]: what the workbench shows of a sample (user skeleton, behaviours, curves);
 //! - [`render`]: the 3D viewport, rendered offscreen with wgpu (window, tests and PNG alike);
 //! - [`app`]: the workbench window (egui), which only shows and asks;
 //! - [`cli`]: the `behave` command line.
 
+pub mod annotate;
 pub mod app;
 pub mod cli;
 pub mod compare;
 pub mod data;
 pub mod eval;
+pub mod export;
 pub mod fsutil;
 pub mod generate;
+pub mod handshake;
 pub mod inspect;
 pub mod metrics;
 pub mod model;

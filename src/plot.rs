@@ -167,6 +167,70 @@ pub fn line_panels(path: &Path, panels: &[LinePanel], panel_size: (u32, u32)) ->
     })
 }
 
+/// Pairs of points: where something was asked to go and where it went.
+pub struct PairSeries {
+    pub name: String,
+    /// (target, reached), each (x, y).
+    pub pairs: Vec<((f64, f64), (f64, f64))>,
+}
+
+/// One chart of targets (grey rings) and reached points (filled, a colour per series), each
+/// pair joined by a thin line.
+pub fn pair_chart(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[PairSeries], size: (u32, u32)) -> Result<(), String> {
+    render(path, 1, size, |areas| {
+        let all = series.iter().flat_map(|s| s.pairs.iter().flat_map(|(a, b)| [*a, *b]));
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        for (x, y) in all {
+            (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+        }
+        if !x0.is_finite() {
+            (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+        }
+        let pad = |a: f64, b: f64| ((b - a).max(0.05)) * 0.08;
+        let (px, py) = (pad(x0, x1), pad(y0, y1));
+        let mut chart = ChartBuilder::on(&areas[0])
+            .caption(title, ("sans-serif", 22))
+            .margin(14)
+            .x_label_area_size(45)
+            .y_label_area_size(60)
+            .build_cartesian_2d((x0 - px)..(x1 + px), (y0 - py)..(y1 + py))
+            .map_err(draw_err)?;
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_desc(y_label)
+            .x_label_formatter(&|v| format!("{v:.2}"))
+            .y_label_formatter(&|v| format!("{v:.2}"))
+            .draw()
+            .map_err(draw_err)?;
+        if let Some(first) = series.first() {
+            chart
+                .draw_series(first.pairs.iter().map(|(t, _)| Circle::new(*t, 6, GREY.stroke_width(2))))
+                .map_err(draw_err)?
+                .label("user's hand target")
+                .legend(|(x, y)| Circle::new((x + 10, y), 5, GREY.stroke_width(2)));
+        }
+        for (k, s) in series.iter().enumerate() {
+            let c = [PALETTE[5], PALETTE[0], PALETTE[2]][k % 3];
+            chart.draw_series(s.pairs.iter().map(|(t, r)| PathElement::new(vec![*t, *r], c.mix(0.35).stroke_width(1)))).map_err(draw_err)?;
+            chart
+                .draw_series(s.pairs.iter().map(|(_, r)| Circle::new(*r, 5, c.filled())))
+                .map_err(draw_err)?
+                .label(format!("robot's right wrist: {}", s.name))
+                .legend(move |(x, y)| Circle::new((x + 10, y), 5, c.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .draw()
+            .map_err(draw_err)?;
+        Ok(())
+    })
+}
+
 /// Encodes an RGB buffer as PNG, atomically.
 pub fn write_png(path: &Path, rgb: &[u8], w: u32, h: u32) -> Result<(), String> {
     crate::fsutil::write_atomically(path, |out| {

@@ -14,14 +14,16 @@ use eframe::egui;
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 
-fn harness(answers: Vec<(Pick, Option<PathBuf>)>) -> Harness<'static, Workbench> {
+/// The app with scripted dialogs, its annotations in a temporary folder (returned: keep it).
+fn harness(answers: Vec<(Pick, Option<PathBuf>)>) -> (Harness<'static, Workbench>, tempfile::TempDir) {
     let dialogs = Arc::new(ScriptedDialogs(Mutex::new(answers)));
-    let mut h = Harness::builder()
-        .with_size(egui::vec2(1500.0, 950.0))
-        .wgpu()
-        .build_eframe(move |cc| Workbench::new(cc, Startup { dialogs: Some(dialogs), skip_baselines: true, ..Default::default() }));
+    let notes = tempfile::tempdir().unwrap();
+    let notes_file = notes.path().join("annotations.json");
+    let mut h = Harness::builder().with_size(egui::vec2(1500.0, 950.0)).wgpu().build_eframe(move |cc| {
+        Workbench::new(cc, Startup { dialogs: Some(dialogs), skip_baselines: true, embedded_annotations: Some(notes_file), ..Default::default() })
+    });
     wait_until(&mut h, "the data, the model and the evaluation", |w| w.is_ready() && w.dataset.is_some() && w.evaluation.is_some());
-    h
+    (h, notes)
 }
 
 fn wait_until(h: &mut Harness<'static, Workbench>, what: &str, done: impl Fn(&Workbench) -> bool) {
@@ -36,7 +38,7 @@ fn wait_until(h: &mut Harness<'static, Workbench>, what: &str, done: impl Fn(&Wo
 
 #[test]
 fn the_workbench_opens_plays_steps_and_jumps_to_key_poses() {
-    let mut h = harness(Vec::new());
+    let (mut h, _notes) = harness(Vec::new());
     {
         let w = h.state();
         assert_eq!(w.sample_names().len(), 140, "the embedded set");
@@ -108,7 +110,7 @@ fn the_workbench_opens_plays_steps_and_jumps_to_key_poses() {
 fn save_png_writes_the_viewport_through_the_dialog() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("view.png");
-    let mut h = harness(vec![(Pick::SavePng, Some(out.clone()))]);
+    let (mut h, _notes) = harness(vec![(Pick::SavePng, Some(out.clone()))]);
     h.get_by_label("Save PNG…").click();
     wait_until(&mut h, "the PNG", |_| out.exists());
     let bytes = std::fs::read(&out).unwrap();
@@ -117,13 +119,74 @@ fn save_png_writes_the_viewport_through_the_dialog() {
 }
 
 #[test]
+fn export_writes_the_naoqi_script_and_its_twin() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("shake.py");
+    let (mut h, _notes) = harness(vec![(Pick::Export, Some(out.clone()))]);
+    h.get_by_label("Export…").click();
+    wait_until(&mut h, "the export", |_| out.exists() && out.with_extension("json").exists());
+    let script = std::fs::read_to_string(&out).unwrap();
+    let name = h.state().current.as_ref().unwrap().name.clone();
+    assert!(script.contains(&name) && script.contains("angleInterpolation"), "{script:.300}");
+}
+
+#[test]
 fn a_dataset_that_fails_to_load_is_reported_in_the_window() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("C001P001A005S001.joint"), b"[{not json").unwrap();
     std::fs::write(dir.path().join("C002P001A005S001.joint"), b"[]").unwrap();
-    let mut h = harness(vec![(Pick::DataFolder, Some(dir.path().to_path_buf()))]);
+    let (mut h, _notes) = harness(vec![(Pick::DataFolder, Some(dir.path().to_path_buf()))]);
     h.get_by_label("Open data…").click();
     wait_until(&mut h, "the error", |w| w.messages.iter().any(|m| m.contains("C001P001A005S001.joint")));
     // The embedded data is still there.
     assert_eq!(h.state().sample_names().len(), 140);
+}
+
+#[test]
+fn annotate_from_the_timeline_list_jump_delete_undo() {
+    let (mut h, notes) = harness(Vec::new());
+    let file = notes.path().join("annotations.json");
+    let name = h.state().current.as_ref().unwrap().name.clone();
+    h.get_by_label("Annotations").click();
+    h.run_steps(1);
+    // A range from the timeline: step to frame 2, start; frame 5, end.
+    for _ in 0..2 {
+        h.get_by_label("Step forward").click();
+        h.run_steps(1);
+    }
+    h.get_by_label("Start here").click();
+    h.run_steps(1);
+    for _ in 0..3 {
+        h.get_by_label("Step forward").click();
+        h.run_steps(1);
+    }
+    h.get_by_label("End here").click();
+    h.run_steps(1);
+    h.get_by_label("Add annotation").click();
+    h.run_steps(2);
+    let a = {
+        let store = h.state().annotations.as_ref().expect("a store");
+        assert_eq!(store.all().len(), 1);
+        store.all()[0].clone()
+    };
+    assert_eq!((a.sample.as_str(), a.start_frame, a.end_frame), (name.as_str(), 2, 5));
+    assert!(std::fs::read_to_string(&file).unwrap().contains(&name), "saved at once");
+
+    // Listed; jump to it from elsewhere.
+    h.get_by_label("Key pose (generated)").click();
+    h.run_steps(1);
+    h.get_by_label("Go").click();
+    h.run_steps(1);
+    assert_eq!(h.state().playback.frame(), 2);
+    assert_eq!(h.state().current.as_ref().unwrap().name, name);
+
+    // Delete, then undo.
+    h.get_by_label("Delete").click();
+    h.run_steps(1);
+    assert!(h.state().annotations.as_ref().unwrap().all().is_empty());
+    assert!(!std::fs::read_to_string(&file).unwrap().contains(&name));
+    h.get_by_label("Undo").click();
+    h.run_steps(1);
+    assert_eq!(h.state().annotations.as_ref().unwrap().all(), std::slice::from_ref(&a));
+    assert!(std::fs::read_to_string(&file).unwrap().contains(&name));
 }

@@ -67,7 +67,15 @@ impl Browser {
     }
 
     /// Draws the browser; returns the sample the user picked.
-    pub fn ui(&mut self, ui: &mut egui::Ui, data: Option<&Dataset>, eval: Option<&Evaluation>, result_of: &[Option<usize>], selected: Option<usize>) -> Option<usize> {
+    pub fn ui(
+        &mut self,
+        ui: &mut egui::Ui,
+        data: Option<&Dataset>,
+        eval: Option<&Evaluation>,
+        result_of: &[Option<usize>],
+        annotations: Option<&crate::annotate::Store>,
+        selected: Option<usize>,
+    ) -> Option<usize> {
         ui.heading("Samples");
         let Some(data) = data else {
             ui.label("No dataset loaded.");
@@ -124,7 +132,7 @@ impl Browser {
         ui.label(format!("{} of {} samples", rows.len(), data.samples.len()));
         let mut picked = None;
         egui::ScrollArea::both().auto_shrink([false, false]).show(ui, |ui| {
-            egui::Grid::new("samples").striped(true).num_columns(8).spacing([10.0, 3.0]).show(ui, |ui| {
+            egui::Grid::new("samples").striped(true).num_columns(9).spacing([10.0, 3.0]).show(ui, |ui| {
                 for (col, title) in [
                     (Column::Name, "Sample"),
                     (Column::Scenario, "Scen."),
@@ -137,6 +145,7 @@ impl Browser {
                 for (col, title) in [(Column::S1, "S1"), (Column::S2, "S2"), (Column::S3, "S3")] {
                     self.header(ui, col, title);
                 }
+                ui.strong("Notes").on_hover_text("Annotations of the sample");
                 ui.end_row();
                 for &i in &rows {
                     let r = row(data, eval, result_of, &sides, i);
@@ -162,6 +171,12 @@ impl Browser {
                                 ui.weak("–");
                             }
                         }
+                    }
+                    let notes = annotations.map_or(0, |a| a.for_sample(&r.name).count());
+                    if notes > 0 {
+                        ui.label(notes.to_string());
+                    } else {
+                        ui.label("");
                     }
                     ui.end_row();
                 }

@@ -11,6 +11,8 @@ pub enum Pick {
     Checkpoint,
     SavePng,
     TrainingFolder,
+    /// Export the shown behaviour: `.py` (NAOqi), `.csv` or `.json`.
+    Export,
 }
 
 /// Shows dialogs. Runs on a worker thread: it may block.
@@ -33,6 +35,15 @@ impl Dialogs for NativeDialogs {
                 Pick::TrainingFolder => d.set_title("Folder for the training run").pick_folder().await,
                 Pick::Checkpoint => d.set_title("Open a checkpoint").add_filter("behave checkpoint", &["ckpt"]).pick_file().await,
                 Pick::SavePng => d.set_title("Save the viewport as PNG").add_filter("PNG", &["png"]).set_file_name("viewport.png").save_file().await,
+                Pick::Export => {
+                    d.set_title("Export the behaviour (.py: NAOqi script for Pepper, .csv, .json)")
+                        .add_filter("NAOqi script", &["py"])
+                        .add_filter("CSV", &["csv"])
+                        .add_filter("JSON", &["json"])
+                        .set_file_name("behaviour.py")
+                        .save_file()
+                        .await
+                }
             }
         };
         crate::render::block_on(f).map(|h| h.path().to_path_buf())

@@ -2,6 +2,7 @@
 //! and training. It only shows and asks: loading, generation, metrics, rendering and training
 //! are the library's; long work runs on threads that report back through one channel.
 
+mod annotations;
 mod browser;
 pub mod dialogs;
 mod plots;
@@ -45,6 +46,8 @@ pub struct Startup {
     pub dialogs: Option<Arc<dyn Dialogs>>,
     /// Do not compute the baselines after the evaluation (tests: they only cost time there).
     pub skip_baselines: bool,
+    /// Where the embedded set's annotations are kept; `None`: the user's data folder.
+    pub embedded_annotations: Option<PathBuf>,
     /// Once loaded, play for this many frames, print the frame times, and close.
     pub measure_frames: Option<usize>,
     /// ... while a training run goes on in the background (wgpu backend).
@@ -98,6 +101,8 @@ pub struct Workbench {
     pub dataset: Option<Arc<Dataset>>,
     dataset_loading: bool,
     pub model: Option<Arc<LoadedModel>>,
+    /// The loaded checkpoint's training log, when it has one.
+    model_log: Vec<crate::compare::LogPoint>,
     model_loading: bool,
     /// Bumped whenever the dataset or the model changes: results of older work are dropped.
     generation: u64,
@@ -110,6 +115,11 @@ pub struct Workbench {
 
     pub current: Option<Current>,
     pub playback: Playback,
+    /// The dataset's annotations (None: not loaded, or its file was refused).
+    pub annotations: Option<crate::annotate::Store>,
+    embedded_annotations: Option<PathBuf>,
+    annotation_panel: annotations::AnnotationPanel,
+    last_disk_check: std::time::Instant,
     browser: browser::Browser,
     pub viewport: viewport::Viewport,
     plots_tab: plots::Tab,
@@ -134,6 +144,7 @@ impl Workbench {
             None => (Settings::default(), None),
         };
         let viewport = viewport::Viewport::new(cc.wgpu_render_state.as_ref(), &settings);
+        let tab = settings.tab;
         let mut app = Workbench {
             tx,
             rx,
@@ -145,6 +156,7 @@ impl Workbench {
             dataset: None,
             dataset_loading: false,
             model: None,
+            model_log: Vec::new(),
             model_loading: false,
             generation: 0,
             evaluation: None,
@@ -152,9 +164,13 @@ impl Workbench {
             eval_progress: None,
             result_of: Vec::new(),
             current: None,
+            annotations: None,
+            embedded_annotations: startup.embedded_annotations.clone(),
+            annotation_panel: annotations::AnnotationPanel::default(),
+            last_disk_check: std::time::Instant::now(),
             browser: browser::Browser::default(),
             viewport,
-            plots_tab: plots::Tab::Sample,
+            plots_tab: tab,
             training: train::TrainPanel::default(),
             pending_sample: startup.sample.clone(),
             pending_frame: startup.frame,
@@ -320,6 +336,7 @@ impl Workbench {
         self.settings.camera = self.viewport.camera.into();
         self.settings.speed = self.playback.speed;
         self.settings.looping = self.playback.looping;
+        self.settings.tab = self.plots_tab;
         if let Some(p) = &self.settings_path {
             if let Err(e) = self.settings.save(p) {
                 self.messages.push(format!("{}: cannot save the settings: {e}", p.display()));
@@ -334,6 +351,19 @@ impl Workbench {
                 match r {
                     Ok(d) => {
                         self.messages.extend(d.warnings.iter().cloned());
+                        let path = match &d.origin {
+                            crate::data::dataset::Origin::Folder(dir) => crate::annotate::path_for(Some(dir)),
+                            crate::data::dataset::Origin::Synthetic(_) => {
+                                self.embedded_annotations.clone().unwrap_or_else(|| crate::annotate::path_for(None))
+                            }
+                        };
+                        self.annotations = match crate::annotate::Store::open(&path) {
+                            Ok(s) => Some(s),
+                            Err(e) => {
+                                self.messages.push(e.to_string());
+                                None
+                            }
+                        };
                         self.dataset = Some(d);
                         self.current = None;
                         self.browser.invalidate();
@@ -351,6 +381,14 @@ impl Workbench {
                 self.model_loading = false;
                 match r {
                     Ok(m) => {
+                        self.model_log = match m.training_log() {
+                            Some(Ok(log)) => log,
+                            Some(Err(e)) => {
+                                self.messages.push(e);
+                                Vec::new()
+                            }
+                            None => Vec::new(),
+                        };
                         self.model = Some(m);
                         self.evaluate();
                     }
@@ -406,6 +444,10 @@ impl Workbench {
                     self.messages.push(msg);
                 }
                 Pick::TrainingFolder => self.training.out = Some(path),
+                Pick::Export => {
+                    let msg = self.export(&path).unwrap_or_else(|e| e);
+                    self.messages.push(msg);
+                }
             },
             Msg::Picked(..) => {}
             Msg::Train(m) => {
@@ -430,6 +472,24 @@ impl Workbench {
             // Results of work for an older dataset or model.
             _ => {}
         }
+    }
+
+    /// Writes the shown sample's generated behaviour (or its ground truth, without a model) in
+    /// the format its extension names.
+    fn export(&self, path: &Path) -> Result<String, String> {
+        let c = self.current.as_ref().ok_or("select a sample to export")?;
+        let format = crate::export::Format::from_path(path).ok_or_else(|| format!("{}: name it .py (NAOqi), .csv or .json", path.display()))?;
+        let (b, what) = match &c.generated {
+            Some(g) => (g, "generated"),
+            None => (&c.ground_truth, "ground truth"),
+        };
+        let source = vec![
+            format!("behave {} workbench export: {what} behaviour of sample {}", env!("CARGO_PKG_VERSION"), c.name),
+            format!("dataset: {}", self.dataset.as_ref().map(|d| d.describe()).unwrap_or_default()),
+            format!("checkpoint: {}", self.model.as_ref().map(|m| m.path.display().to_string()).unwrap_or_else(|| "none".into())),
+        ];
+        let files = crate::export::write_behaviour(b, format, path, &source)?;
+        Ok(format!("exported {}", files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(" and ")))
     }
 
     fn keyboard(&mut self, ui: &egui::Ui) {
@@ -577,9 +637,26 @@ impl Workbench {
                 self.playback.playing = false;
                 self.playback.seek(key_gen.unwrap_or(0));
             }
+            ui.separator();
+            if ui
+                .add_enabled(self.current.is_some(), egui::Button::new("Export…"))
+                .on_hover_text("The generated behaviour as a NAOqi script for Pepper (.py, with a .json twin), or as .csv / .json")
+                .clicked()
+            {
+                self.ask(Pick::Export, None);
+            }
         });
-        let markers = timeline::Markers { ground_truth: key_gt, generated: key_gen, ranges: Vec::new() };
-        timeline::scrub_bar(ui, &mut self.playback, &markers);
+        let ranges = match (&self.annotations, &self.current) {
+            (Some(store), Some(c)) => store.for_sample(&c.name).map(|a| (a.start_frame, a.end_frame, egui::Color32::from_rgba_unmultiplied(200, 60, 200, 110))).collect(),
+            _ => Vec::new(),
+        };
+        let markers = timeline::Markers { ground_truth: key_gt, generated: key_gen, ranges };
+        let (_, picked) = timeline::scrub_bar(ui, &mut self.playback, &markers);
+        if let Some((a, b)) = picked {
+            self.annotation_panel.start = a;
+            self.annotation_panel.end = b;
+            self.plots_tab = plots::Tab::Annotations;
+        }
     }
 }
 
@@ -661,6 +738,16 @@ impl eframe::App for Workbench {
         self.playback.advance(dt);
         self.keyboard(ui);
         self.dropped_files(ui);
+        if self.last_disk_check.elapsed() > std::time::Duration::from_secs(1) {
+            self.last_disk_check = std::time::Instant::now();
+            if let Some(store) = self.annotations.as_mut().filter(|s| s.changed_on_disk()) {
+                match store.reload() {
+                    Ok(()) => self.messages.push(format!("{}: changed on disk (another window?), reloaded", store.path().display())),
+                    Err(e) => self.messages.push(e.to_string()),
+                }
+                self.browser.invalidate();
+            }
+        }
 
         egui::Panel::top("top").show(ui, |ui| self.top_bar(ui));
         egui::Panel::bottom("status").show(ui, |ui| self.status_bar(ui));
@@ -670,14 +757,29 @@ impl eframe::App for Workbench {
             ui.horizontal(|ui| {
                 ui.selectable_value(&mut self.plots_tab, plots::Tab::Sample, "Sample curves");
                 ui.selectable_value(&mut self.plots_tab, plots::Tab::Scenarios, "Scenario scores");
+                ui.selectable_value(&mut self.plots_tab, plots::Tab::Annotations, "Annotations");
                 ui.selectable_value(&mut self.plots_tab, plots::Tab::Training, "Training");
             });
             match self.plots_tab {
                 plots::Tab::Sample => plots::sample_curves(ui, self.current.as_ref(), &mut self.playback),
                 plots::Tab::Scenarios => plots::scenario_bars(ui, self.evaluation.as_deref(), self.baselines.as_deref()),
+                plots::Tab::Annotations => {
+                    let (key_gt, key_gen) = self.key_poses();
+                    let sample = self.current.as_ref().map(|c| (c.name.as_str(), c.ground_truth.len()));
+                    let checkpoint = self.model.as_ref().map(|m| m.path.display().to_string());
+                    let action = self.annotation_panel.ui(ui, self.annotations.as_mut(), sample, self.playback.frame(), key_gen.or(key_gt), checkpoint, &mut self.messages);
+                    if let annotations::Action::Jump(name, frame) = action {
+                        if self.select_by_name(&name) {
+                            self.playback.playing = false;
+                            self.playback.seek(frame);
+                        }
+                    }
+                    self.browser.invalidate();
+                }
                 plots::Tab::Training => {
                     let (dataset, tx, ctx) = (self.dataset.clone(), self.tx.clone(), self.ctx.clone());
-                    let dialogs_wanted = self.training.ui(ui, dataset, move |m| {
+                    let log = (!self.model_log.is_empty()).then(|| (self.model.as_ref().map(|m| m.describe()).unwrap_or_default(), self.model_log.as_slice()));
+                    let dialogs_wanted = self.training.ui(ui, dataset, log, move |m| {
                         let _ = tx.send(Msg::Train(m));
                         ctx.request_repaint();
                     });
@@ -689,7 +791,7 @@ impl eframe::App for Workbench {
         });
         let mut picked = None;
         egui::Panel::left("browser").resizable(true).default_size(self.settings.browser_width).min_size(280.0).show(ui, |ui| {
-            picked = self.browser.ui(ui, self.dataset.as_deref(), self.evaluation.as_deref(), &self.result_of, self.current.as_ref().map(|c| c.index));
+            picked = self.browser.ui(ui, self.dataset.as_deref(), self.evaluation.as_deref(), &self.result_of, self.annotations.as_ref(), self.current.as_ref().map(|c| c.index));
         });
         if let Some(i) = picked {
             self.select(i);

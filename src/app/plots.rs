@@ -11,10 +11,14 @@ use crate::eval::Evaluation;
 use crate::inspect::key_joint_errors;
 use crate::robot::PepperJoint;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// The tabs under the timeline.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Tab {
+    #[default]
     Sample,
     Scenarios,
+    Annotations,
     Training,
 }
 

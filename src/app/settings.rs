@@ -23,6 +23,8 @@ pub struct Settings {
     pub show_browser: bool,
     pub show_plots: bool,
     pub browser_width: f32,
+    /// The tab under the timeline.
+    pub tab: super::plots::Tab,
 }
 
 /// The camera, as stored.
@@ -68,6 +70,7 @@ impl Default for Settings {
             show_browser: true,
             show_plots: true,
             browser_width: 440.0,
+            tab: super::plots::Tab::Sample,
         }
     }
 }

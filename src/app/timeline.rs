@@ -88,9 +88,9 @@ pub struct Markers {
     pub ranges: Vec<(usize, usize, egui::Color32)>,
 }
 
-/// The scrub bar: a track with the key-pose markers; drag or click to seek. Returns whether
-/// the user moved the time.
-pub fn scrub_bar(ui: &mut egui::Ui, p: &mut Playback, markers: &Markers) -> bool {
+/// The scrub bar: a track with the key-pose markers and annotated ranges; drag or click to
+/// seek, shift-drag to mark a range. Returns whether the time moved, and a range just marked.
+pub fn scrub_bar(ui: &mut egui::Ui, p: &mut Playback, markers: &Markers) -> (bool, Option<(usize, usize)>) {
     let width = ui.available_width();
     let (rect, response) = ui.allocate_exact_size(egui::vec2(width, 30.0), egui::Sense::click_and_drag());
     let painter = ui.painter_at(rect);
@@ -121,16 +121,33 @@ pub fn scrub_bar(ui: &mut egui::Ui, p: &mut Playback, markers: &Markers) -> bool
     let cursor = x_of(p.frame());
     painter.circle_filled(egui::pos2(cursor, track.center().y), 6.0, visuals.strong_text_color());
     let mut moved = false;
-    if let Some(pos) = response.interact_pointer_pos() {
+    let mut range = None;
+    let frame_at = |x: f32| (((x - track.left()) / track.width()).clamp(0.0, 1.0) * n as f32).round() as usize;
+    let shift = ui.input(|i| i.modifiers.shift);
+    let id = response.id.with("range start");
+    if shift && response.drag_started() {
+        if let Some(pos) = response.interact_pointer_pos() {
+            ui.data_mut(|d| d.insert_temp(id, frame_at(pos.x)));
+        }
+    }
+    let start: Option<usize> = ui.data(|d| d.get_temp(id));
+    if let (Some(s), Some(pos)) = (start, response.interact_pointer_pos()) {
+        let e = frame_at(pos.x);
+        let r = egui::Rect::from_x_y_ranges(x_of(s.min(e))..=x_of(s.max(e)), track.y_range());
+        painter.rect_stroke(r, 2.0, (1.5, egui::Color32::from_rgb(220, 90, 220)), egui::StrokeKind::Outside);
+        if response.drag_stopped() {
+            range = Some((s.min(e), s.max(e)));
+            ui.data_mut(|d| d.remove::<usize>(id));
+        }
+    } else if let Some(pos) = response.interact_pointer_pos() {
         if response.dragged() || response.clicked() {
-            let t = ((pos.x - track.left()) / track.width()).clamp(0.0, 1.0);
             p.playing = false;
-            p.seek((t * n as f32).round() as usize);
+            p.seek(frame_at(pos.x));
             moved = true;
         }
     }
-    response.on_hover_text("Drag to scrub. Markers: key pose of the ground truth (below, grey) and of the generated behaviour (above, orange).");
-    moved
+    response.on_hover_text("Drag to scrub, shift-drag to mark a range for an annotation. Markers: key pose of the ground truth (below, grey) and of the generated behaviour (above, orange); annotated ranges in purple.");
+    (moved, range)
 }
 
 pub const GT_MARKER: egui::Color32 = egui::Color32::from_rgb(150, 152, 160);

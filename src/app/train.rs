@@ -160,7 +160,14 @@ impl TrainPanel {
     }
 
     /// The panel; returns whether the user asked to choose the output folder.
-    pub fn ui(&mut self, ui: &mut egui::Ui, dataset: Option<Arc<Dataset>>, send: impl Fn(TrainMsg) + Send + 'static) -> bool {
+    /// `log`: the loaded checkpoint's own training log (name, epochs), shown beside a live run.
+    pub fn ui(
+        &mut self,
+        ui: &mut egui::Ui,
+        dataset: Option<Arc<Dataset>>,
+        log: Option<(String, &[crate::compare::LogPoint])>,
+        send: impl Fn(TrainMsg) + Send + 'static,
+    ) -> bool {
         let mut choose = false;
         ui.horizontal_wrapped(|ui| {
             ui.add_enabled_ui(!self.running(), |ui| {
@@ -220,6 +227,12 @@ impl TrainPanel {
                 p.line(Line::new("validation MSE", pts));
                 let s: PlotPoints = self.epochs_done.iter().filter_map(|r| r.validation_s.map(|s| [r.epoch as f64, s.iter().sum()])).collect();
                 p.line(Line::new("S1+S2+S3", s));
+                if let Some((name, log)) = log {
+                    let mse: PlotPoints = log.iter().map(|r| [r.epoch as f64, r.validation_mse]).collect();
+                    p.line(Line::new(format!("{name}: validation MSE"), mse).style(egui_plot::LineStyle::dashed_loose()));
+                    let s: PlotPoints = log.iter().filter_map(|r| r.validation_s.map(|s| [r.epoch as f64, s.iter().sum()])).collect();
+                    p.line(Line::new(format!("{name}: S1+S2+S3"), s).style(egui_plot::LineStyle::dashed_loose()));
+                }
             });
         });
         choose

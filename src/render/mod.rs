@@ -477,13 +477,15 @@ mod tests {
     fn meshes_are_closed_and_face_outward() {
         let sphere: Vec<[f32; 3]> = ellipsoid_mesh(10, 6).iter().map(|v| [v[0], v[1], v[2]]).collect();
         let v = volume(&sphere);
-        assert!((v - 4.0 / 3.0 * std::f32::consts::PI).abs() < 0.3, "sphere volume {v}");
+        // Inscribed polyhedra: a little less than the smooth volume, and positive (outward).
+        let exact = 4.0 / 3.0 * std::f32::consts::PI;
+        assert!(v > 0.75 * exact && v <= exact, "sphere volume {v}");
         // The frustum as the shader places it with a = 0, b = (0, 0, 1), r = 1: u × w = d.
         let d = glam::Vec3::Z;
         let u = d.cross(glam::Vec3::Y).normalize();
         let w = d.cross(u);
         let cyl: Vec<[f32; 3]> = frustum_mesh(10).iter().map(|v| (u * v[0] + w * v[1] + d * v[2]).to_array()).collect();
         let v = volume(&cyl);
-        assert!((v - std::f32::consts::PI).abs() < 0.2, "cylinder volume {v}");
+        assert!(v > 0.85 * std::f32::consts::PI && v <= std::f32::consts::PI, "cylinder volume {v}");
     }
 }

@@ -1,0 +1,157 @@
+//! The annotations panel: mark a time range of the shown sample with a tag and a note, list
+//! and filter all annotations, jump to one, delete, undo. Storage is [`crate::annotate::Store`]
+//! (every change saved atomically, concurrent windows merged).
+
+use eframe::egui;
+
+use crate::annotate::{Annotation, Store};
+
+#[derive(Default)]
+pub struct AnnotationPanel {
+    pub start: usize,
+    pub end: usize,
+    pub tag: String,
+    pub note: String,
+    /// List filters.
+    pub filter_tag: Option<String>,
+    pub filter_text: String,
+    /// The annotation being edited (its note), if any.
+    editing: Option<(u64, String)>,
+}
+
+/// What the user asked for.
+pub enum Action {
+    None,
+    /// Go to a sample and frame.
+    Jump(String, usize),
+}
+
+impl AnnotationPanel {
+    /// Shows the panel for the current sample (`sample`, its `frames`, the time `now`, the key
+    /// poses); changes go to `store` and errors to `messages`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn ui(
+        &mut self,
+        ui: &mut egui::Ui,
+        store: Option<&mut Store>,
+        sample: Option<(&str, usize)>,
+        now: usize,
+        key: Option<usize>,
+        checkpoint: Option<String>,
+        messages: &mut Vec<String>,
+    ) -> Action {
+        let Some(store) = store else {
+            ui.label("Annotations are not available (see the status bar).");
+            return Action::None;
+        };
+        if self.tag.is_empty() {
+            self.tag = store.tags().first().cloned().unwrap_or_else(|| "other".into());
+        }
+        let mut action = Action::None;
+        ui.horizontal_wrapped(|ui| {
+            let frames = sample.map_or(1, |s| s.1).max(1);
+            ui.label(format!("Range of {}:", sample.map_or("(no sample)", |s| s.0)));
+            ui.add(egui::DragValue::new(&mut self.start).range(0..=frames - 1).prefix("from frame "));
+            ui.add(egui::DragValue::new(&mut self.end).range(0..=frames - 1).prefix("to frame "));
+            if ui.button("Start here").clicked() {
+                self.start = now;
+                self.end = self.end.max(now);
+            }
+            if ui.button("End here").clicked() {
+                self.end = now;
+                self.start = self.start.min(now);
+            }
+            if ui.add_enabled(key.is_some(), egui::Button::new("Around the key pose")).clicked() {
+                let k = key.unwrap_or(0);
+                self.start = k.saturating_sub(3);
+                self.end = (k + 3).min(frames - 1);
+            }
+            ui.weak("(or shift-drag on the timeline)");
+        });
+        ui.horizontal(|ui| {
+            egui::ComboBox::from_label("Tag").selected_text(self.tag.clone()).show_ui(ui, |ui| {
+                for t in store.tags() {
+                    ui.selectable_value(&mut self.tag, t.clone(), t.as_str());
+                }
+            });
+            ui.add(egui::TextEdit::singleline(&mut self.note).hint_text("note").desired_width(260.0));
+            if ui.add_enabled(sample.is_some(), egui::Button::new("Add annotation")).clicked() {
+                if let Some((name, _)) = sample {
+                    let (a, b) = (self.start.min(self.end), self.start.max(self.end));
+                    match store.add(name, (a, b), &self.tag, &self.note, checkpoint.clone()) {
+                        Ok(_) => self.note.clear(),
+                        Err(e) => messages.push(e.to_string()),
+                    }
+                }
+            }
+            if ui.add_enabled(store.can_undo(), egui::Button::new("Undo")).clicked() {
+                if let Err(e) = store.undo() {
+                    messages.push(e.to_string());
+                }
+            }
+        });
+        ui.separator();
+        ui.horizontal(|ui| {
+            egui::ComboBox::from_label("Show tag").selected_text(self.filter_tag.clone().unwrap_or_else(|| "all".into())).show_ui(ui, |ui| {
+                ui.selectable_value(&mut self.filter_tag, None, "all");
+                for t in store.tags() {
+                    ui.selectable_value(&mut self.filter_tag, Some(t.clone()), t.as_str());
+                }
+            });
+            ui.add(egui::TextEdit::singleline(&mut self.filter_text).hint_text("sample or note contains").desired_width(160.0));
+            ui.weak(format!("{} in {}", store.all().len(), store.path().display()));
+        });
+        let needle = self.filter_text.to_lowercase();
+        let shown: Vec<Annotation> = store
+            .all()
+            .iter()
+            .filter(|a| self.filter_tag.as_ref().is_none_or(|t| &a.tag == t))
+            .filter(|a| needle.is_empty() || a.sample.to_lowercase().contains(&needle) || a.note.to_lowercase().contains(&needle))
+            .cloned()
+            .collect();
+        let mut delete = None;
+        let mut save_note = None;
+        egui::ScrollArea::vertical().auto_shrink([false, false]).show(ui, |ui| {
+            egui::Grid::new("annotations").striped(true).num_columns(6).show(ui, |ui| {
+                for a in &shown {
+                    if ui.button("Go").on_hover_text("Show this sample and range").clicked() {
+                        action = Action::Jump(a.sample.clone(), a.start_frame);
+                    }
+                    ui.label(&a.sample);
+                    ui.label(format!("{:.1}-{:.1} s", a.start_frame as f64 / 10.0, a.end_frame as f64 / 10.0));
+                    ui.label(&a.tag);
+                    match &mut self.editing {
+                        Some((id, text)) if *id == a.id => {
+                            let r = ui.text_edit_singleline(text);
+                            if r.lost_focus() {
+                                save_note = Some((a.id, text.clone()));
+                            }
+                        }
+                        _ => {
+                            let note = if a.note.is_empty() { "(no note)" } else { a.note.as_str() };
+                            if ui.add(egui::Label::new(note).sense(egui::Sense::click())).on_hover_text("Click to edit the note").clicked() {
+                                self.editing = Some((a.id, a.note.clone()));
+                            }
+                        }
+                    }
+                    if ui.button("Delete").clicked() {
+                        delete = Some(a.id);
+                    }
+                    ui.end_row();
+                }
+            });
+        });
+        if let Some((id, text)) = save_note {
+            self.editing = None;
+            if let Err(e) = store.edit(id, |a| a.note = text) {
+                messages.push(e.to_string());
+            }
+        }
+        if let Some(id) = delete {
+            if let Err(e) = store.delete(id) {
+                messages.push(e.to_string());
+            }
+        }
+        action
+    }
+}

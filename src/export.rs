@@ -1,0 +1,289 @@
+//! Taking a behaviour to a real Pepper: the `ALMotion.angleInterpolation(names, angleLists,
+//! timeLists, True)` call that plays it, as a Python script and as JSON with the same content.
+//! Angles are clamped into Pepper's limits; times start at 10 Hz and are stretched wherever a
+//! step would move a joint faster than its URDF velocity limit; the motion starts from and ends
+//! at Pepper's rest pose.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::data::extraction::MODEL_HZ;
+use crate::generate::Behaviour;
+use crate::robot::{ANGLES, PepperAngles, PepperJoint};
+
+/// Shortest time to move between the rest pose and the behaviour (s): no jump at the start.
+pub const REST_TRANSITION_MIN_S: f64 = 1.5;
+/// Share of a joint's velocity limit a step may use (a margin for NAOqi's interpolation, which
+/// accelerates and decelerates inside a step).
+pub const VELOCITY_SHARE: f64 = 0.8;
+
+/// The arguments of one `angleInterpolation` call, and how its timing was made.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(rename_all = "camelCase")]
+pub struct NaoqiMotion {
+    /// NAOqi joint names.
+    pub names: Vec<String>,
+    /// Per joint: the angles (radians) at each key time.
+    pub angle_lists: Vec<Vec<f64>>,
+    /// Per joint: the key times (seconds from the call), strictly increasing.
+    pub time_lists: Vec<Vec<f64>>,
+    pub is_absolute: bool,
+    /// Steps of the behaviour (1-based, as frames after the first) whose 0.1 s had to be
+    /// stretched to respect a velocity limit.
+    #[serde(rename = "slowed_steps")]
+    pub slowed_steps: Vec<usize>,
+    /// Duration of the behaviour at 10 Hz, and as exported (including the moves from and to
+    /// the rest pose).
+    #[serde(rename = "duration_10hz_s")]
+    pub duration_10hz_s: f64,
+    #[serde(rename = "duration_s")]
+    pub duration_s: f64,
+    /// Frames whose angles were outside Pepper's limits and were clamped.
+    #[serde(rename = "clamped_frames")]
+    pub clamped_frames: usize,
+}
+
+/// The shortest time (s) to go from `a` to `b` without any joint above `VELOCITY_SHARE` of its
+/// limit.
+pub fn min_step_time(a: &PepperAngles, b: &PepperAngles) -> f64 {
+    PepperJoint::ALL
+        .iter()
+        .map(|&j| (b.get(j) - a.get(j)).abs() / (j.max_velocity() * VELOCITY_SHARE))
+        .fold(0.0, f64::max)
+}
+
+/// The motion for `frames` (10 Hz): rest → frames → rest.
+pub fn naoqi_motion(frames: &[PepperAngles]) -> NaoqiMotion {
+    let clamped_frames = frames.iter().filter(|a| !a.in_limits()).count();
+    let poses: Vec<PepperAngles> = frames.iter().map(PepperAngles::clamped).collect();
+    let step = 1.0 / MODEL_HZ as f64;
+    let mut keys: Vec<(f64, PepperAngles)> = Vec::with_capacity(poses.len() + 1);
+    let mut slowed_steps = Vec::new();
+    let mut t = 0.0;
+    let mut prev = PepperAngles::REST;
+    for (i, pose) in poses.iter().enumerate() {
+        let need = min_step_time(&prev, pose);
+        let dt = if i == 0 {
+            need.max(REST_TRANSITION_MIN_S)
+        } else if need > step {
+            slowed_steps.push(i);
+            need
+        } else {
+            step
+        };
+        t += dt;
+        keys.push((t, *pose));
+        prev = *pose;
+    }
+    t += min_step_time(&prev, &PepperAngles::REST).max(REST_TRANSITION_MIN_S);
+    keys.push((t, PepperAngles::REST));
+    NaoqiMotion {
+        names: PepperJoint::ALL.iter().map(|j| j.name().to_string()).collect(),
+        angle_lists: (0..ANGLES).map(|k| keys.iter().map(|(_, a)| round6(a.0[k])).collect()).collect(),
+        time_lists: (0..ANGLES).map(|_| keys.iter().map(|(t, _)| round6(*t)).collect()).collect(),
+        is_absolute: true,
+        slowed_steps,
+        duration_10hz_s: poses.len().saturating_sub(1) as f64 * step,
+        duration_s: round6(t),
+        clamped_frames,
+    }
+}
+
+/// Six decimals: what the files carry (µrad and µs), so script and JSON agree exactly.
+fn round6(v: f64) -> f64 {
+    (v * 1e6).round() / 1e6
+}
+
+fn py_list(v: &[f64]) -> String {
+    let items: Vec<String> = v.iter().map(|x| format!("{x:.6}")).collect();
+    format!("[{}]", items.join(", "))
+}
+
+/// The Python script (Python 2.7 for NAOqi's SDK, and valid Python 3): connects to the robot,
+/// wakes it, plays the motion, rests. `header` lines say what produced it.
+pub fn python_script(m: &NaoqiMotion, header: &[String]) -> String {
+    let mut s = String::new();
+    s.push_str("#!/usr/bin/env python\n# -*- coding: utf-8 -*-\n");
+    for line in header {
+        s.push_str(&format!("# {}\n", line.replace('\n', " ")));
+    }
+    s.push_str(&format!(
+        "#\n# Angles are clamped to Pepper's joint limits ({} frame(s) needed it). Key times start at 10 Hz;\n\
+         # {} step(s) were slowed so that no joint exceeds {:.0} % of its URDF velocity limit\n\
+         # (HipPitch 2.93 rad/s, HeadPitch 9.23, ShoulderPitch and ElbowYaw 7.34, ShoulderRoll and ElbowRoll 9.23).\n\
+         # The behaviour lasts {:.1} s at 10 Hz and {:.1} s as exported, with the moves from and back to the rest pose.\n\
+         #\n# Usage: python {{this file}} [ROBOT_IP] [PORT]   (NAOqi Python SDK; default 127.0.0.1 9559)\n\n",
+        m.clamped_frames,
+        m.slowed_steps.len(),
+        VELOCITY_SHARE * 100.0,
+        m.duration_10hz_s,
+        m.duration_s
+    ));
+    s.push_str("from __future__ import print_function\n\nimport sys\n\n");
+    s.push_str(&format!("names = {:?}\n\n", m.names));
+    s.push_str("angleLists = [\n");
+    for l in &m.angle_lists {
+        s.push_str(&format!("    {},\n", py_list(l)));
+    }
+    s.push_str("]\n\ntimeLists = [\n");
+    for l in &m.time_lists {
+        s.push_str(&format!("    {},\n", py_list(l)));
+    }
+    s.push_str("]\n\nisAbsolute = True\n\n");
+    s.push_str(
+        "\ndef main(ip=\"127.0.0.1\", port=9559):\n\
+         \x20   from naoqi import ALProxy\n\
+         \x20   motion = ALProxy(\"ALMotion\", ip, port)\n\
+         \x20   motion.wakeUp()\n\
+         \x20   print(\"playing %d joints, %.1f s\" % (len(names), timeLists[0][-1]))\n\
+         \x20   motion.angleInterpolation(names, angleLists, timeLists, isAbsolute)\n\
+         \x20   motion.rest()\n\
+         \n\n\
+         if __name__ == \"__main__\":\n\
+         \x20   args = sys.argv[1:]\n\
+         \x20   main(args[0] if args else \"127.0.0.1\", int(args[1]) if len(args) > 1 else 9559)\n",
+    );
+    s
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Format {
+    /// A Python script calling ALMotion.angleInterpolation, and its JSON twin (same name, .json).
+    Naoqi,
+    /// Time, the ten angles, the FK positions.
+    Csv,
+    Json,
+}
+
+impl Format {
+    /// The format a file name asks for: `.py` NAOqi, `.csv`, `.json`.
+    pub fn from_path(path: &Path) -> Option<Format> {
+        match path.extension()?.to_str()?.to_ascii_lowercase().as_str() {
+            "py" => Some(Format::Naoqi),
+            "csv" => Some(Format::Csv),
+            "json" => Some(Format::Json),
+            _ => None,
+        }
+    }
+}
+
+/// Where the NAOqi JSON twin of a script goes.
+pub fn naoqi_json_path(script: &Path) -> PathBuf {
+    script.with_extension("json")
+}
+
+/// Writes `behaviour` in `format` to `out` (atomically; the NAOqi twin too). `source` says what
+/// produced it, for the files' headers.
+pub fn write_behaviour(behaviour: &Behaviour, format: Format, out: &Path, source: &[String]) -> Result<Vec<PathBuf>, String> {
+    let write = |path: &Path, bytes: &[u8]| -> Result<(), String> {
+        crate::fsutil::write_atomically(path, |w| w.write_all(bytes)).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+    };
+    match format {
+        Format::Naoqi => {
+            let m = naoqi_motion(&behaviour.angles);
+            let twin = naoqi_json_path(out);
+            if twin == out {
+                return Err(format!("{}: name the script .py (its JSON twin is written beside it as .json)", out.display()));
+            }
+            let json = serde_json::json!({ "source": source, "motion": m });
+            write(&twin, format!("{}\n", serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?).as_bytes())?;
+            write(out, python_script(&m, source).as_bytes())?;
+            Ok(vec![out.to_path_buf(), twin])
+        }
+        Format::Csv => {
+            let mut bytes = Vec::new();
+            behaviour.write_csv(&mut bytes).map_err(|e| e.to_string())?;
+            write(out, &bytes)?;
+            Ok(vec![out.to_path_buf()])
+        }
+        Format::Json => {
+            let json = serde_json::json!({ "source": source, "layout": crate::generate::layout_json(), "frames": behaviour.frames_json() });
+            write(out, format!("{}\n", serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?).as_bytes())?;
+            Ok(vec![out.to_path_buf()])
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wave(n: usize, speed: f64) -> Vec<PepperAngles> {
+        (0..n)
+            .map(|i| {
+                let mut a = PepperAngles::REST;
+                a.set(PepperJoint::RShoulderPitch, 1.0 - 0.8 * (i as f64 * speed).sin());
+                a.set(PepperJoint::HipPitch, -0.3 * (i as f64 * speed * 0.5).sin());
+                a
+            })
+            .collect()
+    }
+
+    fn check(m: &NaoqiMotion) {
+        assert_eq!(m.names.len(), ANGLES);
+        assert_eq!(m.angle_lists.len(), ANGLES);
+        assert_eq!(m.time_lists.len(), ANGLES);
+        for (k, j) in PepperJoint::ALL.iter().enumerate() {
+            let (lo, hi) = j.limits();
+            let (a, t) = (&m.angle_lists[k], &m.time_lists[k]);
+            assert_eq!(a.len(), t.len());
+            assert!(a.iter().all(|v| (lo - 1e-6..=hi + 1e-6).contains(v)), "{j} inside its limits");
+            assert!(t.windows(2).all(|w| w[1] > w[0]) && t[0] > 0.0, "times strictly increase");
+            let mut prev = (0.0, PepperAngles::REST.get(*j));
+            for (&ti, &ai) in t.iter().zip(a) {
+                let v = (ai - prev.1).abs() / (ti - prev.0);
+                assert!(v <= j.max_velocity() + 1e-3, "{j}: {v} rad/s");
+                prev = (ti, ai);
+            }
+        }
+    }
+
+    #[test]
+    fn slow_behaviours_keep_10_hz_and_start_and_end_at_rest() {
+        let m = naoqi_motion(&wave(30, 0.05));
+        check(&m);
+        assert!(m.slowed_steps.is_empty());
+        let t = &m.time_lists[0];
+        assert!(t[0] >= REST_TRANSITION_MIN_S);
+        for w in t[..t.len() - 1].windows(2) {
+            assert!((w[1] - w[0] - 0.1).abs() < 1e-6);
+        }
+        for (k, l) in m.angle_lists.iter().enumerate() {
+            assert!((l.last().unwrap() - PepperAngles::REST.0[k]).abs() < 1e-6, "ends at rest");
+        }
+    }
+
+    #[test]
+    fn fast_steps_are_slowed_to_the_velocity_limits_and_reported() {
+        let m = naoqi_motion(&wave(40, 1.7));
+        check(&m);
+        assert!(!m.slowed_steps.is_empty());
+        assert!(m.duration_s > m.duration_10hz_s + 2.0 * REST_TRANSITION_MIN_S - 1e-9);
+    }
+
+    #[test]
+    fn out_of_limit_angles_are_clamped_and_counted() {
+        let mut a = PepperAngles::REST;
+        a.set(PepperJoint::HipPitch, -3.0);
+        let m = naoqi_motion(&[a, a]);
+        check(&m);
+        assert_eq!(m.clamped_frames, 2);
+        assert!((m.angle_lists[0][0] - PepperJoint::HipPitch.limits().0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_script_carries_the_same_numbers_as_the_json() {
+        let m = naoqi_motion(&wave(12, 0.3));
+        let s = python_script(&m, &["made by a test".into()]);
+        assert!(s.contains("# made by a test"));
+        assert!(s.contains("angleInterpolation(names, angleLists, timeLists, isAbsolute)"));
+        for l in &m.angle_lists {
+            assert!(s.contains(&py_list(l)));
+        }
+        let json = serde_json::to_value(&m).unwrap();
+        assert_eq!(json["angleLists"].as_array().unwrap().len(), ANGLES);
+        assert_eq!(json["timeLists"][3].as_array().unwrap().len(), m.time_lists[3].len());
+    }
+}

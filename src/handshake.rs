@@ -160,6 +160,131 @@ pub fn plot(path: &std::path::Path, model: &SweepReport, gt: Option<&SweepReport
     crate::plot::pair_chart(path, title, "to the robot's right (m)", "height above the floor (m)", &series, (900, 720))
 }
 
+/// The live demonstration: a user reaching for a target that can move at any moment, and the
+/// robot's response generated one 10 Hz step at a time, as on a robot.
+pub struct LiveHandshake {
+    pub seed: u64,
+    pub performer: u16,
+    pub target: HandshakeTarget,
+    /// The user's motion toward the current target (and the recorded responder's reaction).
+    pub features: Features,
+    /// The user in the viewport's frame at 10 Hz.
+    pub user: Vec<Option<crate::render::scene::UserSkeleton>>,
+    /// What the robot did so far, one pose per step (unclamped, as generated).
+    pub generated: Vec<crate::robot::PepperAngles>,
+    stepper: generate::Stepper,
+    series: crate::data::windows::Series,
+    /// Targets the user was sent to, with the frame from which each held.
+    pub target_changes: Vec<(usize, HandshakeTarget)>,
+}
+
+/// The presets of the paper's Fig. 6 (and the middle).
+pub fn preset(name: &str) -> Option<HandshakeTarget> {
+    let (right_m, height_m) = match name {
+        "left" => (-0.10, 1.00),
+        "right" => (0.40, 1.00),
+        "high" => (0.15, 1.22),
+        "low" => (0.15, 0.82),
+        "middle" => (0.15, 1.00),
+        _ => return None,
+    };
+    Some(HandshakeTarget { right_m, height_m, forward_m: FORWARD_M })
+}
+
+fn live_features(seed: u64, performer: u16, target: HandshakeTarget) -> Result<(Features, Vec<Option<crate::render::scene::UserSkeleton>>), crate::data::extraction::ExtractError> {
+    let id = SampleId { performer, scenario: ScenarioId(5), setup: 1 };
+    let sample = synthetic::handshake_sample(seed, id, target);
+    let f = Features::extract(&sample)?;
+    let track = crate::render::scene::user_track(&sample.c001, crate::data::USER_SLOT);
+    let mut last = None;
+    let user = (0..f.len())
+        .map(|i| {
+            if let Some(Some(s)) = track.get(i * crate::data::extraction::DOWNSAMPLE) {
+                last = Some(*s);
+            }
+            last
+        })
+        .collect();
+    Ok((f, user))
+}
+
+impl LiveHandshake {
+    pub fn new(seed: u64, performer: u16, target: HandshakeTarget, config: &ModelConfig, device: &burn::tensor::Device) -> Result<LiveHandshake, crate::data::extraction::ExtractError> {
+        let (features, user) = live_features(seed, performer, target)?;
+        let series = crate::data::windows::Series::new(&features, config.variant.user_encoding(), config.variant.robot_encoding());
+        let stepper = generate::Stepper::new(config, device, series.robot_at(0));
+        let first = features.robot.first().map(|a| a.clamped()).unwrap_or_default();
+        Ok(LiveHandshake { seed, performer, target, features, user, generated: vec![first], stepper, series, target_changes: vec![(0, target)] })
+    }
+
+    pub fn frames(&self) -> usize {
+        self.features.len()
+    }
+
+    /// Sends the user's hand somewhere else from now on: the rest of the user's motion is
+    /// synthesised again toward `target`; what the robot did so far stays.
+    pub fn set_target(&mut self, target: HandshakeTarget, config: &ModelConfig) -> Result<(), crate::data::extraction::ExtractError> {
+        let (features, user) = live_features(self.seed, self.performer, target)?;
+        let now = self.generated.len().saturating_sub(1);
+        // The past stays as it was seen; the future follows the new target.
+        let keep = now.min(self.user.len()).min(user.len());
+        let mut merged = self.user[..keep].to_vec();
+        merged.extend_from_slice(&user[keep..]);
+        self.user = merged;
+        let mut f = features;
+        for k in 0..keep.min(f.user.len()).min(self.features.user.len()) {
+            f.user[k] = self.features.user[k];
+            f.user_3d[k] = self.features.user_3d[k];
+        }
+        self.series = crate::data::windows::Series::new(&f, config.variant.user_encoding(), config.variant.robot_encoding());
+        self.features = f;
+        self.target = target;
+        self.target_changes.push((now, target));
+        Ok(())
+    }
+
+    /// Generates the next robot pose (false at the end of the user's motion).
+    pub fn step(&mut self, g: &Generator) -> bool {
+        let t = self.generated.len() - 1;
+        if t + 1 >= self.frames() {
+            return false;
+        }
+        let next = self.stepper.step(g, self.series.user_at(t as isize));
+        self.generated.push(next);
+        true
+    }
+
+    /// The robot's behaviour so far (clamped, with FK).
+    pub fn behaviour(&self) -> Behaviour {
+        Behaviour::from_raw_angles(self.generated.iter().copied())
+    }
+
+    /// Per generated frame: the distance between the user's right hand and the robot's right
+    /// wrist, both as the viewport places them (metres).
+    pub fn hand_gap(&self) -> Vec<f64> {
+        let b = self.behaviour();
+        b.positions
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let w = p.get(PaperJoint::RWrist).as_vec3();
+                match self.user.get(i).copied().flatten().and_then(|s| crate::inspect::right_hand(&s)) {
+                    Some(h) => h.distance(w) as f64,
+                    None => f64::NAN,
+                }
+            })
+            .collect()
+    }
+
+    /// The robot's right wrist per generated frame: (to its right, height above the floor).
+    pub fn robot_hand(&self) -> Vec<(f64, f64)> {
+        self.behaviour().positions.iter().map(|p| {
+            let w = p.get(PaperJoint::RWrist);
+            (w.x, TORSO_HEIGHT_M + w.y)
+        }).collect()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -182,6 +307,26 @@ mod tests {
         let f = fit(&xs, &ys);
         assert!((f.slope - 1.0).abs() < 1e-12 && (f.r - 0.6).abs() < 1e-9, "{f:?}");
         assert_eq!(fit(&[1.0, 1.0], &[2.0, 3.0]), AxisFit { slope: 0.0, r: 0.0 });
+    }
+
+    #[test]
+    fn live_steps_to_the_end_and_a_moved_target_changes_only_the_future() {
+        let dev = burn::tensor::Device::flex();
+        let c = ModelConfig::paper(crate::model::Variant::Full);
+        let g = Generator::new(&c, &dev);
+        let mut live = LiveHandshake::new(1, 1, preset("low").unwrap(), &c, &dev).unwrap();
+        for _ in 0..5 {
+            assert!(live.step(&g));
+        }
+        let before = live.user.clone();
+        live.set_target(preset("high").unwrap(), &c).unwrap();
+        assert_eq!(live.user[..5], before[..5], "the past is kept");
+        let hand = |u: &[Option<crate::render::scene::UserSkeleton>]| u.last().copied().flatten().and_then(|s| crate::inspect::right_hand(&s)).unwrap().y;
+        assert!(hand(&live.user) > hand(&before) + 0.2, "the user's hand now ends higher");
+        while live.step(&g) {}
+        assert_eq!(live.generated.len(), live.frames());
+        assert_eq!(live.hand_gap().len(), live.frames());
+        assert_eq!(live.target_changes.len(), 2);
     }
 
     #[test]

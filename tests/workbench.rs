@@ -190,3 +190,36 @@ fn annotate_from_the_timeline_list_jump_delete_undo() {
     assert_eq!(h.state().annotations.as_ref().unwrap().all(), std::slice::from_ref(&a));
     assert!(std::fs::read_to_string(&file).unwrap().contains(&name));
 }
+
+/// Runs the live handshake toward a preset to its end; the robot's right wrist height at its
+/// key pose and the user's highest hand position.
+fn live_handshake(h: &mut Harness<'static, Workbench>, preset: &str) -> (f32, f32) {
+    h.get_by_label(preset).click();
+    h.run_steps(1);
+    match h.query_by_label("Restart handshake") {
+        Some(b) => b.click(),
+        None => h.get_by_label("Start handshake").click(),
+    }
+    h.run_steps(1);
+    wait_until(h, "the handshake to end", |w| w.handshake.live.is_some() && !w.handshake.running);
+    let w = h.state();
+    let live = w.handshake.live.as_ref().unwrap();
+    let b = live.behaviour();
+    let k = behave::metrics::key_pose(&b.positions).unwrap();
+    let robot = b.positions[k].get(behave::robot::kinematics::PaperJoint::RWrist).y as f32;
+    // Where the user's hand went: its highest point (the handshake), not its end (arm down).
+    let user = live.user.iter().flatten().filter_map(behave::inspect::right_hand).map(|p| p.y).fold(f32::MIN, f32::max);
+    assert_eq!(w.current.as_ref().unwrap().name, "live handshake", "the viewport shows it");
+    (robot, user)
+}
+
+#[test]
+fn the_live_handshake_follows_a_preset_up_and_down() {
+    let (mut h, _notes) = harness(Vec::new());
+    h.get_by_label("Handshake").click();
+    h.run_steps(1);
+    let (robot_low, user_low) = live_handshake(&mut h, "Low");
+    let (robot_high, user_high) = live_handshake(&mut h, "High");
+    assert!(user_high > user_low + 0.2, "the user's hand goes where the preset says: {user_low} → {user_high}");
+    assert!(robot_high > robot_low + 0.01, "the robot's wrist follows: {robot_low} → {robot_high}");
+}

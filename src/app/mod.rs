@@ -4,6 +4,7 @@
 
 mod annotations;
 mod browser;
+pub mod handshake;
 pub mod dialogs;
 mod plots;
 pub mod settings;
@@ -78,6 +79,9 @@ enum Msg {
     Screenshot(Arc<egui::ColorImage>),
 }
 
+/// `Current::index` of the live handshake (not a dataset sample).
+pub const LIVE: usize = usize::MAX;
+
 /// The sample on screen.
 pub struct Current {
     pub index: usize,
@@ -119,12 +123,15 @@ pub struct Workbench {
     pub annotations: Option<crate::annotate::Store>,
     embedded_annotations: Option<PathBuf>,
     annotation_panel: annotations::AnnotationPanel,
+    pub handshake: handshake::HandshakePanel,
     last_disk_check: std::time::Instant,
     browser: browser::Browser,
     pub viewport: viewport::Viewport,
     plots_tab: plots::Tab,
     training: train::TrainPanel,
 
+    /// The dataset sample shown before the live handshake took the view.
+    browser_selection: Option<usize>,
     pending_sample: Option<String>,
     pending_frame: Option<usize>,
     screenshot: Option<PathBuf>,
@@ -167,11 +174,13 @@ impl Workbench {
             annotations: None,
             embedded_annotations: startup.embedded_annotations.clone(),
             annotation_panel: annotations::AnnotationPanel::default(),
+            handshake: handshake::HandshakePanel::default(),
             last_disk_check: std::time::Instant::now(),
             browser: browser::Browser::default(),
             viewport,
             plots_tab: tab,
             training: train::TrainPanel::default(),
+            browser_selection: None,
             pending_sample: startup.sample.clone(),
             pending_frame: startup.frame,
             screenshot: startup.screenshot.clone(),
@@ -285,8 +294,34 @@ impl Workbench {
         });
     }
 
+    /// Shows the live handshake as the current "sample": the user reaching for the target,
+    /// the recorded responder of that motion as ground truth, and what the robot did so far.
+    fn show_live_handshake(&mut self) {
+        let Some(live) = &self.handshake.live else { return };
+        if self.current.as_ref().is_some_and(|c| c.index != LIVE) {
+            self.browser_selection = self.current.as_ref().map(|c| c.index);
+        }
+        let generated = live.behaviour();
+        let now = generated.len().saturating_sub(1);
+        self.current = Some(Current {
+            index: LIVE,
+            name: "live handshake".into(),
+            ground_truth: Behaviour::ground_truth(&live.features),
+            generated: Some(generated),
+            scores: None,
+            user: Some(live.user.clone()),
+        });
+        self.playback.frames = live.frames();
+        self.playback.playing = false;
+        self.playback.seek(now);
+    }
+
     /// Shows sample `index` of the dataset.
     pub fn select(&mut self, index: usize) {
+        if self.handshake.live.is_some() {
+            self.handshake.live = None;
+            self.handshake.running = false;
+        }
         let Some(data) = self.dataset.clone() else { return };
         let Some(s) = data.samples.get(index) else { return };
         let result = self.result_of.get(index).copied().flatten().and_then(|r| self.evaluation.as_ref().map(|e| &e.results[r]));
@@ -733,9 +768,19 @@ impl eframe::App for Workbench {
         while let Ok(m) = self.rx.try_recv() {
             self.handle(m);
         }
-        let dt = ui.input(|i| i.stable_dt).min(0.1) as f64;
+        let dt = ui.input(|i| i.stable_dt).min(0.25) as f64;
         let was_playing = self.playback.playing;
-        self.playback.advance(dt);
+        if self.handshake.live.is_some() {
+            // Live: time is the robot's steps, not playback.
+            if self.handshake.advance(dt, self.playback.speed, self.model.as_deref()) {
+                self.show_live_handshake();
+            }
+            if self.handshake.running {
+                ui.ctx().request_repaint();
+            }
+        } else {
+            self.playback.advance(dt.min(0.1));
+        }
         self.keyboard(ui);
         self.dropped_files(ui);
         if self.last_disk_check.elapsed() > std::time::Duration::from_secs(1) {
@@ -758,6 +803,7 @@ impl eframe::App for Workbench {
                 ui.selectable_value(&mut self.plots_tab, plots::Tab::Sample, "Sample curves");
                 ui.selectable_value(&mut self.plots_tab, plots::Tab::Scenarios, "Scenario scores");
                 ui.selectable_value(&mut self.plots_tab, plots::Tab::Annotations, "Annotations");
+                ui.selectable_value(&mut self.plots_tab, plots::Tab::Handshake, "Handshake");
                 ui.selectable_value(&mut self.plots_tab, plots::Tab::Training, "Training");
             });
             match self.plots_tab {
@@ -775,6 +821,18 @@ impl eframe::App for Workbench {
                         }
                     }
                     self.browser.invalidate();
+                }
+                plots::Tab::Handshake => {
+                    let had = self.handshake.live.is_some();
+                    self.handshake.ui(ui, self.model.as_deref());
+                    if self.handshake.live.is_some() {
+                        self.show_live_handshake();
+                    } else if had {
+                        // Back to the dataset's sample.
+                        let i = self.browser_selection.unwrap_or(0);
+                        self.current = None;
+                        self.select(i);
+                    }
                 }
                 plots::Tab::Training => {
                     let (dataset, tx, ctx) = (self.dataset.clone(), self.tx.clone(), self.ctx.clone());

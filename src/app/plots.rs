@@ -19,6 +19,7 @@ pub enum Tab {
     Sample,
     Scenarios,
     Annotations,
+    Handshake,
     Training,
 }
 

@@ -199,21 +199,20 @@ pub fn generate(
 
 /// Generation one step at a time, as on the robot: give it the newest user pose every 100 ms,
 /// get the next robot pose. Keeps the last m user poses (padded with the first) and the last
-/// generated pose.
-pub struct Stepper<'a> {
-    generator: &'a Generator,
+/// generated pose. Owns no model: the generator is passed to each step (so a window can keep a
+/// stepper beside a shared checkpoint).
+pub struct Stepper {
     config: ModelConfig,
     device: Device,
     users: std::collections::VecDeque<Vec<f32>>,
     prev: Vec<f32>,
 }
 
-impl<'a> Stepper<'a> {
+impl Stepper {
     /// Starts from the robot's current pose `start` (in the variant's encoding, e.g.
     /// `PepperAngles::scaled` for angles).
-    pub fn new(generator: &'a Generator, config: &ModelConfig, device: &Device, start: &[f32]) -> Stepper<'a> {
+    pub fn new(config: &ModelConfig, device: &Device, start: &[f32]) -> Stepper {
         Stepper {
-            generator,
             config: *config,
             device: device.clone(),
             users: std::collections::VecDeque::new(),
@@ -223,7 +222,7 @@ impl<'a> Stepper<'a> {
 
     /// Feeds the user pose at the current step (in the variant's user encoding) and returns the
     /// next robot pose (unclamped angles).
-    pub fn step(&mut self, user: &[f32]) -> PepperAngles {
+    pub fn step(&mut self, generator: &Generator, user: &[f32]) -> PepperAngles {
         let m = self.config.windows.m;
         if self.users.is_empty() {
             self.users.extend(std::iter::repeat_n(user.to_vec(), m));
@@ -235,7 +234,7 @@ impl<'a> Stepper<'a> {
         let window: Vec<f32> = self.users.iter().flatten().copied().collect();
         let users = Tensor::<3>::from_data(TensorData::new(window, [1, m, self.config.user_dim]), &self.device);
         let prev = Tensor::<2>::from_data(TensorData::new(self.prev.clone(), [1, self.config.robot_dim]), &self.device);
-        let y: Vec<f32> = self.generator.step(users, prev).into_data().iter::<f32>().collect();
+        let y: Vec<f32> = generator.step(users, prev).into_data().iter::<f32>().collect();
         let re = self.config.variant.robot_encoding();
         self.prev = match re {
             RobotEncoding::Angles => y.iter().map(|v| v.clamp(-1.0, 1.0)).collect(),
@@ -284,9 +283,9 @@ mod tests {
         let c = ModelConfig::paper(Variant::Full);
         let g = Generator::new(&c, &dev);
         let batched = &generate(&g, &c, &[f], &dev, |_, _| {})[0];
-        let mut stepper = Stepper::new(&g, &c, &dev, &f.robot[0].clamped().scaled());
+        let mut stepper = Stepper::new(&c, &dev, &f.robot[0].clamped().scaled());
         for t in 0..5 {
-            let next = stepper.step(&f.user[t]).clamped();
+            let next = stepper.step(&g, &f.user[t]).clamped();
             for (x, y) in next.0.iter().zip(&batched.angles[t + 1].0) {
                 assert!((x - y).abs() < 1e-4, "step {t}: {x} vs {y}");
             }

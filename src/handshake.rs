@@ -321,8 +321,9 @@ mod tests {
         let before = live.user.clone();
         live.set_target(preset("high").unwrap(), &c).unwrap();
         assert_eq!(live.user[..5], before[..5], "the past is kept");
-        let hand = |u: &[Option<crate::render::scene::UserSkeleton>]| u.last().copied().flatten().and_then(|s| crate::inspect::right_hand(&s)).unwrap().y;
-        assert!(hand(&live.user) > hand(&before) + 0.2, "the user's hand now ends higher");
+        // The hand's highest point (the handshake itself).
+        let hand = |u: &[Option<crate::render::scene::UserSkeleton>]| u.iter().flatten().filter_map(crate::inspect::right_hand).map(|p| p.y).fold(f32::MIN, f32::max);
+        assert!(hand(&live.user) > hand(&before) + 0.2, "the user's hand now goes higher");
         while live.step(&g) {}
         assert_eq!(live.generated.len(), live.frames());
         assert_eq!(live.hand_gap().len(), live.frames());

@@ -854,7 +854,9 @@ impl eframe::App for Workbench {
         if let Some(i) = picked {
             self.select(i);
         }
-        egui::CentralPanel::default().show(ui, |ui| {
+        // No panel fill under the viewport: the image covers it (one layer less to fill per pixel
+        // on a software rasteriser).
+        egui::CentralPanel::default().frame(egui::Frame::NONE.inner_margin(4.0)).show(ui, |ui| {
             let (key_gt, key_gen) = self.key_poses();
             let save = self.viewport.ui(ui, self.current.as_ref(), &self.playback, key_gt, key_gen);
             if save {

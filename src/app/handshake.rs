@@ -9,6 +9,34 @@ use crate::data::synthetic::scenes::HandshakeTarget;
 use crate::handshake::{self, LiveHandshake};
 use crate::inspect::LoadedModel;
 
+/// The ranges the user's hand can be placed in (sliders and the handle).
+pub const RIGHT_RANGE: (f64, f64) = (-0.3, 0.6);
+pub const HEIGHT_RANGE: (f64, f64) = (0.7, 1.4);
+
+/// Where the target is drawn in the viewport's frame (x right, y up from the robot's torso,
+/// z back: the user is in front, at −z).
+pub fn handle_position(t: &HandshakeTarget) -> glam::Vec3 {
+    glam::Vec3::new(t.right_m as f32, (t.height_m - handshake::TORSO_HEIGHT_M) as f32, -t.forward_m as f32)
+}
+
+/// The target under a view ray, on the vertical plane at the target's distance (clamped to
+/// the ranges); None when the ray runs parallel to that plane.
+pub fn target_on_ray(t: &HandshakeTarget, origin: glam::Vec3, dir: glam::Vec3) -> Option<HandshakeTarget> {
+    let z = -t.forward_m as f32;
+    if dir.z.abs() < 1e-6 {
+        return None;
+    }
+    let s = (z - origin.z) / dir.z;
+    (s > 0.0).then(|| {
+        let p = origin + dir * s;
+        HandshakeTarget {
+            right_m: (p.x as f64).clamp(RIGHT_RANGE.0, RIGHT_RANGE.1),
+            height_m: (p.y as f64 + handshake::TORSO_HEIGHT_M).clamp(HEIGHT_RANGE.0, HEIGHT_RANGE.1),
+            forward_m: t.forward_m,
+        }
+    })
+}
+
 pub struct HandshakePanel {
     pub target: HandshakeTarget,
     pub live: Option<LiveHandshake>,
@@ -39,7 +67,9 @@ impl HandshakePanel {
         }
     }
 
-    fn retarget(&mut self, model: Option<&LoadedModel>) {
+    /// The user's hand target changed (sliders, presets, the handle in the view): the user's
+    /// motion from the next step on goes there.
+    pub fn retarget(&mut self, model: Option<&LoadedModel>) {
         if let (Some(live), Some(m)) = (self.live.as_mut(), model) {
             if let Err(e) = live.set_target(self.target, &m.checkpoint.header.model) {
                 self.error = Some(e.to_string());
@@ -76,9 +106,10 @@ impl HandshakePanel {
                 }
             }
             ui.separator();
-            moved |= ui.add(egui::Slider::new(&mut self.target.right_m, -0.3..=0.6).text("to the robot's right (m)")).changed();
-            moved |= ui.add(egui::Slider::new(&mut self.target.height_m, 0.7..=1.4).text("height (m)")).changed();
+            moved |= ui.add(egui::Slider::new(&mut self.target.right_m, RIGHT_RANGE.0..=RIGHT_RANGE.1).text("to the robot's right (m)")).changed();
+            moved |= ui.add(egui::Slider::new(&mut self.target.height_m, HEIGHT_RANGE.0..=HEIGHT_RANGE.1).text("height (m)")).changed();
             moved |= ui.add(egui::Slider::new(&mut self.target.forward_m, 0.25..=0.7).text("distance (m)")).changed();
+            ui.weak("(or drag the yellow handle in the view)");
             ui.separator();
             let can = model.is_some();
             if ui.add_enabled(can, egui::Button::new(if self.live.is_some() { "Restart handshake" } else { "Start handshake" })).clicked() {
@@ -104,19 +135,40 @@ impl HandshakePanel {
             ui.label("Start the handshake: the user lifts an arm toward the target, and the loaded checkpoint answers at 10 Hz. Move the target while it runs.");
             return;
         };
-        let h = (ui.available_height() - 4.0).max(60.0);
+        let h = (ui.available_height() - 4.0).max(110.0);
         let w = ui.available_width() / 2.0 - 6.0;
         ui.horizontal(|ui| {
             Plot::new("hand gap").width(w).height(h).legend(Legend::default()).include_y(0.0).x_axis_label("s").y_axis_label("m").show(ui, |p| {
                 let pts: PlotPoints = live.hand_gap().iter().enumerate().filter(|(_, v)| v.is_finite()).map(|(i, v)| [i as f64 / 10.0, *v]).collect();
                 p.line(Line::new("distance between the hands", pts));
             });
-            Plot::new("robot hand").width(w).height(h).legend(Legend::default()).data_aspect(1.0).x_axis_label("to the robot's right (m)").y_axis_label("height (m)").show(ui, |p| {
+            Plot::new("robot hand").width(w).height(h).legend(Legend::default()).x_axis_label("to the robot's right (m)").y_axis_label("height (m)").show(ui, |p| {
                 let pts: PlotPoints = live.robot_hand().iter().map(|(x, y)| [*x, *y]).collect();
                 p.line(Line::new("robot's right wrist", pts).color(egui::Color32::from_rgb(245, 120, 30)));
                 let targets: PlotPoints = live.target_changes.iter().map(|(_, t)| [t.right_m, t.height_m]).collect();
                 p.points(Points::new("user's hand target", targets).radius(5.0).color(egui::Color32::from_rgb(70, 130, 240)));
             });
         });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_handle_follows_the_ray_it_is_dragged_along() {
+        let cam = crate::render::OrbitCamera::default();
+        let t = handshake::preset("middle").unwrap();
+        let goal = HandshakeTarget { right_m: 0.3, height_m: 1.1, ..t };
+        let [u, v] = cam.project(handle_position(&goal), 900.0, 600.0).unwrap();
+        let (o, d) = cam.ray(u, v, 900.0, 600.0);
+        let got = target_on_ray(&t, o, d).unwrap();
+        assert!((got.right_m - 0.3).abs() < 1e-3 && (got.height_m - 1.1).abs() < 1e-3, "{got:?}");
+        // Far outside: clamped to the ranges.
+        let (o, d) = cam.ray(0.0, 0.0, 900.0, 600.0);
+        if let Some(c) = target_on_ray(&t, o, d) {
+            assert!((RIGHT_RANGE.0..=RIGHT_RANGE.1).contains(&c.right_m) && (HEIGHT_RANGE.0..=HEIGHT_RANGE.1).contains(&c.height_m));
+        }
     }
 }

@@ -47,6 +47,9 @@ pub struct Startup {
     pub dialogs: Option<Arc<dyn Dialogs>>,
     /// Do not compute the baselines after the evaluation (tests: they only cost time there).
     pub skip_baselines: bool,
+    /// Start the live handshake toward this preset (left, right, high, low, middle) once the
+    /// checkpoint is loaded.
+    pub handshake: Option<String>,
     /// Where the embedded set's annotations are kept; `None`: the user's data folder.
     pub embedded_annotations: Option<PathBuf>,
     /// Once loaded, play for this many frames, print the frame times, and close.
@@ -130,6 +133,8 @@ pub struct Workbench {
     plots_tab: plots::Tab,
     training: train::TrainPanel,
 
+    /// A live handshake to start once the model is there (`Startup::handshake`).
+    pending_handshake: Option<crate::data::synthetic::scenes::HandshakeTarget>,
     /// The dataset sample shown before the live handshake took the view.
     browser_selection: Option<usize>,
     pending_sample: Option<String>,
@@ -181,6 +186,7 @@ impl Workbench {
             plots_tab: tab,
             training: train::TrainPanel::default(),
             browser_selection: None,
+            pending_handshake: startup.handshake.as_deref().and_then(crate::handshake::preset),
             pending_sample: startup.sample.clone(),
             pending_frame: startup.frame,
             screenshot: startup.screenshot.clone(),
@@ -206,9 +212,12 @@ impl Workbench {
         app
     }
 
-    /// Nothing loading or evaluating (the baselines may still be running): what tests wait for.
+    /// Nothing loading or evaluating (the baselines may still be running), no live handshake
+    /// running: what tests and `--screenshot` wait for.
     pub fn is_ready(&self) -> bool {
-        !self.dataset_loading
+        !self.handshake.running
+            && self.pending_handshake.is_none()
+            && !self.dataset_loading
             && !self.model_loading
             && self.eval_progress.is_none()
             && self.current.as_ref().is_none_or(|c| c.user.is_some())
@@ -446,6 +455,12 @@ impl Workbench {
                 if let Some(c) = &self.current {
                     let i = c.index;
                     self.select(i);
+                }
+                if let (Some(t), Some(m)) = (self.pending_handshake.take(), self.model.clone()) {
+                    self.handshake.target = t;
+                    self.handshake.start(&m);
+                    self.plots_tab = plots::Tab::Handshake;
+                    self.show_live_handshake();
                 }
                 if self.pending_sample.take().is_some() || self.screenshot.is_some() {
                     let (_, key_gen) = self.key_poses();
@@ -796,7 +811,7 @@ impl eframe::App for Workbench {
 
         egui::Panel::top("top").show(ui, |ui| self.top_bar(ui));
         egui::Panel::bottom("status").show(ui, |ui| self.status_bar(ui));
-        egui::Panel::bottom("timeline").resizable(true).default_size(300.0).show(ui, |ui| {
+        egui::Panel::bottom("timeline").resizable(true).default_size(330.0).show(ui, |ui| {
             self.transport(ui);
             ui.separator();
             ui.horizontal(|ui| {
@@ -858,7 +873,12 @@ impl eframe::App for Workbench {
         // on a software rasteriser).
         egui::CentralPanel::default().frame(egui::Frame::NONE.inner_margin(4.0)).show(ui, |ui| {
             let (key_gt, key_gen) = self.key_poses();
-            let save = self.viewport.ui(ui, self.current.as_ref(), &self.playback, key_gt, key_gen);
+            let mut moved = false;
+            let handle = self.handshake.live.is_some().then_some(&mut self.handshake.target);
+            let save = self.viewport.ui(ui, self.current.as_ref(), &self.playback, key_gt, key_gen, handle, &mut moved);
+            if moved {
+                self.handshake.retarget(self.model.as_deref());
+            }
             if save {
                 self.ask(Pick::SavePng, None);
             }

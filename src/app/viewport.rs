@@ -65,7 +65,19 @@ impl Viewport {
     }
 
     /// The toolbar and the view; returns whether "Save PNG…" was pressed.
-    pub fn ui(&mut self, ui: &mut egui::Ui, current: Option<&Current>, playback: &Playback, key_gt: Option<usize>, key_gen: Option<usize>) -> bool {
+    /// `handle`: the live handshake's hand target, drawn as a yellow handle that a drag moves
+    /// (then `*handle_moved` is set).
+    #[allow(clippy::too_many_arguments)]
+    pub fn ui(
+        &mut self,
+        ui: &mut egui::Ui,
+        current: Option<&Current>,
+        playback: &Playback,
+        key_gt: Option<usize>,
+        key_gen: Option<usize>,
+        mut handle: Option<&mut crate::data::synthetic::scenes::HandshakeTarget>,
+        handle_moved: &mut bool,
+    ) -> bool {
         let mut save = false;
         let mut reframe = false;
         ui.horizontal_wrapped(|ui| {
@@ -102,7 +114,26 @@ impl Viewport {
         });
         let size = ui.available_size().max(egui::vec2(64.0, 64.0));
         let (rect, response) = ui.allocate_exact_size(size, egui::Sense::click_and_drag());
-        if response.dragged_by(egui::PointerButton::Primary) {
+        // A drag that starts on the handshake handle moves the handle, not the camera.
+        let handle_id = response.id.with("handle drag");
+        if let (Some(t), Some(pos)) = (handle.as_deref(), response.interact_pointer_pos()) {
+            if response.drag_started_by(egui::PointerButton::Primary) {
+                let at = self.camera.project(super::handshake::handle_position(t), rect.width(), rect.height());
+                let near = at.is_some_and(|[u, v]| (rect.min + egui::vec2(u, v)).distance(pos) < 24.0);
+                ui.data_mut(|d| d.insert_temp(handle_id, near));
+            }
+        }
+        let dragging_handle = response.dragged_by(egui::PointerButton::Primary) && ui.data(|d| d.get_temp::<bool>(handle_id)).unwrap_or(false);
+        if dragging_handle {
+            if let (Some(t), Some(pos)) = (handle.as_deref_mut(), response.interact_pointer_pos()) {
+                let local = pos - rect.min;
+                let (o, d) = self.camera.ray(local.x, local.y, rect.width(), rect.height());
+                if let Some(new) = super::handshake::target_on_ray(t, o, d) {
+                    *t = new;
+                    *handle_moved = true;
+                }
+            }
+        } else if response.dragged_by(egui::PointerButton::Primary) {
             let d = response.drag_delta();
             self.camera.orbit(d.x, d.y);
         }
@@ -125,7 +156,10 @@ impl Viewport {
         };
         let user = current.user.as_deref().unwrap_or(&[]);
         let shown = Shown { user, ground_truth: &current.ground_truth, generated: current.generated.as_ref(), key_gt, key_gen };
-        let scene = shown.scene(playback.frame(), &self.options, self.filmstrip);
+        let mut scene = shown.scene(playback.frame(), &self.options, self.filmstrip);
+        if let Some(t) = handle.as_deref() {
+            scene.ball(super::handshake::handle_position(t), 0.045, [1.0, 0.85, 0.1, 1.0]);
+        }
         let ppp = ui.ctx().pixels_per_point();
         let px = [(rect.width() * ppp).round() as u32, (rect.height() * ppp).round() as u32];
         if reframe && self.filmstrip {

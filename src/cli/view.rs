@@ -27,6 +27,9 @@ pub struct ViewArgs {
     /// Save a screenshot of the window to this PNG once everything is loaded and drawn, then exit.
     #[arg(long)]
     pub screenshot: Option<PathBuf>,
+    /// Start the live handshake toward a preset: left, right, high, low or middle.
+    #[arg(long, value_parser = ["left", "right", "high", "low", "middle"])]
+    pub handshake: Option<String>,
     /// Benchmark: once loaded, play the sample for N frames, print the frame times, exit.
     #[arg(long, value_name = "N")]
     pub measure: Option<usize>,
@@ -48,6 +51,7 @@ pub fn view(a: ViewArgs) -> Result<()> {
         frame: a.frame,
         screenshot: a.screenshot,
         measure_frames: a.measure.map(|n| n.max(10)),
+        handshake: a.handshake,
         measure_while_training: a.while_training,
         ..Default::default()
     })

@@ -81,6 +81,16 @@ impl OrbitCamera {
         OrbitCamera::framing(lo, hi, std::f32::consts::PI, 0.22, aspect, 0.3)
     }
 
+    /// The ray (origin on the near plane, unit direction) through pixel (`x`, `y`) of a
+    /// `width` × `height` image: for picking and dragging things in the view.
+    pub fn ray(&self, x: f32, y: f32, width: f32, height: f32) -> (Vec3, Vec3) {
+        let inv = self.view_proj(width / height).inverse();
+        let (nx, ny) = (x / width * 2.0 - 1.0, 1.0 - y / height * 2.0);
+        let near = inv.project_point3(Vec3::new(nx, ny, 0.0));
+        let far = inv.project_point3(Vec3::new(nx, ny, 1.0));
+        (near, (far - near).normalize_or_zero())
+    }
+
     /// Where a world point lands in a `width` × `height` image (pixels, y down), if in front.
     pub fn project(&self, p: Vec3, width: f32, height: f32) -> Option<[f32; 2]> {
         let c = self.view_proj(width / height) * p.extend(1.0);
@@ -126,6 +136,17 @@ mod tests {
                     assert!((0.0..=1600.0).contains(&u) && (0.0..=900.0).contains(&v), "{u} {v}");
                 }
             }
+        }
+    }
+
+    #[test]
+    fn the_ray_through_a_projected_point_passes_through_it() {
+        let cam = OrbitCamera::default();
+        for p in [Vec3::new(0.2, 0.3, -1.0), Vec3::new(-0.5, -0.4, 0.3), cam.target] {
+            let [u, v] = cam.project(p, 800.0, 600.0).unwrap();
+            let (o, d) = cam.ray(u, v, 800.0, 600.0);
+            let off = (p - o) - d * (p - o).dot(d);
+            assert!(off.length() < 1e-3, "{p}: {off}");
         }
     }
 

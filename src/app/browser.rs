@@ -1,5 +1,5 @@
-//! The sample browser: every sample with its scenario, performer, setup, length, split and
-//! S1/S2/S3, sortable by any column and filtered by scenario and text.
+//! The sample browser: every sample with its scenario, performer, setup, length, split,
+//! S1/S2/S3 and annotation count, sortable by any column and filtered by scenario and text.
 
 use eframe::egui;
 
@@ -11,6 +11,7 @@ pub enum Column {
     Name,
     Scenario,
     Performer,
+    Setup,
     Length,
     S1,
     S2,
@@ -118,6 +119,7 @@ impl Browser {
                     Column::S3 => r.s.map_or(f64::INFINITY, |s| s[2]),
                     Column::Length => r.seconds,
                     Column::Performer => r.performer as f64,
+                    Column::Setup => r.setup as f64,
                     Column::Scenario => r.scenario.0 as f64,
                     Column::Name => 0.0,
                 }
@@ -132,11 +134,12 @@ impl Browser {
         ui.label(format!("{} of {} samples", rows.len(), data.samples.len()));
         let mut picked = None;
         egui::ScrollArea::both().auto_shrink([false, false]).show(ui, |ui| {
-            egui::Grid::new("samples").striped(true).num_columns(9).spacing([10.0, 3.0]).show(ui, |ui| {
+            egui::Grid::new("samples").striped(true).num_columns(10).spacing([10.0, 3.0]).show(ui, |ui| {
                 for (col, title) in [
                     (Column::Name, "Sample"),
                     (Column::Scenario, "Scen."),
                     (Column::Performer, "Perf."),
+                    (Column::Setup, "Setup"),
                     (Column::Length, "Len s"),
                 ] {
                     self.header(ui, col, title);
@@ -158,7 +161,8 @@ impl Browser {
                     }
                     ui.label(r.scenario.to_string());
                     ui.label(format!("{}", r.performer));
-                    ui.label(format!("{:.1}", r.seconds)).on_hover_text(format!("setup {}", r.setup));
+                    ui.label(format!("{}", r.setup));
+                    ui.label(format!("{:.1}", r.seconds));
                     ui.label(r.split);
                     match r.s {
                         Some(s) => {

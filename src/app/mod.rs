@@ -863,7 +863,7 @@ impl eframe::App for Workbench {
             }
         });
         let mut picked = None;
-        egui::Panel::left("browser").resizable(true).default_size(self.settings.browser_width).min_size(400.0).show(ui, |ui| {
+        egui::Panel::left("browser").resizable(true).default_size(self.settings.browser_width).min_size(460.0).show(ui, |ui| {
             picked = self.browser.ui(ui, self.dataset.as_deref(), self.evaluation.as_deref(), &self.result_of, self.annotations.as_ref(), self.current.as_ref().map(|c| c.index));
         });
         if let Some(i) = picked {

@@ -69,7 +69,7 @@ impl Default for Settings {
             looping: true,
             show_browser: true,
             show_plots: true,
-            browser_width: 440.0,
+            browser_width: 520.0,
             tab: super::plots::Tab::Sample,
         }
     }

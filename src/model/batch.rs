@@ -7,6 +7,7 @@ use crate::data::extraction::Features;
 use crate::data::windows::Series;
 
 /// One batch of windows, each window t as the rollout needs it.
+#[derive(Clone)]
 pub struct Batch {
     /// User poses t−m+1 … t+l: [B, m + l, U].
     pub users: Tensor<3>,
@@ -25,6 +26,47 @@ pub struct WindowSet {
     windows: Vec<(u32, u32)>,
     config: ModelConfig,
 }
+
+impl Batch {
+    /// Windows in the batch.
+    pub fn len(&self) -> usize {
+        self.seed.dims()[0]
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Cuts the batch into at most `parts` consecutive shards of near-equal size, none smaller
+    /// than [`MIN_SHARD`] windows (a batch that small stays whole); each with its row count.
+    pub fn shards(self, parts: usize) -> Vec<(usize, Batch)> {
+        let rows = self.len();
+        let parts = parts.min(rows / MIN_SHARD).max(1);
+        if parts == 1 {
+            return vec![(rows, self)];
+        }
+        (0..parts)
+            .map(|p| {
+                let (start, end) = (p * rows / parts, (p + 1) * rows / parts);
+                let cut3 = |t: &Tensor<3>| {
+                    let [_, a, b] = t.dims();
+                    t.clone().slice([start..end, 0..a, 0..b])
+                };
+                let [_, r] = self.seed.dims();
+                let part = Batch {
+                    users: cut3(&self.users),
+                    seed: self.seed.clone().slice([start..end, 0..r]),
+                    target: cut3(&self.target),
+                    future: cut3(&self.future),
+                };
+                (end - start, part)
+            })
+            .collect()
+    }
+}
+
+/// The smallest shard a batch is cut into: below it, a thread's share of work is too small.
+pub const MIN_SHARD: usize = 25;
 
 impl WindowSet {
     pub fn new<'a>(samples: impl IntoIterator<Item = &'a Features>, config: &ModelConfig) -> WindowSet {

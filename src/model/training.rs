@@ -10,12 +10,19 @@
 //! Each model's gradient is clipped to a global norm of 1.0 over all its parameters together
 //! (like PyTorch's `clip_grad_norm_`; burn's built-in clipping works per tensor). `no-gan` has no
 //! D and trains on the MSE term; `original-gan` lets D judge R̄_t itself (l = 0).
+//!
+//! On the CPU the batch is cut into shards that run on their own threads: each shard rolls out a
+//! copy of G whose parameters are fresh autodiff leaves with the same ids (burn locks each graph
+//! separately, so shards do not wait on each other), and the shards' gradients are summed by
+//! parameter, weighted by shard size — the gradient of the whole batch's mean loss, as one
+//! batch would give it, up to float rounding. It exists because burn's CPU backend runs its
+//! elementwise ops on one thread: one graph keeps only the matmuls parallel.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use burn::module::{Module, ModuleVisitor, Param};
+use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
@@ -200,6 +207,104 @@ pub fn clip_global_norm<M: Module>(module: &M, mut grads: GradientsParams, max_n
     (grads, total)
 }
 
+/// L_D on ground-truth windows (label 1) and generated ones (label 0, already detached from
+/// G), both [B, n, R], passed through D as one batch of 2B; and its value.
+fn discriminator_loss(d: &Discriminator, real: Tensor<3>, fake: Tensor<3>, weight: f64) -> (Tensor<1>, f64) {
+    let [b, _, _] = real.dims();
+    let logits = d.forward(Tensor::cat(vec![real, fake], 0));
+    let real = bce_with_logits(logits.clone().slice([0..b, 0..1]), true);
+    let fake = bce_with_logits(logits.slice([b..2 * b, 0..1]), false);
+    let loss = (real + fake).mul_scalar(weight);
+    let value = loss.clone().into_scalar::<f32>() as f64;
+    (loss, value)
+}
+
+/// How many threads a batch is cut into on `device` (see the module's notes).
+/// `BEHAVE_TRAIN_SHARDS=N` overrides it (1 = one graph, as before sharding).
+fn default_shards(device: &Device) -> usize {
+    if let Some(n) = std::env::var("BEHAVE_TRAIN_SHARDS").ok().and_then(|v| v.parse::<usize>().ok()) {
+        return n.max(1);
+    }
+    if *device != Device::flex() {
+        return 1;
+    }
+    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).clamp(1, 4)
+}
+
+/// What a shard's rollout leaves for the G step.
+struct Rollout {
+    generator: Generator,
+    first: Tensor<3>,
+    future: Tensor<3>,
+    target: Tensor<3>,
+    /// D's gradient on this shard and L_D's value (with a D).
+    d_part: Option<(GradientsParams, f64)>,
+}
+
+/// A copy of `module` whose parameters are new autodiff leaves (same values, same ids): its
+/// graph is its own, so copies can run on different threads at once.
+fn leaf_copy<M: Module>(module: &M) -> M {
+    struct Leaves;
+    impl ModuleMapper for Leaves {
+        fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+            param.map(|t| t.detach().require_grad())
+        }
+    }
+    module.clone().map(&mut Leaves)
+}
+
+/// Σ weight · gradient per parameter of `module`, over shards.
+fn merge_grads<M: Module>(module: &M, shards: Vec<(GradientsParams, f64)>) -> GradientsParams {
+    struct Merge {
+        shards: Vec<(GradientsParams, f64)>,
+        out: GradientsParams,
+    }
+    impl ModuleVisitor for Merge {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let mut sum: Option<Tensor<D>> = None;
+            for (grads, w) in self.shards.iter_mut() {
+                if let Some(g) = grads.remove::<D>(param.id) {
+                    let g = if *w == 1.0 { g } else { g.mul_scalar(*w) };
+                    sum = Some(match sum.take() {
+                        Some(s) => s + g,
+                        None => g,
+                    });
+                }
+            }
+            if let Some(s) = sum {
+                self.out.register(param.id, s);
+            }
+        }
+    }
+    if shards.len() == 1 {
+        return shards.into_iter().next().map(|(g, _)| g).unwrap_or_default();
+    }
+    let mut merge = Merge { shards, out: GradientsParams::new() };
+    module.visit(&mut merge);
+    merge.out
+}
+
+/// `f` over `items` in parallel on rayon's pool, results in order. On the pool (not on threads
+/// of its own) so that the parallel matmuls inside each item share the same workers instead of
+/// oversubscribing the cores.
+fn on_threads<T: Send, R: Send>(items: impl Iterator<Item = T>, f: impl Fn(T) -> R + Sync + Send) -> Vec<R> {
+    use rayon::prelude::*;
+    let items: Vec<T> = items.collect();
+    if items.len() <= 1 {
+        return items.into_iter().map(&f).collect();
+    }
+    items.into_par_iter().map(f).collect()
+}
+
+/// One update of D (see [`discriminator_loss`]); returns the updated D and L_D before it.
+#[cfg(test)]
+fn discriminator_step(d: Discriminator, opt: &mut ModuleOptimizer, real: Tensor<3>, fake: Tensor<3>, c: &TrainConfig) -> (Discriminator, f64) {
+    let (loss, value) = discriminator_loss(&d, real, fake, c.discriminator_weight);
+    let grads = GradientsParams::from_grads(loss.backward(), &d);
+    let (grads, _) = clip_global_norm(&d, grads, c.clip_norm);
+    (opt.step(c.lr_discriminator, d, grads), value)
+}
+
 /// The models, their optimizers and where training stands.
 pub struct Trainer {
     pub model: ModelConfig,
@@ -215,6 +320,9 @@ pub struct Trainer {
     rng: Rng,
     /// Epochs completed.
     pub epoch: usize,
+    /// Threads a batch is cut into (see the module's notes): the CPU's cores on the CPU
+    /// backend (at most 4, and at least 25 windows each), 1 on a GPU.
+    pub shards: usize,
 }
 
 impl Trainer {
@@ -224,6 +332,7 @@ impl Trainer {
         let generator = Generator::new(&model, &train_device);
         let discriminator = model.variant.has_discriminator().then(|| Discriminator::new(&model, &train_device));
         let opt_d = discriminator.as_ref().map(|_| config.adam());
+        let shards = default_shards(&device);
         Trainer {
             opt_g: config.adam(),
             opt_d,
@@ -235,6 +344,7 @@ impl Trainer {
             generator,
             discriminator,
             epoch: 0,
+            shards,
         }
     }
 
@@ -282,33 +392,57 @@ impl Trainer {
         let c = self.config.clone();
         let n = self.model.windows.n;
         let force: Vec<bool> = (0..n.saturating_sub(1)).map(|_| self.rng.chance(c.teacher_forcing)).collect();
-        let (first, future) = self.generator.rollout(&self.model, batch.users, batch.seed, &batch.target, &force);
+        let model = self.model;
+        let parts = batch.shards(self.shards);
+        let total: usize = parts.iter().map(|(rows, _)| rows).sum();
+        let weights: Vec<f64> = parts.iter().map(|(rows, _)| *rows as f64 / total as f64).collect();
         let mut losses = Losses::default();
 
+        // Rollouts, and D's gradient on each shard's (ground truth, detached generated) future.
+        let rollouts: Vec<Rollout> = on_threads(parts.into_iter().map(|(_, b)| (b, leaf_copy(&self.generator), self.discriminator.as_ref().map(leaf_copy))), |(b, g, d)| {
+            let (first, future) = g.rollout(&model, b.users, b.seed, &b.target, &force);
+            let d_part = d.map(|d| {
+                let (loss, value) = discriminator_loss(&d, b.future, future.clone().detach(), c.discriminator_weight);
+                (GradientsParams::from_grads(loss.backward(), &d), value)
+            });
+            Rollout { generator: g, first, future, target: b.target, d_part }
+        });
+        let mut rollouts = rollouts;
         if let (Some(d), Some(opt_d)) = (self.discriminator.clone(), self.opt_d.as_mut()) {
-            // Real and generated windows through D as one batch of 2B.
-            let [b, _, _] = future.dims();
-            let logits = d.forward(Tensor::cat(vec![batch.future, future.clone().detach()], 0));
-            let real = bce_with_logits(logits.clone().slice([0..b, 0..1]), true);
-            let fake = bce_with_logits(logits.slice([b..2 * b, 0..1]), false);
-            let loss_d = (real + fake).mul_scalar(c.discriminator_weight);
-            losses.discriminator = loss_d.clone().into_scalar::<f32>() as f64;
-            let grads = GradientsParams::from_grads(loss_d.backward(), &d);
+            let mut shards = Vec::new();
+            for (r, w) in rollouts.iter_mut().zip(&weights) {
+                let (grads, value) = r.d_part.take().expect("a D part per shard");
+                losses.discriminator += w * value;
+                shards.push((grads, *w));
+            }
+            let grads = merge_grads(&d, shards);
             let (grads, _) = clip_global_norm(&d, grads, c.clip_norm);
             self.discriminator = Some(opt_d.step(c.lr_discriminator, d, grads));
         }
 
-        let mse_term = mse(first, batch.target);
-        let mut loss_g = mse_term.clone().mul_scalar(c.mse_weight);
-        if let Some(d) = &self.discriminator {
-            let adv = bce_with_logits(d.forward(future), true);
-            losses.adversarial = adv.clone().into_scalar::<f32>() as f64;
-            loss_g = loss_g + adv.mul_scalar(c.adversarial_weight);
+        // G's loss on each shard, through the updated D.
+        let (mse_w, adv_w) = (c.mse_weight, c.adversarial_weight);
+        let parts: Vec<(GradientsParams, [f64; 3])> = on_threads(rollouts.into_iter().map(|r| (r, self.discriminator.as_ref().map(leaf_copy))), |(r, d)| {
+            let mse_term = mse(r.first, r.target);
+            let mut values = [mse_term.clone().into_scalar::<f32>() as f64, 0.0, 0.0];
+            let mut loss_g = mse_term.mul_scalar(mse_w);
+            if let Some(d) = d {
+                let adv = bce_with_logits(d.forward(r.future), true);
+                values[1] = adv.clone().into_scalar::<f32>() as f64;
+                loss_g = loss_g + adv.mul_scalar(adv_w);
+            }
+            values[2] = loss_g.clone().into_scalar::<f32>() as f64;
+            (GradientsParams::from_grads(loss_g.backward(), &r.generator), values)
+        });
+        let mut shards = Vec::new();
+        for ((grads, [m, a, g]), w) in parts.into_iter().zip(&weights) {
+            losses.mse += w * m;
+            losses.adversarial += w * a;
+            losses.generator += w * g;
+            shards.push((grads, *w));
         }
-        losses.mse = mse_term.into_scalar::<f32>() as f64;
-        losses.generator = loss_g.clone().into_scalar::<f32>() as f64;
         let g = self.generator.clone();
-        let grads = GradientsParams::from_grads(loss_g.backward(), &g);
+        let grads = merge_grads(&g, shards);
         let (grads, _) = clip_global_norm(&g, grads, c.clip_norm);
         self.generator = self.opt_g.step(c.lr_generator, g, grads);
         losses
@@ -548,5 +682,70 @@ mod tests {
         let c: TrainConfig = toml::from_str("epochs = 3\nlr_generator = 0.01").unwrap();
         assert_eq!((c.epochs, c.lr_generator, c.batch_size), (3, 0.01, 100));
         assert!(toml::from_str::<TrainConfig>("epoch = 3").is_err());
+    }
+
+    /// D's update path (cat, BCE, backward, global clipping, Adam) must be able to learn: on two
+    /// clearly different kinds of window, at the quick preset's D learning rate, L_D falls well
+    /// below chance (ln 2 ≈ 0.693).
+    #[test]
+    fn the_discriminator_learns_to_separate_two_kinds_of_window() {
+        let dev = Device::flex().autodiff();
+        dev.seed(3);
+        let model = ModelConfig::paper(crate::model::Variant::Full);
+        let c = TrainConfig::quick();
+        let mut d = Discriminator::new(&model, &dev);
+        let mut opt = c.adam();
+        let (b, n, r) = (16, model.windows.n, model.robot_dim);
+        let mut first = None;
+        let mut last = 0.0;
+        for _ in 0..60 {
+            let real = Tensor::<3>::random([b, n, r], burn::tensor::Distribution::Normal(0.2, 0.1), &dev);
+            let fake = Tensor::<3>::random([b, n, r], burn::tensor::Distribution::Normal(-0.2, 0.1), &dev);
+            let (next, loss) = discriminator_step(d, &mut opt, real, fake, &c);
+            d = next;
+            first.get_or_insert(loss);
+            last = loss;
+        }
+        let first = first.unwrap();
+        assert!((first - 0.693).abs() < 0.05, "starts at chance: {first}");
+        assert!(last < 0.35, "L_D after 60 steps: {last} (from {first})");
+    }
+
+    /// Cutting the batch into shards on threads is the same update as one batch: same losses,
+    /// same parameters after the step (up to float rounding of sums in another order).
+    #[test]
+    fn a_step_in_shards_equals_a_step_on_the_whole_batch() {
+        let dev = Device::flex();
+        let model = ModelConfig::paper(crate::model::Variant::Full);
+        let c = TrainConfig { lr_generator: 1e-3, lr_discriminator: 1e-3, ..TrainConfig::quick() };
+        let mut whole = Trainer::new(model, c.clone(), dev.clone());
+        let mut shards = Trainer::new(model, c, dev.clone());
+        shards.generator = whole.generator.clone();
+        shards.discriminator = whole.discriminator.clone();
+        whole.shards = 1;
+        shards.shards = 2;
+        let ad = dev.clone().autodiff();
+        let u = burn::tensor::Distribution::Uniform(-1.0, 1.0);
+        let (b, m, n, l) = (50, model.windows.m, model.windows.n, model.windows.l);
+        let batch = Batch {
+            users: Tensor::random([b, m + l, model.user_dim], u, &ad),
+            seed: Tensor::random([b, model.robot_dim], u, &ad),
+            target: Tensor::random([b, n, model.robot_dim], u, &ad),
+            future: Tensor::random([b, n, model.robot_dim], u, &ad),
+        };
+        assert_eq!(batch.clone().shards(2).iter().map(|(r, _)| *r).collect::<Vec<_>>(), vec![25, 25]);
+        let probe = (Tensor::<3>::random([4, m, model.user_dim], u, &dev), Tensor::<2>::random([4, model.robot_dim], u, &dev));
+        let out = |t: &Trainer| t.generator.valid().step(probe.0.clone(), probe.1.clone()).into_data().iter::<f32>().collect::<Vec<f32>>();
+        let before = out(&whole);
+        let a = whole.step(batch.clone());
+        let s = shards.step(batch);
+        for (x, y) in [(a.generator, s.generator), (a.discriminator, s.discriminator), (a.mse, s.mse), (a.adversarial, s.adversarial)] {
+            assert!((x - y).abs() < 1e-5 * x.abs().max(1.0), "losses {a:?} vs {s:?}");
+        }
+        let (ya, ys) = (out(&whole), out(&shards));
+        let moved = ya.iter().zip(&before).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
+        assert!(moved > 1e-3, "the step changes the generator ({moved})");
+        let diff = ya.iter().zip(&ys).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
+        assert!(diff < 1e-4, "outputs after the step differ by {diff}");
     }
 }

@@ -135,13 +135,17 @@ impl HandshakeTarget {
         DVec3::new(-self.right_m, self.height_m, self.forward_m)
     }
 
-    /// A natural target for two people of these bodies: hands meet between them at about hip
-    /// height, a little to either side.
+    /// Where people offer their hand varies a lot: from in front of the responder's left
+    /// shoulder to well outside its right one, from below the hip to the chest — the range the
+    /// handshake sweep probes (`handshake::LATERAL_RANGE_M`, `HEIGHT_RANGE_M`), widened a
+    /// little, so that a model trained on the set has seen the hand anywhere it is asked to
+    /// follow it (a narrow range lets a model ignore where the hand is). The distance between
+    /// the two scales with the responder's size.
     pub fn draw(rng: &mut Rng, responder: &Proportions) -> HandshakeTarget {
         let h = responder.height / 1.7;
         HandshakeTarget {
-            right_m: rng.uniform(0.1, 0.32) * h,
-            height_m: rng.uniform(0.95, 1.15) * h,
+            right_m: rng.uniform(-0.2, 0.5),
+            height_m: rng.uniform(0.75, 1.3),
             forward_m: rng.uniform(0.34, 0.46) * h,
         }
     }

@@ -99,7 +99,8 @@ fn bows_lean_forward_and_blocks_raise_the_forearms() {
             1 | 10 => assert!(min_hip < -0.25, "{}: a bow leans forward ({min_hip})", s.id),
             2 | 11 => assert!(min_hip > -0.2, "{}: a stare does not bow ({min_hip})", s.id),
             8 => assert!(min_pitch < 0.6, "{}: blocking lifts the arm ({min_pitch})", s.id),
-            5 => assert!(reach > 0.08, "{}: a handshake brings the right hand forward ({reach} m)", s.id),
+            // Hands offered low (0.8 m) to a tall responder bring its hand forward least.
+            5 => assert!(reach > 0.06, "{}: a handshake brings the right hand forward ({reach} m)", s.id),
             _ => {}
         }
     }
@@ -144,4 +145,31 @@ fn the_initiator_enters_and_leaves_the_view() {
             assert!(!last, "{id}: gone at the end");
         }
     }
+}
+
+/// Where the initiator offers its hand must be visible in the user pose the network reads (the
+/// direction vectors of Eq. 3 do not see where the body stands, only how its limbs point): a
+/// hand offered further to the responder's right turns the initiator's right arm that way, and
+/// a higher hand raises it.
+#[test]
+fn a_handshake_target_shows_in_the_direction_of_the_users_arm() {
+    use behave::data::extraction::Features;
+    use behave::data::synthetic::scenes::HandshakeTarget;
+    let id = SampleId { performer: 1, scenario: ScenarioId(5), setup: 1 };
+    // The right arm's directions v(7→8) + v(8→9) (values 18..24), summed, when the hand is
+    // furthest out.
+    let forearm = |right_m: f64, height_m: f64| {
+        let f = Features::extract(&synthetic::handshake_sample(1, id, HandshakeTarget { right_m, height_m, forward_m: 0.4 })).unwrap();
+        let reach = |u: &[f32; 25]| -u[23];
+        let at = f.user.iter().max_by(|a, b| reach(a).total_cmp(&reach(b))).unwrap();
+        [(at[18] + at[21]) as f64, (at[19] + at[22]) as f64, (at[20] + at[23]) as f64]
+    };
+    let (left, right) = (forearm(-0.1, 1.0), forearm(0.4, 1.0));
+    let (low, high) = (forearm(0.15, 0.85), forearm(0.15, 1.2));
+    println!("forearm: left {left:?} right {right:?} low {low:?} high {high:?}");
+    let apart = |a: [f64; 3], b: [f64; 3]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+    let (sideways, upwards) = (apart(left, right), apart(low, high));
+    println!("arm directions change by {sideways:.3} (sideways) and {upwards:.3} (upwards)");
+    assert!(sideways > 0.8, "the arm turns with a target further right ({sideways})");
+    assert!(upwards > 0.2, "the arm turns with a higher target ({upwards})");
 }

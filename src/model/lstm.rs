@@ -1,9 +1,7 @@
-//! A fused LSTM: one linear map x → 4H for the input (applied to a whole sequence at once when
-//! the sequence is known in advance) and one h → 4H per step, gates in PyTorch's order
-//! (input, forget, cell, output).
+//! A fused LSTM: one linear map x → 4H for the input and one h → 4H per step, gates in
+//! PyTorch's order (input, forget, cell, output).
 //!
-//! burn's stock `nn::Lstm` runs eight small matmuls per step and projects the input inside the
-//! time loop; this does two, and one when the input is projected ahead.
+//! burn's stock `nn::Lstm` runs eight small matmuls per step; this does two.
 
 use burn::module::Module;
 use burn::nn::{Initializer, Linear, LinearConfig};
@@ -49,11 +47,6 @@ impl FusedLstm {
         self.hidden.weight.dims()[0]
     }
 
-    /// The input projection of a whole sequence [B, T, D] → [B, T, 4H], ahead of the loop.
-    pub fn project(&self, x: Tensor<3>) -> Tensor<3> {
-        self.input.forward(x)
-    }
-
     /// One step from the already projected input gates [B, 4H].
     pub fn cell(&self, gates_x: Tensor<2>, state: LstmState) -> LstmState {
         let hsize = self.hidden_size();
@@ -70,25 +63,22 @@ impl FusedLstm {
         LstmState { h, c }
     }
 
-    /// Runs over a projected sequence [B, T, 4H] from `state` (zeros when `None`); returns the
-    /// final state.
-    pub fn run(&self, projected: Tensor<3>, state: Option<LstmState>) -> LstmState {
-        let [b, t, _] = projected.dims();
-        let hsize = self.hidden_size();
-        let device = projected.device();
-        let mut state = state.unwrap_or_else(|| LstmState {
-            h: Tensor::zeros([b, hsize], &device),
-            c: Tensor::zeros([b, hsize], &device),
-        });
-        for step in 0..t {
-            let x = projected.clone().slice([0..b, step..step + 1]).reshape([b, 4 * hsize]);
-            state = self.cell(x, state);
-        }
-        state
-    }
-
-    /// The last hidden state of a sequence [B, T, D].
+    /// The last hidden state of a sequence [B, T, D], from zeros.
+    ///
+    /// Each step projects its own input: projecting the whole sequence ahead (one matmul) and
+    /// slicing a step out of it is the same arithmetic, but under autodiff every slice of a
+    /// tracked tensor costs, in the backward pass, a zero tensor of the whole sequence's size
+    /// (burn's slice gradient is zeros + slice_assign): T of them, [B, T, 4H] each. Slicing
+    /// the input instead slices data (or a small tracked [B, T, D]).
     pub fn last_hidden(&self, x: Tensor<3>) -> Tensor<2> {
-        self.run(self.project(x), None).h
+        let [b, t, d] = x.dims();
+        let hsize = self.hidden_size();
+        let device = x.device();
+        let mut state = LstmState { h: Tensor::zeros([b, hsize], &device), c: Tensor::zeros([b, hsize], &device) };
+        for step in 0..t {
+            let xt = x.clone().slice([0..b, step..step + 1, 0..d]).reshape([b, d]);
+            state = self.cell(self.input.forward(xt), state);
+        }
+        state.h
     }
 }

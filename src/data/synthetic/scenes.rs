@@ -137,15 +137,15 @@ impl HandshakeTarget {
 
     /// Where people offer their hand varies a lot: from in front of the responder's left
     /// shoulder to well outside its right one, from below the hip to the chest — the range the
-    /// handshake sweep probes (`handshake::LATERAL_RANGE_M`, `HEIGHT_RANGE_M`), widened a
-    /// little, so that a model trained on the set has seen the hand anywhere it is asked to
-    /// follow it (a narrow range lets a model ignore where the hand is). The distance between
+    /// handshake sweep probes (`handshake::LATERAL_RANGE_M`, `HEIGHT_RANGE_M`), so that a
+    /// model trained on the set has seen the hand anywhere it is asked to follow it (a narrow
+    /// range lets a model ignore where the hand is). The distance between
     /// the two scales with the responder's size.
     pub fn draw(rng: &mut Rng, responder: &Proportions) -> HandshakeTarget {
         let h = responder.height / 1.7;
         HandshakeTarget {
-            right_m: rng.uniform(-0.2, 0.5),
-            height_m: rng.uniform(0.75, 1.3),
+            right_m: rng.uniform(-0.15, 0.45),
+            height_m: rng.uniform(0.8, 1.25),
             forward_m: rng.uniform(0.34, 0.46) * h,
         }
     }
@@ -361,14 +361,20 @@ pub fn handshake(init: Actor, resp: Actor, duration: f64, target: HandshakeTarge
     if (meet - shoulder).length() > comfortable {
         meet = shoulder + (meet - shoulder).normalize() * comfortable;
     }
-    // The initiator stands where the meeting point is comfortably within its reach: its right
-    // shoulder a little outside the point, its wrist a hand short of it.
-    let reach_share = rng.uniform(0.8, 0.9);
+    // The initiator steps up roughly in front of the responder and reaches the rest of the way
+    // with the arm: where it stands follows the meeting point only partly (20-40 %), so that
+    // where the hand goes shows in the direction of its arm — which the user pose encodes — and
+    // not only in where its body is (the user pose's direction vectors do not see a sideways
+    // step). It stands with that aim point comfortably within reach: its right shoulder a
+    // little outside it, its wrist a hand short of it.
+    let centre = HandshakeTarget { right_m: 0.15, height_m: 1.02, forward_m: target.forward_m }.world();
+    let aim = centre + (meet - centre) * rng.uniform(0.2, 0.4);
+    let reach_share = rng.uniform(0.75, 0.85);
     let stand = {
         let probe = init.rest(DVec3::ZERO, FACING_RESPONDER);
         let s = probe.shoulder(&init.body, Side::Right);
         let lateral = rng.uniform(0.0, 0.08);
-        let wrist = meet + DVec3::Z * init.body.hand * 0.8;
+        let wrist = aim + DVec3::Z * init.body.hand * 0.8;
         let drop = s.y - wrist.y;
         let ahead = ((reach_share * init.body.reach()).powi(2) - drop * drop - lateral * lateral).max(0.04).sqrt();
         DVec3::new(wrist.x - s.x - lateral, 0.0, wrist.z + ahead)

@@ -31,7 +31,11 @@ fn the_bundled_checkpoint_loads_and_beats_an_untrained_network() {
     let untrained = validation_mse(&Generator::new(&model, &device), &model, &test, &device);
     eprintln!("closed-loop validation MSE: bundled {trained:.5}, untrained {untrained:.5}");
     assert!(trained < untrained / 5.0, "bundled {trained} vs untrained {untrained}");
-    if let Some(v) = ck.header.validation {
-        assert!((v - trained).abs() < 1e-4, "recorded {v}, measured {trained}");
-    }
+    // The run selected it by S1 + S2 + S3 of closed-loop generation on the test samples (the
+    // paper's selection) and recorded that sum: generation is deterministic, so it re-measures.
+    let samples: Vec<&behave::data::extraction::Features> =
+        ds.samples.iter().zip(&sides).filter(|(_, s)| **s == SplitSide::Test).map(|(d, _)| &d.features).collect();
+    let selection = behave::eval::selection_summary(&ck.generator, &model, &samples, &device).selection();
+    let recorded = ck.header.validation.expect("the bundled checkpoint records its validation");
+    assert!((recorded - selection).abs() < 1e-4, "recorded S1+S2+S3 {recorded}, measured {selection}");
 }

@@ -209,10 +209,10 @@ fn live_features(seed: u64, performer: u16, target: HandshakeTarget) -> Result<(
 }
 
 impl LiveHandshake {
-    pub fn new(seed: u64, performer: u16, target: HandshakeTarget, config: &ModelConfig, device: &burn::tensor::Device) -> Result<LiveHandshake, crate::data::extraction::ExtractError> {
+    pub fn new(seed: u64, performer: u16, target: HandshakeTarget, config: &ModelConfig) -> Result<LiveHandshake, crate::data::extraction::ExtractError> {
         let (features, user) = live_features(seed, performer, target)?;
         let series = crate::data::windows::Series::new(&features, config.variant.user_encoding(), config.variant.robot_encoding());
-        let stepper = generate::Stepper::new(config, device, series.robot_at(0));
+        let stepper = generate::Stepper::new(config, series.robot_at(0));
         let first = features.robot.first().map(|a| a.clamped()).unwrap_or_default();
         Ok(LiveHandshake { seed, performer, target, features, user, generated: vec![first], stepper, series, target_changes: vec![(0, target)] })
     }
@@ -244,7 +244,7 @@ impl LiveHandshake {
     }
 
     /// Generates the next robot pose (false at the end of the user's motion).
-    pub fn step(&mut self, g: &Generator) -> bool {
+    pub fn step(&mut self, g: &crate::model::host::HostGenerator) -> bool {
         let t = self.generated.len() - 1;
         if t + 1 >= self.frames() {
             return false;
@@ -313,8 +313,8 @@ mod tests {
     fn live_steps_to_the_end_and_a_moved_target_changes_only_the_future() {
         let dev = burn::tensor::Device::flex();
         let c = ModelConfig::paper(crate::model::Variant::Full);
-        let g = Generator::new(&c, &dev);
-        let mut live = LiveHandshake::new(1, 1, preset("low").unwrap(), &c, &dev).unwrap();
+        let g = crate::model::host::HostGenerator::new(&Generator::new(&c, &dev));
+        let mut live = LiveHandshake::new(1, 1, preset("low").unwrap(), &c).unwrap();
         for _ in 0..5 {
             assert!(live.step(&g));
         }

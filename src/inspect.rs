@@ -13,17 +13,22 @@ use crate::generate::Behaviour;
 use crate::generate::baselines::Baseline;
 use crate::metrics::KEY_JOINTS;
 use crate::model::checkpoint::{self, Checkpoint, CheckpointError};
+use crate::model::host::HostGenerator;
 use crate::render::scene::{self, FilmFrame, Moment, Scene, UserSkeleton, ViewOptions, user_track};
 
 /// A checkpoint loaded for the workbench.
 pub struct LoadedModel {
     pub path: PathBuf,
     pub checkpoint: Checkpoint,
+    /// The generator's host copy, for live generation one step at a time.
+    pub host: HostGenerator,
 }
 
 impl LoadedModel {
     pub fn load(path: &Path, device: &burn::tensor::Device) -> Result<LoadedModel, CheckpointError> {
-        Ok(LoadedModel { path: path.to_path_buf(), checkpoint: checkpoint::load(path, device, None)? })
+        let checkpoint = checkpoint::load(path, device, None)?;
+        let host = HostGenerator::new(&checkpoint.generator);
+        Ok(LoadedModel { path: path.to_path_buf(), checkpoint, host })
     }
 
     pub fn info(&self) -> CheckpointInfo {

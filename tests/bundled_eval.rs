@@ -2,7 +2,7 @@
 //! it beats *stand still* on S1, S2 and S3 in every scenario where the ground truth moves, and
 //! *nearest neighbour* overall on S2. (The full table is in docs/results.md.)
 //!
-//! The bundled checkpoint (12 epochs on a CPU, ~950 iterations where the paper trains ~350,000)
+//! The bundled checkpoint (16 epochs on a CPU, ~1,260 iterations where the paper trains ~350,000)
 //! does not reach this bar yet: the test is ignored until a better-trained checkpoint is bundled
 //! (`cargo test --test bundled_eval -- --ignored` shows where it stands). What it does reach is
 //! checked by `the_bundled_checkpoint_is_far_better_than_an_untrained_network`.

@@ -56,7 +56,7 @@ impl HandshakePanel {
     /// Starts again from the beginning toward the current target.
     pub fn start(&mut self, model: &LoadedModel) {
         let cfg = &model.checkpoint.header.model;
-        match LiveHandshake::new(1, 1, self.target, cfg, &burn::tensor::Device::flex()) {
+        match LiveHandshake::new(1, 1, self.target, cfg) {
             Ok(l) => {
                 self.live = Some(l);
                 self.running = true;
@@ -85,7 +85,7 @@ impl HandshakePanel {
         let mut stepped = false;
         while self.pending_s >= 0.1 {
             self.pending_s -= 0.1;
-            if !live.step(&m.checkpoint.generator) {
+            if !live.step(&m.host) {
                 self.running = false;
                 break;
             }

@@ -19,6 +19,7 @@ use crate::data::extraction::{Features, MODEL_HZ};
 use crate::data::windows::{RobotEncoding, Series};
 use crate::metrics::Trajectory;
 use crate::model::ModelConfig;
+use crate::model::host::HostGenerator;
 use crate::model::network::Generator;
 use crate::robot::kinematics::{BodyFrame, PaperJoint, UpperBody, positions_from_vectors};
 use crate::robot::{ANGLES, PepperAngles, PepperJoint};
@@ -199,11 +200,11 @@ pub fn generate(
 
 /// Generation one step at a time, as on the robot: give it the newest user pose every 100 ms,
 /// get the next robot pose. Keeps the last m user poses (padded with the first) and the last
-/// generated pose. Owns no model: the generator is passed to each step (so a window can keep a
-/// stepper beside a shared checkpoint).
+/// generated pose. Owns no model: the generator (its host copy, [`HostGenerator`]: one
+/// sequence is a vector–matrix product per layer) is passed to each step, so a window can keep
+/// a stepper beside a shared checkpoint.
 pub struct Stepper {
     config: ModelConfig,
-    device: Device,
     users: std::collections::VecDeque<Vec<f32>>,
     prev: Vec<f32>,
 }
@@ -211,18 +212,13 @@ pub struct Stepper {
 impl Stepper {
     /// Starts from the robot's current pose `start` (in the variant's encoding, e.g.
     /// `PepperAngles::scaled` for angles).
-    pub fn new(config: &ModelConfig, device: &Device, start: &[f32]) -> Stepper {
-        Stepper {
-            config: *config,
-            device: device.clone(),
-            users: std::collections::VecDeque::new(),
-            prev: start.to_vec(),
-        }
+    pub fn new(config: &ModelConfig, start: &[f32]) -> Stepper {
+        Stepper { config: *config, users: std::collections::VecDeque::new(), prev: start.to_vec() }
     }
 
     /// Feeds the user pose at the current step (in the variant's user encoding) and returns the
     /// next robot pose (unclamped angles).
-    pub fn step(&mut self, generator: &Generator, user: &[f32]) -> PepperAngles {
+    pub fn step(&mut self, generator: &HostGenerator, user: &[f32]) -> PepperAngles {
         let m = self.config.windows.m;
         if self.users.is_empty() {
             self.users.extend(std::iter::repeat_n(user.to_vec(), m));
@@ -232,9 +228,7 @@ impl Stepper {
             self.users.pop_front();
         }
         let window: Vec<f32> = self.users.iter().flatten().copied().collect();
-        let users = Tensor::<3>::from_data(TensorData::new(window, [1, m, self.config.user_dim]), &self.device);
-        let prev = Tensor::<2>::from_data(TensorData::new(self.prev.clone(), [1, self.config.robot_dim]), &self.device);
-        let y: Vec<f32> = generator.step(users, prev).into_data().iter::<f32>().collect();
+        let y = generator.step(&window, &self.prev);
         let re = self.config.variant.robot_encoding();
         self.prev = match re {
             RobotEncoding::Angles => y.iter().map(|v| v.clamp(-1.0, 1.0)).collect(),
@@ -283,9 +277,10 @@ mod tests {
         let c = ModelConfig::paper(Variant::Full);
         let g = Generator::new(&c, &dev);
         let batched = &generate(&g, &c, &[f], &dev, |_, _| {})[0];
-        let mut stepper = Stepper::new(&c, &dev, &f.robot[0].clamped().scaled());
+        let host = HostGenerator::new(&g);
+        let mut stepper = Stepper::new(&c, &f.robot[0].clamped().scaled());
         for t in 0..5 {
-            let next = stepper.step(&g, &f.user[t]).clamped();
+            let next = stepper.step(&host, &f.user[t]).clamped();
             for (x, y) in next.0.iter().zip(&batched.angles[t + 1].0) {
                 assert!((x - y).abs() < 1e-4, "step {t}: {x} vs {y}");
             }

@@ -2,7 +2,8 @@
 //! compared on one machine. Training: batch 100, full variant, one rollout of 7 windows
 //! (l = 30, n = 5: 7 encoder passes, 35 decoder steps) with teacher forcing on the first, one D
 //! step and one G step with Adam and global norm clipping. Generation: one closed-loop step at
-//! batch 1 (encode 15 user poses, decode one pose, read it back), fed back into the next.
+//! batch 1 (encode 15 user poses, decode one pose, read it back), fed back into the next — on
+//! the path the workbench and a robot use ([`HostGenerator`]), and through burn on `device`.
 
 use std::time::Instant;
 
@@ -11,6 +12,7 @@ use burn::tensor::{Device, Distribution, Tensor};
 use serde::Serialize;
 
 use super::batch::Batch;
+use super::host::HostGenerator;
 use super::training::{TrainConfig, Trainer};
 use super::{ModelConfig, Variant};
 
@@ -19,7 +21,10 @@ use super::{ModelConfig, Variant};
 pub struct BenchReport {
     pub backend: String,
     pub train_ms_per_iter: f64,
+    /// One step of [`HostGenerator`] (what generation one sequence at a time runs).
     pub generate_ms_per_step: f64,
+    /// The same step as burn tensors on the benchmarked device.
+    pub generate_device_ms_per_step: f64,
     pub peak_rss_mb: f64,
     pub iterations: usize,
 }
@@ -57,23 +62,36 @@ pub fn run(device: Device, backend: &str, iterations: usize) -> BenchReport {
 
     let g = trainer.generator.valid();
     let users = Tensor::<3>::random([1, m, model.user_dim], uniform, &device);
-    let mut pose = Tensor::<2>::random([1, model.robot_dim], uniform, &device);
-    for _ in 0..10 {
-        pose = g.step(users.clone(), pose);
-        let _ = pose.to_data();
-    }
-    let steps = 200;
-    let started = Instant::now();
-    for _ in 0..steps {
+    let seed = Tensor::<2>::random([1, model.robot_dim], uniform, &device);
+    const WARM_UP: usize = 10;
+    const STEPS: usize = 200;
+    let mut pose = seed.clone();
+    let mut timed = Instant::now();
+    for k in 0..WARM_UP + STEPS {
+        if k == WARM_UP {
+            timed = Instant::now();
+        }
         pose = g.step(users.clone(), pose);
         // A robot needs the pose every tick: reading it back is part of the step.
         let _ = pose.to_data();
     }
-    let gen_ms = started.elapsed().as_secs_f64() * 1000.0 / steps as f64;
+    let device_ms = timed.elapsed().as_secs_f64() * 1000.0 / STEPS as f64;
+
+    let host = HostGenerator::new(&g);
+    let host_users: Vec<f32> = users.into_data().iter::<f32>().collect();
+    let mut pose: Vec<f32> = seed.into_data().iter::<f32>().collect();
+    for k in 0..WARM_UP + STEPS {
+        if k == WARM_UP {
+            timed = Instant::now();
+        }
+        pose = host.step(&host_users, &pose);
+    }
+    let host_ms = timed.elapsed().as_secs_f64() * 1000.0 / STEPS as f64;
     BenchReport {
         backend: backend.to_string(),
         train_ms_per_iter: train_ms,
-        generate_ms_per_step: gen_ms,
+        generate_ms_per_step: host_ms,
+        generate_device_ms_per_step: device_ms,
         peak_rss_mb: peak_rss_mb(),
         iterations,
     }

@@ -12,6 +12,7 @@
 pub mod batch;
 pub mod bench;
 pub mod checkpoint;
+pub mod host;
 pub mod lstm;
 pub mod network;
 pub mod job;

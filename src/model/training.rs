@@ -46,6 +46,9 @@ pub struct TrainConfig {
     pub lr_generator: f64,
     /// Adam learning rate of D (paper: 1e-5).
     pub lr_discriminator: f64,
+    /// Where both learning rates end, as a fraction of their start: they follow a half cosine
+    /// from 1 to this over the run (paper: 1, constant).
+    pub lr_decay_to: f64,
     pub adam_beta1: f32,
     pub adam_beta2: f32,
     /// Adam's ε (PyTorch's 1e-8, as the paper used; burn's default is 1e-5).
@@ -54,6 +57,10 @@ pub struct TrainConfig {
     pub clip_norm: f64,
     /// Probability of feeding the ground-truth pose to the next decoder step (paper: 0.5).
     pub teacher_forcing: f64,
+    /// Standard deviation of Gaussian noise added to each window's seed pose R_t, in the pose
+    /// encoding's units (paper: 0). In operation the seed is the pose generated a step before,
+    /// never exactly the ground truth; noise teaches the first step not to trust it blindly.
+    pub seed_noise: f64,
     /// α1, the weight of the MSE term of L_G (paper: 100).
     pub mse_weight: f64,
     /// α2, the weight of the adversarial term of L_G (paper: 10).
@@ -89,11 +96,13 @@ impl TrainConfig {
             batch_size: 100,
             lr_generator: 1e-5,
             lr_discriminator: 1e-5,
+            lr_decay_to: 1.0,
             adam_beta1: 0.9,
             adam_beta2: 0.999,
             adam_epsilon: 1e-8,
             clip_norm: 1.0,
             teacher_forcing: 0.5,
+            seed_noise: 0.0,
             mse_weight: 100.0,
             adversarial_weight: 10.0,
             discriminator_weight: 0.5,
@@ -102,9 +111,18 @@ impl TrainConfig {
         }
     }
 
-    /// A larger learning rate and fewer epochs: what a 2-core CPU can do in minutes.
+    /// What a 2-core CPU can do in a quarter of an hour: a larger learning rate decaying to
+    /// 1/100 of itself, fewer epochs, and noise on the seed pose. (At a constant 1e-3 the
+    /// closed-loop scores jumped by up to 5× from one epoch to the next, and decay alone did
+    /// not settle them; with seed noise as well the last epochs are the best; docs/model.md.)
     pub fn quick() -> TrainConfig {
-        TrainConfig { epochs: 12, lr_generator: 1e-3, lr_discriminator: 2e-4, ..TrainConfig::paper() }
+        TrainConfig { epochs: 16, lr_generator: 1e-3, lr_discriminator: 2e-4, lr_decay_to: 0.01, seed_noise: 0.05, ..TrainConfig::paper() }
+    }
+
+    /// The factor on both learning rates at `position` (0 = the run's start, 1 = its end).
+    pub fn lr_factor(&self, position: f64) -> f64 {
+        let p = position.clamp(0.0, 1.0);
+        self.lr_decay_to + (1.0 - self.lr_decay_to) * 0.5 * (1.0 + (std::f64::consts::PI * p).cos())
     }
 
     pub fn preset(p: Preset) -> TrainConfig {
@@ -323,6 +341,8 @@ pub struct Trainer {
     /// Threads a batch is cut into (see the module's notes): the CPU's cores on the CPU
     /// backend (at most 4, and at least 25 windows each), 1 on a GPU.
     pub shards: usize,
+    /// How far through the run the next step is (0..1), for the learning-rate schedule.
+    pub position: f64,
 }
 
 impl Trainer {
@@ -345,6 +365,7 @@ impl Trainer {
             discriminator,
             epoch: 0,
             shards,
+            position: 0.0,
         }
     }
 
@@ -390,9 +411,11 @@ impl Trainer {
     /// One iteration: rollout, D step, G step. Returns the losses (before the updates).
     pub fn step(&mut self, batch: Batch) -> Losses {
         let c = self.config.clone();
+        let lr_factor = c.lr_factor(self.position);
         let n = self.model.windows.n;
         let force: Vec<bool> = (0..n.saturating_sub(1)).map(|_| self.rng.chance(c.teacher_forcing)).collect();
         let model = self.model;
+        let batch = self.perturb_seed(batch);
         let parts = batch.shards(self.shards);
         let total: usize = parts.iter().map(|(rows, _)| rows).sum();
         let weights: Vec<f64> = parts.iter().map(|(rows, _)| *rows as f64 / total as f64).collect();
@@ -417,7 +440,7 @@ impl Trainer {
             }
             let grads = merge_grads(&d, shards);
             let (grads, _) = clip_global_norm(&d, grads, c.clip_norm);
-            self.discriminator = Some(opt_d.step(c.lr_discriminator, d, grads));
+            self.discriminator = Some(opt_d.step(c.lr_discriminator * lr_factor, d, grads));
         }
 
         // G's loss on each shard, through the updated D.
@@ -444,8 +467,21 @@ impl Trainer {
         let g = self.generator.clone();
         let grads = merge_grads(&g, shards);
         let (grads, _) = clip_global_norm(&g, grads, c.clip_norm);
-        self.generator = self.opt_g.step(c.lr_generator, g, grads);
+        self.generator = self.opt_g.step(c.lr_generator * lr_factor, g, grads);
         losses
+    }
+
+    /// The batch with [`TrainConfig::seed_noise`] added to its seeds (drawn from the trainer's
+    /// seeded stream, so runs repeat).
+    fn perturb_seed(&mut self, mut batch: Batch) -> Batch {
+        let sd = self.config.seed_noise;
+        if sd > 0.0 {
+            let [b, r] = batch.seed.dims();
+            let noise: Vec<f32> = (0..b * r).map(|_| (self.rng.normal() * sd) as f32).collect();
+            let noise = Tensor::<2>::from_data(burn::tensor::TensorData::new(noise, [b, r]), &batch.seed.device());
+            batch.seed = batch.seed + noise;
+        }
+        batch
     }
 
     /// Closed-loop validation error of the current generator (see [`validation_mse`]).
@@ -585,6 +621,8 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
         let mut windows = 0usize;
         for (i, idx) in batches.iter().enumerate() {
             let batch = trainer.batch(run.train, idx);
+            let epochs = trainer.config.epochs.max(1);
+            trainer.position = (trainer.epoch as f64 + i as f64 / batches.len().max(1) as f64) / epochs as f64;
             let losses = trainer.step(batch);
             if !losses.finite() {
                 let value = [losses.generator, losses.discriminator, losses.mse, losses.adversarial]
@@ -675,6 +713,21 @@ mod tests {
         let p = TrainConfig::paper();
         assert_eq!((p.epochs, p.batch_size, p.lr_generator, p.adam_epsilon), (300, 100, 1e-5, 1e-8));
         assert!(TrainConfig::quick().epochs < p.epochs);
+        // The paper's rate is constant; the quick one decays from 1 to 1/100 along a half cosine.
+        assert!([0.0, 0.3, 1.0].iter().all(|&x| p.lr_factor(x) == 1.0));
+        assert_eq!((p.seed_noise, TrainConfig::quick().seed_noise), (0.0, 0.05));
+        let q = TrainConfig::quick();
+        assert!((q.lr_factor(0.0) - 1.0).abs() < 1e-12 && (q.lr_factor(1.0) - 0.01).abs() < 1e-12);
+        assert!((q.lr_factor(0.5) - 0.505).abs() < 1e-12);
+        let mut last = f64::INFINITY;
+        for k in 0..=20 {
+            let f = q.lr_factor(k as f64 / 20.0);
+            assert!(f <= last && (0.01..=1.0).contains(&f), "monotone and bounded at {k}: {f}");
+            last = f;
+        }
+        // A header written before the schedule existed reads as constant.
+        let old: TrainConfig = toml::from_str("epochs = 3").unwrap();
+        assert_eq!(old.lr_decay_to, 1.0);
     }
 
     #[test]
@@ -747,5 +800,42 @@ mod tests {
         assert!(moved > 1e-3, "the step changes the generator ({moved})");
         let diff = ya.iter().zip(&ys).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
         assert!(diff < 1e-4, "outputs after the step differ by {diff}");
+    }
+
+    /// Seed noise changes what the first decoder step sees (so the loss), repeats with the
+    /// seed, and leaves the batch's own tensors alone.
+    #[test]
+    fn seed_noise_perturbs_the_seed_repeatably() {
+        let dev = Device::flex();
+        let model = ModelConfig::paper(crate::model::Variant::NoGan);
+        let ad = dev.clone().autodiff();
+        let u = burn::tensor::Distribution::Uniform(-0.5, 0.5);
+        let (b, m, n, l) = (8, model.windows.m, model.windows.n, model.windows.l);
+        let batch = Batch {
+            users: Tensor::random([b, m + l, model.user_dim], u, &ad),
+            seed: Tensor::random([b, model.robot_dim], u, &ad),
+            target: Tensor::random([b, n, model.robot_dim], u, &ad),
+            future: Tensor::random([b, n, model.robot_dim], u, &ad),
+        };
+        let seed_before: Vec<f32> = batch.seed.clone().into_data().iter::<f32>().collect();
+        let first_loss = |sd: f64| {
+            let mut t = Trainer::new(model, TrainConfig { seed_noise: sd, teacher_forcing: 0.0, ..TrainConfig::quick() }, dev.clone());
+            t.shards = 1;
+            let perturbed: Vec<f32> = t.perturb_seed(batch.clone()).seed.into_data().iter::<f32>().collect();
+            let mut t = Trainer::new(model, TrainConfig { seed_noise: sd, teacher_forcing: 0.0, ..TrainConfig::quick() }, dev.clone());
+            t.shards = 1;
+            (t.step(batch.clone()).mse, perturbed)
+        };
+        let (clean, same) = first_loss(0.0);
+        assert_eq!(same, seed_before, "no noise, no change");
+        let (noisy, moved) = first_loss(0.2);
+        let (again, moved_again) = first_loss(0.2);
+        assert_eq!((noisy, &moved), (again, &moved_again), "repeatable with the seed");
+        let shift: Vec<f32> = moved.iter().zip(&seed_before).map(|(a, b)| a - b).collect();
+        let sd = (shift.iter().map(|d| d * d).sum::<f32>() / shift.len() as f32).sqrt();
+        assert!((0.1..0.35).contains(&sd), "the seeds moved by about the noise's sd: {sd}");
+        assert!((noisy - clean).abs() > 1e-7, "the loss sees the noise: {clean} vs {noisy}");
+        let after: Vec<f32> = batch.seed.into_data().iter::<f32>().collect();
+        assert_eq!(after, seed_before);
     }
 }

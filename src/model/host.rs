@@ -133,27 +133,33 @@ fn add_xw(w: &[f32], x: &[f32], y: &mut [f32]) {
 
 /// e^x to within 2e-7 relative for |x| ≤ 87 (clamped beyond), branch-free so that a loop of it
 /// vectorises: x = k ln 2 + r with |r| ≤ ln 2 / 2, e^r by its Taylor series to r⁶ (error
-/// r⁷/7! ≤ 1.3e-7), 2^k by the exponent bits. libm's expf is a call per value, and the gates'
-/// σ and tanh were a fifth of a generation step.
+/// r⁷/7! ≤ 1.3e-7), 2^k by the exponent bits. k is rounded by adding 1.5·2²³ (the integer
+/// lands in the low mantissa bits), not by a float → int cast, whose saturation rules kept the
+/// loops scalar. libm's expf is a call per value, and the gates' σ and tanh were a fifth of a
+/// generation step.
 #[inline(always)]
-fn exp(x: f32) -> f32 {
+pub(super) fn exp(x: f32) -> f32 {
     const LN2_HI: f32 = 0.693_359_4;
     const LN2_LO: f32 = -2.121_944_4e-4;
-    let x = x.clamp(-87.0, 87.0);
-    let k = (x * std::f32::consts::LOG2_E + 0.5).floor();
+    const SHIFT: f32 = 12_582_912.0;
+    let x = x.max(-87.0).min(87.0);
+    let t = x * std::f32::consts::LOG2_E + SHIFT;
+    let k = t - SHIFT;
     let r = x - k * LN2_HI - k * LN2_LO;
     let p = 1.0 + r * (1.0 + r * (0.5 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
-    f32::from_bits(((k as i32 + 127) as u32) << 23) * p
+    // k + 127 in the exponent field: 2^k.
+    let two_k = t.to_bits().wrapping_sub(SHIFT.to_bits()).wrapping_add(127) << 23;
+    f32::from_bits(two_k) * p
 }
 
 #[inline(always)]
-fn sigmoid(x: f32) -> f32 {
+pub(super) fn sigmoid(x: f32) -> f32 {
     1.0 / (1.0 + exp(-x))
 }
 
 /// tanh x = 1 − 2 / (e^{2x} + 1): within 3e-7 absolute (the metrics' scale is metres).
 #[inline(always)]
-fn tanh(x: f32) -> f32 {
+pub(super) fn tanh(x: f32) -> f32 {
     1.0 - 2.0 / (exp(2.0 * x) + 1.0)
 }
 

@@ -6,6 +6,8 @@
 //! - [`network`]: encoder, decoder, generator rollout and discriminator at the paper's sizes;
 //! - [`batch`]: training windows as tensors;
 //! - [`training`]: the two-optimizer training loop, presets and the per-epoch log;
+//! - [`host`], [`host_train`]: generation one sequence at a time and training gradients on the
+//!   CPU without burn's per-operation overhead;
 //! - [`checkpoint`]: backend-independent checkpoint files;
 //! - [`bench`]: the training and generation benchmark of `behave bench`.
 
@@ -13,6 +15,7 @@ pub mod batch;
 pub mod bench;
 pub mod checkpoint;
 pub mod host;
+pub mod host_train;
 pub mod lstm;
 pub mod network;
 pub mod job;

@@ -11,7 +11,13 @@
 //! (like PyTorch's `clip_grad_norm_`; burn's built-in clipping works per tensor). `no-gan` has no
 //! D and trains on the MSE term; `original-gan` lets D judge R̄_t itself (l = 0).
 //!
-//! On the CPU the batch is cut into shards that run on their own threads: each shard rolls out a
+//! Two engines compute the gradients. On the CPU backend the default is the host engine
+//! ([`super::host_train`]): the same forward and backward arithmetic written out by hand,
+//! without burn's per-operation overhead; burn's Adam then applies the gradients, so optimizer
+//! state and checkpoints are the same as the other engine's. Elsewhere (wgpu), or with
+//! `BEHAVE_TRAIN_ENGINE=burn`, burn's autodiff computes them.
+//!
+//! With the burn engine on the CPU the batch is cut into shards that run on their own threads: each shard rolls out a
 //! copy of G whose parameters are fresh autodiff leaves with the same ids (burn locks each graph
 //! separately, so shards do not wait on each other), and the shards' gradients are summed by
 //! parameter, weighted by shard size — the gradient of the whole batch's mean loss, as one
@@ -249,6 +255,26 @@ fn default_shards(device: &Device) -> usize {
     std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).clamp(1, 4)
 }
 
+/// Who computes an iteration's gradients (see the module's notes).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Engine {
+    /// burn's autodiff, on any device.
+    Burn,
+    /// Hand-written backpropagation on the host (CPU backend only).
+    Host,
+}
+
+/// The host engine on the CPU backend, burn's autodiff elsewhere; `BEHAVE_TRAIN_ENGINE=burn`
+/// or `=host` chooses.
+fn default_engine(device: &Device) -> Engine {
+    match std::env::var("BEHAVE_TRAIN_ENGINE").ok().as_deref() {
+        Some("burn") => Engine::Burn,
+        Some("host") if *device == Device::flex() => Engine::Host,
+        _ if *device == Device::flex() => Engine::Host,
+        _ => Engine::Burn,
+    }
+}
+
 /// What a shard's rollout leaves for the G step.
 struct Rollout {
     generator: Generator,
@@ -343,6 +369,9 @@ pub struct Trainer {
     pub shards: usize,
     /// How far through the run the next step is (0..1), for the learning-rate schedule.
     pub position: f64,
+    /// Who computes the gradients: the host engine on the CPU backend, burn's autodiff
+    /// elsewhere (see the module's notes).
+    pub engine: Engine,
 }
 
 impl Trainer {
@@ -353,7 +382,12 @@ impl Trainer {
         let discriminator = model.variant.has_discriminator().then(|| Discriminator::new(&model, &train_device));
         let opt_d = discriminator.as_ref().map(|_| config.adam());
         let shards = default_shards(&device);
+        let engine = default_engine(&device);
+        if engine == Engine::Host {
+            super::host_train::keep_freed_memory();
+        }
         Trainer {
+            engine,
             opt_g: config.adam(),
             opt_d,
             rng: Rng::derive(config.seed, &[0x7EAC]),
@@ -416,6 +450,9 @@ impl Trainer {
         let force: Vec<bool> = (0..n.saturating_sub(1)).map(|_| self.rng.chance(c.teacher_forcing)).collect();
         let model = self.model;
         let batch = self.perturb_seed(batch);
+        if self.engine == Engine::Host {
+            return self.host_step(&batch, &force, lr_factor);
+        }
         let parts = batch.shards(self.shards);
         let total: usize = parts.iter().map(|(rows, _)| rows).sum();
         let weights: Vec<f64> = parts.iter().map(|(rows, _)| *rows as f64 / total as f64).collect();
@@ -468,6 +505,36 @@ impl Trainer {
         let grads = merge_grads(&g, shards);
         let (grads, _) = clip_global_norm(&g, grads, c.clip_norm);
         self.generator = self.opt_g.step(c.lr_generator * lr_factor, g, grads);
+        losses
+    }
+
+    /// [`Trainer::step`] with the host engine: gradients by [`host_train`], updates by burn's Adam.
+    fn host_step(&mut self, batch: &Batch, force: &[bool], lr_factor: f64) -> Losses {
+        use super::host_train::{self, HostDiscriminatorParams, HostGeneratorParams, HostGradients};
+        let c = &self.config;
+        let host_batch = host_train::HostBatch::of(batch);
+        let g = HostGeneratorParams::of(&self.generator);
+        let rollout = host_train::rollout(&g, &self.model, &host_batch, force);
+        let mut losses = Losses::default();
+        let mut updated_d = None;
+        if let (Some(d), Some(opt_d)) = (self.discriminator.take(), self.opt_d.as_mut()) {
+            let (mut grads, value) = host_train::discriminator_gradient(&HostDiscriminatorParams::of(&d), &host_batch, &rollout, c.discriminator_weight);
+            losses.discriminator = value;
+            grads.clip_global_norm(c.clip_norm);
+            let grads = grads.into_gradients(&d, &self.device);
+            let d = opt_d.step(c.lr_discriminator * lr_factor, d, grads);
+            updated_d = Some(HostDiscriminatorParams::of(&d));
+            self.discriminator = Some(d);
+        }
+        let (mut grads, [mse, adversarial, generator]) =
+            host_train::generator_gradient(&g, updated_d.as_ref(), &host_batch, &rollout, c.mse_weight, c.adversarial_weight);
+        losses.mse = mse;
+        losses.adversarial = adversarial;
+        losses.generator = generator;
+        grads.clip_global_norm(c.clip_norm);
+        let generator = self.generator.clone();
+        let grads = grads.into_gradients(&generator, &self.device);
+        self.generator = self.opt_g.step(c.lr_generator * lr_factor, generator, grads);
         losses
     }
 
@@ -764,17 +831,22 @@ mod tests {
         assert!(last < 0.35, "L_D after 60 steps: {last} (from {first})");
     }
 
-    /// Cutting the batch into shards on threads is the same update as one batch: same losses,
-    /// same parameters after the step (up to float rounding of sums in another order).
+    /// Cutting the batch into shards on threads, or computing the gradients with the host engine,
+    /// is the same update as burn's autodiff on one batch: same losses, same parameters after
+    /// the step (up to float rounding of sums in another order).
     #[test]
     fn a_step_in_shards_equals_a_step_on_the_whole_batch() {
         let dev = Device::flex();
         let model = ModelConfig::paper(crate::model::Variant::Full);
         let c = TrainConfig { lr_generator: 1e-3, lr_discriminator: 1e-3, ..TrainConfig::quick() };
         let mut whole = Trainer::new(model, c.clone(), dev.clone());
-        let mut shards = Trainer::new(model, c, dev.clone());
+        let mut shards = Trainer::new(model, c.clone(), dev.clone());
         shards.generator = whole.generator.clone();
         shards.discriminator = whole.discriminator.clone();
+        let mut host = Trainer::new(model, c.clone(), dev.clone());
+        host.generator = whole.generator.clone();
+        host.discriminator = whole.discriminator.clone();
+        (whole.engine, shards.engine, host.engine) = (Engine::Burn, Engine::Burn, Engine::Host);
         whole.shards = 1;
         shards.shards = 2;
         let ad = dev.clone().autodiff();
@@ -791,15 +863,18 @@ mod tests {
         let out = |t: &Trainer| t.generator.valid().step(probe.0.clone(), probe.1.clone()).into_data().iter::<f32>().collect::<Vec<f32>>();
         let before = out(&whole);
         let a = whole.step(batch.clone());
-        let s = shards.step(batch);
-        for (x, y) in [(a.generator, s.generator), (a.discriminator, s.discriminator), (a.mse, s.mse), (a.adversarial, s.adversarial)] {
-            assert!((x - y).abs() < 1e-5 * x.abs().max(1.0), "losses {a:?} vs {s:?}");
-        }
-        let (ya, ys) = (out(&whole), out(&shards));
+        let s = shards.step(batch.clone());
+        let h = host.step(batch);
+        let (ya, ys, yh) = (out(&whole), out(&shards), out(&host));
         let moved = ya.iter().zip(&before).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
         assert!(moved > 1e-3, "the step changes the generator ({moved})");
-        let diff = ya.iter().zip(&ys).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
-        assert!(diff < 1e-4, "outputs after the step differ by {diff}");
+        for (what, other, y) in [("shards", s, ys), ("host engine", h, yh)] {
+            for (x, y) in [(a.generator, other.generator), (a.discriminator, other.discriminator), (a.mse, other.mse), (a.adversarial, other.adversarial)] {
+                assert!((x - y).abs() < 1e-5 * x.abs().max(1.0), "{what}: losses {a:?} vs {other:?}");
+            }
+            let diff = ya.iter().zip(&y).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
+            assert!(diff < 1e-4, "{what}: outputs after the step differ by {diff}");
+        }
     }
 
     /// Seed noise changes what the first decoder step sees (so the loss), repeats with the

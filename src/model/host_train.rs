@@ -111,6 +111,72 @@ fn add_into(acc: &mut [f32], v: &[f32]) {
     }
 }
 
+/// A buffer of values taken from (and given back on drop to) this thread's pool of freed
+/// ones. An iteration needs ~250 MB of tapes and gradients; fresh zeroed memory for all of it
+/// cost a memset (or a page fault) per page each time, and most of it is written in full
+/// before it is read.
+struct Buf(Vec<f32>);
+
+thread_local! {
+    static POOL: std::cell::RefCell<Vec<Vec<f32>>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Freed buffers a thread keeps at most (an iteration uses about 40 large ones).
+const POOL_SIZE: usize = 96;
+
+impl Buf {
+    /// `len` values left from an earlier use: only for buffers written in full before read.
+    fn stale(len: usize) -> Buf {
+        let reused = POOL.with(|p| {
+            let mut p = p.borrow_mut();
+            // The smallest free buffer that is large enough.
+            let best = p.iter().enumerate().filter(|(_, v)| v.capacity() >= len).min_by_key(|(_, v)| v.capacity()).map(|(i, _)| i);
+            best.map(|i| p.swap_remove(i))
+        });
+        let mut v = reused.unwrap_or_default();
+        if v.len() >= len {
+            v.truncate(len);
+        } else {
+            v.resize(len, 0.0);
+        }
+        Buf(v)
+    }
+
+    fn zeroed(len: usize) -> Buf {
+        let mut b = Buf::stale(len);
+        b.fill(0.0);
+        b
+    }
+}
+
+impl Drop for Buf {
+    fn drop(&mut self) {
+        let v = std::mem::take(&mut self.0);
+        if v.capacity() >= 1024 {
+            // try_with: a thread being torn down has no pool any more; the buffer is just freed.
+            let _ = POOL.try_with(|p| {
+                let mut p = p.borrow_mut();
+                if p.len() < POOL_SIZE {
+                    p.push(v);
+                }
+            });
+        }
+    }
+}
+
+impl std::ops::Deref for Buf {
+    type Target = [f32];
+    fn deref(&self) -> &[f32] {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for Buf {
+    fn deref_mut(&mut self) -> &mut [f32] {
+        &mut self.0
+    }
+}
+
 /// Runs `$body` compiled for AVX-512, for AVX2 + FMA or portably, whichever the CPU has, so that
 /// the loops over gate values vectorise (with the branch-free exp they are plain arithmetic).
 macro_rules! with_simd {
@@ -236,18 +302,31 @@ pub struct HostLinear {
     wt: Vec<f32>,
 }
 
+/// w [rows, cols] → wᵀ [cols, rows], in tiles that stay in cache (a column walk over a large
+/// matrix touches a new cache line per value).
 fn transpose(w: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+    const TILE: usize = 32;
     let mut t = vec![0.0; w.len()];
-    for (i, row) in w.chunks_exact(cols).enumerate() {
-        for (j, v) in row.iter().enumerate() {
-            t[j * rows + i] = *v;
+    for i0 in (0..rows).step_by(TILE) {
+        for j0 in (0..cols).step_by(TILE) {
+            for i in i0..(i0 + TILE).min(rows) {
+                for j in j0..(j0 + TILE).min(cols) {
+                    t[j * rows + i] = w[i * cols + j];
+                }
+            }
         }
     }
     t
 }
 
 fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data().iter::<f32>().collect()
+    let data = t.into_data();
+    if data.dtype() == burn::tensor::DType::F32 {
+        data.try_into_vec::<f32>().expect("f32 data reads as f32")
+    } else {
+        // Another float type (not what training uses): convert value by value.
+        data.iter::<f32>().collect()
+    }
 }
 
 impl HostLinear {
@@ -326,26 +405,27 @@ impl HostLstm {
 struct LstmTape {
     steps: usize,
     rows: usize,
-    x: Vec<f32>,
+    x: Buf,
     /// h_{t−1} (zeros at t = 0) [T·N, H].
-    h_prev: Vec<f32>,
+    h_prev: Buf,
     /// c_t [T·N, H].
-    c: Vec<f32>,
-    tanh_c: Vec<f32>,
+    c: Buf,
+    tanh_c: Buf,
     /// Gates after σ / tanh [T·N, 4H].
-    act: Vec<f32>,
+    act: Buf,
     /// h of the last step [N, H].
     h_last: Vec<f32>,
 }
 
 /// An LSTM from zeros over `x` [T·N, D] (step-major).
-fn lstm_forward(p: &HostLstm, x: Vec<f32>, steps: usize, rows: usize) -> LstmTape {
+fn lstm_forward(p: &HostLstm, x: Buf, steps: usize, rows: usize) -> LstmTape {
     let (h, g4) = (p.size(), 4 * p.size());
     let block = rows * h;
-    let mut act = vec![0.0; steps * rows * g4];
+    let mut act = Buf::stale(steps * rows * g4);
     // The input's part of every step's gates in one product.
     p.input.forward(&x, steps * rows, &mut act, false);
-    let (mut h_prev, mut c, mut tanh_c) = (vec![0.0; steps * block], vec![0.0; steps * block], vec![0.0; steps * block]);
+    let (mut h_prev, mut c, mut tanh_c) = (Buf::stale(steps * block), Buf::stale(steps * block), Buf::stale(steps * block));
+    h_prev[..block].fill(0.0);
     let zeros = vec![0.0; block];
     let mut h_cur = vec![0.0; block];
     for t in 0..steps {
@@ -368,7 +448,7 @@ fn lstm_backward(p: &HostLstm, tape: &LstmTape, dh_last: Vec<f32>, grad: Option<
     let (h, g4, n, steps) = (p.size(), 4 * p.size(), tape.rows, tape.steps);
     let block = n * h;
     let zeros = vec![0.0; block];
-    let mut dg = vec![0.0; steps * n * g4];
+    let mut dg = Buf::stale(steps * n * g4);
     let mut dh = dh_last;
     let mut dc = vec![0.0; block];
     for t in (0..steps).rev() {
@@ -402,6 +482,10 @@ pub struct HostGeneratorParams {
     pub decoder: HostLstm,
     pub from_z: HostLinear,
     pub out: HostLinear,
+    /// The decoder's input and hidden maps stacked ([R + H, 4H], with the input's bias): a
+    /// step's gates from [previous pose, h] in one product, and its backward in one (values
+    /// only; empty for gradients). Two products a step, one of them 10 wide, cost more.
+    stacked: Option<HostLinear>,
 }
 
 /// The discriminator's values (or gradients).
@@ -438,7 +522,7 @@ pub trait HostGradients: Sized {
 
 impl HostGradients for HostGeneratorParams {
     fn linears_mut(&mut self) -> Vec<&mut HostLinear> {
-        let HostGeneratorParams { encoder, to_z, init, decoder, from_z, out } = self;
+        let HostGeneratorParams { encoder, to_z, init, decoder, from_z, out, .. } = self;
         vec![&mut encoder.input, &mut encoder.hidden, to_z, init, &mut decoder.input, &mut decoder.hidden, from_z, out]
     }
 }
@@ -458,7 +542,18 @@ impl HostGeneratorParams {
             decoder: HostLstm::of(&g.decoder.lstm),
             from_z: HostLinear::of(&g.decoder.from_z),
             out: HostLinear::of(&g.decoder.out),
+            stacked: None,
         }
+        .with_stacked()
+    }
+
+    fn with_stacked(mut self) -> HostGeneratorParams {
+        let (x, h) = (&self.decoder.input, &self.decoder.hidden);
+        let w: Vec<f32> = x.w.iter().chain(&h.w).copied().collect();
+        let d_in = x.d_in + h.d_in;
+        let wt = transpose(&w, d_in, x.d_out);
+        self.stacked = Some(HostLinear { w, b: x.b.clone(), d_in, d_out: x.d_out, wt });
+        self
     }
 
     fn zeros_like(&self) -> HostGeneratorParams {
@@ -469,6 +564,7 @@ impl HostGeneratorParams {
             decoder: HostLstm { input: self.decoder.input.zeros_like(), hidden: self.decoder.hidden.zeros_like() },
             from_z: self.from_z.zeros_like(),
             out: self.out.zeros_like(),
+            stacked: None,
         }
     }
 
@@ -540,15 +636,14 @@ pub struct HostRollout {
     z: Vec<f32>,
     /// tanh(init(z)) = (h0, c0) of every window [K·B, 2H].
     hc: Vec<f32>,
-    /// Per decoder step, rows (w·n + s)·B + b: its input pose [.., R], h and c before it, the
-    /// gates after σ / tanh, tanh c after it, h after it and its output pose.
-    prev: Vec<f32>,
-    h_prev: Vec<f32>,
-    c_prev: Vec<f32>,
-    act: Vec<f32>,
-    tanh_c: Vec<f32>,
-    h: Vec<f32>,
-    y: Vec<f32>,
+    /// Per decoder step, rows (w·n + s)·B + b: its input, [pose | h before it] [.., R + H], c
+    /// before it, the gates after σ / tanh, tanh c after it, h after it and its output pose.
+    ph: Buf,
+    c_prev: Buf,
+    act: Buf,
+    tanh_c: Buf,
+    h: Buf,
+    y: Buf,
 }
 
 impl HostRollout {
@@ -578,7 +673,7 @@ pub fn rollout(g: &HostGeneratorParams, model: &ModelConfig, batch: &HostBatch, 
     assert!(batch.frames >= n * (k - 1) + m, "host rollout: {} user frames, the rollout reads {}", batch.frames, n * (k - 1) + m);
     // Encoder input: step t of sequence w·B + b is user frame n·w + t of window b.
     let kb = k * b;
-    let mut x = vec![0.0; m * kb * u];
+    let mut x = Buf::stale(m * kb * u);
     for t in 0..m {
         for w in 0..k {
             for row in 0..b {
@@ -607,15 +702,15 @@ pub fn rollout(g: &HostGeneratorParams, model: &ModelConfig, batch: &HostBatch, 
         encoder,
         z,
         hc,
-        prev: vec![0.0; total * r],
-        h_prev: vec![0.0; total * hd],
-        c_prev: vec![0.0; total * hd],
-        act: vec![0.0; total * 4 * hd],
-        tanh_c: vec![0.0; total * hd],
-        h: vec![0.0; total * hd],
-        y: vec![0.0; total * r],
+        ph: Buf::stale(total * (r + hd)),
+        c_prev: Buf::stale(total * hd),
+        act: Buf::stale(total * 4 * hd),
+        tanh_c: Buf::stale(total * hd),
+        h: Buf::stale(total * hd),
+        y: Buf::stale(total * r),
     };
     let (bh, br) = (b * hd, b * r);
+    let stacked = g.stacked.as_ref().expect("generator values carry the stacked decoder map");
     let mut c = vec![0.0; bh];
     let mut prev = batch.seed.clone();
     for w in 0..k {
@@ -630,17 +725,19 @@ pub fn rollout(g: &HostGeneratorParams, model: &ModelConfig, batch: &HostBatch, 
         }
         for s in 0..n {
             let q = w * n + s;
-            t.prev[q * br..(q + 1) * br].copy_from_slice(&prev);
-            t.h_prev[q * bh..(q + 1) * bh].copy_from_slice(&h_cur);
+            let ph = &mut t.ph[q * b * (r + hd)..(q + 1) * b * (r + hd)];
+            for ((row, p), h) in ph.chunks_exact_mut(r + hd).zip(prev.chunks_exact(r)).zip(h_cur.chunks_exact(hd)) {
+                row[..r].copy_from_slice(p);
+                row[r..].copy_from_slice(h);
+            }
             t.c_prev[q * bh..(q + 1) * bh].copy_from_slice(&c);
             let gates = &mut t.act[q * b * 4 * hd..(q + 1) * b * 4 * hd];
             gates.copy_from_slice(&zx[w * b * 4 * hd..(w + 1) * b * 4 * hd]);
-            // + prev·W_x + b (the bias added row by row), + h·W_h.
+            // + b (row by row) + [prev, h]·[W_x; W_h].
             for row in gates.chunks_exact_mut(4 * hd) {
-                add_into(row, &g.decoder.input.b);
+                add_into(row, &stacked.b);
             }
-            g.decoder.input.forward(&prev, b, gates, true);
-            g.decoder.hidden.forward(&h_cur, b, gates, true);
+            stacked.forward(ph, b, gates, true);
             cell_forward(gates, &t.c_prev[q * bh..(q + 1) * bh], &mut c, &mut t.tanh_c[q * bh..(q + 1) * bh], &mut h_cur, hd);
             t.h[q * bh..(q + 1) * bh].copy_from_slice(&h_cur);
             let y = &mut t.y[q * br..(q + 1) * br];
@@ -657,14 +754,16 @@ pub fn rollout(g: &HostGeneratorParams, model: &ModelConfig, batch: &HostBatch, 
 
 /// Gradients of the generator from the gradient on every generated pose `dy` [K·n·B, R]
 /// (rows as [`HostRollout::y`]).
-fn generator_backward(g: &HostGeneratorParams, t: &HostRollout, mut dy: Vec<f32>) -> HostGeneratorParams {
+fn generator_backward(g: &HostGeneratorParams, t: &HostRollout, mut dy: Buf) -> HostGeneratorParams {
     let mut grad = g.zeros_like();
     let (k, n, b, r, hd) = (t.windows, t.steps, t.rows, t.robot_dim, g.decoder.size());
     let (bh, br, g4) = (b * hd, b * r, 4 * hd);
-    let mut dgates = vec![0.0; k * n * b * g4];
-    let mut dzx = vec![0.0; k * b * g4];
-    let mut dpre = vec![0.0; k * b * 2 * hd];
+    let mut dgates = Buf::stale(k * n * b * g4);
+    let mut dzx = Buf::zeroed(k * b * g4);
+    let mut dpre = Buf::stale(k * b * 2 * hd);
     let mut carry: Option<Vec<f32>> = None;
+    let stacked = g.stacked.as_ref().expect("generator values carry the stacked decoder map");
+    let mut dph = vec![0.0; b * (r + hd)];
     for w in (0..k).rev() {
         let (mut dh, mut dc) = (vec![0.0; bh], vec![0.0; bh]);
         for s in (0..n).rev() {
@@ -677,12 +776,19 @@ fn generator_backward(g: &HostGeneratorParams, t: &HostRollout, mut dy: Vec<f32>
             let dg = &mut dgates[q * b * g4..(q + 1) * b * g4];
             cell_backward(&t.act[q * b * g4..(q + 1) * b * g4], &t.c_prev[q * bh..(q + 1) * bh], &t.tanh_c[q * bh..(q + 1) * bh], &dh, &mut dc, dg, hd);
             add_into(&mut dzx[w * b * g4..(w + 1) * b * g4], dg);
-            if t.generated_input(w, s) {
-                let mut dprev = vec![0.0; br];
-                g.decoder.input.backward_input(dg, b, &mut dprev, false);
+            // d[prev, h] in one product, then split.
+            stacked.backward_input(dg, b, &mut dph, false);
+            let generated = t.generated_input(w, s);
+            let mut dprev = if generated { vec![0.0; br] } else { Vec::new() };
+            for (row, d) in dph.chunks_exact(r + hd).enumerate() {
+                if generated {
+                    dprev[row * r..(row + 1) * r].copy_from_slice(&d[..r]);
+                }
+                dh[row * hd..(row + 1) * hd].copy_from_slice(&d[r..]);
+            }
+            if generated {
                 carry = Some(dprev);
             }
-            g.decoder.hidden.backward_input(dg, b, &mut dh, false);
         }
         // (h0, c0) = tanh(init(z)).
         for row in 0..b {
@@ -696,8 +802,13 @@ fn generator_backward(g: &HostGeneratorParams, t: &HostRollout, mut dy: Vec<f32>
         }
     }
     let rows = k * n * b;
-    grad.decoder.hidden.accumulate_gradient(&t.h_prev, &dgates, rows);
-    grad.decoder.input.accumulate_gradient(&t.prev, &dgates, rows);
+    // [W_x; W_h]'s gradient in one product, split into the two maps'.
+    let mut stacked_grad = stacked.zeros_like();
+    stacked_grad.accumulate_gradient(&t.ph, &dgates, rows);
+    let (gx, gh) = stacked_grad.w.split_at(r * g4);
+    add_into(&mut grad.decoder.input.w, gx);
+    add_into(&mut grad.decoder.hidden.w, gh);
+    add_into(&mut grad.decoder.input.b, &stacked_grad.b);
     grad.out.accumulate_gradient(&t.h, &dy, rows);
     let kb = k * b;
     grad.from_z.accumulate_gradient(&t.z, &dzx, kb);
@@ -713,7 +824,7 @@ fn generator_backward(g: &HostGeneratorParams, t: &HostRollout, mut dy: Vec<f32>
 }
 
 /// D over `rows` windows of `steps` poses (step-major [steps·rows, R]): the tape and the logits.
-fn discriminator_forward(d: &HostDiscriminatorParams, x: Vec<f32>, steps: usize, rows: usize) -> (LstmTape, Vec<f32>) {
+fn discriminator_forward(d: &HostDiscriminatorParams, x: Buf, steps: usize, rows: usize) -> (LstmTape, Vec<f32>) {
     let tape = lstm_forward(&d.lstm, x, steps, rows);
     let mut logits = vec![0.0; rows];
     d.fc.forward(&tape.h_last, rows, &mut logits, false);
@@ -750,7 +861,7 @@ pub fn discriminator_gradient(d: &HostDiscriminatorParams, batch: &HostBatch, t:
     let real = step_major(&batch.future, b, n, r);
     let fake = t.future();
     // One pass over 2B windows: rows 0..B of every step are real, B..2B generated.
-    let mut x = vec![0.0; n * 2 * b * r];
+    let mut x = Buf::stale(n * 2 * b * r);
     for s in 0..n {
         x[(s * 2 * b) * r..(s * 2 * b + b) * r].copy_from_slice(&real[s * b * r..(s + 1) * b * r]);
         x[(s * 2 * b + b) * r..(s + 1) * 2 * b * r].copy_from_slice(&fake[s * b * r..(s + 1) * b * r]);
@@ -772,7 +883,7 @@ pub fn discriminator_gradient(d: &HostDiscriminatorParams, batch: &HostBatch, t:
 /// (the second term only with a D), and [MSE, BCE, L_G].
 pub fn generator_gradient(g: &HostGeneratorParams, d: Option<&HostDiscriminatorParams>, batch: &HostBatch, t: &HostRollout, mse_weight: f64, adversarial_weight: f64) -> (HostGeneratorParams, [f64; 3]) {
     let (k, n, b, r) = (t.windows, t.steps, t.rows, t.robot_dim);
-    let mut dy = vec![0.0; k * n * b * r];
+    let mut dy = Buf::zeroed(k * n * b * r);
     let first = t.window(0);
     let count = (b * n * r) as f64;
     let mut mse = 0.0;
@@ -788,7 +899,9 @@ pub fn generator_gradient(g: &HostGeneratorParams, d: Option<&HostDiscriminatorP
     }
     let mut values = [mse, 0.0, mse_weight * mse];
     if let Some(d) = d {
-        let (tape, logits) = discriminator_forward(d, t.future().to_vec(), n, b);
+        let mut x = Buf::stale(n * b * r);
+        x.copy_from_slice(t.future());
+        let (tape, logits) = discriminator_forward(d, x, n, b);
         let mut bce = 0.0;
         let dlogits: Vec<f32> = logits
             .iter()
@@ -929,6 +1042,20 @@ mod tests {
 
     fn step_major_tensor(x: Tensor<3>) -> Tensor<3> {
         x.swap_dims(0, 1)
+    }
+
+    #[test]
+    fn transpose_moves_every_value() {
+        for (rows, cols) in [(1, 1), (3, 70), (65, 33), (0, 4)] {
+            let w: Vec<f32> = (0..rows * cols).map(|v| v as f32).collect();
+            let t = transpose(&w, rows, cols);
+            for i in 0..rows {
+                for j in 0..cols {
+                    assert_eq!(t[j * rows + i], w[i * cols + j]);
+                }
+            }
+            assert_eq!(transpose(&t, cols, rows), w, "twice is the identity");
+        }
     }
 
     #[test]

@@ -332,9 +332,13 @@ fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
 impl HostLinear {
     fn of(l: &Linear) -> HostLinear {
         let [d_in, d_out] = l.weight.dims();
-        let w = values(l.weight.val());
-        let wt = transpose(&w, d_in, d_out);
-        HostLinear { w, b: l.bias.as_ref().map(|b| values(b.val())).unwrap_or_default(), d_in, d_out, wt }
+        HostLinear { w: values(l.weight.val()), b: l.bias.as_ref().map(|b| values(b.val())).unwrap_or_default(), d_in, d_out, wt: Vec::new() }
+    }
+
+    /// With Wᵀ, for the maps whose input gradient backpropagation needs.
+    fn transposed(mut self) -> HostLinear {
+        self.wt = transpose(&self.w, self.d_in, self.d_out);
+        self
     }
 
     fn zeros_like(&self) -> HostLinear {
@@ -394,6 +398,11 @@ pub struct HostLstm {
 impl HostLstm {
     fn of(l: &FusedLstm) -> HostLstm {
         HostLstm { input: HostLinear::of(&l.input), hidden: HostLinear::of(&l.hidden) }
+    }
+
+    /// With Wᵀ of the hidden map (and of the input map when `input`).
+    fn transposed(self, input: bool) -> HostLstm {
+        HostLstm { input: if input { self.input.transposed() } else { self.input }, hidden: self.hidden.transposed() }
     }
 
     fn size(&self) -> usize {
@@ -536,12 +545,14 @@ impl HostGradients for HostDiscriminatorParams {
 impl HostGeneratorParams {
     pub fn of(g: &Generator) -> HostGeneratorParams {
         HostGeneratorParams {
-            encoder: HostLstm::of(&g.encoder.lstm),
-            to_z: HostLinear::of(&g.encoder.to_z),
-            init: HostLinear::of(&g.decoder.init),
+            // The encoder's input gradient is never needed; the decoder's maps are transposed
+            // stacked (`with_stacked`).
+            encoder: HostLstm::of(&g.encoder.lstm).transposed(false),
+            to_z: HostLinear::of(&g.encoder.to_z).transposed(),
+            init: HostLinear::of(&g.decoder.init).transposed(),
             decoder: HostLstm::of(&g.decoder.lstm),
-            from_z: HostLinear::of(&g.decoder.from_z),
-            out: HostLinear::of(&g.decoder.out),
+            from_z: HostLinear::of(&g.decoder.from_z).transposed(),
+            out: HostLinear::of(&g.decoder.out).transposed(),
             stacked: None,
         }
         .with_stacked()
@@ -580,7 +591,7 @@ impl HostGeneratorParams {
 
 impl HostDiscriminatorParams {
     pub fn of(d: &Discriminator) -> HostDiscriminatorParams {
-        HostDiscriminatorParams { lstm: HostLstm::of(&d.lstm), fc: HostLinear::of(&d.fc) }
+        HostDiscriminatorParams { lstm: HostLstm::of(&d.lstm).transposed(true), fc: HostLinear::of(&d.fc).transposed() }
     }
 
     fn zeros_like(&self) -> HostDiscriminatorParams {

@@ -24,6 +24,7 @@ use super::batch::Batch;
 use super::host::{sigmoid, tanh};
 use super::lstm::FusedLstm;
 use super::network::{Discriminator, Generator};
+use super::panels::Panels;
 
 /// Makes glibc's allocator keep freed memory for reuse instead of returning it to the system.
 ///
@@ -300,6 +301,10 @@ pub struct HostLinear {
     /// Wᵀ [d_out, d_in] for the input's gradient dy·Wᵀ (values only, empty for gradients):
     /// given W itself, gemm repacked it transposed on every call, a tenth of an iteration.
     wt: Vec<f32>,
+    /// W and Wᵀ packed for the maps multiplied at every step of a sequence ([`Panels`]; the
+    /// general product repacks its right operand per call). `None`: the general product.
+    panels: Option<Panels>,
+    panels_t: Option<Panels>,
 }
 
 /// w [rows, cols] → wᵀ [cols, rows], in tiles that stay in cache (a column walk over a large
@@ -332,7 +337,7 @@ fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
 impl HostLinear {
     fn of(l: &Linear) -> HostLinear {
         let [d_in, d_out] = l.weight.dims();
-        HostLinear { w: values(l.weight.val()), b: l.bias.as_ref().map(|b| values(b.val())).unwrap_or_default(), d_in, d_out, wt: Vec::new() }
+        HostLinear { w: values(l.weight.val()), b: l.bias.as_ref().map(|b| values(b.val())).unwrap_or_default(), d_in, d_out, wt: Vec::new(), panels: None, panels_t: None }
     }
 
     /// With Wᵀ, for the maps whose input gradient backpropagation needs.
@@ -341,25 +346,40 @@ impl HostLinear {
         self
     }
 
+    /// With W (and Wᵀ, when present) packed: for the recurrent maps, multiplied once a step.
+    fn packed(mut self) -> HostLinear {
+        self.panels = Panels::pack(&self.w, self.d_in, self.d_out);
+        if self.wt.len() == self.w.len() {
+            self.panels_t = Panels::pack(&self.wt, self.d_out, self.d_in);
+        }
+        self
+    }
+
     fn zeros_like(&self) -> HostLinear {
-        HostLinear { w: vec![0.0; self.w.len()], b: vec![0.0; self.b.len()], d_in: self.d_in, d_out: self.d_out, wt: Vec::new() }
+        HostLinear { w: vec![0.0; self.w.len()], b: vec![0.0; self.b.len()], d_in: self.d_in, d_out: self.d_out, wt: Vec::new(), panels: None, panels_t: None }
     }
 
     /// y [rows, d_out] = x·W + b (+= without the bias when `accumulate`).
     fn forward(&self, x: &[f32], rows: usize, y: &mut [f32], accumulate: bool) {
-        if !accumulate && !self.b.is_empty() {
+        let accumulate = if !accumulate && !self.b.is_empty() {
             for row in y.chunks_exact_mut(self.d_out) {
                 row.copy_from_slice(&self.b);
             }
-            matmul(y, x, &self.w, (rows, self.d_in, self.d_out), false, false, true);
+            true
         } else {
-            matmul(y, x, &self.w, (rows, self.d_in, self.d_out), false, false, accumulate);
+            accumulate
+        };
+        match &self.panels {
+            Some(p) => p.product(x, rows, y, accumulate),
+            None => matmul(y, x, &self.w, (rows, self.d_in, self.d_out), false, false, accumulate),
         }
     }
 
     /// dx [rows, d_in] = dy·Wᵀ (+= with `accumulate`).
     fn backward_input(&self, dy: &[f32], rows: usize, dx: &mut [f32], accumulate: bool) {
-        if self.wt.len() == self.w.len() {
+        if let Some(p) = &self.panels_t {
+            p.product(dy, rows, dx, accumulate);
+        } else if self.wt.len() == self.w.len() {
             matmul(dx, dy, &self.wt, (rows, self.d_out, self.d_in), false, false, accumulate);
         } else {
             matmul(dx, dy, &self.w, (rows, self.d_out, self.d_in), false, true, accumulate);
@@ -400,9 +420,9 @@ impl HostLstm {
         HostLstm { input: HostLinear::of(&l.input), hidden: HostLinear::of(&l.hidden) }
     }
 
-    /// With Wᵀ of the hidden map (and of the input map when `input`).
+    /// With Wᵀ of the hidden map (and of the input map when `input`), the hidden map packed.
     fn transposed(self, input: bool) -> HostLstm {
-        HostLstm { input: if input { self.input.transposed() } else { self.input }, hidden: self.hidden.transposed() }
+        HostLstm { input: if input { self.input.transposed() } else { self.input }, hidden: self.hidden.transposed().packed() }
     }
 
     fn size(&self) -> usize {
@@ -563,7 +583,7 @@ impl HostGeneratorParams {
         let w: Vec<f32> = x.w.iter().chain(&h.w).copied().collect();
         let d_in = x.d_in + h.d_in;
         let wt = transpose(&w, d_in, x.d_out);
-        self.stacked = Some(HostLinear { w, b: x.b.clone(), d_in, d_out: x.d_out, wt });
+        self.stacked = Some(HostLinear { w, b: x.b.clone(), d_in, d_out: x.d_out, wt, panels: None, panels_t: None }.packed());
         self
     }
 
@@ -583,7 +603,7 @@ impl HostGeneratorParams {
     pub fn into_gradients(mut self, g: &Generator, device: &Device) -> GradientsParams {
         let mut grads = GradientsParams::new();
         for (mine, theirs) in self.linears_mut().into_iter().zip(generator_linears(g)) {
-            std::mem::replace(mine, HostLinear { w: Vec::new(), b: Vec::new(), d_in: 0, d_out: 0, wt: Vec::new() }).register(theirs, &mut grads, device);
+            std::mem::replace(mine, HostLinear { w: Vec::new(), b: Vec::new(), d_in: 0, d_out: 0, wt: Vec::new(), panels: None, panels_t: None }).register(theirs, &mut grads, device);
         }
         grads
     }
@@ -601,7 +621,7 @@ impl HostDiscriminatorParams {
     pub fn into_gradients(mut self, d: &Discriminator, device: &Device) -> GradientsParams {
         let mut grads = GradientsParams::new();
         for (mine, theirs) in self.linears_mut().into_iter().zip(discriminator_linears(d)) {
-            std::mem::replace(mine, HostLinear { w: Vec::new(), b: Vec::new(), d_in: 0, d_out: 0, wt: Vec::new() }).register(theirs, &mut grads, device);
+            std::mem::replace(mine, HostLinear { w: Vec::new(), b: Vec::new(), d_in: 0, d_out: 0, wt: Vec::new(), panels: None, panels_t: None }).register(theirs, &mut grads, device);
         }
         grads
     }
@@ -1071,7 +1091,7 @@ mod tests {
 
     #[test]
     fn clipping_scales_to_the_limit_and_leaves_small_gradients_alone() {
-        let lin = |v: f32| HostLinear { w: vec![v; 4], b: vec![v], d_in: 2, d_out: 2, wt: Vec::new() };
+        let lin = |v: f32| HostLinear { w: vec![v; 4], b: vec![v], d_in: 2, d_out: 2, wt: Vec::new(), panels: None, panels_t: None };
         let mut d = HostDiscriminatorParams { lstm: HostLstm { input: lin(1.0), hidden: lin(2.0) }, fc: lin(0.0) };
         let before = d.clip_global_norm(1.0);
         assert!((before - (5.0f64 + 20.0).sqrt()).abs() < 1e-9);

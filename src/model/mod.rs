@@ -18,6 +18,7 @@ pub mod host;
 pub mod host_train;
 pub mod lstm;
 pub mod network;
+mod panels;
 pub mod job;
 pub mod training;
 

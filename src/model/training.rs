@@ -451,7 +451,9 @@ impl Trainer {
         let model = self.model;
         let batch = self.perturb_seed(batch);
         if self.engine == Engine::Host {
-            return self.host_step(&batch, &force, lr_factor);
+            // On a worker of the pool, so the products' halves pass between two workers that
+            // are awake, not from a sleeping caller to the pool and back.
+            return rayon::scope(|_| self.host_step(&batch, &force, lr_factor));
         }
         let parts = batch.shards(self.shards);
         let total: usize = parts.iter().map(|(rows, _)| rows).sum();

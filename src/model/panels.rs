@@ -1,0 +1,362 @@
+//! Products with a weight matrix for host training, on an AVX-512 kernel of our own (6 rows ×
+//! 64 columns of accumulators in registers):
+//! x·W with W packed once into panels of 64 columns ([`Panels`]), for the recurrent maps that
+//!   are multiplied at every step of a sequence (35 decoder steps, 15 encoder steps, 5
+//!   discriminator steps per pass). The general product (the `gemm` crate) repacks its right
+//!   operand on every call: for the decoder's [522, 2048] map at 100 rows that is 4 MB a step.
+//!
+//! (The weight gradients over all steps at once, thousands of rows deep, stay on `gemm`: this
+//! kernel with a packed slice of dy was slower there, 450 vs 410 ms an iteration.)
+//!
+//! Without AVX-512, [`Panels::pack`] gives `None`; callers then use the general product.
+
+use rayon::join;
+
+/// Columns per panel: four 16-lane vectors.
+const NR: usize = 64;
+/// Rows per register block: 6 × 4 accumulators + 4 panel vectors + a broadcast of the 32
+/// vector registers.
+const MR: usize = 6;
+/// Depth of one pass over a panel: a [128, 64] slice of it (32 KB) stays in L1 while the row
+/// blocks of the left operand go by.
+const KC: usize = 128;
+/// Rows of the left operand per pass over the panels: a depth slice of 120 rows (61 KB) stays
+/// near the core while the panels go by (the encoder's 700 rows at once did not).
+const MC: usize = 120;
+/// Products smaller than this many multiply–adds run on one thread.
+const PARALLEL_WORK: usize = 1 << 18;
+
+/// 16 floats on a cache line of their own: vector loads of a panel never straddle two lines.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(64))]
+struct Line([f32; 16]);
+
+/// W [k, n] as ⌈n / 64⌉ panels of [k, 64], row-major within a panel, the last one padded with
+/// zeros.
+#[derive(Clone, Debug, PartialEq)]
+pub(super) struct Panels {
+    k: usize,
+    n: usize,
+    lines: Vec<Line>,
+}
+
+/// Whether this CPU runs the kernel.
+pub(super) fn supported() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Copies columns c0..c0 + 64 of `rows` rows of `src` (row stride `n`) into `dst` (64 floats
+/// a row), zeros past column n.
+fn pack_slice(dst: &mut [Line], src: &[f32], n: usize, c0: usize, rows: std::ops::Range<usize>) {
+    let width = NR.min(n - c0);
+    for (row, lines) in rows.zip(dst.chunks_exact_mut(NR / 16)) {
+        let from = &src[row * n + c0..row * n + c0 + width];
+        let flat = lines.floats_mut();
+        flat[..width].copy_from_slice(from);
+        flat[width..].fill(0.0);
+    }
+}
+
+impl Line {
+    const ZERO: Line = Line([0.0; 16]);
+}
+
+trait Flatten {
+    fn floats_mut(&mut self) -> &mut [f32];
+}
+
+impl Flatten for [Line] {
+    fn floats_mut(&mut self) -> &mut [f32] {
+        // SAFETY: Line is repr(C) over [f32; 16] (64 bytes, no padding): the lines are 16·len
+        // consecutive floats.
+        unsafe { std::slice::from_raw_parts_mut(self.as_mut_ptr() as *mut f32, self.len() * 16) }
+    }
+}
+
+impl Panels {
+    /// Packs W [k, n] (row-major); `None` where the CPU lacks the kernel's instructions.
+    pub(super) fn pack(w: &[f32], k: usize, n: usize) -> Option<Panels> {
+        assert_eq!(w.len(), k * n, "panels: a [{k}, {n}] matrix holds {} values, not {}", k * n, w.len());
+        if !supported() {
+            return None;
+        }
+        let count = n.div_ceil(NR);
+        let mut lines = vec![Line::ZERO; count * k * NR / 16];
+        for (p, panel) in lines.chunks_exact_mut((k * NR / 16).max(1)).enumerate().take(count) {
+            pack_slice(panel, w, n, p * NR, 0..k);
+        }
+        Some(Panels { k, n, lines })
+    }
+
+    /// out [m, n] = a [m, k] · W, or += with `accumulate`.
+    pub(super) fn product(&self, a: &[f32], m: usize, out: &mut [f32], accumulate: bool) {
+        let (k, n) = (self.k, self.n);
+        assert!(a.len() == m * k && out.len() == m * n, "panels: a {m}x{k} by {k}x{n} product does not fit the buffers ({}, {})", a.len(), out.len());
+        if m == 0 || n == 0 {
+            return;
+        }
+        if k == 0 {
+            if !accumulate {
+                out.fill(0.0);
+            }
+            return;
+        }
+        let count = n.div_ceil(NR);
+        let target = Target(out.as_mut_ptr());
+        let run = |range: std::ops::Range<usize>| {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `pack` made panels only where the CPU has AVX-512; `a` holds m·k values
+            // and `out` m·n (asserted above); the kernel reads panel p's k·64 values and
+            // writes columns 64p..min(64p + 64, n) of the m rows, disjoint between the ranges
+            // of a `join`.
+            unsafe {
+                avx512::product(self, a, m, target.get(), accumulate, range)
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            {
+                let _ = (&target, range);
+                unreachable!("panels are only packed on x86_64")
+            }
+        };
+        if m * n * k >= PARALLEL_WORK && count >= 2 {
+            // Each half writes its own columns of every row.
+            join(|| run(0..count / 2), || run(count / 2..count));
+        } else {
+            run(0..count);
+        }
+    }
+}
+
+/// The output, shared by the two halves of a parallel product (they write disjoint columns).
+struct Target(*mut f32);
+// SAFETY: see the products: concurrent users write disjoint elements.
+unsafe impl Sync for Target {}
+
+impl Target {
+    // A method, so closures capture the whole (Sync) Target, not its pointer field.
+    fn get(&self) -> *mut f32 {
+        self.0
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use super::{KC, MC, MR, NR, Panels};
+    use std::arch::x86_64::*;
+
+    /// Calls `block` for `rows` (≤ 6) rows and the vectors `cols` (≤ 64) needs.
+    macro_rules! dispatch {
+        ($rows:expr, $cols:expr, ($($arg:expr),*)) => {{
+            macro_rules! by_rows {
+                ($v:literal) => {
+                    match $rows {
+                        6 => block::<6, $v>($($arg),*),
+                        5 => block::<5, $v>($($arg),*),
+                        4 => block::<4, $v>($($arg),*),
+                        3 => block::<3, $v>($($arg),*),
+                        2 => block::<2, $v>($($arg),*),
+                        _ => block::<1, $v>($($arg),*),
+                    }
+                };
+            }
+            // A last, narrow panel computes only the vectors it has.
+            match $cols.div_ceil(16) {
+                4 => by_rows!(4),
+                3 => by_rows!(3),
+                2 => by_rows!(2),
+                _ => by_rows!(1),
+            }
+        }};
+    }
+
+    /// Panels `range` of `p` times the m rows of `a` [m, k], into `out` [m, n].
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn product(p: &Panels, a: &[f32], m: usize, out: *mut f32, accumulate: bool, range: std::ops::Range<usize>) {
+        let (k, n) = (p.k, p.n);
+        let base = p.lines.as_ptr() as *const f32;
+        // SAFETY (for the block): the caller's contract (see `Panels::product`); every pointer
+        // formed stays inside the panels, `a` or `out`.
+        unsafe {
+            for m0 in (0..m).step_by(MC) {
+                let mc = MC.min(m - m0);
+                for panel in range.clone() {
+                    let c0 = panel * NR;
+                    let cols = NR.min(n - c0);
+                    for k0 in (0..k).step_by(KC) {
+                        let kc = KC.min(k - k0);
+                        let b = base.add((panel * k + k0) * NR);
+                        // The first slice of the depth writes (or adds to) `out`, the others add.
+                        let add = accumulate || k0 > 0;
+                        for r0 in (m0..m0 + mc).step_by(MR) {
+                            let (a, c) = (a.as_ptr().add(r0 * k + k0), out.add(r0 * n + c0));
+                            dispatch!(MR.min(m - r0), cols, (kc, a, k, b, c, n, cols, add));
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// R rows × V vectors: R rows of `a` (kc values each, `stride` apart) times the panel
+    /// slice `b` [kc, 64] into the first `cols` columns of R rows of `c` (stride `ldc`),
+    /// written or (`add`) added.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn block<const R: usize, const V: usize>(kc: usize, a: *const f32, stride: usize, b: *const f32, c: *mut f32, ldc: usize, cols: usize, add: bool) {
+        // SAFETY (for the block): the caller passes R rows of kc values at `a`, kc·64 at `b`
+        // (64-byte aligned) and R rows of at least `cols` values at `c`.
+        unsafe {
+            // One pointer per row, so each broadcast is one indexed load.
+            let mut rows = [a; R];
+            for (i, r) in rows.iter_mut().enumerate() {
+                *r = a.add(i * stride);
+            }
+            let mut acc = [[_mm512_setzero_ps(); V]; R];
+            for q in 0..kc {
+                let mut bv = [_mm512_setzero_ps(); V];
+                for (v, bv) in bv.iter_mut().enumerate() {
+                    *bv = _mm512_load_ps(b.add(q * NR + 16 * v));
+                }
+                for (row, acc) in rows.iter().zip(acc.iter_mut()) {
+                    let av = _mm512_set1_ps(*row.add(q));
+                    for (acc, bv) in acc.iter_mut().zip(&bv) {
+                        *acc = _mm512_fmadd_ps(av, *bv, *acc);
+                    }
+                }
+            }
+            for (i, acc) in acc.iter().enumerate() {
+                for (v, acc) in acc.iter().enumerate() {
+                    let lanes = cols.saturating_sub(16 * v).min(16);
+                    let mask = ((1u32 << lanes) - 1) as __mmask16;
+                    // Masked lanes are neither read nor written; wrapping_add keeps the
+                    // address legal to form where the row has fewer columns left.
+                    let at = c.add(i * ldc).wrapping_add(16 * v);
+                    let mut value = *acc;
+                    if add {
+                        value = _mm512_add_ps(value, _mm512_maskz_loadu_ps(mask, at));
+                    }
+                    _mm512_mask_storeu_ps(at, mask, value);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    /// out [m, n] = op(a)·b in f64, op(a) = a [m, k] or (`ta`) a stored [k, m].
+    fn naive(a: &[f32], b: &[f32], (m, k, n): (usize, usize, usize), ta: bool) -> Vec<f32> {
+        let mut out = vec![0.0f64; m * n];
+        for i in 0..m {
+            for q in 0..k {
+                let av = if ta { a[q * m + i] } else { a[i * k + q] } as f64;
+                for j in 0..n {
+                    out[i * n + j] += av * b[q * n + j] as f64;
+                }
+            }
+        }
+        out.into_iter().map(|v| v as f32).collect()
+    }
+
+    fn random(rng: &mut Rng, len: usize) -> Vec<f32> {
+        (0..len).map(|_| rng.normal() as f32).collect()
+    }
+
+    fn assert_close(what: &str, got: &[f32], want: &[f32], k: usize, n: usize) {
+        for (i, (&g, &w)) in got.iter().zip(want).enumerate() {
+            let tol = 1e-4 * (k as f32).sqrt().max(1.0) * (1.0 + w.abs());
+            assert!((g - w).abs() <= tol, "{what}: [{}, {}] = {g}, want {w}", i / n, i % n);
+        }
+    }
+
+    /// Rows not a multiple of 5 or 6, columns not of 16 or 64, depths past one 128-deep slice,
+    /// and sizes large enough to split between threads.
+    const SIZES: [(usize, usize, usize); 10] =
+        [(1, 1, 1), (3, 5, 7), (10, 16, 32), (23, 37, 45), (100, 522, 2048), (101, 64, 522), (7, 300, 33), (6, 129, 70), (250, 256, 1024), (4, 0, 3)];
+
+    #[test]
+    fn the_packed_product_equals_the_plain_one_for_ragged_sizes() {
+        if !supported() {
+            eprintln!("no AVX-512 here: callers use the general product, nothing to compare");
+            return;
+        }
+        let mut rng = Rng::new(7);
+        for &(m, k, n) in &SIZES {
+            let (a, w) = (random(&mut rng, m * k), random(&mut rng, k * n));
+            let want = naive(&a, &w, (m, k, n), false);
+            let p = Panels::pack(&w, k, n).expect("AVX-512 is here");
+            for accumulate in [false, true] {
+                let base: Vec<f32> = (0..m * n).map(|i| (i % 5) as f32).collect();
+                let mut out = base.clone();
+                p.product(&a, m, &mut out, accumulate);
+                let want: Vec<f32> = want.iter().zip(&base).map(|(w, b)| if accumulate { w + b } else { *w }).collect();
+                assert_close(&format!("{m}x{k}x{n} accumulate {accumulate}"), &out, &want, k, n);
+            }
+        }
+    }
+
+    #[test]
+    fn a_product_writes_only_its_output() {
+        if !supported() {
+            eprintln!("no AVX-512 here: nothing to check");
+            return;
+        }
+        // The masked stores of the last, partial panel must stay inside each row: rows of 67
+        // columns (a panel and 3), checked by a sentinel after the matrix.
+        let (m, k, n) = (3, 4, 67);
+        let p = Panels::pack(&vec![1.0; k * n], k, n).unwrap();
+        let mut buf = vec![-1.0; m * n + 20];
+        p.product(&vec![1.0; m * k], m, &mut buf[..m * n], false);
+        assert!(buf[..m * n].iter().all(|&v| v == 4.0));
+        assert!(buf[m * n..].iter().all(|&v| v == -1.0));
+    }
+}
+
+#[cfg(test)]
+mod timing {
+    //! `cargo test --release --lib panels::timing -- --ignored --nocapture`: these kernels
+    //! against `gemm` on the shapes of one training iteration (docs/PERFORMANCE.md).
+    use super::*;
+
+    fn gemm(out: &mut [f32], a: &[f32], b: &[f32], (m, k, n): (usize, usize, usize)) {
+        // SAFETY: the buffers hold m·k, k·n and m·n values and the strides address them.
+        unsafe { gemm::gemm(m, n, k, out.as_mut_ptr(), 1, n as isize, true, a.as_ptr(), 1, k as isize, b.as_ptr(), 1, n as isize, 1.0, 1.0, false, false, false, gemm::Parallelism::Rayon(0)) }
+    }
+
+    fn time(reps: usize, mut f: impl FnMut()) -> f64 {
+        f();
+        let t = std::time::Instant::now();
+        for _ in 0..reps {
+            f();
+        }
+        t.elapsed().as_secs_f64() / reps as f64 * 1e3
+    }
+
+    #[test]
+    #[ignore = "timing, not a check"]
+    fn products_against_gemm() {
+        let mut rng = crate::rng::Rng::new(1);
+        // Per step: decoder forward / backward, encoder forward / backward, D forward.
+        for &(m, k, n) in &[(100, 522, 2048), (100, 2048, 522), (700, 256, 1024), (700, 1024, 256), (200, 512, 2048)] {
+            let a: Vec<f32> = (0..m * k).map(|_| rng.normal() as f32).collect();
+            let w: Vec<f32> = (0..k * n).map(|_| rng.normal() as f32).collect();
+            let p = Panels::pack(&w, k, n).unwrap();
+            let mut out = vec![0.0; m * n];
+            let ours = time(100, || p.product(&a, m, &mut out, true));
+            let theirs = time(100, || gemm(&mut out, &a, &w, (m, k, n)));
+            let g = (m * n * k) as f64 / 1e6;
+            eprintln!("x·W {m}x{k}x{n}: panels {ours:.3} ms ({:.0} GFMA/s), gemm {theirs:.3} ms ({:.0} GFMA/s)", g / ours, g / theirs);
+        }
+    }
+}

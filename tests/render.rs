@@ -1,5 +1,6 @@
 //! The offscreen viewport on the software Vulkan device: stored snapshots of a fixed sample and
-//! frame, checks that the comparison catches a missing or moved figure, and `behave render`.
+//! frame, checks that the comparison catches a missing or moved figure, FXAA's smoothing, and
+//! `behave render`.
 //!
 //! Snapshot tolerance: a pixel differs when any channel differs by more than 24 of 255; a
 //! snapshot fails when more than 0.1 % of its pixels differ. Generated and compared on lavapipe
@@ -12,7 +13,7 @@ use behave::data::Dataset;
 use behave::generate::Behaviour;
 use behave::inspect::{self, Shown};
 use behave::render::scene::{BodyStyle, Layout, ViewOptions};
-use behave::render::{OrbitCamera, Renderer};
+use behave::render::{Antialiasing, OrbitCamera, Renderer};
 use behave::robot::PepperAngles;
 
 const CHANNEL_TOLERANCE: u8 = 24;
@@ -163,6 +164,67 @@ fn the_snapshot_comparison_catches_a_missing_or_moved_figure() {
     assert!(d > MAX_DIFFERING, "a moved arm changes only {:.3} %", d * 100.0);
     // And the same thing twice is the same picture.
     assert_eq!(differing(&reference, &draw(&mut r, &shown, fx.frame, &opts, false)), 0.0);
+}
+
+/// Luma (0–255) of every pixel.
+fn luma(rgba: &[u8]) -> Vec<f64> {
+    rgba.chunks(4).map(|p| 0.299 * p[0] as f64 + 0.587 * p[1] as f64 + 0.114 * p[2] as f64).collect()
+}
+
+/// Total variation of the luma: the sum of |differences| between neighbouring pixels, which
+/// staircase edges raise and smoothing lowers.
+fn total_variation(l: &[f64], [w, h]: [u32; 2]) -> f64 {
+    let (w, h) = (w as usize, h as usize);
+    let mut t = 0.0;
+    for y in 0..h - 1 {
+        for x in 0..w - 1 {
+            t += (l[y * w + x + 1] - l[y * w + x]).abs() + (l[(y + 1) * w + x] - l[y * w + x]).abs();
+        }
+    }
+    t
+}
+
+/// The largest luma difference in each pixel's 3×3 neighbourhood.
+fn local_contrast(l: &[f64], [w, h]: [u32; 2]) -> Vec<f64> {
+    let (w, h) = (w as i64, h as i64);
+    (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .map(|(x, y)| {
+            let around = (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (x + dx, y + dy))).filter(|(x, y)| (0..w).contains(x) && (0..h).contains(y));
+            let values: Vec<f64> = around.map(|(x, y)| l[(y * w + x) as usize]).collect();
+            values.iter().cloned().fold(f64::MIN, f64::max) - values.iter().cloned().fold(f64::MAX, f64::min)
+        })
+        .collect()
+}
+
+#[test]
+fn fxaa_smooths_the_edges_only_and_keeps_the_figures() {
+    let Some(mut msaa) = renderer() else { return };
+    let (mut off, mut fxaa) = (Renderer::headless_with(Antialiasing::Off).unwrap(), Renderer::headless_with(Antialiasing::Fxaa).unwrap());
+    assert_eq!((off.antialiasing(), fxaa.antialiasing(), msaa.antialiasing()), (Antialiasing::Off, Antialiasing::Fxaa, Antialiasing::Msaa4));
+    let fx = fixture();
+    let shown = Shown { user: &fx.user, ground_truth: &fx.ground_truth, generated: Some(&fx.generated), key_gt: Some(fx.frame), key_gen: None };
+    let stick = ViewOptions { layout: Layout::SideBySide, style: BodyStyle::Stick, ..Default::default() };
+    for (name, opts) in [("pepper", ViewOptions::default()), ("stick", stick)] {
+        let (hard, soft, reference) = (draw(&mut off, &shown, fx.frame, &opts, false), draw(&mut fxaa, &shown, fx.frame, &opts, false), draw(&mut msaa, &shown, fx.frame, &opts, false));
+        let changed = differing(&hard, &soft);
+        assert!(changed > 0.002 && changed < 0.08, "{name}: FXAA changed {:.2} % of the pixels", changed * 100.0);
+        // Smoother, as multisampling is (the measure's sanity check).
+        let (l_hard, l_soft) = (luma(&hard), luma(&soft));
+        let tv = |l: &[f64]| total_variation(l, SIZE);
+        assert!(tv(&luma(&reference)) < tv(&l_hard), "{name}: multisampling lowers the total variation");
+        assert!(tv(&l_soft) < 0.97 * tv(&l_hard), "{name}: total variation {:.0} without FXAA, {:.0} with", tv(&l_hard), tv(&l_soft));
+        // Only at edges: every pixel it changed had contrast around it (FXAA's own test is
+        // 0.03 of full scale, 7.7 in luma).
+        let contrast = local_contrast(&l_hard, SIZE);
+        let flat_changed = l_hard.iter().zip(&l_soft).zip(&contrast).filter(|((a, b), c)| (*a - *b).abs() > 1.5 && **c < 5.0).count();
+        assert_eq!(flat_changed, 0, "{name}: FXAA changed {flat_changed} pixels away from any edge");
+        // Every figure is still drawn (thin bones blended into the background widen a little).
+        for (what, count) in [("blue", blue as fn(&[u8]) -> usize), ("orange", orange)] {
+            let (a, b) = (count(&hard) as f64, count(&soft) as f64);
+            assert!((a - b).abs() < 0.25 * a, "{name}: {what} pixels {a} without FXAA, {b} with");
+        }
+    }
 }
 
 #[test]

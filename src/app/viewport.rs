@@ -11,14 +11,14 @@ use super::settings::Settings;
 use super::timeline::Playback;
 use crate::inspect::Shown;
 use crate::render::scene::{BodyStyle, Layout, Scene, ViewOptions};
-use crate::render::{OrbitCamera, RenderError, Renderer};
+use crate::render::{Antialiasing, OrbitCamera, RenderError, Renderer};
 
 pub struct Viewport {
     renderer: Option<Renderer>,
     /// egui's device and queue, which the viewport shares.
     gpu: Option<(wgpu::Device, wgpu::Queue)>,
-    /// 4× MSAA. Off by default on a software (CPU) adapter, where it costs 3–4× the frame.
-    pub antialias: bool,
+    /// 4× MSAA on a GPU; FXAA on a software (CPU) adapter, where MSAA costs 3–4× the frame.
+    pub antialiasing: Antialiasing,
     egui_renderer: Option<std::sync::Arc<egui::mutex::RwLock<egui_wgpu::Renderer>>>,
     texture: Option<(egui::TextureId, [u32; 2])>,
     pub camera: OrbitCamera,
@@ -33,16 +33,16 @@ pub struct Viewport {
 
 impl Viewport {
     pub fn new(state: Option<&egui_wgpu::RenderState>, settings: &Settings) -> Viewport {
-        let antialias = state.is_some_and(|s| s.adapter.get_info().device_type != wgpu::DeviceType::Cpu);
-        let samples = if antialias { crate::render::DEFAULT_SAMPLES } else { 1 };
+        let software = state.is_some_and(|s| s.adapter.get_info().device_type == wgpu::DeviceType::Cpu);
+        let antialiasing = if software { Antialiasing::Fxaa } else { Antialiasing::Msaa4 };
         let (renderer, egui_renderer, error) = match state {
-            Some(s) => (Some(Renderer::with_samples(&s.device, &s.queue, samples)), Some(s.renderer.clone()), None),
+            Some(s) => (Some(Renderer::with_antialiasing(&s.device, &s.queue, antialiasing)), Some(s.renderer.clone()), None),
             None => (None, None, Some("the 3D view needs the wgpu renderer".to_string())),
         };
         Viewport {
             renderer,
             gpu: state.map(|s| (s.device.clone(), s.queue.clone())),
-            antialias,
+            antialiasing,
             egui_renderer,
             texture: None,
             camera: settings.camera.camera(),
@@ -95,10 +95,19 @@ impl Viewport {
             ui.checkbox(&mut self.options.show_ground_truth, egui::RichText::new("Ground truth").color(egui::Color32::from_rgb(170, 172, 180)));
             ui.checkbox(&mut self.options.show_generated, egui::RichText::new("Generated").color(egui::Color32::from_rgb(245, 130, 40)));
             ui.checkbox(&mut self.options.grid, "Floor");
-            if ui.checkbox(&mut self.antialias, "Anti-aliasing").on_hover_text("4× multisampling (slow on a software GPU)").changed() {
+            let before = self.antialiasing;
+            egui::ComboBox::from_id_salt("antialiasing")
+                .selected_text(format!("AA: {}", self.antialiasing.label()))
+                .show_ui(ui, |ui| {
+                    for aa in Antialiasing::ALL {
+                        ui.selectable_value(&mut self.antialiasing, aa, aa.label());
+                    }
+                })
+                .response
+                .on_hover_text("Anti-aliasing: 4× multisampling (best; 3–4× the frame on a software GPU), FXAA (one post-process pass) or off");
+            if self.antialiasing != before {
                 if let Some((device, queue)) = &self.gpu {
-                    let samples = if self.antialias { crate::render::DEFAULT_SAMPLES } else { 1 };
-                    self.renderer = Some(Renderer::with_samples(device, queue, samples));
+                    self.renderer = Some(Renderer::with_antialiasing(device, queue, self.antialiasing));
                     // A new texture object: tell egui on the next frame.
                     self.texture = self.texture.map(|(id, _)| (id, [0, 0]));
                 }

@@ -8,7 +8,7 @@ use crate::data::{Dataset, SampleId};
 use crate::generate::{self, Behaviour};
 use crate::inspect::{self, Shown};
 use crate::render::scene::{BodyStyle, Layout, ViewOptions};
-use crate::render::{OrbitCamera, Renderer};
+use crate::render::{Antialiasing, OrbitCamera, Renderer};
 
 /// Options of `behave view`.
 #[derive(clap::Args, Debug)]
@@ -85,6 +85,9 @@ pub struct RenderArgs {
     pub layout: Layout,
     #[arg(long, value_enum, default_value_t = BodyStyle::Pepper)]
     pub style: BodyStyle,
+    /// Anti-aliasing: 4× multisampling, the FXAA post-process pass, or none.
+    #[arg(long, value_enum, default_value_t = Antialiasing::Msaa4)]
+    pub antialiasing: Antialiasing,
     /// The PNG to write.
     #[arg(long)]
     pub out: PathBuf,
@@ -155,7 +158,7 @@ pub fn render(a: RenderArgs) -> Result<()> {
     let opts = ViewOptions { layout: a.layout, style: a.style, ..ViewOptions::default() };
     let scene = p.shown().scene(frame, &opts, a.filmstrip);
     let camera = camera_for(&scene, a.filmstrip, a.size);
-    let mut r = Renderer::headless()?;
+    let mut r = Renderer::headless_with(a.antialiasing)?;
     r.render(&scene, &camera, a.size);
     let (rgba, size) = r.read_rgba()?;
     crate::render::write_png(&a.out, &rgba, size)?;
@@ -167,15 +170,15 @@ pub fn render(a: RenderArgs) -> Result<()> {
 /// figures, Pepper bodies, floor) at `size`, waiting for the GPU each frame; the time cycles
 /// through the sample so every frame differs.
 pub fn bench_render(frames: usize, size: [u32; 2], json: bool) -> Result<()> {
-    for samples in [crate::render::DEFAULT_SAMPLES, 1] {
-        bench_render_with(frames, size, samples, json)?;
+    for aa in Antialiasing::ALL {
+        bench_render_with(frames, size, aa, json)?;
     }
     Ok(())
 }
 
-fn bench_render_with(frames: usize, size: [u32; 2], samples: u32, json: bool) -> Result<()> {
+fn bench_render_with(frames: usize, size: [u32; 2], aa: Antialiasing, json: bool) -> Result<()> {
     let p = prepare(None, None, false, "P003A005S001")?;
-    let mut r = Renderer::headless_with_samples(samples)?;
+    let mut r = Renderer::headless_with(aa)?;
     let opts = ViewOptions::default();
     let camera = OrbitCamera::default();
     let shown = p.shown();
@@ -197,9 +200,9 @@ fn bench_render_with(frames: usize, size: [u32; 2], samples: u32, json: bool) ->
     let p90 = times[(times.len() * 9 / 10).min(times.len() - 1)];
     let adapter = r.adapter.clone().unwrap_or_default();
     if json {
-        println!("{}", serde_json::json!({"render": adapter, "size": size, "msaa": samples, "frames": times.len(), "primitives": primitives, "median_ms": median, "p90_ms": p90}));
+        println!("{}", serde_json::json!({"render": adapter, "size": size, "antialiasing": aa, "frames": times.len(), "primitives": primitives, "median_ms": median, "p90_ms": p90}));
     } else {
-        println!("viewport {}×{} ×{samples} MSAA on {adapter}: median {median:.2} ms, p90 {p90:.2} ms over {} frames ({primitives} primitives)", size[0], size[1], times.len());
+        println!("viewport {}×{}, anti-aliasing {} on {adapter}: median {median:.2} ms, p90 {p90:.2} ms over {} frames ({primitives} primitives)", size[0], size[1], aa.label(), times.len());
     }
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! The 3D viewport rendered offscreen with wgpu (shaders in `shaders/`): a colour + depth
-//! target with 4× MSAA (optional) resolved into an `Rgba8Unorm` texture, so the same frame is shown in the
-//! window (as an egui image), in kittest, and written to PNG.
+//! target, anti-aliased by 4× MSAA or a post-process pass (FXAA) or not at all, ending in an
+//! `Rgba8Unorm` texture, so the same frame is shown in the window (as an egui image), in
+//! kittest, and written to PNG.
 
 pub mod camera;
 pub mod scene;
@@ -17,8 +18,35 @@ pub use scene::Scene;
 /// The colour format of rendered frames (what PNG export and egui read).
 pub const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
-/// Multisampling of the window and PNG renders (anti-aliasing).
-pub const DEFAULT_SAMPLES: u32 = 4;
+/// How the viewport's edges are smoothed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Antialiasing {
+    /// Hard edges.
+    Off,
+    /// A full-screen pass after the scene (`shaders/fxaa.wgsl`): one cheap pass, where 4× MSAA
+    /// costs 3–4× the frame on a software GPU.
+    Fxaa,
+    /// 4× multisampling, resolved: the best edges (PNG export's default).
+    #[default]
+    Msaa4,
+}
+
+impl Antialiasing {
+    pub const ALL: [Antialiasing; 3] = [Antialiasing::Msaa4, Antialiasing::Fxaa, Antialiasing::Off];
+
+    pub fn label(self) -> &'static str {
+        match self {
+            Antialiasing::Off => "off",
+            Antialiasing::Fxaa => "FXAA",
+            Antialiasing::Msaa4 => "4× MSAA",
+        }
+    }
+
+    fn samples(self) -> u32 {
+        if self == Antialiasing::Msaa4 { 4 } else { 1 }
+    }
+}
 /// Floats per instance: a (xyz, radius), b (xyz, radius), colour.
 const INSTANCE_FLOATS: usize = 12;
 
@@ -52,13 +80,24 @@ pub struct Renderer {
     instances: Option<(wgpu::Buffer, u64)>,
     /// The adapter's name and backend, when this renderer opened it.
     pub adapter: Option<String>,
-    samples: u32,
+    antialiasing: Antialiasing,
+    fxaa: Option<FxaaPass>,
+}
+
+/// The post-process pass of [`Antialiasing::Fxaa`].
+struct FxaaPass {
+    pipeline: wgpu::RenderPipeline,
+    layout: wgpu::BindGroupLayout,
+    sampler: wgpu::Sampler,
 }
 
 struct Target {
     size: [u32; 2],
     /// The multisampled colour target (None without multisampling: draw into `resolved`).
     msaa: Option<wgpu::TextureView>,
+    /// With FXAA: the scene's own colour target and the pass's bind group reading it (the pass
+    /// writes `resolved`).
+    fxaa_input: Option<(wgpu::TextureView, wgpu::BindGroup)>,
     depth: wgpu::TextureView,
     resolved: wgpu::Texture,
     resolved_view: wgpu::TextureView,
@@ -89,10 +128,10 @@ impl Renderer {
     /// A renderer on its own device: the first adapter wgpu offers (the environment's
     /// `WGPU_BACKEND`/`WGPU_ADAPTER_NAME` respected), for `behave render` and tests.
     pub fn headless() -> Result<Renderer, RenderError> {
-        Renderer::headless_with_samples(DEFAULT_SAMPLES)
+        Renderer::headless_with(Antialiasing::default())
     }
 
-    pub fn headless_with_samples(samples: u32) -> Result<Renderer, RenderError> {
+    pub fn headless_with(antialiasing: Antialiasing) -> Result<Renderer, RenderError> {
         let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let adapter = block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::from_env().unwrap_or(wgpu::PowerPreference::HighPerformance),
@@ -108,16 +147,15 @@ impl Renderer {
         }))
         .map_err(|e| RenderError::Device(e.to_string()))?;
         let info = adapter.get_info();
-        Ok(Renderer { adapter: Some(format!("{} ({:?})", info.name, info.backend)), ..Renderer::with_samples(&device, &queue, samples) })
+        Ok(Renderer { adapter: Some(format!("{} ({:?})", info.name, info.backend)), ..Renderer::with_antialiasing(&device, &queue, antialiasing) })
     }
 
     pub fn new(device: &wgpu::Device, queue: &wgpu::Queue) -> Renderer {
-        Renderer::with_samples(device, queue, DEFAULT_SAMPLES)
+        Renderer::with_antialiasing(device, queue, Antialiasing::default())
     }
 
-    /// A renderer with `samples` × MSAA (1: none; 4: what the window uses).
-    pub fn with_samples(device: &wgpu::Device, queue: &wgpu::Queue, samples: u32) -> Renderer {
-        let samples = if samples > 1 { 4 } else { 1 };
+    pub fn with_antialiasing(device: &wgpu::Device, queue: &wgpu::Queue, antialiasing: Antialiasing) -> Renderer {
+        let samples = antialiasing.samples();
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("scene.wgsl"),
             source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/scene.wgsl").into()),
@@ -215,8 +253,13 @@ impl Renderer {
             target: None,
             instances: None,
             adapter: None,
-            samples,
+            antialiasing,
+            fxaa: (antialiasing == Antialiasing::Fxaa).then(|| FxaaPass::new(device)),
         }
+    }
+
+    pub fn antialiasing(&self) -> Antialiasing {
+        self.antialiasing
     }
 
     pub fn device(&self) -> &wgpu::Device {
@@ -229,7 +272,7 @@ impl Renderer {
     pub fn render(&mut self, scene: &Scene, camera: &OrbitCamera, size: [u32; 2]) -> &wgpu::TextureView {
         let size = [size[0].clamp(16, 8192), size[1].clamp(16, 8192)];
         if self.target.as_ref().is_none_or(|t| t.size != size) {
-            self.target = Some(Target::new(&self.device, size, self.samples));
+            self.target = Some(Target::new(&self.device, size, self.antialiasing.samples(), self.fxaa.as_ref()));
         }
         let mut g = camera.view_proj(size[0] as f32 / size[1] as f32).to_cols_array().to_vec();
         g.extend(camera.eye().extend(1.0).to_array());
@@ -279,7 +322,7 @@ impl Renderer {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("viewport"),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: target.msaa.as_ref().unwrap_or(&target.resolved_view),
+                    view: target.msaa.as_ref().or(target.fxaa_input.as_ref().map(|(v, _)| v)).unwrap_or(&target.resolved_view),
                     depth_slice: None,
                     resolve_target: target.msaa.as_ref().map(|_| &target.resolved_view),
                     ops: wgpu::Operations {
@@ -310,6 +353,25 @@ impl Renderer {
                 }
                 offset += bytes;
             }
+        }
+        if let (Some(fxaa), Some((_, input))) = (&self.fxaa, &target.fxaa_input) {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("fxaa"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &target.resolved_view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    // Every pixel is written by the full-screen triangle.
+                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::BLACK), store: wgpu::StoreOp::Store },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&fxaa.pipeline);
+            pass.set_bind_group(0, input, &[]);
+            pass.draw(0..3, 0..1);
         }
         self.queue.submit([encoder.finish()]);
         &target.resolved_view
@@ -363,8 +425,66 @@ impl Renderer {
     }
 }
 
+impl FxaaPass {
+    fn new(device: &wgpu::Device) -> FxaaPass {
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("fxaa.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/fxaa.wgsl").into()),
+        });
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("fxaa input"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+            ],
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("fxaa"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("fxaa"),
+            layout: Some(&pipeline_layout),
+            vertex: wgpu::VertexState { module: &shader, entry_point: Some("vs_fullscreen"), compilation_options: Default::default(), buffers: &[] },
+            primitive: wgpu::PrimitiveState::default(),
+            depth_stencil: None,
+            multisample: wgpu::MultisampleState::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs_fxaa"),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState { format: COLOR_FORMAT, blend: None, write_mask: wgpu::ColorWrites::ALL })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("fxaa"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
+        });
+        FxaaPass { pipeline, layout, sampler }
+    }
+}
+
 impl Target {
-    fn new(device: &wgpu::Device, size: [u32; 2], samples: u32) -> Target {
+    fn new(device: &wgpu::Device, size: [u32; 2], samples: u32, fxaa: Option<&FxaaPass>) -> Target {
         let extent = wgpu::Extent3d { width: size[0], height: size[1], depth_or_array_layers: 1 };
         let texture = |label, format, samples, usage| {
             device.create_texture(&wgpu::TextureDescriptor {
@@ -386,9 +506,23 @@ impl Target {
             1,
             wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_SRC,
         );
+        let fxaa_input = fxaa.map(|pass| {
+            let view = texture("viewport before fxaa", COLOR_FORMAT, 1, wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING)
+                .create_view(&Default::default());
+            let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("fxaa input"),
+                layout: &pass.layout,
+                entries: &[
+                    wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&view) },
+                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(&pass.sampler) },
+                ],
+            });
+            (view, group)
+        });
         Target {
             size,
             msaa: msaa.map(|t| t.create_view(&Default::default())),
+            fxaa_input,
             depth: depth.create_view(&Default::default()),
             resolved_view: resolved.create_view(&Default::default()),
             resolved,

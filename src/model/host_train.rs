@@ -112,28 +112,28 @@ fn add_into(acc: &mut [f32], v: &[f32]) {
     }
 }
 
-/// A buffer of values taken from (and given back on drop to) this thread's pool of freed
+/// A buffer of values taken from (and given back on drop to) the process's pool of freed
 /// ones. An iteration needs ~250 MB of tapes and gradients; fresh zeroed memory for all of it
 /// cost a memset (or a page fault) per page each time, and most of it is written in full
-/// before it is read.
+/// before it is read. One pool, not one per thread: the step runs on whichever worker of the
+/// thread pool takes it, and per-thread pools then held two sets (twice the memory, and the
+/// iterations that changed threads met cold pages: 350 or 460 ms by the luck of the draw).
 struct Buf(Vec<f32>);
 
-thread_local! {
-    static POOL: std::cell::RefCell<Vec<Vec<f32>>> = const { std::cell::RefCell::new(Vec::new()) };
-}
+static POOL: std::sync::Mutex<Vec<Vec<f32>>> = std::sync::Mutex::new(Vec::new());
 
-/// Freed buffers a thread keeps at most (an iteration uses about 40 large ones).
+/// Freed buffers the pool keeps at most (an iteration uses about 40 large ones).
 const POOL_SIZE: usize = 96;
 
 impl Buf {
     /// `len` values left from an earlier use: only for buffers written in full before read.
     fn stale(len: usize) -> Buf {
-        let reused = POOL.with(|p| {
-            let mut p = p.borrow_mut();
+        let reused = {
+            let mut p = POOL.lock().unwrap_or_else(|e| e.into_inner());
             // The smallest free buffer that is large enough.
             let best = p.iter().enumerate().filter(|(_, v)| v.capacity() >= len).min_by_key(|(_, v)| v.capacity()).map(|(i, _)| i);
             best.map(|i| p.swap_remove(i))
-        });
+        };
         let mut v = reused.unwrap_or_default();
         if v.len() >= len {
             v.truncate(len);
@@ -154,13 +154,10 @@ impl Drop for Buf {
     fn drop(&mut self) {
         let v = std::mem::take(&mut self.0);
         if v.capacity() >= 1024 {
-            // try_with: a thread being torn down has no pool any more; the buffer is just freed.
-            let _ = POOL.try_with(|p| {
-                let mut p = p.borrow_mut();
-                if p.len() < POOL_SIZE {
-                    p.push(v);
-                }
-            });
+            let mut p = POOL.lock().unwrap_or_else(|e| e.into_inner());
+            if p.len() < POOL_SIZE {
+                p.push(v);
+            }
         }
     }
 }

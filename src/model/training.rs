@@ -120,9 +120,10 @@ impl TrainConfig {
     /// What a 2-core CPU can do in a quarter of an hour: a larger learning rate decaying to
     /// 1/100 of itself, fewer epochs, and noise on the seed pose. (At a constant 1e-3 the
     /// closed-loop scores jumped by up to 5× from one epoch to the next, and decay alone did
-    /// not settle them; with seed noise as well the last epochs are the best; docs/model.md.)
+    /// not settle them; with seed noise as well the last epochs are the best; 0.1 rather than
+    /// 0.05 and 24 epochs rather than 16 lowered S1 + S2 + S3 from 0.28 to 0.25; docs/model.md.)
     pub fn quick() -> TrainConfig {
-        TrainConfig { epochs: 16, lr_generator: 1e-3, lr_discriminator: 2e-4, lr_decay_to: 0.01, seed_noise: 0.05, ..TrainConfig::paper() }
+        TrainConfig { epochs: 24, lr_generator: 1e-3, lr_discriminator: 2e-4, lr_decay_to: 0.01, seed_noise: 0.1, ..TrainConfig::paper() }
     }
 
     /// The factor on both learning rates at `position` (0 = the run's start, 1 = its end).
@@ -784,7 +785,7 @@ mod tests {
         assert!(TrainConfig::quick().epochs < p.epochs);
         // The paper's rate is constant; the quick one decays from 1 to 1/100 along a half cosine.
         assert!([0.0, 0.3, 1.0].iter().all(|&x| p.lr_factor(x) == 1.0));
-        assert_eq!((p.seed_noise, TrainConfig::quick().seed_noise), (0.0, 0.05));
+        assert_eq!((p.seed_noise, TrainConfig::quick().seed_noise), (0.0, 0.1));
         let q = TrainConfig::quick();
         assert!((q.lr_factor(0.0) - 1.0).abs() < 1e-12 && (q.lr_factor(1.0) - 0.01).abs() < 1e-12);
         assert!((q.lr_factor(0.5) - 0.505).abs() < 1e-12);

@@ -32,8 +32,11 @@ use super::panels::Panels;
 /// default glibc maps large blocks afresh (mmap) and unmaps them on free, and trims the heap
 /// top after a free, so the next iteration met those pages new: each one a page fault and a
 /// zeroed page, an eighth of the iteration's time. With no mmap blocks (large ones come from
-/// the heap too) and no trimming, the pages stay. Process-wide and idempotent; other
-/// allocators and systems: nothing.
+/// the heap too) and no trimming, the pages stay. One arena for all threads, too: the step runs
+/// on whichever worker of the thread pool takes it, and with an arena per thread the memory of
+/// each arena it landed on was kept (peak RSS of the benchmark 360 or 435 MB by the draw; one
+/// arena: 348–364 MB). Process-wide and idempotent; other allocators and systems:
+/// nothing.
 pub fn keep_freed_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {
@@ -43,6 +46,7 @@ pub fn keep_freed_memory() {
             unsafe {
                 libc::mallopt(libc::M_MMAP_MAX, 0);
                 libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+                libc::mallopt(libc::M_ARENA_MAX, 1);
             }
         });
     }

@@ -26,18 +26,18 @@ const MC: usize = 120;
 /// Products smaller than this many multiply–adds run on one thread.
 const PARALLEL_WORK: usize = 1 << 18;
 
-/// 16 floats on a cache line of their own: vector loads of a panel never straddle two lines.
-#[derive(Clone, Copy, Debug, PartialEq)]
-#[repr(C, align(64))]
-struct Line([f32; 16]);
-
 /// W [k, n] as ⌈n / 64⌉ panels of [k, 64], row-major within a panel, the last one padded with
-/// zeros.
-#[derive(Clone, Debug, PartialEq)]
+/// zeros, starting on a cache line (vector loads of a panel never straddle two lines).
+///
+/// The values live in a plain `Vec<f32>` with the aligned start found inside it, not in an
+/// allocation with 64-byte alignment: glibc's aligned allocations of these ~4 MB blocks, made
+/// and freed every iteration, were not reused and the heap grew 11 MB an iteration.
 pub(super) struct Panels {
     k: usize,
     n: usize,
-    lines: Vec<Line>,
+    buf: Vec<f32>,
+    /// Index in `buf` of the first value, 64-byte aligned.
+    start: usize,
 }
 
 /// Whether this CPU runs the kernel.
@@ -54,33 +54,31 @@ pub(super) fn supported() -> bool {
 
 /// Copies columns c0..c0 + 64 of `rows` rows of `src` (row stride `n`) into `dst` (64 floats
 /// a row), zeros past column n.
-fn pack_slice(dst: &mut [Line], src: &[f32], n: usize, c0: usize, rows: std::ops::Range<usize>) {
+fn pack_slice(dst: &mut [f32], src: &[f32], n: usize, c0: usize, rows: std::ops::Range<usize>) {
     let width = NR.min(n - c0);
-    for (row, lines) in rows.zip(dst.chunks_exact_mut(NR / 16)) {
-        let from = &src[row * n + c0..row * n + c0 + width];
-        let flat = lines.floats_mut();
-        flat[..width].copy_from_slice(from);
-        flat[width..].fill(0.0);
-    }
-}
-
-impl Line {
-    const ZERO: Line = Line([0.0; 16]);
-}
-
-trait Flatten {
-    fn floats_mut(&mut self) -> &mut [f32];
-}
-
-impl Flatten for [Line] {
-    fn floats_mut(&mut self) -> &mut [f32] {
-        // SAFETY: Line is repr(C) over [f32; 16] (64 bytes, no padding): the lines are 16·len
-        // consecutive floats.
-        unsafe { std::slice::from_raw_parts_mut(self.as_mut_ptr() as *mut f32, self.len() * 16) }
+    for (row, to) in rows.zip(dst.chunks_exact_mut(NR)) {
+        to[..width].copy_from_slice(&src[row * n + c0..row * n + c0 + width]);
+        to[width..].fill(0.0);
     }
 }
 
 impl Panels {
+    /// Zeroed storage for `len` values starting on a cache line.
+    fn zeroed(k: usize, n: usize, len: usize) -> Panels {
+        let buf = vec![0.0f32; len + 16];
+        let start = buf.as_ptr().align_offset(64);
+        assert!(start < 16, "an f32 buffer reaches a 64-byte boundary within 16 values");
+        Panels { k, n, buf, start }
+    }
+
+    fn len(&self) -> usize {
+        self.n.div_ceil(NR) * self.k * NR
+    }
+
+    fn data(&self) -> &[f32] {
+        &self.buf[self.start..self.start + self.len()]
+    }
+
     /// Packs W [k, n] (row-major); `None` where the CPU lacks the kernel's instructions.
     pub(super) fn pack(w: &[f32], k: usize, n: usize) -> Option<Panels> {
         assert_eq!(w.len(), k * n, "panels: a [{k}, {n}] matrix holds {} values, not {}", k * n, w.len());
@@ -88,11 +86,12 @@ impl Panels {
             return None;
         }
         let count = n.div_ceil(NR);
-        let mut lines = vec![Line::ZERO; count * k * NR / 16];
-        for (p, panel) in lines.chunks_exact_mut((k * NR / 16).max(1)).enumerate().take(count) {
-            pack_slice(panel, w, n, p * NR, 0..k);
+        let mut p = Panels::zeroed(k, n, count * k * NR);
+        let (start, len) = (p.start, p.len());
+        for (i, panel) in p.buf[start..start + len].chunks_exact_mut((k * NR).max(1)).enumerate().take(count) {
+            pack_slice(panel, w, n, i * NR, 0..k);
         }
-        Some(Panels { k, n, lines })
+        Some(p)
     }
 
     /// out [m, n] = a [m, k] · W, or += with `accumulate`.
@@ -131,6 +130,28 @@ impl Panels {
         } else {
             run(0..count);
         }
+    }
+}
+
+impl Clone for Panels {
+    // Field by field would copy `buf` to a new address where `start` may not be aligned.
+    fn clone(&self) -> Panels {
+        let mut p = Panels::zeroed(self.k, self.n, self.len());
+        let (start, len) = (p.start, p.len());
+        p.buf[start..start + len].copy_from_slice(self.data());
+        p
+    }
+}
+
+impl PartialEq for Panels {
+    fn eq(&self, other: &Panels) -> bool {
+        (self.k, self.n) == (other.k, other.n) && self.data() == other.data()
+    }
+}
+
+impl std::fmt::Debug for Panels {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Panels [{}, {}]", self.k, self.n)
     }
 }
 
@@ -180,7 +201,7 @@ mod avx512 {
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn product(p: &Panels, a: &[f32], m: usize, out: *mut f32, accumulate: bool, range: std::ops::Range<usize>) {
         let (k, n) = (p.k, p.n);
-        let base = p.lines.as_ptr() as *const f32;
+        let base = p.data().as_ptr();
         // SAFETY (for the block): the caller's contract (see `Panels::product`); every pointer
         // formed stays inside the panels, `a` or `out`.
         unsafe {
@@ -304,6 +325,25 @@ mod tests {
                 assert_close(&format!("{m}x{k}x{n} accumulate {accumulate}"), &out, &want, k, n);
             }
         }
+    }
+
+    #[test]
+    fn a_clone_is_aligned_and_multiplies_the_same() {
+        if !supported() {
+            eprintln!("no AVX-512 here: nothing to check");
+            return;
+        }
+        let mut rng = Rng::new(9);
+        let (m, k, n) = (7, 33, 130);
+        let (a, w) = (random(&mut rng, m * k), random(&mut rng, k * n));
+        let p = Panels::pack(&w, k, n).unwrap();
+        let q = p.clone();
+        assert_eq!(p, q);
+        assert_eq!(q.data().as_ptr() as usize % 64, 0, "a clone's panels start on a cache line");
+        let (mut x, mut y) = (vec![0.0; m * n], vec![0.0; m * n]);
+        p.product(&a, m, &mut x, false);
+        q.product(&a, m, &mut y, false);
+        assert_eq!(x, y);
     }
 
     #[test]

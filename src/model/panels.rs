@@ -1,9 +1,9 @@
-//! Products with a weight matrix for host training, on an AVX-512 kernel of our own (6 rows ×
-//! 64 columns of accumulators in registers):
-//! x·W with W packed once into panels of 64 columns ([`Panels`]), for the recurrent maps that
-//!   are multiplied at every step of a sequence (35 decoder steps, 15 encoder steps, 5
-//!   discriminator steps per pass). The general product (the `gemm` crate) repacks its right
-//!   operand on every call: for the decoder's [522, 2048] map at 100 rows that is 4 MB a step.
+//! Products x·W for host training with W packed once into panels of 64 columns ([`Panels`]),
+//! on an AVX-512 kernel of our own (6 rows × 64 columns of accumulators in registers), for the
+//! recurrent maps that are multiplied at every step of a sequence (35 decoder steps, 15 encoder
+//! steps, 5 discriminator steps per pass). The general product (the `gemm` crate) repacks its
+//! right operand on every call: for the decoder's [522, 2048] map at 100 rows that is 4 MB a
+//! step, and it ran the backward product (100×2048 by 2048×522) at half its usual rate.
 //!
 //! (The weight gradients over all steps at once, thousands of rows deep, stay on `gemm`: this
 //! kernel with a packed slice of dy was slower there, 450 vs 410 ms an iteration.)

@@ -595,8 +595,8 @@ fn bench(backend: Backend, iters: usize, json: bool) -> Result<()> {
     } else {
         writeln!(
             out,
-            "backend {}: train {:.1} ms/iteration (batch 100, {} iterations), generate {:.3} ms/step (burn on the device: {:.3}), peak RSS {:.0} MB",
-            report.backend, report.train_ms_per_iter, report.iterations, report.generate_ms_per_step, report.generate_device_ms_per_step, report.peak_rss_mb
+            "backend {} ({} engine): train {:.1} ms/iteration (batch 100, {} iterations), generate {:.3} ms/step (burn on the device: {:.3}), peak RSS {:.0} MB",
+            report.backend, report.engine, report.train_ms_per_iter, report.iterations, report.generate_ms_per_step, report.generate_device_ms_per_step, report.peak_rss_mb
         )?;
     }
     Ok(())

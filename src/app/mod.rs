@@ -67,6 +67,8 @@ struct Measure {
     last: Option<std::time::Instant>,
     intervals_ms: Vec<f64>,
     cpu_ms: Vec<f64>,
+    /// Training batches finished when the measured frames began, and when.
+    training_from: Option<(usize, std::time::Instant)>,
 }
 
 /// Everything background work reports.
@@ -156,6 +158,7 @@ impl Workbench {
             None => (Settings::default(), None),
         };
         let viewport = viewport::Viewport::new(cc.wgpu_render_state.as_ref(), &settings);
+        let training = train::TrainPanel::for_window(viewport.software_gpu);
         let tab = settings.tab;
         let mut app = Workbench {
             tx,
@@ -184,7 +187,7 @@ impl Workbench {
             browser: browser::Browser::default(),
             viewport,
             plots_tab: tab,
-            training: train::TrainPanel::default(),
+            training,
             browser_selection: None,
             pending_handshake: startup.handshake.as_deref().and_then(crate::handshake::preset),
             pending_sample: startup.sample.clone(),
@@ -199,6 +202,7 @@ impl Workbench {
                 last: None,
                 intervals_ms: Vec::new(),
                 cpu_ms: Vec::new(),
+                training_from: None,
             }),
             frames_drawn: 0,
             messages: note.into_iter().collect(),
@@ -744,6 +748,9 @@ impl Workbench {
             self.playback.looping = true;
             self.playback.toggle();
         }
+        if m.training_from.is_none() {
+            m.training_from = Some((self.training.batches.len(), now));
+        }
         if let Some(last) = m.last {
             m.intervals_ms.push(now.duration_since(last).as_secs_f64() * 1e3);
             m.cpu_ms.push(frame.info().cpu_usage.unwrap_or(0.0) as f64 * 1e3);
@@ -763,6 +770,11 @@ impl Workbench {
                 if m.while_training { "while training" } else { "playing" },
                 m.intervals_ms.len()
             );
+            if let (true, Some((from, at))) = (m.while_training, m.training_from) {
+                let steps = self.training.batches.len() - from;
+                let seconds = now.duration_since(at).as_secs_f64();
+                println!("training meanwhile: {steps} batches in {seconds:.1} s ({:.2} per second)", steps as f64 / seconds);
+            }
             self.training.cancel();
             self.ctx.send_viewport_cmd(egui::ViewportCommand::Close);
             self.measure = None;

@@ -24,6 +24,9 @@ pub struct TrainPanel {
     pub backend: Backend,
     pub epochs: usize,
     pub out: Option<PathBuf>,
+    /// Train at the lowest scheduling priority, so the window's frames come first (default;
+    /// `BEHAVE_TRAIN_PRIORITY=normal` starts with it off, to measure the difference).
+    pub background_priority: bool,
     stop: Option<Arc<AtomicBool>>,
     thread: Option<std::thread::JoinHandle<()>>,
     /// (batch number over the run, L_G, L_D, MSE term).
@@ -41,6 +44,7 @@ impl Default for TrainPanel {
             backend: Backend::Wgpu,
             epochs: TrainConfig::quick().epochs,
             out: None,
+            background_priority: std::env::var("BEHAVE_TRAIN_PRIORITY").as_deref() != Ok("normal"),
             stop: None,
             thread: None,
             batches: Vec::new(),
@@ -52,6 +56,13 @@ impl Default for TrainPanel {
 }
 
 impl TrainPanel {
+    /// The panel of a window on this adapter: training defaults to the wgpu backend on a GPU,
+    /// to the CPU backend when the adapter is itself a CPU (burn's kernels on lavapipe run far
+    /// slower than the host engine, and the first step spends minutes compiling them).
+    pub fn for_window(software_gpu: bool) -> TrainPanel {
+        TrainPanel { backend: if software_gpu { Backend::Cpu } else { Backend::Wgpu }, ..TrainPanel::default() }
+    }
+
     pub fn running(&self) -> bool {
         self.stop.is_some()
     }
@@ -127,7 +138,7 @@ impl TrainPanel {
     }
 
     /// Starts a run on `dataset`; messages go to `send`.
-    pub fn start(&mut self, dataset: Arc<Dataset>, send: impl Fn(TrainMsg) + Send + 'static) {
+    pub fn start(&mut self, dataset: Arc<Dataset>, send: impl Fn(TrainMsg) + Send + Sync + 'static) {
         let out = self.out.clone().unwrap_or_else(|| self.default_out());
         let stop = Arc::new(AtomicBool::new(false));
         self.stop = Some(stop.clone());
@@ -135,10 +146,13 @@ impl TrainPanel {
         self.epochs_done.clear();
         self.progress = None;
         self.status = format!("training {} into {}", self.variant, out.display());
-        let (variant, backend) = (self.variant, self.backend);
+        let (variant, backend, background) = (self.variant, self.backend, self.background_priority);
         let config = TrainConfig { epochs: self.epochs.max(1), ..TrainConfig::preset(self.preset) };
         self.thread = Some(std::thread::spawn(move || {
-            let result = (|| -> Result<PathBuf, String> {
+            // Background work: the window's frames come first. Set before anything below
+            // starts threads, so the training pool and a software GPU's compute threads
+            // (lavapipe starts them with burn's wgpu device) inherit it.
+            let result = training_pool(background).and_then(|pool| pool.install(|| -> Result<PathBuf, String> {
                 let model = ModelConfig::paper(variant);
                 let device = backend.device()?;
                 let data = crate::model::job::TrainingData::new(&dataset, &model);
@@ -154,7 +168,7 @@ impl TrainPanel {
                 };
                 training::train(&mut trainer, run, |p| send(TrainMsg::Progress(p))).map_err(|e| e.to_string())?;
                 Ok(out.join("best.ckpt"))
-            })();
+            }));
             send(TrainMsg::Finished(result));
         }));
     }
@@ -166,7 +180,7 @@ impl TrainPanel {
         ui: &mut egui::Ui,
         dataset: Option<Arc<Dataset>>,
         log: Option<(String, &[crate::compare::LogPoint])>,
-        send: impl Fn(TrainMsg) + Send + 'static,
+        send: impl Fn(TrainMsg) + Send + Sync + 'static,
     ) -> bool {
         let mut choose = false;
         ui.horizontal_wrapped(|ui| {
@@ -189,6 +203,9 @@ impl TrainPanel {
                     ui.selectable_value(&mut self.backend, Backend::Wgpu, Backend::Wgpu.name());
                     ui.selectable_value(&mut self.backend, Backend::Cpu, Backend::Cpu.name());
                 });
+                ui.checkbox(&mut self.background_priority, "background").on_hover_text(
+                    "Train at the lowest CPU priority: the window stays smooth and training takes what it leaves (on a small machine with a software GPU, little while the view plays). Off: both share the cores equally.",
+                );
                 if ui.button("Output folder…").clicked() {
                     choose = true;
                 }
@@ -236,5 +253,58 @@ impl TrainPanel {
             });
         });
         choose
+    }
+}
+
+/// Lowers the calling thread's priority to the lowest (when `background`), then starts the pool a run's rayon work
+/// (the host engine's shards, burn's CPU kernels) goes to, with as many threads as cores; its
+/// threads inherit the priority. The default pool is shared with the window's own background
+/// work and was started at normal priority.
+fn training_pool(background: bool) -> Result<rayon::ThreadPool, String> {
+    if background {
+        lower_this_threads_priority();
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(std::thread::available_parallelism().map_or(2, |n| n.get()))
+        .thread_name(|i| format!("behave-train-{i}"))
+        .build()
+        .map_err(|e| format!("cannot start the training threads: {e}"))
+}
+
+/// Gives the calling thread the lowest scheduling priority (nice 19); threads it starts later
+/// inherit it. On a 2-core machine with a software GPU, training at equal priority took half
+/// of the cores the window's rasterizer needs (docs/PERFORMANCE.md, the workbench).
+fn lower_this_threads_priority() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: setpriority on this thread's own id only changes its scheduling weight.
+    unsafe {
+        libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, 19);
+    }
+}
+
+#[cfg(all(test, target_os = "linux"))]
+mod tests {
+    fn this_threads_nice() -> i32 {
+        // SAFETY: reads this thread's own priority.
+        unsafe { libc::getpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t) }
+    }
+
+    #[test]
+    fn a_run_and_every_thread_of_its_pool_run_at_the_lowest_priority() {
+        let before = this_threads_nice();
+        let (run, pool) = std::thread::spawn(|| {
+            let pool = super::training_pool(true).unwrap();
+            let pool_threads = pool.broadcast(|_| this_threads_nice());
+            // What the run starts later (a software GPU's threads) inherits it too.
+            let started_later = std::thread::spawn(this_threads_nice).join().unwrap();
+            (vec![this_threads_nice(), started_later], pool_threads)
+        })
+        .join()
+        .unwrap();
+        assert_eq!(run, vec![19, 19]);
+        assert_eq!(pool.len(), std::thread::available_parallelism().map_or(2, |n| n.get()));
+        assert!(pool.iter().all(|&n| n == 19), "{pool:?}");
+        // Only the run's own threads: the caller keeps its priority.
+        assert_eq!(this_threads_nice(), before);
     }
 }

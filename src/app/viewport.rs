@@ -29,6 +29,8 @@ pub struct Viewport {
     pub error: Option<String>,
     /// Median-able frame times of the offscreen render (ms, CPU side incl. submission).
     pub render_ms: std::collections::VecDeque<f64>,
+    /// The window's adapter is a CPU (a software rasterizer such as lavapipe).
+    pub software_gpu: bool,
 }
 
 impl Viewport {
@@ -40,6 +42,7 @@ impl Viewport {
             None => (None, None, Some("the 3D view needs the wgpu renderer".to_string())),
         };
         Viewport {
+            software_gpu: software,
             renderer,
             gpu: state.map(|s| (s.device.clone(), s.queue.clone())),
             antialiasing,

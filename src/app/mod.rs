@@ -69,6 +69,8 @@ struct Measure {
     cpu_ms: Vec<f64>,
     /// Training batches finished when the measured frames began, and when.
     training_from: Option<(usize, std::time::Instant)>,
+    /// The viewport's offscreen renders when the measured frames began.
+    renders_from: u64,
 }
 
 /// Everything background work reports.
@@ -203,6 +205,7 @@ impl Workbench {
                 intervals_ms: Vec::new(),
                 cpu_ms: Vec::new(),
                 training_from: None,
+                renders_from: 0,
             }),
             frames_drawn: 0,
             messages: note.into_iter().collect(),
@@ -750,6 +753,7 @@ impl Workbench {
         }
         if m.training_from.is_none() {
             m.training_from = Some((self.training.batches.len(), now));
+            m.renders_from = self.viewport.renders;
         }
         if let Some(last) = m.last {
             m.intervals_ms.push(now.duration_since(last).as_secs_f64() * 1e3);
@@ -769,6 +773,11 @@ impl Workbench {
                 "{}: {} frames, interval median {median:.1} ms (p90 {p90:.1}), eframe CPU per frame median {cpu:.1} ms (p90 {cpu90:.1}), viewport submission median {vp_median:.2} ms",
                 if m.while_training { "while training" } else { "playing" },
                 m.intervals_ms.len()
+            );
+            println!(
+                "viewport: {:.2} offscreen renders per frame at {:?} px",
+                (self.viewport.renders - m.renders_from) as f64 / (m.intervals_ms.len() + 1) as f64,
+                self.viewport.size()
             );
             if let (true, Some((from, at))) = (m.while_training, m.training_from) {
                 let steps = self.training.batches.len() - from;

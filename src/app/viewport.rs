@@ -29,11 +29,18 @@ pub struct Viewport {
     pub error: Option<String>,
     /// Median-able frame times of the offscreen render (ms, CPU side incl. submission).
     pub render_ms: std::collections::VecDeque<f64>,
+    /// Offscreen renders so far (more than one per window frame would be wasted GPU time).
+    pub renders: u64,
     /// The window's adapter is a CPU (a software rasterizer such as lavapipe).
     pub software_gpu: bool,
 }
 
 impl Viewport {
+    /// The offscreen texture's size in pixels (None before the first render).
+    pub fn size(&self) -> Option<[u32; 2]> {
+        self.texture.map(|(_, px)| px)
+    }
+
     pub fn new(state: Option<&egui_wgpu::RenderState>, settings: &Settings) -> Viewport {
         let software = state.is_some_and(|s| s.adapter.get_info().device_type == wgpu::DeviceType::Cpu);
         let antialiasing = if software { Antialiasing::Fxaa } else { Antialiasing::Msaa4 };
@@ -43,6 +50,7 @@ impl Viewport {
         };
         Viewport {
             software_gpu: software,
+            renders: 0,
             renderer,
             gpu: state.map(|s| (s.device.clone(), s.queue.clone())),
             antialiasing,
@@ -187,6 +195,7 @@ impl Viewport {
         };
         let started = std::time::Instant::now();
         renderer.render(&scene, &self.camera, px);
+        self.renders += 1;
         let Some(view) = renderer.texture_view() else { return save };
         let id = match self.texture {
             Some((id, s)) if s == px => {

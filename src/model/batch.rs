@@ -4,7 +4,8 @@ use burn::tensor::{Device, Tensor, TensorData};
 
 use super::ModelConfig;
 use crate::data::extraction::Features;
-use crate::data::windows::Series;
+use crate::data::windows::{RobotEncoding, Series};
+use crate::model::host::HostGenerator;
 
 /// One batch of windows, each window t as the rollout needs it.
 #[derive(Clone)]
@@ -95,6 +96,15 @@ impl WindowSet {
 
     /// The windows at `indices` (positions in this set) as tensors on `device`.
     pub fn batch(&self, indices: &[usize], device: &Device) -> Batch {
+        self.batch_with_seeds(indices, &[], None, device)
+    }
+
+    /// As [`WindowSet::batch`], but window `k`'s seed is chosen by `seeds[k]` (a missing entry
+    /// is the ground truth R_t): an earlier ground-truth pose, or the pose a closed-loop
+    /// rollout of the window's sample had reached at t (`rollouts`, from
+    /// [`WindowSet::rollouts`]; without them the ground truth). Users, targets and futures
+    /// stay those of the window.
+    pub fn batch_with_seeds(&self, indices: &[usize], seeds: &[Seed], rollouts: Option<&[Vec<f32>]>, device: &Device) -> Batch {
         let c = &self.config;
         let (m, n, l) = (c.windows.m, c.windows.n, c.variant.future_offset(&c.windows));
         let frames = m + l;
@@ -103,11 +113,16 @@ impl WindowSet {
         let mut seed = Vec::with_capacity(b * c.robot_dim);
         let mut target = Vec::with_capacity(b * n * c.robot_dim);
         let mut future = Vec::with_capacity(b * n * c.robot_dim);
-        for &i in indices {
-            let (s, t) = self.windows[i % self.windows.len()];
-            let (s, t) = (&self.series[s as usize], t as usize);
+        let r = c.robot_dim;
+        for (k, &i) in indices.iter().enumerate() {
+            let (si, t) = self.windows[i % self.windows.len()];
+            let (s, t) = (&self.series[si as usize], t as usize);
             s.push_user_window(t + l, frames, &mut users);
-            seed.extend_from_slice(s.robot_at(t as isize));
+            match (seeds.get(k).copied().unwrap_or(Seed::Truth), rollouts) {
+                (Seed::Lag(lag), _) => seed.extend_from_slice(s.robot_at(t as isize - lag as isize)),
+                (Seed::Rollout, Some(poses)) => seed.extend_from_slice(&poses[si as usize][t * r..(t + 1) * r]),
+                _ => seed.extend_from_slice(s.robot_at(t as isize)),
+            }
             s.push_robot_window(t, 0, n, &mut target);
             s.push_robot_window(t, l, n, &mut future);
         }
@@ -117,5 +132,112 @@ impl WindowSet {
             target: Tensor::from_data(TensorData::new(target, [b, n, c.robot_dim]), device),
             future: Tensor::from_data(TensorData::new(future, [b, n, c.robot_dim]), device),
         }
+    }
+
+    /// Every sample of the set generated in closed loop by `g`, as in operation (SPEC §5): the
+    /// first pose is the ground truth's, each next one the generator's step from the last m
+    /// user poses and the previous generated pose (angles clamped into the limits, as
+    /// generation feeds them back). One flat [len · R] vector per sample, in the set's order;
+    /// samples in parallel.
+    pub fn rollouts(&self, g: &HostGenerator) -> Vec<Vec<f32>> {
+        use rayon::prelude::*;
+        let (m, r) = (self.config.windows.m, self.config.robot_dim);
+        let clamp = self.config.variant.robot_encoding() == RobotEncoding::Angles;
+        self.series
+            .par_iter()
+            .map(|s| {
+                let mut poses = Vec::with_capacity(s.len * r);
+                poses.extend_from_slice(s.robot_at(0));
+                let mut users = Vec::with_capacity(m * s.user_dim);
+                for t in 0..s.len.saturating_sub(1) {
+                    users.clear();
+                    s.push_user_window(t, m, &mut users);
+                    let mut y = g.step(&users, &poses[t * r..(t + 1) * r]);
+                    if clamp {
+                        y.iter_mut().for_each(|v| *v = v.clamp(-1.0, 1.0));
+                    }
+                    poses.extend_from_slice(&y);
+                }
+                poses
+            })
+            .collect()
+    }
+}
+
+/// Where a training window's seed comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Seed {
+    /// The ground truth R_t (the paper).
+    Truth,
+    /// The ground truth this many steps earlier, R_{t−k} (the first pose before the start).
+    Lag(usize),
+    /// The pose a closed-loop rollout of the sample had reached at t.
+    Rollout,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::synthetic::SynthConfig;
+    use crate::data::{Dataset, ScenarioId};
+    use crate::model::Variant;
+
+    /// A lagged seed is the pose that many steps earlier (the first pose before the start);
+    /// users, targets and futures are those of the unlagged window.
+    #[test]
+    fn a_lagged_seed_is_an_earlier_pose_of_the_same_window() {
+        let config = SynthConfig { seed: 3, per_scenario: 1, scenarios: vec![ScenarioId(1)] };
+        let ds = Dataset::synthetic(&config).unwrap();
+        let model = ModelConfig::paper(Variant::Full);
+        let set = WindowSet::new(ds.samples.iter().map(|s| &s.features), &model);
+        let device = Device::flex();
+        let values = |b: &Batch| {
+            let v = |t: Tensor<3>| t.into_data().iter::<f32>().collect::<Vec<f32>>();
+            (b.seed.clone().into_data().iter::<f32>().collect::<Vec<f32>>(), v(b.users.clone()), v(b.target.clone()), v(b.future.clone()))
+        };
+        let indices: Vec<usize> = vec![0, 1, 2, 10, 25, 26];
+        let lags = [2, 3, 0, 4, 1, 25];
+        let seeds: Vec<Seed> = lags.iter().map(|&k| Seed::Lag(k)).collect();
+        let plain = values(&set.batch(&indices, &device));
+        let lagged = values(&set.batch_with_seeds(&indices, &seeds, None, &device));
+        assert_eq!((&plain.1, &plain.2, &plain.3), (&lagged.1, &lagged.2, &lagged.3));
+        let r = model.robot_dim;
+        let seed_of = |t: usize| values(&set.batch(&[t], &device)).0;
+        for (k, (&i, &lag)) in indices.iter().zip(&lags).enumerate() {
+            assert_eq!(lagged.0[k * r..(k + 1) * r], seed_of(i.saturating_sub(lag))[..], "window {i} lag {lag}");
+        }
+        let moved = (0..indices.len()).filter(|k| lagged.0[k * r..(k + 1) * r] != plain.0[k * r..(k + 1) * r]).count();
+        assert!(moved >= 3, "lags change seeds where the pose moved ({moved})");
+        assert_eq!(set.batch_with_seeds(&indices, &[], None, &device).seed.into_data().iter::<f32>().collect::<Vec<f32>>(), plain.0);
+    }
+
+    /// The rollouts are the evaluation's closed-loop generation (burn's batched decoder there,
+    /// the host step here), and a rollout seed is the rollout's pose at the window's t.
+    #[test]
+    fn rollouts_are_closed_loop_generation_and_seed_windows() {
+        let config = SynthConfig { seed: 4, per_scenario: 1, scenarios: vec![ScenarioId(1), ScenarioId(5)] };
+        let ds = Dataset::synthetic(&config).unwrap();
+        let model = ModelConfig::paper(Variant::Full);
+        let device = Device::flex();
+        let features: Vec<&Features> = ds.samples.iter().map(|s| &s.features).collect();
+        let set = WindowSet::new(features.iter().copied(), &model);
+        let g = crate::model::network::Generator::new(&model, &device);
+        let rollouts = set.rollouts(&HostGenerator::new(&g));
+        let generated = crate::generate::generate(&g, &model, &features, &device, |_, _| {});
+        let r = model.robot_dim;
+        let mut moved = 0.0f32;
+        for (poses, behaviour) in rollouts.iter().zip(&generated) {
+            assert_eq!(poses.len(), behaviour.len() * r);
+            for (t, a) in behaviour.angles.iter().enumerate() {
+                for (k, (x, y)) in poses[t * r..(t + 1) * r].iter().zip(a.scaled()).enumerate() {
+                    assert!((x - y).abs() < 1e-4, "frame {t}: rollout {x} vs generation {y}");
+                    moved = moved.max((x - poses[k]).abs());
+                }
+            }
+        }
+        assert!(moved > 1e-3, "an untrained generator moves away from the first pose ({moved})");
+        // Window 7 of the first sample, seeded from its rollout.
+        let b = set.batch_with_seeds(&[7], &[Seed::Rollout], Some(&rollouts), &device);
+        assert_eq!(b.seed.into_data().iter::<f32>().collect::<Vec<f32>>(), rollouts[0][7 * r..8 * r]);
     }
 }

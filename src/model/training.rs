@@ -33,7 +33,7 @@ use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::batch::{Batch, WindowSet};
+use super::batch::{Batch, Seed, WindowSet};
 use super::checkpoint::{self, CheckpointHeader, DataSummary, Parts, ROBOT_SCALING};
 use super::network::{Discriminator, Generator};
 use super::ModelConfig;
@@ -67,6 +67,26 @@ pub struct TrainConfig {
     /// encoding's units (paper: 0). In operation the seed is the pose generated a step before,
     /// never exactly the ground truth; noise teaches the first step not to trust it blindly.
     pub seed_noise: f64,
+    /// Standard deviation of one Gaussian offset per window added alike to its seed R_t, its
+    /// targets R̄_t and its real future R̄_{t+l}, in the same units (paper: 0). Each performer
+    /// has a rest pose of their own that only the seed tells; without this the best guess of
+    /// the next pose pulls a noisy seed toward the population's rest, and in closed loop, step
+    /// after step, the generated behaviour forgets where it started. A shared offset teaches
+    /// the decoder to carry the seed's departure from the average forward.
+    pub offset_noise: f64,
+    /// Largest lag, in 10 Hz steps, of the seed (paper: 0): each window's seed is R_{t−k}
+    /// instead of R_t, k drawn uniformly from 0..=this, while its targets stay R_{t+1..t+n}.
+    /// In closed loop the generated behaviour mostly falls behind the ground truth rather than
+    /// off it in a random direction; a seed that lags teaches the first step to catch up with
+    /// what the user's poses say, where white noise on the seed teaches it to distrust it.
+    pub seed_lag: usize,
+    /// Share of windows (paper: 0) whose seed is not the ground truth R_t but the pose the
+    /// generator itself reached at t, generating the window's sample in closed loop as in
+    /// operation; the rollouts are redone with the current generator at the start of every
+    /// epoch. Training then sees the states its own generation visits (its lag behind the
+    /// ground truth, where it settles after a motion) with the ground truth's next poses as
+    /// targets: DAgger's fix for exposure bias, with the recording as the expert.
+    pub rollout_seeds: f64,
     /// α1, the weight of the MSE term of L_G (paper: 100).
     pub mse_weight: f64,
     /// α2, the weight of the adversarial term of L_G (paper: 10).
@@ -109,6 +129,9 @@ impl TrainConfig {
             clip_norm: 1.0,
             teacher_forcing: 0.5,
             seed_noise: 0.0,
+            offset_noise: 0.0,
+            seed_lag: 0,
+            rollout_seeds: 0.0,
             mse_weight: 100.0,
             adversarial_weight: 10.0,
             discriminator_weight: 0.5,
@@ -373,6 +396,9 @@ pub struct Trainer {
     /// Who computes the gradients: the host engine on the CPU backend, burn's autodiff
     /// elsewhere (see the module's notes).
     pub engine: Engine,
+    /// The training samples generated in closed loop at the start of the epoch, when
+    /// [`TrainConfig::rollout_seeds`] asks for them.
+    rollouts: Option<Vec<Vec<f32>>>,
 }
 
 impl Trainer {
@@ -401,6 +427,7 @@ impl Trainer {
             epoch: 0,
             shards,
             position: 0.0,
+            rollouts: None,
         }
     }
 
@@ -439,8 +466,39 @@ impl Trainer {
         Ok(())
     }
 
-    pub fn batch(&self, set: &WindowSet, indices: &[usize]) -> Batch {
-        set.batch(indices, &self.train_device)
+    /// The training windows at `indices`, each seed from a rollout with probability
+    /// [`TrainConfig::rollout_seeds`] (once [`Trainer::refresh_rollouts`] made them), else
+    /// lagged by up to [`TrainConfig::seed_lag`] (drawn from the trainer's seeded stream;
+    /// nothing is drawn when both are 0, so older runs repeat).
+    pub fn batch(&mut self, set: &WindowSet, indices: &[usize]) -> Batch {
+        let (share, most) = (self.config.rollout_seeds, self.config.seed_lag);
+        let rollouts = self.rollouts.as_deref().filter(|r| r.len() == set.samples());
+        let seeds: Vec<Seed> = if share <= 0.0 && most == 0 {
+            Vec::new()
+        } else {
+            indices
+                .iter()
+                .map(|_| {
+                    if share > 0.0 && self.rng.chance(share) && rollouts.is_some() {
+                        Seed::Rollout
+                    } else if most > 0 {
+                        Seed::Lag(self.rng.below(most + 1))
+                    } else {
+                        Seed::Truth
+                    }
+                })
+                .collect()
+        };
+        set.batch_with_seeds(indices, &seeds, rollouts, &self.train_device)
+    }
+
+    /// Generates every sample of `set` in closed loop with the current generator, for the
+    /// rollout seeds of the next batches (nothing when [`TrainConfig::rollout_seeds`] is 0).
+    pub fn refresh_rollouts(&mut self, set: &WindowSet) {
+        if self.config.rollout_seeds > 0.0 {
+            let host = crate::model::host::HostGenerator::new(&self.generator.valid());
+            self.rollouts = Some(set.rollouts(&host));
+        }
     }
 
     /// One iteration: rollout, D step, G step. Returns the losses (before the updates).
@@ -541,15 +599,27 @@ impl Trainer {
         losses
     }
 
-    /// The batch with [`TrainConfig::seed_noise`] added to its seeds (drawn from the trainer's
-    /// seeded stream, so runs repeat).
+    /// The batch with [`TrainConfig::seed_noise`] added to its seeds and
+    /// [`TrainConfig::offset_noise`] to seeds, targets and real futures alike (drawn from the
+    /// trainer's seeded stream, so runs repeat; nothing is drawn for a zero sd, so older runs
+    /// repeat too).
     fn perturb_seed(&mut self, mut batch: Batch) -> Batch {
-        let sd = self.config.seed_noise;
-        if sd > 0.0 {
-            let [b, r] = batch.seed.dims();
-            let noise: Vec<f32> = (0..b * r).map(|_| (self.rng.normal() * sd) as f32).collect();
-            let noise = Tensor::<2>::from_data(burn::tensor::TensorData::new(noise, [b, r]), &batch.seed.device());
+        let [b, r] = batch.seed.dims();
+        let device = batch.seed.device();
+        let mut draw = |sd: f64| -> Option<Tensor<2>> {
+            (sd > 0.0).then(|| {
+                let v: Vec<f32> = (0..b * r).map(|_| (self.rng.normal() * sd) as f32).collect();
+                Tensor::<2>::from_data(burn::tensor::TensorData::new(v, [b, r]), &device)
+            })
+        };
+        if let Some(noise) = draw(self.config.seed_noise) {
             batch.seed = batch.seed + noise;
+        }
+        if let Some(offset) = draw(self.config.offset_noise) {
+            let per_step = offset.clone().unsqueeze_dim::<3>(1);
+            batch.seed = batch.seed + offset;
+            batch.target = batch.target + per_step.clone();
+            batch.future = batch.future + per_step;
         }
         batch
     }
@@ -687,6 +757,7 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
     while trainer.epoch < trainer.config.epochs {
         let started = Instant::now();
         let batches = trainer.epoch_batches(run.train.len());
+        trainer.refresh_rollouts(run.train);
         let mut sum = Losses::default();
         let mut windows = 0usize;
         for (i, idx) in batches.iter().enumerate() {
@@ -878,6 +949,78 @@ mod tests {
             let diff = ya.iter().zip(&y).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
             assert!(diff < 1e-4, "{what}: outputs after the step differ by {diff}");
         }
+    }
+
+    /// With every window seeded from rollouts, a batch's seeds are the current generator's
+    /// closed-loop poses (not the ground truth) once the epoch's rollouts exist; with lags only,
+    /// earlier ground-truth poses; the paper's settings draw nothing and seed with R_t.
+    #[test]
+    fn rollout_seeds_come_from_the_generators_own_closed_loop() {
+        use crate::data::synthetic::SynthConfig;
+        use crate::data::{Dataset, ScenarioId};
+        let dev = Device::flex();
+        let ds = Dataset::synthetic(&SynthConfig { seed: 2, per_scenario: 2, scenarios: vec![ScenarioId(10)] }).unwrap();
+        let model = ModelConfig::paper(crate::model::Variant::Full);
+        let set = WindowSet::new(ds.samples.iter().map(|s| &s.features), &model);
+        let indices: Vec<usize> = vec![3, 20, 41, set.len() - 1];
+        let seeds = |b: Batch| b.seed.into_data().iter::<f32>().collect::<Vec<f32>>();
+        let truth = seeds(set.batch(&indices, &dev));
+        let mut t = Trainer::new(model, TrainConfig { rollout_seeds: 1.0, ..TrainConfig::paper() }, dev.clone());
+        assert_eq!(seeds(t.batch(&set, &indices)), truth, "no rollouts yet: the ground truth");
+        t.refresh_rollouts(&set);
+        let from_rollouts = seeds(t.batch(&set, &indices));
+        let host = crate::model::host::HostGenerator::new(&t.generator.valid());
+        let expected = seeds(set.batch_with_seeds(&indices, &[Seed::Rollout; 4], Some(&set.rollouts(&host)), &dev));
+        assert_eq!(from_rollouts, expected);
+        let off = from_rollouts.iter().zip(&truth).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        assert!(off > 1e-3, "an untrained generator's rollout is not the ground truth ({off})");
+        let mut paper = Trainer::new(model, TrainConfig::paper(), dev.clone());
+        paper.refresh_rollouts(&set);
+        assert!(paper.rollouts.is_none(), "nothing generated when rollout seeds are off");
+        assert_eq!(seeds(paper.batch(&set, &indices)), truth);
+        let mut lagged = Trainer::new(model, TrainConfig { seed_lag: 4, ..TrainConfig::paper() }, dev);
+        assert_ne!(seeds(lagged.batch(&set, &indices)), truth, "lagged seeds are earlier poses");
+    }
+
+    /// The offset moves a window's seed, targets and real future by the same amount per window
+    /// and angle, about its sd, and leaves every other window's values apart.
+    #[test]
+    fn offset_noise_shifts_seed_targets_and_future_alike() {
+        let dev = Device::flex();
+        let model = ModelConfig::paper(crate::model::Variant::Full);
+        let u = burn::tensor::Distribution::Uniform(-0.5, 0.5);
+        let (b, m, n, l, r) = (64, model.windows.m, model.windows.n, model.windows.l, model.robot_dim);
+        let batch = Batch {
+            users: Tensor::random([b, m + l, model.user_dim], u, &dev),
+            seed: Tensor::random([b, r], u, &dev),
+            target: Tensor::random([b, n, r], u, &dev),
+            future: Tensor::random([b, n, r], u, &dev),
+        };
+        let values = |t: Tensor<2>| t.into_data().iter::<f32>().collect::<Vec<f32>>();
+        let values3 = |t: Tensor<3>| t.into_data().iter::<f32>().collect::<Vec<f32>>();
+        let mut t = Trainer::new(model, TrainConfig { offset_noise: 0.2, ..TrainConfig::paper() }, dev.clone());
+        let moved = t.perturb_seed(batch.clone());
+        let seed = values(moved.seed.clone()).iter().zip(values(batch.seed.clone())).map(|(a, b)| a - b).collect::<Vec<f32>>();
+        for (after, before) in [(moved.target.clone(), batch.target.clone()), (moved.future.clone(), batch.future.clone())] {
+            let shift: Vec<f32> = values3(after).iter().zip(values3(before)).map(|(a, b)| a - b).collect();
+            for w in 0..b {
+                for k in 0..n {
+                    for a in 0..r {
+                        let (s, d) = (seed[w * r + a], shift[(w * n + k) * r + a]);
+                        assert!((s - d).abs() < 1e-5, "window {w} step {k} angle {a}: seed moved {s}, target {d}");
+                    }
+                }
+            }
+        }
+        let sd = (seed.iter().map(|d| d * d).sum::<f32>() / seed.len() as f32).sqrt();
+        assert!((0.17..0.23).contains(&sd), "offsets of about the sd: {sd}");
+        let distinct = seed.iter().map(|v| v.to_bits()).collect::<std::collections::HashSet<_>>().len();
+        assert!(distinct > seed.len() * 9 / 10, "one offset per window and angle, not one for all");
+        assert_eq!(values3(moved.users), values3(batch.users.clone()), "user poses untouched");
+        let mut again = Trainer::new(model, TrainConfig { offset_noise: 0.2, ..TrainConfig::paper() }, dev.clone());
+        assert_eq!(values(again.perturb_seed(batch.clone()).seed), values(moved.seed), "repeatable with the seed");
+        let mut none = Trainer::new(model, TrainConfig::paper(), dev);
+        assert_eq!(values(none.perturb_seed(batch.clone()).seed), values(batch.seed), "no noise, no change");
     }
 
     /// Seed noise changes what the first decoder step sees (so the loss), repeats with the

@@ -45,10 +45,12 @@ fn overfit(device: Device, iterations: usize) -> (f64, f64) {
     let set = windows(&ds, &model);
     let mut trainer = Trainer::new(model, quick(2e-3), device);
     let idx: Vec<usize> = (0..16).map(|i| i * 7).collect();
-    let first = trainer.step(trainer.batch(&set, &idx)).mse;
+    let batch = trainer.batch(&set, &idx);
+    let first = trainer.step(batch).mse;
     let mut last = first;
     for _ in 0..iterations {
-        last = trainer.step(trainer.batch(&set, &idx)).mse;
+        let batch = trainer.batch(&set, &idx);
+        last = trainer.step(batch).mse;
     }
     (first, last)
 }
@@ -102,7 +104,8 @@ fn checkpoints_load_on_the_other_backend_with_the_same_outputs() {
     let mut trainer = Trainer::new(model, quick(1e-3), cpu.clone());
     for k in 0..3 {
         let idx: Vec<usize> = (k * 10..k * 10 + 8).collect();
-        trainer.step(trainer.batch(&set, &idx));
+        let batch = trainer.batch(&set, &idx);
+        trainer.step(batch);
     }
     let path = dir.path().join("cpu.ckpt");
     trainer.save_generator(&path, &summary(), None).unwrap();
@@ -214,8 +217,10 @@ fn resume_continues_from_the_saved_epoch_with_the_same_optimizer_state() {
     assert_eq!(resumed.epoch, 2);
     // The same step on the original and on the resumed trainer gives the same parameters …
     let idx: Vec<usize> = (0..8).collect();
-    original.step(original.batch(&set, &idx));
-    resumed.step(resumed.batch(&set, &idx));
+    let batch = original.batch(&set, &idx);
+    original.step(batch);
+    let batch = resumed.batch(&set, &idx);
+    resumed.step(batch);
     let (a, b) = (params(&original.generator), params(&resumed.generator));
     assert!(max_diff(&a, &b) < 1e-6, "resumed step differs by {}", max_diff(&a, &b));
     // … which fresh optimizers (Adam moments lost) would not.
@@ -223,7 +228,8 @@ fn resume_continues_from_the_saved_epoch_with_the_same_optimizer_state() {
     let mut fresh = Trainer::new(model, config, Device::flex());
     fresh.generator = ck.generator;
     fresh.discriminator = ck.discriminator;
-    fresh.step(fresh.batch(&set, &idx));
+    let batch = fresh.batch(&set, &idx);
+    fresh.step(batch);
     assert!(max_diff(&a, &params(&fresh.generator)) > 1e-5, "the optimizer state must matter");
     // Extending the run continues at epoch 3.
     let more = TrainConfig { epochs: 3, ..resumed.config.clone() };

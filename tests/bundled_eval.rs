@@ -2,10 +2,12 @@
 //! it beats *stand still* on S1, S2 and S3 in every scenario where the ground truth moves, and
 //! *nearest neighbour* overall on S2. (The full table is in docs/results.md.)
 //!
-//! The bundled checkpoint (16 epochs on a CPU, ~1,260 iterations where the paper trains ~350,000)
-//! does not reach this bar yet: the test is ignored until a better-trained checkpoint is bundled
-//! (`cargo test --test bundled_eval -- --ignored` shows where it stands). What it does reach is
-//! checked by `the_bundled_checkpoint_is_far_better_than_an_untrained_network`.
+//! The bundled checkpoint (24 epochs on a CPU, ~1,900 iterations where the paper trains ~350,000)
+//! meets the S1, S2 and nearest-neighbour parts but not S3 in the bows, the handshake and the
+//! block face: after a bow its lean settles 0.04–0.05 rad forward of upright and stays there
+//! (docs/results.md, "Training on other seeds"). The test is ignored until a checkpoint that
+//! meets it is bundled (`cargo test --test bundled_eval -- --ignored` shows where it stands).
+//! What it does reach is checked by `the_bundled_checkpoint_is_far_better_than_an_untrained_network`.
 
 use behave::data::Dataset;
 use behave::eval::{self, CheckpointInfo, EvalRequest, SplitChoice};

@@ -19,12 +19,13 @@ use crate::eval::{CheckpointInfo, EvalRequest, SplitChoice, Stage};
 use crate::generate::Behaviour;
 use crate::generate::baselines::Baseline;
 use crate::model::checkpoint::{self, Checkpoint};
-use crate::model::training::{self, Preset, Progress, Run, TrainConfig, Trainer};
-use crate::model::{Backend, ModelConfig, Variant};
+use crate::model::training::{self, Preset, Progress, TrainConfig};
+use crate::model::{Backend, Variant};
 
 mod annotations;
 mod export;
 mod handshake;
+mod sweep;
 mod view;
 
 #[derive(Parser, Debug)]
@@ -200,6 +201,19 @@ vs user hand for the lateral and the vertical axis and the mean and max distance
 for the recorded responders (what the data teaches). --json keeps {lateral:{slope,r}, vertical:{slope,r}, gap_mean_m, \
 gap_max_m, points:[...]}.")]
     HandshakeSweep(handshake::SweepArgs),
+    /// The paper's experiments as sweeps: plan a grid of trainings and evaluations from a TOML
+    /// file, run it here or on Slurm, and collect the tables.
+    #[command(long_about = "The paper's experiments as sweeps (docs/sweeps.md). `plan FILE.toml --out DIR` makes one run \
+folder per combination of the file's grid (variants x scenario sets x presets x seeds x setting sets) and DIR/sweep.json; \
+`run DIR [--jobs N]` runs the unfinished runs here (finished runs are skipped, interrupted ones resume from their last \
+checkpoint); `submit DIR` writes a Slurm job array (one task per unfinished run) and submits it with sbatch; `status DIR` \
+shows each run's state and the queue's; `collect DIR` writes the paper's tables and charts from the finished runs and names \
+the others. The shipped sweeps are assets/sweeps/fig7.toml (the variants) and assets/sweeps/table3.toml (single- vs \
+multi-behaviour training).")]
+    Sweep {
+        #[command(subcommand)]
+        command: sweep::SweepCommand,
+    },
     /// List or export the failure-case annotations of a dataset.
     Annotations {
         #[command(subcommand)]
@@ -232,7 +246,7 @@ from body slot 0 unless --body is given.")]
 }
 
 /// Options of `behave train`.
-#[derive(clap::Args, Debug)]
+#[derive(clap::Args, Debug, Clone)]
 pub struct TrainArgs {
     /// An AIR-Act2Act folder (default: the embedded synthetic set).
     #[arg(long)]
@@ -336,6 +350,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Export(a) => export::export(a),
         Command::Annotations { command } => annotations::run(command),
         Command::HandshakeSweep(a) => handshake::sweep(a),
+        Command::Sweep { command } => sweep::run(command),
     }
 }
 
@@ -474,61 +489,18 @@ fn prefer_cpu_default(backend: Backend) {
 }
 
 fn train(args: TrainArgs) -> Result<()> {
+    use crate::model::job::{self, JobEvent, Start, TrainJob};
     prefer_cpu_default(args.backend);
-    let model = ModelConfig::paper(args.variant);
-    let device = args.backend.device().map_err(|e| anyhow::anyhow!(e))?;
-    let mut dataset = Dataset::open(args.data.as_deref())?;
-    for w in &dataset.warnings {
-        eprintln!("{w}");
-    }
-    if !args.scenarios.is_empty() {
-        dataset.samples.retain(|s| args.scenarios.contains(&s.id.scenario));
-        if dataset.samples.is_empty() {
-            bail!("{}: no samples of scenario(s) {}", dataset.describe(), args.scenarios.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "));
-        }
-    }
-    let prepared = crate::model::job::TrainingData::new(&dataset, &model);
-    let (train_set, test_set, data) = (&prepared.train, &prepared.test, prepared.summary.clone());
-    let last = args.out.join("last.ckpt");
-    let mut trainer = if args.resume {
-        let header = crate::model::checkpoint::read_header(&last)?;
-        let config = train_config(&args, header.train.clone())?;
-        Trainer::resume(&last, config, device, &model)?
+    let dataset = open_training_data(args.data.as_deref(), &args.scenarios)?;
+    let start = if args.resume {
+        // The checkpoint's own settings, with this command's overrides on top.
+        let overrides = TrainArgs { data: None, scenarios: Vec::new(), out: PathBuf::new(), init: None, ..args.clone() };
+        Start::Resume { configure: Box::new(move |base| train_config(&overrides, base)) }
     } else {
-        if last.exists() {
-            bail!("{}: a run is already here (pass --resume to continue it, or choose another --out)", last.display());
-        }
-        let mut t = Trainer::new(model, train_config(&args, TrainConfig::preset(args.preset))?, device);
-        if let Some(init) = &args.init {
-            t.init_from(init)?;
-        }
-        t
+        Start::Fresh { config: train_config(&args, TrainConfig::preset(args.preset))?, init: args.init.clone() }
     };
-    std::fs::create_dir_all(&args.out).with_context(|| format!("{}: cannot create folder", args.out.display()))?;
-    let run_info = serde_json::json!({
-        "command": std::env::args().collect::<Vec<_>>(),
-        "backend": args.backend.name(),
-        "model": trainer.model,
-        "train": trainer.config,
-        "data": data,
-        "resumed_at_epoch": args.resume.then_some(trainer.epoch),
-        "initialised_from": args.init.as_ref().map(|p| p.display().to_string()),
-    });
-    crate::fsutil::write_atomically(&args.out.join("run.json"), |w| {
-        serde_json::to_writer_pretty(&mut *w, &run_info).map_err(std::io::Error::other)?;
-        writeln!(w)
-    })
-    .with_context(|| format!("{}: cannot write run.json", args.out.display()))?;
-    eprintln!(
-        "training {} on {} ({} train / {} test windows), {} backend, {} epochs, out {}",
-        model.variant,
-        data.dataset,
-        data.train_windows,
-        data.test_windows,
-        args.backend.name(),
-        trainer.config.epochs,
-        args.out.display()
-    );
+    let last = args.out.join(training::LAST_CHECKPOINT);
+    let job = TrainJob { dataset: &dataset, variant: args.variant, backend: args.backend, out: args.out.clone(), start, command: std::env::args().collect() };
     let _ = ctrlc::set_handler(|| {
         eprintln!("\nstopping after this step (Ctrl-C again to abort)…");
         if STOP.swap(true, std::sync::atomic::Ordering::SeqCst) {
@@ -540,48 +512,42 @@ fn train(args: TrainArgs) -> Result<()> {
         indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} batches {msg} | {per_sec} | ETA {eta}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let epochs = trainer.config.epochs;
-    // The paper's model selection: S1 + S2 + S3 of closed-loop generation on the test samples.
-    let select_device = trainer.device.clone();
-    let select = |g: &crate::model::network::Generator| prepared.selection(g, &model, &select_device);
-    let run = Run {
-        train: train_set,
-        test: test_set,
-        data,
-        out: &args.out,
-        stop: &STOP,
-        select: (!prepared.test_features.is_empty()).then_some(&select as &dyn Fn(&crate::model::network::Generator) -> [f64; 3]),
-    };
-    let result = training::train(&mut trainer, run, |p| match p {
-        Progress::Start { epoch, epochs, batches } => {
-            bar.set_length(((epochs - epoch.min(epochs)) * batches) as u64);
-        }
-        Progress::Batch { epoch, losses, .. } => {
-            bar.set_prefix(format!("epoch {epoch}/{epochs}"));
-            bar.set_message(format!("L_G {:.3} L_D {:.3} mse {:.4}", losses.generator, losses.discriminator, losses.mse));
-            bar.inc(1);
-        }
-        // Printed through the bar (which hides itself when stderr is not a terminal).
-        Progress::Epoch(r) => bar.suspend(|| {
-            eprintln!(
-                "epoch {:>3}: L_G {:.4}  L_D {:.4}  mse {:.5}  val mse {:.5}{}{}  {:.1} s",
-                r.epoch,
-                r.loss_generator,
-                r.loss_discriminator,
-                r.mse,
-                r.validation_mse,
-                r.validation_s.map(|s| format!("  S1 {:.3} S2 {:.3} S3 {:.3}", s[0], s[1], s[2])).unwrap_or_default(),
-                if r.best { " (best)" } else { "" },
-                r.seconds
-            );
-        }),
-        Progress::Stopped { epoch } => bar.suspend(|| {
-            eprintln!("stopped; saved {} at {epoch} complete epochs (resume with --resume)", last.display());
-        }),
+    let result = job::run(job, &STOP, |event| match event {
+        JobEvent::Note(line) => bar.suspend(|| eprintln!("{line}")),
+        JobEvent::Progress(p) => match p {
+            Progress::Start { epoch, epochs, batches } => {
+                bar.set_length(((epochs - epoch.min(epochs)) * batches) as u64);
+            }
+            Progress::Batch { epoch, losses, .. } => {
+                bar.set_prefix(format!("epoch {epoch}"));
+                bar.set_message(format!("L_G {:.3} L_D {:.3} mse {:.4}", losses.generator, losses.discriminator, losses.mse));
+                bar.inc(1);
+            }
+            // Printed through the bar (which hides itself when stderr is not a terminal).
+            Progress::Epoch(r) => bar.suspend(|| eprintln!("{}", r.line())),
+            Progress::Stopped { epoch } => bar.suspend(|| {
+                eprintln!("stopped; saved {} at {epoch} complete epochs (resume with --resume)", last.display());
+            }),
+        },
     });
     bar.finish_and_clear();
-    result?;
-    Ok(())
+    result
+}
+
+/// A dataset for training, cut to `scenarios` when any are given (the paper's
+/// single-behaviour runs); its loading warnings are printed.
+pub(crate) fn open_training_data(data: Option<&Path>, scenarios: &[ScenarioId]) -> Result<Dataset> {
+    let mut dataset = Dataset::open(data)?;
+    for w in &dataset.warnings {
+        eprintln!("{w}");
+    }
+    if !scenarios.is_empty() {
+        dataset.samples.retain(|s| scenarios.contains(&s.id.scenario));
+        if dataset.samples.is_empty() {
+            bail!("{}: no samples of scenario(s) {}", dataset.describe(), scenarios.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "));
+        }
+    }
+    Ok(dataset)
 }
 
 fn bench(backend: Backend, iters: usize, json: bool) -> Result<()> {

@@ -164,10 +164,19 @@ pub fn markdown(entries: &[Entry]) -> String {
 /// Writes `compare.md`, `compare.json` (the reports), `metrics.png` and, when any entry has a
 /// training log, `training.png` into `out`. Returns the files written.
 pub fn write(out: &Path, entries: &[Entry]) -> Result<Vec<PathBuf>, String> {
+    write_with_notes(out, entries, "")
+}
+
+/// [`write`], with `notes` (markdown) under the title of `compare.md` (e.g. a sweep's
+/// unfinished runs).
+pub fn write_with_notes(out: &Path, entries: &[Entry], notes: &str) -> Result<Vec<PathBuf>, String> {
     std::fs::create_dir_all(out).map_err(|e| format!("{}: cannot create folder: {e}", out.display()))?;
     let mut written = Vec::new();
     let md_path = out.join("compare.md");
     let mut md = markdown(entries);
+    if !notes.is_empty() {
+        md = md.replacen("# Comparison\n\n", &format!("# Comparison\n\n{notes}\n\n"), 1);
+    }
     md.push_str("\n![S1, S2, S3 per checkpoint](metrics.png)\n");
     let has_logs = entries.iter().any(|e| !e.log.is_empty());
     if has_logs {

@@ -14,6 +14,8 @@
 //! - [`annotate`]: failure-case annotations, stored safely beside the dataset;
 //! - [`export`]: a behaviour as a NAOqi `angleInterpolation` script for a real Pepper;
 //! - [`compare`] and [`plot`]: comparisons of several checkpoints, as markdown and PNG charts;
+//! - [`sweep`]: the paper's experiments as grids of trainings and evaluations, run here or on
+//!   Slurm, resumable, collected into its tables;
 //! - [`inspect`]: what the workbench shows of a sample (user skeleton, behaviours, curves);
 //! - [`render`]: the 3D viewport, rendered offscreen with wgpu (window, tests and PNG alike);
 //! - [`app`]: the workbench window (egui), which only shows and asks;
@@ -36,3 +38,4 @@ pub mod plot;
 pub mod render;
 pub mod rng;
 pub mod robot;
+pub mod sweep;

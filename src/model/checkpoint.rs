@@ -3,9 +3,12 @@
 //! discriminator and both optimizers' state as burnpack sections. Burnpack stores plain
 //! tensors, so a checkpoint saved on one backend loads on any other.
 //!
-//! Layout: the magic line `BEHAVE-CHECKPOINT 1\n`, a u32 (little endian) header length, the
-//! JSON header, then the sections back to back with the lengths the header records. Files are
-//! written atomically (temporary file + rename); a truncated or foreign file is an error.
+//! Layout: the magic line `BEHAVE-CHECKPOINT 2\n`, a u32 (little endian) header length, the
+//! JSON header, the sections back to back with the lengths the header records, and last a u32
+//! (little endian) CRC-32 of every byte before it. Files are written atomically (temporary file
+//! + rename); a truncated, corrupted (checksum) or foreign file is an error, so a byte flipped
+//! by a bad disk or a partial copy is never loaded as changed weights. Format 1 (the same
+//! without the checksum, written before 2026-12-15) is still read.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -20,7 +23,10 @@ use super::ModelConfig;
 use super::network::{Discriminator, Generator};
 use super::training::TrainConfig;
 
-const MAGIC: &[u8] = b"BEHAVE-CHECKPOINT 1\n";
+const MAGIC: &[u8] = b"BEHAVE-CHECKPOINT 2\n";
+/// Format 1: no checksum (read only).
+const MAGIC_V1: &[u8] = b"BEHAVE-CHECKPOINT 1\n";
+const CHECKSUM_LEN: usize = 4;
 
 /// How the robot pose is scaled for the network (stored so that a reader knows how to undo it).
 pub const ROBOT_SCALING: &str = "pepper angles clamped to the URDF limits, each limit range mapped linearly onto [-1, 1]";
@@ -76,6 +82,8 @@ pub enum CheckpointError {
     Foreign { path: PathBuf },
     #[error("{path}: truncated checkpoint ({found} bytes, the header promises {expected})")]
     Truncated { path: PathBuf, expected: u64, found: u64 },
+    #[error("{path}: corrupted checkpoint (checksum {found:08x}, the file records {recorded:08x}): a damaged disk or an incomplete copy")]
+    Corrupt { path: PathBuf, recorded: u32, found: u32 },
     #[error("{path}: unreadable checkpoint header: {message}")]
     Header { path: PathBuf, message: String },
     #[error("{path}: checkpoint does not match: {}", .differences.join("; "))]
@@ -136,14 +144,14 @@ pub fn save(path: &Path, mut header: CheckpointHeader, parts: Parts<'_>) -> Resu
         discriminator_optimizer: od.len() as u64,
     };
     let json = serde_json::to_vec(&header).map_err(|e| CheckpointError::Header { path: path.into(), message: e.to_string() })?;
+    let mut crc = crc32fast::Hasher::new();
     crate::fsutil::write_atomically(path, |w| {
-        w.write_all(MAGIC)?;
-        w.write_all(&(json.len() as u32).to_le_bytes())?;
-        w.write_all(&json)?;
-        for s in [&g, &d, &og, &od] {
-            w.write_all(s)?;
+        let len = (json.len() as u32).to_le_bytes();
+        for part in [MAGIC, &len[..], &json, &g, &d, &og, &od] {
+            crc.update(part);
+            w.write_all(part)?;
         }
-        Ok(())
+        w.write_all(&crc.clone().finalize().to_le_bytes())
     })
     .map_err(|source| CheckpointError::Io { path: path.into(), source })
 }
@@ -154,20 +162,45 @@ pub fn read_header(path: &Path) -> Result<CheckpointHeader, CheckpointError> {
     parse(path, &bytes).map(|(h, _)| h)
 }
 
+/// The header and the sections of a checkpoint file's bytes, after checking its size and (format
+/// 2) its checksum: nothing of a file that fails either is used.
 fn parse<'a>(path: &Path, bytes: &'a [u8]) -> Result<(CheckpointHeader, &'a [u8]), CheckpointError> {
-    let Some(rest) = bytes.strip_prefix(MAGIC) else {
+    let (rest, trailer) = if let Some(rest) = bytes.strip_prefix(MAGIC) {
+        (rest, CHECKSUM_LEN)
+    } else if let Some(rest) = bytes.strip_prefix(MAGIC_V1) {
+        (rest, 0)
+    } else {
         return Err(CheckpointError::Foreign { path: path.into() });
     };
     let truncated = |expected: u64| CheckpointError::Truncated { path: path.into(), expected, found: bytes.len() as u64 };
     let Some(len) = rest.get(..4) else { return Err(truncated(MAGIC.len() as u64 + 4)) };
     let len = u32::from_le_bytes([len[0], len[1], len[2], len[3]]) as usize;
-    let Some(json) = rest.get(4..4 + len) else { return Err(truncated((MAGIC.len() + 4 + len) as u64)) };
+    let Some(json) = rest.get(4..4 + len) else { return Err(truncated((MAGIC.len() + 4 + len + trailer) as u64)) };
+    let expected_total = |sections: u64| (MAGIC.len() + 4 + len + trailer) as u64 + sections;
+    if trailer > 0 {
+        // The checksum first: a damaged header must not be interpreted either.
+        let Some(split) = bytes.len().checked_sub(trailer) else { return Err(truncated(expected_total(0))) };
+        let (content, stored) = bytes.split_at(split);
+        let recorded = u32::from_le_bytes([stored[0], stored[1], stored[2], stored[3]]);
+        let found = crc32fast::hash(content);
+        if recorded != found {
+            // A file cut short reads as truncated when its header still says how long it was.
+            if let Ok(h) = serde_json::from_slice::<CheckpointHeader>(json) {
+                if expected_total(h.sections.total()) != bytes.len() as u64 {
+                    return Err(truncated(expected_total(h.sections.total())));
+                }
+            }
+            return Err(CheckpointError::Corrupt { path: path.into(), recorded, found });
+        }
+    }
     let header: CheckpointHeader =
         serde_json::from_slice(json).map_err(|e| CheckpointError::Header { path: path.into(), message: e.to_string() })?;
-    let body = &rest[4 + len..];
-    let expected = (MAGIC.len() + 4 + len) as u64 + header.sections.total();
+    if rest.len() < 4 + len + trailer {
+        return Err(truncated(expected_total(header.sections.total())));
+    }
+    let body = &rest[4 + len..rest.len() - trailer];
     if (body.len() as u64) != header.sections.total() {
-        return Err(truncated(expected));
+        return Err(truncated(expected_total(header.sections.total())));
     }
     Ok((header, body))
 }

@@ -113,6 +113,19 @@ pub enum Preset {
     Paper,
     /// Converges on the embedded synthetic set on a CPU in well under an hour.
     Quick,
+    /// The whole pipeline in seconds (the quick settings, 2 epochs of 4 batches of 32 windows):
+    /// a smoke test, e.g. of a sweep before it runs for hours, and the tests' sweeps.
+    Tiny,
+}
+
+impl Preset {
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Paper => "paper",
+            Preset::Quick => "quick",
+            Preset::Tiny => "tiny",
+        }
+    }
 }
 
 impl TrainConfig {
@@ -159,6 +172,7 @@ impl TrainConfig {
         match p {
             Preset::Paper => TrainConfig::paper(),
             Preset::Quick => TrainConfig::quick(),
+            Preset::Tiny => TrainConfig { epochs: 2, batch_size: 32, max_batches: 4, ..TrainConfig::quick() },
         }
     }
 
@@ -417,7 +431,7 @@ impl Trainer {
             engine,
             opt_g: config.adam(),
             opt_d,
-            rng: Rng::derive(config.seed, &[0x7EAC]),
+            rng: epoch_rng(config.seed, 0),
             model,
             config,
             device,
@@ -445,7 +459,7 @@ impl Trainer {
         t.opt_d = od;
         t.epoch = ck.header.epoch;
         // A different stream per epoch, so a resumed run does not repeat the first epochs' draws.
-        t.rng = Rng::derive(t.config.seed, &[0x7EAC, t.epoch as u64]);
+        t.rng = epoch_rng(t.config.seed, t.epoch);
         Ok(t)
     }
 
@@ -725,6 +739,23 @@ pub struct EpochRecord {
     pub windows_per_second: f64,
 }
 
+impl EpochRecord {
+    /// The epoch as `behave train` and the sweep tasks print it.
+    pub fn line(&self) -> String {
+        format!(
+            "epoch {:>3}: L_G {:.4}  L_D {:.4}  mse {:.5}  val mse {:.5}{}{}  {:.1} s",
+            self.epoch,
+            self.loss_generator,
+            self.loss_discriminator,
+            self.mse,
+            self.validation_mse,
+            self.validation_s.map(|s| format!("  S1 {:.3} S2 {:.3} S3 {:.3}", s[0], s[1], s[2])).unwrap_or_default(),
+            if self.best { " (best)" } else { "" },
+            self.seconds
+        )
+    }
+}
+
 /// A training run: data, where to write, and when to stop.
 pub struct Run<'a> {
     pub train: &'a WindowSet,
@@ -748,7 +779,10 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
     }
     std::fs::create_dir_all(run.out).map_err(|source| TrainError::Io { path: run.out.into(), source })?;
     let log_path = run.out.join("train.jsonl");
-    let mut best = best_so_far(&run.out.join("best.ckpt"));
+    // The log keeps the epochs the state resumes from (a run resumed from the previous
+    // checkpoint, or killed between its log line and its checkpoint, repeats the later ones),
+    // and the best so far is the best of those.
+    let mut best = keep_log_until(&log_path, trainer.epoch)?;
     let batches_per_epoch = {
         let n = run.train.len().div_ceil(trainer.config.batch_size.max(1));
         if trainer.config.max_batches > 0 { n.min(trainer.config.max_batches) } else { n }
@@ -756,6 +790,9 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
     progress(Progress::Start { epoch: trainer.epoch, epochs: trainer.config.epochs, batches: batches_per_epoch });
     while trainer.epoch < trainer.config.epochs {
         let started = Instant::now();
+        // One stream per epoch: a run resumed at an epoch's start draws what an uninterrupted
+        // run draws there, so a resumed run ends with the same weights.
+        trainer.rng = epoch_rng(trainer.config.seed, trainer.epoch);
         let batches = trainer.epoch_batches(run.train.len());
         trainer.refresh_rollouts(run.train);
         let mut sum = Losses::default();
@@ -780,6 +817,7 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
             progress(Progress::Batch { epoch: trainer.epoch + 1, batch: i + 1, batches: batches.len(), losses });
             if run.stop.load(Ordering::SeqCst) {
                 // The epoch is not complete: the saved state restarts it on resume.
+                keep_previous(run.out)?;
                 trainer.save(&run.out.join("last.ckpt"), &run.data, None)?;
                 progress(Progress::Stopped { epoch: trainer.epoch });
                 return Ok(());
@@ -807,20 +845,77 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
             seconds,
             windows_per_second: windows as f64 / seconds.max(1e-9),
         };
-        trainer.save(&run.out.join("last.ckpt"), &run.data, validation.is_finite().then_some(validation))?;
+        // Log line, best, then last: a run killed between them resumes from the older last
+        // checkpoint and repeats the epoch (see `keep_log_until`).
+        append_line(&log_path, &record)?;
         if improved {
             best = Some(validation);
             trainer.save_generator(&run.out.join("best.ckpt"), &run.data, Some(validation))?;
         }
-        append_line(&log_path, &record)?;
+        keep_previous(run.out)?;
+        trainer.save(&run.out.join("last.ckpt"), &run.data, validation.is_finite().then_some(validation))?;
         progress(Progress::Epoch(record));
     }
     Ok(())
 }
 
-/// The validation error of an existing best checkpoint (so a resumed run keeps the real best).
-fn best_so_far(path: &Path) -> Option<f64> {
-    checkpoint::read_header(path).ok().and_then(|h| h.validation)
+/// The training state a run folder resumes from; the one before it is kept beside it.
+pub const LAST_CHECKPOINT: &str = "last.ckpt";
+/// `last.ckpt` of the epoch before: what a resume falls back to when `last.ckpt` is damaged.
+pub const PREVIOUS_CHECKPOINT: &str = "last.prev.ckpt";
+
+fn epoch_rng(seed: u64, epoch: usize) -> Rng {
+    Rng::derive(seed, &[0x7EAC, epoch as u64])
+}
+
+/// Moves `last.ckpt` aside to `last.prev.ckpt` before a new one is written.
+fn keep_previous(out: &Path) -> Result<(), TrainError> {
+    let last = out.join(LAST_CHECKPOINT);
+    if last.exists() {
+        let prev = out.join(PREVIOUS_CHECKPOINT);
+        std::fs::rename(&last, &prev).map_err(|source| TrainError::Io { path: prev, source })?;
+    }
+    Ok(())
+}
+
+/// Drops the lines of `train.jsonl` after `epoch` (rewriting the file atomically when any are
+/// dropped) and returns the best selection value of the lines kept: S1 + S2 + S3 where an epoch
+/// measured them, else its validation MSE (what `best.ckpt` was chosen by).
+fn keep_log_until(path: &Path, epoch: usize) -> Result<Option<f64>, TrainError> {
+    #[derive(Deserialize)]
+    struct Line {
+        epoch: usize,
+        validation_mse: f64,
+        #[serde(default)]
+        validation_s: Option<[f64; 3]>,
+    }
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(source) => return Err(TrainError::Io { path: path.into(), source }),
+    };
+    let mut kept = String::new();
+    let mut best: Option<f64> = None;
+    let mut dropped = false;
+    for line in text.lines().filter(|l| !l.trim().is_empty()) {
+        match serde_json::from_str::<Line>(line) {
+            Ok(l) if l.epoch <= epoch => {
+                let v = l.validation_s.map(|s| s.iter().sum()).unwrap_or(l.validation_mse);
+                if v.is_finite() && best.is_none_or(|b| v < b) {
+                    best = Some(v);
+                }
+                kept.push_str(line);
+                kept.push('\n');
+            }
+            // A later epoch, or a line cut short by a crash: the resumed run writes it again.
+            _ => dropped = true,
+        }
+    }
+    if dropped {
+        crate::fsutil::write_atomically(path, |w| std::io::Write::write_all(w, kept.as_bytes()))
+            .map_err(|source| TrainError::Io { path: path.into(), source })?;
+    }
+    Ok(best)
 }
 
 fn append_line(path: &Path, record: &EpochRecord) -> Result<(), TrainError> {

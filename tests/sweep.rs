@@ -72,10 +72,6 @@ fn wait_for(secs: u64, what: &str, mut f: impl FnMut() -> bool) {
     }
 }
 
-fn epochs_logged(run: &Path) -> usize {
-    std::fs::read_to_string(run.join("train.jsonl")).map(|t| t.lines().count()).unwrap_or(0)
-}
-
 /// What a collected table says of each run, without paths and timings.
 fn table(collect_json: &Path) -> Vec<(String, String, serde_json::Value, serde_json::Value)> {
     let v = json(collect_json);
@@ -187,6 +183,32 @@ fn a_killed_run_resumes_past_a_damaged_checkpoint_and_ends_as_if_never_stopped()
     // Finished runs are skipped.
     let again = ok(behave(&[OsStr::new("sweep"), OsStr::new("run"), b.as_os_str()]));
     assert!(again.contains("1/1 runs done") && !again.contains("[1/1]"), "{again}");
+}
+
+#[test]
+fn a_failed_run_is_marked_with_its_error_and_log_and_retried() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("wild.toml");
+    // An absurd learning rate: the losses explode in the first epoch.
+    std::fs::write(&f, "name = \"wild\"\n[grid]\nvariants = [\"no-gan\"]\npresets = [\"tiny\"]\n[set]\nlr_generator = 1e30\n[eval]\nbaselines = []\n").unwrap();
+    let d = dir.path().join("s");
+    ok(behave(&[OsStr::new("sweep"), OsStr::new("plan"), f.as_os_str(), OsStr::new("--out"), d.as_os_str()]));
+    let o = behave(&[OsStr::new("sweep"), OsStr::new("run"), d.as_os_str()]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("[1/1] no-gan-all-tiny-s1: failed") && stderr.contains("diverged"), "{stderr}");
+    assert!(stderr.trim_end().lines().last().unwrap().contains("1 run(s) failed: no-gan-all-tiny-s1"), "{stderr}");
+    let state = json(&d.join("runs/no-gan-all-tiny-s1/state.json"));
+    assert_eq!(state["state"], "failed");
+    assert!(state["error"].as_str().unwrap().contains("diverged at epoch 1"), "{state}");
+    let tail: Vec<&str> = state["log_tail"].as_array().unwrap().iter().map(|l| l.as_str().unwrap()).collect();
+    assert!(tail.first().unwrap().starts_with("task 0 of sweep wild") && tail.last().unwrap().starts_with("error: "), "{tail:?}");
+    let status = ok(behave(&[OsStr::new("sweep"), OsStr::new("status"), d.as_os_str()]));
+    assert!(status.contains("failed") && status.contains("diverged"), "{status}");
+    // Run again: the failed run is retried (and fails the same way).
+    let again = behave(&[OsStr::new("sweep"), OsStr::new("run"), d.as_os_str()]);
+    assert!(String::from_utf8_lossy(&again.stderr).contains("[1/1] no-gan-all-tiny-s1: failed"));
+    assert_eq!(std::fs::read_to_string(d.join("runs/no-gan-all-tiny-s1/task.log")).unwrap().matches("task 0 of sweep wild").count(), 2);
 }
 
 /// The single-node cluster of tests/slurm/cluster.sh, stopped (by its pid files) when dropped.

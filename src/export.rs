@@ -54,8 +54,18 @@ pub fn min_step_time(a: &PepperAngles, b: &PepperAngles) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// The motion for `frames` (10 Hz): rest → frames → rest.
-pub fn naoqi_motion(frames: &[PepperAngles]) -> NaoqiMotion {
+/// The motion for `frames` (10 Hz): rest → frames → rest. A NaN or infinite angle is refused
+/// (naming the frame and the joint): a motion for a real robot never carries one.
+pub fn naoqi_motion(frames: &[PepperAngles]) -> Result<NaoqiMotion, String> {
+    for (i, a) in frames.iter().enumerate() {
+        if let Some(j) = PepperJoint::ALL.iter().find(|j| !a.get(**j).is_finite()) {
+            return Err(format!(
+                "frame {i} ({:.1} s): {j} is {}; a motion for the robot cannot carry a non-finite angle",
+                i as f64 / MODEL_HZ as f64,
+                a.get(*j)
+            ));
+        }
+    }
     let clamped_frames = frames.iter().filter(|a| !a.in_limits()).count();
     let poses: Vec<PepperAngles> = frames.iter().map(PepperAngles::clamped).collect();
     let step = 1.0 / MODEL_HZ as f64;
@@ -79,7 +89,7 @@ pub fn naoqi_motion(frames: &[PepperAngles]) -> NaoqiMotion {
     }
     t += min_step_time(&prev, &PepperAngles::REST).max(REST_TRANSITION_MIN_S);
     keys.push((t, PepperAngles::REST));
-    NaoqiMotion {
+    Ok(NaoqiMotion {
         names: PepperJoint::ALL.iter().map(|j| j.name().to_string()).collect(),
         angle_lists: (0..ANGLES).map(|k| keys.iter().map(|(_, a)| round6(a.0[k])).collect()).collect(),
         time_lists: (0..ANGLES).map(|_| keys.iter().map(|(t, _)| round6(*t)).collect()).collect(),
@@ -88,7 +98,7 @@ pub fn naoqi_motion(frames: &[PepperAngles]) -> NaoqiMotion {
         duration_10hz_s: poses.len().saturating_sub(1) as f64 * step,
         duration_s: round6(t),
         clamped_frames,
-    }
+    })
 }
 
 /// Six decimals: what the files carry (µrad and µs), so script and JSON agree exactly.
@@ -101,14 +111,35 @@ fn py_list(v: &[f64]) -> String {
     format!("[{}]", items.join(", "))
 }
 
+/// `text` as a Python string literal (`u"…"`, the same string in Python 2.7 and 3) made of
+/// printable ASCII only: `"` and `\` escaped, every other character outside 0x20–0x7E written
+/// as `\xNN`, `\uNNNN` or `\UNNNNNNNN`. No line break of any kind (`\n`, `\r`, U+2028, a form
+/// feed, …) reaches the file, so text from a file name, a note or a dataset can end neither the
+/// literal nor the line: it stays data.
+pub fn python_str(text: &str) -> String {
+    let mut out = String::with_capacity(text.len() + 3);
+    out.push_str("u\"");
+    for c in text.chars() {
+        match c {
+            '"' => out.push_str("\\\""),
+            '\\' => out.push_str("\\\\"),
+            ' '..='~' => out.push(c),
+            c if (c as u32) < 0x100 => out.push_str(&format!("\\x{:02x}", c as u32)),
+            c if (c as u32) < 0x10000 => out.push_str(&format!("\\u{:04x}", c as u32)),
+            c => out.push_str(&format!("\\U{:08x}", c as u32)),
+        }
+    }
+    out.push('"');
+    out
+}
+
 /// The Python script (Python 2.7 for NAOqi's SDK, and valid Python 3): connects to the robot,
-/// wakes it, plays the motion, rests. `header` lines say what produced it.
+/// wakes it, plays the motion, rests. `header` lines say what produced it; they reach the script
+/// only as the string literals of its `source` list ([`python_str`]), never in a comment.
 pub fn python_script(m: &NaoqiMotion, header: &[String]) -> String {
     let mut s = String::new();
     s.push_str("#!/usr/bin/env python\n# -*- coding: utf-8 -*-\n");
-    for line in header {
-        s.push_str(&format!("# {}\n", line.replace('\n', " ")));
-    }
+    s.push_str("# A behaviour for Pepper, written by behave. What it was made from is in `source` below\n# (and in the JSON file beside this one).\n");
     s.push_str(&format!(
         "#\n# Angles are clamped to Pepper's joint limits ({} frame(s) needed it). Key times start at 10 Hz;\n\
          # {} step(s) were slowed so that no joint exceeds {:.0} % of its URDF velocity limit\n\
@@ -122,6 +153,11 @@ pub fn python_script(m: &NaoqiMotion, header: &[String]) -> String {
         m.duration_s
     ));
     s.push_str("from __future__ import print_function\n\nimport sys\n\n");
+    s.push_str("source = [\n");
+    for line in header {
+        s.push_str(&format!("    {},\n", python_str(line)));
+    }
+    s.push_str("]\n\n");
     s.push_str(&format!("names = {:?}\n\n", m.names));
     s.push_str("angleLists = [\n");
     for l in &m.angle_lists {
@@ -182,7 +218,7 @@ pub fn write_behaviour(behaviour: &Behaviour, format: Format, out: &Path, source
     };
     match format {
         Format::Naoqi => {
-            let m = naoqi_motion(&behaviour.angles);
+            let m = naoqi_motion(&behaviour.angles).map_err(|e| format!("{}: {e}", out.display()))?;
             let twin = naoqi_json_path(out);
             if twin == out {
                 return Err(format!("{}: name the script .py (its JSON twin is written beside it as .json)", out.display()));
@@ -242,7 +278,7 @@ mod tests {
 
     #[test]
     fn slow_behaviours_keep_10_hz_and_start_and_end_at_rest() {
-        let m = naoqi_motion(&wave(30, 0.05));
+        let m = naoqi_motion(&wave(30, 0.05)).unwrap();
         check(&m);
         assert!(m.slowed_steps.is_empty());
         let t = &m.time_lists[0];
@@ -257,7 +293,7 @@ mod tests {
 
     #[test]
     fn fast_steps_are_slowed_to_the_velocity_limits_and_reported() {
-        let m = naoqi_motion(&wave(40, 1.7));
+        let m = naoqi_motion(&wave(40, 1.7)).unwrap();
         check(&m);
         assert!(!m.slowed_steps.is_empty());
         assert!(m.duration_s > m.duration_10hz_s + 2.0 * REST_TRANSITION_MIN_S - 1e-9);
@@ -267,7 +303,7 @@ mod tests {
     fn out_of_limit_angles_are_clamped_and_counted() {
         let mut a = PepperAngles::REST;
         a.set(PepperJoint::HipPitch, -3.0);
-        let m = naoqi_motion(&[a, a]);
+        let m = naoqi_motion(&[a, a]).unwrap();
         check(&m);
         assert_eq!(m.clamped_frames, 2);
         assert!((m.angle_lists[0][0] - PepperJoint::HipPitch.limits().0).abs() < 1e-6);
@@ -275,9 +311,9 @@ mod tests {
 
     #[test]
     fn the_script_carries_the_same_numbers_as_the_json() {
-        let m = naoqi_motion(&wave(12, 0.3));
+        let m = naoqi_motion(&wave(12, 0.3)).unwrap();
         let s = python_script(&m, &["made by a test".into()]);
-        assert!(s.contains("# made by a test"));
+        assert!(s.contains("    u\"made by a test\",\n"));
         assert!(s.contains("angleInterpolation(names, angleLists, timeLists, isAbsolute)"));
         for l in &m.angle_lists {
             assert!(s.contains(&py_list(l)));
@@ -286,4 +322,107 @@ mod tests {
         assert_eq!(json["angleLists"].as_array().unwrap().len(), ANGLES);
         assert_eq!(json["timeLists"][3].as_array().unwrap().len(), m.time_lists[3].len());
     }
+
+    /// Lines made to break out of a comment or a string literal in Python.
+    const HOSTILE: [&str; 7] = [
+        "checkpoint: a\rprint(\"INJECTED\")\r#.ckpt",
+        "dataset: x\nimport os; os.system('touch pwned')",
+        "note: \u{2028}print(1)\u{2029}\u{85}\u{c}\u{b}",
+        "quotes \" ' \"\"\" ''' and \\ backslash \\\" end\\",
+        "unicode: ünïcödé 日本 \u{1F916} \u{0}",
+        "tab\there",
+        "",
+    ];
+
+    #[test]
+    fn python_literals_are_printable_ascii_and_nothing_else() {
+        for h in HOSTILE {
+            let lit = python_str(h);
+            assert!(lit.bytes().all(|b| (0x20..=0x7e).contains(&b)), "{lit}");
+            assert!(lit.starts_with("u\"") && lit.ends_with('"'));
+        }
+    }
+
+    #[test]
+    fn a_non_finite_angle_is_refused_with_its_frame_and_joint() {
+        let mut frames = wave(5, 0.1);
+        frames[3].set(PepperJoint::RElbowRoll, f64::NAN);
+        let e = naoqi_motion(&frames).unwrap_err();
+        assert!(e.contains("frame 3 (0.3 s): RElbowRoll is NaN"), "{e}");
+        frames[3].set(PepperJoint::RElbowRoll, f64::INFINITY);
+        assert!(naoqi_motion(&frames).unwrap_err().contains("RElbowRoll is inf"));
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("m.py");
+        let b = Behaviour { angles: frames.clone(), positions: frames.iter().map(PepperAngles::forward_kinematics).collect(), outside_limits: vec![false; frames.len()] };
+        let e = write_behaviour(&b, Format::Naoqi, &out, &[]).unwrap_err();
+        assert!(e.starts_with(&out.display().to_string()) && e.lines().count() == 1, "{e}");
+        assert!(std::fs::read_dir(dir.path()).unwrap().next().is_none(), "nothing written");
+    }
+
+    /// Python's own parser reads the script as exactly the expected statements, and `source`
+    /// as exactly the lines given, whatever they hold (where a Python 3 is installed).
+    #[test]
+    fn hostile_metadata_stays_data_in_the_parsed_script() {
+        if !python_here() {
+            eprintln!("skipped: no python3");
+            return;
+        }
+        let m = naoqi_motion(&wave(8, 0.2)).unwrap();
+        let header: Vec<String> = HOSTILE.iter().map(|s| s.to_string()).collect();
+        let script = python_script(&m, &header);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.py");
+        std::fs::write(&path, &script).unwrap();
+        let (statements, source) = parse_script(&path);
+        assert_eq!(statements, EXPECTED_STATEMENTS, "{script}");
+        assert_eq!(source, header);
+    }
+}
+
+/// What a script's top level is, in order (kind and name), as the tests of its structure expect.
+pub const EXPECTED_STATEMENTS: [&str; 9] = [
+    "ImportFrom __future__",
+    "Import sys",
+    "Assign source",
+    "Assign names",
+    "Assign angleLists",
+    "Assign timeLists",
+    "Assign isAbsolute",
+    "FunctionDef main",
+    "If",
+];
+
+/// Whether a `python3` with `ast` is here (for the tests that parse scripts).
+pub fn python_here() -> bool {
+    std::process::Command::new("python3").arg("-c").arg("import ast").output().is_ok_and(|o| o.status.success())
+}
+
+/// The top-level statements of a Python file (kind and name) and its `source` list, as Python 3's
+/// `ast` reads them (for tests: panics when Python cannot parse the file).
+pub fn parse_script(path: &Path) -> (Vec<String>, Vec<String>) {
+    let prog = r#"
+import ast, json, sys
+tree = ast.parse(open(sys.argv[1], encoding="utf-8").read())
+out, source = [], None
+for n in tree.body:
+    if isinstance(n, ast.Assign):
+        name = n.targets[0].id
+        out.append("Assign " + name)
+        if name == "source":
+            source = ast.literal_eval(n.value)
+    elif isinstance(n, ast.ImportFrom):
+        out.append("ImportFrom " + n.module)
+    elif isinstance(n, ast.Import):
+        out.append("Import " + ",".join(a.name for a in n.names))
+    elif isinstance(n, ast.FunctionDef):
+        out.append("FunctionDef " + n.name)
+    else:
+        out.append(type(n).__name__)
+print(json.dumps({"statements": out, "source": source}))
+"#;
+    let o = std::process::Command::new("python3").arg("-c").arg(prog).arg(path).output().expect("python3");
+    assert!(o.status.success(), "python3 could not parse {}: {}", path.display(), String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let list = |k: &str| v[k].as_array().map(|a| a.iter().filter_map(|x| x.as_str().map(str::to_string)).collect()).unwrap_or_default();
+    (list("statements"), list("source"))
 }

@@ -21,7 +21,7 @@ fn naoqi_export_is_valid_python_and_respects_limits_and_velocities() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let script = std::fs::read_to_string(&out).unwrap();
         assert!(script.contains("angleInterpolation(names, angleLists, timeLists, isAbsolute)"));
-        assert!(script.contains("# behave"), "a header says what produced it");
+        assert!(script.contains("source = [\n    u\"behave "), "`source` says what produced it");
         let py = Command::new("python3").args(["-m", "py_compile"]).arg(&out).output().expect("python3");
         assert!(py.status.success(), "py_compile: {}", String::from_utf8_lossy(&py.stderr));
 
@@ -78,4 +78,44 @@ fn bad_export_requests_fail_with_one_line_and_write_nothing() {
         assert_eq!(err.trim().lines().count(), 1, "{err}");
         assert!(!out.exists() && !out.with_extension("json").exists());
     }
+}
+
+/// A checkpoint and a dataset named to break out of a Python comment or string (carriage
+/// returns, newlines, U+2028, quotes, backslashes): the script Python parses is exactly the
+/// expected statements, and its `source` holds the names as they are.
+#[test]
+fn names_from_files_never_become_code_in_the_script() {
+    use std::os::unix::ffi::OsStrExt;
+    if !behave::export::python_here() {
+        eprintln!("skipped: no python3");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let ck = dir.path().join("a\rprint(\"INJECTED\")\r#.ckpt");
+    std::fs::copy(behave::model::checkpoint::bundled_path(), &ck).unwrap();
+    let data = dir.path().join("d\u{2028}x\nimport os\\ '\"\"\"");
+    let o = Command::new(env!("CARGO_BIN_EXE_behave")).args(["synth", "--per-scenario", "2", "--scenarios", "A005", "--out"]).arg(&data).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = dir.path().join("m.py");
+    let o = Command::new(env!("CARGO_BIN_EXE_behave"))
+        .args(["export", "--sample", "P001A005S001", "--format", "naoqi", "--checkpoint"])
+        .arg(&ck)
+        .arg("--data")
+        .arg(&data)
+        .arg("--out")
+        .arg(&out)
+        .env("BURN_DEVICE", "flex")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let script = std::fs::read(&out).unwrap();
+    assert!(script.iter().all(|&b| b == b'\n' || (0x20..0x7f).contains(&b)), "printable ASCII and newlines only");
+    let (statements, source) = behave::export::parse_script(&out);
+    assert_eq!(statements, behave::export::EXPECTED_STATEMENTS);
+    assert!(source.iter().any(|l| l.as_bytes().ends_with(ck.as_os_str().as_bytes())), "{source:?}");
+    assert!(source.iter().any(|l| l.as_bytes().ends_with(data.as_os_str().as_bytes())), "{source:?}");
+    // Python runs it as far as the import of the robot's SDK, and prints nothing before.
+    let run = Command::new("python3").arg(&out).output().unwrap();
+    assert!(String::from_utf8_lossy(&run.stderr).contains("naoqi"), "{}", String::from_utf8_lossy(&run.stderr));
+    assert!(run.stdout.is_empty(), "printed: {}", String::from_utf8_lossy(&run.stdout));
 }

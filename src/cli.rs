@@ -320,11 +320,27 @@ pub fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(e) => {
-            let line = format!("{e:#}").replace('\n', " ");
-            let _ = writeln!(std::io::stderr(), "error: {line}");
+            let _ = writeln!(std::io::stderr(), "error: {}", error_line(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// An error and its causes on one line, each cause once: a message that already says its
+/// cause (`/tmp: Is a directory (os error 21)`) is not followed by it again.
+pub fn error_line(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if line.contains(&text) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    line.replace(['\n', '\r'], " ")
 }
 
 pub fn run(cli: Cli) -> Result<()> {
@@ -473,6 +489,7 @@ fn train_config(args: &TrainArgs, base: TrainConfig) -> Result<TrainConfig> {
     if let Some(s) = args.seed {
         config.seed = s;
     }
+    config.validate().map_err(|e| anyhow::anyhow!("training setting {e}"))?;
     Ok(config)
 }
 
@@ -491,7 +508,7 @@ fn prefer_cpu_default(backend: Backend) {
 fn train(args: TrainArgs) -> Result<()> {
     use crate::model::job::{self, JobEvent, Start, TrainJob};
     prefer_cpu_default(args.backend);
-    let dataset = open_training_data(args.data.as_deref(), &args.scenarios)?;
+    // The settings first: nonsense is refused before the data is loaded.
     let start = if args.resume {
         // The checkpoint's own settings, with this command's overrides on top.
         let overrides = TrainArgs { data: None, scenarios: Vec::new(), out: PathBuf::new(), init: None, ..args.clone() };
@@ -499,6 +516,7 @@ fn train(args: TrainArgs) -> Result<()> {
     } else {
         Start::Fresh { config: train_config(&args, TrainConfig::preset(args.preset))?, init: args.init.clone() }
     };
+    let dataset = open_training_data(args.data.as_deref(), &args.scenarios)?;
     let last = args.out.join(training::LAST_CHECKPOINT);
     let job = TrainJob { dataset: &dataset, variant: args.variant, backend: args.backend, out: args.out.clone(), start, command: std::env::args().collect() };
     let _ = ctrlc::set_handler(|| {
@@ -791,4 +809,21 @@ fn compare(a: CompareArgs) -> Result<()> {
         eprintln!("wrote {}", f.display());
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[derive(Debug, thiserror::Error)]
+    #[error("x.ckpt: {source}")]
+    struct WithCause {
+        source: std::io::Error,
+    }
+
+    #[test]
+    fn each_cause_is_said_once_on_one_line() {
+        let e = anyhow::Error::new(WithCause { source: std::io::Error::other("disk\non fire") }).context("loading");
+        assert_eq!(super::error_line(&e), "loading: x.ckpt: disk on fire");
+        let e = anyhow::anyhow!("plain").context("outer");
+        assert_eq!(super::error_line(&e), "outer: plain");
+    }
 }

@@ -62,11 +62,16 @@ fn bad_training_options_are_one_line_errors() {
         (vec!["train", "--out", o, "--set", "epochs"], "expected KEY=VALUE"),
         (vec!["train", "--out", o, "--scenarios", "A042"], "no samples of scenario"),
         (vec!["train", "--out", o, "--resume"], "last.ckpt"),
+        (vec!["train", "--out", o, "--set", "batch_size=0", "--epochs", "1"], "training setting batch_size = 0: must be at least 1"),
+        (vec!["train", "--out", o, "--set", "teacher_forcing=1.5"], "teacher_forcing = 1.5: must be a probability in [0, 1]"),
+        (vec!["train", "--out", o, "--set", "lr_generator=-1e-3"], "lr_generator = -0.001: must be a positive number"),
     ] {
         let r = behave(&args);
         let stderr = String::from_utf8_lossy(&r.stderr);
         assert_eq!(r.status.code(), Some(1), "{args:?}: {stderr}");
         assert!(stderr.contains(needle), "{args:?}: {stderr}");
         assert!(!stderr.contains("panicked"), "{stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+        assert!(!out.exists(), "{args:?}: nothing written");
     }
 }

@@ -78,6 +78,8 @@ pub struct CheckpointHeader {
 pub enum CheckpointError {
     #[error("{path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {what}; expected a checkpoint file (.ckpt)")]
+    NotAFile { path: PathBuf, what: &'static str },
     #[error("{path}: not a behave checkpoint")]
     Foreign { path: PathBuf },
     #[error("{path}: truncated checkpoint ({found} bytes, the header promises {expected})")]
@@ -156,9 +158,23 @@ pub fn save(path: &Path, mut header: CheckpointHeader, parts: Parts<'_>) -> Resu
     .map_err(|source| CheckpointError::Io { path: path.into(), source })
 }
 
+/// A checkpoint file's bytes; a folder or a missing file says what was expected.
+fn read_file(path: &Path) -> Result<Vec<u8>, CheckpointError> {
+    if path.is_dir() {
+        return Err(CheckpointError::NotAFile { path: path.into(), what: "is a folder" });
+    }
+    std::fs::read(path).map_err(|source| {
+        if source.kind() == std::io::ErrorKind::NotFound {
+            CheckpointError::NotAFile { path: path.into(), what: "no such file" }
+        } else {
+            CheckpointError::Io { path: path.into(), source }
+        }
+    })
+}
+
 /// Reads only the header (cheap: for listings and compatibility checks).
 pub fn read_header(path: &Path) -> Result<CheckpointHeader, CheckpointError> {
-    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.into(), source })?;
+    let bytes = read_file(path)?;
     parse(path, &bytes).map(|(h, _)| h)
 }
 
@@ -208,7 +224,7 @@ fn parse<'a>(path: &Path, bytes: &'a [u8]) -> Result<(CheckpointHeader, &'a [u8]
 /// Loads a checkpoint onto `device`. With `expect`, a checkpoint of another variant or of other
 /// sizes is refused with what differs.
 pub fn load(path: &Path, device: &Device, expect: Option<&ModelConfig>) -> Result<Checkpoint, CheckpointError> {
-    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.into(), source })?;
+    let bytes = read_file(path)?;
     let (header, body) = parse(path, &bytes)?;
     let code = ModelConfig::paper(header.model.variant);
     let mut differences = header.model.differences(&code);

@@ -155,6 +155,7 @@ pub fn run(job: TrainJob<'_>, stop: &AtomicBool, mut events: impl FnMut(JobEvent
         }
         Start::Continue { config } => (Trainer::new(model, config, device.clone()), false, None),
     };
+    trainer.config.validate().map_err(|e| anyhow::anyhow!("training setting {e}"))?;
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create folder", out.display()))?;
     let data = prepared.summary.clone();
     let run_info = serde_json::json!({

@@ -162,6 +162,50 @@ impl TrainConfig {
         TrainConfig { epochs: 24, lr_generator: 1e-3, lr_discriminator: 2e-4, lr_decay_to: 0.01, seed_noise: 0.1, ..TrainConfig::paper() }
     }
 
+    /// Checks that every setting is in its valid range; the error names the first that is not
+    /// (`batch_size = 0: must be at least 1`). Training refuses a configuration that fails this
+    /// before any work starts, wherever it came from (preset, file, `--set`, a sweep).
+    pub fn validate(&self) -> Result<(), String> {
+        let finite_in = |name: &str, v: f64, lo: f64, hi: f64, what: &str| -> Result<(), String> {
+            if v.is_finite() && v >= lo && v <= hi { Ok(()) } else { Err(format!("{name} = {v}: must be {what}")) }
+        };
+        let positive = |name: &str, v: f64| -> Result<(), String> {
+            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("{name} = {v}: must be a positive number")) }
+        };
+        if self.epochs == 0 {
+            return Err("epochs = 0: must be at least 1".into());
+        }
+        if self.batch_size == 0 {
+            return Err("batch_size = 0: must be at least 1".into());
+        }
+        positive("lr_generator", self.lr_generator)?;
+        positive("lr_discriminator", self.lr_discriminator)?;
+        finite_in("lr_decay_to", self.lr_decay_to, f64::MIN_POSITIVE, 1.0, "in (0, 1] (a fraction of the starting rate)")?;
+        finite_in("adam_beta1", self.adam_beta1 as f64, 0.0, 1.0 - f64::EPSILON, "in [0, 1)")?;
+        finite_in("adam_beta2", self.adam_beta2 as f64, 0.0, 1.0 - f64::EPSILON, "in [0, 1)")?;
+        positive("adam_epsilon", self.adam_epsilon as f64)?;
+        positive("clip_norm", self.clip_norm)?;
+        for (name, v) in [("teacher_forcing", self.teacher_forcing), ("rollout_seeds", self.rollout_seeds)] {
+            finite_in(name, v, 0.0, 1.0, "a probability in [0, 1]")?;
+        }
+        for (name, v) in [
+            ("seed_noise", self.seed_noise),
+            ("offset_noise", self.offset_noise),
+            ("mse_weight", self.mse_weight),
+            ("adversarial_weight", self.adversarial_weight),
+            ("discriminator_weight", self.discriminator_weight),
+        ] {
+            finite_in(name, v, 0.0, f64::MAX, "zero or positive")?;
+        }
+        if self.mse_weight == 0.0 && self.adversarial_weight == 0.0 {
+            return Err("mse_weight = 0 and adversarial_weight = 0: the generator would learn nothing".into());
+        }
+        if self.seed_lag > 14 {
+            return Err(format!("seed_lag = {}: must be at most 14 (the user window's 15 poses)", self.seed_lag));
+        }
+        Ok(())
+    }
+
     /// The factor on both learning rates at `position` (0 = the run's start, 1 = its end).
     pub fn lr_factor(&self, position: f64) -> f64 {
         let p = position.clamp(0.0, 1.0);
@@ -942,6 +986,31 @@ mod tests {
         let want_fake = -([0.0, 2.0, -3.0].iter().map(|&x| (1.0 - sig(x)).ln()).sum::<f64>()) / 3.0;
         assert!((real - want_real).abs() < 1e-5, "{real} {want_real}");
         assert!((fake - want_fake).abs() < 1e-5, "{fake} {want_fake}");
+    }
+
+    #[test]
+    fn every_preset_is_valid_and_nonsense_is_named() {
+        for p in [Preset::Paper, Preset::Quick, Preset::Tiny] {
+            TrainConfig::preset(p).validate().unwrap();
+        }
+        let q = TrainConfig::quick();
+        for (c, want) in [
+            (TrainConfig { batch_size: 0, ..q.clone() }, "batch_size = 0: must be at least 1"),
+            (TrainConfig { epochs: 0, ..q.clone() }, "epochs = 0"),
+            (TrainConfig { lr_generator: 0.0, ..q.clone() }, "lr_generator = 0: must be a positive number"),
+            (TrainConfig { lr_discriminator: f64::NAN, ..q.clone() }, "lr_discriminator = NaN"),
+            (TrainConfig { teacher_forcing: 1.5, ..q.clone() }, "teacher_forcing = 1.5: must be a probability in [0, 1]"),
+            (TrainConfig { rollout_seeds: -0.1, ..q.clone() }, "rollout_seeds = -0.1"),
+            (TrainConfig { adam_beta2: 1.0, ..q.clone() }, "adam_beta2 = 1: must be in [0, 1)"),
+            (TrainConfig { seed_noise: -1.0, ..q.clone() }, "seed_noise = -1"),
+            (TrainConfig { clip_norm: 0.0, ..q.clone() }, "clip_norm = 0"),
+            (TrainConfig { lr_decay_to: 0.0, ..q.clone() }, "lr_decay_to = 0"),
+            (TrainConfig { mse_weight: 0.0, adversarial_weight: 0.0, ..q.clone() }, "would learn nothing"),
+            (TrainConfig { seed_lag: 15, ..q.clone() }, "seed_lag = 15"),
+        ] {
+            let e = c.validate().unwrap_err();
+            assert!(e.contains(want), "{e}");
+        }
     }
 
     #[test]

@@ -133,7 +133,8 @@ pub fn check_settings(key: &str, table: &toml::Table) -> Result<(), String> {
         }
         let mut one = base.clone();
         one.insert(k.clone(), v.clone());
-        toml::Value::Table(one).try_into::<TrainConfig>().map_err(|e| format!("{key}.{k}: {}", e.message()))?;
+        let c = toml::Value::Table(one).try_into::<TrainConfig>().map_err(|e| format!("{key}.{k}: {}", e.message()))?;
+        c.validate().map_err(|e| format!("{key}.{k}: {e}"))?;
     }
     Ok(())
 }
@@ -301,6 +302,8 @@ mod tests {
             ("name = \"a b\"\n[grid]\nvariants = [\"full\"]\n", "name:"),
             ("[grid]\nvariants = []\n", "grid.variants: give at least one"),
             ("[grid]\nvariants = [\"full\"]\n[set]\nseed = 3\n", "set.seed: give seeds in grid.seeds"),
+            ("[grid]\nvariants = [\"full\"]\n[set]\nbatch_size = 0\n", "set.batch_size: batch_size = 0: must be at least 1"),
+            ("[grid]\nvariants = [\"full\"]\n[grid.settings]\nx = { teacher_forcing = 2.0 }\n", "grid.settings.x.teacher_forcing: teacher_forcing = 2: must be a probability"),
         ] {
             let e = read(text).unwrap_err();
             assert!(e.contains("s.toml: ") && e.contains(key), "{text:?}: {e}");

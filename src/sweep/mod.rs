@@ -136,6 +136,7 @@ pub fn expand(file: &SweepFile, dataset: &Dataset, extra: &toml::Table) -> Resul
                             name.push('-');
                             name.push_str(s);
                         }
+                        config.validate().map_err(|e| anyhow::anyhow!("{fname}: run {name}: {e}"))?;
                         runs.push(RunSpec {
                             index: runs.len(),
                             name,

@@ -117,11 +117,11 @@ fn bad_input_is_a_one_line_error() {
     fails_with(&["eval", "--checkpoint", truncated.to_str().unwrap()], "truncated checkpoint");
     fails_with(&["eval", "--scenarios", "A042"], "no samples");
     // One cause, once, and what was expected.
-    let o = behave(&["eval", "--checkpoint", dir.path().to_str().unwrap()]);
-    assert_eq!(String::from_utf8_lossy(&o.stderr).trim_end(), format!("error: {}: is a folder; expected a checkpoint file (.ckpt)", dir.path().display()));
+    let r = behave(&["eval", "--checkpoint", dir.path().to_str().unwrap()]);
+    assert_eq!(String::from_utf8_lossy(&r.stderr).trim_end(), format!("error: {}: is a folder; expected a checkpoint file (.ckpt)", dir.path().display()));
     let missing = dir.path().join("none.ckpt");
-    let o = behave(&["eval", "--checkpoint", missing.to_str().unwrap()]);
-    assert_eq!(String::from_utf8_lossy(&o.stderr).trim_end(), format!("error: {}: no such file; expected a checkpoint file (.ckpt)", missing.display()));
+    let r = behave(&["eval", "--checkpoint", missing.to_str().unwrap()]);
+    assert_eq!(String::from_utf8_lossy(&r.stderr).trim_end(), format!("error: {}: no such file; expected a checkpoint file (.ckpt)", missing.display()));
     let missing = dir.path().join("C001P001A005S001.joint");
     fails_with(&["generate", "--user", missing.to_str().unwrap(), "--out", o], "C001P001A005S001.joint");
     let not_report = dir.path().join("r.json");

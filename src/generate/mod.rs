@@ -12,6 +12,7 @@
 //! positions of the clamped angles, so that every variant is measured on what the robot would do.
 
 pub mod baselines;
+pub mod reach;
 
 use burn::tensor::{Device, Tensor, TensorData};
 

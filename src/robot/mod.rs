@@ -1,9 +1,11 @@
 //! The Pepper robot: its ten upper-body joint angles in NAOqi conventions, their limits and
 //! velocity limits (from the URDF), and the scaling the network works in.
 //!
-//! Kinematics — angles from a human skeleton and positions from angles — live in
-//! [`kinematics`].
+//! Kinematics — angles from a human skeleton and positions from angles, with the paper's link
+//! lengths — live in [`kinematics`]; the real robot's arms (URDF geometry, the right hand's
+//! inverse kinematics) in [`arm`].
 
+pub mod arm;
 pub mod kinematics;
 
 use std::fmt;

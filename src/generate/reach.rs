@@ -1,0 +1,284 @@
+//! Reach: the generated handshake retargeted to Pepper's own arm so that its hand meets the
+//! user's. The paper turns the human responder's arm *directions* into Pepper's angles, and
+//! Pepper's arm is much shorter than a human's, so a learned handshake ends tens of centimetres
+//! short of the hand it answers (docs/handshake.md). Reach closes that gap on top of the
+//! learned behaviour, step by step at 10 Hz as on the robot:
+//!
+//! 1. the *blend weight* says how far the generated behaviour is into a handshake reach — the
+//!    generated right arm is out in front while the left one is not (a hug, a blocked face and a
+//!    bow use both arms or none), and the user's hand is held out toward the robot, at a
+//!    handshake's height and within a step of it. It is 0 unless every part says so;
+//! 2. the inverse kinematics of the real arm ([`crate::robot::arm::reach_right`]) puts the
+//!    robot's hand at the user's (leaning in if the arm alone is short, at full extension toward
+//!    it when it is out of reach);
+//! 3. the command is the generated pose moved toward that solution by the weight, then
+//!    rate-limited to Pepper's joint velocities from the previous command (never a jump), inside
+//!    the joint limits.
+//!
+//! The network's own loop is untouched: it keeps feeding back what it generated, so reach never
+//! puts the learned model out of its distribution; it only changes what the robot is told.
+
+use glam::DVec3;
+
+use crate::data::format::KinectJoint;
+use crate::generate::Behaviour;
+use crate::render::scene::{FLOOR_Y, UserSkeleton};
+use crate::robot::arm::{self, ArmPoints};
+use crate::robot::kinematics::Side;
+use crate::robot::{ANGLES, PepperAngles, PepperJoint};
+
+/// Seconds per step of the closed loop (10 Hz).
+pub const STEP_S: f64 = 0.1;
+
+/// The user's hand as the robot sees it (its frame: x right, y up, z back, origin at its hip
+/// pitch joint), and how far it is held out from the user's body toward the robot.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UserHand {
+    pub position: DVec3,
+    /// Hand ahead of the user's spine toward the robot (metres).
+    pub held_out_m: f64,
+}
+
+impl UserHand {
+    /// The right hand (or wrist) of a tracked user skeleton, in the scene's frame (which is the
+    /// robot's: the front camera stands where the robot does).
+    pub fn from_skeleton(s: &UserSkeleton) -> Option<UserHand> {
+        let hand = s[KinectJoint::HandRight.index()].or(s[KinectJoint::WristRight.index()])?;
+        let spine = s[KinectJoint::SpineMid.index()].or(s[KinectJoint::SpineBase.index()])?;
+        let position = hand.as_dvec3();
+        let spine = spine.as_dvec3();
+        // Toward the robot (the origin), in the floor plane.
+        let toward = DVec3::new(-spine.x, 0.0, -spine.z).normalize_or_zero();
+        Some(UserHand { position, held_out_m: (position - spine).dot(toward) })
+    }
+
+    /// Height above the floor (metres).
+    pub fn height_m(&self) -> f64 {
+        self.position.y - FLOOR_Y as f64
+    }
+}
+
+/// Linear ramp from 0 at `lo` to 1 at `hi`.
+fn ramp(x: f64, lo: f64, hi: f64) -> f64 {
+    ((x - lo) / (hi - lo)).clamp(0.0, 1.0)
+}
+
+/// What the blend weight is made of, per step (all in [0, 1]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ReachCues {
+    /// The generated right hand out in front of its shoulder (share of the arm's reach).
+    pub right_arm_out: f64,
+    /// The generated right hand below its shoulder (a blocked face raises it to the face).
+    pub right_hand_low: f64,
+    /// The generated left arm out in front too (a two-armed gesture).
+    pub left_arm_out: f64,
+    /// The user's hand held out toward the robot.
+    pub user_offers: f64,
+    /// The user's hand at a handshake's height and within a step of the robot.
+    pub user_near: f64,
+}
+
+impl ReachCues {
+    pub fn weight(&self) -> f64 {
+        self.right_arm_out * self.right_hand_low * (1.0 - self.left_arm_out) * self.user_offers * self.user_near
+    }
+}
+
+/// How far a hand is ahead of its shoulder, as a share of the arm's reach (the arm alone: a
+/// bow's lean does not count).
+pub fn arm_out(a: &PepperAngles, side: Side) -> f64 {
+    let ArmPoints { shoulder, hand, .. } = arm::arm_points(0.0, &a.arm(side), side);
+    (shoulder.z - hand.z) / arm::max_reach_m()
+}
+
+/// The cues of one step.
+pub fn cues(generated: &PepperAngles, user: Option<&UserHand>) -> ReachCues {
+    // At rest the forearms point forward (≈ 0.4 of the reach); a handshake's right arm goes to
+    // 0.55–0.67, a hug's and a blocked face's arms both to ≈ 0.8, a handshake's left arm stays
+    // under 0.45 (measured on the embedded set, recorded and generated: docs/handshake.md).
+    let right_arm_out = ramp(arm_out(generated, Side::Right), 0.45, 0.53);
+    let left_arm_out = ramp(arm_out(generated, Side::Left), 0.55, 0.7);
+    // A handshake's hand stays 0.03–0.30 m below the shoulder; a blocking one rises above it.
+    let right = arm::arm_points(0.0, &generated.arm(Side::Right), Side::Right);
+    let right_hand_low = 1.0 - ramp(right.hand.y - right.shoulder.y, 0.0, 0.08);
+    let (user_offers, user_near) = match user {
+        Some(u) => {
+            let d = u.position.distance(arm::shoulder(0.0, Side::Right));
+            let height = u.height_m();
+            let near = ramp(height, 0.6, 0.7) * (1.0 - ramp(height, 1.4, 1.5)) * (1.0 - ramp(d, 0.9, 1.1));
+            (ramp(u.held_out_m, 0.08, 0.18), near)
+        }
+        None => (0.0, 0.0),
+    };
+    ReachCues { right_arm_out, right_hand_low, left_arm_out, user_offers, user_near }
+}
+
+/// One commanded step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReachStep {
+    /// What the robot is told (inside the limits, within the velocity limits of the last one).
+    pub angles: PepperAngles,
+    pub weight: f64,
+}
+
+/// The reach filter of one interaction: feed it each generated pose and the user's hand.
+#[derive(Clone, Debug, Default)]
+pub struct Reach {
+    last: Option<PepperAngles>,
+}
+
+impl Reach {
+    pub fn new() -> Reach {
+        Reach::default()
+    }
+
+    /// The command for a generated pose (clamped into the limits first, as every generated pose
+    /// is). The first command is the generated pose itself (the robot is where it is).
+    pub fn step(&mut self, generated: &PepperAngles, user: Option<&UserHand>) -> ReachStep {
+        let generated = generated.clamped();
+        let weight = cues(&generated, user).weight();
+        let mut wanted = generated;
+        if weight > 0.0 {
+            if let Some(u) = user {
+                // Warm start from the last command: consecutive steps are near each other.
+                let from = self.last.unwrap_or(generated);
+                let mut start = generated;
+                start.set_arm(Side::Right, from.arm(Side::Right));
+                let sol = arm::reach_right(u.position, &start);
+                let mut target = generated;
+                target.set(PepperJoint::HipPitch, sol.hip_pitch);
+                target.set_arm(Side::Right, sol.arm);
+                for j in [PepperJoint::HipPitch, PepperJoint::RShoulderPitch, PepperJoint::RShoulderRoll, PepperJoint::RElbowYaw, PepperJoint::RElbowRoll] {
+                    let (g, t) = (generated.get(j), target.get(j));
+                    wanted.set(j, g + weight * (t - g));
+                }
+            }
+        }
+        let angles = match self.last {
+            Some(last) => rate_limited(&last, &wanted),
+            None => wanted,
+        };
+        self.last = Some(angles);
+        ReachStep { angles, weight }
+    }
+}
+
+/// `wanted`, moved from `last` by no more than each joint's velocity limit allows in one step.
+/// Both are inside the limits, so every point between them is.
+pub fn rate_limited(last: &PepperAngles, wanted: &PepperAngles) -> PepperAngles {
+    let mut out = *wanted;
+    for j in PepperJoint::ALL {
+        let max = j.max_velocity() * STEP_S;
+        out.set(j, last.get(j) + (wanted.get(j) - last.get(j)).clamp(-max, max));
+    }
+    out
+}
+
+/// A whole behaviour with reach, frame by frame (`user[i]` is the user's hand at frame i), and
+/// the weight of each frame.
+pub fn apply(behaviour: &Behaviour, user: &[Option<UserHand>]) -> (Behaviour, Vec<f64>) {
+    let mut reach = Reach::new();
+    let (angles, weights): (Vec<PepperAngles>, Vec<f64>) = behaviour
+        .angles
+        .iter()
+        .enumerate()
+        .map(|(i, a)| {
+            let s = reach.step(a, user.get(i).copied().flatten().as_ref());
+            (s.angles, s.weight)
+        })
+        .unzip();
+    let mut out = Behaviour::from_raw_angles(angles);
+    // Whether the network's output had to be clamped stays what it was.
+    out.outside_limits.clone_from(&behaviour.outside_limits);
+    (out, weights)
+}
+
+/// The user's hand per frame of a user track.
+pub fn user_hands(user: &[Option<UserSkeleton>]) -> Vec<Option<UserHand>> {
+    user.iter().map(|s| s.as_ref().and_then(UserHand::from_skeleton)).collect()
+}
+
+/// Largest per-step change of each joint over a sequence of commands, as a share of its
+/// velocity limit (≤ 1 when the limits hold).
+pub fn velocity_use(angles: &[PepperAngles]) -> [f64; ANGLES] {
+    let mut out = [0.0f64; ANGLES];
+    for w in angles.windows(2) {
+        for j in PepperJoint::ALL {
+            let v = (w[1].get(j) - w[0].get(j)).abs() / STEP_S / j.max_velocity();
+            out[j.index()] = out[j.index()].max(v);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn offered(at: DVec3) -> UserHand {
+        UserHand { position: at, held_out_m: 0.45 }
+    }
+
+    /// A generated handshake: right forearm forward, left arm down.
+    fn handshake_pose() -> PepperAngles {
+        let mut a = PepperAngles::REST;
+        a.set(PepperJoint::RShoulderPitch, 0.5);
+        a.set(PepperJoint::RShoulderRoll, -0.2);
+        a.set(PepperJoint::RElbowYaw, 1.2);
+        a.set(PepperJoint::RElbowRoll, 0.4);
+        a
+    }
+
+    #[test]
+    fn reach_meets_a_hand_in_reach_and_keeps_to_the_velocity_limits() {
+        let hand = DVec3::new(0.2, 0.35, -0.30);
+        let mut reach = Reach::new();
+        let mut sent = vec![reach.step(&PepperAngles::REST, Some(&offered(hand))).angles];
+        for _ in 0..30 {
+            let s = reach.step(&handshake_pose(), Some(&offered(hand)));
+            assert!(s.angles.in_limits());
+            sent.push(s.angles);
+        }
+        assert!(velocity_use(&sent).iter().all(|&v| v <= 1.0 + 1e-9), "{:?}", velocity_use(&sent));
+        let gap = arm::right_hand(sent.last().unwrap()).distance(hand);
+        assert!(gap < 0.01, "gap {gap}");
+    }
+
+    #[test]
+    fn no_weight_without_an_offered_hand_or_with_both_arms_out() {
+        let pose = handshake_pose();
+        let hand = DVec3::new(0.2, 0.35, -0.35);
+        assert!(cues(&pose, Some(&offered(hand))).weight() > 0.99);
+        assert_eq!(cues(&pose, None).weight(), 0.0);
+        assert_eq!(cues(&pose, Some(&UserHand { position: hand, held_out_m: 0.05 })).weight(), 0.0);
+        let mut hug = pose;
+        hug.set_arm(Side::Left, ArmAnglesExt::mirror(&pose.arm(Side::Right)));
+        assert_eq!(cues(&hug, Some(&offered(hand))).weight(), 0.0);
+        assert_eq!(cues(&PepperAngles::REST, Some(&offered(hand))).weight(), 0.0);
+        // A weight of 0 leaves the generated pose as it was.
+        let mut reach = Reach::new();
+        reach.step(&PepperAngles::REST, None);
+        assert_eq!(reach.step(&PepperAngles::REST, Some(&offered(hand))).angles, PepperAngles::REST);
+    }
+
+    trait ArmAnglesExt {
+        fn mirror(&self) -> Self;
+    }
+    impl ArmAnglesExt for crate::robot::kinematics::ArmAngles {
+        fn mirror(&self) -> Self {
+            crate::robot::kinematics::ArmAngles { shoulder_pitch: self.shoulder_pitch, shoulder_roll: -self.shoulder_roll, elbow_yaw: -self.elbow_yaw, elbow_roll: -self.elbow_roll }
+        }
+    }
+
+    #[test]
+    fn rate_limiting_moves_at_most_the_velocity_limit_per_step() {
+        let a = PepperAngles::REST;
+        let mut b = a;
+        b.set(PepperJoint::RShoulderPitch, -1.5);
+        b.set(PepperJoint::HipPitch, -0.9);
+        let r = rate_limited(&a, &b);
+        assert!((r.get(PepperJoint::RShoulderPitch) - (1.58 - 0.734)).abs() < 1e-9);
+        assert!((r.get(PepperJoint::HipPitch) + 0.293).abs() < 1e-9);
+        assert_eq!(r.get(PepperJoint::HeadPitch), a.get(PepperJoint::HeadPitch));
+    }
+}

@@ -4,20 +4,27 @@
 //! Least-squares slope and Pearson r of robot wrist vs user hand, per axis, and the gap between
 //! the two hands.
 //!
+//! Three rows: the recorded responders (what the data teaches), the learned model alone, and
+//! the learned model with [`crate::generate::reach`] (its hand retargeted to the user's with
+//! Pepper's own arm).
+//!
 //! Frames: the robot stands at the origin of the responder's place, its torso (the hip pitch
 //! joint) [`TORSO_HEIGHT_M`] above the floor as drawn in the viewport; *lateral* is to the
-//! robot's right, *vertical* is height above the floor, both in metres.
+//! robot's right, *vertical* is height above the floor, both in metres. The robot's hand is
+//! where the real robot's would be ([`crate::robot::arm::right_hand`], the URDF's arm and
+//! gripper), for every row.
 
 use serde::Serialize;
 
 use crate::data::extraction::Features;
 use crate::data::synthetic::{self, scenes::HandshakeTarget};
 use crate::data::{SampleId, ScenarioId};
+use crate::generate::reach::{self, UserHand};
 use crate::generate::{self, Behaviour};
 use crate::metrics::key_pose;
 use crate::model::ModelConfig;
 use crate::model::network::Generator;
-use crate::robot::kinematics::PaperJoint;
+use crate::render::scene::UserSkeleton;
 
 /// The robot's torso above the floor (the viewport's floor sits this far below it).
 pub const TORSO_HEIGHT_M: f64 = -crate::render::scene::FLOOR_Y as f64;
@@ -33,11 +40,13 @@ pub struct SweepPoint {
     /// The user's hand target: lateral (to the robot's right) and height above the floor.
     pub target_lateral_m: f64,
     pub target_height_m: f64,
-    /// The robot's right wrist at its key pose, same axes.
+    /// The robot's right hand at its key pose, same axes.
     pub robot_lateral_m: f64,
     pub robot_height_m: f64,
-    /// Distance between the robot's right wrist and the user's hand target (3D).
+    /// Distance between the robot's right hand and the user's tracked right hand at that frame
+    /// (3D; the target where the hand is not tracked).
     pub gap_m: f64,
+    /// The frame read: the moment of the handshake ([`handshake_frame`]).
     pub key_frame: usize,
 }
 
@@ -83,41 +92,102 @@ pub fn grid(cols: usize, rows: usize) -> Vec<HandshakeTarget> {
         .collect()
 }
 
+/// One user of the sweep: the sample's features and the user as the robot sees them.
+pub struct SweepUser {
+    pub features: Features,
+    /// The user's right hand per 10 Hz frame (robot frame).
+    pub hands: Vec<Option<UserHand>>,
+}
+
 /// The handshake sample of `performer` reaching for each target (deterministic in `seed`).
-pub fn samples(targets: &[HandshakeTarget], seed: u64, performer: u16) -> Result<Vec<Features>, crate::data::extraction::ExtractError> {
+pub fn samples(targets: &[HandshakeTarget], seed: u64, performer: u16) -> Result<Vec<SweepUser>, crate::data::extraction::ExtractError> {
     targets
         .iter()
         .enumerate()
         .map(|(k, t)| {
             let id = SampleId { performer, scenario: ScenarioId(5), setup: k as u16 + 1 };
-            Features::extract(&synthetic::handshake_sample(seed, id, *t))
+            let (features, user) = user_of(seed, id, *t)?;
+            Ok(SweepUser { features, hands: reach::user_hands(&user) })
         })
         .collect()
 }
 
-/// Where a behaviour's right wrist is at its key pose: (lateral, height) and the 3D point in
-/// the responder's world (x to the robot's left, y up, z forward), and the key frame.
-fn wrist_at_key(b: &Behaviour) -> Option<(f64, f64, glam::DVec3, usize)> {
-    let k = key_pose(&b.positions).ok()?;
-    let w = b.positions[k].get(PaperJoint::RWrist);
+/// A handshake sample's features and its user at 10 Hz in the robot's frame, placed where the
+/// user really stood relative to the responder (not where the front camera beside it saw it:
+/// the robot's own sensor is at the robot) — the last tracked skeleton held over untracked
+/// frames.
+fn user_of(seed: u64, id: SampleId, target: HandshakeTarget) -> Result<(Features, Vec<Option<UserSkeleton>>), crate::data::extraction::ExtractError> {
+    let (sample, camera) = synthetic::handshake_sample_filmed(seed, id, target);
+    let f = Features::extract(&sample)?;
+    // World (responder at the origin facing +z, y up from the floor) → the robot's frame
+    // (x right, y up from the hip pitch joint, z back).
+    let track = crate::render::scene::placed_track(&sample.c001, crate::data::USER_SLOT, |p| {
+        let w = camera.to_world(p);
+        glam::Vec3::new(-w.x as f32, (w.y - TORSO_HEIGHT_M) as f32, -w.z as f32)
+    });
+    let mut last = None;
+    let user = (0..f.len())
+        .map(|i| {
+            if let Some(Some(s)) = track.get(i * crate::data::extraction::DOWNSAMPLE) {
+                last = Some(*s);
+            }
+            last
+        })
+        .collect();
+    Ok((f, user))
+}
+
+/// The moment of the handshake: the middle of the user's hold — of the frames where the user's
+/// tracked hand is within [`HOLD_M`] of its nearest approach to the target (so the user's
+/// hand is held out, not passing by on the way up). The same frame for every row. None where
+/// the hand is never tracked (the robot's key pose is read then).
+pub fn handshake_frame(user: &SweepUser, target: &HandshakeTarget) -> Option<usize> {
+    let t = glam::DVec3::new(target.right_m, target.height_m - TORSO_HEIGHT_M, -target.forward_m);
+    let d: Vec<(usize, f64)> = user.hands.iter().enumerate().filter_map(|(i, h)| h.map(|h| (i, h.position.distance(t)))).collect();
+    let nearest = d.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
+    let hold: Vec<usize> = d.iter().filter(|x| x.1 <= nearest + HOLD_M).map(|x| x.0).collect();
+    hold.get(hold.len() / 2).copied()
+}
+
+/// How close to its nearest approach the user's hand counts as held out (metres).
+pub const HOLD_M: f64 = 0.03;
+
+/// Where a behaviour's right hand is at frame `at` (its key pose when None): (lateral, height)
+/// and the 3D point in the responder's world (x to the robot's left, y up, z forward), and the
+/// frame.
+fn hand_at(b: &Behaviour, at: Option<usize>) -> Option<(f64, f64, glam::DVec3, usize)> {
+    let k = match at {
+        Some(k) => k.min(b.len().checked_sub(1)?),
+        None => key_pose(&b.positions).ok()?,
+    };
+    let w = crate::robot::arm::right_hand(&b.angles[k]);
     // Body frame (x right, y up, z back) → the world of the synthetic scene (robot faces +z).
     let world = glam::DVec3::new(-w.x, TORSO_HEIGHT_M + w.y, -w.z);
     Some((w.x, TORSO_HEIGHT_M + w.y, world, k))
 }
 
 /// Scores behaviours (one per target, in order).
-pub fn report(targets: &[HandshakeTarget], behaviours: &[Behaviour]) -> SweepReport {
+/// Scores behaviours (one per target and user, in order), each read at the moment of the
+/// handshake ([`handshake_frame`]).
+pub fn report(targets: &[HandshakeTarget], users: &[SweepUser], behaviours: &[Behaviour]) -> SweepReport {
     let points: Vec<SweepPoint> = targets
         .iter()
+        .zip(users)
         .zip(behaviours)
-        .filter_map(|(t, b)| {
-            let (lateral, height, world, key_frame) = wrist_at_key(b)?;
+        .filter_map(|((t, u), b)| {
+            let (lateral, height, world, key_frame) = hand_at(b, handshake_frame(u, t))?;
+            // The hands meet or not: the user's tracked hand then (the target where untracked).
+            let robot = crate::robot::arm::right_hand(&b.angles[key_frame]);
+            let gap_m = match u.hands.get(key_frame).copied().flatten() {
+                Some(h) => robot.distance(h.position),
+                None => world.distance(t.world()),
+            };
             Some(SweepPoint {
                 target_lateral_m: t.right_m,
                 target_height_m: t.height_m,
                 robot_lateral_m: lateral,
                 robot_height_m: height,
-                gap_m: world.distance(t.world()),
+                gap_m,
                 key_frame,
             })
         })
@@ -131,37 +201,45 @@ pub fn report(targets: &[HandshakeTarget], behaviours: &[Behaviour]) -> SweepRep
     SweepReport { lateral, vertical, gap_mean_m, gap_max_m, points }
 }
 
-/// The sweep with a generator: closed-loop generation of every target's sample.
-pub fn sweep(g: &Generator, config: &ModelConfig, features: &[Features], targets: &[HandshakeTarget], device: &burn::tensor::Device) -> SweepReport {
-    let refs: Vec<&Features> = features.iter().collect();
-    let behaviours = generate::generate(g, config, &refs, device, |_, _| {});
-    report(targets, &behaviours)
+/// The sweep's three rows.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SweepRows {
+    pub recorded: SweepReport,
+    pub learned: SweepReport,
+    pub reach: SweepReport,
+}
+
+/// The sweep with a generator: closed-loop generation of every target's sample, alone and
+/// with reach, beside the recorded responders.
+pub fn sweep(g: &Generator, config: &ModelConfig, users: &[SweepUser], targets: &[HandshakeTarget], device: &burn::tensor::Device) -> SweepRows {
+    let refs: Vec<&Features> = users.iter().map(|u| &u.features).collect();
+    let learned = generate::generate(g, config, &refs, device, |_, _| {});
+    let reached: Vec<Behaviour> = learned.iter().zip(users).map(|(b, u)| reach::apply(b, &u.hands).0).collect();
+    SweepRows { recorded: ground_truth(users, targets), learned: report(targets, users, &learned), reach: report(targets, users, &reached) }
 }
 
 /// The same statistics for the recorded responders (what the data teaches: a ceiling).
-pub fn ground_truth(features: &[Features], targets: &[HandshakeTarget]) -> SweepReport {
-    let behaviours: Vec<Behaviour> = features.iter().map(Behaviour::ground_truth).collect();
-    report(targets, &behaviours)
+pub fn ground_truth(users: &[SweepUser], targets: &[HandshakeTarget]) -> SweepReport {
+    let behaviours: Vec<Behaviour> = users.iter().map(|u| Behaviour::ground_truth(&u.features)).collect();
+    report(targets, users, &behaviours)
 }
 
-/// The sweep's chart: targets (grey) and reached wrist positions (orange), lateral × height,
-/// each pair joined.
-pub fn plot(path: &std::path::Path, model: &SweepReport, gt: Option<&SweepReport>, title: &str) -> Result<(), String> {
-    let mut series = vec![crate::plot::PairSeries {
-        name: "model".into(),
-        pairs: model.points.iter().map(|p| ((p.target_lateral_m, p.target_height_m), (p.robot_lateral_m, p.robot_height_m))).collect(),
-    }];
-    if let Some(gt) = gt {
-        series.push(crate::plot::PairSeries {
-            name: "ground truth".into(),
-            pairs: gt.points.iter().map(|p| ((p.target_lateral_m, p.target_height_m), (p.robot_lateral_m, p.robot_height_m))).collect(),
-        });
-    }
+/// The sweep's chart: each row's reached hand positions joined to their targets, lateral ×
+/// height.
+pub fn plot(path: &std::path::Path, rows: &SweepRows, title: &str) -> Result<(), String> {
+    let series: Vec<crate::plot::PairSeries> = [("recorded responders", &rows.recorded), ("learned", &rows.learned), ("learned + reach", &rows.reach)]
+        .into_iter()
+        .map(|(name, r)| crate::plot::PairSeries {
+            name: name.into(),
+            pairs: r.points.iter().map(|p| ((p.target_lateral_m, p.target_height_m), (p.robot_lateral_m, p.robot_height_m))).collect(),
+        })
+        .collect();
     crate::plot::pair_chart(path, title, "to the robot's right (m)", "height above the floor (m)", &series, (900, 720))
 }
 
 /// The live demonstration: a user reaching for a target that can move at any moment, and the
-/// robot's response generated one 10 Hz step at a time, as on a robot.
+/// robot's response generated one 10 Hz step at a time, as on a robot — the learned pose and,
+/// beside it, the command with reach (both kept, so the window can show either).
 pub struct LiveHandshake {
     pub seed: u64,
     pub performer: u16,
@@ -169,10 +247,14 @@ pub struct LiveHandshake {
     /// The user's motion toward the current target (and the recorded responder's reaction).
     pub features: Features,
     /// The user in the viewport's frame at 10 Hz.
-    pub user: Vec<Option<crate::render::scene::UserSkeleton>>,
+    pub user: Vec<Option<UserSkeleton>>,
     /// What the robot did so far, one pose per step (unclamped, as generated).
     pub generated: Vec<crate::robot::PepperAngles>,
+    /// The commands with reach, one per generated pose (inside the limits), and their weights.
+    pub reached: Vec<crate::robot::PepperAngles>,
+    pub reach_weight: Vec<f64>,
     stepper: generate::Stepper,
+    reach: reach::Reach,
     series: crate::data::windows::Series,
     /// Targets the user was sent to, with the frame from which each held.
     pub target_changes: Vec<(usize, HandshakeTarget)>,
@@ -191,21 +273,8 @@ pub fn preset(name: &str) -> Option<HandshakeTarget> {
     Some(HandshakeTarget { right_m, height_m, forward_m: FORWARD_M })
 }
 
-fn live_features(seed: u64, performer: u16, target: HandshakeTarget) -> Result<(Features, Vec<Option<crate::render::scene::UserSkeleton>>), crate::data::extraction::ExtractError> {
-    let id = SampleId { performer, scenario: ScenarioId(5), setup: 1 };
-    let sample = synthetic::handshake_sample(seed, id, target);
-    let f = Features::extract(&sample)?;
-    let track = crate::render::scene::user_track(&sample.c001, crate::data::USER_SLOT);
-    let mut last = None;
-    let user = (0..f.len())
-        .map(|i| {
-            if let Some(Some(s)) = track.get(i * crate::data::extraction::DOWNSAMPLE) {
-                last = Some(*s);
-            }
-            last
-        })
-        .collect();
-    Ok((f, user))
+fn live_features(seed: u64, performer: u16, target: HandshakeTarget) -> Result<(Features, Vec<Option<UserSkeleton>>), crate::data::extraction::ExtractError> {
+    user_of(seed, SampleId { performer, scenario: ScenarioId(5), setup: 1 }, target)
 }
 
 impl LiveHandshake {
@@ -214,7 +283,23 @@ impl LiveHandshake {
         let series = crate::data::windows::Series::new(&features, config.variant.user_encoding(), config.variant.robot_encoding());
         let stepper = generate::Stepper::new(config, series.robot_at(0));
         let first = features.robot.first().map(|a| a.clamped()).unwrap_or_default();
-        Ok(LiveHandshake { seed, performer, target, features, user, generated: vec![first], stepper, series, target_changes: vec![(0, target)] })
+        let mut reach = reach::Reach::new();
+        let hand = user.first().copied().flatten().as_ref().and_then(UserHand::from_skeleton);
+        let command = reach.step(&first, hand.as_ref());
+        Ok(LiveHandshake {
+            seed,
+            performer,
+            target,
+            features,
+            user,
+            generated: vec![first],
+            reached: vec![command.angles],
+            reach_weight: vec![command.weight],
+            stepper,
+            reach,
+            series,
+            target_changes: vec![(0, target)],
+        })
     }
 
     pub fn frames(&self) -> usize {
@@ -243,31 +328,41 @@ impl LiveHandshake {
         Ok(())
     }
 
-    /// Generates the next robot pose (false at the end of the user's motion).
+    /// Generates the next robot pose and its command with reach (false at the end of the
+    /// user's motion). Both see only the user up to now.
     pub fn step(&mut self, g: &crate::model::host::HostGenerator) -> bool {
         let t = self.generated.len() - 1;
         if t + 1 >= self.frames() {
             return false;
         }
         let next = self.stepper.step(g, self.series.user_at(t as isize));
+        let hand = self.user.get(t).copied().flatten().as_ref().and_then(UserHand::from_skeleton);
+        let command = self.reach.step(&next, hand.as_ref());
         self.generated.push(next);
+        self.reached.push(command.angles);
+        self.reach_weight.push(command.weight);
         true
     }
 
-    /// The robot's behaviour so far (clamped, with FK).
-    pub fn behaviour(&self) -> Behaviour {
-        Behaviour::from_raw_angles(self.generated.iter().copied())
+    /// The robot's behaviour so far (clamped, with FK): learned alone, or the commands with
+    /// reach.
+    pub fn behaviour(&self, with_reach: bool) -> Behaviour {
+        if with_reach {
+            Behaviour::from_raw_angles(self.reached.iter().copied())
+        } else {
+            Behaviour::from_raw_angles(self.generated.iter().copied())
+        }
     }
 
     /// Per generated frame: the distance between the user's right hand and the robot's right
-    /// wrist, both as the viewport places them (metres).
-    pub fn hand_gap(&self) -> Vec<f64> {
-        let b = self.behaviour();
-        b.positions
+    /// hand (where the real robot's would be), both as the viewport places them (metres).
+    pub fn hand_gap(&self, with_reach: bool) -> Vec<f64> {
+        let b = self.behaviour(with_reach);
+        b.angles
             .iter()
             .enumerate()
-            .map(|(i, p)| {
-                let w = p.get(PaperJoint::RWrist).as_vec3();
+            .map(|(i, a)| {
+                let w = crate::robot::arm::right_hand(a).as_vec3();
                 match self.user.get(i).copied().flatten().and_then(|s| crate::inspect::right_hand(&s)) {
                     Some(h) => h.distance(w) as f64,
                     None => f64::NAN,
@@ -276,12 +371,16 @@ impl LiveHandshake {
             .collect()
     }
 
-    /// The robot's right wrist per generated frame: (to its right, height above the floor).
-    pub fn robot_hand(&self) -> Vec<(f64, f64)> {
-        self.behaviour().positions.iter().map(|p| {
-            let w = p.get(PaperJoint::RWrist);
-            (w.x, TORSO_HEIGHT_M + w.y)
-        }).collect()
+    /// The robot's right hand per generated frame: (to its right, height above the floor).
+    pub fn robot_hand(&self, with_reach: bool) -> Vec<(f64, f64)> {
+        self.behaviour(with_reach)
+            .angles
+            .iter()
+            .map(|a| {
+                let w = crate::robot::arm::right_hand(a);
+                (w.x, TORSO_HEIGHT_M + w.y)
+            })
+            .collect()
     }
 }
 
@@ -326,7 +425,10 @@ mod tests {
         assert!(hand(&live.user) > hand(&before) + 0.2, "the user's hand now goes higher");
         while live.step(&g) {}
         assert_eq!(live.generated.len(), live.frames());
-        assert_eq!(live.hand_gap().len(), live.frames());
+        assert_eq!(live.hand_gap(false).len(), live.frames());
+        assert_eq!(live.reached.len(), live.frames());
+        let sent = live.behaviour(true).angles;
+        assert!(reach::velocity_use(&sent).iter().all(|&v| v <= 1.0 + 1e-9));
         assert_eq!(live.target_changes.len(), 2);
     }
 
@@ -344,6 +446,7 @@ mod tests {
     fn the_ground_truth_follows_the_hand_and_the_sweep_is_deterministic() {
         let targets = grid(3, 3);
         let f = samples(&targets, 1, 1).unwrap();
+        assert!(f.iter().all(|u| u.hands.len() == u.features.len()));
         let a = ground_truth(&f, &targets);
         let b = ground_truth(&samples(&targets, 1, 1).unwrap(), &targets);
         assert_eq!(a, b);

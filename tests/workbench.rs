@@ -204,9 +204,9 @@ fn live_handshake(h: &mut Harness<'static, Workbench>, preset: &str) -> (f32, f3
     wait_until(h, "the handshake to end", |w| w.handshake.live.is_some() && !w.handshake.running);
     let w = h.state();
     let live = w.handshake.live.as_ref().unwrap();
-    let b = live.behaviour();
+    let b = live.behaviour(w.handshake.reach);
     let k = behave::metrics::key_pose(&b.positions).unwrap();
-    let robot = b.positions[k].get(behave::robot::kinematics::PaperJoint::RWrist).y as f32;
+    let robot = behave::robot::arm::right_hand(&b.angles[k]).y as f32;
     // Where the user's hand went: its highest point (the handshake), not its end (arm down).
     let user = live.user.iter().flatten().filter_map(behave::inspect::right_hand).map(|p| p.y).fold(f32::MIN, f32::max);
     assert_eq!(w.current.as_ref().unwrap().name, "live handshake", "the viewport shows it");

@@ -41,6 +41,9 @@ pub struct HandshakePanel {
     pub target: HandshakeTarget,
     pub live: Option<LiveHandshake>,
     pub running: bool,
+    /// Show and measure the commands with reach (Pepper's arm meets the hand) instead of the
+    /// learned poses alone.
+    pub reach: bool,
     /// Seconds of playback not yet turned into steps.
     pending_s: f64,
     pub error: Option<String>,
@@ -48,7 +51,7 @@ pub struct HandshakePanel {
 
 impl Default for HandshakePanel {
     fn default() -> Self {
-        HandshakePanel { target: handshake::preset("middle").expect("a preset"), live: None, running: false, pending_s: 0.0, error: None }
+        HandshakePanel { target: handshake::preset("middle").expect("a preset"), live: None, running: false, reach: true, pending_s: 0.0, error: None }
     }
 }
 
@@ -111,6 +114,9 @@ impl HandshakePanel {
             moved |= ui.add(egui::Slider::new(&mut self.target.forward_m, 0.25..=0.7).text("distance (m)")).changed();
             ui.weak("(or drag the yellow handle in the view)");
             ui.separator();
+            ui.checkbox(&mut self.reach, "Reach").on_hover_text(
+                "Meet the user's hand with Pepper's own arm: the learned handshake, retargeted by the arm's inverse kinematics while it reaches (velocity-limited, as on the robot). Off: the learned poses alone.",
+            );
             let can = model.is_some();
             if ui.add_enabled(can, egui::Button::new(if self.live.is_some() { "Restart handshake" } else { "Start handshake" })).clicked() {
                 if let Some(m) = model {
@@ -137,16 +143,28 @@ impl HandshakePanel {
         };
         let h = (ui.available_height() - 4.0).max(110.0);
         let w = ui.available_width() / 2.0 - 6.0;
+        let learned = egui::Color32::from_rgb(245, 120, 30);
+        let reached = egui::Color32::from_rgb(40, 190, 120);
         ui.horizontal(|ui| {
-            Plot::new("hand gap").width(w).height(h).legend(Legend::default()).include_y(0.0).x_axis_label("s").y_axis_label("m").show(ui, |p| {
-                let pts: PlotPoints = live.hand_gap().iter().enumerate().filter(|(_, v)| v.is_finite()).map(|(i, v)| [i as f64 / 10.0, *v]).collect();
-                p.line(Line::new("distance between the hands", pts));
+            Plot::new("hand gap").width(w).height(h).legend(Legend::default()).include_y(0.0).x_axis_label("s").y_axis_label("distance between the hands (m)").show(ui, |p| {
+                for (name, with_reach, color) in [("learned", false, learned), ("learned + reach", true, reached)] {
+                    let pts: PlotPoints = live.hand_gap(with_reach).iter().enumerate().filter(|(_, v)| v.is_finite()).map(|(i, v)| [i as f64 / 10.0, *v]).collect();
+                    p.line(Line::new(name, pts).color(color));
+                }
             });
-            Plot::new("robot hand").width(w).height(h).legend(Legend::default()).x_axis_label("to the robot's right (m)").y_axis_label("height (m)").show(ui, |p| {
-                let pts: PlotPoints = live.robot_hand().iter().map(|(x, y)| [*x, *y]).collect();
-                p.line(Line::new("robot's right wrist", pts).color(egui::Color32::from_rgb(245, 120, 30)));
-                let targets: PlotPoints = live.target_changes.iter().map(|(_, t)| [t.right_m, t.height_m]).collect();
-                p.points(Points::new("user's hand target", targets).radius(5.0).color(egui::Color32::from_rgb(70, 130, 240)));
+            // Frame the targets as well as both paths (with a margin for the markers).
+            let targets: Vec<[f64; 2]> = live.target_changes.iter().map(|(_, t)| [t.right_m, t.height_m]).collect();
+            let paths = [live.robot_hand(false), live.robot_hand(true)];
+            let all = targets.iter().copied().chain(paths.iter().flatten().map(|&(x, y)| [x, y]));
+            let (lo, hi) = all.fold(([f64::MAX; 2], [f64::MIN; 2]), |(lo, hi), p| ([lo[0].min(p[0]), lo[1].min(p[1])], [hi[0].max(p[0]), hi[1].max(p[1])]));
+            let plot = Plot::new("robot hand").width(w).height(h).legend(Legend::default()).data_aspect(1.0).x_axis_label("to the robot's right (m)").y_axis_label("height (m)");
+            let plot = if lo[0] <= hi[0] { plot.include_x(lo[0] - 0.05).include_x(hi[0] + 0.05).include_y(lo[1] - 0.05).include_y(hi[1] + 0.05) } else { plot };
+            plot.show(ui, |p| {
+                for ((name, color), path) in [("robot's hand, learned", learned), ("robot's hand with reach", reached)].into_iter().zip(&paths) {
+                    let pts: PlotPoints = path.iter().map(|(x, y)| [*x, *y]).collect();
+                    p.line(Line::new(name, pts).color(color));
+                }
+                p.points(Points::new("user's hand target", PlotPoints::from(targets.clone())).radius(5.0).color(egui::Color32::from_rgb(70, 130, 240)));
             });
         });
     }

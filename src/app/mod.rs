@@ -317,7 +317,7 @@ impl Workbench {
         if self.current.as_ref().is_some_and(|c| c.index != LIVE) {
             self.browser_selection = self.current.as_ref().map(|c| c.index);
         }
-        let generated = live.behaviour();
+        let generated = live.behaviour(self.handshake.reach);
         let now = generated.len().saturating_sub(1);
         self.current = Some(Current {
             index: LIVE,

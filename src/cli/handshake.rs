@@ -23,7 +23,7 @@ pub struct SweepArgs {
     pub performer: u16,
     #[arg(long)]
     pub json: Option<PathBuf>,
-    /// Targets vs reached positions, for the model and the recorded responders.
+    /// Targets vs reached hand positions: recorded responders, learned, learned + reach.
     #[arg(long)]
     pub plot: Option<PathBuf>,
 }
@@ -42,17 +42,16 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
     let path = a.checkpoint.clone().unwrap_or_else(crate::model::checkpoint::bundled_path);
     let model = crate::inspect::LoadedModel::load(&path, &device)?;
     let targets = handshake::grid(a.grid.0, a.grid.1);
-    let features = handshake::samples(&targets, a.seed, a.performer)?;
+    let users = handshake::samples(&targets, a.seed, a.performer)?;
     let ck = &model.checkpoint;
-    let report = handshake::sweep(&ck.generator, &ck.header.model, &features, &targets, &device);
-    let gt = handshake::ground_truth(&features, &targets);
+    let rows = handshake::sweep(&ck.generator, &ck.header.model, &users, &targets, &device);
     let mut out = std::io::stdout().lock();
     writeln!(out, "handshake sweep, {} targets ({}×{}), {}", targets.len(), a.grid.0, a.grid.1, model.describe())?;
-    writeln!(out, "{:<16} {:>15} {:>9} {:>16} {:>10} {:>11} {:>10}", "", "lateral slope", "r", "vertical slope", "r", "gap mean m", "gap max m")?;
-    for (name, r) in [("model", &report), ("ground truth", &gt)] {
+    writeln!(out, "{:<20} {:>14} {:>7} {:>15} {:>7} {:>11} {:>10}", "", "lateral slope", "r", "vertical slope", "r", "gap mean m", "gap max m")?;
+    for (name, r) in [("recorded responders", &rows.recorded), ("learned", &rows.learned), ("learned + reach", &rows.reach)] {
         writeln!(
             out,
-            "{name:<16} {:>15.3} {:>9.3} {:>16.3} {:>10.3} {:>11.3} {:>10.3}",
+            "{name:<20} {:>14.3} {:>7.3} {:>15.3} {:>7.3} {:>11.3} {:>10.3}",
             r.lateral.slope, r.lateral.r, r.vertical.slope, r.vertical.r, r.gap_mean_m, r.gap_max_m
         )?;
     }
@@ -63,12 +62,14 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
             "seed": a.seed,
             "performer": a.performer,
             "forward_m": handshake::FORWARD_M,
-            "lateral": report.lateral,
-            "vertical": report.vertical,
-            "gap_mean_m": report.gap_mean_m,
-            "gap_max_m": report.gap_max_m,
-            "points": report.points,
-            "ground_truth": gt,
+            "hand": "the robot's right gripper as Pepper's URDF places it",
+            "lateral": rows.learned.lateral,
+            "vertical": rows.learned.vertical,
+            "gap_mean_m": rows.learned.gap_mean_m,
+            "gap_max_m": rows.learned.gap_max_m,
+            "points": rows.learned.points,
+            "ground_truth": rows.recorded,
+            "rows": rows,
         });
         crate::fsutil::write_atomically(p, |w| {
             serde_json::to_writer_pretty(&mut *w, &json).map_err(std::io::Error::other)?;
@@ -77,7 +78,7 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
         .with_context(|| format!("{}: cannot write", p.display()))?;
     }
     if let Some(p) = &a.plot {
-        handshake::plot(p, &report, Some(&gt), &format!("Handshake sweep: {}", model.describe())).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+        handshake::plot(p, &rows, &format!("Handshake sweep: {}", model.describe())).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
     }
     Ok(())
 }

@@ -13,7 +13,8 @@
 //!    it when it is out of reach);
 //! 3. the command is the generated pose moved toward that solution by the weight, then
 //!    rate-limited to Pepper's joint velocities from the previous command (never a jump), inside
-//!    the joint limits.
+//!    the joint limits. With a weight of 0 (and once the hand-back after a reach has caught up)
+//!    the command is exactly the generated pose: reach never alters a bow or a hug.
 //!
 //! The network's own loop is untouched: it keeps feeding back what it generated, so reach never
 //! puts the learned model out of its distribution; it only changes what the robot is told.
@@ -125,6 +126,8 @@ pub struct ReachStep {
 #[derive(Clone, Debug, Default)]
 pub struct Reach {
     last: Option<PepperAngles>,
+    /// The last command differed from the generated pose (reach was on, or is handing back).
+    engaged: bool,
 }
 
 impl Reach {
@@ -154,10 +157,13 @@ impl Reach {
                 }
             }
         }
+        // Outside a reach the command is the generated pose itself (the learned behaviour is not
+        // touched); a reach and the hand-back after it move at Pepper's joint velocities.
         let angles = match self.last {
-            Some(last) => rate_limited(&last, &wanted),
-            None => wanted,
+            Some(last) if weight > 0.0 || self.engaged => rate_limited(&last, &wanted),
+            _ => wanted,
         };
+        self.engaged = angles != generated;
         self.last = Some(angles);
         ReachStep { angles, weight }
     }

@@ -131,8 +131,22 @@ pub type UserSkeleton = [Option<Vec3>; JOINTS];
 /// the skeleton is then lifted so that its lowest tracked foot stands on the floor. A file
 /// from elsewhere is placed by the same rule: what a camera at the robot would see.
 pub fn user_track(file: &JointFile, slot: usize) -> Vec<Option<UserSkeleton>> {
-    let to_scene = |p: DVec3| Vec3::new(-p.x as f32, p.y as f32, -p.z as f32);
-    let bodies: Vec<Option<UserSkeleton>> = file
+    let bodies = placed_track(file, slot, |p| Vec3::new(-p.x as f32, p.y as f32, -p.z as f32));
+    // The floor under the user: the lowest foot over the recording (a foot of a person who
+    // sits or jumps is still near it most of the time).
+    let feet = bodies.iter().flatten().flat_map(|s| [s[KinectJoint::FootLeft.index()], s[KinectJoint::FootRight.index()]]).flatten();
+    let lowest = feet.map(|p| p.y).fold(f32::INFINITY, f32::min);
+    let lift = if lowest.is_finite() { FLOOR_Y - lowest } else { 0.0 };
+    bodies
+        .into_iter()
+        .map(|b| b.map(|s| s.map(|p| p.map(|p| p + Vec3::Y * lift))))
+        .collect()
+}
+
+/// A body slot of a file with every tracked joint placed in the scene by `to_scene` (camera
+/// space → scene), at every 30 Hz frame.
+pub fn placed_track(file: &JointFile, slot: usize, to_scene: impl Fn(DVec3) -> Vec3) -> Vec<Option<UserSkeleton>> {
+    file
         .frames
         .iter()
         .map(|f| {
@@ -145,15 +159,6 @@ pub fn user_track(file: &JointFile, slot: usize) -> Vec<Option<UserSkeleton>> {
                 s
             })
         })
-        .collect();
-    // The floor under the user: the lowest foot over the recording (a foot of a person who
-    // sits or jumps is still near it most of the time).
-    let feet = bodies.iter().flatten().flat_map(|s| [s[KinectJoint::FootLeft.index()], s[KinectJoint::FootRight.index()]]).flatten();
-    let lowest = feet.map(|p| p.y).fold(f32::INFINITY, f32::min);
-    let lift = if lowest.is_finite() { FLOOR_Y - lowest } else { 0.0 };
-    bodies
-        .into_iter()
-        .map(|b| b.map(|s| s.map(|p| p.map(|p| p + Vec3::Y * lift))))
         .collect()
 }
 

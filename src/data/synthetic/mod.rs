@@ -99,18 +99,38 @@ pub fn generate(seed: u64, id: SampleId) -> Result<Sample, UnsupportedScenario> 
     let mut rng = sample_rng(seed, id);
     // Skip the draws the scene made: the filming uses its own stream.
     let mut film = Rng::derive(rng.next_u64(), &[0xF11A]);
-    Ok(film_scene(&scene, id, &mut film))
+    Ok(film_scene(&scene, id, &mut film).0)
 }
 
 /// A sample of the handshake scenario with the initiator's hand going to `target` — the
 /// parametric "lift arm to shake hands" user, for demonstrations and sweeps.
 pub fn handshake_sample(seed: u64, id: SampleId, target: HandshakeTarget) -> Sample {
+    handshake_sample_filmed(seed, id, target).0
+}
+
+/// [`handshake_sample`] and where its front camera (C001) stood: the sample's user can then be
+/// placed exactly where it was relative to the responder, as the responder's own sensor would
+/// see it (C001 stands beside the responder, so its view is shifted and turned).
+pub fn handshake_sample_filmed(seed: u64, id: SampleId, target: HandshakeTarget) -> (Sample, FrontCamera) {
     let (init, resp) = cast(seed, id.performer);
     let mut rng = sample_rng(seed, id);
     let duration = rng.normal_clamped(5.0, 0.6, 2.0);
     let scene = scenes::handshake(init, resp, duration, target, &mut rng);
     let mut film = Rng::derive(rng.next_u64(), &[0xF11A]);
-    film_scene(&scene, id, &mut film)
+    let (sample, cams) = film_scene(&scene, id, &mut film);
+    (sample, FrontCamera(cams[0]))
+}
+
+/// The pose of a sample's C001 camera in the synthetic world (the responder stands at the
+/// origin facing +z, y up from the floor).
+#[derive(Clone, Copy, Debug)]
+pub struct FrontCamera(Kinect);
+
+impl FrontCamera {
+    /// A point C001 measured (its camera space) in the world.
+    pub fn to_world(&self, camera: DVec3) -> DVec3 {
+        self.0.rotation.transpose() * camera + self.0.position
+    }
 }
 
 /// A Kinect v2 camera: position and axes in the world (rows: x = the sensor's left, y = up,
@@ -239,7 +259,7 @@ fn observe(cam: &Kinect, joints: &[DVec3; JOINTS], noise: &Noise, rng: &mut Rng)
     Box::new(Body { body_type: Some("body".into()), joints: out })
 }
 
-fn film_scene(scene: &Scene, id: SampleId, rng: &mut Rng) -> Sample {
+fn film_scene(scene: &Scene, id: SampleId, rng: &mut Rng) -> (Sample, [Kinect; 3]) {
     let frames = (scene.duration_s * SOURCE_HZ as f64).round().max(2.0) as usize;
     let (init_mid, _) = (scene.poses)(scene.duration_s * 0.5);
     let cams = cameras(rng, init_mid.root);
@@ -267,13 +287,14 @@ fn film_scene(scene: &Scene, id: SampleId, rng: &mut Rng) -> Sample {
         }
     }
     let [c001, c002, c003] = files;
-    Sample {
+    let sample = Sample {
         id,
         c001,
         c002,
         c003: Some(c003),
         sources: Camera::ALL.map(|c| format!("embedded:{}", c.file_name(id))),
-    }
+    };
+    (sample, cams)
 }
 
 /// Generates every sample of `config`, in order, handing each to `sink` as soon as it exists

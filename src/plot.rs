@@ -216,7 +216,7 @@ pub fn pair_chart(path: &Path, title: &str, x_label: &str, y_label: &str, series
             chart
                 .draw_series(s.pairs.iter().map(|(_, r)| Circle::new(*r, 5, c.filled())))
                 .map_err(draw_err)?
-                .label(format!("robot's right wrist: {}", s.name))
+                .label(format!("robot's right hand: {}", s.name))
                 .legend(move |(x, y)| Circle::new((x + 10, y), 5, c.filled()));
         }
         chart

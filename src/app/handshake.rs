@@ -157,7 +157,7 @@ impl HandshakePanel {
             let paths = [live.robot_hand(false), live.robot_hand(true)];
             let all = targets.iter().copied().chain(paths.iter().flatten().map(|&(x, y)| [x, y]));
             let (lo, hi) = all.fold(([f64::MAX; 2], [f64::MIN; 2]), |(lo, hi), p| ([lo[0].min(p[0]), lo[1].min(p[1])], [hi[0].max(p[0]), hi[1].max(p[1])]));
-            let plot = Plot::new("robot hand").width(w).height(h).legend(Legend::default()).data_aspect(1.0).x_axis_label("to the robot's right (m)").y_axis_label("height (m)");
+            let plot = Plot::new("robot hand").width(w).height(h).legend(Legend::default()).x_axis_label("to the robot's right (m)").y_axis_label("height (m)");
             let plot = if lo[0] <= hi[0] { plot.include_x(lo[0] - 0.05).include_x(hi[0] + 0.05).include_y(lo[1] - 0.05).include_y(hi[1] + 0.05) } else { plot };
             plot.show(ui, |p| {
                 for ((name, color), path) in [("robot's hand, learned", learned), ("robot's hand with reach", reached)].into_iter().zip(&paths) {

@@ -15,7 +15,7 @@
 
 use glam::{DMat3, DVec3};
 
-use super::kinematics::{ArmAngles, PaperJoint, Side, UpperBody};
+use super::kinematics::{ArmAngles, Side};
 use super::{PepperAngles, PepperJoint};
 
 /// The torso link's origin above the hip pitch joint (HipRoll 0.139 m + HipPitch 0.079 m).
@@ -29,10 +29,6 @@ const ELBOW_FRAME_PITCH: f64 = -0.157079;
 /// Elbow → wrist (RWristYaw) and wrist → gripper, along the forearm.
 const FOREARM_M: f64 = 0.15;
 const GRIPPER_M: f64 = 0.025;
-/// The neck (HeadYaw joint) from the torso origin, and the head's centre above the neck
-/// (for drawing; the head link's mesh centre, approximately).
-const NECK: DVec3 = DVec3::new(-0.038, 0.0, 0.1699);
-const HEAD_CENTRE_M: f64 = 0.11;
 
 /// NAOqi axes (X forward, Y left, Z up) → body frame (x right, y up, z back).
 fn from_naoqi(n: DVec3) -> DVec3 {
@@ -90,34 +86,6 @@ pub fn max_reach_m() -> f64 {
     let straight = ArmAngles { shoulder_pitch: 0.0, shoulder_roll: 0.0, elbow_yaw: 0.0, elbow_roll: PepperJoint::RElbowRoll.limits().0 };
     let p = arm_points(0.0, &straight, Side::Right);
     p.hand.distance(p.shoulder)
-}
-
-/// The robot's body as the URDF places it (for drawing): torso, neck, head centre, shoulders,
-/// elbows and hands, in the layout of [`UpperBody`] (the hands where the wrists are there).
-pub fn pepper_body(angles: &PepperAngles) -> UpperBody {
-    let hip = angles.get(PepperJoint::HipPitch);
-    let trunk = lean(hip);
-    let neck_n = DVec3::Z * TORSO_ABOVE_HIP_PITCH_M + NECK;
-    let head_dir = trunk * DMat3::from_rotation_y(angles.get(PepperJoint::HeadPitch)) * DVec3::Z;
-    let neck = from_naoqi(trunk * neck_n);
-    let head = neck + from_naoqi(head_dir) * HEAD_CENTRE_M;
-    let l = arm_points(hip, &angles.arm(Side::Left), Side::Left);
-    let r = arm_points(hip, &angles.arm(Side::Right), Side::Right);
-    let mut out = UpperBody([DVec3::ZERO; 9]);
-    for (j, p) in [
-        (PaperJoint::Torso, DVec3::ZERO),
-        (PaperJoint::SpineShoulder, neck),
-        (PaperJoint::Head, head),
-        (PaperJoint::LShoulder, l.shoulder),
-        (PaperJoint::LElbow, l.elbow),
-        (PaperJoint::LWrist, l.hand),
-        (PaperJoint::RShoulder, r.shoulder),
-        (PaperJoint::RElbow, r.elbow),
-        (PaperJoint::RWrist, r.hand),
-    ] {
-        out.0[j as usize] = p;
-    }
-    out
 }
 
 /// What the inverse kinematics found.
@@ -375,15 +343,5 @@ mod tests {
             assert!(extension > 0.99, "{target}: extension {extension}");
             assert!(angle < 0.05, "{target}: {angle} rad off the line");
         }
-    }
-
-    #[test]
-    fn the_drawn_body_has_the_urdf_hands() {
-        let mut a = PepperAngles::REST;
-        a.set(PepperJoint::RShoulderPitch, 0.3);
-        a.set(PepperJoint::HipPitch, -0.2);
-        let body = pepper_body(&a);
-        assert!((body.get(PaperJoint::RWrist) - right_hand(&a)).length() < 1e-12);
-        assert!(body.get(PaperJoint::Head).y > body.get(PaperJoint::SpineShoulder).y);
     }
 }

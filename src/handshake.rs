@@ -427,8 +427,13 @@ mod tests {
         assert_eq!(live.generated.len(), live.frames());
         assert_eq!(live.hand_gap(false).len(), live.frames());
         assert_eq!(live.reached.len(), live.frames());
-        let sent = live.behaviour(true).angles;
-        assert!(reach::velocity_use(&sent).iter().all(|&v| v <= 1.0 + 1e-9));
+        // Where reach changed the command, it moved within the velocity limits (an untrained
+        // network's own poses may jump: outside a reach the command is the generated pose).
+        for i in 1..live.reached.len() {
+            if live.reached[i] != live.generated[i].clamped() {
+                assert!(reach::velocity_use(&live.reached[i - 1..=i]).iter().all(|&v| v <= 1.0 + 1e-9), "step {i}");
+            }
+        }
         assert_eq!(live.target_changes.len(), 2);
     }
 

@@ -137,19 +137,23 @@ fn user_of(seed: u64, id: SampleId, target: HandshakeTarget) -> Result<(Features
     Ok((f, user))
 }
 
-/// The moment of the handshake: the middle of the user's hold — of the frames where the user's
-/// tracked hand is within [`HOLD_M`] of its nearest approach to the target (so the user's
-/// hand is held out, not passing by on the way up). The same frame for every row. None where
-/// the hand is never tracked (the robot's key pose is read then).
-pub fn handshake_frame(user: &SweepUser, target: &HandshakeTarget) -> Option<usize> {
+/// The moment of the handshake: the middle of the user's hold. Of the frames where the user's
+/// hand is held out toward the robot (within [`OUT_M`] of its farthest: not the way up), those
+/// within [`HOLD_M`] of its nearest approach to the target; the middle one. The same frame for
+/// every row. None where the hand is never tracked (the robot's key pose is read then).
+pub fn handshake_frame(hands: &[Option<UserHand>], target: &HandshakeTarget) -> Option<usize> {
     let t = glam::DVec3::new(target.right_m, target.height_m - TORSO_HEIGHT_M, -target.forward_m);
-    let d: Vec<(usize, f64)> = user.hands.iter().enumerate().filter_map(|(i, h)| h.map(|h| (i, h.position.distance(t)))).collect();
-    let nearest = d.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
-    let hold: Vec<usize> = d.iter().filter(|x| x.1 <= nearest + HOLD_M).map(|x| x.0).collect();
+    let hands: Vec<(usize, UserHand)> = hands.iter().enumerate().filter_map(|(i, h)| h.map(|h| (i, h))).collect();
+    let farthest = hands.iter().map(|x| x.1.held_out_m).fold(f64::NEG_INFINITY, f64::max);
+    let out: Vec<(usize, f64)> = hands.iter().filter(|x| x.1.held_out_m >= farthest - OUT_M).map(|x| (x.0, x.1.position.distance(t))).collect();
+    let nearest = out.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
+    let hold: Vec<usize> = out.iter().filter(|x| x.1 <= nearest + HOLD_M).map(|x| x.0).collect();
     hold.get(hold.len() / 2).copied()
 }
 
-/// How close to its nearest approach the user's hand counts as held out (metres).
+/// How far short of its farthest the user's hand still counts as held out (metres).
+pub const OUT_M: f64 = 0.10;
+/// How close to its nearest approach to the target the held-out hand counts as holding.
 pub const HOLD_M: f64 = 0.03;
 
 /// Where a behaviour's right hand is at frame `at` (its key pose when None): (lateral, height)
@@ -175,7 +179,7 @@ pub fn report(targets: &[HandshakeTarget], users: &[SweepUser], behaviours: &[Be
         .zip(users)
         .zip(behaviours)
         .filter_map(|((t, u), b)| {
-            let (lateral, height, world, key_frame) = hand_at(b, handshake_frame(u, t))?;
+            let (lateral, height, world, key_frame) = hand_at(b, handshake_frame(&u.hands, t))?;
             // The hands meet or not: the user's tracked hand then (the target where untracked).
             let robot = crate::robot::arm::right_hand(&b.angles[key_frame]);
             let gap_m = match u.hands.get(key_frame).copied().flatten() {
@@ -371,6 +375,12 @@ impl LiveHandshake {
             .collect()
     }
 
+    /// The moment of the handshake so far ([`handshake_frame`] toward the current target).
+    pub fn handshake_frame(&self) -> Option<usize> {
+        let n = self.generated.len().min(self.user.len());
+        handshake_frame(&reach::user_hands(&self.user[..n]), &self.target)
+    }
+
     /// The robot's right hand per generated frame: (to its right, height above the floor).
     pub fn robot_hand(&self, with_reach: bool) -> Vec<(f64, f64)> {
         self.behaviour(with_reach)
@@ -435,6 +445,7 @@ mod tests {
             }
         }
         assert_eq!(live.target_changes.len(), 2);
+        assert!(live.handshake_frame().is_some_and(|f| f < live.frames()));
     }
 
     #[test]

@@ -204,8 +204,9 @@ fn live_handshake(h: &mut Harness<'static, Workbench>, preset: &str) -> (f32, f3
     wait_until(h, "the handshake to end", |w| w.handshake.live.is_some() && !w.handshake.running);
     let w = h.state();
     let live = w.handshake.live.as_ref().unwrap();
+    // The robot's hand (where the real robot's would be) at the moment of the handshake.
     let b = live.behaviour(w.handshake.reach);
-    let k = behave::metrics::key_pose(&b.positions).unwrap();
+    let k = live.handshake_frame().unwrap();
     let robot = behave::robot::arm::right_hand(&b.angles[k]).y as f32;
     // Where the user's hand went: its highest point (the handshake), not its end (arm down).
     let user = live.user.iter().flatten().filter_map(behave::inspect::right_hand).map(|p| p.y).fold(f32::MIN, f32::max);
@@ -218,8 +219,19 @@ fn the_live_handshake_follows_a_preset_up_and_down() {
     let (mut h, _notes) = harness(Vec::new());
     h.get_by_label("Handshake").click();
     h.run_steps(1);
+    // With reach (the default): the robot's hand goes up by at least 80 % of the target's move.
+    assert!(h.state().handshake.reach, "reach is on by default");
     let (robot_low, user_low) = live_handshake(&mut h, "Low");
     let (robot_high, user_high) = live_handshake(&mut h, "High");
     assert!(user_high > user_low + 0.2, "the user's hand goes where the preset says: {user_low} → {user_high}");
-    assert!(robot_high > robot_low + 0.01, "the robot's wrist follows: {robot_low} → {robot_high}");
+    let target_move = (behave::handshake::preset("high").unwrap().height_m - behave::handshake::preset("low").unwrap().height_m) as f32;
+    assert!(robot_high - robot_low >= 0.8 * target_move, "with reach the robot's hand follows: {robot_low} → {robot_high} for a target move of {target_move}");
+    // The learned poses alone (the box off) follow too, less far.
+    h.get_by_label("Reach").click();
+    h.run_steps(1);
+    assert!(!h.state().handshake.reach);
+    let (learned_low, _) = live_handshake(&mut h, "Low");
+    let (learned_high, _) = live_handshake(&mut h, "High");
+    assert!(learned_high > learned_low + 0.01, "the learned hand follows: {learned_low} → {learned_high}");
+    assert!(robot_high - robot_low > learned_high - learned_low, "reach follows further than the learned poses");
 }

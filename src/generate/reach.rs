@@ -67,11 +67,11 @@ fn ramp(x: f64, lo: f64, hi: f64) -> f64 {
 /// What the blend weight is made of, per step (all in [0, 1]).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ReachCues {
-    /// The generated right hand out in front of its shoulder (share of the arm's reach).
+    /// The generated right hand moved away from its rest position.
     pub right_arm_out: f64,
     /// The generated right hand below its shoulder (a blocked face raises it to the face).
     pub right_hand_low: f64,
-    /// The generated left arm out in front too (a two-armed gesture).
+    /// The generated left hand moved about as far as the right (a two-armed gesture: a hug).
     pub left_arm_out: f64,
     /// The user's hand held out toward the robot.
     pub user_offers: f64,
@@ -85,23 +85,25 @@ impl ReachCues {
     }
 }
 
-/// How far a hand is ahead of its shoulder, as a share of the arm's reach (the arm alone: a
-/// bow's lean does not count).
+/// How far a hand has moved from where it hangs at rest, as a share of the arm's reach (the
+/// arm alone: a bow's lean does not count).
 pub fn arm_out(a: &PepperAngles, side: Side) -> f64 {
-    let ArmPoints { shoulder, hand, .. } = arm::arm_points(0.0, &a.arm(side), side);
-    (shoulder.z - hand.z) / arm::max_reach_m()
+    let rest = arm::arm_points(0.0, &PepperAngles::REST.arm(side), side).hand;
+    arm::arm_points(0.0, &a.arm(side), side).hand.distance(rest) / arm::max_reach_m()
 }
 
 /// The cues of one step.
 pub fn cues(generated: &PepperAngles, user: Option<&UserHand>) -> ReachCues {
-    // At rest the forearms point forward (≈ 0.4 of the reach); a handshake's right arm goes to
-    // 0.55–0.67, a hug's and a blocked face's arms both to ≈ 0.8, a handshake's left arm stays
-    // under 0.45 (measured on the embedded set, recorded and generated: docs/handshake.md).
-    let right_arm_out = ramp(arm_out(generated, Side::Right), 0.45, 0.53);
-    let left_arm_out = ramp(arm_out(generated, Side::Left), 0.55, 0.7);
-    // A handshake's hand stays 0.03–0.30 m below the shoulder; a blocking one rises above it.
-    let right = arm::arm_points(0.0, &generated.arm(Side::Right), Side::Right);
-    let right_hand_low = 1.0 - ramp(right.hand.y - right.shoulder.y, 0.0, 0.08);
+    // A bow's or a stare's hands move at most 0.39 of the reach from rest; a handshake's right
+    // hand 0.5–1.3 with the left one far behind it; a hug and a blocked face move both alike
+    // (measured on the embedded set, recorded and generated, and the sweep: docs/handshake.md).
+    let (right, left) = (arm_out(generated, Side::Right), arm_out(generated, Side::Left));
+    let right_arm_out = ramp(right, 0.42, 0.5);
+    let left_arm_out = 1.0 - ramp(right - left, 0.15, 0.25);
+    // A handshake's hand stays below the shoulder or a little above it for a high hand; a
+    // blocking one rises to the face.
+    let ArmPoints { shoulder, hand, .. } = arm::arm_points(0.0, &generated.arm(Side::Right), Side::Right);
+    let right_hand_low = 1.0 - ramp(hand.y - shoulder.y, 0.08, 0.16);
     let (user_offers, user_near) = match user {
         Some(u) => {
             let d = u.position.distance(arm::shoulder(0.0, Side::Right));

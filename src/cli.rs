@@ -135,6 +135,11 @@ and nearest-neighbour (fitted on the training split) are scored the same way. Th
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Score the model's behaviours with reach (their hand retargeted to the user's during a
+        /// handshake reach; docs/handshake.md). Off by default: the paper's metrics are of the
+        /// learned model.
+        #[arg(long)]
+        reach: bool,
     },
     /// Compare checkpoints: the paper's variant comparison (Fig. 7) and single- vs multi-behaviour
     /// training (Table 3), as markdown tables and PNG charts.
@@ -355,9 +360,9 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Bench { render: true, iters, json, .. } => view::bench_render(iters.max(10), [1280, 720], json),
         Command::Bench { backend, iters, json, .. } => bench(backend, iters, json),
         Command::Generate { checkpoint, sample, data, user, out, backend } => generate(checkpoint, sample, data, user, &out, backend),
-        Command::Eval { checkpoint, data, split, scenarios, baseline, no_baselines, json, csv, markdown, backend, quiet } => {
+        Command::Eval { checkpoint, data, split, scenarios, baseline, no_baselines, json, csv, markdown, backend, quiet, reach } => {
             let baselines = if no_baselines { Vec::new() } else if baseline.is_empty() { Baseline::ALL.to_vec() } else { baseline };
-            let opts = EvalArgs { checkpoint, data, split, scenarios, baselines, json, csv, markdown, backend, quiet };
+            let opts = EvalArgs { checkpoint, data, split, scenarios, baselines, json, csv, markdown, backend, quiet, reach };
             eval(opts)
         }
         Command::Compare { inputs, data, split, out, logs, backend, quiet } => compare(CompareArgs { inputs, data, split, out, logs, backend, quiet }),
@@ -695,6 +700,7 @@ struct EvalArgs {
     markdown: bool,
     backend: Backend,
     quiet: bool,
+    reach: bool,
 }
 
 fn eval(a: EvalArgs) -> Result<()> {
@@ -705,7 +711,7 @@ fn eval(a: EvalArgs) -> Result<()> {
     for w in &dataset.warnings {
         eprintln!("{w}");
     }
-    let req = EvalRequest { dataset: &dataset, split: a.split, scenarios: a.scenarios.clone(), baselines: a.baselines.clone() };
+    let req = EvalRequest { dataset: &dataset, split: a.split, scenarios: a.scenarios.clone(), baselines: a.baselines.clone(), reach: a.reach };
     if crate::eval::select(&req).is_empty() {
         bail!("{}: no samples in the {} split{}", dataset.describe(), a.split.name(), if a.scenarios.is_empty() { String::new() } else { " of the chosen scenarios".into() });
     }
@@ -781,7 +787,7 @@ fn compare(a: CompareArgs) -> Result<()> {
             let trained: Vec<ScenarioId> = ck.header.data.scenarios.iter().filter_map(|s| s.parse().ok()).collect();
             let present: Vec<ScenarioId> = trained.iter().copied().filter(|s| dataset.samples.iter().any(|d| d.id.scenario == *s)).collect();
             let scenarios = if !present.is_empty() && present.len() == trained.len() { present } else { Vec::new() };
-            let req = EvalRequest { dataset, split: a.split, scenarios, baselines: Baseline::ALL.to_vec() };
+            let req = EvalRequest { dataset, split: a.split, scenarios, baselines: Baseline::ALL.to_vec(), reach: false };
             if !a.quiet {
                 eprintln!("evaluating {} …", input.display());
             }

@@ -53,6 +53,9 @@ pub struct EvalRequest<'a> {
     /// Only these scenarios (all when empty).
     pub scenarios: Vec<ScenarioId>,
     pub baselines: Vec<Baseline>,
+    /// Score the model's behaviours with reach ([`crate::generate::reach`]): each is retargeted
+    /// step by step to the user's tracked hand, read from the sample's front view.
+    pub reach: bool,
 }
 
 /// Where an evaluation is.
@@ -123,6 +126,9 @@ pub struct Report {
     pub warnings: Vec<String>,
     /// Wall time of the evaluation (s).
     pub seconds: f64,
+    /// The model's behaviours were scored with reach (`behave eval --reach`).
+    #[serde(default)]
+    pub reach: bool,
 }
 
 /// One evaluated sample with its behaviours (what the workbench draws).
@@ -190,7 +196,15 @@ pub fn evaluate(
         .collect();
     let features: Vec<&Features> = scorable.iter().map(|&(i, _)| &req.dataset.samples[i].features).collect();
     let total = features.len();
-    let generated = generate::generate(generator, model, &features, device, |done, total| progress(Stage::Generating { done, total }));
+    let mut generated = generate::generate(generator, model, &features, device, |done, total| progress(Stage::Generating { done, total }));
+    if req.reach {
+        for ((&(index, _), f), b) in scorable.iter().zip(&features).zip(generated.iter_mut()) {
+            match crate::inspect::user_frames(req.dataset, index, f.len()) {
+                Ok(user) => *b = generate::reach::apply(b, &generate::reach::user_hands(&user)).0,
+                Err(e) => warnings.push(format!("{}: scored without reach: its user cannot be read: {e}", f.id)),
+            }
+        }
+    }
     let fitted = (!req.baselines.is_empty()).then(|| Baselines::fit(&training_features(req)));
     let mut results = Vec::with_capacity(total);
     for (k, ((&(index, side), f), generated)) in scorable.iter().zip(&features).zip(generated).enumerate() {
@@ -256,6 +270,7 @@ fn build_report(checkpoint: CheckpointInfo, req: &EvalRequest<'_>, results: &[Sa
         samples,
         warnings,
         seconds,
+        reach: req.reach,
     }
 }
 
@@ -324,8 +339,8 @@ pub fn write_tables(out: &mut dyn Write, r: &Report, markdown: bool) -> std::io:
     title(
         out,
         &format!(
-            "{} ({variant}, epoch {}) on {}, {} split: {} samples — metres, FK positions relative to the torso",
-            r.checkpoint.path, r.checkpoint.epoch, r.dataset, r.split, r.overall.samples
+            "{} ({variant}, epoch {}{}) on {}, {} split: {} samples — metres, FK positions relative to the torso",
+            r.checkpoint.path, r.checkpoint.epoch, if r.reach { ", with reach" } else { "" }, r.dataset, r.split, r.overall.samples
         ),
     )?;
     let mut rows: Vec<(String, Vec<String>)> =
@@ -437,7 +452,7 @@ mod tests {
         let data = Dataset::synthetic(&SynthConfig { seed: 9, per_scenario: 10, scenarios: vec![ScenarioId(1), ScenarioId(5)] }).unwrap();
         let c = ModelConfig::paper(Variant::Full);
         let g = Generator::new(&c, &dev);
-        let req = EvalRequest { dataset: &data, split: SplitChoice::Test, scenarios: vec![], baselines: Baseline::ALL.to_vec() };
+        let req = EvalRequest { dataset: &data, split: SplitChoice::Test, scenarios: vec![], baselines: Baseline::ALL.to_vec(), reach: false };
         let mut stages = 0;
         let ev = evaluate(&g, &c, CheckpointInfo::default(), &req, &dev, |_| stages += 1);
         let r = &ev.report;

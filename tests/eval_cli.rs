@@ -129,3 +129,23 @@ fn bad_input_is_a_one_line_error() {
     fails_with(&["compare", not_report.to_str().unwrap(), "--out", dir.path().join("c").to_str().unwrap()], "not a `behave eval --json` report");
     assert!(!out.exists(), "nothing written on error");
 }
+
+/// `--reach` scores the model with its hand retargeted to the user's: the report says so, the
+/// handshakes change (their hand is no longer where the human responder's arm directions put
+/// it) and no other scenario does (reach stays out of them).
+#[test]
+fn eval_with_reach_changes_only_the_handshakes_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let (plain, reached) = (dir.path().join("plain.json"), dir.path().join("reach.json"));
+    ok(&behave(&["eval", "--quiet", "--no-baselines", "--json", plain.to_str().unwrap()]));
+    let out = ok(&behave(&["eval", "--quiet", "--no-baselines", "--reach", "--json", reached.to_str().unwrap()]));
+    assert!(out.contains("with reach"), "{out}");
+    let read = |p: &std::path::Path| serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(p).unwrap()).unwrap();
+    let (a, b) = (read(&plain), read(&reached));
+    assert_eq!(a["reach"], false);
+    assert_eq!(b["reach"], true);
+    for sc in ["A001", "A002", "A006", "A008", "A010", "A011"] {
+        assert_eq!(a["scenarios"][sc], b["scenarios"][sc], "{sc}");
+    }
+    assert_ne!(a["scenarios"]["A005"]["S1"], b["scenarios"]["A005"]["S1"]);
+}

@@ -119,3 +119,29 @@ fn names_from_files_never_become_code_in_the_script() {
     assert!(String::from_utf8_lossy(&run.stderr).contains("naoqi"), "{}", String::from_utf8_lossy(&run.stderr));
     assert!(run.stdout.is_empty(), "printed: {}", String::from_utf8_lossy(&run.stdout));
 }
+
+/// `--reach` exports the generated handshake with its hand retargeted: another motion than the
+/// learned one, still inside the limits and velocities the script promises; refused with
+/// `--ground-truth` (reach is for generated behaviours).
+#[test]
+fn a_handshake_exports_with_reach() {
+    let dir = tempfile::tempdir().unwrap();
+    let (plain, reached) = (dir.path().join("plain.json"), dir.path().join("reach.json"));
+    for (out, extra) in [(&plain, None), (&reached, Some("--reach"))] {
+        let mut args = vec!["export", "--sample", "P010A005S001", "--format", "json", "--out", out.to_str().unwrap()];
+        args.extend(extra);
+        let o = behave(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let read = |p: &std::path::Path| serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(p).unwrap()).unwrap();
+    let (a, b) = (read(&plain), read(&reached));
+    assert_ne!(a["frames"], b["frames"], "reach moved the arm");
+    let frames = b["frames"].as_array().unwrap();
+    for f in frames {
+        let angles: Vec<f64> = f["angles"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let pose = behave::robot::PepperAngles(angles.try_into().unwrap());
+        assert!(pose.in_limits());
+    }
+    let o = behave(&["export", "--sample", "P010A005S001", "--format", "json", "--reach", "--ground-truth", "--out", dir.path().join("x.json").to_str().unwrap()]);
+    assert!(!o.status.success());
+}

@@ -24,6 +24,12 @@ pub struct Viewport {
     pub camera: OrbitCamera,
     pub options: ViewOptions,
     pub filmstrip: bool,
+    /// Draw a recorded sample's generated behaviour with reach (its hand retargeted to the
+    /// user's with Pepper's arm) instead of the learned poses alone. The live handshake has its
+    /// own switch in its tab.
+    pub reach: bool,
+    /// The reached behaviour of the sample shown (its index and length), computed once.
+    reached: Option<(usize, usize, crate::generate::Behaviour)>,
     /// The last scene drawn and its size (PNG export renders it again).
     last: Option<(Scene, [u32; 2])>,
     pub error: Option<String>,
@@ -59,6 +65,8 @@ impl Viewport {
             camera: settings.camera.camera(),
             options: settings.view,
             filmstrip: false,
+            reach: false,
+            reached: None,
             last: None,
             error,
             render_ms: Default::default(),
@@ -105,6 +113,9 @@ impl Viewport {
             ui.checkbox(&mut self.options.show_user, egui::RichText::new("User").color(egui::Color32::from_rgb(70, 130, 240)));
             ui.checkbox(&mut self.options.show_ground_truth, egui::RichText::new("Ground truth").color(egui::Color32::from_rgb(170, 172, 180)));
             ui.checkbox(&mut self.options.show_generated, egui::RichText::new("Generated").color(egui::Color32::from_rgb(245, 130, 40)));
+            ui.checkbox(&mut self.reach, "+ reach").on_hover_text(
+                "Draw the generated behaviour with reach: while it reaches for a handshake, Pepper's arm is retargeted so that its hand meets the user's (velocity-limited, as on the robot). Off: the learned poses alone.",
+            );
             ui.checkbox(&mut self.options.grid, "Floor");
             let before = self.antialiasing;
             egui::ComboBox::from_id_salt("antialiasing")
@@ -175,7 +186,19 @@ impl Viewport {
             return save;
         };
         let user = current.user.as_deref().unwrap_or(&[]);
-        let shown = Shown { user, ground_truth: &current.ground_truth, generated: current.generated.as_ref(), key_gt, key_gen };
+        let generated = if self.reach && current.index != super::LIVE && !user.is_empty() {
+            current.generated.as_ref().map(|g| {
+                let fresh = self.reached.as_ref().is_some_and(|(i, n, _)| *i == current.index && *n == g.len());
+                if !fresh {
+                    let (b, _) = crate::generate::reach::apply(g, &crate::generate::reach::user_hands(user));
+                    self.reached = Some((current.index, g.len(), b));
+                }
+                &self.reached.as_ref().expect("just computed").2
+            })
+        } else {
+            current.generated.as_ref()
+        };
+        let shown = Shown { user, ground_truth: &current.ground_truth, generated, key_gt, key_gen };
         let mut scene = shown.scene(playback.frame(), &self.options, self.filmstrip);
         if let Some(t) = handle.as_deref() {
             scene.ball(super::handshake::handle_position(t), 0.045, [1.0, 0.85, 0.1, 1.0]);

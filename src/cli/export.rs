@@ -21,6 +21,10 @@ pub struct ExportArgs {
     /// Export the ground truth (the human responder's behaviour as Pepper angles) instead.
     #[arg(long)]
     pub ground_truth: bool,
+    /// Export the generated behaviour with reach: while it reaches for a handshake, Pepper's
+    /// arm is retargeted so that its hand meets the user's (docs/handshake.md).
+    #[arg(long, conflicts_with = "ground_truth")]
+    pub reach: bool,
     #[arg(long, value_enum)]
     pub format: Format,
     /// The file to write (for naoqi: the .py; the .json twin goes beside it).
@@ -29,9 +33,13 @@ pub struct ExportArgs {
 }
 
 pub fn export(a: ExportArgs) -> Result<()> {
-    let p = super::view::prepare(a.data.as_deref(), a.checkpoint.as_deref(), a.ground_truth, &a.sample)?;
-    let (behaviour, what) = match (&p.generated, a.ground_truth) {
-        (Some(g), false) => (g, "generated"),
+    let mut p = super::view::prepare(a.data.as_deref(), a.checkpoint.as_deref(), a.ground_truth, &a.sample)?;
+    if a.reach {
+        p = p.with_reach();
+    }
+    let (behaviour, what) = match (&p.generated, a.ground_truth, a.reach) {
+        (Some(g), false, true) => (g, "generated with reach"),
+        (Some(g), false, false) => (g, "generated"),
         _ => (&p.ground_truth, "ground truth"),
     };
     let checkpoint = a.checkpoint.clone().unwrap_or_else(crate::model::checkpoint::bundled_path);

@@ -69,6 +69,9 @@ pub struct RenderArgs {
     /// Draw only the user and the ground truth (no generation).
     #[arg(long, conflicts_with = "checkpoint")]
     pub no_model: bool,
+    /// Draw the generated behaviour with reach (its hand retargeted to the user's).
+    #[arg(long, conflicts_with = "no_model")]
+    pub reach: bool,
     /// The sample, e.g. P001A005S001.
     #[arg(long)]
     pub sample: String,
@@ -113,6 +116,16 @@ pub struct Prepared {
 }
 
 impl Prepared {
+    /// The generated behaviour with reach (its hand retargeted to the user's, step by step).
+    pub fn with_reach(mut self) -> Prepared {
+        if let Some(g) = &self.generated {
+            let (b, _) = generate::reach::apply(g, &generate::reach::user_hands(&self.user));
+            self.key_gen = crate::metrics::key_pose(&b.positions).ok();
+            self.generated = Some(b);
+        }
+        self
+    }
+
     pub fn shown(&self) -> Shown<'_> {
         Shown { user: &self.user, ground_truth: &self.ground_truth, generated: self.generated.as_ref(), key_gt: self.key_gt, key_gen: self.key_gen }
     }
@@ -149,7 +162,10 @@ pub fn camera_for(scene: &crate::render::Scene, filmstrip: bool, size: [u32; 2])
 }
 
 pub fn render(a: RenderArgs) -> Result<()> {
-    let p = prepare(a.data.as_deref(), a.checkpoint.as_deref(), a.no_model, &a.sample)?;
+    let mut p = prepare(a.data.as_deref(), a.checkpoint.as_deref(), a.no_model, &a.sample)?;
+    if a.reach {
+        p = p.with_reach();
+    }
     let frames = p.ground_truth.len();
     let frame = a.frame.or(p.key_gen).or(p.key_gt).unwrap_or(0);
     if frame >= frames {

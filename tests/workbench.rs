@@ -235,3 +235,25 @@ fn the_live_handshake_follows_a_preset_up_and_down() {
     assert!(learned_high > learned_low + 0.01, "the learned hand follows: {learned_low} → {learned_high}");
     assert!(robot_high - robot_low > learned_high - learned_low, "reach follows further than the learned poses");
 }
+
+/// The viewport's "+ reach" draws a recorded handshake's generated behaviour with reach: during
+/// the handshake the generated Pepper differs from the learned one; outside it (the first
+/// frame) it is the same.
+#[test]
+fn the_viewport_draws_a_recorded_handshake_with_reach() {
+    let (mut h, _notes) = harness(Vec::new());
+    assert!(h.state_mut().select_by_name("P010A005S001"));
+    wait_until(&mut h, "the user", |w| w.current.as_ref().is_some_and(|c| c.user.is_some() && c.generated.is_some()));
+    let scene_at = |h: &mut Harness<'static, Workbench>, frame: usize| {
+        h.state_mut().playback.seek(frame);
+        h.run_steps(2);
+        h.state().viewport.last_scene().cloned().expect("a scene")
+    };
+    let (plain_start, plain_mid) = (scene_at(&mut h, 0), scene_at(&mut h, 30));
+    h.get_by_label("+ reach").click();
+    h.run_steps(1);
+    assert!(h.state().viewport.reach);
+    let (reach_start, reach_mid) = (scene_at(&mut h, 0), scene_at(&mut h, 30));
+    assert_eq!(plain_start, reach_start, "before the handshake nothing changes");
+    assert_ne!(plain_mid, reach_mid, "during the handshake the arm reaches");
+}

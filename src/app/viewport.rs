@@ -74,6 +74,11 @@ impl Viewport {
     }
 
     /// Renders the last scene again and writes it as PNG.
+    /// The scene drawn last (what the window shows; tests read it).
+    pub fn last_scene(&self) -> Option<&Scene> {
+        self.last.as_ref().map(|(s, _)| s)
+    }
+
     pub fn save_png(&mut self, path: &Path) -> Result<(), RenderError> {
         let (Some(r), Some((scene, size))) = (self.renderer.as_mut(), self.last.as_ref()) else {
             return Err(RenderError::Readback("nothing drawn yet".into()));

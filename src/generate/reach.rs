@@ -71,8 +71,9 @@ pub struct ReachCues {
     pub right_arm_out: f64,
     /// The generated right hand below its shoulder (a blocked face raises it to the face).
     pub right_hand_low: f64,
-    /// The generated left hand moved about as far as the right (a two-armed gesture: a hug).
-    pub left_arm_out: f64,
+    /// The generated left hand moved about as far as the right (a two-armed gesture: a hug, a
+    /// blocked face).
+    pub both_arms: f64,
     /// The user's hand held out toward the robot.
     pub user_offers: f64,
     /// The user's hand at a handshake's height and within a step of the robot.
@@ -81,7 +82,7 @@ pub struct ReachCues {
 
 impl ReachCues {
     pub fn weight(&self) -> f64 {
-        self.right_arm_out * self.right_hand_low * (1.0 - self.left_arm_out) * self.user_offers * self.user_near
+        self.right_arm_out * self.right_hand_low * (1.0 - self.both_arms) * self.user_offers * self.user_near
     }
 }
 
@@ -99,7 +100,7 @@ pub fn cues(generated: &PepperAngles, user: Option<&UserHand>) -> ReachCues {
     // (measured on the embedded set, recorded and generated, and the sweep: docs/handshake.md).
     let (right, left) = (arm_out(generated, Side::Right), arm_out(generated, Side::Left));
     let right_arm_out = ramp(right, 0.42, 0.5);
-    let left_arm_out = 1.0 - ramp(right - left, 0.15, 0.25);
+    let both_arms = 1.0 - ramp(right - left, 0.15, 0.25);
     // A handshake's hand stays below the shoulder or a little above it for a high hand; a
     // blocking one rises to the face.
     let ArmPoints { shoulder, hand, .. } = arm::arm_points(0.0, &generated.arm(Side::Right), Side::Right);
@@ -113,7 +114,7 @@ pub fn cues(generated: &PepperAngles, user: Option<&UserHand>) -> ReachCues {
         }
         None => (0.0, 0.0),
     };
-    ReachCues { right_arm_out, right_hand_low, left_arm_out, user_offers, user_near }
+    ReachCues { right_arm_out, right_hand_low, both_arms, user_offers, user_near }
 }
 
 /// One commanded step.

@@ -8,7 +8,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
-use crate::data::dataset::DatasetStats;
+use crate::data::dataset::{DatasetStats, Strictness};
 use crate::data::extraction;
 use crate::data::format::{JointFile, SLOTS};
 use crate::data::scenario::{PAPER_SCENARIOS, ScenarioId};
@@ -39,6 +39,10 @@ format so that everything works without the (non-redistributable) dataset.\n\n\
 Without a DATA folder, commands use the embedded synthetic set: 20 samples of each of the paper's seven scenarios."
 )]
 pub struct Cli {
+    /// Refuse a dataset folder with any sample that cannot be read (by default such a sample is
+    /// skipped with a warning naming it and why, and the rest is used).
+    #[arg(long, global = true)]
+    pub strict: bool,
     #[command(subcommand)]
     pub command: Command,
 }
@@ -349,20 +353,21 @@ pub fn error_line(e: &anyhow::Error) -> String {
 }
 
 pub fn run(cli: Cli) -> Result<()> {
+    let strict = if cli.strict { Strictness::Strict } else { Strictness::Skip };
     match cli.command {
         Command::Synth { out, per_scenario, seed, scenarios } => {
             let scenarios = if scenarios.is_empty() { PAPER_SCENARIOS.to_vec() } else { scenarios };
             synth(&out, SynthConfig { seed, per_scenario, scenarios })
         }
-        Command::Data { command: DataCommand::Stats { data, json } } => stats(data.as_deref(), json),
+        Command::Data { command: DataCommand::Stats { data, json } } => stats(data.as_deref(), json, strict),
         Command::Features { user, robot, body } => features(user, robot, body),
-        Command::Train(args) => train(args),
+        Command::Train(args) => train(args, strict),
         Command::Bench { render: true, iters, json, .. } => view::bench_render(iters.max(10), [1280, 720], json),
         Command::Bench { backend, iters, json, .. } => bench(backend, iters, json),
         Command::Generate { checkpoint, sample, data, user, out, backend } => generate(checkpoint, sample, data, user, &out, backend),
         Command::Eval { checkpoint, data, split, scenarios, baseline, no_baselines, json, csv, markdown, backend, quiet, reach } => {
             let baselines = if no_baselines { Vec::new() } else if baseline.is_empty() { Baseline::ALL.to_vec() } else { baseline };
-            let opts = EvalArgs { checkpoint, data, split, scenarios, baselines, json, csv, markdown, backend, quiet, reach };
+            let opts = EvalArgs { checkpoint, data, split, scenarios, baselines, json, csv, markdown, backend, quiet, reach, strict };
             eval(opts)
         }
         Command::Compare { inputs, data, split, out, logs, backend, quiet } => compare(CompareArgs { inputs, data, split, out, logs, backend, quiet }),
@@ -396,8 +401,8 @@ fn synth(out: &Path, config: SynthConfig) -> Result<()> {
     Ok(())
 }
 
-fn stats(data: Option<&Path>, json: bool) -> Result<()> {
-    let dataset = Dataset::open(data)?;
+fn stats(data: Option<&Path>, json: bool, strict: Strictness) -> Result<()> {
+    let dataset = Dataset::open_with(data, strict)?;
     for w in &dataset.warnings {
         eprintln!("{w}");
     }
@@ -510,7 +515,7 @@ fn prefer_cpu_default(backend: Backend) {
     }
 }
 
-fn train(args: TrainArgs) -> Result<()> {
+fn train(args: TrainArgs, strict: Strictness) -> Result<()> {
     use crate::model::job::{self, JobEvent, Start, TrainJob};
     prefer_cpu_default(args.backend);
     // The settings first: nonsense is refused before the data is loaded.
@@ -521,7 +526,7 @@ fn train(args: TrainArgs) -> Result<()> {
     } else {
         Start::Fresh { config: train_config(&args, TrainConfig::preset(args.preset))?, init: args.init.clone() }
     };
-    let dataset = open_training_data(args.data.as_deref(), &args.scenarios)?;
+    let dataset = open_training_data(args.data.as_deref(), &args.scenarios, strict)?;
     let last = args.out.join(training::LAST_CHECKPOINT);
     let job = TrainJob { dataset: &dataset, variant: args.variant, backend: args.backend, out: args.out.clone(), start, command: std::env::args().collect() };
     let _ = ctrlc::set_handler(|| {
@@ -559,8 +564,8 @@ fn train(args: TrainArgs) -> Result<()> {
 
 /// A dataset for training, cut to `scenarios` when any are given (the paper's
 /// single-behaviour runs); its loading warnings are printed.
-pub(crate) fn open_training_data(data: Option<&Path>, scenarios: &[ScenarioId]) -> Result<Dataset> {
-    let mut dataset = Dataset::open(data)?;
+pub(crate) fn open_training_data(data: Option<&Path>, scenarios: &[ScenarioId], strict: Strictness) -> Result<Dataset> {
+    let mut dataset = Dataset::open_with(data, strict)?;
     for w in &dataset.warnings {
         eprintln!("{w}");
     }
@@ -701,13 +706,14 @@ struct EvalArgs {
     backend: Backend,
     quiet: bool,
     reach: bool,
+    strict: Strictness,
 }
 
 fn eval(a: EvalArgs) -> Result<()> {
     prefer_cpu_default(a.backend);
     let device = a.backend.device().map_err(|e| anyhow::anyhow!(e))?;
     let (ck_path, ck) = load_checkpoint(a.checkpoint.as_deref(), &device)?;
-    let dataset = Dataset::open(a.data.as_deref())?;
+    let dataset = Dataset::open_with(a.data.as_deref(), a.strict)?;
     for w in &dataset.warnings {
         eprintln!("{w}");
     }
@@ -735,7 +741,10 @@ fn eval(a: EvalArgs) -> Result<()> {
         bar.set_position(done as u64);
     });
     bar.finish_and_clear();
-    let report = &evaluation.report;
+    // The report names what loading skipped, as well as what could not be scored.
+    let mut report = evaluation.report;
+    report.warnings.splice(0..0, dataset.warnings.iter().cloned());
+    let report = &report;
     if let Some(path) = &a.json {
         write_file(path, |w| {
             serde_json::to_writer_pretty(&mut *w, report).map_err(std::io::Error::other)?;
@@ -748,6 +757,9 @@ fn eval(a: EvalArgs) -> Result<()> {
     let mut out = std::io::stdout().lock();
     crate::eval::write_tables(&mut out, report, a.markdown)?;
     writeln!(out, "\n{} samples evaluated in {:.2} s", report.samples.len(), report.seconds)?;
+    if dataset.skipped() > 0 {
+        writeln!(out, "{} sample(s) of the folder skipped: they cannot be read (named above; --strict refuses such a folder)", dataset.skipped())?;
+    }
     Ok(())
 }
 

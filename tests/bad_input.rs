@@ -220,3 +220,41 @@ fn bad_arguments_exit_non_zero() {
     let err = fails(&["synth", "--out", "/tmp/behave-never", "--scenarios", "A003"]);
     assert!(err.contains("A003"), "{err}");
 }
+
+/// One truncated file in a folder of six samples: `behave data stats` and `behave eval` load the
+/// other five, name the skipped sample and why (stderr, and the eval report's warnings), and
+/// `--strict` refuses the folder with that one line.
+#[test]
+fn one_broken_file_skips_its_sample_not_the_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| Command::new(env!("CARGO_BIN_EXE_behave")).args(args).env("BURN_DEVICE", "flex").output().unwrap();
+    let folder = dir.path().join("data");
+    assert!(run(&["synth", "--out", folder.to_str().unwrap(), "--per-scenario", "2", "--scenarios", "A001,A005,A006"]).status.success());
+    let broken = folder.join("C001P001A005S001.joint");
+    let bytes = std::fs::read(&broken).unwrap();
+    std::fs::write(&broken, &bytes[..bytes.len() / 3]).unwrap();
+
+    let o = run(&["data", "stats", folder.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("skipping sample P001A005S001") && stderr.contains("C001P001A005S001.joint"), "{stderr}");
+    let stats: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(stats["samples"].as_array().unwrap().len(), 5, "{stats}");
+    assert!(stats["warnings"].as_array().unwrap().iter().any(|w| w.as_str().unwrap().contains("P001A005S001")));
+
+    let report = dir.path().join("report.json");
+    let o = run(&["eval", "--data", folder.to_str().unwrap(), "--split", "all", "--quiet", "--no-baselines", "--json", report.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("1 sample(s) of the folder skipped"));
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    assert_eq!(r["samples"].as_array().unwrap().len(), 5);
+    assert!(r["warnings"].as_array().unwrap().iter().any(|w| w.as_str().unwrap().contains("P001A005S001")), "{}", r["warnings"]);
+
+    for args in [vec!["--strict", "data", "stats", folder.to_str().unwrap()], vec!["eval", "--strict", "--data", folder.to_str().unwrap(), "--quiet"]] {
+        let o = run(&args);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "one line: {stderr}");
+        assert!(stderr.contains("C001P001A005S001.joint"), "{stderr}");
+    }
+}

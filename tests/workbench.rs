@@ -257,3 +257,21 @@ fn the_viewport_draws_a_recorded_handshake_with_reach() {
     assert_eq!(plain_start, reach_start, "before the handshake nothing changes");
     assert_ne!(plain_mid, reach_mid, "during the handshake the arm reaches");
 }
+
+/// A folder with one unreadable sample opens with the rest; the browser says how many were
+/// skipped.
+#[test]
+fn a_folder_with_one_broken_file_opens_with_the_rest_and_a_banner() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = dir.path().join("data");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_behave")).args(["synth", "--out", folder.to_str().unwrap(), "--per-scenario", "2", "--scenarios", "A001,A005,A006"]).output().unwrap();
+    assert!(o.status.success());
+    let broken = folder.join("C002P002A006S001.joint");
+    let bytes = std::fs::read(&broken).unwrap();
+    std::fs::write(&broken, &bytes[..bytes.len() / 2]).unwrap();
+    let (mut h, _notes) = harness(vec![(Pick::DataFolder, Some(folder.clone()))]);
+    h.get_by_label("Open data…").click();
+    wait_until(&mut h, "the folder", |w| w.sample_names().len() == 5);
+    assert!(h.query_by_label("1 sample(s) skipped: they cannot be read (hover for which)").is_some(), "the banner");
+    assert!(h.state().messages.iter().any(|m| m.contains("P002A006S001")), "{:?}", h.state().messages);
+}

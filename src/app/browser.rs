@@ -82,6 +82,13 @@ impl Browser {
             ui.label("No dataset loaded.");
             return None;
         };
+        // Samples that could not be read were skipped: say so where the samples are listed.
+        let skipped: Vec<&String> = data.warnings.iter().filter(|w| w.starts_with("warning: skipping sample")).collect();
+        if !skipped.is_empty() {
+            let text = format!("{} sample(s) skipped: they cannot be read (hover for which)", skipped.len());
+            let lines: Vec<&str> = skipped.iter().map(|w| w.trim_start_matches("warning: skipping sample ")).collect();
+            ui.colored_label(ui.visuals().warn_fg_color, text).on_hover_text(lines.join("\n"));
+        }
         let mut scenarios: Vec<ScenarioId> = data.samples.iter().map(|s| s.id.scenario).collect();
         scenarios.sort();
         scenarios.dedup();

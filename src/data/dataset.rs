@@ -97,6 +97,16 @@ pub fn discover(dir: &Path) -> Result<Discovery, DataError> {
     Ok(out)
 }
 
+/// What loading does with a sample it cannot read.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Strictness {
+    /// Skip it with a warning naming it and why (the default).
+    #[default]
+    Skip,
+    /// Refuse the whole folder with its error (`--strict`).
+    Strict,
+}
+
 /// Where a dataset came from.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Origin {
@@ -133,30 +143,65 @@ impl Dataset {
         let samples = parallel_map(&ids, |&id| {
             let sample = synthetic::generate(config.seed, id)?;
             Ok(DatasetSample { id, features: Features::extract(&sample)?, files: None })
-        })?;
+        })
+        .into_iter()
+        .collect::<Result<Vec<_>, _>>()?;
         Ok(Dataset { origin: Origin::Synthetic(config.clone()), samples, warnings: Vec::new() })
     }
 
-    /// Loads every complete sample under `dir`. A sample that cannot be read stops the load
-    /// with an error naming its file; incomplete samples are skipped with a warning.
-    pub fn load_dir(dir: &Path) -> Result<Dataset, DataError> {
+    /// Loads every complete sample under `dir`. Incomplete samples are skipped with a warning;
+    /// so is a sample that cannot be read (a truncated or foreign file: the real dataset has
+    /// thousands of files, and one bad copy must not make it unusable), naming the sample and
+    /// the error — unless `strict`, where it stops the load with that error. A folder where no
+    /// sample can be read is an error either way.
+    pub fn load_dir_with(dir: &Path, strict: Strictness) -> Result<Dataset, DataError> {
         let found = discover(dir)?;
         if found.samples.is_empty() {
             return Err(DataError::Empty { path: dir.to_path_buf() });
         }
-        let samples = parallel_map(&found.samples, |files| {
+        let loaded = parallel_map(&found.samples, |files| {
             let sample = files.load(false)?;
             Ok(DatasetSample { id: files.id, features: Features::extract(&sample)?, files: Some(files.clone()) })
-        })?;
-        Ok(Dataset { origin: Origin::Folder(dir.to_path_buf()), samples, warnings: found.warnings })
+        });
+        let mut warnings = found.warnings;
+        let mut samples = Vec::with_capacity(loaded.len());
+        let mut first_error = None;
+        for (files, r) in found.samples.iter().zip(loaded) {
+            match r {
+                Ok(s) => samples.push(s),
+                Err(e) if strict == Strictness::Strict => return Err(e),
+                Err(e) => {
+                    warnings.push(format!("warning: skipping sample {}: {e}", files.id));
+                    first_error.get_or_insert(e);
+                }
+            }
+        }
+        if samples.is_empty() {
+            return Err(first_error.unwrap_or(DataError::Empty { path: dir.to_path_buf() }));
+        }
+        Ok(Dataset { origin: Origin::Folder(dir.to_path_buf()), samples, warnings })
     }
 
-    /// A folder, or the embedded set when `dir` is `None`.
+    /// [`Dataset::load_dir_with`], skipping unreadable samples.
+    pub fn load_dir(dir: &Path) -> Result<Dataset, DataError> {
+        Dataset::load_dir_with(dir, Strictness::Skip)
+    }
+
+    /// A folder, or the embedded set when `dir` is `None`; unreadable samples skipped.
     pub fn open(dir: Option<&Path>) -> Result<Dataset, DataError> {
+        Dataset::open_with(dir, Strictness::Skip)
+    }
+
+    pub fn open_with(dir: Option<&Path>, strict: Strictness) -> Result<Dataset, DataError> {
         match dir {
-            Some(d) => Dataset::load_dir(d),
+            Some(d) => Dataset::load_dir_with(d, strict),
             None => Dataset::embedded(),
         }
+    }
+
+    /// The samples that were skipped while loading (one line each).
+    pub fn skipped(&self) -> usize {
+        self.warnings.iter().filter(|w| w.starts_with("warning: skipping sample")).count()
     }
 
     pub fn describe(&self) -> String {
@@ -188,10 +233,11 @@ impl Dataset {
 }
 
 /// Maps `f` over `items` on all cores, keeping the order; the first error (in item order) wins.
+/// `f` over `items` on every core, each item's result in order.
 fn parallel_map<T: Sync, R: Send>(
     items: &[T],
     f: impl Fn(&T) -> Result<R, DataError> + Sync,
-) -> Result<Vec<R>, DataError> {
+) -> Vec<Result<R, DataError>> {
     let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).min(items.len().max(1));
     let next = AtomicUsize::new(0);
     let results: Mutex<Vec<Option<Result<R, DataError>>>> = Mutex::new((0..items.len()).map(|_| None).collect());

@@ -14,7 +14,7 @@ pub mod windows;
 
 use std::fmt;
 
-pub use dataset::{Dataset, DatasetSample};
+pub use dataset::{Dataset, DatasetSample, Strictness};
 pub use format::{Body, Frame, JointFile, KinectJoint};
 pub use scenario::ScenarioId;
 

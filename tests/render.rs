@@ -119,6 +119,11 @@ fn orange(rgba: &[u8]) -> usize {
     rgba.chunks(4).filter(|p| p[0] > 60 && p[0] as f32 > 1.12 * p[1] as f32 && p[1] as f32 > 1.05 * p[2] as f32).count()
 }
 
+/// Pixels of the ground truth's teal (green and blue well above red, green leading).
+fn teal(rgba: &[u8]) -> usize {
+    rgba.chunks(4).filter(|p| p[1] > 60 && p[1] as f32 > 2.0 * p[0] as f32 && p[2] as f32 > 1.6 * p[0] as f32 && p[1] >= p[2]).count()
+}
+
 #[test]
 fn viewport_snapshots_of_a_fixed_sample_and_frame() {
     let Some(mut r) = renderer() else { return };
@@ -133,6 +138,8 @@ fn viewport_snapshots_of_a_fixed_sample_and_frame() {
         let rgba = draw(&mut r, &shown, fx.frame, &opts, film);
         assert!(blue(&rgba) > 300, "{name}: the user is drawn ({} blue pixels)", blue(&rgba));
         assert!(orange(&rgba) > 300, "{name}: the generated pose is drawn ({} orange pixels)", orange(&rgba));
+        // Overlaid, the ground truth stays visible beside the generated pose (its own hue).
+        assert!(teal(&rgba) > 150, "{name}: the ground truth is visible ({} teal pixels)", teal(&rgba));
         check_snapshot(name, &rgba, SIZE);
     }
 }

@@ -10,7 +10,7 @@ use super::Current;
 use super::settings::Settings;
 use super::timeline::Playback;
 use crate::inspect::Shown;
-use crate::render::scene::{BodyStyle, Layout, Scene, ViewOptions};
+use crate::render::scene::{BodyStyle, Layout, Scene, ViewOptions, colors};
 use crate::render::{Antialiasing, OrbitCamera, RenderError, Renderer};
 
 pub struct Viewport {
@@ -116,8 +116,8 @@ impl Viewport {
             }
             ui.separator();
             ui.checkbox(&mut self.options.show_user, egui::RichText::new("User").color(egui::Color32::from_rgb(70, 130, 240)));
-            ui.checkbox(&mut self.options.show_ground_truth, egui::RichText::new("Ground truth").color(egui::Color32::from_rgb(170, 172, 180)));
-            ui.checkbox(&mut self.options.show_generated, egui::RichText::new("Generated").color(egui::Color32::from_rgb(245, 130, 40)));
+            ui.checkbox(&mut self.options.show_ground_truth, egui::RichText::new("Ground truth").color(figure_color(colors::GROUND_TRUTH)));
+            ui.checkbox(&mut self.options.show_generated, egui::RichText::new("Generated").color(figure_color(colors::GENERATED)));
             ui.checkbox(&mut self.reach, "+ reach").on_hover_text(
                 "Draw the generated behaviour with reach: while it reaches for a handshake, Pepper's arm is retargeted so that its hand meets the user's (velocity-limited, as on the robot). Off: the learned poses alone.",
             );
@@ -253,6 +253,28 @@ impl Viewport {
             }
         }
         ui.painter().text(rect.left_top() + egui::vec2(10.0, 8.0), egui::Align2::LEFT_TOP, legend, egui::FontId::proportional(15.0), egui::Color32::from_gray(230));
+        // Which figure is which, in the figures' own colours (top right).
+        let reach = self.reach && current.index != super::LIVE;
+        let mut entries: Vec<(&str, [f32; 4])> = Vec::new();
+        if self.options.show_user && !user.is_empty() {
+            entries.push(("user", colors::USER));
+        }
+        if self.options.show_generated && current.generated.is_some() {
+            entries.push((if reach { "generated + reach" } else { "generated" }, colors::GENERATED));
+        }
+        if self.options.show_ground_truth {
+            entries.push((if self.options.layout == Layout::Overlay && !self.filmstrip { "ground truth (thin)" } else { "ground truth" }, colors::GROUND_TRUTH));
+        }
+        let mut y = 8.0;
+        for (text, c) in entries {
+            let color = figure_color(c);
+            let at = egui::pos2(rect.right() - 12.0, rect.top() + y);
+            let galley = ui.painter().layout_no_wrap(text.to_string(), egui::FontId::proportional(14.0), egui::Color32::from_gray(225));
+            let w = galley.size().x;
+            ui.painter().galley(at - egui::vec2(w, 0.0), galley, egui::Color32::from_gray(225));
+            ui.painter().rect_filled(egui::Rect::from_min_size(at - egui::vec2(w + 16.0, -3.0), egui::vec2(10.0, 10.0)), 2.0, color);
+            y += 18.0;
+        }
         if self.options.layout == Layout::SideBySide && !self.filmstrip {
             for (x, text) in [(-crate::render::scene::SIDE_BY_SIDE_M, "generated"), (crate::render::scene::SIDE_BY_SIDE_M, "ground truth")] {
                 if let Some([u, v]) = self.camera.project(glam::Vec3::new(x, 0.75, 0.0), rect.width(), rect.height()) {
@@ -263,4 +285,10 @@ impl Viewport {
         self.last = Some((scene, px));
         save
     }
+}
+
+/// A figure's colour as egui draws it (the renderer writes the scene's colours as they are).
+fn figure_color(c: [f32; 4]) -> egui::Color32 {
+    let byte = |v: f32| (v * 255.0).round().clamp(0.0, 255.0) as u8;
+    egui::Color32::from_rgb(byte(c[0]), byte(c[1]), byte(c[2]))
 }

@@ -73,10 +73,9 @@ pub mod colors {
     pub const USER: [f32; 4] = [0.18, 0.42, 0.92, 1.0];
     pub const GENERATED: [f32; 4] = [0.96, 0.45, 0.08, 1.0];
     pub const GENERATED_KEY: [f32; 4] = [1.0, 0.16, 0.05, 1.0];
-    pub const GROUND_TRUTH: [f32; 4] = [0.55, 0.56, 0.6, 1.0];
-    pub const GROUND_TRUTH_KEY: [f32; 4] = [0.25, 0.27, 0.32, 1.0];
-    /// Alpha of the ground truth when it is overlaid on the generated pose.
-    pub const OVERLAY_ALPHA: f32 = 0.4;
+    /// Teal: apart from the user's blue, the generated orange and Pepper's white at a glance.
+    pub const GROUND_TRUTH: [f32; 4] = [0.08, 0.72, 0.62, 1.0];
+    pub const GROUND_TRUTH_KEY: [f32; 4] = [0.0, 0.45, 0.38, 1.0];
     pub const PEPPER_WHITE: [f32; 4] = [0.93, 0.93, 0.95, 1.0];
     pub const GRID: [f32; 4] = [0.42, 0.44, 0.48, 1.0];
     pub const BACKGROUND: [f64; 4] = [0.085, 0.09, 0.105, 1.0];
@@ -85,7 +84,7 @@ pub mod colors {
 /// How the two robot poses share the viewport.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
 pub enum Layout {
-    /// Both at the robot's place, the ground truth translucent grey.
+    /// Both at the robot's place, the ground truth as a thin teal ghost (its stick figure).
     #[default]
     Overlay,
     /// The generated pose to the robot's left, the ground truth to its right.
@@ -184,16 +183,19 @@ pub fn moment_scene(m: &Moment<'_>, opts: &ViewOptions) -> Scene {
             draw_user(&mut scene, user, Vec3::ZERO);
         }
     }
-    let (gen_at, gt_at, gt_alpha) = match opts.layout {
-        Layout::Overlay => (Vec3::ZERO, Vec3::ZERO, colors::OVERLAY_ALPHA),
-        Layout::SideBySide => (Vec3::new(-SIDE_BY_SIDE_M, 0.0, 0.0), Vec3::new(SIDE_BY_SIDE_M, 0.0, 0.0), 1.0),
+    let (gen_at, gt_at) = match opts.layout {
+        Layout::Overlay => (Vec3::ZERO, Vec3::ZERO),
+        Layout::SideBySide => (Vec3::new(-SIDE_BY_SIDE_M, 0.0, 0.0), Vec3::new(SIDE_BY_SIDE_M, 0.0, 0.0)),
     };
     let both = opts.show_generated && m.generated.is_some();
     if opts.show_ground_truth {
         if let Some(a) = m.ground_truth {
-            let alpha = if both { gt_alpha } else { 1.0 };
             let color = if m.ground_truth_key { colors::GROUND_TRUTH_KEY } else { colors::GROUND_TRUTH };
-            draw_pepper(&mut scene, a, gt_at, color, alpha, m.ground_truth_key, opts.style);
+            if both && opts.layout == Layout::Overlay {
+                draw_ghost(&mut scene, a, gt_at, color, m.ground_truth_key, opts.style);
+            } else {
+                draw_pepper(&mut scene, a, gt_at, color, 1.0, m.ground_truth_key, opts.style);
+            }
         }
     }
     if opts.show_generated {
@@ -254,8 +256,11 @@ pub fn filmstrip_scene(frames: &[FilmFrame<'_>], opts: &ViewOptions) -> Scene {
         if opts.show_ground_truth {
             if let Some(a) = m.ground_truth {
                 let color = if m.ground_truth_key { colors::GROUND_TRUTH_KEY } else { colors::GROUND_TRUTH };
-                let alpha = if both { colors::OVERLAY_ALPHA } else { 1.0 };
-                draw_pepper(&mut scene, a, at, color, alpha, m.ground_truth_key, BodyStyle::Stick);
+                if both {
+                    draw_ghost(&mut scene, a, at, color, m.ground_truth_key, BodyStyle::Stick);
+                } else {
+                    draw_pepper(&mut scene, a, at, color, 1.0, m.ground_truth_key, BodyStyle::Stick);
+                }
             }
         }
         if opts.show_generated {
@@ -318,6 +323,28 @@ fn draw_pepper(scene: &mut Scene, angles: &PepperAngles, at: Vec3, color: [f32; 
     for j in PaperJoint::ALL {
         let r = if j == PaperJoint::Head { joint_r * 1.4 } else { joint_r };
         scene.ball(p(j), r, col);
+    }
+}
+
+/// The ground truth overlaid on the generated pose: its stick figure alone, opaque, so that it
+/// shows wherever the two differ. Over the Pepper body it is thick (the body around the
+/// generated pose is thicker still, so it stays on top where they agree); over the generated
+/// stick figure it is thinner than that one, for the same reason.
+fn draw_ghost(scene: &mut Scene, angles: &PepperAngles, at: Vec3, color: [f32; 4], key: bool, style: BodyStyle) {
+    let stick = angles.forward_kinematics();
+    let (bone_r, joint_r) = match (style, key) {
+        (BodyStyle::Pepper, false) => (0.016, 0.026),
+        (BodyStyle::Pepper, true) => (0.022, 0.034),
+        (BodyStyle::Stick, false) => (0.008, 0.015),
+        (BodyStyle::Stick, true) => (0.013, 0.022),
+    };
+    let p = |j: PaperJoint| v(stick.get(j)) + at;
+    for (a, b, _) in crate::robot::kinematics::BONES {
+        scene.bone(p(a), p(b), bone_r, color);
+    }
+    for j in PaperJoint::ALL {
+        let r = if j == PaperJoint::Head { joint_r * 1.4 } else { joint_r };
+        scene.ball(p(j), r, color);
     }
 }
 
@@ -391,13 +418,19 @@ mod tests {
     }
 
     #[test]
-    fn overlay_translucent_side_by_side_apart() {
+    fn overlay_ghost_side_by_side_apart() {
         let a = PepperAngles::REST;
         let m = Moment { ground_truth: Some(&a), generated: Some(&a), ..Default::default() };
-        let opts = ViewOptions { style: BodyStyle::Stick, grid: false, ..Default::default() };
+        let opts = ViewOptions { style: BodyStyle::Pepper, grid: false, ..Default::default() };
         let overlay = moment_scene(&m, &opts);
-        let gt: Vec<&Prim> = overlay.ellipsoids.iter().filter(|p| p.color[..3] == colors::GROUND_TRUTH[..3]).collect();
-        assert!(gt.iter().all(|p| p.color[3] < 1.0));
+        // The ground truth is an opaque teal stick figure with no body shell around it; over
+        // the generated stick figure it is the thinner of the two.
+        let gt: Vec<&Prim> = overlay.frustums.iter().chain(&overlay.ellipsoids).filter(|p| p.color[..3] == colors::GROUND_TRUTH[..3]).collect();
+        assert_eq!(gt.len(), 8 + 9);
+        assert!(gt.iter().all(|p| p.color[3] == 1.0));
+        let sticks = moment_scene(&m, &ViewOptions { style: BodyStyle::Stick, ..opts });
+        let generated_bone = sticks.frustums.iter().find(|p| p.color[..3] == colors::GENERATED[..3]).unwrap().ra;
+        assert!(sticks.frustums.iter().filter(|p| p.color[..3] == colors::GROUND_TRUTH[..3]).all(|p| p.ra < generated_bone));
         let side = moment_scene(&m, &ViewOptions { layout: Layout::SideBySide, ..opts });
         let torso_x = |c: [f32; 4]| side.ellipsoids.iter().find(|p| p.color[..3] == c[..3]).unwrap().a.x;
         assert!((torso_x(colors::GENERATED) + SIDE_BY_SIDE_M).abs() < 1e-6);

@@ -135,12 +135,16 @@ impl<'a> Shown<'a> {
         }
     }
 
+    /// The frames a filmstrip shows, left to right.
+    pub fn filmstrip_frames(&self) -> Vec<usize> {
+        let keys: Vec<usize> = self.key_gt.into_iter().chain(self.key_gen).collect();
+        filmstrip_frames(self.frames(), FILMSTRIP_EVERY_S, &keys)
+    }
+
     /// The scene at `frame`, or the whole filmstrip.
     pub fn scene(&self, frame: usize, opts: &ViewOptions, filmstrip: bool) -> Scene {
         if filmstrip {
-            let keys: Vec<usize> = self.key_gt.into_iter().chain(self.key_gen).collect();
-            let frames: Vec<FilmFrame<'_>> =
-                filmstrip_frames(self.frames(), FILMSTRIP_EVERY_S, &keys).into_iter().map(|f| FilmFrame { moment: self.moment(f) }).collect();
+            let frames: Vec<FilmFrame<'_>> = self.filmstrip_frames().into_iter().map(|f| FilmFrame { moment: self.moment(f) }).collect();
             scene::filmstrip_scene(&frames, opts)
         } else {
             scene::moment_scene(&self.moment(frame), opts)

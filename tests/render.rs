@@ -293,3 +293,40 @@ fn behave_render_writes_a_png_of_the_asked_size_with_the_figures() {
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("16 to 8192"));
     assert!(!bad.exists());
 }
+
+/// The filmstrip of a long sample (P001A001S001, 12.5 s: 27 poses) framed as the viewport frames
+/// it: every figure inside the image, the users' row above the robots' row (the paper's Fig. 5),
+/// and a snapshot of it.
+#[test]
+fn a_long_filmstrip_fits_the_view_with_the_users_above_the_robots() {
+    let data = Dataset::embedded().unwrap();
+    let i = data.find("P001A001S001".parse().unwrap()).unwrap();
+    let f = &data.samples[i].features;
+    let ground_truth = Behaviour::ground_truth(f);
+    let user = inspect::user_frames(&data, i, ground_truth.len()).unwrap();
+    let key = behave::metrics::key_pose(&ground_truth.positions).ok();
+    let shown = Shown { user: &user, ground_truth: &ground_truth, generated: Some(&ground_truth), key_gt: key, key_gen: key };
+    assert!(shown.filmstrip_frames().len() >= 25);
+    let opts = ViewOptions::default();
+    let scene = shown.scene(0, &opts, true);
+    let (lo, hi) = scene.bounds().unwrap();
+    for size in [SIZE, [1100, 620]] {
+        let camera = OrbitCamera::filmstrip(lo, hi, size[0] as f32 / size[1] as f32);
+        for p in scene.frustums.iter().flat_map(|p| [p.a, p.b]).chain(scene.ellipsoids.iter().map(|p| p.a)) {
+            let [u, v] = camera.project(p, size[0] as f32, size[1] as f32).expect("in front of the camera");
+            assert!((0.0..=size[0] as f32).contains(&u) && (0.0..=size[1] as f32).contains(&v), "{p} lands at ({u}, {v}) outside {size:?}");
+        }
+    }
+    let user_color = behave::render::scene::colors::USER;
+    let is_user = |p: &&behave::render::scene::Prim| p.color[..3] == user_color[..3];
+    let is_robot = |p: &&behave::render::scene::Prim| p.color[..3] != user_color[..3] && p.color != behave::render::scene::colors::GRID;
+    let user_low = scene.ellipsoids.iter().filter(is_user).map(|p| p.a.y).fold(f32::MAX, f32::min);
+    let robot_high = scene.ellipsoids.iter().filter(is_robot).map(|p| p.a.y).fold(f32::MIN, f32::max);
+    assert!(user_low > robot_high, "the users' row ({user_low}) stands above the robots' ({robot_high})");
+    let Some(mut r) = renderer() else { return };
+    let camera = OrbitCamera::filmstrip(lo, hi, SIZE[0] as f32 / SIZE[1] as f32);
+    r.render(&scene, &camera, SIZE);
+    let rgba = r.read_rgba().unwrap().0;
+    assert!(blue(&rgba) > 300 && orange(&rgba) > 300);
+    check_snapshot("viewport-filmstrip-long", &rgba, SIZE);
+}

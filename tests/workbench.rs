@@ -275,3 +275,22 @@ fn a_folder_with_one_broken_file_opens_with_the_rest_and_a_banner() {
     assert!(h.query_by_label("1 sample(s) skipped: they cannot be read (hover for which)").is_some(), "the banner");
     assert!(h.state().messages.iter().any(|m| m.contains("P002A006S001")), "{:?}", h.state().messages);
 }
+
+/// The Scenario scores tab names every method once above the charts (the model in colour, each
+/// baseline in its grey) and keeps the charts readable; a snapshot of the tab.
+#[test]
+fn the_scenario_scores_say_which_bar_is_which() {
+    let dialogs = Arc::new(ScriptedDialogs(Mutex::new(Vec::new())));
+    let notes = tempfile::tempdir().unwrap();
+    let notes_file = notes.path().join("annotations.json");
+    let mut h = Harness::builder().with_size(egui::vec2(1500.0, 950.0)).wgpu().build_eframe(move |cc| {
+        Workbench::new(cc, Startup { dialogs: Some(dialogs), skip_baselines: false, embedded_annotations: Some(notes_file), ..Default::default() })
+    });
+    wait_until(&mut h, "the evaluation with the baselines", |w| w.is_ready() && w.baselines.is_some());
+    h.get_by_label("Scenario scores").click();
+    h.run_steps(3);
+    for label in ["model", "baseline: stand-still", "baseline: mean-behaviour", "baseline: nearest-neighbour"] {
+        assert!(h.query_by_label(label).is_some(), "the legend names {label}");
+    }
+    h.snapshot("scenario-scores");
+}

@@ -1,5 +1,5 @@
-//! The sample browser: every sample with its scenario, performer, setup, length, split,
-//! S1/S2/S3 and annotation count, sortable by any column and filtered by scenario and text.
+//! The sample browser: every sample with its scenario, S1/S2/S3, split, length, performer,
+//! setup and annotation count, sortable by any column and filtered by scenario and text.
 
 use eframe::egui;
 
@@ -142,17 +142,13 @@ impl Browser {
         let mut picked = None;
         egui::ScrollArea::both().auto_shrink([false, false]).show(ui, |ui| {
             egui::Grid::new("samples").striped(true).num_columns(10).spacing([10.0, 3.0]).show(ui, |ui| {
-                for (col, title) in [
-                    (Column::Name, "Sample"),
-                    (Column::Scenario, "Scen."),
-                    (Column::Performer, "Perf."),
-                    (Column::Setup, "Setup"),
-                    (Column::Length, "Len s"),
-                ] {
+                // The scores next to the name, so that they are in view at the default width;
+                // the rest (also in the name) after them.
+                for (col, title) in [(Column::Name, "Sample"), (Column::Scenario, "Scen."), (Column::S1, "S1"), (Column::S2, "S2"), (Column::S3, "S3")] {
                     self.header(ui, col, title);
                 }
                 ui.strong("Split");
-                for (col, title) in [(Column::S1, "S1"), (Column::S2, "S2"), (Column::S3, "S3")] {
+                for (col, title) in [(Column::Length, "Len s"), (Column::Performer, "Perf."), (Column::Setup, "Setup")] {
                     self.header(ui, col, title);
                 }
                 ui.strong("Notes").on_hover_text("Annotations of the sample");
@@ -167,10 +163,6 @@ impl Browser {
                         response.scroll_to_me(Some(egui::Align::Center));
                     }
                     ui.label(r.scenario.to_string());
-                    ui.label(format!("{}", r.performer));
-                    ui.label(format!("{}", r.setup));
-                    ui.label(format!("{:.1}", r.seconds));
-                    ui.label(r.split);
                     match r.s {
                         Some(s) => {
                             for v in s {
@@ -183,6 +175,10 @@ impl Browser {
                             }
                         }
                     }
+                    ui.label(r.split);
+                    ui.label(format!("{:.1}", r.seconds));
+                    ui.label(format!("{}", r.performer));
+                    ui.label(format!("{}", r.setup));
                     let notes = annotations.map_or(0, |a| a.for_sample(&r.name).count());
                     if notes > 0 {
                         ui.label(notes.to_string());

@@ -832,7 +832,9 @@ impl eframe::App for Workbench {
 
         egui::Panel::top("top").show(ui, |ui| self.top_bar(ui));
         egui::Panel::bottom("status").show(ui, |ui| self.status_bar(ui));
-        egui::Panel::bottom("timeline").resizable(true).default_size(330.0).show(ui, |ui| {
+        // The scenario charts need room to be read: the panel grows to fit them on that tab.
+        let min = if self.plots_tab == plots::Tab::Scenarios { 140.0 + plots::SCENARIO_CHART_MIN_HEIGHT } else { 0.0 };
+        egui::Panel::bottom("timeline").resizable(true).default_size(330.0).min_size(min).show(ui, |ui| {
             self.transport(ui);
             ui.separator();
             ui.horizontal(|ui| {

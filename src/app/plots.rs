@@ -109,45 +109,67 @@ pub fn sample_curves(ui: &mut egui::Ui, current: Option<&Current>, playback: &mu
     }
 }
 
-/// S1, S2, S3 per scenario: the model in colour, each baseline in grey beside it.
+/// S1, S2, S3 per scenario: the model in colour, each baseline in grey beside it, one legend
+/// of the methods above the three charts, values on hover. The charts keep a readable height
+/// (the panel scrolls when it is shorter).
 pub fn scenario_bars(ui: &mut egui::Ui, eval: Option<&Evaluation>, baselines: Option<&Evaluation>) {
     let Some(e) = eval else {
         ui.label("No evaluation yet: open a checkpoint (generation and metrics run in the background).");
         return;
     };
     let report = baselines.map_or(&e.report, |b| &b.report);
-    if baselines.is_none() {
-        ui.weak("baselines are being computed…");
-    }
     let scenarios: Vec<&String> = report.scenarios.keys().collect();
     let methods: Vec<(String, egui::Color32, &std::collections::BTreeMap<String, crate::metrics::Summary>)> = std::iter::once(("model".to_string(), GEN, &report.scenarios))
-        .chain(report.baselines.iter().enumerate().map(|(i, (name, m))| (name.clone(), egui::Color32::from_gray(110 + 40 * i as u8), &m.scenarios)))
+        .chain(report.baselines.iter().enumerate().map(|(i, (name, m))| (format!("baseline: {name}"), baseline_gray(i), &m.scenarios)))
         .collect();
-    let width = (ui.available_width() / 3.0 - 8.0).max(120.0);
-    let height = (ui.available_height() - 24.0).max(80.0);
-    ui.horizontal(|ui| {
-        for (k, measure) in ["S1", "S2", "S3"].iter().enumerate() {
-            ui.vertical(|ui| {
-                ui.label(format!("{measure} per scenario (lower is better)"));
-                let group = methods.len() as f64 + 1.0;
-                Plot::new(("scenario bars", k)).width(width).height(height).legend(Legend::default()).allow_drag(false).allow_scroll(false).include_y(0.0).show_axes([false, true]).show(ui, |p| {
-                    for (m, (name, color, rows)) in methods.iter().enumerate() {
-                        let bars: Vec<Bar> = scenarios
-                            .iter()
-                            .enumerate()
-                            .filter_map(|(i, sc)| {
-                                let s = rows.get(*sc)?;
-                                let v = [s.errors.s1, s.errors.s2, s.errors.s3][k];
-                                Some(Bar::new(i as f64 * group + m as f64, v).width(0.9).name(format!("{sc} {name}")))
-                            })
-                            .collect();
-                        p.bar_chart(BarChart::new(name.as_str(), bars).color(*color));
-                    }
-                    for (i, sc) in scenarios.iter().enumerate() {
-                        p.text(egui_plot::Text::new(sc.as_str(), egui_plot::PlotPoint::new(i as f64 * group + (group - 2.0) / 2.0, 0.0), sc.as_str()).anchor(egui::Align2::CENTER_TOP));
-                    }
-                });
-            });
+    ui.horizontal_wrapped(|ui| {
+        ui.label("Bars per scenario, left to right:");
+        for (name, color, _) in &methods {
+            let (rect, _) = ui.allocate_exact_size(egui::vec2(12.0, 12.0), egui::Sense::hover());
+            ui.painter().rect_filled(rect, 2.0, *color);
+            ui.label(name.as_str());
         }
+        if baselines.is_none() {
+            ui.weak("(baselines are being computed…)");
+        }
+        ui.weak("· lower is better · hover a bar for its value");
     });
+    let width = (ui.available_width() / 3.0 - 8.0).max(160.0);
+    let height = (ui.available_height() - 40.0).max(SCENARIO_CHART_MIN_HEIGHT);
+    egui::ScrollArea::vertical().id_salt("scenario bars").show(ui, |ui| {
+        ui.horizontal(|ui| {
+            for (k, measure) in ["S1", "S2", "S3"].iter().enumerate() {
+                ui.vertical(|ui| {
+                    ui.label(format!("{measure} per scenario (m)"));
+                    let group = methods.len() as f64 + 1.0;
+                    let formatter = |bar: &Bar, _: &BarChart| format!("{}\n{:.3} m", bar.name, bar.value);
+                    Plot::new(("scenario bars", k)).width(width).height(height).allow_drag(false).allow_scroll(false).allow_zoom(false).include_y(0.0).show_axes([false, true]).show(ui, |p| {
+                        for (m, (name, color, rows)) in methods.iter().enumerate() {
+                            let bars: Vec<Bar> = scenarios
+                                .iter()
+                                .enumerate()
+                                .filter_map(|(i, sc)| {
+                                    let s = rows.get(*sc)?;
+                                    let v = [s.errors.s1, s.errors.s2, s.errors.s3][k];
+                                    Some(Bar::new(i as f64 * group + m as f64, v).width(0.9).name(format!("{sc}, {name}")))
+                                })
+                                .collect();
+                            p.bar_chart(BarChart::new(name.as_str(), bars).color(*color).element_formatter(Box::new(formatter)));
+                        }
+                        for (i, sc) in scenarios.iter().enumerate() {
+                            p.text(egui_plot::Text::new(sc.as_str(), egui_plot::PlotPoint::new(i as f64 * group + (group - 2.0) / 2.0, 0.0), sc.as_str()).anchor(egui::Align2::CENTER_TOP));
+                        }
+                    });
+                });
+            }
+        });
+    });
+}
+
+/// The height below which the scenario charts stop shrinking (the panel scrolls instead).
+pub const SCENARIO_CHART_MIN_HEIGHT: f32 = 180.0;
+
+/// The grey of baseline `i` (lighter for each next one).
+fn baseline_gray(i: usize) -> egui::Color32 {
+    egui::Color32::from_gray(110u8.saturating_add(40 * i as u8))
 }

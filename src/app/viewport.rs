@@ -28,6 +28,8 @@ pub struct Viewport {
     /// user's with Pepper's arm) instead of the learned poses alone. The live handshake has its
     /// own switch in its tab.
     pub reach: bool,
+    /// The sample the camera was last framed for.
+    framed: Option<usize>,
     /// The reached behaviour of the sample shown (its index and length), computed once.
     reached: Option<(usize, usize, crate::generate::Behaviour)>,
     /// The last scene drawn and its size (PNG export renders it again).
@@ -66,6 +68,7 @@ impl Viewport {
             options: settings.view,
             filmstrip: false,
             reach: false,
+            framed: None,
             reached: None,
             last: None,
             error,
@@ -205,6 +208,9 @@ impl Viewport {
         };
         let shown = Shown { user, ground_truth: &current.ground_truth, generated, key_gt, key_gen };
         let mut scene = shown.scene(playback.frame(), &self.options, self.filmstrip);
+        // Another sample in the filmstrip: frame its whole strip again.
+        let reframe = reframe || (self.filmstrip && self.framed != Some(current.index));
+        self.framed = Some(current.index);
         if let Some(t) = handle.as_deref() {
             scene.ball(super::handshake::handle_position(t), 0.045, [1.0, 0.85, 0.1, 1.0]);
         }
@@ -274,6 +280,25 @@ impl Viewport {
             ui.painter().galley(at - egui::vec2(w, 0.0), galley, egui::Color32::from_gray(225));
             ui.painter().rect_filled(egui::Rect::from_min_size(at - egui::vec2(w + 16.0, -3.0), egui::vec2(10.0, 10.0)), 2.0, color);
             y += 18.0;
+        }
+        if self.filmstrip {
+            // Each pose's time under it; the key poses say so.
+            let frames = shown.filmstrip_frames();
+            for (i, &f) in frames.iter().enumerate() {
+                let x = crate::render::scene::filmstrip_x(i, frames.len());
+                let Some([u, v]) = self.camera.project(glam::Vec3::new(x, crate::render::scene::FLOOR_Y, 0.0), rect.width(), rect.height()) else { continue };
+                let mut text = format!("{:.1} s", f as f64 / 10.0);
+                let (mut color, mut size) = (egui::Color32::from_gray(200), 12.0);
+                if key_gen == Some(f) {
+                    text += "\nkey (generated)";
+                    (color, size) = (figure_color(colors::GENERATED_KEY), 13.0);
+                }
+                if key_gt == Some(f) {
+                    text += "\nkey (ground truth)";
+                    (color, size) = (figure_color(colors::GROUND_TRUTH), 13.0);
+                }
+                ui.painter().text(rect.min + egui::vec2(u, v + 4.0), egui::Align2::CENTER_TOP, text, egui::FontId::proportional(size), color);
+            }
         }
         if self.options.layout == Layout::SideBySide && !self.filmstrip {
             for (x, text) in [(-crate::render::scene::SIDE_BY_SIDE_M, "generated"), (crate::render::scene::SIDE_BY_SIDE_M, "ground truth")] {

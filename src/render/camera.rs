@@ -76,9 +76,17 @@ impl OrbitCamera {
     }
 
     /// The filmstrip's camera: from the front, a little above, with a narrow field of view so
-    /// that the row of users behind the robots lines up with them.
+    /// that the rows stay nearly flat; a strip too long to fit within [`Self::MAX_DISTANCE`]
+    /// at that view widens it until the whole strip fits.
     pub fn filmstrip(lo: Vec3, hi: Vec3, aspect: f32) -> OrbitCamera {
-        OrbitCamera::framing(lo, hi, std::f32::consts::PI, 0.22, aspect, 0.3)
+        let mut camera = OrbitCamera::framing(lo, hi, std::f32::consts::PI, 0.22, aspect, 0.3);
+        for fov in [0.4, 0.55, 0.7, 0.9, 1.1] {
+            if camera.distance < Self::MAX_DISTANCE {
+                break;
+            }
+            camera = OrbitCamera::framing(lo, hi, std::f32::consts::PI, 0.22, aspect, fov);
+        }
+        camera
     }
 
     /// The ray (origin on the near plane, unit direction) through pixel (`x`, `y`) of a

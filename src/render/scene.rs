@@ -215,14 +215,22 @@ pub struct FilmFrame<'a> {
 
 /// Spacing of filmstrip poses along x (metres).
 pub const FILM_SPACING_M: f32 = 0.75;
-/// Where the filmstrip's row of users stands (behind the robots, seen from the front).
-pub const FILM_USER_ROW_Z: f32 = 0.9;
+/// How far the filmstrip's row of users is lifted above the robots' row (metres): the user's
+/// feet stand above the robots' heads, as the paper's Fig. 5 puts the human above the robot.
+pub const FILM_USER_ROW_LIFT: f32 = 1.3;
+
+/// Where pose `i` of `n` stands along x in a filmstrip (time runs along −x in the robot's
+/// frame: a viewer in front of the robot sees it run left to right).
+pub fn filmstrip_x(i: usize, n: usize) -> f32 {
+    let n = n.max(1) as f32;
+    -(i as f32 - (n - 1.0) * 0.5) * FILM_SPACING_M
+}
 
 /// The paper's Fig. 5: poses every 0.5 s laid out left to right (along −x as the robot sees
 /// it, so time runs left to right for a camera in front), robots in a row, key poses drawn
-/// thick. Each user stands in a second row behind its robot, turned half a turn about its own
-/// vertical so that it faces the camera as it faced the robot (its right hand on the viewer's
-/// left, as with a person in front of you).
+/// thick. The users form a second row above the robots ([`FILM_USER_ROW_LIFT`]), each above its
+/// robot and turned half a turn about its own vertical so that it faces the camera as it faced
+/// the robot (its right hand on the viewer's left, as with a person in front of you).
 pub fn filmstrip_scene(frames: &[FilmFrame<'_>], opts: &ViewOptions) -> Scene {
     let mut scene = Scene::default();
     let n = frames.len().max(1) as f32;
@@ -231,23 +239,20 @@ pub fn filmstrip_scene(frames: &[FilmFrame<'_>], opts: &ViewOptions) -> Scene {
         let half = width * 0.5 + 0.5;
         for i in 0..=((half * 2.0 / 0.5) as i32) {
             let x = -half + i as f32 * 0.5;
-            scene.bone(Vec3::new(x, FLOOR_Y, -0.6), Vec3::new(x, FLOOR_Y, 1.6), 0.003, colors::GRID);
+            scene.bone(Vec3::new(x, FLOOR_Y, -0.6), Vec3::new(x, FLOOR_Y, 1.1), 0.003, colors::GRID);
         }
-        for z in [-0.5_f32, 0.0, 0.5, 1.0, 1.5] {
+        for z in [-0.5_f32, 0.0, 0.5, 1.0] {
             scene.bone(Vec3::new(-half, FLOOR_Y, z), Vec3::new(half, FLOOR_Y, z), 0.003, colors::GRID);
         }
     }
     for (i, f) in frames.iter().enumerate() {
-        let x = (i as f32 - (n - 1.0) * 0.5) * FILM_SPACING_M;
-        // Time runs along −x in the robot's frame: a viewer in front of the robot sees it run
-        // left to right.
-        let at = Vec3::new(-x, 0.0, 0.0);
+        let at = Vec3::new(filmstrip_x(i, frames.len()), 0.0, 0.0);
         let m = &f.moment;
         if opts.show_user {
             if let Some(user) = m.user {
                 if let Some(torso) = user[KinectJoint::SpineBase.index()] {
                     let turned: UserSkeleton = user.map(|p| p.map(|p| Vec3::new(2.0 * torso.x - p.x, p.y, 2.0 * torso.z - p.z)));
-                    let shift = Vec3::new(at.x - torso.x, 0.0, FILM_USER_ROW_Z - torso.z);
+                    let shift = Vec3::new(at.x - torso.x, FILM_USER_ROW_LIFT, -torso.z);
                     draw_user(&mut scene, &turned, shift);
                 }
             }

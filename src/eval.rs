@@ -206,6 +206,12 @@ pub fn evaluate(
         }
     }
     let fitted = (!req.baselines.is_empty()).then(|| Baselines::fit(&training_features(req)));
+    // The nearest neighbour's queries are the users' windows, whatever was generated: one
+    // batched search for the whole selection.
+    let mut neighbours = match &fitted {
+        Some(b) if req.baselines.contains(&Baseline::NearestNeighbour) => b.nearest_neighbour_all(&features).into_iter().map(Some).collect(),
+        _ => Vec::new(),
+    };
     let mut results = Vec::with_capacity(total);
     for (k, ((&(index, side), f), generated)) in scorable.iter().zip(&features).zip(generated).enumerate() {
         let ground_truth = Behaviour::ground_truth(f);
@@ -220,7 +226,10 @@ pub fn evaluate(
         let mut baselines = Vec::new();
         if let Some(fitted) = &fitted {
             for &b in &req.baselines {
-                let behaviour = fitted.behaviour(b, f);
+                let behaviour = match b {
+                    Baseline::NearestNeighbour => neighbours.get_mut(k).and_then(Option::take).unwrap_or_else(|| fitted.behaviour(b, f)),
+                    _ => fitted.behaviour(b, f),
+                };
                 if let Ok(s) = score(&behaviour) {
                     baselines.push((b, behaviour, s));
                 }

@@ -9,7 +9,9 @@
 //! - *nearest neighbour*: in closed loop like the model, at each step t find the training window
 //!   whose 15 user poses (the paper's 25-value encoding) are closest (Euclidean) to the user's
 //!   last 15, and play the robot pose that followed it (t + 1). The first pose is the ground
-//!   truth's, as for the model.
+//!   truth's, as for the model. The queries do not depend on what was played, so all of a
+//!   sample's steps are one batched distance computation: ‖x‖² − 2 q·x from one matrix product
+//!   (the network's own GEMM), and the few best candidates checked exactly.
 
 use std::collections::BTreeMap;
 
@@ -82,8 +84,14 @@ impl Baselines {
                 let m = self.mean_by_scenario.get(&f.id.scenario).unwrap_or(&self.mean_overall);
                 Behaviour::from_raw_angles(resample(m, len))
             }
-            Baseline::NearestNeighbour => Behaviour::from_raw_angles(self.neighbours.replay(f)),
+            Baseline::NearestNeighbour => Behaviour::from_raw_angles(self.neighbours.replay(&[f]).swap_remove(0)),
         }
+    }
+
+    /// The nearest-neighbour behaviour of every sample: all their steps' queries in one batched
+    /// search (what an evaluation of a whole split does).
+    pub fn nearest_neighbour_all(&self, samples: &[&Features]) -> Vec<Behaviour> {
+        self.neighbours.replay(samples).into_iter().map(Behaviour::from_raw_angles).collect()
     }
 }
 
@@ -133,10 +141,18 @@ fn mean(all: &[Vec<PepperAngles>]) -> Vec<PepperAngles> {
 struct NeighbourIndex {
     /// Row-major, `dim` floats per window.
     users: Vec<f32>,
+    /// ‖row‖² of each window.
+    norms: Vec<f32>,
     next: Vec<PepperAngles>,
     dim: usize,
     m: usize,
 }
+
+/// Queries per matrix product (bounds the product's memory: this many rows × every window).
+const QUERY_BLOCK: usize = 128;
+/// Candidates of the product's ranking checked with the exact distance (rounding in
+/// ‖x‖² − 2 q·x can swap near-ties; the exact check keeps the scalar search's answer).
+const CANDIDATES: usize = 4;
 
 impl NeighbourIndex {
     fn new(train: &[&Features]) -> NeighbourIndex {
@@ -150,9 +166,12 @@ impl NeighbourIndex {
                 next.push(f.robot[t + 1].clamped());
             }
         }
-        NeighbourIndex { users, next, dim, m }
+        let norms = users.chunks_exact(dim.max(1)).map(|r| r.iter().map(|v| v * v).sum()).collect();
+        NeighbourIndex { users, norms, next, dim, m }
     }
 
+    /// The nearest window of one query, by exhaustive search (ties: the first).
+    #[cfg(test)]
     fn nearest(&self, query: &[f32]) -> Option<usize> {
         let mut best = (None, f32::INFINITY);
         for (i, row) in self.users.chunks_exact(self.dim).enumerate() {
@@ -164,27 +183,63 @@ impl NeighbourIndex {
         best.0
     }
 
-    /// The closed-loop replay for a sample (its first pose, then one looked-up pose per step).
-    fn replay(&self, f: &Features) -> Vec<PepperAngles> {
-        let Some(first) = f.robot.first() else { return Vec::new() };
-        let s = Series::new(f, UserEncoding::Vectors, RobotEncoding::Angles);
-        let queries: Vec<Vec<f32>> = (0..s.windows())
-            .map(|t| {
-                let mut q = Vec::with_capacity(self.dim);
-                s.push_user_window(t, self.m, &mut q);
-                q
-            })
-            .collect();
-        // Queries are independent: split them over the cores.
-        let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).clamp(1, queries.len().max(1));
-        let chunk = queries.len().div_ceil(workers).max(1);
-        let found: Vec<Option<usize>> = std::thread::scope(|scope| {
-            let handles: Vec<_> = queries.chunks(chunk).map(|qs| scope.spawn(move || qs.iter().map(|q| self.nearest(q)).collect::<Vec<_>>())).collect();
-            handles.into_iter().flat_map(|h| h.join().unwrap_or_default()).collect()
-        });
-        let mut out = vec![first.clamped()];
-        out.extend(found.into_iter().map(|i| i.map_or(first.clamped(), |i| self.next[i])));
+    /// The nearest window of each query (`queries`: row-major, `dim` floats each).
+    fn nearest_all(&self, queries: &[f32]) -> Vec<Option<usize>> {
+        let (dim, windows) = (self.dim, self.next.len());
+        let count = queries.len() / dim.max(1);
+        if windows == 0 || dim == 0 {
+            return vec![None; count];
+        }
+        let mut out = Vec::with_capacity(count);
+        let mut products = vec![0.0f32; QUERY_BLOCK.min(count) * windows];
+        for block in queries.chunks(QUERY_BLOCK * dim) {
+            let rows = block.len() / dim;
+            let products = &mut products[..rows * windows];
+            // q · xᵀ for every query of the block and every window.
+            crate::model::host_train::matmul(products, block, &self.users, (rows, dim, windows), false, true, false);
+            for (q, dots) in block.chunks_exact(dim).zip(products.chunks_exact(windows)) {
+                // ‖q − x‖² = ‖q‖² + ‖x‖² − 2 q·x; ‖q‖² is the same for every x.
+                let mut best = [(f32::INFINITY, usize::MAX); CANDIDATES];
+                for (i, (&dot, &norm)) in dots.iter().zip(&self.norms).enumerate() {
+                    let d = norm - 2.0 * dot;
+                    if d < best[CANDIDATES - 1].0 {
+                        let at = best.iter().position(|b| d < b.0).unwrap_or(CANDIDATES - 1);
+                        best.copy_within(at..CANDIDATES - 1, at + 1);
+                        best[at] = (d, i);
+                    }
+                }
+                let exact = best
+                    .iter()
+                    .filter(|b| b.1 != usize::MAX)
+                    .map(|&(_, i)| (squared_distance(&self.users[i * dim..(i + 1) * dim], q, f32::INFINITY), i))
+                    .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                out.push(exact.map(|(_, i)| i));
+            }
+        }
         out
+    }
+
+    /// The closed-loop replay of each sample (its first pose, then one looked-up pose per step),
+    /// every sample's steps searched together.
+    fn replay(&self, samples: &[&Features]) -> Vec<Vec<PepperAngles>> {
+        let series: Vec<Series> = samples.iter().map(|f| Series::new(f, UserEncoding::Vectors, RobotEncoding::Angles)).collect();
+        let mut queries = Vec::with_capacity(series.iter().map(|s| s.windows()).sum::<usize>() * self.dim);
+        for s in &series {
+            for t in 0..s.windows() {
+                s.push_user_window(t, self.m, &mut queries);
+            }
+        }
+        let mut found = self.nearest_all(&queries).into_iter();
+        samples
+            .iter()
+            .zip(&series)
+            .map(|(f, s)| {
+                let Some(first) = f.robot.first().map(PepperAngles::clamped) else { return Vec::new() };
+                let mut out = vec![first];
+                out.extend(found.by_ref().take(s.windows()).map(|i| i.map_or(first, |i| self.next[i])));
+                out
+            })
+            .collect()
     }
 }
 
@@ -229,6 +284,37 @@ mod tests {
         assert_eq!(resample(&[a], 3), vec![a; 3]);
         let back = resample(&resample(&[a, b, a], 101), 3);
         assert!((back[1].get(PepperJoint::HipPitch) + 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_batched_search_finds_what_the_exhaustive_one_finds() {
+        let data = Dataset::synthetic(&SynthConfig { seed: 5, per_scenario: 2, scenarios: vec![ScenarioId(1), ScenarioId(5), ScenarioId(6)] }).unwrap();
+        let train: Vec<&Features> = data.samples.iter().skip(1).map(|s| &s.features).collect();
+        let index = NeighbourIndex::new(&train);
+        // Queries from a sample the index has not seen, one from a window it holds (its own
+        // nearest, at distance 0), and near-ties: a held window nudged by less than a rounding.
+        let s = Series::new(&data.samples[0].features, UserEncoding::Vectors, RobotEncoding::Angles);
+        let mut queries = Vec::new();
+        for t in 0..s.windows() {
+            s.push_user_window(t, index.m, &mut queries);
+        }
+        let dim = index.dim;
+        queries.extend_from_slice(&index.users[7 * dim..8 * dim]);
+        let mut nudged = index.users[30 * dim..31 * dim].to_vec();
+        nudged[0] += 1e-7;
+        queries.extend_from_slice(&nudged);
+        let batched = index.nearest_all(&queries);
+        let exhaustive: Vec<Option<usize>> = queries.chunks_exact(dim).map(|q| index.nearest(q)).collect();
+        assert_eq!(batched.len(), s.windows() + 2);
+        for (k, (b, e)) in batched.iter().zip(&exhaustive).enumerate() {
+            let d = |i: &Option<usize>| squared_distance(&index.users[i.unwrap() * dim..(i.unwrap() + 1) * dim], &queries[k * dim..(k + 1) * dim], f32::INFINITY);
+            assert!(b == e || d(b) == d(e), "query {k}: {b:?} vs {e:?}");
+        }
+        // The held window is found at distance 0 (the first of identical ones, as exhaustively:
+        // a sample's first windows repeat its first pose).
+        assert_eq!(batched[s.windows()], exhaustive[s.windows()]);
+        let i = batched[s.windows()].unwrap();
+        assert_eq!(squared_distance(&index.users[i * dim..(i + 1) * dim], &index.users[7 * dim..8 * dim], f32::INFINITY), 0.0);
     }
 
     #[test]

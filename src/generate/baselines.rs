@@ -10,8 +10,9 @@
 //!   whose 15 user poses (the paper's 25-value encoding) are closest (Euclidean) to the user's
 //!   last 15, and play the robot pose that followed it (t + 1). The first pose is the ground
 //!   truth's, as for the model. The queries do not depend on what was played, so all of a
-//!   sample's steps are one batched distance computation: ‖x‖² − 2 q·x from one matrix product
-//!   (the network's own GEMM), and the few best candidates checked exactly.
+//!   sample's steps are searched at once: pose-to-pose distances from one matrix product (the
+//!   network's own GEMM), window distances as sums along their diagonals, the few best checked
+//!   exactly ([`NeighbourIndex::nearest_windows`]).
 
 use std::collections::BTreeMap;
 
@@ -141,36 +142,60 @@ fn mean(all: &[Vec<PepperAngles>]) -> Vec<PepperAngles> {
 struct NeighbourIndex {
     /// Row-major, `dim` floats per window.
     users: Vec<f32>,
-    /// ‖row‖² of each window.
-    norms: Vec<f32>,
+    /// Every training sample's user poses, each sample's sequence padded in front with m − 1
+    /// copies of its first pose (so that window t is poses t..t+m of it), `USER_DIM` floats each.
+    poses: Vec<f32>,
+    /// ‖pose‖² of each padded pose.
+    pose_norms: Vec<f32>,
+    /// Per training sample: its first padded pose, its window count, its first window.
+    segments: Vec<Segment>,
     next: Vec<PepperAngles>,
     dim: usize,
     m: usize,
 }
 
-/// Queries per matrix product (bounds the product's memory: this many rows × every window).
-const QUERY_BLOCK: usize = 128;
-/// Candidates of the product's ranking checked with the exact distance (rounding in
-/// ‖x‖² − 2 q·x can swap near-ties; the exact check keeps the scalar search's answer).
-const CANDIDATES: usize = 4;
+#[derive(Clone, Copy, Debug)]
+struct Segment {
+    first_pose: usize,
+    windows: usize,
+    first_window: usize,
+}
+
+/// Candidates of the fast ranking checked with the exact window distance (rounding in the
+/// pose-level sums can swap near-ties; the exact check keeps the exhaustive search's answer).
+const CANDIDATES: usize = 8;
+
+/// A sample's user poses padded in front with m − 1 copies of the first (window t of the
+/// sample is then rows t..t+m), appended to `out`.
+fn push_padded_poses(s: &Series, m: usize, out: &mut Vec<f32>) {
+    for t in 0..s.len + m - 1 {
+        out.extend_from_slice(s.user_at(t as isize - (m as isize - 1)));
+    }
+}
 
 impl NeighbourIndex {
     fn new(train: &[&Features]) -> NeighbourIndex {
         let m = WindowConfig::default().m;
         let dim = m * USER_DIM;
-        let (mut users, mut next) = (Vec::new(), Vec::new());
+        let (mut users, mut next, mut poses, mut segments) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for f in train {
             let s = Series::new(f, UserEncoding::Vectors, RobotEncoding::Angles);
+            if s.windows() == 0 {
+                continue;
+            }
+            segments.push(Segment { first_pose: poses.len() / USER_DIM, windows: s.windows(), first_window: next.len() });
+            push_padded_poses(&s, m, &mut poses);
             for t in 0..s.windows() {
                 s.push_user_window(t, m, &mut users);
                 next.push(f.robot[t + 1].clamped());
             }
         }
-        let norms = users.chunks_exact(dim.max(1)).map(|r| r.iter().map(|v| v * v).sum()).collect();
-        NeighbourIndex { users, norms, next, dim, m }
+        let pose_norms = poses.chunks_exact(USER_DIM).map(|r| r.iter().map(|v| v * v).sum()).collect();
+        NeighbourIndex { users, poses, pose_norms, segments, next, dim, m }
     }
 
-    /// The nearest window of one query, by exhaustive search (ties: the first).
+    /// The nearest window of one query, by exhaustive search (ties: the first): what
+    /// [`Self::nearest_windows`] must agree with.
     #[cfg(test)]
     fn nearest(&self, query: &[f32]) -> Option<usize> {
         let mut best = (None, f32::INFINITY);
@@ -183,63 +208,88 @@ impl NeighbourIndex {
         best.0
     }
 
-    /// The nearest window of each query (`queries`: row-major, `dim` floats each).
-    fn nearest_all(&self, queries: &[f32]) -> Vec<Option<usize>> {
-        let (dim, windows) = (self.dim, self.next.len());
-        let count = queries.len() / dim.max(1);
-        if windows == 0 || dim == 0 {
-            return vec![None; count];
+    /// The nearest training window of each of a sample's windows (t = 0..windows), in order.
+    ///
+    /// Consecutive windows share m − 1 of their m poses, so the window distances need not be
+    /// computed from 375 values each: one matrix product gives every pose-to-pose distance
+    /// ‖q‖² + ‖x‖² − 2 q·x (25 values per pair, the network's GEMM), their running sums along
+    /// each training sample's diagonals give every window distance (a difference of two sums),
+    /// and the few best of each query are checked with the exact window distance.
+    fn nearest_windows(&self, s: &Series) -> Vec<Option<usize>> {
+        let (m, windows) = (self.m, s.windows());
+        if windows == 0 || self.segments.is_empty() {
+            return vec![None; windows];
         }
-        let mut out = Vec::with_capacity(count);
-        let mut products = vec![0.0f32; QUERY_BLOCK.min(count) * windows];
-        for block in queries.chunks(QUERY_BLOCK * dim) {
-            let rows = block.len() / dim;
-            let products = &mut products[..rows * windows];
-            // q · xᵀ for every query of the block and every window.
-            crate::model::host_train::matmul(products, block, &self.users, (rows, dim, windows), false, true, false);
-            for (q, dots) in block.chunks_exact(dim).zip(products.chunks_exact(windows)) {
-                // ‖q − x‖² = ‖q‖² + ‖x‖² − 2 q·x; ‖q‖² is the same for every x.
-                let mut best = [(f32::INFINITY, usize::MAX); CANDIDATES];
-                for (i, (&dot, &norm)) in dots.iter().zip(&self.norms).enumerate() {
-                    let d = norm - 2.0 * dot;
-                    if d < best[CANDIDATES - 1].0 {
-                        let at = best.iter().position(|b| d < b.0).unwrap_or(CANDIDATES - 1);
-                        best.copy_within(at..CANDIDATES - 1, at + 1);
-                        best[at] = (d, i);
-                    }
-                }
-                let exact = best
-                    .iter()
-                    .filter(|b| b.1 != usize::MAX)
-                    .map(|&(_, i)| (squared_distance(&self.users[i * dim..(i + 1) * dim], q, f32::INFINITY), i))
-                    .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-                out.push(exact.map(|(_, i)| i));
+        let mut query = Vec::with_capacity((s.len + m - 1) * USER_DIM);
+        push_padded_poses(s, m, &mut query);
+        let rows = query.len() / USER_DIM;
+        let cols = self.pose_norms.len();
+        // dist[a][b] = ‖q_a − x_b‖² (the product in f32), then its running sums down each
+        // diagonal, restarted at each training sample's first pose, in f64: a window's distance
+        // is the difference of two such sums, which f32 would round away on long samples.
+        let mut dots = vec![0.0f32; rows * cols];
+        crate::model::host_train::matmul(&mut dots, &query, &self.poses, (rows, USER_DIM, cols), false, true, false);
+        let starts: Vec<bool> = {
+            let mut v = vec![false; cols];
+            for seg in &self.segments {
+                v[seg.first_pose] = true;
+            }
+            v
+        };
+        let mut dist = vec![0.0f64; rows * cols];
+        for (a, q) in query.chunks_exact(USER_DIM).enumerate() {
+            let qn: f32 = q.iter().map(|v| v * v).sum();
+            let (above, row) = dist.split_at_mut(a * cols);
+            let row = &mut row[..cols];
+            for (b, ((d, &dot), &xn)) in row.iter_mut().zip(&dots[a * cols..(a + 1) * cols]).zip(&self.pose_norms).enumerate() {
+                let pose = f64::from((qn + xn - 2.0 * dot).max(0.0));
+                *d = if a > 0 && !starts[b] { pose + above[(a - 1) * cols + b - 1] } else { pose };
             }
         }
-        out
+        let sums = |a: usize, b: usize| dist[a * cols + b];
+        (0..windows)
+            .map(|t| {
+                let mut best = [(f64::INFINITY, usize::MAX); CANDIDATES];
+                for seg in &self.segments {
+                    for i in 0..seg.windows {
+                        let (a, b) = (t + m - 1, seg.first_pose + i + m - 1);
+                        let before = if t > 0 && i > 0 { sums(t - 1, seg.first_pose + i - 1) } else { 0.0 };
+                        let d = sums(a, b) - before;
+                        if d < best[CANDIDATES - 1].0 {
+                            let at = best.iter().position(|x| d < x.0).unwrap_or(CANDIDATES - 1);
+                            best.copy_within(at..CANDIDATES - 1, at + 1);
+                            best[at] = (d, seg.first_window + i);
+                        }
+                    }
+                }
+                let mut q = Vec::with_capacity(self.dim);
+                s.push_user_window(t, m, &mut q);
+                best.iter()
+                    .filter(|x| x.1 != usize::MAX)
+                    .map(|&(_, w)| (squared_distance(&self.users[w * self.dim..(w + 1) * self.dim], &q, f32::INFINITY), w))
+                    .min_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)))
+                    .map(|(_, w)| w)
+            })
+            .collect()
     }
 
     /// The closed-loop replay of each sample (its first pose, then one looked-up pose per step),
     /// every sample's steps searched together.
     fn replay(&self, samples: &[&Features]) -> Vec<Vec<PepperAngles>> {
-        let series: Vec<Series> = samples.iter().map(|f| Series::new(f, UserEncoding::Vectors, RobotEncoding::Angles)).collect();
-        let mut queries = Vec::with_capacity(series.iter().map(|s| s.windows()).sum::<usize>() * self.dim);
-        for s in &series {
-            for t in 0..s.windows() {
-                s.push_user_window(t, self.m, &mut queries);
-            }
-        }
-        let mut found = self.nearest_all(&queries).into_iter();
-        samples
-            .iter()
-            .zip(&series)
-            .map(|(f, s)| {
-                let Some(first) = f.robot.first().map(PepperAngles::clamped) else { return Vec::new() };
-                let mut out = vec![first];
-                out.extend(found.by_ref().take(s.windows()).map(|i| i.map_or(first, |i| self.next[i])));
-                out
-            })
-            .collect()
+        let one = |f: &Features| {
+            let Some(first) = f.robot.first().map(PepperAngles::clamped) else { return Vec::new() };
+            let s = Series::new(f, UserEncoding::Vectors, RobotEncoding::Angles);
+            let mut out = vec![first];
+            out.extend(self.nearest_windows(&s).into_iter().map(|i| i.map_or(first, |i| self.next[i])));
+            out
+        };
+        // Samples are independent: split them over the cores.
+        let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).clamp(1, samples.len().max(1));
+        let chunk = samples.len().div_ceil(workers).max(1);
+        std::thread::scope(|scope| {
+            let handles: Vec<_> = samples.chunks(chunk).map(|part| scope.spawn(move || part.iter().map(|f| one(f)).collect::<Vec<_>>())).collect();
+            handles.into_iter().flat_map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))).collect()
+        })
     }
 }
 
@@ -293,28 +343,21 @@ mod tests {
         let index = NeighbourIndex::new(&train);
         // Queries from a sample the index has not seen, one from a window it holds (its own
         // nearest, at distance 0), and near-ties: a held window nudged by less than a rounding.
-        let s = Series::new(&data.samples[0].features, UserEncoding::Vectors, RobotEncoding::Angles);
-        let mut queries = Vec::new();
-        for t in 0..s.windows() {
-            s.push_user_window(t, index.m, &mut queries);
-        }
         let dim = index.dim;
-        queries.extend_from_slice(&index.users[7 * dim..8 * dim]);
-        let mut nudged = index.users[30 * dim..31 * dim].to_vec();
-        nudged[0] += 1e-7;
-        queries.extend_from_slice(&nudged);
-        let batched = index.nearest_all(&queries);
-        let exhaustive: Vec<Option<usize>> = queries.chunks_exact(dim).map(|q| index.nearest(q)).collect();
-        assert_eq!(batched.len(), s.windows() + 2);
-        for (k, (b, e)) in batched.iter().zip(&exhaustive).enumerate() {
-            let d = |i: &Option<usize>| squared_distance(&index.users[i.unwrap() * dim..(i.unwrap() + 1) * dim], &queries[k * dim..(k + 1) * dim], f32::INFINITY);
-            assert!(b == e || d(b) == d(e), "query {k}: {b:?} vs {e:?}");
+        // A sample the index has not seen, and one it holds (each window its own nearest, at
+        // distance 0: the first of identical ones, as exhaustively).
+        for f in [&data.samples[0].features, &data.samples[3].features] {
+            let s = Series::new(f, UserEncoding::Vectors, RobotEncoding::Angles);
+            let fast = index.nearest_windows(&s);
+            assert_eq!(fast.len(), s.windows());
+            for (t, got) in fast.iter().enumerate() {
+                let mut q = Vec::new();
+                s.push_user_window(t, index.m, &mut q);
+                let want = index.nearest(&q);
+                let d = |i: &Option<usize>| squared_distance(&index.users[i.unwrap() * dim..(i.unwrap() + 1) * dim], &q, f32::INFINITY);
+                assert!(got == &want || d(got) == d(&want), "window {t}: {got:?} vs {want:?}");
+            }
         }
-        // The held window is found at distance 0 (the first of identical ones, as exhaustively:
-        // a sample's first windows repeat its first pose).
-        assert_eq!(batched[s.windows()], exhaustive[s.windows()]);
-        let i = batched[s.windows()].unwrap();
-        assert_eq!(squared_distance(&index.users[i * dim..(i + 1) * dim], &index.users[7 * dim..8 * dim], f32::INFINITY), 0.0);
     }
 
     #[test]

@@ -144,6 +144,15 @@ and nearest-neighbour (fitted on the training split) are scored the same way. Th
         /// learned model.
         #[arg(long)]
         reach: bool,
+        /// Fit the baselines on every sample of this folder instead of the evaluated data's
+        /// training side (e.g. the recordings a checkpoint was trained on, to score a held-out
+        /// folder).
+        #[arg(long)]
+        baselines_from: Option<PathBuf>,
+        /// Evaluate samples the baselines were fitted on (their rows are marked `seen`);
+        /// refused otherwise.
+        #[arg(long)]
+        allow_seen: bool,
     },
     /// Compare checkpoints: the paper's variant comparison (Fig. 7) and single- vs multi-behaviour
     /// training (Table 3), as markdown tables and PNG charts.
@@ -365,9 +374,9 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Bench { render: true, iters, json, .. } => view::bench_render(iters.max(10), [1280, 720], json),
         Command::Bench { backend, iters, json, .. } => bench(backend, iters, json),
         Command::Generate { checkpoint, sample, data, user, out, backend } => generate(checkpoint, sample, data, user, &out, backend),
-        Command::Eval { checkpoint, data, split, scenarios, baseline, no_baselines, json, csv, markdown, backend, quiet, reach } => {
+        Command::Eval { checkpoint, data, split, scenarios, baseline, no_baselines, json, csv, markdown, backend, quiet, reach, baselines_from, allow_seen } => {
             let baselines = if no_baselines { Vec::new() } else if baseline.is_empty() { Baseline::ALL.to_vec() } else { baseline };
-            let opts = EvalArgs { checkpoint, data, split, scenarios, baselines, json, csv, markdown, backend, quiet, reach, strict };
+            let opts = EvalArgs { checkpoint, data, split, scenarios, baselines, json, csv, markdown, backend, quiet, reach, strict, baselines_from, allow_seen };
             eval(opts)
         }
         Command::Compare { inputs, data, split, out, logs, backend, quiet } => compare(CompareArgs { inputs, data, split, out, logs, backend, quiet }),
@@ -707,6 +716,8 @@ struct EvalArgs {
     quiet: bool,
     reach: bool,
     strict: Strictness,
+    baselines_from: Option<PathBuf>,
+    allow_seen: bool,
 }
 
 fn eval(a: EvalArgs) -> Result<()> {
@@ -717,9 +728,33 @@ fn eval(a: EvalArgs) -> Result<()> {
     for w in &dataset.warnings {
         eprintln!("{w}");
     }
-    let req = EvalRequest { dataset: &dataset, split: a.split, scenarios: a.scenarios.clone(), baselines: a.baselines.clone(), reach: a.reach };
+    let baseline_data = match &a.baselines_from {
+        Some(dir) => Some(Dataset::open_with(Some(dir), a.strict)?),
+        None => None,
+    };
+    let req = EvalRequest {
+        dataset: &dataset,
+        split: a.split,
+        scenarios: a.scenarios.clone(),
+        baselines: a.baselines.clone(),
+        reach: a.reach,
+        baselines_from: baseline_data.as_ref(),
+    };
     if crate::eval::select(&req).is_empty() {
         bail!("{}: no samples in the {} split{}", dataset.describe(), a.split.name(), if a.scenarios.is_empty() { String::new() } else { " of the chosen scenarios".into() });
+    }
+    let seen = crate::eval::seen_by_baselines(&req);
+    if !seen.is_empty() && a.allow_seen {
+        eprintln!("note: {} evaluated sample(s) are in the baselines' training data; their rows are marked `seen`", seen.len());
+    }
+    if !seen.is_empty() && !a.allow_seen {
+        let fitted = baseline_data.as_ref().map_or_else(|| format!("the training side of {}", dataset.describe()), |d| d.describe());
+        bail!(
+            "{} of the evaluated samples ({}{}) are in the data the baselines are fitted on ({fitted}): evaluate the test split, fit them elsewhere with --baselines-from DIR, or pass --allow-seen to mark those rows `seen`",
+            seen.len(),
+            seen.iter().take(3).map(|s| s.to_string()).collect::<Vec<_>>().join(", "),
+            if seen.len() > 3 { ", …" } else { "" }
+        );
     }
     let trained: Vec<String> = ck.header.data.scenarios.clone();
     let unseen: std::collections::BTreeSet<String> =
@@ -799,7 +834,7 @@ fn compare(a: CompareArgs) -> Result<()> {
             let trained: Vec<ScenarioId> = ck.header.data.scenarios.iter().filter_map(|s| s.parse().ok()).collect();
             let present: Vec<ScenarioId> = trained.iter().copied().filter(|s| dataset.samples.iter().any(|d| d.id.scenario == *s)).collect();
             let scenarios = if !present.is_empty() && present.len() == trained.len() { present } else { Vec::new() };
-            let req = EvalRequest { dataset, split: a.split, scenarios, baselines: Baseline::ALL.to_vec(), reach: false };
+            let req = EvalRequest { dataset, split: a.split, scenarios, baselines: Baseline::ALL.to_vec(), reach: false, baselines_from: None };
             if !a.quiet {
                 eprintln!("evaluating {} …", input.display());
             }

@@ -56,6 +56,9 @@ pub struct EvalRequest<'a> {
     /// Score the model's behaviours with reach ([`crate::generate::reach`]): each is retargeted
     /// step by step to the user's tracked hand, read from the sample's front view.
     pub reach: bool,
+    /// Fit the baselines on every sample of this dataset instead of the evaluated one's
+    /// training side (`behave eval --baselines-from DIR`).
+    pub baselines_from: Option<&'a Dataset>,
 }
 
 /// Where an evaluation is.
@@ -109,6 +112,10 @@ pub struct SampleReport {
     pub scores: Scores,
     /// The baselines' scores on this sample.
     pub baselines: BTreeMap<String, Scores>,
+    /// The baselines were fitted on this very recording (`--allow-seen`): their scores on it
+    /// are not a held-out measure.
+    #[serde(default)]
+    pub seen: bool,
 }
 
 /// Everything `behave eval` reports. The JSON keeps this shape for scripts.
@@ -158,8 +165,12 @@ pub fn select(req: &EvalRequest<'_>) -> Vec<(usize, SplitSide)> {
         .collect()
 }
 
-/// The training side of the request's scenarios (what the baselines learn from).
+/// What the baselines learn from: every sample of `--baselines-from`, or else the training side
+/// of the request's scenarios.
 fn training_features<'a>(req: &EvalRequest<'a>) -> Vec<&'a Features> {
+    if let Some(other) = req.baselines_from {
+        return other.samples.iter().map(|s| &s.features).collect();
+    }
     let sides = req.dataset.splits();
     req.dataset
         .samples
@@ -167,6 +178,24 @@ fn training_features<'a>(req: &EvalRequest<'a>) -> Vec<&'a Features> {
         .zip(sides)
         .filter(|(s, side)| *side == SplitSide::Train && (req.scenarios.is_empty() || req.scenarios.contains(&s.id.scenario)))
         .map(|(s, _)| &s.features)
+        .collect()
+}
+
+/// The selected samples that the learning baselines (mean behaviour, nearest neighbour) would be
+/// fitted on: the same recording (its name and
+/// its user's poses), not only the same name — two synthetic sets of different seeds share
+/// names and nothing else.
+pub fn seen_by_baselines(req: &EvalRequest<'_>) -> Vec<crate::data::SampleId> {
+    // Standing still learns nothing from the training data.
+    if !req.baselines.iter().any(|b| *b != Baseline::StandStill) {
+        return Vec::new();
+    }
+    let fitted = training_features(req);
+    select(req)
+        .into_iter()
+        .map(|(i, _)| &req.dataset.samples[i].features)
+        .filter(|f| fitted.iter().any(|t| t.id == f.id && t.user == f.user))
+        .map(|f| f.id)
         .collect()
 }
 
@@ -238,7 +267,11 @@ pub fn evaluate(
         results.push(SampleResult { index, side, ground_truth, generated, scores, baselines });
         progress(Stage::Scoring { done: k + 1, total });
     }
-    let report = build_report(checkpoint, req, &results, warnings, started.elapsed().as_secs_f64());
+    let seen = seen_by_baselines(req);
+    let mut report = build_report(checkpoint, req, &results, warnings, started.elapsed().as_secs_f64());
+    for s in &mut report.samples {
+        s.seen = seen.iter().any(|id| id.to_string() == s.name);
+    }
     Evaluation { report, results }
 }
 
@@ -266,6 +299,7 @@ fn build_report(checkpoint: CheckpointInfo, req: &EvalRequest<'_>, results: &[Sa
                 frames: r.generated.len(),
                 scores: r.scores,
                 baselines: r.baselines.iter().map(|(b, _, s)| (b.name().to_string(), *s)).collect(),
+                seen: false,
             }
         })
         .collect();
@@ -461,7 +495,7 @@ mod tests {
         let data = Dataset::synthetic(&SynthConfig { seed: 9, per_scenario: 10, scenarios: vec![ScenarioId(1), ScenarioId(5)] }).unwrap();
         let c = ModelConfig::paper(Variant::Full);
         let g = Generator::new(&c, &dev);
-        let req = EvalRequest { dataset: &data, split: SplitChoice::Test, scenarios: vec![], baselines: Baseline::ALL.to_vec(), reach: false };
+        let req = EvalRequest { dataset: &data, split: SplitChoice::Test, scenarios: vec![], baselines: Baseline::ALL.to_vec(), reach: false, baselines_from: None };
         let mut stages = 0;
         let ev = evaluate(&g, &c, CheckpointInfo::default(), &req, &dev, |_| stages += 1);
         let r = &ev.report;

@@ -59,7 +59,7 @@ impl LoadedModel {
 /// Generates and scores every sample of `dataset` (both splits) with the model and the
 /// baselines: what the sample browser and the plots show.
 pub fn evaluate_all(model: &LoadedModel, dataset: &Dataset, device: &burn::tensor::Device, progress: impl FnMut(Stage)) -> Evaluation {
-    let req = EvalRequest { dataset, split: SplitChoice::All, scenarios: Vec::new(), baselines: Baseline::ALL.to_vec(), reach: false };
+    let req = EvalRequest { dataset, split: SplitChoice::All, scenarios: Vec::new(), baselines: Baseline::ALL.to_vec(), reach: false, baselines_from: None };
     let ck = &model.checkpoint;
     crate::eval::evaluate(&ck.generator, &ck.header.model, model.info(), &req, device, progress)
 }

@@ -25,7 +25,7 @@ fn the_bundled_checkpoint_beats_the_baselines() {
     let device = Device::flex();
     let ck = checkpoint::load(&checkpoint::bundled_path(), &device, None).unwrap();
     let data = Dataset::embedded().unwrap();
-    let req = EvalRequest { dataset: &data, split: SplitChoice::Test, scenarios: vec![], baselines: vec![Baseline::StandStill, Baseline::NearestNeighbour], reach: false };
+    let req = EvalRequest { dataset: &data, split: SplitChoice::Test, scenarios: vec![], baselines: vec![Baseline::StandStill, Baseline::NearestNeighbour], reach: false, baselines_from: None };
     let r = eval::evaluate(&ck.generator, &ck.header.model, CheckpointInfo::default(), &req, &device, |_| {}).report;
     let still = &r.baselines["stand-still"];
     let mut moving = 0;

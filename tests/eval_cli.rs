@@ -149,3 +149,30 @@ fn eval_with_reach_changes_only_the_handshakes_and_says_so() {
     }
     assert_ne!(a["scenarios"]["A005"]["S1"], b["scenarios"]["A005"]["S1"]);
 }
+
+/// The baselines never score a recording they were fitted on by accident: `--split all` on a
+/// folder (whose training side fits them) is refused in one line unless `--allow-seen`, which
+/// marks those rows `seen`; fitted on another folder (`--baselines-from`, another seed: the same
+/// names, other recordings), the nearest neighbour is never exactly right.
+#[test]
+fn baselines_never_score_what_they_were_fitted_on_by_accident() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    for (folder, seed) in [(&a, "3"), (&b, "4")] {
+        ok(&behave(&["synth", "--out", folder.to_str().unwrap(), "--per-scenario", "2", "--seed", seed, "--scenarios", "A005,A006"]));
+    }
+    fails_with(&["eval", "--data", a.to_str().unwrap(), "--split", "all", "--quiet"], "--allow-seen");
+    let json = dir.path().join("seen.json");
+    ok(&behave(&["eval", "--data", a.to_str().unwrap(), "--split", "all", "--quiet", "--allow-seen", "--json", json.to_str().unwrap()]));
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let samples = r["samples"].as_array().unwrap();
+    assert!(samples.iter().any(|s| s["seen"] == true) && samples.iter().any(|s| s["seen"] == false), "train rows seen, test rows not");
+    let held_out = dir.path().join("held-out.json");
+    ok(&behave(&["eval", "--data", a.to_str().unwrap(), "--split", "all", "--quiet", "--baselines-from", b.to_str().unwrap(), "--json", held_out.to_str().unwrap()]));
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&held_out).unwrap()).unwrap();
+    for s in r["samples"].as_array().unwrap() {
+        assert_eq!(s["seen"], false);
+        let nn = s["baselines"]["nearest-neighbour"]["S1"].as_f64().unwrap();
+        assert!(nn > 1e-4, "{}: nearest-neighbour S1 {nn}", s["name"]);
+    }
+}

@@ -294,7 +294,7 @@ impl Workbench {
         let baselines = !self.skip_baselines;
         self.spawn(move |tx| {
             let device = burn::tensor::Device::flex();
-            let req = crate::eval::EvalRequest { dataset: &data, split: crate::eval::SplitChoice::All, scenarios: Vec::new(), baselines: Vec::new(), reach: false };
+            let req = crate::eval::EvalRequest { dataset: &data, split: crate::eval::SplitChoice::All, scenarios: Vec::new(), baselines: Vec::new(), reach: false, baselines_from: None };
             let ck = &model.checkpoint;
             let e = crate::eval::evaluate(&ck.generator, &ck.header.model, model.info(), &req, &device, |s| {
                 let _ = tx.send(Msg::Progress(generation, s));

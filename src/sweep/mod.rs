@@ -467,7 +467,7 @@ fn train_and_evaluate(
     let ck = crate::model::checkpoint::load(&ck_path, &device, None)?;
     // The split is per scenario (by performer), so the run's own scenarios split as in the
     // whole dataset.
-    let req = EvalRequest { dataset: &dataset, split: manifest.eval.split, scenarios, baselines: manifest.eval.baselines.clone(), reach: false };
+    let req = EvalRequest { dataset: &dataset, split: manifest.eval.split, scenarios, baselines: manifest.eval.baselines.clone(), reach: false, baselines_from: None };
     if crate::eval::select(&req).is_empty() {
         bail!("{}: no samples in the {} split to evaluate on", dataset.describe(), manifest.eval.split.name());
     }

@@ -228,7 +228,7 @@ impl NeighbourIndex {
         // diagonal, restarted at each training sample's first pose, in f64: a window's distance
         // is the difference of two such sums, which f32 would round away on long samples.
         let mut dots = vec![0.0f32; rows * cols];
-        crate::model::host_train::matmul(&mut dots, &query, &self.poses, (rows, USER_DIM, cols), false, true, false);
+        crate::model::kernels::matmul(&mut dots, &query, &self.poses, (rows, USER_DIM, cols), false, true, false);
         let starts: Vec<bool> = {
             let mut v = vec![false; cols];
             for seg in &self.segments {

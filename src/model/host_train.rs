@@ -17,11 +17,11 @@
 use burn::nn::Linear;
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor, TensorData};
-use rayon::prelude::*;
 
 use super::ModelConfig;
 use super::batch::Batch;
-use super::host::{sigmoid, tanh};
+use super::host::tanh;
+use super::kernels::{cell_backward, cell_forward, matmul, transpose};
 use super::lstm::FusedLstm;
 use super::network::{Discriminator, Generator};
 use super::panels::Panels;
@@ -52,51 +52,6 @@ pub fn keep_freed_memory() {
     }
 }
 
-/// Products smaller than this many multiply–adds run on one thread (splitting costs more).
-const PARALLEL_WORK: usize = 1 << 18;
-
-/// out [m, n] = op(a)·op(b), or += with `accumulate`; op(a) is [m, k] (a is stored [k, m]
-/// when `ta`), op(b) is [k, n] (b is stored [n, k] when `tb`).
-pub(crate) fn matmul(out: &mut [f32], a: &[f32], b: &[f32], (m, k, n): (usize, usize, usize), ta: bool, tb: bool, accumulate: bool) {
-    assert!(out.len() == m * n && a.len() == m * k && b.len() == k * n, "host matmul: sizes {m}x{k}x{n} do not fit the buffers");
-    if m == 0 || n == 0 {
-        return;
-    }
-    if k == 0 {
-        if !accumulate {
-            out.fill(0.0);
-        }
-        return;
-    }
-    let (lhs_cs, lhs_rs) = if ta { (m as isize, 1) } else { (1, k as isize) };
-    let (rhs_cs, rhs_rs) = if tb { (k as isize, 1) } else { (1, n as isize) };
-    let parallelism = if m * n * k >= PARALLEL_WORK { gemm::Parallelism::Rayon(0) } else { gemm::Parallelism::None };
-    // SAFETY: the buffers hold m·n, m·k and k·n values (asserted above) and the strides address
-    // exactly those (row-major, or its transpose); `out` does not alias the inputs (&mut).
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            out.as_mut_ptr(),
-            1,
-            n as isize,
-            accumulate,
-            a.as_ptr(),
-            lhs_cs,
-            lhs_rs,
-            b.as_ptr(),
-            rhs_cs,
-            rhs_rs,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            parallelism,
-        )
-    }
-}
 
 /// sums[j] += Σ_i a[i, j] for a [rows, sums.len()].
 fn add_column_sums(sums: &mut [f32], a: &[f32]) {
@@ -179,118 +134,6 @@ impl std::ops::DerefMut for Buf {
     }
 }
 
-/// Runs `$body` compiled for AVX-512, for AVX2 + FMA or portably, whichever the CPU has, so that
-/// the loops over gate values vectorise (with the branch-free exp they are plain arithmetic).
-macro_rules! with_simd {
-    ($name:ident, ($($arg:ident : $ty:ty),*), $body:block) => {
-        fn $name($($arg: $ty),*) {
-            #[inline(always)]
-            fn body($($arg: $ty),*) $body
-            #[cfg(target_arch = "x86_64")]
-            {
-                #[target_feature(enable = "avx512f,avx2,fma")]
-                fn avx512($($arg: $ty),*) { body($($arg),*) }
-                #[target_feature(enable = "avx2,fma")]
-                fn avx2($($arg: $ty),*) { body($($arg),*) }
-                if std::arch::is_x86_feature_detected!("avx512f") {
-                    // SAFETY: the CPU has the features `avx512` is compiled for (checked).
-                    return unsafe { avx512($($arg),*) };
-                }
-                if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-                    // SAFETY: as above.
-                    return unsafe { avx2($($arg),*) };
-                }
-            }
-            body($($arg),*)
-        }
-    };
-}
-
-with_simd!(cell_forward_rows, (gates: &mut [f32], c_prev: &[f32], c: &mut [f32], tanh_c: &mut [f32], h: &mut [f32], n: usize), {
-    for ((((g, cp), c), tc), h) in gates.chunks_exact_mut(4 * n).zip(c_prev.chunks_exact(n)).zip(c.chunks_exact_mut(n)).zip(tanh_c.chunks_exact_mut(n)).zip(h.chunks_exact_mut(n)) {
-        // The activations first, one slice per loop (loops over four parts of one row at once
-        // stayed scalar), then the update from them.
-        let (ifg, o) = g.split_at_mut(3 * n);
-        let (if_, gg) = ifg.split_at_mut(2 * n);
-        for v in if_.iter_mut() {
-            *v = sigmoid(*v);
-        }
-        for v in o.iter_mut() {
-            *v = sigmoid(*v);
-        }
-        for v in gg.iter_mut() {
-            *v = tanh(*v);
-        }
-        let (i, f, gg, o) = (&g[..n], &g[n..2 * n], &g[2 * n..3 * n], &g[3 * n..]);
-        for ((((((&i, &f), &gv), &o), &cp), c), (tc, h)) in i.iter().zip(f).zip(gg).zip(o).zip(cp).zip(c.iter_mut()).zip(tc.iter_mut().zip(h.iter_mut())) {
-            let cv = f * cp + i * gv;
-            let t = tanh(cv);
-            *c = cv;
-            *tc = t;
-            *h = o * t;
-        }
-    }
-});
-
-with_simd!(cell_backward_rows, (act: &[f32], c_prev: &[f32], tanh_c: &[f32], dh: &[f32], dc: &mut [f32], dgates: &mut [f32], n: usize), {
-    let rows = act.chunks_exact(4 * n).zip(c_prev.chunks_exact(n)).zip(tanh_c.chunks_exact(n)).zip(dh.chunks_exact(n)).zip(dc.chunks_exact_mut(n)).zip(dgates.chunks_exact_mut(4 * n));
-    for (((((a, cp), tc), dh), dc), dg) in rows {
-        let (i, rest) = a.split_at(n);
-        let (f, rest) = rest.split_at(n);
-        let (g, o) = rest.split_at(n);
-        let (di, rest) = dg.split_at_mut(n);
-        let (df, rest) = rest.split_at_mut(n);
-        let (dgg, d_o) = rest.split_at_mut(n);
-        let (o, d_o, cp, tc, dh, dc) = (&o[..n], &mut d_o[..n], &cp[..n], &tc[..n], &dh[..n], &mut dc[..n]);
-        for k in 0..n {
-            let dct = dc[k] + dh[k] * o[k] * (1.0 - tc[k] * tc[k]);
-            d_o[k] = dh[k] * tc[k] * o[k] * (1.0 - o[k]);
-            di[k] = dct * g[k] * i[k] * (1.0 - i[k]);
-            dgg[k] = dct * i[k] * (1.0 - g[k] * g[k]);
-            df[k] = dct * cp[k] * f[k] * (1.0 - f[k]);
-            dc[k] = dct * f[k];
-        }
-    }
-});
-
-/// Rows per parallel chunk of the elementwise gate work.
-const ROWS_PER_TASK: usize = 16;
-
-/// Below this many cell values a step's elementwise work stays on one thread: waking the
-/// other costs more than it saves (the decoder's 100 × 512).
-const PARALLEL_CELLS: usize = 1 << 17;
-
-/// The cell update of `rows` rows: `gates` [rows, 4H] holds the pre-activations and is
-/// overwritten with (i, f, g, o) after σ / tanh; c, tanh c and h [rows, H] are written.
-fn cell_forward(gates: &mut [f32], c_prev: &[f32], c: &mut [f32], tanh_c: &mut [f32], h: &mut [f32], n: usize) {
-    if c.len() < PARALLEL_CELLS {
-        return cell_forward_rows(gates, c_prev, c, tanh_c, h, n);
-    }
-    let r = ROWS_PER_TASK;
-    gates
-        .par_chunks_mut(r * 4 * n)
-        .zip(c_prev.par_chunks(r * n))
-        .zip(c.par_chunks_mut(r * n))
-        .zip(tanh_c.par_chunks_mut(r * n))
-        .zip(h.par_chunks_mut(r * n))
-        .for_each(|((((g, cp), c), tc), h)| cell_forward_rows(g, cp, c, tc, h, n));
-}
-
-/// The cell's backward step: from dh (on h_t) and dc (on c_t, from step t + 1) the gradient
-/// on the pre-activation gates (written to `dgates`) and on c_{t−1} (written over `dc`).
-fn cell_backward(act: &[f32], c_prev: &[f32], tanh_c: &[f32], dh: &[f32], dc: &mut [f32], dgates: &mut [f32], n: usize) {
-    if dc.len() < PARALLEL_CELLS {
-        return cell_backward_rows(act, c_prev, tanh_c, dh, dc, dgates, n);
-    }
-    let r = ROWS_PER_TASK;
-    act.par_chunks(r * 4 * n)
-        .zip(c_prev.par_chunks(r * n))
-        .zip(tanh_c.par_chunks(r * n))
-        .zip(dh.par_chunks(r * n))
-        .zip(dc.par_chunks_mut(r * n))
-        .zip(dgates.par_chunks_mut(r * 4 * n))
-        .for_each(|(((((a, cp), tc), dh), dc), dg)| cell_backward_rows(a, cp, tc, dh, dc, dg, n));
-}
 
 /// A linear map's values (or their gradients): weight [d_in, d_out] and bias (empty without).
 #[derive(Clone, Debug, PartialEq)]
@@ -306,23 +149,6 @@ pub struct HostLinear {
     /// general product repacks its right operand per call). `None`: the general product.
     panels: Option<Panels>,
     panels_t: Option<Panels>,
-}
-
-/// w [rows, cols] → wᵀ [cols, rows], in tiles that stay in cache (a column walk over a large
-/// matrix touches a new cache line per value).
-fn transpose(w: &[f32], rows: usize, cols: usize) -> Vec<f32> {
-    const TILE: usize = 32;
-    let mut t = vec![0.0; w.len()];
-    for i0 in (0..rows).step_by(TILE) {
-        for j0 in (0..cols).step_by(TILE) {
-            for i in i0..(i0 + TILE).min(rows) {
-                for j in j0..(j0 + TILE).min(cols) {
-                    t[j * rows + i] = w[i * cols + j];
-                }
-            }
-        }
-    }
-    t
 }
 
 fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {

@@ -1,19 +1,13 @@
-//! A fused LSTM: one linear map x → 4H for the input and one h → 4H per step, gates in
-//! PyTorch's order (input, forget, cell, output).
-//!
-//! burn's stock `nn::Lstm` runs eight small matmuls per step; this does two.
+//! An LSTM layer: one linear map x → 4H for the input (all steps of a sequence in one
+//! product) and the recurrence as one fused op ([`super::lstm_op`]), gates in PyTorch's order
+//! (input, forget, cell, output). Its state is [h, c] in one [B, 2H] tensor, as the op takes
+//! and returns it.
 
 use burn::module::Module;
 use burn::nn::{Initializer, Linear, LinearConfig};
-use burn::tensor::activation::{sigmoid, tanh};
 use burn::tensor::{Device, Tensor};
 
-/// (h, c), each [batch, hidden].
-#[derive(Clone, Debug)]
-pub struct LstmState {
-    pub h: Tensor<2>,
-    pub c: Tensor<2>,
-}
+use super::lstm_op::recurrence;
 
 #[derive(Module, Debug)]
 pub struct FusedLstm {
@@ -47,38 +41,20 @@ impl FusedLstm {
         self.hidden.weight.dims()[0]
     }
 
-    /// One step from the already projected input gates [B, 4H].
-    pub fn cell(&self, gates_x: Tensor<2>, state: LstmState) -> LstmState {
-        let hsize = self.hidden_size();
-        let gates = gates_x + self.hidden.forward(state.h);
-        let [b, _] = gates.dims();
-        // σ over all four gates at once, then tanh for the cell gate.
-        let act = sigmoid(gates.clone());
-        let i = act.clone().slice([0..b, 0..hsize]);
-        let f = act.clone().slice([0..b, hsize..2 * hsize]);
-        let o = act.slice([0..b, 3 * hsize..4 * hsize]);
-        let g = tanh(gates.slice([0..b, 2 * hsize..3 * hsize]));
-        let c = f * state.c + i * g;
-        let h = o * tanh(c.clone());
-        LstmState { h, c }
+    /// One step from the already projected input gates [B, 4H] and the state [h, c] [B, 2H]:
+    /// the next state.
+    pub fn cell(&self, gates_x: Tensor<2>, state: Tensor<2>) -> Tensor<2> {
+        let [b, g4] = gates_x.dims();
+        recurrence(gates_x.reshape([1, b, g4]), state, self.hidden.weight.val())
     }
 
     /// The last hidden state of a sequence [B, T, D], from zeros.
-    ///
-    /// Each step projects its own input: projecting the whole sequence ahead (one matmul) and
-    /// slicing a step out of it is the same arithmetic, but under autodiff every slice of a
-    /// tracked tensor costs, in the backward pass, a zero tensor of the whole sequence's size
-    /// (burn's slice gradient is zeros + slice_assign): T of them, [B, T, 4H] each. Slicing
-    /// the input instead slices data (or a small tracked [B, T, D]).
     pub fn last_hidden(&self, x: Tensor<3>) -> Tensor<2> {
-        let [b, t, d] = x.dims();
-        let hsize = self.hidden_size();
-        let device = x.device();
-        let mut state = LstmState { h: Tensor::zeros([b, hsize], &device), c: Tensor::zeros([b, hsize], &device) };
-        for step in 0..t {
-            let xt = x.clone().slice([0..b, step..step + 1, 0..d]).reshape([b, d]);
-            state = self.cell(self.input.forward(xt), state);
-        }
-        state.h
+        let [b, _, _] = x.dims();
+        let h = self.hidden_size();
+        // Step-major, so that each step's gates are one contiguous block for the op.
+        let gx = self.input.forward(x.swap_dims(0, 1));
+        let hc = recurrence(gx, Tensor::zeros([b, 2 * h], &self.hidden.weight.device()), self.hidden.weight.val());
+        hc.slice([0..b, 0..h])
     }
 }

@@ -17,7 +17,7 @@ use burn::tensor::activation::tanh;
 use burn::tensor::{Device, Tensor};
 
 use super::ModelConfig;
-use super::lstm::{FusedLstm, FusedLstmConfig, LstmState};
+use super::lstm::{FusedLstm, FusedLstmConfig};
 
 #[derive(Module, Debug)]
 pub struct Encoder {
@@ -72,11 +72,9 @@ impl Generator {
         self.encoder.to_z.forward(self.encoder.lstm.last_hidden(users))
     }
 
-    fn initial_state(&self, z: &Tensor<2>) -> LstmState {
-        let [b, _] = z.dims();
-        let h = self.decoder.lstm.hidden_size();
-        let hc = tanh(self.decoder.init.forward(z.clone()));
-        LstmState { h: hc.clone().slice([0..b, 0..h]), c: hc.slice([0..b, h..2 * h]) }
+    /// The decoder's first [h, c] [B, 2H].
+    fn initial_state(&self, z: &Tensor<2>) -> Tensor<2> {
+        tanh(self.decoder.init.forward(z.clone()))
     }
 
     /// Decodes `steps` poses after `seed` [B, R] given z; where `teacher` is given, step s + 1
@@ -84,12 +82,14 @@ impl Generator {
     pub fn decode(&self, z: Tensor<2>, seed: Tensor<2>, steps: usize, teacher: Option<(&Tensor<3>, &[bool])>) -> Tensor<3> {
         let zx = self.decoder.from_z.forward(z.clone());
         let mut state = self.initial_state(&z);
+        let [b, _] = z.dims();
+        let h = self.decoder.lstm.hidden_size();
         let mut prev = seed;
         let mut outs = Vec::with_capacity(steps);
         for s in 0..steps {
             let gates = self.decoder.lstm.input.forward(prev) + zx.clone();
             state = self.decoder.lstm.cell(gates, state);
-            let y = self.decoder.out.forward(state.h.clone());
+            let y = self.decoder.out.forward(state.clone().slice([0..b, 0..h]));
             prev = match teacher {
                 Some((target, force)) if s + 1 < steps && force.get(s).copied().unwrap_or(false) => {
                     let [b, _, r] = target.dims();
@@ -166,9 +166,9 @@ impl Generator {
         let mut outs = Vec::with_capacity(steps);
         for t in 0..steps {
             let rows = t * s..(t + 1) * s;
-            let state = LstmState { h: hc.clone().slice([rows.clone(), 0..h]), c: hc.clone().slice([rows.clone(), h..2 * h]) };
+            let state = hc.clone().slice([rows.clone(), 0..2 * h]);
             let gates = self.decoder.lstm.input.forward(prev) + zx.clone().slice([rows, 0..4 * h]);
-            let y = self.decoder.out.forward(self.decoder.lstm.cell(gates, state).h);
+            let y = self.decoder.out.forward(self.decoder.lstm.cell(gates, state).slice([0..s, 0..h]));
             prev = feedback(y.clone());
             outs.push(y);
         }

@@ -468,7 +468,7 @@ impl Trainer {
         let opt_d = discriminator.as_ref().map(|_| config.adam());
         let shards = default_shards(&device);
         let engine = default_engine(&device);
-        if engine == Engine::Host {
+        if engine == Engine::Host || std::env::var_os("BEHAVE_KEEP_FREED").is_some() {
             super::host_train::keep_freed_memory();
         }
         Trainer {
@@ -1113,6 +1113,83 @@ mod tests {
             let diff = ya.iter().zip(&y).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
             assert!(diff < 1e-4, "{what}: outputs after the step differ by {diff}");
         }
+    }
+
+    /// Every parameter of `module` set to a fixed pattern (no random stream involved), as
+    /// autodiff leaves.
+    fn patterned<M: Module>(module: M, device: &Device) -> M {
+        struct Pattern<'a>(usize, &'a Device);
+        impl ModuleMapper for Pattern<'_> {
+            fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+                self.0 += 1;
+                let k = self.0 as f32;
+                let device = self.1.clone();
+                param.map(|t| {
+                    let shape = t.shape();
+                    let values: Vec<f32> = (0..shape.num_elements()).map(|i| 0.3 * (0.37 * i as f32 + 1.3 * k).sin()).collect();
+                    Tensor::<D>::from_data(burn::tensor::TensorData::new(values, shape), &device).require_grad()
+                })
+            }
+        }
+        module.map(&mut Pattern(0, device))
+    }
+
+    fn parameter_values<M: Module>(module: &M) -> Vec<f32> {
+        struct Collect(Vec<f32>);
+        impl ModuleVisitor for Collect {
+            fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+                self.0.extend(param.val().into_data().iter::<f32>());
+            }
+        }
+        let mut c = Collect(Vec::new());
+        module.visit(&mut c);
+        c.0
+    }
+
+    /// One training step of a small full-variant network from fixed parameters on a fixed
+    /// batch: losses and every parameter after the step, as `tests/golden/one_step.json`
+    /// holds them. The file was written by the host training engine (before it was deleted,
+    /// `UPDATE_GOLDEN=1`); the step today must reproduce it within 1e-4.
+    #[test]
+    fn one_training_step_reproduces_the_golden_file() {
+        let dev = Device::flex();
+        let model = ModelConfig { encoder_hidden: 16, z_dim: 8, decoder_hidden: 24, discriminator_hidden: 16, ..ModelConfig::paper(crate::model::Variant::Full) };
+        let c = TrainConfig { lr_generator: 1e-3, lr_discriminator: 1e-3, seed: 3, ..TrainConfig::paper() };
+        let mut t = Trainer::new(model, c, dev.clone());
+        let ad = dev.clone().autodiff();
+        t.generator = patterned(t.generator.clone(), &ad);
+        t.discriminator = t.discriminator.clone().map(|d| patterned(d, &ad));
+        t.shards = 1;
+        let (b, m, n, l) = (6, model.windows.m, model.windows.n, model.windows.l);
+        let pattern = |shape: [usize; 3], k: f32| {
+            let values: Vec<f32> = (0..shape.iter().product::<usize>()).map(|i| (0.11 * i as f32 + k).sin()).collect();
+            Tensor::<3>::from_data(burn::tensor::TensorData::new(values, shape), &ad)
+        };
+        let batch = Batch {
+            users: pattern([b, m + l, model.user_dim], 0.1),
+            seed: pattern([b, 1, model.robot_dim], 0.2).reshape([b, model.robot_dim]),
+            target: pattern([b, n, model.robot_dim], 0.3),
+            future: pattern([b, n, model.robot_dim], 0.4),
+        };
+        let losses = t.step(batch);
+        let now = serde_json::json!({
+            "losses": [losses.mse, losses.adversarial, losses.generator, losses.discriminator],
+            "generator": parameter_values(&t.generator),
+            "discriminator": t.discriminator.as_ref().map(parameter_values).unwrap_or_default(),
+        });
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/one_step.json");
+        if std::env::var_os("UPDATE_GOLDEN").is_some() {
+            std::fs::write(&path, serde_json::to_string(&now).unwrap()).unwrap();
+        }
+        let golden: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        for key in ["losses", "generator", "discriminator"] {
+            let (a, g) = (now[key].as_array().unwrap(), golden[key].as_array().unwrap());
+            assert_eq!(a.len(), g.len(), "{key}: sizes");
+            let worst = a.iter().zip(g).map(|(x, y)| (x.as_f64().unwrap() - y.as_f64().unwrap()).abs() / y.as_f64().unwrap().abs().max(1.0)).fold(0.0, f64::max);
+            assert!(worst < 1e-4, "{key}: off the golden step by {worst}");
+        }
+        let moved = parameter_values(&patterned(t.generator.clone(), &ad)).iter().zip(now["generator"].as_array().unwrap()).map(|(p, q)| (*p as f64 - q.as_f64().unwrap()).abs()).fold(0.0, f64::max);
+        assert!(moved > 5e-4, "the step moved the parameters ({moved})");
     }
 
     /// With every window seeded from rollouts, a batch's seeds are the current generator's

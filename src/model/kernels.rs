@@ -1,0 +1,334 @@
+//! The CPU's numeric kernels: matrix products on row-major slices and the LSTM cell's
+//! elementwise work, forward and backward, vectorised for the CPU it runs on. The Flex
+//! implementation of [`super::lstm_op`] is built from these.
+
+use rayon::prelude::*;
+
+use super::host::{sigmoid, tanh};
+use super::panels::Panels;
+
+/// Products smaller than this many multiply–adds run on one thread (splitting costs more).
+const PARALLEL_WORK: usize = 1 << 18;
+
+/// out [m, n] = op(a)·op(b), or += with `accumulate`; op(a) is [m, k] (a is stored [k, m]
+/// when `ta`), op(b) is [k, n] (b is stored [n, k] when `tb`).
+pub(crate) fn matmul(out: &mut [f32], a: &[f32], b: &[f32], (m, k, n): (usize, usize, usize), ta: bool, tb: bool, accumulate: bool) {
+    assert!(out.len() == m * n && a.len() == m * k && b.len() == k * n, "host matmul: sizes {m}x{k}x{n} do not fit the buffers");
+    if m == 0 || n == 0 {
+        return;
+    }
+    if k == 0 {
+        if !accumulate {
+            out.fill(0.0);
+        }
+        return;
+    }
+    let (lhs_cs, lhs_rs) = if ta { (m as isize, 1) } else { (1, k as isize) };
+    let (rhs_cs, rhs_rs) = if tb { (k as isize, 1) } else { (1, n as isize) };
+    let parallelism = if m * n * k >= PARALLEL_WORK { gemm::Parallelism::Rayon(0) } else { gemm::Parallelism::None };
+    // SAFETY: the buffers hold m·n, m·k and k·n values (asserted above) and the strides address
+    // exactly those (row-major, or its transpose); `out` does not alias the inputs (&mut).
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            out.as_mut_ptr(),
+            1,
+            n as isize,
+            accumulate,
+            a.as_ptr(),
+            lhs_cs,
+            lhs_rs,
+            b.as_ptr(),
+            rhs_cs,
+            rhs_rs,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            parallelism,
+        )
+    }
+}
+
+/// Runs `$body` compiled for AVX-512, for AVX2 + FMA or portably, whichever the CPU has, so that
+/// the loops over gate values vectorise (with the branch-free exp they are plain arithmetic).
+macro_rules! with_simd {
+    ($name:ident, ($($arg:ident : $ty:ty),*), $body:block) => {
+        fn $name($($arg: $ty),*) {
+            #[inline(always)]
+            fn body($($arg: $ty),*) $body
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f,avx2,fma")]
+                fn avx512($($arg: $ty),*) { body($($arg),*) }
+                #[target_feature(enable = "avx2,fma")]
+                fn avx2($($arg: $ty),*) { body($($arg),*) }
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the CPU has the features `avx512` is compiled for (checked).
+                    return unsafe { avx512($($arg),*) };
+                }
+                if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+                    // SAFETY: as above.
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            body($($arg),*)
+        }
+    };
+}
+
+with_simd!(cell_forward_rows, (gates: &mut [f32], c_prev: &[f32], c: &mut [f32], tanh_c: &mut [f32], h: &mut [f32], n: usize), {
+    for ((((g, cp), c), tc), h) in gates.chunks_exact_mut(4 * n).zip(c_prev.chunks_exact(n)).zip(c.chunks_exact_mut(n)).zip(tanh_c.chunks_exact_mut(n)).zip(h.chunks_exact_mut(n)) {
+        // The activations first, one slice per loop (loops over four parts of one row at once
+        // stayed scalar), then the update from them.
+        let (ifg, o) = g.split_at_mut(3 * n);
+        let (if_, gg) = ifg.split_at_mut(2 * n);
+        for v in if_.iter_mut() {
+            *v = sigmoid(*v);
+        }
+        for v in o.iter_mut() {
+            *v = sigmoid(*v);
+        }
+        for v in gg.iter_mut() {
+            *v = tanh(*v);
+        }
+        let (i, f, gg, o) = (&g[..n], &g[n..2 * n], &g[2 * n..3 * n], &g[3 * n..]);
+        for ((((((&i, &f), &gv), &o), &cp), c), (tc, h)) in i.iter().zip(f).zip(gg).zip(o).zip(cp).zip(c.iter_mut()).zip(tc.iter_mut().zip(h.iter_mut())) {
+            let cv = f * cp + i * gv;
+            let t = tanh(cv);
+            *c = cv;
+            *tc = t;
+            *h = o * t;
+        }
+    }
+});
+
+with_simd!(cell_backward_rows, (act: &[f32], c_prev: &[f32], tanh_c: &[f32], dh: &[f32], dc: &mut [f32], dgates: &mut [f32], n: usize), {
+    let rows = act.chunks_exact(4 * n).zip(c_prev.chunks_exact(n)).zip(tanh_c.chunks_exact(n)).zip(dh.chunks_exact(n)).zip(dc.chunks_exact_mut(n)).zip(dgates.chunks_exact_mut(4 * n));
+    for (((((a, cp), tc), dh), dc), dg) in rows {
+        let (i, rest) = a.split_at(n);
+        let (f, rest) = rest.split_at(n);
+        let (g, o) = rest.split_at(n);
+        let (di, rest) = dg.split_at_mut(n);
+        let (df, rest) = rest.split_at_mut(n);
+        let (dgg, d_o) = rest.split_at_mut(n);
+        let (o, d_o, cp, tc, dh, dc) = (&o[..n], &mut d_o[..n], &cp[..n], &tc[..n], &dh[..n], &mut dc[..n]);
+        for k in 0..n {
+            let dct = dc[k] + dh[k] * o[k] * (1.0 - tc[k] * tc[k]);
+            d_o[k] = dh[k] * tc[k] * o[k] * (1.0 - o[k]);
+            di[k] = dct * g[k] * i[k] * (1.0 - i[k]);
+            dgg[k] = dct * i[k] * (1.0 - g[k] * g[k]);
+            df[k] = dct * cp[k] * f[k] * (1.0 - f[k]);
+            dc[k] = dct * f[k];
+        }
+    }
+});
+
+/// Rows per parallel chunk of the elementwise gate work.
+const ROWS_PER_TASK: usize = 16;
+
+/// Below this many cell values a step's elementwise work stays on one thread: waking the
+/// other costs more than it saves (the decoder's 100 × 512).
+const PARALLEL_CELLS: usize = 1 << 17;
+
+/// The cell update of `rows` rows: `gates` [rows, 4H] holds the pre-activations and is
+/// overwritten with (i, f, g, o) after σ / tanh; c, tanh c and h [rows, H] are written.
+pub(super) fn cell_forward(gates: &mut [f32], c_prev: &[f32], c: &mut [f32], tanh_c: &mut [f32], h: &mut [f32], n: usize) {
+    if c.len() < PARALLEL_CELLS {
+        return cell_forward_rows(gates, c_prev, c, tanh_c, h, n);
+    }
+    let r = ROWS_PER_TASK;
+    gates
+        .par_chunks_mut(r * 4 * n)
+        .zip(c_prev.par_chunks(r * n))
+        .zip(c.par_chunks_mut(r * n))
+        .zip(tanh_c.par_chunks_mut(r * n))
+        .zip(h.par_chunks_mut(r * n))
+        .for_each(|((((g, cp), c), tc), h)| cell_forward_rows(g, cp, c, tc, h, n));
+}
+
+/// The cell's backward step: from dh (on h_t) and dc (on c_t, from step t + 1) the gradient
+/// on the pre-activation gates (written to `dgates`) and on c_{t−1} (written over `dc`).
+pub(super) fn cell_backward(act: &[f32], c_prev: &[f32], tanh_c: &[f32], dh: &[f32], dc: &mut [f32], dgates: &mut [f32], n: usize) {
+    if dc.len() < PARALLEL_CELLS {
+        return cell_backward_rows(act, c_prev, tanh_c, dh, dc, dgates, n);
+    }
+    let r = ROWS_PER_TASK;
+    act.par_chunks(r * 4 * n)
+        .zip(c_prev.par_chunks(r * n))
+        .zip(tanh_c.par_chunks(r * n))
+        .zip(dh.par_chunks(r * n))
+        .zip(dc.par_chunks_mut(r * n))
+        .zip(dgates.par_chunks_mut(r * 4 * n))
+        .for_each(|(((((a, cp), tc), dh), dc), dg)| cell_backward_rows(a, cp, tc, dh, dc, dg, n));
+}
+
+with_simd!(tanh_into, (src: &[f32], dst: &mut [f32]), {
+    for (d, &s) in dst.iter_mut().zip(src) {
+        *d = tanh(s);
+    }
+});
+
+/// What backpropagation through [`recurrence_forward`] needs, step-major.
+pub(super) struct Tape {
+    /// The gates after σ / tanh [T, B, 4H].
+    pub act: Vec<f32>,
+    /// h_{t−1} [T, B, H] (h0 first).
+    pub h_prev: Vec<f32>,
+    /// c_t for t = 0..T [T + 1, B, H] (c0 first).
+    pub c: Vec<f32>,
+}
+
+impl Tape {
+    pub fn new(steps: usize, rows: usize, hidden: usize) -> Tape {
+        Tape { act: vec![0.0; steps * rows * 4 * hidden], h_prev: vec![0.0; steps * rows * hidden], c: vec![0.0; (steps + 1) * rows * hidden] }
+    }
+}
+
+/// [h, c] rows of width 2H from h and c [B, H].
+fn join_state(h: &[f32], c: &[f32], hidden: usize) -> Vec<f32> {
+    let mut hc = Vec::with_capacity(2 * h.len());
+    for (hr, cr) in h.chunks_exact(hidden).zip(c.chunks_exact(hidden)) {
+        hc.extend_from_slice(hr);
+        hc.extend_from_slice(cr);
+    }
+    hc
+}
+
+/// h and c [B, H] from [h, c] rows of width 2H.
+fn split_state(hc: &[f32], hidden: usize) -> (Vec<f32>, Vec<f32>) {
+    let (mut h, mut c) = (Vec::with_capacity(hc.len() / 2), Vec::with_capacity(hc.len() / 2));
+    for row in hc.chunks_exact(2 * hidden) {
+        h.extend_from_slice(&row[..hidden]);
+        c.extend_from_slice(&row[hidden..]);
+    }
+    (h, c)
+}
+
+/// T steps of the LSTM from hc0 [B, 2H] given gx [T, B, 4H] and w [H, 4H]: the last state
+/// [B, 2H]; the tape filled when given.
+pub(super) fn recurrence_forward(gx: &[f32], hc0: &[f32], w: &StepWeight, (steps, rows, hidden): (usize, usize, usize), mut tape: Option<&mut Tape>) -> Vec<f32> {
+    let (block, g4) = (rows * hidden, 4 * hidden);
+    assert!(gx.len() == steps * rows * g4 && hc0.len() == 2 * block && w.hidden == hidden, "lstm recurrence: sizes do not fit");
+    let (mut h, mut c) = split_state(hc0, hidden);
+    let mut c_next = vec![0.0; block];
+    let mut tanh_c = vec![0.0; block];
+    let mut gates = vec![0.0; rows * g4];
+    if let Some(tape) = tape.as_deref_mut() {
+        tape.c[..block].copy_from_slice(&c);
+    }
+    for t in 0..steps {
+        gates.copy_from_slice(&gx[t * rows * g4..(t + 1) * rows * g4]);
+        w.add_product(&h, rows, &mut gates);
+        if let Some(tape) = tape.as_deref_mut() {
+            tape.h_prev[t * block..(t + 1) * block].copy_from_slice(&h);
+        }
+        cell_forward(&mut gates, &c, &mut c_next, &mut tanh_c, &mut h, hidden);
+        std::mem::swap(&mut c, &mut c_next);
+        if let Some(tape) = tape.as_deref_mut() {
+            tape.act[t * rows * g4..(t + 1) * rows * g4].copy_from_slice(&gates);
+            tape.c[(t + 1) * block..(t + 2) * block].copy_from_slice(&c);
+        }
+    }
+    join_state(&h, &c, hidden)
+}
+
+/// Backpropagation through [`recurrence_forward`] from the gradient on the last state `dhc`
+/// [B, 2H]: the gradients on gx [T, B, 4H], hc0 [B, 2H] and w [H, 4H].
+pub(super) fn recurrence_backward(
+    w: &StepWeight,
+    act: &[f32],
+    h_prev: &[f32],
+    c: &[f32],
+    dhc: &[f32],
+    (steps, rows, hidden): (usize, usize, usize),
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let (block, g4) = (rows * hidden, 4 * hidden);
+    assert!(act.len() == steps * rows * g4 && h_prev.len() == steps * block && c.len() == (steps + 1) * block && dhc.len() == 2 * block, "lstm recurrence backward: sizes do not fit");
+    let (mut dh, mut dc) = split_state(dhc, hidden);
+    let mut dgx = vec![0.0; steps * rows * g4];
+    let mut tanh_c = vec![0.0; block];
+    for t in (0..steps).rev() {
+        tanh_into(&c[(t + 1) * block..(t + 2) * block], &mut tanh_c);
+        let gates = t * rows * g4..(t + 1) * rows * g4;
+        cell_backward(&act[gates.clone()], &c[t * block..(t + 1) * block], &tanh_c, &dh, &mut dc, &mut dgx[gates.clone()], hidden);
+        // dh_{t−1} = dgates_t · wᵀ
+        w.product_t(&dgx[gates], rows, &mut dh);
+    }
+    // dw = Σ_t h_{t−1}ᵀ · dgates_t, one product over all steps.
+    let mut dw = vec![0.0; hidden * g4];
+    matmul(&mut dw, h_prev, &dgx, (hidden, steps * rows, g4), true, false, false);
+    (dgx, join_state(&dh, &dc, hidden), dw)
+}
+
+/// Which vector code the gate loops run on this CPU ("avx512", "avx2" or "portable"), the
+/// same test [`with_simd`] makes.
+pub fn vector_isa() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return "avx512";
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            return "avx2";
+        }
+    }
+    "portable"
+}
+
+/// w [rows, cols] → wᵀ [cols, rows], in tiles that stay in cache (a column walk over a large
+/// matrix touches a new cache line per value).
+pub(super) fn transpose(w: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+    const TILE: usize = 32;
+    let mut t = vec![0.0; w.len()];
+    for i0 in (0..rows).step_by(TILE) {
+        for j0 in (0..cols).step_by(TILE) {
+            for i in i0..(i0 + TILE).min(rows) {
+                for j in j0..(j0 + TILE).min(cols) {
+                    t[j * rows + i] = w[i * cols + j];
+                }
+            }
+        }
+    }
+    t
+}
+
+
+/// A recurrent map W [H, 4H] ready for the products of every step: packed into panels for
+/// h·W and its transpose for dgates·Wᵀ (on CPUs with AVX-512; the general product
+/// elsewhere, which repacks its right operand on every call).
+pub(super) struct StepWeight {
+    w: Vec<f32>,
+    pub hidden: usize,
+    panels: Option<Panels>,
+    panels_t: Option<Panels>,
+}
+
+impl StepWeight {
+    pub fn new(w: &[f32], hidden: usize) -> StepWeight {
+        let g4 = 4 * hidden;
+        assert_eq!(w.len(), hidden * g4, "lstm: the hidden map holds {} values, not {hidden}·{g4}", w.len());
+        let panels = Panels::pack(w, hidden, g4);
+        let panels_t = panels.as_ref().and_then(|_| Panels::pack(&transpose(w, hidden, g4), g4, hidden));
+        StepWeight { w: w.to_vec(), hidden, panels, panels_t }
+    }
+
+    /// gates [rows, 4H] += h [rows, H] · W.
+    fn add_product(&self, h: &[f32], rows: usize, gates: &mut [f32]) {
+        match &self.panels {
+            Some(p) => p.product(h, rows, gates, true),
+            None => matmul(gates, h, &self.w, (rows, self.hidden, 4 * self.hidden), false, false, true),
+        }
+    }
+
+    /// dh [rows, H] = dgates [rows, 4H] · Wᵀ.
+    fn product_t(&self, dgates: &[f32], rows: usize, dh: &mut [f32]) {
+        match &self.panels_t {
+            Some(p) => p.product(dgates, rows, dh, false),
+            None => matmul(dh, dgates, &self.w, (rows, 4 * self.hidden, self.hidden), false, true, false),
+        }
+    }
+}

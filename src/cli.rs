@@ -153,6 +153,13 @@ and nearest-neighbour (fitted on the training split) are scored the same way. Th
         /// refused otherwise.
         #[arg(long)]
         allow_seen: bool,
+        /// The behaviour classifier for recognition accuracy, FID and diversity (default: the
+        /// bundled one, trained on the embedded set; `behave classifier train` makes others).
+        #[arg(long)]
+        classifier: Option<PathBuf>,
+        /// Leave recognition out.
+        #[arg(long, conflicts_with = "classifier")]
+        no_recognition: bool,
     },
     /// Compare checkpoints: the paper's variant comparison (Fig. 7) and single- vs multi-behaviour
     /// training (Table 3), as markdown tables and PNG charts.
@@ -242,6 +249,11 @@ multi-behaviour training).")]
         #[command(subcommand)]
         command: DataCommand,
     },
+    /// The behaviour classifier that recognition accuracy, FID and diversity are measured with.
+    Classifier {
+        #[command(subcommand)]
+        command: ClassifierCommand,
+    },
     /// Print per-frame user poses or robot angles of one .joint file as JSON.
     #[command(long_about = "Print per-frame poses of one .joint file as JSON {\"frames\": [[..] | null, ..]}, every frame \
 at the file's own rate, null where the body is not tracked.\n\n\
@@ -309,6 +321,25 @@ pub struct TrainArgs {
 }
 
 #[derive(Subcommand, Debug)]
+pub enum ClassifierCommand {
+    /// Train it on the ground-truth behaviours of a dataset's training split (one class per
+    /// responder behaviour: bow, stare, handshake, hug, block face; an unknown scenario is its
+    /// own class) and write it; prints its accuracy on the test split's ground truth.
+    Train {
+        /// An AIR-Act2Act folder (default: the embedded synthetic set).
+        #[arg(long)]
+        data: Option<PathBuf>,
+        /// Where to write it.
+        #[arg(long, default_value = "classifier.bin")]
+        out: PathBuf,
+        #[arg(long, default_value_t = 120)]
+        epochs: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+}
+
+#[derive(Subcommand, Debug)]
 pub enum DataCommand {
     /// Samples, frames and training windows per scenario and split.
     Stats {
@@ -369,14 +400,15 @@ pub fn run(cli: Cli) -> Result<()> {
             synth(&out, SynthConfig { seed, per_scenario, scenarios })
         }
         Command::Data { command: DataCommand::Stats { data, json } } => stats(data.as_deref(), json, strict),
+        Command::Classifier { command: ClassifierCommand::Train { data, out, epochs, seed } } => train_classifier(data.as_deref(), &out, epochs, seed, strict),
         Command::Features { user, robot, body } => features(user, robot, body),
         Command::Train(args) => train(args, strict),
         Command::Bench { render: true, iters, json, .. } => view::bench_render(iters.max(10), [1280, 720], json),
         Command::Bench { backend, iters, json, .. } => bench(backend, iters, json),
         Command::Generate { checkpoint, sample, data, user, out, backend } => generate(checkpoint, sample, data, user, &out, backend),
-        Command::Eval { checkpoint, data, split, scenarios, baseline, no_baselines, json, csv, markdown, backend, quiet, reach, baselines_from, allow_seen } => {
+        Command::Eval { checkpoint, data, split, scenarios, baseline, no_baselines, json, csv, markdown, backend, quiet, reach, baselines_from, allow_seen, classifier, no_recognition } => {
             let baselines = if no_baselines { Vec::new() } else if baseline.is_empty() { Baseline::ALL.to_vec() } else { baseline };
-            let opts = EvalArgs { checkpoint, data, split, scenarios, baselines, json, csv, markdown, backend, quiet, reach, strict, baselines_from, allow_seen };
+            let opts = EvalArgs { checkpoint, data, split, scenarios, baselines, json, csv, markdown, backend, quiet, reach, strict, baselines_from, allow_seen, classifier, no_recognition };
             eval(opts)
         }
         Command::Compare { inputs, data, split, out, logs, backend, quiet } => compare(CompareArgs { inputs, data, split, out, logs, backend, quiet }),
@@ -387,6 +419,41 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::HandshakeSweep(a) => handshake::sweep(a),
         Command::Sweep { command } => sweep::run(command),
     }
+}
+
+fn train_classifier(data: Option<&Path>, out: &Path, epochs: usize, seed: u64, strict: Strictness) -> Result<()> {
+    use crate::recognition::classifier::{Classifier, ClassifierTraining};
+    let dataset = Dataset::open_with(data, strict)?;
+    for w in &dataset.warnings {
+        eprintln!("warning: {w}");
+    }
+    let sides = dataset.splits();
+    use crate::data::windows::SplitSide;
+    let side_of = |want: SplitSide| -> Vec<(&[crate::robot::PepperAngles], ScenarioId)> {
+        dataset.samples.iter().zip(&sides).filter(|(_, s)| **s == want).map(|(d, _)| (d.features.robot.as_slice(), d.id.scenario)).collect()
+    };
+    let (train, test) = (side_of(SplitSide::Train), side_of(SplitSide::Test));
+    if train.is_empty() {
+        bail!("{}: no training samples to learn from", dataset.describe());
+    }
+    let started = std::time::Instant::now();
+    let device = burn::tensor::Device::flex();
+    let settings = ClassifierTraining { epochs: epochs.max(1), seed, ..Default::default() };
+    let c = Classifier::train(&train, &dataset.describe(), settings, &device, |epoch, loss, accuracy| {
+        eprintln!("epoch {epoch}: loss {loss:.4}, training accuracy {:.1} %", 100.0 * accuracy);
+    });
+    c.save(out)?;
+    let right = test.iter().filter(|(a, s)| c.recognised(a, *s).class == crate::recognition::class_of(*s)).count();
+    println!(
+        "classifier ({}) trained on {} behaviours in {:.1} s: training accuracy {:.1} %, test ground truth {right} of {} recognised; written to {}",
+        c.header.classes.join(", "),
+        train.len(),
+        started.elapsed().as_secs_f64(),
+        100.0 * c.header.training_accuracy,
+        test.len(),
+        out.display()
+    );
+    Ok(())
 }
 
 fn synth(out: &Path, config: SynthConfig) -> Result<()> {
@@ -598,8 +665,18 @@ fn bench(backend: Backend, iters: usize, json: bool) -> Result<()> {
     } else {
         writeln!(
             out,
-            "backend {} ({} engine): train {:.1} ms/iteration (batch 100, {} iterations), generate {:.3} ms/step (burn on the device: {:.3}), peak RSS {:.0} MB",
-            report.backend, report.engine, report.train_ms_per_iter, report.iterations, report.generate_ms_per_step, report.generate_device_ms_per_step, report.peak_rss_mb
+            "backend {} ({}, {} on {} threads, {}): train {:.1} ms/iteration (batch 100, {} iterations, warm-up {:.0} ms), generate {:.3} ms/step (burn on the device: {:.3}), peak RSS {:.0} MB",
+            report.backend,
+            report.engine.engine,
+            report.engine.backend,
+            report.engine.threads,
+            report.engine.precision,
+            report.train_ms_per_iter,
+            report.iterations,
+            report.warm_up_ms,
+            report.generate_ms_per_step,
+            report.generate_device_ms_per_step,
+            report.peak_rss_mb
         )?;
     }
     Ok(())
@@ -718,6 +795,8 @@ struct EvalArgs {
     strict: Strictness,
     baselines_from: Option<PathBuf>,
     allow_seen: bool,
+    classifier: Option<PathBuf>,
+    no_recognition: bool,
 }
 
 fn eval(a: EvalArgs) -> Result<()> {
@@ -776,6 +855,16 @@ fn eval(a: EvalArgs) -> Result<()> {
         bar.set_position(done as u64);
     });
     bar.finish_and_clear();
+    let mut evaluation = evaluation;
+    if !a.no_recognition {
+        use crate::recognition::classifier::Classifier;
+        let cpu = burn::tensor::Device::flex();
+        let classifier = match &a.classifier {
+            Some(p) => Classifier::load(p, &cpu)?,
+            None => Classifier::bundled(&cpu)?,
+        };
+        crate::eval::add_recognition(&mut evaluation, &dataset, &classifier);
+    }
     // The report names what loading skipped, as well as what could not be scored.
     let mut report = evaluation.report;
     report.warnings.splice(0..0, dataset.warnings.iter().cloned());

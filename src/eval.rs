@@ -9,6 +9,9 @@ use std::io::Write;
 use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
+use crate::recognition::classifier::Classifier;
+use crate::recognition::{Recognised, Recognition};
+
 use crate::data::Dataset;
 use crate::data::extraction::Features;
 use crate::data::scenario::ScenarioId;
@@ -84,6 +87,9 @@ pub struct CheckpointInfo {
 pub struct MethodReport {
     pub scenarios: BTreeMap<String, Summary>,
     pub overall: Summary,
+    /// Recognition of this method's behaviours ([`add_recognition`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recognition: Option<Recognition>,
 }
 
 impl MethodReport {
@@ -94,7 +100,7 @@ impl MethodReport {
         }
         let rows: BTreeMap<ScenarioId, Summary> = by.into_iter().map(|(k, v)| (k, Summary::mean(v))).collect();
         let overall = Summary::mean_of_rows(rows.values());
-        MethodReport { scenarios: rows.into_iter().map(|(k, v)| (k.to_string(), v)).collect(), overall }
+        MethodReport { scenarios: rows.into_iter().map(|(k, v)| (k.to_string(), v)).collect(), overall, recognition: None }
     }
 }
 
@@ -116,6 +122,16 @@ pub struct SampleReport {
     /// are not a held-out measure.
     #[serde(default)]
     pub seen: bool,
+    /// The class the behaviour classifier recognises in the generated behaviour, and its
+    /// probability ([`add_recognition`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recognised: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recognised_confidence: Option<f64>,
+    /// The class recognised in the sample's ground truth (where it is not the sample's own,
+    /// the classifier, not the model, is wrong about this sample).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ground_truth_recognised: Option<String>,
 }
 
 /// Everything `behave eval` reports. The JSON keeps this shape for scripts.
@@ -136,6 +152,16 @@ pub struct Report {
     /// The model's behaviours were scored with reach (`behave eval --reach`).
     #[serde(default)]
     pub reach: bool,
+    /// Recognition of the model's behaviours by the behaviour classifier: accuracy, FID
+    /// against the ground truth, diversity, multimodality, per scenario, confusion.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recognition: Option<Recognition>,
+    /// The same for the ground truth itself: the reference (its FID is 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ground_truth_recognition: Option<Recognition>,
+    /// What recognised them (the classifier's classes and training data).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub classifier: Option<String>,
 }
 
 /// One evaluated sample with its behaviours (what the workbench draws).
@@ -300,6 +326,9 @@ fn build_report(checkpoint: CheckpointInfo, req: &EvalRequest<'_>, results: &[Sa
                 scores: r.scores,
                 baselines: r.baselines.iter().map(|(b, _, s)| (b.name().to_string(), *s)).collect(),
                 seen: false,
+                recognised: None,
+                recognised_confidence: None,
+                ground_truth_recognised: None,
             }
         })
         .collect();
@@ -314,7 +343,36 @@ fn build_report(checkpoint: CheckpointInfo, req: &EvalRequest<'_>, results: &[Sa
         warnings,
         seconds,
         reach: req.reach,
+        recognition: None,
+        ground_truth_recognition: None,
+        classifier: None,
     }
+}
+
+/// Adds recognition to an evaluation's report: every behaviour (the model's, each baseline's,
+/// the ground truth's) through `classifier`, measured against the ground truth's features.
+pub fn add_recognition(ev: &mut Evaluation, dataset: &Dataset, classifier: &Classifier) {
+    let scenario = |r: &SampleResult| dataset.samples[r.index].id.scenario;
+    let truth: Vec<Recognised> = ev.results.iter().map(|r| classifier.recognised(&r.ground_truth.angles, scenario(r))).collect();
+    let reference: Vec<Vec<f64>> = truth.iter().map(|g| g.features.clone()).collect();
+    let model: Vec<Recognised> = ev.results.iter().map(|r| classifier.recognised(&r.generated.angles, scenario(r))).collect();
+    for ((sample, m), t) in ev.report.samples.iter_mut().zip(&model).zip(&truth) {
+        sample.recognised = Some(m.class.clone());
+        sample.recognised_confidence = Some(m.confidence);
+        sample.ground_truth_recognised = Some(t.class.clone());
+    }
+    for (name, method) in ev.report.baselines.iter_mut() {
+        let items: Vec<Recognised> = ev
+            .results
+            .iter()
+            .filter_map(|r| r.baselines.iter().find(|(b, _, _)| b.name() == name).map(|(_, b, _)| classifier.recognised(&b.angles, scenario(r))))
+            .collect();
+        method.recognition = Some(Recognition::of(&items, &reference));
+    }
+    ev.report.recognition = Some(Recognition::of(&model, &reference));
+    ev.report.ground_truth_recognition = Some(Recognition::of(&truth, &reference));
+    let h = &classifier.header;
+    ev.report.classifier = Some(format!("{} classes ({}), trained on {} behaviours of {}", h.classes.len(), h.classes.join(", "), h.training_behaviours, h.trained_on));
 }
 
 /// The model-selection measure of the paper (mean of the scenario rows of S1, S2, S3) on a set
@@ -416,6 +474,16 @@ pub fn write_tables(out: &mut dyn Write, r: &Report, markdown: bool) -> std::io:
             let header: Vec<String> = header.iter().map(|h| widen(h)).collect();
             write_rows(out, &header.iter().map(String::as_str).collect::<Vec<_>>(), &rows, false)?;
         }
+    }
+    if let (Some(model), Some(truth)) = (&r.recognition, &r.ground_truth_recognition) {
+        title(out, &format!("recognition: {}", r.classifier.as_deref().unwrap_or("behaviour classifier")))?;
+        let row = |label: &str, x: &Recognition| {
+            let per_class = x.per_class.iter().map(|(k, v)| format!("{k} {:.0}", 100.0 * v)).collect::<Vec<_>>().join(", ");
+            (label.to_string(), vec![format!("{:.1}", 100.0 * x.accuracy), f3(x.fid), f3(x.diversity), f3(x.multimodality), per_class])
+        };
+        let mut rows = vec![row("ground truth", truth), row("model", model)];
+        rows.extend(r.baselines.iter().filter_map(|(k, b)| b.recognition.as_ref().map(|x| row(k, x))));
+        write_rows(out, &["accuracy %", "FID", "diversity", "multimodality", "per class %"], &rows, markdown)?;
     }
     title(out, "other measures (mean of scenario rows)")?;
     let mut rows = vec![other_row("model", &r.overall)];

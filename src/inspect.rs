@@ -36,15 +36,10 @@ impl LoadedModel {
         CheckpointInfo { path: self.path.display().to_string(), variant: Some(h.model.variant), epoch: h.epoch, trained_on: h.data.scenarios.clone() }
     }
 
-    /// The training log of this checkpoint: `train.jsonl` beside it, or for the bundled one
-    /// its log in `docs/training/`.
+    /// The training log of this checkpoint: `train.jsonl` beside it (the bundled one's too,
+    /// see [`checkpoint::bundled_path`]).
     pub fn training_log(&self) -> Option<Result<Vec<crate::compare::LogPoint>, String>> {
-        let path = if self.path == checkpoint::bundled_path() {
-            let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/training/bundled-train.jsonl");
-            p.exists().then_some(p)
-        } else {
-            crate::compare::log_beside(&self.path)
-        }?;
+        let path = crate::compare::log_beside(&self.path)?;
         Some(crate::compare::read_log(&path))
     }
 

@@ -35,6 +35,7 @@ pub mod inspect;
 pub mod metrics;
 pub mod model;
 pub mod plot;
+pub mod recognition;
 pub mod render;
 pub mod rng;
 pub mod robot;

@@ -176,3 +176,45 @@ fn baselines_never_score_what_they_were_fitted_on_by_accident() {
         assert!(nn > 1e-4, "{}: nearest-neighbour S1 {nn}", s["name"]);
     }
 }
+
+/// Recognition by the bundled behaviour classifier: the model's, every baseline's and the
+/// ground truth's accuracy, FID, diversity, multimodality, per scenario and confusion, in the
+/// JSON and the table; `--no-recognition` leaves it out; a classifier file that is not one is
+/// a one-line error naming it.
+#[test]
+fn eval_reports_recognition_by_the_bundled_classifier() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("report.json");
+    let out = ok(&behave(&["eval", "--quiet", "--json", json.to_str().unwrap()]));
+    assert!(out.contains("recognition:") && out.contains("ground truth"), "{out}");
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let check = |x: &serde_json::Value, what: &str| {
+        for k in ["accuracy", "fid", "diversity", "multimodality"] {
+            assert!(x[k].as_f64().is_some_and(f64::is_finite), "{what}: {k} in {x}");
+        }
+        let acc = x["accuracy"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&acc), "{what}: accuracy {acc}");
+        let counted: u64 = x["confusion"].as_object().unwrap().values().flat_map(|row| row.as_object().unwrap().values().map(|v| v.as_u64().unwrap())).sum();
+        assert_eq!(counted, 14, "{what}: every test behaviour in the confusion matrix");
+        assert!(x["per_scenario"]["A005"].as_f64().is_some(), "{what}: per scenario");
+    };
+    check(&r["recognition"], "model");
+    check(&r["ground_truth_recognition"], "ground truth");
+    assert_eq!(r["ground_truth_recognition"]["fid"].as_f64(), Some(0.0));
+    // The bundled classifier recognises the embedded set's real test behaviours.
+    assert!(r["ground_truth_recognition"]["accuracy"].as_f64().unwrap() >= 0.95, "{}", r["ground_truth_recognition"]);
+    for b in ["stand-still", "mean-behaviour", "nearest-neighbour"] {
+        check(&r["baselines"][b]["recognition"], b);
+    }
+    // Standing still is recognised as the one behaviour that stands still (stare): near chance.
+    assert!(r["baselines"]["stand-still"]["recognition"]["accuracy"].as_f64().unwrap() < 0.5);
+    assert!(r["samples"][0]["recognised"].as_str().is_some() && r["samples"][0]["ground_truth_recognised"].as_str().is_some());
+
+    let plain = dir.path().join("plain.json");
+    ok(&behave(&["eval", "--quiet", "--no-baselines", "--no-recognition", "--json", plain.to_str().unwrap()]));
+    let p: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&plain).unwrap()).unwrap();
+    assert!(p.get("recognition").is_none());
+    let bogus = dir.path().join("bogus.bin");
+    std::fs::write(&bogus, b"not a classifier").unwrap();
+    fails_with(&["eval", "--quiet", "--classifier", bogus.to_str().unwrap()], "bogus.bin: not a behave classifier file");
+}

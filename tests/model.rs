@@ -245,3 +245,14 @@ fn resume_continues_from_the_saved_epoch_with_the_same_optimizer_state() {
     assert_eq!(seen, [3]);
     assert_eq!(checkpoint::read_header(Path::new(&last)).unwrap().epoch, 3);
 }
+
+/// The fused LSTM op on wgpu (Cube, through burn's fusion) equals the same recurrence in plain
+/// burn ops, in values and in every input's gradient, at odd sizes and the paper's.
+#[test]
+fn the_fused_lstm_op_on_wgpu_equals_plain_burn_ops() {
+    let Some(device) = wgpu() else { return };
+    for (i, size) in [(1, 1, 1), (3, 5, 7), (15, 100, 256), (1, 100, 512), (5, 100, 512)].into_iter().enumerate() {
+        let a = behave::model::lstm_op::agreement(&device, size, 21 + i as u64);
+        assert!(a.worst() < 1e-4, "{size:?}: {a:?}");
+    }
+}

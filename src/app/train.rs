@@ -10,8 +10,8 @@ use eframe::egui;
 use egui_plot::{Legend, Line, Plot, PlotPoints};
 
 use crate::data::Dataset;
-use crate::model::training::{self, Preset, Progress, Run, TrainConfig, Trainer};
-use crate::model::{Backend, ModelConfig, Variant};
+use crate::model::training::{self, Preset, Progress, TrainConfig};
+use crate::model::{Backend, Variant};
 
 pub enum TrainMsg {
     Progress(Progress),
@@ -152,23 +152,26 @@ impl TrainPanel {
             // Background work: the window's frames come first. Set before anything below
             // starts threads, so the training pool and a software GPU's compute threads
             // (lavapipe starts them with burn's wgpu device) inherit it.
-            let result = training_pool(background).and_then(|pool| pool.install(|| -> Result<PathBuf, String> {
-                let model = ModelConfig::paper(variant);
-                let device = backend.device()?;
-                let data = crate::model::job::TrainingData::new(&dataset, &model);
-                let mut trainer = Trainer::new(model, config, device.clone());
-                let select = |g: &crate::model::network::Generator| data.selection(g, &model, &device);
-                let run = Run {
-                    train: &data.train,
-                    test: &data.test,
-                    data: data.summary.clone(),
-                    out: &out,
-                    stop: &stop,
-                    select: (!data.test_features.is_empty()).then_some(&select as &dyn Fn(&crate::model::network::Generator) -> [f64; 3]),
-                };
-                training::train(&mut trainer, run, |p| send(TrainMsg::Progress(p))).map_err(|e| e.to_string())?;
-                Ok(out.join("best.ckpt"))
-            }));
+            let result = training_pool(background).and_then(|pool| {
+                pool.install(|| -> Result<PathBuf, String> {
+                    // The same job `behave train` runs: run.json, checkpoints, selection.
+                    let job = crate::model::job::TrainJob {
+                        dataset: &dataset,
+                        variant,
+                        backend,
+                        out: out.clone(),
+                        start: crate::model::job::Start::Fresh { config, init: None },
+                        command: vec!["behave view".into(), "(Training tab)".into()],
+                    };
+                    crate::model::job::run(job, &stop, |event| {
+                        if let crate::model::job::JobEvent::Progress(p) = event {
+                            send(TrainMsg::Progress(p.clone()));
+                        }
+                    })
+                    .map_err(|e| format!("{e:#}"))?;
+                    Ok(out.join("best.ckpt"))
+                })
+            });
             send(TrainMsg::Finished(result));
         }));
     }

@@ -61,6 +61,14 @@ impl UserEncoding {
 }
 
 impl RobotEncoding {
+    /// A generated pose as closed-loop generation feeds it back to the decoder: angles
+    /// clamped into the scaled limits (the pose the robot can take), bone vectors as they are.
+    pub fn feed_back(self, pose: &mut [f32]) {
+        if self == RobotEncoding::Angles {
+            pose.iter_mut().for_each(|v| *v = v.clamp(-1.0, 1.0));
+        }
+    }
+
     pub fn dim(self) -> usize {
         match self {
             RobotEncoding::Angles => ANGLES,

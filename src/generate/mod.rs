@@ -14,7 +14,7 @@
 pub mod baselines;
 pub mod reach;
 
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::Device;
 
 use crate::data::extraction::{Features, MODEL_HZ};
 use crate::data::windows::{RobotEncoding, Series};
@@ -143,13 +143,10 @@ pub fn decode_pose(encoding: RobotEncoding, out: &[f32]) -> PepperAngles {
     }
 }
 
-/// Samples generated together: one decoder step serves all of them (shorter ones are padded
-/// with their last frame and cut afterwards).
-const GROUP: usize = 32;
-
-/// Generates B_gen for every sample (in the given order) with a checkpoint's generator;
-/// `progress(done, total)` is called after each group of samples. Deterministic for a given
-/// generator and input. Samples of fewer than two frames come back as their first pose.
+/// Generates B_gen for every sample (in the given order) with a checkpoint's generator, by
+/// [`Generator::generate_series`]; `progress(done, total)` is called as groups of samples are
+/// done. Deterministic for a given generator and input. Samples of fewer than two frames come
+/// back as their first pose.
 pub fn generate(
     g: &Generator,
     config: &ModelConfig,
@@ -158,42 +155,24 @@ pub fn generate(
     mut progress: impl FnMut(usize, usize),
 ) -> Vec<Behaviour> {
     let (ue, re) = (config.variant.user_encoding(), config.variant.robot_encoding());
-    let (m, r) = (config.windows.m, config.robot_dim);
-    // Similar lengths together, so little is padded.
+    let r = config.robot_dim;
+    // Similar lengths together (so little is padded), in chunks, so that a long evaluation
+    // reports progress.
+    const CHUNK: usize = 64;
     let mut order: Vec<usize> = (0..samples.len()).collect();
     order.sort_by_key(|&i| (samples[i].len(), i));
     let mut out: Vec<Option<Behaviour>> = vec![None; samples.len()];
     let mut done = 0;
-    for group in order.chunks(GROUP) {
-        let series: Vec<Series> = group.iter().map(|&i| Series::new(samples[i], ue, re)).collect();
-        let s = series.len();
-        let steps = series.iter().map(|x| x.len).max().unwrap_or(0).saturating_sub(1);
-        let mut users = Vec::with_capacity(steps * s * m * config.user_dim);
-        for t in 0..steps {
-            for x in &series {
-                x.push_user_window(t, m, &mut users);
-            }
-        }
-        let seeds: Vec<f32> = series.iter().flat_map(|x| x.robot_at(0).to_vec()).collect();
-        let raw: Vec<f32> = if steps == 0 {
-            Vec::new()
-        } else {
-            let users = Tensor::<3>::from_data(TensorData::new(users, [steps * s, m, config.user_dim]), device);
-            let seed = Tensor::<2>::from_data(TensorData::new(seeds.clone(), [s, r]), device);
-            let feedback = |y: Tensor<2>| match re {
-                RobotEncoding::Angles => y.clamp(-1.0, 1.0),
-                RobotEncoding::Vectors => y,
-            };
-            g.closed_loop(users, seed, feedback).into_data().iter::<f32>().collect()
-        };
-        for (k, &i) in group.iter().enumerate() {
-            let len = series[k].len;
+    for chunk in order.chunks(CHUNK) {
+        let series: Vec<Series> = chunk.iter().map(|&i| Series::new(samples[i], ue, re)).collect();
+        let refs: Vec<&Series> = series.iter().collect();
+        for (&i, raw) in chunk.iter().zip(g.generate_series(config, &refs, device)) {
             // Exactly the ground truth's first pose (its encoding is only the seed).
             let first = samples[i].robot.first().copied().unwrap_or_default();
-            let generated = (0..len.saturating_sub(1)).map(|t| decode_pose(re, &raw[(t * s + k) * r..(t * s + k + 1) * r]));
+            let generated = raw.chunks_exact(r).skip(1).map(|p| decode_pose(re, p));
             out[i] = Some(Behaviour::from_raw_angles(std::iter::once(first).chain(generated)));
         }
-        done += group.len();
+        done += chunk.len();
         progress(done, samples.len());
     }
     out.into_iter().map(|b| b.unwrap_or_else(|| Behaviour::from_raw_angles([]))).collect()
@@ -231,10 +210,8 @@ impl Stepper {
         let window: Vec<f32> = self.users.iter().flatten().copied().collect();
         let y = generator.step(&window, &self.prev);
         let re = self.config.variant.robot_encoding();
-        self.prev = match re {
-            RobotEncoding::Angles => y.iter().map(|v| v.clamp(-1.0, 1.0)).collect(),
-            RobotEncoding::Vectors => y.clone(),
-        };
+        self.prev = y.clone();
+        re.feed_back(&mut self.prev);
         decode_pose(re, &y)
     }
 }

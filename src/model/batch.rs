@@ -4,8 +4,8 @@ use burn::tensor::{Device, Tensor, TensorData};
 
 use super::ModelConfig;
 use crate::data::extraction::Features;
-use crate::data::windows::{RobotEncoding, Series};
-use crate::model::host::HostGenerator;
+use crate::data::windows::Series;
+use crate::model::network::Generator;
 
 /// One batch of windows, each window t as the rollout needs it.
 #[derive(Clone)]
@@ -134,33 +134,19 @@ impl WindowSet {
         }
     }
 
-    /// Every sample of the set generated in closed loop by `g`, as in operation (SPEC §5): the
-    /// first pose is the ground truth's, each next one the generator's step from the last m
-    /// user poses and the previous generated pose (angles clamped into the limits, as
-    /// generation feeds them back). One flat [len · R] vector per sample, in the set's order;
-    /// samples in parallel.
-    pub fn rollouts(&self, g: &HostGenerator) -> Vec<Vec<f32>> {
-        use rayon::prelude::*;
-        let (m, r) = (self.config.windows.m, self.config.robot_dim);
-        let clamp = self.config.variant.robot_encoding() == RobotEncoding::Angles;
-        self.series
-            .par_iter()
-            .map(|s| {
-                let mut poses = Vec::with_capacity(s.len * r);
-                poses.extend_from_slice(s.robot_at(0));
-                let mut users = Vec::with_capacity(m * s.user_dim);
-                for t in 0..s.len.saturating_sub(1) {
-                    users.clear();
-                    s.push_user_window(t, m, &mut users);
-                    let mut y = g.step(&users, &poses[t * r..(t + 1) * r]);
-                    if clamp {
-                        y.iter_mut().for_each(|v| *v = v.clamp(-1.0, 1.0));
-                    }
-                    poses.extend_from_slice(&y);
-                }
-                poses
-            })
-            .collect()
+    /// Every sample of the set generated in closed loop by `g` on `device`, as in operation
+    /// (SPEC §5) and as evaluation generates ([`Generator::generate_series`]): the first pose
+    /// is the ground truth's, each next one the generator's step from the last m user poses
+    /// and the previous pose as fed back (angles clamped into the limits); the poses are those
+    /// fed back. One flat [len · R] vector per sample, in the set's order.
+    pub fn rollouts(&self, g: &Generator, device: &Device) -> Vec<Vec<f32>> {
+        let encoding = self.config.variant.robot_encoding();
+        let series: Vec<&Series> = self.series.iter().collect();
+        let mut poses = g.generate_series(&self.config, &series, device);
+        for p in poses.iter_mut() {
+            encoding.feed_back(p);
+        }
+        poses
     }
 }
 
@@ -211,8 +197,8 @@ mod tests {
         assert_eq!(set.batch_with_seeds(&indices, &[], None, &device).seed.into_data().iter::<f32>().collect::<Vec<f32>>(), plain.0);
     }
 
-    /// The rollouts are the evaluation's closed-loop generation (burn's batched decoder there,
-    /// the host step here), and a rollout seed is the rollout's pose at the window's t.
+    /// The rollouts are the evaluation's closed-loop generation, equal to the host's one step
+    /// at a time (an independent forward), and a rollout seed is the rollout's pose at t.
     #[test]
     fn rollouts_are_closed_loop_generation_and_seed_windows() {
         let config = SynthConfig { seed: 4, per_scenario: 1, scenarios: vec![ScenarioId(1), ScenarioId(5)] };
@@ -222,7 +208,7 @@ mod tests {
         let features: Vec<&Features> = ds.samples.iter().map(|s| &s.features).collect();
         let set = WindowSet::new(features.iter().copied(), &model);
         let g = crate::model::network::Generator::new(&model, &device);
-        let rollouts = set.rollouts(&HostGenerator::new(&g));
+        let rollouts = set.rollouts(&g, &device);
         let generated = crate::generate::generate(&g, &model, &features, &device, |_, _| {});
         let r = model.robot_dim;
         let mut moved = 0.0f32;
@@ -236,6 +222,20 @@ mod tests {
             }
         }
         assert!(moved > 1e-3, "an untrained generator moves away from the first pose ({moved})");
+        let host = crate::model::host::HostGenerator::new(&g);
+        let (s, m) = (&set.series[0], model.windows.m);
+        let mut prev = s.robot_at(0).to_vec();
+        let mut users = Vec::new();
+        for t in 0..s.len - 1 {
+            users.clear();
+            s.push_user_window(t, m, &mut users);
+            let mut y = host.step(&users, &prev);
+            crate::data::windows::RobotEncoding::Angles.feed_back(&mut y);
+            for (x, y) in rollouts[0][(t + 1) * r..(t + 2) * r].iter().zip(&y) {
+                assert!((x - y).abs() < 1e-4, "frame {}: batched {x} vs host step {y}", t + 1);
+            }
+            prev = y;
+        }
         // Window 7 of the first sample, seeded from its rollout.
         let b = set.batch_with_seeds(&[7], &[Seed::Rollout], Some(&rollouts), &device);
         assert_eq!(b.seed.into_data().iter::<f32>().collect::<Vec<f32>>(), rollouts[0][7 * r..8 * r]);

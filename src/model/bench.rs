@@ -13,15 +13,17 @@ use serde::Serialize;
 
 use super::batch::Batch;
 use super::host::HostGenerator;
-use super::training::{Engine, TrainConfig, Trainer};
+use super::training::{EngineInfo, TrainConfig, Trainer};
 use super::{ModelConfig, Variant};
 
 /// What `behave bench` prints.
 #[derive(Clone, Debug, Serialize)]
 pub struct BenchReport {
     pub backend: String,
-    /// Who computed the training gradients: `host` (the CPU default) or `burn` (autodiff).
-    pub engine: String,
+    /// What computed the training gradients, on which threads, at which precision.
+    pub engine: EngineInfo,
+    /// The first (untimed) iteration: on a GPU it includes compiling and tuning the kernels.
+    pub warm_up_ms: f64,
     pub train_ms_per_iter: f64,
     /// One step of [`HostGenerator`] (what generation one sequence at a time runs).
     pub generate_ms_per_step: f64,
@@ -45,7 +47,7 @@ pub fn peak_rss_mb() -> f64 {
 pub fn run(device: Device, backend: &str, iterations: usize) -> BenchReport {
     let model = ModelConfig::paper(Variant::Full);
     let mut trainer = Trainer::new(model, TrainConfig::paper(), device.clone());
-    let engine = trainer.engine;
+    let engine = trainer.engine();
     let ad = device.clone().autodiff();
     let (b, m, n, l) = (100, model.windows.m, model.windows.n, model.windows.l);
     let uniform = Distribution::Uniform(0.0, 1.0);
@@ -55,7 +57,10 @@ pub fn run(device: Device, backend: &str, iterations: usize) -> BenchReport {
         target: Tensor::random([b, n, model.robot_dim], uniform, &ad),
         future: Tensor::random([b, n, model.robot_dim], uniform, &ad),
     };
+    let warm_up = Instant::now();
     trainer.step(batch());
+    let _ = device.sync();
+    let warm_up_ms = warm_up.elapsed().as_secs_f64() * 1000.0;
     let started = Instant::now();
     for _ in 0..iterations {
         trainer.step(batch());
@@ -92,11 +97,8 @@ pub fn run(device: Device, backend: &str, iterations: usize) -> BenchReport {
     let host_ms = timed.elapsed().as_secs_f64() * 1000.0 / STEPS as f64;
     BenchReport {
         backend: backend.to_string(),
-        engine: match engine {
-            Engine::Host => "host",
-            Engine::Burn => "burn",
-        }
-        .to_string(),
+        engine,
+        warm_up_ms,
         train_ms_per_iter: train_ms,
         generate_ms_per_step: host_ms,
         generate_device_ms_per_step: device_ms,

@@ -70,6 +70,9 @@ pub struct CheckpointHeader {
     pub data: DataSummary,
     pub robot_scaling: String,
     pub created_by: String,
+    /// What trained it (absent in checkpoints written before this was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub engine: Option<super::training::EngineInfo>,
     pub sections: Sections,
 }
 
@@ -286,8 +289,45 @@ impl Checkpoint {
     }
 }
 
+/// The checkpoint shipped with the project and its training log, inside the binary: an
+/// installed (`cargo install`) or copied binary finds them without the source tree.
+const BUNDLED: &[u8] = include_bytes!("../../assets/checkpoints/full.ckpt");
+const BUNDLED_LOG: &str = include_str!("../../docs/training/bundled-train.jsonl");
+
 /// The checkpoint shipped with the project (full variant, trained on the embedded synthetic set;
-/// see docs/model.md), found through the source tree the binary was built from.
+/// see docs/model.md): the copy in the binary, written once (atomically) to
+/// `$XDG_CACHE_HOME/behave/bundled-<crc>/full.ckpt` (else `~/.cache/…`, else the temporary
+/// folder) with its log beside it as `train.jsonl`, where every other checkpoint keeps its log.
+/// The folder is named by the contents' checksum, so a rebuilt binary with another bundled
+/// checkpoint never meets a stale copy.
 pub fn bundled_path() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/checkpoints/full.ckpt")
+    static PATH: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    PATH.get_or_init(|| {
+        let name = format!("bundled-{:08x}", crc32fast::hash(BUNDLED));
+        let home_cache = std::env::var_os("HOME").filter(|h| !h.is_empty()).map(|h| PathBuf::from(h).join(".cache"));
+        let bases = std::env::var_os("XDG_CACHE_HOME").filter(|c| !c.is_empty()).map(PathBuf::from).into_iter().chain(home_cache).chain([std::env::temp_dir()]);
+        let mut first = None;
+        for base in bases {
+            let dir = base.join("behave").join(&name);
+            let path = dir.join("full.ckpt");
+            first.get_or_insert_with(|| path.clone());
+            if materialise(&dir, &path).is_ok() {
+                return path;
+            }
+        }
+        // Nowhere writable: loading then says which file is missing.
+        first.unwrap_or_else(|| PathBuf::from("full.ckpt"))
+    })
+    .clone()
+}
+
+fn materialise(dir: &Path, path: &Path) -> std::io::Result<()> {
+    let complete = |p: &Path, len: usize| std::fs::metadata(p).map(|m| m.len() == len as u64).unwrap_or(false);
+    let log = dir.join("train.jsonl");
+    if complete(path, BUNDLED.len()) && complete(&log, BUNDLED_LOG.len()) {
+        return Ok(());
+    }
+    std::fs::create_dir_all(dir)?;
+    crate::fsutil::write_atomically(&log, |w| w.write_all(BUNDLED_LOG.as_bytes()))?;
+    crate::fsutil::write_atomically(path, |w| w.write_all(BUNDLED))
 }

@@ -161,6 +161,7 @@ pub fn run(job: TrainJob<'_>, stop: &AtomicBool, mut events: impl FnMut(JobEvent
     let run_info = serde_json::json!({
         "command": job.command,
         "backend": job.backend.name(),
+        "engine": trainer.engine(),
         "model": trainer.model,
         "train": trainer.config,
         "data": data,

@@ -2,12 +2,14 @@
 //! behaviour, an LSTM decoder of the robot's next behaviour, an LSTM discriminator, their GAN
 //! training, and checkpoints that carry their configuration.
 //!
-//! - [`lstm`]: a fused LSTM cell (one input projection per sequence, one hidden matmul a step);
+//! - [`lstm`], [`lstm_op`]: the LSTM layer and its recurrence as one burn op with its own
+//!   backward (a backend extension: our CPU kernels on Flex, burn's fused ops on wgpu);
 //! - [`network`]: encoder, decoder, generator rollout and discriminator at the paper's sizes;
 //! - [`batch`]: training windows as tensors;
-//! - [`training`]: the two-optimizer training loop, presets and the per-epoch log;
-//! - [`host`], [`host_train`]: generation one sequence at a time and training gradients on the
-//!   CPU without burn's per-operation overhead;
+//! - [`training`]: the two-optimizer training loop (burn's autodiff on every backend), presets
+//!   and the per-epoch log;
+//! - [`host`]: generation one sequence at a time on the CPU without burn's per-operation
+//!   overhead (robots and the workbench);
 //! - [`checkpoint`]: backend-independent checkpoint files;
 //! - [`bench`]: the training and generation benchmark of `behave bench`.
 
@@ -15,7 +17,6 @@ pub mod batch;
 pub mod bench;
 pub mod checkpoint;
 pub mod host;
-pub mod host_train;
 pub(crate) mod kernels;
 pub mod lstm;
 pub mod lstm_op;

@@ -14,7 +14,9 @@
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig};
 use burn::tensor::activation::tanh;
-use burn::tensor::{Device, Tensor};
+use burn::tensor::{Device, Tensor, TensorData};
+
+use crate::data::windows::{RobotEncoding, Series};
 
 use super::ModelConfig;
 use super::lstm::{FusedLstm, FusedLstmConfig};
@@ -173,6 +175,59 @@ impl Generator {
             outs.push(y);
         }
         Tensor::stack(outs, 0)
+    }
+}
+
+/// Samples generated together: one decoder step serves all of them (shorter ones are padded
+/// with their last frame and cut afterwards).
+const GROUP: usize = 32;
+
+impl Generator {
+    /// Closed-loop generation in operation (SPEC §5) of whole samples: the one generation loop
+    /// behind `generate::generate` (evaluation, the workbench's samples) and the training
+    /// rollouts ([`super::batch::WindowSet::rollouts`]). For each series, its first robot pose
+    /// (the seed) followed by one raw decoder output per later frame, each decoded from the
+    /// last m user poses and the previous output as [`RobotEncoding::feed_back`] feeds it
+    /// back. One flat [len · R] vector per series, in their order; up to 32 series share each
+    /// decoder step (similar lengths together, so little is padded).
+    pub fn generate_series(&self, config: &ModelConfig, series: &[&Series], device: &Device) -> Vec<Vec<f32>> {
+        let (m, r, u) = (config.windows.m, config.robot_dim, config.user_dim);
+        let encoding = config.variant.robot_encoding();
+        let mut order: Vec<usize> = (0..series.len()).collect();
+        order.sort_by_key(|&i| (series[i].len, i));
+        let mut out = vec![Vec::new(); series.len()];
+        for group in order.chunks(GROUP) {
+            let s = group.len();
+            let steps = group.iter().map(|&i| series[i].len).max().unwrap_or(0).saturating_sub(1);
+            let seeds: Vec<f32> = group.iter().flat_map(|&i| series[i].robot_at(0).to_vec()).collect();
+            let raw: Vec<f32> = if steps == 0 {
+                Vec::new()
+            } else {
+                let mut users = Vec::with_capacity(steps * s * m * u);
+                for t in 0..steps {
+                    for &i in group {
+                        series[i].push_user_window(t, m, &mut users);
+                    }
+                }
+                let users = Tensor::<3>::from_data(TensorData::new(users, [steps * s, m, u]), device);
+                let seed = Tensor::<2>::from_data(TensorData::new(seeds.clone(), [s, r]), device);
+                let feedback = |y: Tensor<2>| match encoding {
+                    RobotEncoding::Angles => y.clamp(-1.0, 1.0),
+                    RobotEncoding::Vectors => y,
+                };
+                self.closed_loop(users, seed, feedback).into_data().iter::<f32>().collect()
+            };
+            for (k, &i) in group.iter().enumerate() {
+                let len = series[i].len;
+                let mut poses = Vec::with_capacity(len * r);
+                poses.extend_from_slice(&seeds[k * r..(k + 1) * r]);
+                for t in 0..len.saturating_sub(1) {
+                    poses.extend_from_slice(&raw[(t * s + k) * r..(t * s + k + 1) * r]);
+                }
+                out[i] = poses;
+            }
+        }
+        out
     }
 }
 

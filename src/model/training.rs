@@ -11,13 +11,12 @@
 //! (like PyTorch's `clip_grad_norm_`; burn's built-in clipping works per tensor). `no-gan` has no
 //! D and trains on the MSE term; `original-gan` lets D judge R̄_t itself (l = 0).
 //!
-//! Two engines compute the gradients. On the CPU backend the default is the host engine
-//! ([`super::host_train`]): the same forward and backward arithmetic written out by hand,
-//! without burn's per-operation overhead; burn's Adam then applies the gradients, so optimizer
-//! state and checkpoints are the same as the other engine's. Elsewhere (wgpu), or with
-//! `BEHAVE_TRAIN_ENGINE=burn`, burn's autodiff computes them.
+//! One engine on every backend: burn's autodiff, with each LSTM's recurrence one fused op
+//! ([`super::lstm_op`]: its own kernels on the CPU, burn's fused ops on wgpu, a hand-written
+//! backward), `GradientsParams`, the global-norm clipping and burn's Adam. [`Trainer::engine`]
+//! says what ran (recorded in `run.json` and in each checkpoint).
 //!
-//! With the burn engine on the CPU the batch is cut into shards that run on their own threads: each shard rolls out a
+//! On the CPU the batch is cut into shards that run on their own threads: each shard rolls out a
 //! copy of G whose parameters are fresh autodiff leaves with the same ids (burn locks each graph
 //! separately, so shards do not wait on each other), and the shards' gradients are summed by
 //! parameter, weighted by shard size — the gradient of the whole batch's mean loss, as one
@@ -326,35 +325,25 @@ fn discriminator_loss(d: &Discriminator, real: Tensor<3>, fake: Tensor<3>, weigh
 }
 
 /// How many threads a batch is cut into on `device` (see the module's notes).
-/// `BEHAVE_TRAIN_SHARDS=N` overrides it (1 = one graph, as before sharding).
 fn default_shards(device: &Device) -> usize {
-    if let Some(n) = std::env::var("BEHAVE_TRAIN_SHARDS").ok().and_then(|v| v.parse::<usize>().ok()) {
-        return n.max(1);
-    }
     if *device != Device::flex() {
         return 1;
     }
     std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).clamp(1, 4)
 }
 
-/// Who computes an iteration's gradients (see the module's notes).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Engine {
-    /// burn's autodiff, on any device.
-    Burn,
-    /// Hand-written backpropagation on the host (CPU backend only).
-    Host,
-}
-
-/// The host engine on the CPU backend, burn's autodiff elsewhere; `BEHAVE_TRAIN_ENGINE=burn`
-/// or `=host` chooses.
-fn default_engine(device: &Device) -> Engine {
-    match std::env::var("BEHAVE_TRAIN_ENGINE").ok().as_deref() {
-        Some("burn") => Engine::Burn,
-        Some("host") if *device == Device::flex() => Engine::Host,
-        _ if *device == Device::flex() => Engine::Host,
-        _ => Engine::Burn,
-    }
+/// What computed a run's gradients, as `run.json` and each checkpoint record it.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EngineInfo {
+    /// "burn autodiff, fused LSTM op".
+    pub engine: String,
+    /// The backend's name ("flex" or "wgpu") and, on the CPU, the vector code of its kernels.
+    pub backend: String,
+    /// Worker threads of the CPU pool, and the shards a batch is cut into.
+    pub threads: usize,
+    pub shards: usize,
+    /// The float type of parameters and activations.
+    pub precision: String,
 }
 
 /// What a shard's rollout leaves for the G step.
@@ -451,9 +440,6 @@ pub struct Trainer {
     pub shards: usize,
     /// How far through the run the next step is (0..1), for the learning-rate schedule.
     pub position: f64,
-    /// Who computes the gradients: the host engine on the CPU backend, burn's autodiff
-    /// elsewhere (see the module's notes).
-    pub engine: Engine,
     /// The training samples generated in closed loop at the start of the epoch, when
     /// [`TrainConfig::rollout_seeds`] asks for them.
     rollouts: Option<Vec<Vec<f32>>>,
@@ -467,12 +453,7 @@ impl Trainer {
         let discriminator = model.variant.has_discriminator().then(|| Discriminator::new(&model, &train_device));
         let opt_d = discriminator.as_ref().map(|_| config.adam());
         let shards = default_shards(&device);
-        let engine = default_engine(&device);
-        if engine == Engine::Host || std::env::var_os("BEHAVE_KEEP_FREED").is_some() {
-            super::host_train::keep_freed_memory();
-        }
         Trainer {
-            engine,
             opt_g: config.adam(),
             opt_d,
             rng: epoch_rng(config.seed, 0),
@@ -554,8 +535,7 @@ impl Trainer {
     /// rollout seeds of the next batches (nothing when [`TrainConfig::rollout_seeds`] is 0).
     pub fn refresh_rollouts(&mut self, set: &WindowSet) {
         if self.config.rollout_seeds > 0.0 {
-            let host = crate::model::host::HostGenerator::new(&self.generator.valid());
-            self.rollouts = Some(set.rollouts(&host));
+            self.rollouts = Some(set.rollouts(&self.generator.valid(), &self.device));
         }
     }
 
@@ -567,11 +547,6 @@ impl Trainer {
         let force: Vec<bool> = (0..n.saturating_sub(1)).map(|_| self.rng.chance(c.teacher_forcing)).collect();
         let model = self.model;
         let batch = self.perturb_seed(batch);
-        if self.engine == Engine::Host {
-            // On a worker of the pool, so the products' halves pass between two workers that
-            // are awake, not from a sleeping caller to the pool and back.
-            return rayon::scope(|_| self.host_step(&batch, &force, lr_factor));
-        }
         let parts = batch.shards(self.shards);
         let total: usize = parts.iter().map(|(rows, _)| rows).sum();
         let weights: Vec<f64> = parts.iter().map(|(rows, _)| *rows as f64 / total as f64).collect();
@@ -627,34 +602,16 @@ impl Trainer {
         losses
     }
 
-    /// [`Trainer::step`] with the host engine: gradients by [`host_train`], updates by burn's Adam.
-    fn host_step(&mut self, batch: &Batch, force: &[bool], lr_factor: f64) -> Losses {
-        use super::host_train::{self, HostDiscriminatorParams, HostGeneratorParams, HostGradients};
-        let c = &self.config;
-        let host_batch = host_train::HostBatch::of(batch);
-        let g = HostGeneratorParams::of(&self.generator);
-        let rollout = host_train::rollout(&g, &self.model, &host_batch, force);
-        let mut losses = Losses::default();
-        let mut updated_d = None;
-        if let (Some(d), Some(opt_d)) = (self.discriminator.take(), self.opt_d.as_mut()) {
-            let (mut grads, value) = host_train::discriminator_gradient(&HostDiscriminatorParams::of(&d), &host_batch, &rollout, c.discriminator_weight);
-            losses.discriminator = value;
-            grads.clip_global_norm(c.clip_norm);
-            let grads = grads.into_gradients(&d, &self.device);
-            let d = opt_d.step(c.lr_discriminator * lr_factor, d, grads);
-            updated_d = Some(HostDiscriminatorParams::of(&d));
-            self.discriminator = Some(d);
+    /// What computes this trainer's gradients (see the module's notes).
+    pub fn engine(&self) -> EngineInfo {
+        let flex = self.device == Device::flex();
+        EngineInfo {
+            engine: "burn autodiff, fused LSTM op".into(),
+            backend: if flex { format!("flex ({})", super::kernels::vector_isa()) } else { "wgpu".into() },
+            threads: rayon::current_num_threads(),
+            shards: self.shards,
+            precision: "f32".into(),
         }
-        let (mut grads, [mse, adversarial, generator]) =
-            host_train::generator_gradient(&g, updated_d.as_ref(), &host_batch, &rollout, c.mse_weight, c.adversarial_weight);
-        losses.mse = mse;
-        losses.adversarial = adversarial;
-        losses.generator = generator;
-        grads.clip_global_norm(c.clip_norm);
-        let generator = self.generator.clone();
-        let grads = grads.into_gradients(&generator, &self.device);
-        self.generator = self.opt_g.step(c.lr_generator * lr_factor, generator, grads);
-        losses
     }
 
     /// The batch with [`TrainConfig::seed_noise`] added to its seeds and
@@ -697,6 +654,7 @@ impl Trainer {
             data: data.clone(),
             robot_scaling: ROBOT_SCALING.into(),
             created_by: format!("behave {}", env!("CARGO_PKG_VERSION")),
+            engine: Some(self.engine()),
             sections: Default::default(),
         }
     }
@@ -1081,10 +1039,6 @@ mod tests {
         let mut shards = Trainer::new(model, c.clone(), dev.clone());
         shards.generator = whole.generator.clone();
         shards.discriminator = whole.discriminator.clone();
-        let mut host = Trainer::new(model, c.clone(), dev.clone());
-        host.generator = whole.generator.clone();
-        host.discriminator = whole.discriminator.clone();
-        (whole.engine, shards.engine, host.engine) = (Engine::Burn, Engine::Burn, Engine::Host);
         whole.shards = 1;
         shards.shards = 2;
         let ad = dev.clone().autodiff();
@@ -1101,12 +1055,11 @@ mod tests {
         let out = |t: &Trainer| t.generator.valid().step(probe.0.clone(), probe.1.clone()).into_data().iter::<f32>().collect::<Vec<f32>>();
         let before = out(&whole);
         let a = whole.step(batch.clone());
-        let s = shards.step(batch.clone());
-        let h = host.step(batch);
-        let (ya, ys, yh) = (out(&whole), out(&shards), out(&host));
+        let s = shards.step(batch);
+        let (ya, ys) = (out(&whole), out(&shards));
         let moved = ya.iter().zip(&before).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
         assert!(moved > 1e-3, "the step changes the generator ({moved})");
-        for (what, other, y) in [("shards", s, ys), ("host engine", h, yh)] {
+        for (what, other, y) in [("shards", s, ys)] {
             for (x, y) in [(a.generator, other.generator), (a.discriminator, other.discriminator), (a.mse, other.mse), (a.adversarial, other.adversarial)] {
                 assert!((x - y).abs() < 1e-5 * x.abs().max(1.0), "{what}: losses {a:?} vs {other:?}");
             }
@@ -1210,8 +1163,7 @@ mod tests {
         assert_eq!(seeds(t.batch(&set, &indices)), truth, "no rollouts yet: the ground truth");
         t.refresh_rollouts(&set);
         let from_rollouts = seeds(t.batch(&set, &indices));
-        let host = crate::model::host::HostGenerator::new(&t.generator.valid());
-        let expected = seeds(set.batch_with_seeds(&indices, &[Seed::Rollout; 4], Some(&set.rollouts(&host)), &dev));
+        let expected = seeds(set.batch_with_seeds(&indices, &[Seed::Rollout; 4], Some(&set.rollouts(&t.generator.valid(), &dev)), &dev));
         assert_eq!(from_rollouts, expected);
         let off = from_rollouts.iter().zip(&truth).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
         assert!(off > 1e-3, "an untrained generator's rollout is not the ground truth ({off})");

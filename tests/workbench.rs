@@ -294,3 +294,53 @@ fn the_scenario_scores_say_which_bar_is_which() {
     }
     h.snapshot("scenario-scores");
 }
+
+/// The browser's "misrecognised" filter lists exactly the samples whose generated behaviour
+/// the bundled classifier recognises as another class, and one click tags the selected one
+/// with the class it was mistaken for.
+#[test]
+fn the_misrecognised_filter_lists_the_failure_candidates_and_one_click_tags_one() {
+    let (mut h, notes) = harness(Vec::new());
+    let (expected, others, wrong_class): (Vec<String>, Vec<String>, std::collections::BTreeMap<String, String>) = {
+        let w = h.state();
+        let report = &w.evaluation.as_ref().unwrap().report;
+        assert!(report.recognition.is_some(), "the window's evaluation recognises behaviours");
+        let mut wrong = std::collections::BTreeMap::new();
+        let (mut expected, mut others) = (Vec::new(), Vec::new());
+        for s in &report.samples {
+            let class = s.recognised.clone().expect("every sample recognised");
+            let truth = behave::recognition::class_of(s.scenario.parse().unwrap());
+            if class != truth {
+                wrong.insert(s.name.clone(), class);
+                expected.push(s.name.clone());
+            } else {
+                others.push(s.name.clone());
+            }
+        }
+        (expected, others, wrong)
+    };
+    assert!(!expected.is_empty(), "the bundled model misrecognises some behaviours (docs/results.md)");
+    h.get_by_label("misrecognised").click();
+    h.run_steps(3);
+    let current = h.state().current.as_ref().unwrap().name.clone();
+    for name in &expected {
+        assert!(h.query_by_label(name).is_some(), "{name} is misrecognised but not listed");
+    }
+    for name in others.iter().filter(|n| **n != current) {
+        assert!(h.query_by_label(name).is_none(), "{name} is recognised but listed");
+    }
+    h.get_by_label(&format!("{} of {} samples", expected.len(), expected.len() + others.len())).hover();
+
+    // Select the first candidate and tag it.
+    let name = expected[0].clone();
+    h.get_by_label(&name).click();
+    h.run_steps(2);
+    assert_eq!(h.state().current.as_ref().unwrap().name, name);
+    let tag = format!("misrecognised:{}", wrong_class[&name]);
+    h.get_by_label(&format!("Tag as {tag}")).click();
+    h.run_steps(2);
+    let all = h.state().annotations.as_ref().expect("a store").all().to_vec();
+    assert_eq!(all.len(), 1);
+    assert_eq!((all[0].sample.as_str(), all[0].tag.as_str(), all[0].start_frame), (name.as_str(), tag.as_str(), 0));
+    assert!(std::fs::read_to_string(notes.path().join("annotations.json")).unwrap().contains(&tag), "saved at once");
+}

@@ -1,5 +1,7 @@
-//! The sample browser: every sample with its scenario, S1/S2/S3, split, length, performer,
-//! setup and annotation count, sortable by any column and filtered by scenario and text.
+//! The sample browser: every sample with its scenario, S1/S2/S3, the class the behaviour
+//! classifier recognises in the generated behaviour, split, length, performer, setup and
+//! annotation count, sortable by any column and filtered by scenario, text and "misrecognised"
+//! (the failure candidates), with one click to tag the selected one.
 
 use eframe::egui;
 
@@ -23,17 +25,42 @@ pub struct Browser {
     pub scenario: Option<ScenarioId>,
     pub sort: Column,
     pub ascending: bool,
+    /// Only the samples whose generated behaviour is recognised as another class.
+    pub misrecognised_only: bool,
     /// Bring the selected row into view on the next frame (set when the selection changes).
     pub scroll_to_selection: bool,
     /// Rows in display order (dataset indices), rebuilt when something changes.
     rows: Option<Vec<usize>>,
-    key: (String, Option<ScenarioId>, Column, bool),
+    key: (String, Option<ScenarioId>, Column, bool, bool),
 }
 
 impl Default for Browser {
     fn default() -> Self {
-        Browser { filter: String::new(), scenario: None, sort: Column::Name, ascending: true, scroll_to_selection: false, rows: None, key: (String::new(), None, Column::Name, true) }
+        Browser {
+            filter: String::new(),
+            scenario: None,
+            sort: Column::Name,
+            ascending: true,
+            misrecognised_only: false,
+            scroll_to_selection: false,
+            rows: None,
+            key: (String::new(), None, Column::Name, true, false),
+        }
     }
+}
+
+/// What the user asked of the browser.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct Picked {
+    /// A sample to show.
+    pub sample: Option<usize>,
+    /// Annotate this sample (dataset index) over its whole length with this tag.
+    pub tag: Option<(usize, String)>,
+}
+
+/// The tag "Tag as misrecognised" writes for a behaviour recognised as `class`.
+pub fn misrecognised_tag(class: &str) -> String {
+    format!("misrecognised:{class}")
 }
 
 /// One row's values.
@@ -45,11 +72,20 @@ struct Row {
     seconds: f64,
     split: &'static str,
     s: Option<[f64; 3]>,
+    /// The recognised class of the generated behaviour, its probability, and whether it is
+    /// another class than the sample's.
+    recognised: Option<(String, f64, bool)>,
 }
 
 fn row(data: &Dataset, eval: Option<&Evaluation>, result_of: &[Option<usize>], sides: &[crate::data::windows::SplitSide], i: usize) -> Row {
     let s = &data.samples[i];
-    let scores = result_of.get(i).copied().flatten().and_then(|r| eval.map(|e| e.results[r].scores));
+    let result = result_of.get(i).copied().flatten();
+    let scores = result.and_then(|r| eval.map(|e| e.results[r].scores));
+    let recognised = result.and_then(|r| eval.and_then(|e| e.report.samples.get(r))).and_then(|sample| {
+        let class = sample.recognised.clone()?;
+        let other = class != crate::recognition::class_of(s.id.scenario);
+        Some((class, sample.recognised_confidence.unwrap_or(f64::NAN), other))
+    });
     Row {
         name: s.id.to_string(),
         scenario: s.id.scenario,
@@ -58,6 +94,7 @@ fn row(data: &Dataset, eval: Option<&Evaluation>, result_of: &[Option<usize>], s
         seconds: s.features.len() as f64 / crate::data::extraction::MODEL_HZ as f64,
         split: sides.get(i).map_or("", |x| x.name()),
         s: scores.map(|x| [x.s1, x.s2, x.s3]),
+        recognised,
     }
 }
 
@@ -67,7 +104,7 @@ impl Browser {
         self.rows = None;
     }
 
-    /// Draws the browser; returns the sample the user picked.
+    /// Draws the browser; returns what the user picked.
     pub fn ui(
         &mut self,
         ui: &mut egui::Ui,
@@ -76,11 +113,12 @@ impl Browser {
         result_of: &[Option<usize>],
         annotations: Option<&crate::annotate::Store>,
         selected: Option<usize>,
-    ) -> Option<usize> {
+    ) -> Picked {
+        let mut picked = Picked::default();
         ui.heading("Samples");
         let Some(data) = data else {
             ui.label("No dataset loaded.");
-            return None;
+            return picked;
         };
         // Samples that could not be read were skipped: say so where the samples are listed.
         let skipped: Vec<&String> = data.warnings.iter().filter(|w| w.starts_with("warning: skipping sample")).collect();
@@ -101,6 +139,15 @@ impl Browser {
                         ui.selectable_value(&mut self.scenario, Some(*s), s.label());
                     }
                 });
+            let recognition = eval.is_some_and(|e| e.report.recognition.is_some());
+            ui.add_enabled(recognition, egui::Checkbox::new(&mut self.misrecognised_only, "misrecognised"))
+                .on_hover_text("Only the samples whose generated behaviour the behaviour classifier recognises as another class: the failure candidates");
+            let current = selected.filter(|&i| i < data.samples.len()).map(|i| (i, row(data, eval, result_of, &data.splits(), i)));
+            let wrong = current.as_ref().and_then(|(i, r)| r.recognised.as_ref().filter(|x| x.2).map(|x| (*i, x.0.clone())));
+            let label = wrong.as_ref().map_or_else(|| "Tag as misrecognised".to_string(), |(_, c)| format!("Tag as {}", misrecognised_tag(c)));
+            if ui.add_enabled(wrong.is_some() && annotations.is_some(), egui::Button::new(label)).on_hover_text("Annotate the selected sample, its whole length, with the class it was mistaken for").clicked() {
+                picked.tag = wrong.map(|(i, c)| (i, misrecognised_tag(&c)));
+            }
         });
         ui.horizontal(|ui| {
             ui.label("Find");
@@ -110,13 +157,14 @@ impl Browser {
             }
         });
         let sides = data.splits();
-        let key = (self.filter.clone(), self.scenario, self.sort, self.ascending);
+        let key = (self.filter.clone(), self.scenario, self.sort, self.ascending, self.misrecognised_only);
         if self.rows.is_none() || key != self.key {
             self.key = key;
             let needle = self.filter.to_ascii_lowercase();
             let mut rows: Vec<(usize, Row)> = (0..data.samples.len())
                 .map(|i| (i, row(data, eval, result_of, &sides, i)))
                 .filter(|(_, r)| self.scenario.is_none_or(|s| s == r.scenario))
+                .filter(|(_, r)| !self.misrecognised_only || r.recognised.as_ref().is_some_and(|x| x.2))
                 .filter(|(_, r)| needle.is_empty() || r.name.to_ascii_lowercase().contains(&needle) || r.scenario.label().to_ascii_lowercase().contains(&needle))
                 .collect();
             let f = |r: &Row| -> f64 {
@@ -139,14 +187,14 @@ impl Browser {
         }
         let rows = self.rows.clone().unwrap_or_default();
         ui.label(format!("{} of {} samples", rows.len(), data.samples.len()));
-        let mut picked = None;
         egui::ScrollArea::both().auto_shrink([false, false]).show(ui, |ui| {
-            egui::Grid::new("samples").striped(true).num_columns(10).spacing([10.0, 3.0]).show(ui, |ui| {
+            egui::Grid::new("samples").striped(true).num_columns(11).spacing([10.0, 3.0]).show(ui, |ui| {
                 // The scores next to the name, so that they are in view at the default width;
                 // the rest (also in the name) after them.
                 for (col, title) in [(Column::Name, "Sample"), (Column::Scenario, "Scen."), (Column::S1, "S1"), (Column::S2, "S2"), (Column::S3, "S3")] {
                     self.header(ui, col, title);
                 }
+                ui.strong("Recognised").on_hover_text("The class the behaviour classifier recognises in the generated behaviour (docs/metrics.md)");
                 ui.strong("Split");
                 for (col, title) in [(Column::Length, "Len s"), (Column::Performer, "Perf."), (Column::Setup, "Setup")] {
                     self.header(ui, col, title);
@@ -157,9 +205,9 @@ impl Browser {
                     let r = row(data, eval, result_of, &sides, i);
                     let response = ui.selectable_label(selected == Some(i), r.name.as_str()).on_hover_text(r.scenario.label());
                     if response.clicked() {
-                        picked = Some(i);
+                        picked.sample = Some(i);
                     }
-                    if selected == Some(i) && std::mem::take(&mut self.scroll_to_selection) && picked.is_none() {
+                    if selected == Some(i) && std::mem::take(&mut self.scroll_to_selection) && picked.sample.is_none() {
                         response.scroll_to_me(Some(egui::Align::Center));
                     }
                     ui.label(r.scenario.to_string());
@@ -173,6 +221,20 @@ impl Browser {
                             for _ in 0..3 {
                                 ui.weak("–");
                             }
+                        }
+                    }
+                    match &r.recognised {
+                        Some((class, p, wrong)) => {
+                            let text = format!("{class} {:.0}%", 100.0 * p);
+                            let hover = format!("recognised as {class} (p = {p:.2}); the sample's class: {}", crate::recognition::class_of(r.scenario));
+                            if *wrong {
+                                ui.colored_label(ui.visuals().warn_fg_color, text).on_hover_text(hover);
+                            } else {
+                                ui.label(text).on_hover_text(hover);
+                            }
+                        }
+                        None => {
+                            ui.weak("–");
                         }
                     }
                     ui.label(r.split);

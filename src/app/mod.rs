@@ -278,6 +278,18 @@ impl Workbench {
         });
     }
 
+    /// Annotates sample `index` over its whole length with `tag` (the browser's "Tag as
+    /// misrecognised"), with the loaded checkpoint.
+    fn tag_whole_sample(&mut self, index: usize, tag: &str) {
+        let (Some(data), Some(store)) = (self.dataset.as_ref(), self.annotations.as_mut()) else { return };
+        let Some(s) = data.samples.get(index) else { return };
+        let checkpoint = self.model.as_ref().map(|m| m.path.display().to_string());
+        if let Err(e) = store.add(&s.id.to_string(), (0, s.features.len().saturating_sub(1)), tag, "", checkpoint) {
+            self.messages.push(e.to_string());
+        }
+        self.browser.invalidate();
+    }
+
     /// Generation and metrics for every sample, then again with the baselines.
     fn evaluate(&mut self) {
         self.generation += 1;
@@ -296,10 +308,15 @@ impl Workbench {
             let device = burn::tensor::Device::flex();
             let req = crate::eval::EvalRequest { dataset: &data, split: crate::eval::SplitChoice::All, scenarios: Vec::new(), baselines: Vec::new(), reach: false, baselines_from: None };
             let ck = &model.checkpoint;
-            let e = crate::eval::evaluate(&ck.generator, &ck.header.model, model.info(), &req, &device, |s| {
+            let mut e = crate::eval::evaluate(&ck.generator, &ck.header.model, model.info(), &req, &device, |s| {
                 let _ = tx.send(Msg::Progress(generation, s));
                 ctx.request_repaint();
             });
+            // Which class each generated behaviour is recognised as (the browser's column and
+            // its "misrecognised" filter).
+            if let Ok(classifier) = crate::recognition::classifier::Classifier::bundled(&device) {
+                crate::eval::add_recognition(&mut e, &data, &classifier);
+            }
             let _ = tx.send(Msg::Evaluated(generation, Arc::new(e)));
             ctx.request_repaint();
             if !baselines {
@@ -885,11 +902,14 @@ impl eframe::App for Workbench {
                 }
             }
         });
-        let mut picked = None;
+        let mut picked = browser::Picked::default();
         egui::Panel::left("browser").resizable(true).default_size(self.settings.browser_width).min_size(460.0).show(ui, |ui| {
             picked = self.browser.ui(ui, self.dataset.as_deref(), self.evaluation.as_deref(), &self.result_of, self.annotations.as_ref(), self.current.as_ref().map(|c| c.index));
         });
-        if let Some(i) = picked {
+        if let Some((i, tag)) = picked.tag {
+            self.tag_whole_sample(i, &tag);
+        }
+        if let Some(i) = picked.sample {
             self.select(i);
         }
         // No panel fill under the viewport: the image covers it (one layer less to fill per pixel

@@ -835,6 +835,19 @@ fn eval(a: EvalArgs) -> Result<()> {
             if seen.len() > 3 { ", …" } else { "" }
         );
     }
+    let trained_on = crate::eval::seen_by_checkpoint(&ck.header.data, &req);
+    if !trained_on.is_empty() && a.allow_seen {
+        eprintln!("note: the checkpoint was trained on {} evaluated sample(s); their rows are marked `seen_by_checkpoint`", trained_on.len());
+    }
+    if !trained_on.is_empty() && !a.allow_seen {
+        bail!(
+            "{} of the evaluated samples ({}{}) are in the checkpoint's training data ({}): evaluate the test split or other recordings, or pass --allow-seen to mark those rows `seen_by_checkpoint`",
+            trained_on.len(),
+            trained_on.iter().take(3).map(|s| s.to_string()).collect::<Vec<_>>().join(", "),
+            if trained_on.len() > 3 { ", …" } else { "" },
+            ck.header.data.dataset
+        );
+    }
     let trained: Vec<String> = ck.header.data.scenarios.clone();
     let unseen: std::collections::BTreeSet<String> =
         dataset.samples.iter().map(|s| s.id.scenario.to_string()).filter(|s| !trained.is_empty() && !trained.contains(s)).collect();
@@ -856,6 +869,9 @@ fn eval(a: EvalArgs) -> Result<()> {
     });
     bar.finish_and_clear();
     let mut evaluation = evaluation;
+    for s in &mut evaluation.report.samples {
+        s.seen_by_checkpoint = trained_on.iter().any(|id| id.to_string() == s.name);
+    }
     if !a.no_recognition {
         use crate::recognition::classifier::Classifier;
         let cpu = burn::tensor::Device::flex();

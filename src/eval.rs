@@ -122,6 +122,10 @@ pub struct SampleReport {
     /// are not a held-out measure.
     #[serde(default)]
     pub seen: bool,
+    /// The checkpoint was trained on this recording (`--allow-seen`): the model's scores on
+    /// it are not a held-out measure either.
+    #[serde(default)]
+    pub seen_by_checkpoint: bool,
     /// The class the behaviour classifier recognises in the generated behaviour, and its
     /// probability ([`add_recognition`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -225,6 +229,21 @@ pub fn seen_by_baselines(req: &EvalRequest<'_>) -> Vec<crate::data::SampleId> {
         .collect()
 }
 
+/// The selected samples the checkpoint was trained on: the recordings its header lists, or,
+/// for a checkpoint written before it listed them, the training side of the dataset it names
+/// when that is the evaluated one (the split is deterministic).
+pub fn seen_by_checkpoint(data: &crate::model::checkpoint::DataSummary, req: &EvalRequest<'_>) -> Vec<crate::data::SampleId> {
+    let picked = select(req);
+    if !data.train_recordings.is_empty() {
+        let trained: std::collections::HashSet<&str> = data.train_recordings.iter().map(String::as_str).collect();
+        return picked.into_iter().map(|(i, _)| &req.dataset.samples[i].features).filter(|f| trained.contains(f.recording_key().as_str())).map(|f| f.id).collect();
+    }
+    if data.dataset == req.dataset.describe() {
+        return picked.into_iter().filter(|(_, side)| *side == SplitSide::Train).map(|(i, _)| req.dataset.samples[i].id).collect();
+    }
+    Vec::new()
+}
+
 /// Evaluates `generator` on the request's samples; `progress` hears each stage.
 pub fn evaluate(
     generator: &Generator,
@@ -326,6 +345,7 @@ fn build_report(checkpoint: CheckpointInfo, req: &EvalRequest<'_>, results: &[Sa
                 scores: r.scores,
                 baselines: r.baselines.iter().map(|(b, _, s)| (b.name().to_string(), *s)).collect(),
                 seen: false,
+                seen_by_checkpoint: false,
                 recognised: None,
                 recognised_confidence: None,
                 ground_truth_recognised: None,

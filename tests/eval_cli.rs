@@ -48,8 +48,8 @@ fn eval_writes_the_table_json_and_csv() {
     assert_eq!(csv.lines().count(), 15);
     assert!(csv.starts_with("name,scenario,performer,setup,split,frames,S1,"));
 
-    // The markdown form, one baseline, the training split of one scenario.
-    let md = ok(&behave(&["eval", "--quiet", "--markdown", "--baseline", "stand-still", "--split", "train", "--scenarios", "A002"]));
+    // The markdown form, one baseline, the training split of one scenario (seen by the checkpoint: asked for).
+    let md = ok(&behave(&["eval", "--quiet", "--markdown", "--baseline", "stand-still", "--split", "train", "--scenarios", "A002", "--allow-seen"]));
     assert!(md.contains("| A002 stare |") && md.contains("stand-still") && !md.contains("nearest-neighbour"), "{md}");
 }
 
@@ -217,4 +217,20 @@ fn eval_reports_recognition_by_the_bundled_classifier() {
     let bogus = dir.path().join("bogus.bin");
     std::fs::write(&bogus, b"not a classifier").unwrap();
     fails_with(&["eval", "--quiet", "--classifier", bogus.to_str().unwrap()], "bogus.bin: not a behave classifier file");
+}
+
+/// Samples the checkpoint was trained on are refused unless `--allow-seen`, which marks those
+/// rows `seen_by_checkpoint`: the bundled checkpoint (from before checkpoints listed their
+/// training recordings) names the embedded set, so its training split is what it has seen.
+#[test]
+fn the_checkpoints_own_training_samples_are_not_scored_by_accident() {
+    fails_with(&["eval", "--split", "all", "--no-baselines", "--no-recognition", "--quiet"], "in the checkpoint's training data");
+    fails_with(&["eval", "--split", "train", "--no-baselines", "--no-recognition", "--quiet"], "--allow-seen");
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("all.json");
+    ok(&behave(&["eval", "--split", "all", "--no-baselines", "--no-recognition", "--quiet", "--allow-seen", "--json", json.to_str().unwrap()]));
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    for s in r["samples"].as_array().unwrap() {
+        assert_eq!(s["seen_by_checkpoint"], s["split"] == "train", "{}", s["name"]);
+    }
 }

@@ -29,6 +29,16 @@ fn a_run_writes_its_log_and_checkpoints_resumes_and_survives_divergence() {
     assert_eq!(best.epoch, 1);
     assert_eq!(best.data.train_windows, 7843, "trained on the embedded set's training split");
     assert_eq!(best.sections.discriminator, 0, "best.ckpt is the generator alone");
+    assert_eq!(best.data.train_recordings.len(), best.data.train_samples, "the training recordings are listed");
+    assert!(best.data.train_recordings.iter().all(|k| k.contains(':')), "name:checksum");
+    let engine = best.engine.as_ref().expect("the engine is recorded");
+    assert!(engine.engine.contains("fused LSTM op") && engine.precision == "f32" && engine.threads >= 1, "{engine:?}");
+    let run: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    assert!(run["engine"]["backend"].as_str().is_some_and(|b| b.starts_with("flex")), "{run}");
+    // What it was trained on is refused by evaluation unless asked for.
+    let ev = behave(&["eval", "--checkpoint", out.join("best.ckpt").to_str().unwrap(), "--split", "train", "--no-baselines", "--no-recognition", "--quiet"]);
+    assert_eq!(ev.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&ev.stderr).contains("in the checkpoint's training data"), "{}", String::from_utf8_lossy(&ev.stderr));
 
     // The run is not overwritten by accident.
     let again = behave(&[&base[..], &["--epochs", "1"]].concat());

@@ -107,6 +107,24 @@ impl Features {
         self.robot.len()
     }
 
+    /// Which recording this is: its name and a checksum of its user poses and robot angles
+    /// (two synthetic sets of different seeds share names and nothing else), e.g.
+    /// `P001A005S001:3fa2c901`. What a checkpoint records of its training samples.
+    pub fn recording_key(&self) -> String {
+        let mut crc = crc32fast::Hasher::new();
+        for u in &self.user {
+            for v in u {
+                crc.update(&v.to_le_bytes());
+            }
+        }
+        for a in &self.robot {
+            for v in a.scaled() {
+                crc.update(&v.to_le_bytes());
+            }
+        }
+        format!("{}:{:08x}", self.id, crc.finalize())
+    }
+
     pub fn is_empty(&self) -> bool {
         self.robot.is_empty()
     }

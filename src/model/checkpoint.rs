@@ -40,6 +40,10 @@ pub struct DataSummary {
     pub train_windows: usize,
     pub test_samples: usize,
     pub test_windows: usize,
+    /// The training samples, as [`crate::data::extraction::Features::recording_key`]s (empty in
+    /// checkpoints written before this was recorded): evaluation refuses them unless told.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub train_recordings: Vec<String>,
 }
 
 /// The sizes of the binary sections (bytes; 0 = absent).

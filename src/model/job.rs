@@ -44,6 +44,7 @@ impl<'a> TrainingData<'a> {
             train_windows: train.len(),
             test_samples: test.samples(),
             test_windows: test.len(),
+            train_recordings: pick(SplitSide::Train).map(|f| f.recording_key()).collect(),
         };
         TrainingData { train, test, summary, test_features: pick(SplitSide::Test).collect() }
     }

@@ -292,6 +292,10 @@ fn the_scenario_scores_say_which_bar_is_which() {
     for label in ["model", "baseline: stand-still", "baseline: mean-behaviour", "baseline: nearest-neighbour"] {
         assert!(h.query_by_label(label).is_some(), "the legend names {label}");
     }
+    // Below the charts: recognition per scenario for every method, and the confusion matrix.
+    for label in ["Recognised by the behaviour classifier (%)", "ground truth", "model's behaviours", "stand-still", "nearest-neighbour", "The model's confusion matrix (rows: the sample's class, columns: recognised)"] {
+        assert!(h.query_by_label(label).is_some(), "the recognition tables show {label}");
+    }
     h.snapshot("scenario-scores");
 }
 

@@ -322,7 +322,10 @@ impl Workbench {
             if !baselines {
                 return;
             }
-            let with = inspect::evaluate_all(&model, &data, &device, |_| {});
+            let mut with = inspect::evaluate_all(&model, &data, &device, |_| {});
+            if let Ok(classifier) = crate::recognition::classifier::Classifier::bundled(&device) {
+                crate::eval::add_recognition(&mut with, &data, &classifier);
+            }
             let _ = tx.send(Msg::Baselines(generation, Arc::new(with)));
         });
     }

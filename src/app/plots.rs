@@ -163,6 +163,73 @@ pub fn scenario_bars(ui: &mut egui::Ui, eval: Option<&Evaluation>, baselines: Op
                 });
             }
         });
+        recognition_tables(ui, report);
+    });
+}
+
+/// Recognition per scenario for the ground truth, the model and each baseline, and the
+/// model's confusion matrix (docs/metrics.md).
+fn recognition_tables(ui: &mut egui::Ui, report: &crate::eval::Report) {
+    let (Some(model), Some(truth)) = (&report.recognition, &report.ground_truth_recognition) else { return };
+    ui.separator();
+    ui.strong("Recognised by the behaviour classifier (%)").on_hover_text(report.classifier.clone().unwrap_or_default());
+    // Row names differ from the legend's ("model", "baseline: …"): one name, one widget.
+    let rows: Vec<(String, &crate::recognition::Recognition)> = [("ground truth".to_string(), truth), ("model's behaviours".to_string(), model)]
+        .into_iter()
+        .chain(report.baselines.iter().filter_map(|(k, b)| b.recognition.as_ref().map(|r| (k.clone(), r))))
+        .collect();
+    let scenarios: Vec<&String> = truth.per_scenario.keys().collect();
+    egui::Grid::new("recognition per scenario").striped(true).spacing([12.0, 2.0]).show(ui, |ui| {
+        ui.strong("");
+        ui.strong("all");
+        for sc in &scenarios {
+            ui.strong(sc.as_str());
+        }
+        ui.strong("FID").on_hover_text("Fréchet distance to the ground truth's features (lower is closer)");
+        ui.strong("diversity");
+        ui.end_row();
+        for (name, r) in &rows {
+            ui.label(name.as_str());
+            ui.monospace(format!("{:.0}", 100.0 * r.accuracy));
+            for sc in &scenarios {
+                match r.per_scenario.get(*sc) {
+                    Some(v) => ui.monospace(format!("{:.0}", 100.0 * v)),
+                    None => ui.weak("–"),
+                };
+            }
+            ui.monospace(format!("{:.2}", r.fid));
+            ui.monospace(format!("{:.2}", r.diversity));
+            ui.end_row();
+        }
+    });
+    ui.add_space(4.0);
+    ui.strong("The model's confusion matrix (rows: the sample's class, columns: recognised)");
+    let classes: Vec<&String> = {
+        let mut c: Vec<&String> = model.confusion.keys().chain(model.confusion.values().flat_map(|m| m.keys())).collect();
+        c.sort();
+        c.dedup();
+        c
+    };
+    egui::Grid::new("confusion").striped(true).spacing([12.0, 2.0]).show(ui, |ui| {
+        ui.strong("");
+        for c in &classes {
+            ui.strong(c.as_str());
+        }
+        ui.end_row();
+        for t in &classes {
+            ui.label(t.as_str());
+            for c in &classes {
+                let n = model.confusion.get(*t).and_then(|m| m.get(*c)).copied().unwrap_or(0);
+                if n == 0 {
+                    ui.weak("·");
+                } else if t != c {
+                    ui.colored_label(ui.visuals().warn_fg_color, n.to_string());
+                } else {
+                    ui.monospace(n.to_string());
+                }
+            }
+            ui.end_row();
+        }
     });
 }
 

@@ -348,3 +348,27 @@ fn the_misrecognised_filter_lists_the_failure_candidates_and_one_click_tags_one(
     assert_eq!((all[0].sample.as_str(), all[0].tag.as_str(), all[0].start_frame), (name.as_str(), tag.as_str(), 0));
     assert!(std::fs::read_to_string(notes.path().join("annotations.json")).unwrap().contains(&tag), "saved at once");
 }
+
+/// The browser's "Model" column says whether the loaded checkpoint was trained on a sample, not
+/// the folder's own split: on the embedded set its training split is "trained"; on a folder of
+/// other recordings every sample is "held out".
+#[test]
+fn the_browser_says_which_samples_the_checkpoint_has_seen() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = dir.path().join("other");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_behave")).args(["synth", "--out", folder.to_str().unwrap(), "--per-scenario", "2", "--seed", "9", "--scenarios", "A005,A006"]).output().unwrap();
+    assert!(o.status.success());
+    let (mut h, _notes) = harness(vec![(Pick::DataFolder, Some(folder.clone()))]);
+    {
+        let report = &h.state().evaluation.as_ref().unwrap().report;
+        for s in &report.samples {
+            assert_eq!(s.seen_by_checkpoint, s.split == "train", "embedded set: {}", s.name);
+        }
+    }
+    assert!(h.query_all_by_label("trained").count() > 0 && h.query_all_by_label("held out").count() > 0);
+    h.get_by_label("Open data…").click();
+    wait_until(&mut h, "the other folder, evaluated", |w| w.sample_names().len() == 4 && w.evaluation.as_ref().is_some_and(|e| e.report.samples.len() == 4));
+    assert!(h.state().evaluation.as_ref().unwrap().report.samples.iter().all(|s| !s.seen_by_checkpoint));
+    assert_eq!(h.query_all_by_label("trained").count(), 0, "nothing of another folder was trained on");
+    assert_eq!(h.query_all_by_label("held out").count(), 4);
+}

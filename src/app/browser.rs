@@ -1,5 +1,6 @@
 //! The sample browser: every sample with its scenario, S1/S2/S3, the class the behaviour
-//! classifier recognises in the generated behaviour, split, length, performer, setup and
+//! classifier recognises in the generated behaviour, whether the loaded checkpoint was trained
+//! on it, length, performer, setup and
 //! annotation count, sortable by any column and filtered by scenario, text and "misrecognised"
 //! (the failure candidates), with one click to tag the selected one.
 
@@ -71,6 +72,8 @@ struct Row {
     setup: u16,
     seconds: f64,
     split: &'static str,
+    /// Whether the loaded checkpoint was trained on this recording (None: not evaluated yet).
+    seen: Option<bool>,
     s: Option<[f64; 3]>,
     /// The recognised class of the generated behaviour, its probability, and whether it is
     /// another class than the sample's.
@@ -93,6 +96,7 @@ fn row(data: &Dataset, eval: Option<&Evaluation>, result_of: &[Option<usize>], s
         setup: s.id.setup,
         seconds: s.features.len() as f64 / crate::data::extraction::MODEL_HZ as f64,
         split: sides.get(i).map_or("", |x| x.name()),
+        seen: result.and_then(|r| eval.and_then(|e| e.report.samples.get(r))).map(|sample| sample.seen_by_checkpoint),
         s: scores.map(|x| [x.s1, x.s2, x.s3]),
         recognised,
     }
@@ -195,7 +199,7 @@ impl Browser {
                     self.header(ui, col, title);
                 }
                 ui.strong("Recognised").on_hover_text("The class the behaviour classifier recognises in the generated behaviour (docs/metrics.md)");
-                ui.strong("Split");
+                ui.strong("Model").on_hover_text("Whether the loaded checkpoint was trained on the sample (\"trained\") or not (\"held out\"); hover a row for the folder's own split");
                 for (col, title) in [(Column::Length, "Len s"), (Column::Performer, "Perf."), (Column::Setup, "Setup")] {
                     self.header(ui, col, title);
                 }
@@ -237,7 +241,12 @@ impl Browser {
                             ui.weak("–");
                         }
                     }
-                    ui.label(r.split);
+                    let split = format!("the folder's own split: {}", r.split);
+                    match r.seen {
+                        Some(true) => ui.label("trained").on_hover_text(split),
+                        Some(false) => ui.label("held out").on_hover_text(split),
+                        None => ui.weak(r.split).on_hover_text(split),
+                    };
                     ui.label(format!("{:.1}", r.seconds));
                     ui.label(format!("{}", r.performer));
                     ui.label(format!("{}", r.setup));

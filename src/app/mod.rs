@@ -312,6 +312,11 @@ impl Workbench {
                 let _ = tx.send(Msg::Progress(generation, s));
                 ctx.request_repaint();
             });
+            // Which samples this checkpoint was trained on (the browser's "Model" column).
+            let trained_on = crate::eval::seen_by_checkpoint(&ck.header.data, &req);
+            for s in &mut e.report.samples {
+                s.seen_by_checkpoint = trained_on.iter().any(|id| id.to_string() == s.name);
+            }
             // Which class each generated behaviour is recognised as (the browser's column and
             // its "misrecognised" filter).
             if let Ok(classifier) = crate::recognition::classifier::Classifier::bundled(&device) {

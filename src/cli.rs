@@ -799,6 +799,35 @@ struct EvalArgs {
     no_recognition: bool,
 }
 
+/// The recordings a checkpoint was trained on, where they can be found here: the embedded set
+/// or the folder its header names, cut to the recordings it lists (or, for older checkpoints,
+/// to the training split). `None` when that is the evaluated dataset itself (whose training
+/// side the baselines then learn from, as the checkpoint did) or when it is not here.
+fn checkpoint_training_data(data: &crate::model::checkpoint::DataSummary, evaluated: &Dataset) -> Option<Dataset> {
+    use crate::data::windows::SplitSide;
+    if data.dataset == evaluated.describe() {
+        return None;
+    }
+    let mut ds = if data.dataset == SynthConfig::embedded().describe() {
+        Dataset::embedded().ok()?
+    } else {
+        let p = Path::new(&data.dataset);
+        if !p.is_dir() {
+            return None;
+        }
+        Dataset::open(Some(p)).ok()?
+    };
+    if data.train_recordings.is_empty() {
+        let sides = ds.splits();
+        let mut side = sides.into_iter();
+        ds.samples.retain(|_| side.next() == Some(SplitSide::Train));
+    } else {
+        let keys: std::collections::HashSet<&str> = data.train_recordings.iter().map(String::as_str).collect();
+        ds.samples.retain(|s| keys.contains(s.features.recording_key().as_str()));
+    }
+    (!ds.samples.is_empty()).then_some(ds)
+}
+
 fn eval(a: EvalArgs) -> Result<()> {
     prefer_cpu_default(a.backend);
     let device = a.backend.device().map_err(|e| anyhow::anyhow!(e))?;
@@ -809,6 +838,13 @@ fn eval(a: EvalArgs) -> Result<()> {
     }
     let baseline_data = match &a.baselines_from {
         Some(dir) => Some(Dataset::open_with(Some(dir), a.strict)?),
+        None if a.baselines.iter().any(|b| *b != Baseline::StandStill) => {
+            let found = checkpoint_training_data(&ck.header.data, &dataset);
+            if let Some(d) = &found {
+                eprintln!("note: the baselines are fitted on what the checkpoint was trained on: {} samples of {}", d.samples.len(), d.describe());
+            }
+            found
+        }
         None => None,
     };
     let req = EvalRequest {

@@ -161,20 +161,31 @@ fn baselines_never_score_what_they_were_fitted_on_by_accident() {
     for (folder, seed) in [(&a, "3"), (&b, "4")] {
         ok(&behave(&["synth", "--out", folder.to_str().unwrap(), "--per-scenario", "2", "--seed", seed, "--scenarios", "A005,A006"]));
     }
-    fails_with(&["eval", "--data", a.to_str().unwrap(), "--split", "all", "--quiet"], "--allow-seen");
-    let json = dir.path().join("seen.json");
-    ok(&behave(&["eval", "--data", a.to_str().unwrap(), "--split", "all", "--quiet", "--allow-seen", "--json", json.to_str().unwrap()]));
-    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
-    let samples = r["samples"].as_array().unwrap();
-    assert!(samples.iter().any(|s| s["seen"] == true) && samples.iter().any(|s| s["seen"] == false), "train rows seen, test rows not");
+    // By default the baselines learn what the checkpoint learned from (the embedded set's
+    // training split for the bundled one): a held-out folder is scored whole, and the nearest
+    // neighbour is never exactly right.
     let held_out = dir.path().join("held-out.json");
-    ok(&behave(&["eval", "--data", a.to_str().unwrap(), "--split", "all", "--quiet", "--baselines-from", b.to_str().unwrap(), "--json", held_out.to_str().unwrap()]));
+    let o = behave(&["eval", "--data", a.to_str().unwrap(), "--split", "all", "--quiet", "--json", held_out.to_str().unwrap()]);
+    ok(&o);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("fitted on what the checkpoint was trained on"), "{}", String::from_utf8_lossy(&o.stderr));
     let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&held_out).unwrap()).unwrap();
+    assert_eq!(r["samples"].as_array().unwrap().len(), 4);
     for s in r["samples"].as_array().unwrap() {
         assert_eq!(s["seen"], false);
         let nn = s["baselines"]["nearest-neighbour"]["S1"].as_f64().unwrap();
         assert!(nn > 1e-4, "{}: nearest-neighbour S1 {nn}", s["name"]);
     }
+    // Fitted on the evaluated folder itself, its samples are refused, or marked when allowed.
+    fails_with(&["eval", "--data", a.to_str().unwrap(), "--split", "all", "--quiet", "--baselines-from", a.to_str().unwrap()], "--allow-seen");
+    let json = dir.path().join("seen.json");
+    ok(&behave(&["eval", "--data", a.to_str().unwrap(), "--split", "all", "--quiet", "--baselines-from", a.to_str().unwrap(), "--allow-seen", "--json", json.to_str().unwrap()]));
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert!(r["samples"].as_array().unwrap().iter().all(|s| s["seen"] == true), "every row seen");
+    // Another folder of other recordings: nothing seen.
+    let other = dir.path().join("other.json");
+    ok(&behave(&["eval", "--data", a.to_str().unwrap(), "--split", "all", "--quiet", "--baselines-from", b.to_str().unwrap(), "--json", other.to_str().unwrap()]));
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&other).unwrap()).unwrap();
+    assert!(r["samples"].as_array().unwrap().iter().all(|s| s["seen"] == false));
 }
 
 /// Recognition by the bundled behaviour classifier: the model's, every baseline's and the

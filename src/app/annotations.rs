@@ -19,6 +19,15 @@ pub struct AnnotationPanel {
     editing: Option<(u64, String)>,
 }
 
+/// What is being annotated: the shown sample (its name and frames), the time, its key pose,
+/// and the checkpoint its generated behaviour comes from.
+pub struct Annotating<'a> {
+    pub sample: Option<(&'a str, usize)>,
+    pub now: usize,
+    pub key: Option<usize>,
+    pub checkpoint: Option<String>,
+}
+
 /// What the user asked for.
 pub enum Action {
     None,
@@ -27,19 +36,9 @@ pub enum Action {
 }
 
 impl AnnotationPanel {
-    /// Shows the panel for the current sample (`sample`, its `frames`, the time `now`, the key
-    /// poses); changes go to `store` and errors to `messages`.
-    #[allow(clippy::too_many_arguments)]
-    pub fn ui(
-        &mut self,
-        ui: &mut egui::Ui,
-        store: Option<&mut Store>,
-        sample: Option<(&str, usize)>,
-        now: usize,
-        key: Option<usize>,
-        checkpoint: Option<String>,
-        messages: &mut Vec<String>,
-    ) -> Action {
+    /// Shows the panel for the shown sample; changes go to the store, errors to `messages`.
+    pub fn ui(&mut self, ui: &mut egui::Ui, store: Option<&mut Store>, on: Annotating<'_>, messages: &mut Vec<String>) -> Action {
+        let Annotating { sample, now, key, checkpoint } = on;
         let Some(store) = store else {
             ui.label("Annotations are not available (see the status bar).");
             return Action::None;

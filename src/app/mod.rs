@@ -876,7 +876,8 @@ impl eframe::App for Workbench {
                     let (key_gt, key_gen) = self.key_poses();
                     let sample = self.current.as_ref().map(|c| (c.name.as_str(), c.ground_truth.len()));
                     let checkpoint = self.model.as_ref().map(|m| m.path.display().to_string());
-                    let action = self.annotation_panel.ui(ui, self.annotations.as_mut(), sample, self.playback.frame(), key_gen.or(key_gt), checkpoint, &mut self.messages);
+                    let on = annotations::Annotating { sample, now: self.playback.frame(), key: key_gen.or(key_gt), checkpoint };
+                    let action = self.annotation_panel.ui(ui, self.annotations.as_mut(), on, &mut self.messages);
                     if let annotations::Action::Jump(name, frame) = action {
                         if self.select_by_name(&name) {
                             self.playback.playing = false;
@@ -924,9 +925,9 @@ impl eframe::App for Workbench {
         // on a software rasteriser).
         egui::CentralPanel::default().frame(egui::Frame::NONE.inner_margin(4.0)).show(ui, |ui| {
             let (key_gt, key_gen) = self.key_poses();
-            let mut moved = false;
             let handle = self.handshake.live.is_some().then_some(&mut self.handshake.target);
-            let save = self.viewport.ui(ui, self.current.as_ref(), &self.playback, key_gt, key_gen, handle, &mut moved);
+            let asked = self.viewport.ui(ui, viewport::ViewInput { current: self.current.as_ref(), playback: &self.playback, keys: (key_gt, key_gen), handle });
+            let (save, moved) = (asked.save, asked.handle_moved);
             if moved {
                 self.handshake.retarget(self.model.as_deref());
             }

@@ -91,20 +91,11 @@ impl Viewport {
         crate::render::write_png(path, &rgba, size)
     }
 
-    /// The toolbar and the view; returns whether "Save PNG…" was pressed.
-    /// `handle`: the live handshake's hand target, drawn as a yellow handle that a drag moves
-    /// (then `*handle_moved` is set).
-    #[allow(clippy::too_many_arguments)]
-    pub fn ui(
-        &mut self,
-        ui: &mut egui::Ui,
-        current: Option<&Current>,
-        playback: &Playback,
-        key_gt: Option<usize>,
-        key_gen: Option<usize>,
-        mut handle: Option<&mut crate::data::synthetic::scenes::HandshakeTarget>,
-        handle_moved: &mut bool,
-    ) -> bool {
+    /// The toolbar and the view of `view.current` at the playback's time; says what the user
+    /// asked for.
+    pub fn ui(&mut self, ui: &mut egui::Ui, view: ViewInput<'_, '_>) -> ViewResponse {
+        let ViewInput { current, playback, keys: (key_gt, key_gen), mut handle } = view;
+        let mut response_out = ViewResponse::default();
         let mut save = false;
         let mut reframe = false;
         ui.horizontal_wrapped(|ui| {
@@ -169,7 +160,7 @@ impl Viewport {
                 let (o, d) = self.camera.ray(local.x, local.y, rect.width(), rect.height());
                 if let Some(new) = super::handshake::target_on_ray(t, o, d) {
                     *t = new;
-                    *handle_moved = true;
+                    response_out.handle_moved = true;
                 }
             }
         } else if response.dragged_by(egui::PointerButton::Primary) {
@@ -191,7 +182,7 @@ impl Viewport {
         }
         let Some(current) = current else {
             ui.painter().text(rect.center(), egui::Align2::CENTER_CENTER, "Select a sample", egui::FontId::proportional(18.0), ui.visuals().weak_text_color());
-            return save;
+            return ViewResponse { save, handle_moved: response_out.handle_moved };
         };
         let user = current.user.as_deref().unwrap_or(&[]);
         let generated = if self.reach && current.index != super::LIVE && !user.is_empty() {
@@ -225,12 +216,12 @@ impl Viewport {
         }
         let (Some(renderer), Some(egui_renderer)) = (self.renderer.as_mut(), self.egui_renderer.as_ref()) else {
             ui.painter().text(rect.center(), egui::Align2::CENTER_CENTER, self.error.as_deref().unwrap_or(""), egui::FontId::proportional(16.0), ui.visuals().warn_fg_color);
-            return save;
+            return ViewResponse { save, handle_moved: response_out.handle_moved };
         };
         let started = std::time::Instant::now();
         renderer.render(&scene, &self.camera, px);
         self.renders += 1;
-        let Some(view) = renderer.texture_view() else { return save };
+        let Some(view) = renderer.texture_view() else { return ViewResponse { save, handle_moved: response_out.handle_moved } };
         let id = match self.texture {
             Some((id, s)) if s == px => {
                 // Same texture object, new contents: nothing to tell egui.
@@ -308,7 +299,7 @@ impl Viewport {
             }
         }
         self.last = Some((scene, px));
-        save
+        ViewResponse { save, handle_moved: response_out.handle_moved }
     }
 }
 
@@ -316,4 +307,22 @@ impl Viewport {
 fn figure_color(c: [f32; 4]) -> egui::Color32 {
     let byte = |v: f32| (v * 255.0).round().clamp(0.0, 255.0) as u8;
     egui::Color32::from_rgb(byte(c[0]), byte(c[1]), byte(c[2]))
+}
+
+/// What the viewport draws: the shown sample, the time cursor, the key poses (ground truth,
+/// generated) and the live handshake's hand target, drawn as a yellow handle a drag moves.
+pub struct ViewInput<'a, 'h> {
+    pub current: Option<&'a Current>,
+    pub playback: &'a Playback,
+    pub keys: (Option<usize>, Option<usize>),
+    pub handle: Option<&'h mut crate::data::synthetic::scenes::HandshakeTarget>,
+}
+
+/// What the user asked of the viewport this frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ViewResponse {
+    /// "Save PNG…" was pressed.
+    pub save: bool,
+    /// The handshake handle was dragged (the target moved).
+    pub handle_moved: bool,
 }

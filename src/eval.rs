@@ -504,6 +504,16 @@ pub fn write_tables(out: &mut dyn Write, r: &Report, markdown: bool) -> std::io:
         let mut rows = vec![row("ground truth", truth), row("model", model)];
         rows.extend(r.baselines.iter().filter_map(|(k, b)| b.recognition.as_ref().map(|x| row(k, x))));
         write_rows(out, &["accuracy %", "FID", "diversity", "multimodality", "per class %"], &rows, markdown)?;
+        title(out, "the model's confusion matrix (rows: the sample's class, columns: recognised)")?;
+        let mut classes: Vec<&String> = model.confusion.keys().chain(model.confusion.values().flat_map(|m| m.keys())).collect();
+        classes.sort();
+        classes.dedup();
+        let rows: Vec<(String, Vec<String>)> = classes
+            .iter()
+            .map(|t| (t.to_string(), classes.iter().map(|c| model.confusion.get(*t).and_then(|m| m.get(*c)).copied().unwrap_or(0).to_string()).collect()))
+            .collect();
+        let header: Vec<&str> = classes.iter().map(|c| c.as_str()).collect();
+        write_rows(out, &header, &rows, markdown)?;
     }
     title(out, "other measures (mean of scenario rows)")?;
     let mut rows = vec![other_row("model", &r.overall)];

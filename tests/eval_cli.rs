@@ -197,7 +197,7 @@ fn eval_reports_recognition_by_the_bundled_classifier() {
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("report.json");
     let out = ok(&behave(&["eval", "--quiet", "--json", json.to_str().unwrap()]));
-    assert!(out.contains("recognition:") && out.contains("ground truth"), "{out}");
+    assert!(out.contains("recognition:") && out.contains("ground truth") && out.contains("the model's confusion matrix"), "{out}");
     let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let check = |x: &serde_json::Value, what: &str| {
         for k in ["accuracy", "fid", "diversity", "multimodality"] {

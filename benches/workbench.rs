@@ -34,8 +34,8 @@ fn main() {
     let mut h = Harness::builder().with_size(egui::vec2(width, height)).wgpu().build_eframe(|cc| Workbench::new(cc, Startup::default()));
     let started = Instant::now();
     // Everything loaded, including the baselines (their thread would take a core).
-    while !(h.state().is_ready() && h.state().evaluation.is_some() && h.state().baselines.is_some()) {
-        assert!(started.elapsed() < Duration::from_secs(300), "not ready: {:?}", h.state().messages);
+    while !(h.state().is_ready() && h.state().state.evaluation.is_some() && h.state().state.baselines.is_some()) {
+        assert!(started.elapsed() < Duration::from_secs(300), "not ready: {:?}", h.state().state.messages);
         h.step();
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -43,7 +43,7 @@ fn main() {
     h.step();
     let (median, p90, pass) = frames(&mut h, frames_n);
     let viewport: Vec<f64> = {
-        let mut v: Vec<f64> = h.state().viewport.render_ms.iter().copied().collect();
+        let mut v: Vec<f64> = h.state().viewport().render_ms.iter().copied().collect();
         v.sort_by(f64::total_cmp);
         v
     };

@@ -424,7 +424,7 @@ pub fn run(cli: Cli) -> Result<()> {
 fn train_classifier(data: Option<&Path>, out: &Path, epochs: usize, seed: u64, strict: Strictness) -> Result<()> {
     use crate::recognition::classifier::{Classifier, ClassifierTraining};
     let dataset = Dataset::open_with(data, strict)?;
-    for w in &dataset.warnings {
+    for w in &dataset.skipped {
         eprintln!("warning: {w}");
     }
     let sides = dataset.splits();
@@ -479,8 +479,8 @@ fn synth(out: &Path, config: SynthConfig) -> Result<()> {
 
 fn stats(data: Option<&Path>, json: bool, strict: Strictness) -> Result<()> {
     let dataset = Dataset::open_with(data, strict)?;
-    for w in &dataset.warnings {
-        eprintln!("{w}");
+    for w in &dataset.skipped {
+        eprintln!("warning: {w}");
     }
     let stats = dataset.stats();
     let mut out = std::io::stdout().lock();
@@ -642,8 +642,8 @@ fn train(args: TrainArgs, strict: Strictness) -> Result<()> {
 /// single-behaviour runs); its loading warnings are printed.
 pub(crate) fn open_training_data(data: Option<&Path>, scenarios: &[ScenarioId], strict: Strictness) -> Result<Dataset> {
     let mut dataset = Dataset::open_with(data, strict)?;
-    for w in &dataset.warnings {
-        eprintln!("{w}");
+    for w in &dataset.skipped {
+        eprintln!("warning: {w}");
     }
     if !scenarios.is_empty() {
         dataset.samples.retain(|s| scenarios.contains(&s.id.scenario));
@@ -833,8 +833,8 @@ fn eval(a: EvalArgs) -> Result<()> {
     let device = a.backend.device().map_err(|e| anyhow::anyhow!(e))?;
     let (ck_path, ck) = load_checkpoint(a.checkpoint.as_deref(), &device)?;
     let dataset = Dataset::open_with(a.data.as_deref(), a.strict)?;
-    for w in &dataset.warnings {
-        eprintln!("{w}");
+    for w in &dataset.skipped {
+        eprintln!("warning: {w}");
     }
     let baseline_data = match &a.baselines_from {
         Some(dir) => Some(Dataset::open_with(Some(dir), a.strict)?),
@@ -919,7 +919,7 @@ fn eval(a: EvalArgs) -> Result<()> {
     }
     // The report names what loading skipped, as well as what could not be scored.
     let mut report = evaluation.report;
-    report.warnings.splice(0..0, dataset.warnings.iter().cloned());
+    report.warnings.splice(0..0, dataset.skipped.iter().map(|w| format!("warning: {w}")));
     let report = &report;
     if let Some(path) = &a.json {
         write_file(path, |w| {
@@ -933,8 +933,8 @@ fn eval(a: EvalArgs) -> Result<()> {
     let mut out = std::io::stdout().lock();
     crate::eval::write_tables(&mut out, report, a.markdown)?;
     writeln!(out, "\n{} samples evaluated in {:.2} s", report.samples.len(), report.seconds)?;
-    if dataset.skipped() > 0 {
-        writeln!(out, "{} sample(s) of the folder skipped: they cannot be read (named above; --strict refuses such a folder)", dataset.skipped())?;
+    if !dataset.skipped.is_empty() {
+        writeln!(out, "{} sample(s) of the folder skipped: they cannot be read (named above; --strict refuses such a folder)", dataset.skipped.len())?;
     }
     Ok(())
 }

@@ -54,16 +54,34 @@ pub fn min_step_time(a: &PepperAngles, b: &PepperAngles) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// A frame whose angle is NaN or infinite (a motion for a real robot never carries one).
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+#[error("frame {frame} ({:.1} s): {joint} is {value}; a motion for the robot cannot carry a non-finite angle", *frame as f64 / MODEL_HZ as f64)]
+pub struct NonFiniteAngle {
+    pub frame: usize,
+    pub joint: PepperJoint,
+    pub value: f64,
+}
+
+/// Why a behaviour could not be exported (each names the file).
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    #[error("{}: {source}", path.display())]
+    Motion { path: PathBuf, source: NonFiniteAngle },
+    #[error("{}: name the script .py (its JSON twin is written beside it as .json)", path.display())]
+    TwinIsScript { path: PathBuf },
+    #[error("{}: name it .py (NAOqi), .csv or .json", path.display())]
+    UnknownFormat { path: PathBuf },
+    #[error("{}: cannot write: {source}", path.display())]
+    Write { path: PathBuf, source: std::io::Error },
+}
+
 /// The motion for `frames` (10 Hz): rest → frames → rest. A NaN or infinite angle is refused
 /// (naming the frame and the joint): a motion for a real robot never carries one.
-pub fn naoqi_motion(frames: &[PepperAngles]) -> Result<NaoqiMotion, String> {
-    for (i, a) in frames.iter().enumerate() {
-        if let Some(j) = PepperJoint::ALL.iter().find(|j| !a.get(**j).is_finite()) {
-            return Err(format!(
-                "frame {i} ({:.1} s): {j} is {}; a motion for the robot cannot carry a non-finite angle",
-                i as f64 / MODEL_HZ as f64,
-                a.get(*j)
-            ));
+pub fn naoqi_motion(frames: &[PepperAngles]) -> Result<NaoqiMotion, NonFiniteAngle> {
+    for (frame, a) in frames.iter().enumerate() {
+        if let Some(&joint) = PepperJoint::ALL.iter().find(|j| !a.get(**j).is_finite()) {
+            return Err(NonFiniteAngle { frame, joint, value: a.get(joint) });
         }
     }
     let clamped_frames = frames.iter().filter(|a| !a.in_limits()).count();
@@ -212,31 +230,31 @@ pub fn naoqi_json_path(script: &Path) -> PathBuf {
 
 /// Writes `behaviour` in `format` to `out` (atomically; the NAOqi twin too). `source` says what
 /// produced it, for the files' headers.
-pub fn write_behaviour(behaviour: &Behaviour, format: Format, out: &Path, source: &[String]) -> Result<Vec<PathBuf>, String> {
-    let write = |path: &Path, bytes: &[u8]| -> Result<(), String> {
-        crate::fsutil::write_atomically(path, |w| w.write_all(bytes)).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+pub fn write_behaviour(behaviour: &Behaviour, format: Format, out: &Path, source: &[String]) -> Result<Vec<PathBuf>, ExportError> {
+    let write = |path: &Path, bytes: &[u8]| -> Result<(), ExportError> {
+        crate::fsutil::write_atomically(path, |w| w.write_all(bytes)).map_err(|source| ExportError::Write { path: path.to_path_buf(), source })
     };
+    let pretty = |json: &serde_json::Value| format!("{}\n", serde_json::to_string_pretty(json).expect("a JSON value always serialises"));
     match format {
         Format::Naoqi => {
-            let m = naoqi_motion(&behaviour.angles).map_err(|e| format!("{}: {e}", out.display()))?;
+            let m = naoqi_motion(&behaviour.angles).map_err(|source| ExportError::Motion { path: out.to_path_buf(), source })?;
             let twin = naoqi_json_path(out);
             if twin == out {
-                return Err(format!("{}: name the script .py (its JSON twin is written beside it as .json)", out.display()));
+                return Err(ExportError::TwinIsScript { path: out.to_path_buf() });
             }
-            let json = serde_json::json!({ "source": source, "motion": m });
-            write(&twin, format!("{}\n", serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?).as_bytes())?;
+            write(&twin, pretty(&serde_json::json!({ "source": source, "motion": m })).as_bytes())?;
             write(out, python_script(&m, source).as_bytes())?;
             Ok(vec![out.to_path_buf(), twin])
         }
         Format::Csv => {
             let mut bytes = Vec::new();
-            behaviour.write_csv(&mut bytes).map_err(|e| e.to_string())?;
+            behaviour.write_csv(&mut bytes).map_err(|source| ExportError::Write { path: out.to_path_buf(), source })?;
             write(out, &bytes)?;
             Ok(vec![out.to_path_buf()])
         }
         Format::Json => {
             let json = serde_json::json!({ "source": source, "layout": crate::generate::layout_json(), "frames": behaviour.frames_json() });
-            write(out, format!("{}\n", serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?).as_bytes())?;
+            write(out, pretty(&json).as_bytes())?;
             Ok(vec![out.to_path_buf()])
         }
     }
@@ -348,13 +366,14 @@ mod tests {
         let mut frames = wave(5, 0.1);
         frames[3].set(PepperJoint::RElbowRoll, f64::NAN);
         let e = naoqi_motion(&frames).unwrap_err();
-        assert!(e.contains("frame 3 (0.3 s): RElbowRoll is NaN"), "{e}");
+        assert_eq!((e.frame, e.joint), (3, PepperJoint::RElbowRoll));
+        assert!(e.to_string().contains("frame 3 (0.3 s): RElbowRoll is NaN"), "{e}");
         frames[3].set(PepperJoint::RElbowRoll, f64::INFINITY);
-        assert!(naoqi_motion(&frames).unwrap_err().contains("RElbowRoll is inf"));
+        assert!(naoqi_motion(&frames).unwrap_err().to_string().contains("RElbowRoll is inf"));
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("m.py");
         let b = Behaviour { angles: frames.clone(), positions: frames.iter().map(PepperAngles::forward_kinematics).collect(), outside_limits: vec![false; frames.len()] };
-        let e = write_behaviour(&b, Format::Naoqi, &out, &[]).unwrap_err();
+        let e = write_behaviour(&b, Format::Naoqi, &out, &[]).unwrap_err().to_string();
         assert!(e.starts_with(&out.display().to_string()) && e.lines().count() == 1, "{e}");
         assert!(std::fs::read_dir(dir.path()).unwrap().next().is_none(), "nothing written");
     }

@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use behave::app::dialogs::{Pick, ScriptedDialogs};
-use behave::app::{Startup, Workbench};
+use behave::app::{Command, Startup, Workbench};
 use behave::render::scene::Layout;
 use eframe::egui;
 use egui_kittest::Harness;
@@ -22,14 +22,14 @@ fn harness(answers: Vec<(Pick, Option<PathBuf>)>) -> (Harness<'static, Workbench
     let mut h = Harness::builder().with_size(egui::vec2(1500.0, 950.0)).wgpu().build_eframe(move |cc| {
         Workbench::new(cc, Startup { dialogs: Some(dialogs), skip_baselines: true, embedded_annotations: Some(notes_file), ..Default::default() })
     });
-    wait_until(&mut h, "the data, the model and the evaluation", |w| w.is_ready() && w.dataset.is_some() && w.evaluation.is_some());
+    wait_until(&mut h, "the data, the model and the evaluation", |w| w.is_ready() && w.state.dataset.is_some() && w.state.evaluation.is_some());
     (h, notes)
 }
 
 fn wait_until(h: &mut Harness<'static, Workbench>, what: &str, done: impl Fn(&Workbench) -> bool) {
     let started = Instant::now();
     while !done(h.state()) {
-        assert!(started.elapsed() < Duration::from_secs(300), "timed out waiting for {what}; messages: {:?}", h.state().messages);
+        assert!(started.elapsed() < Duration::from_secs(300), "timed out waiting for {what}; messages: {:?}", h.state().state.messages);
         h.step();
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -41,69 +41,69 @@ fn the_workbench_opens_plays_steps_and_jumps_to_key_poses() {
     let (mut h, _notes) = harness(Vec::new());
     {
         let w = h.state();
-        assert_eq!(w.sample_names().len(), 140, "the embedded set");
-        assert!(w.model.is_some(), "the bundled checkpoint: {:?}", w.messages);
-        assert!(w.current.is_some(), "a sample is shown from the start");
+        assert_eq!(w.state.sample_names().len(), 140, "the embedded set");
+        assert!(w.state.model.is_some(), "the bundled checkpoint: {:?}", w.state.messages);
+        assert!(w.state.current.is_some(), "a sample is shown from the start");
     }
 
     // Pick a sample by its label in the browser.
     // (One of the first rows: a click lands where the row is drawn, inside the scroll area.)
-    let name = h.state().sample_names()[3].clone();
+    let name = h.state().state.sample_names()[3].clone();
     h.get_by_label(&name).click();
-    wait_until(&mut h, "the sample's user skeleton", |w| w.current.as_ref().is_some_and(|c| c.name == name && c.user.is_some()));
-    let frames = h.state().playback.frames;
+    wait_until(&mut h, "the sample's user skeleton", |w| w.state.current.as_ref().is_some_and(|c| c.name == name && c.user.is_some()));
+    let frames = h.state().state.playback.frames;
     assert!(frames > 10);
-    assert_eq!(h.state().playback.frame(), 0);
+    assert_eq!(h.state().state.playback.frame(), 0);
 
     // Play advances the time.
     h.get_by_label("Play").click();
     h.run_steps(4);
-    let played = h.state().playback.frame();
-    assert!(played > 0 && h.state().playback.playing, "frame {played}");
+    let played = h.state().state.playback.frame();
+    assert!(played > 0 && h.state().state.playback.playing, "frame {played}");
     h.get_by_label("Pause").click();
     h.run_steps(1);
-    assert!(!h.state().playback.playing);
+    assert!(!h.state().state.playback.playing);
 
     // Step moves exactly one frame.
-    let before = h.state().playback.frame();
+    let before = h.state().state.playback.frame();
     h.get_by_label("Step forward").click();
     h.run_steps(1);
-    assert_eq!(h.state().playback.frame(), (before + 1).min(frames - 1));
+    assert_eq!(h.state().state.playback.frame(), (before + 1).min(frames - 1));
     h.get_by_label("Step back").click();
     h.run_steps(1);
-    assert_eq!(h.state().playback.frame(), before);
+    assert_eq!(h.state().state.playback.frame(), before);
 
     // Key-pose jumps land where the metrics module puts the key poses.
     let (gt, generated) = {
-        let c = h.state().current.as_ref().unwrap();
-        (behave::metrics::key_pose(&c.ground_truth.positions).unwrap(), behave::metrics::key_pose(&c.generated.as_ref().unwrap().positions).unwrap())
+        let c = h.state().state.current.as_ref().unwrap();
+        (behave::metrics::key_pose(&c.ground_truth().positions).unwrap(), behave::metrics::key_pose(&c.generated().unwrap().positions).unwrap())
     };
     h.get_by_label("Key pose (generated)").click();
     h.run_steps(1);
-    assert_eq!(h.state().playback.frame(), generated);
+    assert_eq!(h.state().state.playback.frame(), generated);
     h.get_by_label("Key pose (ground truth)").click();
     h.run_steps(1);
-    assert_eq!(h.state().playback.frame(), gt);
+    assert_eq!(h.state().state.playback.frame(), gt);
 
     // The keyboard: End, Home, →.
     h.key_press(egui::Key::End);
     h.run_steps(1);
-    assert_eq!(h.state().playback.frame(), frames - 1);
+    assert_eq!(h.state().state.playback.frame(), frames - 1);
     h.key_press(egui::Key::Home);
     h.run_steps(1);
-    assert_eq!(h.state().playback.frame(), 0);
+    assert_eq!(h.state().state.playback.frame(), 0);
     h.key_press(egui::Key::ArrowRight);
     h.run_steps(1);
-    assert_eq!(h.state().playback.frame(), 1);
+    assert_eq!(h.state().state.playback.frame(), 1);
 
     // The viewport toggles overlay / side by side.
-    assert_eq!(h.state().viewport.options.layout, Layout::Overlay);
+    assert_eq!(h.state().state.view.options.layout, Layout::Overlay);
     h.get_by_label("Side by side").click();
     h.run_steps(1);
-    assert_eq!(h.state().viewport.options.layout, Layout::SideBySide);
+    assert_eq!(h.state().state.view.options.layout, Layout::SideBySide);
     h.get_by_label("Overlay").click();
     h.run_steps(1);
-    assert_eq!(h.state().viewport.options.layout, Layout::Overlay);
+    assert_eq!(h.state().state.view.options.layout, Layout::Overlay);
 }
 
 #[test]
@@ -115,7 +115,7 @@ fn save_png_writes_the_viewport_through_the_dialog() {
     wait_until(&mut h, "the PNG", |_| out.exists());
     let bytes = std::fs::read(&out).unwrap();
     assert_eq!(&bytes[1..4], b"PNG");
-    assert!(h.state().messages.iter().any(|m| m.contains("saved")), "{:?}", h.state().messages);
+    assert!(h.state().state.messages.iter().any(|m| m.text.contains("saved")), "{:?}", h.state().state.messages);
 }
 
 #[test]
@@ -126,7 +126,7 @@ fn export_writes_the_naoqi_script_and_its_twin() {
     h.get_by_label("Export…").click();
     wait_until(&mut h, "the export", |_| out.exists() && out.with_extension("json").exists());
     let script = std::fs::read_to_string(&out).unwrap();
-    let name = h.state().current.as_ref().unwrap().name.clone();
+    let name = h.state().state.current.as_ref().unwrap().name.clone();
     assert!(script.contains(&name) && script.contains("angleInterpolation"), "{script:.300}");
 }
 
@@ -137,16 +137,16 @@ fn a_dataset_that_fails_to_load_is_reported_in_the_window() {
     std::fs::write(dir.path().join("C002P001A005S001.joint"), b"[]").unwrap();
     let (mut h, _notes) = harness(vec![(Pick::DataFolder, Some(dir.path().to_path_buf()))]);
     h.get_by_label("Open data…").click();
-    wait_until(&mut h, "the error", |w| w.messages.iter().any(|m| m.contains("C001P001A005S001.joint")));
+    wait_until(&mut h, "the error", |w| w.state.messages.iter().any(|m| m.text.contains("C001P001A005S001.joint")));
     // The embedded data is still there.
-    assert_eq!(h.state().sample_names().len(), 140);
+    assert_eq!(h.state().state.sample_names().len(), 140);
 }
 
 #[test]
 fn annotate_from_the_timeline_list_jump_delete_undo() {
     let (mut h, notes) = harness(Vec::new());
     let file = notes.path().join("annotations.json");
-    let name = h.state().current.as_ref().unwrap().name.clone();
+    let name = h.state().state.current.as_ref().unwrap().name.clone();
     h.get_by_label("Annotations").click();
     h.run_steps(1);
     // A range from the timeline: step to frame 2, start; frame 5, end.
@@ -165,7 +165,7 @@ fn annotate_from_the_timeline_list_jump_delete_undo() {
     h.get_by_label("Add annotation").click();
     h.run_steps(2);
     let a = {
-        let store = h.state().annotations.as_ref().expect("a store");
+        let store = h.state().state.annotations.as_ref().expect("a store");
         assert_eq!(store.all().len(), 1);
         store.all()[0].clone()
     };
@@ -177,17 +177,17 @@ fn annotate_from_the_timeline_list_jump_delete_undo() {
     h.run_steps(1);
     h.get_by_label("Go").click();
     h.run_steps(1);
-    assert_eq!(h.state().playback.frame(), 2);
-    assert_eq!(h.state().current.as_ref().unwrap().name, name);
+    assert_eq!(h.state().state.playback.frame(), 2);
+    assert_eq!(h.state().state.current.as_ref().unwrap().name, name);
 
     // Delete, then undo.
     h.get_by_label("Delete").click();
     h.run_steps(1);
-    assert!(h.state().annotations.as_ref().unwrap().all().is_empty());
+    assert!(h.state().state.annotations.as_ref().unwrap().all().is_empty());
     assert!(!std::fs::read_to_string(&file).unwrap().contains(&name));
     h.get_by_label("Undo").click();
     h.run_steps(1);
-    assert_eq!(h.state().annotations.as_ref().unwrap().all(), std::slice::from_ref(&a));
+    assert_eq!(h.state().state.annotations.as_ref().unwrap().all(), std::slice::from_ref(&a));
     assert!(std::fs::read_to_string(&file).unwrap().contains(&name));
 }
 
@@ -201,16 +201,16 @@ fn live_handshake(h: &mut Harness<'static, Workbench>, preset: &str) -> (f32, f3
         None => h.get_by_label("Start handshake").click(),
     }
     h.run_steps(1);
-    wait_until(h, "the handshake to end", |w| w.handshake.live.is_some() && !w.handshake.running);
+    wait_until(h, "the handshake to end", |w| w.state.handshake.live.is_some() && !w.state.handshake.running);
     let w = h.state();
-    let live = w.handshake.live.as_ref().unwrap();
+    let live = w.state.handshake.live.as_ref().unwrap();
     // The robot's hand (where the real robot's would be) at the moment of the handshake.
-    let b = live.behaviour(w.handshake.reach);
+    let b = live.behaviour(w.state.handshake.reach);
     let k = live.handshake_frame().unwrap();
     let robot = behave::robot::arm::right_hand(&b.angles[k]).y as f32;
     // Where the user's hand went: its highest point (the handshake), not its end (arm down).
     let user = live.user.iter().flatten().filter_map(behave::inspect::right_hand).map(|p| p.y).fold(f32::MIN, f32::max);
-    assert_eq!(w.current.as_ref().unwrap().name, "live handshake", "the viewport shows it");
+    assert_eq!(w.state.current.as_ref().unwrap().name, "live handshake", "the viewport shows it");
     (robot, user)
 }
 
@@ -220,7 +220,7 @@ fn the_live_handshake_follows_a_preset_up_and_down() {
     h.get_by_label("Handshake").click();
     h.run_steps(1);
     // With reach (the default): the robot's hand goes up by at least 80 % of the target's move.
-    assert!(h.state().handshake.reach, "reach is on by default");
+    assert!(h.state().state.handshake.reach, "reach is on by default");
     let (robot_low, user_low) = live_handshake(&mut h, "Low");
     let (robot_high, user_high) = live_handshake(&mut h, "High");
     assert!(user_high > user_low + 0.2, "the user's hand goes where the preset says: {user_low} → {user_high}");
@@ -229,7 +229,7 @@ fn the_live_handshake_follows_a_preset_up_and_down() {
     // The learned poses alone (the box off) follow too, less far.
     h.get_by_label("Reach").click();
     h.run_steps(1);
-    assert!(!h.state().handshake.reach);
+    assert!(!h.state().state.handshake.reach);
     let (learned_low, _) = live_handshake(&mut h, "Low");
     let (learned_high, _) = live_handshake(&mut h, "High");
     assert!(learned_high > learned_low + 0.01, "the learned hand follows: {learned_low} → {learned_high}");
@@ -242,17 +242,17 @@ fn the_live_handshake_follows_a_preset_up_and_down() {
 #[test]
 fn the_viewport_draws_a_recorded_handshake_with_reach() {
     let (mut h, _notes) = harness(Vec::new());
-    assert!(h.state_mut().select_by_name("P010A005S001"));
-    wait_until(&mut h, "the user", |w| w.current.as_ref().is_some_and(|c| c.user.is_some() && c.generated.is_some()));
+    h.state_mut().command(Command::SelectByName("P010A005S001".into()));
+    wait_until(&mut h, "the user", |w| w.state.current.as_ref().is_some_and(|c| c.user.is_some() && c.generated().is_some()));
     let scene_at = |h: &mut Harness<'static, Workbench>, frame: usize| {
-        h.state_mut().playback.seek(frame);
+        h.state_mut().command(Command::Seek(frame));
         h.run_steps(2);
-        h.state().viewport.last_scene().cloned().expect("a scene")
+        h.state().viewport().last_scene().cloned().expect("a scene")
     };
     let (plain_start, plain_mid) = (scene_at(&mut h, 0), scene_at(&mut h, 30));
     h.get_by_label("+ reach").click();
     h.run_steps(1);
-    assert!(h.state().viewport.reach);
+    assert!(h.state().state.view.reach);
     let (reach_start, reach_mid) = (scene_at(&mut h, 0), scene_at(&mut h, 30));
     assert_eq!(plain_start, reach_start, "before the handshake nothing changes");
     assert_ne!(plain_mid, reach_mid, "during the handshake the arm reaches");
@@ -271,9 +271,9 @@ fn a_folder_with_one_broken_file_opens_with_the_rest_and_a_banner() {
     std::fs::write(&broken, &bytes[..bytes.len() / 2]).unwrap();
     let (mut h, _notes) = harness(vec![(Pick::DataFolder, Some(folder.clone()))]);
     h.get_by_label("Open data…").click();
-    wait_until(&mut h, "the folder", |w| w.sample_names().len() == 5);
+    wait_until(&mut h, "the folder", |w| w.state.sample_names().len() == 5);
     assert!(h.query_by_label("1 sample(s) skipped: they cannot be read (hover for which)").is_some(), "the banner");
-    assert!(h.state().messages.iter().any(|m| m.contains("P002A006S001")), "{:?}", h.state().messages);
+    assert!(h.state().state.messages.iter().any(|m| m.text.contains("P002A006S001")), "{:?}", h.state().state.messages);
 }
 
 /// The Scenario scores tab names every method once above the charts (the model in colour, each
@@ -286,7 +286,7 @@ fn the_scenario_scores_say_which_bar_is_which() {
     let mut h = Harness::builder().with_size(egui::vec2(1500.0, 950.0)).wgpu().build_eframe(move |cc| {
         Workbench::new(cc, Startup { dialogs: Some(dialogs), skip_baselines: false, embedded_annotations: Some(notes_file), ..Default::default() })
     });
-    wait_until(&mut h, "the evaluation with the baselines", |w| w.is_ready() && w.baselines.is_some());
+    wait_until(&mut h, "the evaluation with the baselines", |w| w.is_ready() && w.state.baselines.is_some());
     h.get_by_label("Scenario scores").click();
     h.run_steps(3);
     for label in ["model", "baseline: stand-still", "baseline: mean-behaviour", "baseline: nearest-neighbour"] {
@@ -307,7 +307,7 @@ fn the_misrecognised_filter_lists_the_failure_candidates_and_one_click_tags_one(
     let (mut h, notes) = harness(Vec::new());
     let (expected, others, wrong_class): (Vec<String>, Vec<String>, std::collections::BTreeMap<String, String>) = {
         let w = h.state();
-        let report = &w.evaluation.as_ref().unwrap().report;
+        let report = &w.state.evaluation.as_ref().unwrap().report;
         assert!(report.recognition.is_some(), "the window's evaluation recognises behaviours");
         let mut wrong = std::collections::BTreeMap::new();
         let (mut expected, mut others) = (Vec::new(), Vec::new());
@@ -326,7 +326,7 @@ fn the_misrecognised_filter_lists_the_failure_candidates_and_one_click_tags_one(
     assert!(!expected.is_empty(), "the bundled model misrecognises some behaviours (docs/results.md)");
     h.get_by_label("misrecognised").click();
     h.run_steps(3);
-    let current = h.state().current.as_ref().unwrap().name.clone();
+    let current = h.state().state.current.as_ref().unwrap().name.clone();
     for name in &expected {
         assert!(h.query_by_label(name).is_some(), "{name} is misrecognised but not listed");
     }
@@ -339,11 +339,11 @@ fn the_misrecognised_filter_lists_the_failure_candidates_and_one_click_tags_one(
     let name = expected[0].clone();
     h.get_by_label(&name).click();
     h.run_steps(2);
-    assert_eq!(h.state().current.as_ref().unwrap().name, name);
+    assert_eq!(h.state().state.current.as_ref().unwrap().name, name);
     let tag = format!("misrecognised:{}", wrong_class[&name]);
     h.get_by_label(&format!("Tag as {tag}")).click();
     h.run_steps(2);
-    let all = h.state().annotations.as_ref().expect("a store").all().to_vec();
+    let all = h.state().state.annotations.as_ref().expect("a store").all().to_vec();
     assert_eq!(all.len(), 1);
     assert_eq!((all[0].sample.as_str(), all[0].tag.as_str(), all[0].start_frame), (name.as_str(), tag.as_str(), 0));
     assert!(std::fs::read_to_string(notes.path().join("annotations.json")).unwrap().contains(&tag), "saved at once");
@@ -360,15 +360,91 @@ fn the_browser_says_which_samples_the_checkpoint_has_seen() {
     assert!(o.status.success());
     let (mut h, _notes) = harness(vec![(Pick::DataFolder, Some(folder.clone()))]);
     {
-        let report = &h.state().evaluation.as_ref().unwrap().report;
+        let report = &h.state().state.evaluation.as_ref().unwrap().report;
         for s in &report.samples {
             assert_eq!(s.seen_by_checkpoint, s.split == "train", "embedded set: {}", s.name);
         }
     }
     assert!(h.query_all_by_label("trained").count() > 0 && h.query_all_by_label("held out").count() > 0);
     h.get_by_label("Open data…").click();
-    wait_until(&mut h, "the other folder, evaluated", |w| w.sample_names().len() == 4 && w.evaluation.as_ref().is_some_and(|e| e.report.samples.len() == 4));
-    assert!(h.state().evaluation.as_ref().unwrap().report.samples.iter().all(|s| !s.seen_by_checkpoint));
+    wait_until(&mut h, "the other folder, evaluated", |w| w.state.sample_names().len() == 4 && w.state.evaluation.as_ref().is_some_and(|e| e.report.samples.len() == 4));
+    assert!(h.state().state.evaluation.as_ref().unwrap().report.samples.iter().all(|s| !s.seen_by_checkpoint));
     assert_eq!(h.query_all_by_label("trained").count(), 0, "nothing of another folder was trained on");
     assert_eq!(h.query_all_by_label("held out").count(), 4);
+}
+
+/// Panels push commands that the shell applies once per frame, in the order they were
+/// pushed: the same commands pushed by a test drive the real app, and two commands in one
+/// frame apply in order (select then seek lands on the frame; seek then select starts the
+/// new sample at its beginning).
+#[test]
+fn commands_pushed_in_one_frame_apply_in_order() {
+    use behave::app::{Edit, KeyPose, Selection, View};
+    let (mut h, _notes) = harness(Vec::new());
+    let names = h.state().state.sample_names();
+    let (a, b) = (names[1].clone(), names[2].clone());
+    let shown = |h: &Harness<'static, Workbench>| h.state().state.current.as_ref().map(|c| (c.selection, c.name.clone())).unwrap();
+
+    // Select, then seek: both in one frame.
+    h.state_mut().command(Command::SelectByName(a.clone()));
+    h.state_mut().command(Command::Seek(5));
+    h.step();
+    assert_eq!(shown(&h), (Selection::Sample(1), a.clone()));
+    assert_eq!(h.state().state.playback.frame(), 5, "the seek applies after the selection");
+
+    // Seek, then select another sample: the new sample starts at its beginning.
+    h.state_mut().command(Command::Seek(7));
+    h.state_mut().command(Command::Select(2));
+    h.step();
+    assert_eq!(shown(&h), (Selection::Sample(2), b.clone()));
+    assert_eq!(h.state().state.playback.frame(), 0, "selecting another sample after the seek starts it at 0");
+
+    // Play, step, key-pose jump.
+    h.state_mut().command(Command::Play);
+    h.run_steps(3);
+    assert!(h.state().state.playback.playing);
+    h.state_mut().command(Command::Home);
+    h.state_mut().command(Command::Step(1));
+    h.state_mut().command(Command::Step(1));
+    h.step();
+    assert!(!h.state().state.playback.playing);
+    assert_eq!(h.state().state.playback.frame(), 2);
+    wait_until(&mut h, "the generated behaviour", |w| w.state.current.as_ref().is_some_and(|c| c.generated().is_some()));
+    let (gt, generated) = h.state().state.key_poses();
+    h.state_mut().command(Command::JumpTo(KeyPose::Generated));
+    h.step();
+    assert_eq!(Some(h.state().state.playback.frame()), generated);
+    h.state_mut().command(Command::JumpTo(KeyPose::GroundTruth));
+    h.step();
+    assert_eq!(Some(h.state().state.playback.frame()), gt);
+
+    // The layout, then the filmstrip on top of it.
+    let view = h.state().state.view;
+    let side = View { options: behave::render::scene::ViewOptions { layout: Layout::SideBySide, ..view.options }, ..view };
+    h.state_mut().command(Command::SetView(side));
+    h.state_mut().command(Command::SetView(View { filmstrip: true, ..side }));
+    h.run_steps(2);
+    assert_eq!(h.state().state.view.options.layout, Layout::SideBySide);
+    assert!(h.state().state.view.filmstrip);
+
+    // Annotate, then undo in the same frame: nothing is left.
+    let add = Command::Annotate(Edit::Add { sample: b.clone(), range: (1, 4), tag: "other".into(), note: "from a test".into() });
+    h.state_mut().command(add.clone());
+    h.step();
+    assert_eq!(h.state().state.annotations.as_ref().unwrap().all().len(), 1);
+    h.state_mut().command(add);
+    h.state_mut().command(Command::Annotate(Edit::Undo));
+    h.step();
+    let all = h.state().state.annotations.as_ref().unwrap().all().to_vec();
+    assert_eq!(all.len(), 1, "the second add was undone in the same frame");
+    assert_eq!((all[0].sample.as_str(), all[0].start_frame, all[0].end_frame, all[0].note.as_str()), (b.as_str(), 1, 4, "from a test"));
+
+    // The live handshake is a selection of its own; leaving it returns to the sample.
+    h.state_mut().command(Command::StartHandshake);
+    h.step();
+    assert_eq!(shown(&h).0, Selection::LiveHandshake { back_to: Some(2) });
+    h.state_mut().command(Command::LeaveHandshake);
+    h.step();
+    assert_eq!(shown(&h), (Selection::Sample(2), b));
+    assert!(h.state().state.handshake.live.is_none());
 }

@@ -6,6 +6,8 @@ use eframe::egui;
 
 use crate::annotate::{Annotation, Store};
 
+use super::command::{Command, Edit};
+
 #[derive(Default)]
 pub struct AnnotationPanel {
     pub start: usize,
@@ -19,34 +21,29 @@ pub struct AnnotationPanel {
     editing: Option<(u64, String)>,
 }
 
-/// What is being annotated: the shown sample (its name and frames), the time, its key pose,
-/// and the checkpoint its generated behaviour comes from.
+/// What is being annotated: the shown sample (its name and frames), the time and its key pose.
 pub struct Annotating<'a> {
     pub sample: Option<(&'a str, usize)>,
     pub now: usize,
     pub key: Option<usize>,
-    pub checkpoint: Option<String>,
-}
-
-/// What the user asked for.
-pub enum Action {
-    None,
-    /// Go to a sample and frame.
-    Jump(String, usize),
 }
 
 impl AnnotationPanel {
-    /// Shows the panel for the shown sample; changes go to the store, errors to `messages`.
-    pub fn ui(&mut self, ui: &mut egui::Ui, store: Option<&mut Store>, on: Annotating<'_>, messages: &mut Vec<String>) -> Action {
-        let Annotating { sample, now, key, checkpoint } = on;
+    /// A range marked on the timeline.
+    pub fn mark(&mut self, a: usize, b: usize) {
+        (self.start, self.end) = (a.min(b), a.max(b));
+    }
+
+    /// Shows the panel for the shown sample; changes are asked for as commands.
+    pub fn ui(&mut self, ui: &mut egui::Ui, store: Option<&Store>, on: Annotating<'_>, cmds: &mut Vec<Command>) {
+        let Annotating { sample, now, key } = on;
         let Some(store) = store else {
             ui.label("Annotations are not available (see the status bar).");
-            return Action::None;
+            return;
         };
         if self.tag.is_empty() {
             self.tag = store.tags().first().cloned().unwrap_or_else(|| "other".into());
         }
-        let mut action = Action::None;
         ui.horizontal_wrapped(|ui| {
             let frames = sample.map_or(1, |s| s.1).max(1);
             ui.label(format!("Range of {}:", sample.map_or("(no sample)", |s| s.0)));
@@ -76,17 +73,12 @@ impl AnnotationPanel {
             ui.add(egui::TextEdit::singleline(&mut self.note).hint_text("note").desired_width(260.0));
             if ui.add_enabled(sample.is_some(), egui::Button::new("Add annotation")).clicked() {
                 if let Some((name, _)) = sample {
-                    let (a, b) = (self.start.min(self.end), self.start.max(self.end));
-                    match store.add(name, (a, b), &self.tag, &self.note, checkpoint.clone()) {
-                        Ok(_) => self.note.clear(),
-                        Err(e) => messages.push(e.to_string()),
-                    }
+                    let range = (self.start.min(self.end), self.start.max(self.end));
+                    cmds.push(Command::Annotate(Edit::Add { sample: name.to_string(), range, tag: self.tag.clone(), note: std::mem::take(&mut self.note) }));
                 }
             }
             if ui.add_enabled(store.can_undo(), egui::Button::new("Undo")).clicked() {
-                if let Err(e) = store.undo() {
-                    messages.push(e.to_string());
-                }
+                cmds.push(Command::Annotate(Edit::Undo));
             }
         });
         ui.separator();
@@ -108,13 +100,11 @@ impl AnnotationPanel {
             .filter(|a| needle.is_empty() || a.sample.to_lowercase().contains(&needle) || a.note.to_lowercase().contains(&needle))
             .cloned()
             .collect();
-        let mut delete = None;
-        let mut save_note = None;
         egui::ScrollArea::vertical().auto_shrink([false, false]).show(ui, |ui| {
             egui::Grid::new("annotations").striped(true).num_columns(6).show(ui, |ui| {
                 for a in &shown {
                     if ui.button("Go").on_hover_text("Show this sample and range").clicked() {
-                        action = Action::Jump(a.sample.clone(), a.start_frame);
+                        cmds.extend([Command::SelectByName(a.sample.clone()), Command::Seek(a.start_frame)]);
                     }
                     ui.label(&a.sample);
                     ui.label(format!("{:.1}-{:.1} s", a.start_frame as f64 / 10.0, a.end_frame as f64 / 10.0));
@@ -123,7 +113,7 @@ impl AnnotationPanel {
                         Some((id, text)) if *id == a.id => {
                             let r = ui.text_edit_singleline(text);
                             if r.lost_focus() {
-                                save_note = Some((a.id, text.clone()));
+                                cmds.push(Command::Annotate(Edit::Note { id: a.id, note: text.clone() }));
                             }
                         }
                         _ => {
@@ -134,23 +124,14 @@ impl AnnotationPanel {
                         }
                     }
                     if ui.button("Delete").clicked() {
-                        delete = Some(a.id);
+                        cmds.push(Command::Annotate(Edit::Delete(a.id)));
                     }
                     ui.end_row();
                 }
             });
         });
-        if let Some((id, text)) = save_note {
+        if cmds.iter().any(|c| matches!(c, Command::Annotate(Edit::Note { .. }))) {
             self.editing = None;
-            if let Err(e) = store.edit(id, |a| a.note = text) {
-                messages.push(e.to_string());
-            }
         }
-        if let Some(id) = delete {
-            if let Err(e) = store.delete(id) {
-                messages.push(e.to_string());
-            }
-        }
-        action
     }
 }

@@ -9,6 +9,9 @@ use eframe::egui;
 use crate::data::{Dataset, ScenarioId};
 use crate::eval::Evaluation;
 
+use super::command::{Command, Edit};
+use super::state::State;
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Column {
     Name,
@@ -48,15 +51,6 @@ impl Default for Browser {
             key: (String::new(), None, Column::Name, true, false),
         }
     }
-}
-
-/// What the user asked of the browser.
-#[derive(Clone, Debug, PartialEq, Default)]
-pub struct Picked {
-    /// A sample to show.
-    pub sample: Option<usize>,
-    /// Annotate this sample (dataset index) over its whole length with this tag.
-    pub tag: Option<(usize, String)>,
 }
 
 /// The tag "Tag as misrecognised" writes for a behaviour recognised as `class`.
@@ -108,27 +102,19 @@ impl Browser {
         self.rows = None;
     }
 
-    /// Draws the browser; returns what the user picked.
-    pub fn ui(
-        &mut self,
-        ui: &mut egui::Ui,
-        data: Option<&Dataset>,
-        eval: Option<&Evaluation>,
-        result_of: &[Option<usize>],
-        annotations: Option<&crate::annotate::Store>,
-        selected: Option<usize>,
-    ) -> Picked {
-        let mut picked = Picked::default();
+    /// Draws the browser; a click selects, "Tag as" annotates.
+    pub fn ui(&mut self, ui: &mut egui::Ui, state: &State, cmds: &mut Vec<Command>) {
         ui.heading("Samples");
-        let Some(data) = data else {
+        let Some(data) = state.dataset.as_deref() else {
             ui.label("No dataset loaded.");
-            return picked;
+            return;
         };
+        let (eval, result_of, annotations) = (state.evaluation.as_deref(), state.results_by_sample(), state.annotations.as_ref());
+        let selected = state.selected_sample();
         // Samples that could not be read were skipped: say so where the samples are listed.
-        let skipped: Vec<&String> = data.warnings.iter().filter(|w| w.starts_with("warning: skipping sample")).collect();
-        if !skipped.is_empty() {
-            let text = format!("{} sample(s) skipped: they cannot be read (hover for which)", skipped.len());
-            let lines: Vec<&str> = skipped.iter().map(|w| w.trim_start_matches("warning: skipping sample ")).collect();
+        if !data.skipped.is_empty() {
+            let text = format!("{} sample(s) skipped: they cannot be read (hover for which)", data.skipped.len());
+            let lines: Vec<String> = data.skipped.iter().map(|w| w.to_string()).collect();
             ui.colored_label(ui.visuals().warn_fg_color, text).on_hover_text(lines.join("\n"));
         }
         let mut scenarios: Vec<ScenarioId> = data.samples.iter().map(|s| s.id.scenario).collect();
@@ -150,7 +136,7 @@ impl Browser {
             let wrong = current.as_ref().and_then(|(i, r)| r.recognised.as_ref().filter(|x| x.2).map(|x| (*i, x.0.clone())));
             let label = wrong.as_ref().map_or_else(|| "Tag as misrecognised".to_string(), |(_, c)| format!("Tag as {}", misrecognised_tag(c)));
             if ui.add_enabled(wrong.is_some() && annotations.is_some(), egui::Button::new(label)).on_hover_text("Annotate the selected sample, its whole length, with the class it was mistaken for").clicked() {
-                picked.tag = wrong.map(|(i, c)| (i, misrecognised_tag(&c)));
+                cmds.extend(wrong.map(|(index, c)| Command::Annotate(Edit::TagWholeSample { index, tag: misrecognised_tag(&c) })));
             }
         });
         ui.horizontal(|ui| {
@@ -209,9 +195,8 @@ impl Browser {
                     let r = row(data, eval, result_of, &sides, i);
                     let response = ui.selectable_label(selected == Some(i), r.name.as_str()).on_hover_text(r.scenario.label());
                     if response.clicked() {
-                        picked.sample = Some(i);
-                    }
-                    if selected == Some(i) && std::mem::take(&mut self.scroll_to_selection) && picked.sample.is_none() {
+                        cmds.push(Command::Select(i));
+                    } else if selected == Some(i) && std::mem::take(&mut self.scroll_to_selection) {
                         response.scroll_to_me(Some(egui::Align::Center));
                     }
                     ui.label(r.scenario.to_string());
@@ -260,7 +245,6 @@ impl Browser {
                 }
             });
         });
-        picked
     }
 
     fn header(&mut self, ui: &mut egui::Ui, col: Column, title: &str) {

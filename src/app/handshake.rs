@@ -9,6 +9,8 @@ use crate::data::synthetic::scenes::HandshakeTarget;
 use crate::handshake::{self, LiveHandshake};
 use crate::inspect::LoadedModel;
 
+use super::command::Command;
+
 /// The ranges the user's hand can be placed in (sliders and the handle).
 pub const RIGHT_RANGE: (f64, f64) = (-0.3, 0.6);
 pub const HEIGHT_RANGE: (f64, f64) = (0.7, 1.4);
@@ -37,7 +39,8 @@ pub fn target_on_ray(t: &HandshakeTarget, origin: glam::Vec3, dir: glam::Vec3) -
     })
 }
 
-pub struct HandshakePanel {
+/// The live handshake (part of the window's state; the tab only shows it and asks).
+pub struct Session {
     pub target: HandshakeTarget,
     pub live: Option<LiveHandshake>,
     pub running: bool,
@@ -49,13 +52,13 @@ pub struct HandshakePanel {
     pub error: Option<String>,
 }
 
-impl Default for HandshakePanel {
+impl Default for Session {
     fn default() -> Self {
-        HandshakePanel { target: handshake::preset("middle").expect("a preset"), live: None, running: false, reach: true, pending_s: 0.0, error: None }
+        Session { target: handshake::preset("middle").expect("a preset"), live: None, running: false, reach: true, pending_s: 0.0, error: None }
     }
 }
 
-impl HandshakePanel {
+impl Session {
     /// Starts again from the beginning toward the current target.
     pub fn start(&mut self, model: &LoadedModel) {
         let cfg = &model.checkpoint.header.model;
@@ -80,6 +83,12 @@ impl HandshakePanel {
         }
     }
 
+    /// Stops and forgets the live handshake.
+    pub fn leave(&mut self) {
+        self.live = None;
+        self.running = false;
+    }
+
     /// Advances by `dt` seconds of real time at `speed`: one generated pose per 0.1 s. Returns
     /// whether a pose was added.
     pub fn advance(&mut self, dt: f64, speed: f64, model: Option<&LoadedModel>) -> bool {
@@ -97,77 +106,84 @@ impl HandshakePanel {
         stepped
     }
 
-    /// The controls and the plots.
-    pub fn ui(&mut self, ui: &mut egui::Ui, model: Option<&LoadedModel>) {
-        let mut moved = false;
-        ui.horizontal_wrapped(|ui| {
-            ui.label("User's hand:");
-            for (label, name) in [("Left", "left"), ("Right", "right"), ("High", "high"), ("Low", "low")] {
-                if ui.button(label).on_hover_text(format!("The paper's Fig. 6: {name}")).clicked() {
-                    self.target = handshake::preset(name).expect("a preset");
-                    moved = true;
-                }
+}
+
+/// The Handshake tab: presets, sliders, reach, start/stop; the plots of the hands.
+pub fn ui(ui: &mut egui::Ui, session: &Session, has_model: bool, cmds: &mut Vec<Command>) {
+    let mut target = session.target;
+    let mut moved = false;
+    ui.horizontal_wrapped(|ui| {
+        ui.label("User's hand:");
+        for (label, name) in [("Left", "left"), ("Right", "right"), ("High", "high"), ("Low", "low")] {
+            if ui.button(label).on_hover_text(format!("The paper's Fig. 6: {name}")).clicked() {
+                target = handshake::preset(name).expect("a preset");
+                moved = true;
             }
-            ui.separator();
-            moved |= ui.add(egui::Slider::new(&mut self.target.right_m, RIGHT_RANGE.0..=RIGHT_RANGE.1).text("to the robot's right (m)")).changed();
-            moved |= ui.add(egui::Slider::new(&mut self.target.height_m, HEIGHT_RANGE.0..=HEIGHT_RANGE.1).text("height (m)")).changed();
-            moved |= ui.add(egui::Slider::new(&mut self.target.forward_m, 0.25..=0.7).text("distance (m)")).changed();
-            ui.weak("(or drag the yellow handle in the view)");
-            ui.separator();
-            ui.checkbox(&mut self.reach, "Reach").on_hover_text(
-                "Meet the user's hand with Pepper's own arm: the learned handshake, retargeted by the arm's inverse kinematics while it reaches (velocity-limited, as on the robot). Off: the learned poses alone.",
-            );
-            let can = model.is_some();
-            if ui.add_enabled(can, egui::Button::new(if self.live.is_some() { "Restart handshake" } else { "Start handshake" })).clicked() {
-                if let Some(m) = model {
-                    self.start(m);
-                }
-            }
-            if self.live.is_some() && ui.button(if self.running { "Stop" } else { "Resume" }).clicked() {
-                self.running = !self.running;
-            }
-            if self.live.is_some() && ui.button("Leave handshake").clicked() {
-                self.live = None;
-                self.running = false;
-            }
-        });
-        if moved {
-            self.retarget(model);
         }
-        if let Some(e) = &self.error {
-            ui.colored_label(ui.visuals().warn_fg_color, e);
+        ui.separator();
+        moved |= ui.add(egui::Slider::new(&mut target.right_m, RIGHT_RANGE.0..=RIGHT_RANGE.1).text("to the robot's right (m)")).changed();
+        moved |= ui.add(egui::Slider::new(&mut target.height_m, HEIGHT_RANGE.0..=HEIGHT_RANGE.1).text("height (m)")).changed();
+        moved |= ui.add(egui::Slider::new(&mut target.forward_m, 0.25..=0.7).text("distance (m)")).changed();
+        ui.weak("(or drag the yellow handle in the view)");
+        ui.separator();
+        let mut reach = session.reach;
+        let r = ui.checkbox(&mut reach, "Reach").on_hover_text(
+            "Meet the user's hand with Pepper's own arm: the learned handshake, retargeted by the arm's inverse kinematics while it reaches (velocity-limited, as on the robot). Off: the learned poses alone.",
+        );
+        if r.changed() {
+            cmds.push(Command::SetHandshakeReach(reach));
         }
-        let Some(live) = &self.live else {
-            ui.label("Start the handshake: the user lifts an arm toward the target, and the loaded checkpoint answers at 10 Hz. Move the target while it runs.");
-            return;
-        };
-        let h = (ui.available_height() - 4.0).max(110.0);
-        let w = ui.available_width() / 2.0 - 6.0;
-        let learned = egui::Color32::from_rgb(245, 120, 30);
-        let reached = egui::Color32::from_rgb(40, 190, 120);
-        ui.horizontal(|ui| {
-            Plot::new("hand gap").width(w).height(h).legend(Legend::default()).include_y(0.0).x_axis_label("s").y_axis_label("distance between the hands (m)").show(ui, |p| {
-                for (name, with_reach, color) in [("learned", false, learned), ("learned + reach", true, reached)] {
-                    let pts: PlotPoints = live.hand_gap(with_reach).iter().enumerate().filter(|(_, v)| v.is_finite()).map(|(i, v)| [i as f64 / 10.0, *v]).collect();
-                    p.line(Line::new(name, pts).color(color));
-                }
-            });
-            // Frame the targets as well as both paths (with a margin for the markers).
-            let targets: Vec<[f64; 2]> = live.target_changes.iter().map(|(_, t)| [t.right_m, t.height_m]).collect();
-            let paths = [live.robot_hand(false), live.robot_hand(true)];
-            let all = targets.iter().copied().chain(paths.iter().flatten().map(|&(x, y)| [x, y]));
-            let (lo, hi) = all.fold(([f64::MAX; 2], [f64::MIN; 2]), |(lo, hi), p| ([lo[0].min(p[0]), lo[1].min(p[1])], [hi[0].max(p[0]), hi[1].max(p[1])]));
-            let plot = Plot::new("robot hand").width(w).height(h).legend(Legend::default()).x_axis_label("to the robot's right (m)").y_axis_label("height (m)");
-            let plot = if lo[0] <= hi[0] { plot.include_x(lo[0] - 0.05).include_x(hi[0] + 0.05).include_y(lo[1] - 0.05).include_y(hi[1] + 0.05) } else { plot };
-            plot.show(ui, |p| {
-                for ((name, color), path) in [("robot's hand, learned", learned), ("robot's hand with reach", reached)].into_iter().zip(&paths) {
-                    let pts: PlotPoints = path.iter().map(|(x, y)| [*x, *y]).collect();
-                    p.line(Line::new(name, pts).color(color));
-                }
-                p.points(Points::new("user's hand target", PlotPoints::from(targets.clone())).radius(5.0).color(egui::Color32::from_rgb(70, 130, 240)));
-            });
-        });
+        let live = session.live.is_some();
+        if ui.add_enabled(has_model, egui::Button::new(if live { "Restart handshake" } else { "Start handshake" })).clicked() {
+            cmds.push(Command::StartHandshake);
+        }
+        if live && ui.button(if session.running { "Stop" } else { "Resume" }).clicked() {
+            cmds.push(Command::SetHandshakeRunning(!session.running));
+        }
+        if live && ui.button("Leave handshake").clicked() {
+            cmds.push(Command::LeaveHandshake);
+        }
+    });
+    if moved {
+        cmds.push(Command::SetHandTarget(target));
     }
+    if let Some(e) = &session.error {
+        ui.colored_label(ui.visuals().warn_fg_color, e);
+    }
+    let Some(live) = &session.live else {
+        ui.label("Start the handshake: the user lifts an arm toward the target, and the loaded checkpoint answers at 10 Hz. Move the target while it runs.");
+        return;
+    };
+    plots(ui, live);
+}
+
+fn plots(ui: &mut egui::Ui, live: &LiveHandshake) {
+    let h = (ui.available_height() - 4.0).max(110.0);
+    let w = ui.available_width() / 2.0 - 6.0;
+    let learned = egui::Color32::from_rgb(245, 120, 30);
+    let reached = egui::Color32::from_rgb(40, 190, 120);
+    ui.horizontal(|ui| {
+        Plot::new("hand gap").width(w).height(h).legend(Legend::default()).include_y(0.0).x_axis_label("s").y_axis_label("distance between the hands (m)").show(ui, |p| {
+            for (name, with_reach, color) in [("learned", false, learned), ("learned + reach", true, reached)] {
+                let pts: PlotPoints = live.hand_gap(with_reach).iter().enumerate().filter(|(_, v)| v.is_finite()).map(|(i, v)| [i as f64 / 10.0, *v]).collect();
+                p.line(Line::new(name, pts).color(color));
+            }
+        });
+        // Frame the targets as well as both paths (with a margin for the markers).
+        let targets: Vec<[f64; 2]> = live.target_changes.iter().map(|(_, t)| [t.right_m, t.height_m]).collect();
+        let paths = [live.robot_hand(false), live.robot_hand(true)];
+        let all = targets.iter().copied().chain(paths.iter().flatten().map(|&(x, y)| [x, y]));
+        let (lo, hi) = all.fold(([f64::MAX; 2], [f64::MIN; 2]), |(lo, hi), p| ([lo[0].min(p[0]), lo[1].min(p[1])], [hi[0].max(p[0]), hi[1].max(p[1])]));
+        let plot = Plot::new("robot hand").width(w).height(h).legend(Legend::default()).x_axis_label("to the robot's right (m)").y_axis_label("height (m)");
+        let plot = if lo[0] <= hi[0] { plot.include_x(lo[0] - 0.05).include_x(hi[0] + 0.05).include_y(lo[1] - 0.05).include_y(hi[1] + 0.05) } else { plot };
+        plot.show(ui, |p| {
+            for ((name, color), path) in [("robot's hand, learned", learned), ("robot's hand with reach", reached)].into_iter().zip(&paths) {
+                let pts: PlotPoints = path.iter().map(|(x, y)| [*x, *y]).collect();
+                p.line(Line::new(name, pts).color(color));
+            }
+            p.points(Points::new("user's hand target", PlotPoints::from(targets.clone())).radius(5.0).color(egui::Color32::from_rgb(70, 130, 240)));
+        });
+    });
 }
 
 #[cfg(test)]

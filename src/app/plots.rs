@@ -4,7 +4,8 @@
 use eframe::egui;
 use egui_plot::{Bar, BarChart, Legend, Line, Plot, PlotPoints, VLine};
 
-use super::Current;
+use super::command::Command;
+use super::state::Current;
 use super::timeline::Playback;
 use crate::data::extraction::MODEL_HZ;
 use crate::eval::Evaluation;
@@ -32,7 +33,7 @@ fn seconds(i: usize) -> f64 {
 
 /// Per-joint error of head and wrists, and each angle of B_gt vs B_gen, over time; a click on
 /// a plot moves the timeline there.
-pub fn sample_curves(ui: &mut egui::Ui, current: Option<&Current>, playback: &mut Playback) {
+pub fn sample_curves(ui: &mut egui::Ui, current: Option<&Current>, playback: &Playback, cmds: &mut Vec<Command>) {
     let Some(c) = current else {
         ui.label("Select a sample.");
         return;
@@ -48,10 +49,10 @@ pub fn sample_curves(ui: &mut egui::Ui, current: Option<&Current>, playback: &mu
             ui.label("Distance between ground truth and generated (m)");
             let plot = Plot::new("key joint errors").height(height - 20.0).legend(Legend::default()).allow_scroll(false).include_y(0.0).x_axis_label("s");
             let r = plot.show(ui, |p| {
-                if let Some(generated) = &c.generated {
+                if let Some(generated) = c.generated() {
                     let names = ["head", "L wrist", "R wrist"];
                     let colors = [egui::Color32::from_rgb(90, 200, 120), egui::Color32::from_rgb(90, 150, 250), egui::Color32::from_rgb(240, 90, 90)];
-                    for ((e, name), color) in key_joint_errors(&c.ground_truth, generated).iter().zip(names).zip(colors) {
+                    for ((e, name), color) in key_joint_errors(c.ground_truth(), generated).iter().zip(names).zip(colors) {
                         let pts: PlotPoints = e.iter().enumerate().map(|(i, v)| [seconds(i), *v]).collect();
                         p.line(Line::new(name, pts).color(color));
                     }
@@ -85,8 +86,8 @@ pub fn sample_curves(ui: &mut egui::Ui, current: Option<&Current>, playback: &mu
                             .include_y(hi);
                         let r = plot.show(ui, |p| {
                             let series = |b: &crate::generate::Behaviour| -> PlotPoints { b.angles.iter().enumerate().map(|(i, a)| [seconds(i), a.0[k]]).collect() };
-                            p.line(Line::new("ground truth", series(&c.ground_truth)).color(GT));
-                            if let Some(g) = &c.generated {
+                            p.line(Line::new("ground truth", series(c.ground_truth())).color(GT));
+                            if let Some(g) = c.generated() {
                                 p.line(Line::new("generated", series(g)).color(GEN));
                             }
                             p.vline(VLine::new("now", cursor).color(strong));
@@ -104,8 +105,7 @@ pub fn sample_curves(ui: &mut egui::Ui, current: Option<&Current>, playback: &mu
         });
     });
     if let Some(x) = seek {
-        playback.playing = false;
-        playback.seek((x.max(0.0) * MODEL_HZ as f64).round() as usize);
+        cmds.push(Command::Seek((x.max(0.0) * MODEL_HZ as f64).round() as usize));
     }
 }
 

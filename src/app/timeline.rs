@@ -89,8 +89,8 @@ pub struct Markers {
 }
 
 /// The scrub bar: a track with the key-pose markers and annotated ranges; drag or click to
-/// seek, shift-drag to mark a range. Returns whether the time moved, and a range just marked.
-pub fn scrub_bar(ui: &mut egui::Ui, p: &mut Playback, markers: &Markers) -> (bool, Option<(usize, usize)>) {
+/// seek, shift-drag to mark a range. Returns the frame to seek to, and a range just marked.
+pub fn scrub_bar(ui: &mut egui::Ui, p: &Playback, markers: &Markers) -> (Option<usize>, Option<(usize, usize)>) {
     let width = ui.available_width();
     let (rect, response) = ui.allocate_exact_size(egui::vec2(width, 30.0), egui::Sense::click_and_drag());
     let painter = ui.painter_at(rect);
@@ -120,7 +120,7 @@ pub fn scrub_bar(ui: &mut egui::Ui, p: &mut Playback, markers: &Markers) -> (boo
     }
     let cursor = x_of(p.frame());
     painter.circle_filled(egui::pos2(cursor, track.center().y), 6.0, visuals.strong_text_color());
-    let mut moved = false;
+    let mut seek = None;
     let mut range = None;
     let frame_at = |x: f32| (((x - track.left()) / track.width()).clamp(0.0, 1.0) * n as f32).round() as usize;
     let shift = ui.input(|i| i.modifiers.shift);
@@ -141,13 +141,11 @@ pub fn scrub_bar(ui: &mut egui::Ui, p: &mut Playback, markers: &Markers) -> (boo
         }
     } else if let Some(pos) = response.interact_pointer_pos() {
         if response.dragged() || response.clicked() {
-            p.playing = false;
-            p.seek(frame_at(pos.x));
-            moved = true;
+            seek = Some(frame_at(pos.x));
         }
     }
     response.on_hover_text("Drag to scrub, shift-drag to mark a range for an annotation. Markers: key pose of the ground truth (below, grey) and of the generated behaviour (above, orange); annotated ranges in purple.");
-    (moved, range)
+    (seek, range)
 }
 
 pub const GT_MARKER: egui::Color32 = egui::Color32::from_rgb(150, 152, 160);

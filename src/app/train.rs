@@ -13,12 +13,15 @@ use crate::data::Dataset;
 use crate::model::training::{self, Preset, Progress, TrainConfig};
 use crate::model::{Backend, Variant};
 
+use super::command::{Command, TrainRequest};
+
 pub enum TrainMsg {
     Progress(Progress),
     Finished(Result<PathBuf, String>),
 }
 
-pub struct TrainPanel {
+/// The Training tab's form (the panel's own state).
+pub struct TrainForm {
     pub variant: Variant,
     pub preset: Preset,
     pub backend: Backend,
@@ -27,6 +30,75 @@ pub struct TrainPanel {
     /// Train at the lowest scheduling priority, so the window's frames come first (default;
     /// `BEHAVE_TRAIN_PRIORITY=normal` starts with it off, to measure the difference).
     pub background_priority: bool,
+}
+
+impl TrainForm {
+    /// The form of a window on this adapter: training defaults to the wgpu backend on a GPU,
+    /// to the CPU backend when the adapter is itself a CPU (burn's kernels on lavapipe run far
+    /// slower than on the CPU backend, and the first step spends minutes compiling them).
+    pub fn for_window(software_gpu: bool) -> TrainForm {
+        TrainForm {
+            variant: Variant::Full,
+            preset: Preset::Quick,
+            backend: if software_gpu { Backend::Cpu } else { Backend::Wgpu },
+            epochs: TrainConfig::quick().epochs,
+            out: None,
+            background_priority: std::env::var("BEHAVE_TRAIN_PRIORITY").as_deref() != Ok("normal"),
+        }
+    }
+
+    pub fn request(&self) -> TrainRequest {
+        TrainRequest { variant: self.variant, preset: self.preset, backend: self.backend, epochs: self.epochs, out: self.out.clone(), background_priority: self.background_priority }
+    }
+
+    /// The tab: the form, start/cancel, progress and the loss curves. `log`: the loaded
+    /// checkpoint's own training log (name, epochs), shown beside a live run.
+    pub fn ui(&mut self, ui: &mut egui::Ui, run: &TrainingRun, has_data: bool, log: Option<(String, &[crate::compare::LogPoint])>, cmds: &mut Vec<Command>) {
+        ui.horizontal_wrapped(|ui| {
+            ui.add_enabled_ui(!run.running(), |ui| {
+                egui::ComboBox::from_label("variant").selected_text(self.variant.name()).show_ui(ui, |ui| {
+                    for v in Variant::ALL {
+                        ui.selectable_value(&mut self.variant, v, v.name());
+                    }
+                });
+                let before = self.preset;
+                egui::ComboBox::from_label("preset").selected_text(format!("{:?}", self.preset).to_lowercase()).show_ui(ui, |ui| {
+                    ui.selectable_value(&mut self.preset, Preset::Quick, "quick");
+                    ui.selectable_value(&mut self.preset, Preset::Paper, "paper");
+                });
+                if before != self.preset {
+                    self.epochs = TrainConfig::preset(self.preset).epochs;
+                }
+                ui.add(egui::DragValue::new(&mut self.epochs).range(1..=1000).prefix("epochs "));
+                egui::ComboBox::from_label("backend").selected_text(self.backend.name()).show_ui(ui, |ui| {
+                    ui.selectable_value(&mut self.backend, Backend::Wgpu, Backend::Wgpu.name());
+                    ui.selectable_value(&mut self.backend, Backend::Cpu, Backend::Cpu.name());
+                });
+                ui.checkbox(&mut self.background_priority, "background").on_hover_text(
+                    "Train at the lowest CPU priority: the window stays smooth and training takes what it leaves (on a small machine with a software GPU, little while the view plays). Off: both share the cores equally.",
+                );
+                if ui.button("Output folder…").clicked() {
+                    cmds.push(Command::Ask(super::dialogs::Pick::TrainingFolder));
+                }
+            });
+            ui.label(self.out.as_ref().map_or("(a new folder under the config dir)".to_string(), |p| p.display().to_string()));
+            ui.separator();
+            if run.running() {
+                if ui.button("Cancel training").clicked() {
+                    cmds.push(Command::CancelTraining);
+                }
+            } else if ui.add_enabled(has_data, egui::Button::new("Start training")).clicked() {
+                cmds.push(Command::StartTraining(self.request()));
+            }
+        });
+        run.ui(ui, log);
+    }
+}
+
+/// A training run of the window (part of its state): the thread, its stop flag and what it
+/// reported so far.
+#[derive(Default)]
+pub struct TrainingRun {
     stop: Option<Arc<AtomicBool>>,
     thread: Option<std::thread::JoinHandle<()>>,
     /// (batch number over the run, L_G, L_D, MSE term).
@@ -36,40 +108,15 @@ pub struct TrainPanel {
     status: String,
 }
 
-impl Default for TrainPanel {
-    fn default() -> Self {
-        TrainPanel {
-            variant: Variant::Full,
-            preset: Preset::Quick,
-            backend: Backend::Wgpu,
-            epochs: TrainConfig::quick().epochs,
-            out: None,
-            background_priority: std::env::var("BEHAVE_TRAIN_PRIORITY").as_deref() != Ok("normal"),
-            stop: None,
-            thread: None,
-            batches: Vec::new(),
-            epochs_done: Vec::new(),
-            progress: None,
-            status: String::new(),
-        }
-    }
-}
-
-impl TrainPanel {
-    /// The panel of a window on this adapter: training defaults to the wgpu backend on a GPU,
-    /// to the CPU backend when the adapter is itself a CPU (burn's kernels on lavapipe run far
-    /// slower than the host engine, and the first step spends minutes compiling them).
-    pub fn for_window(software_gpu: bool) -> TrainPanel {
-        TrainPanel { backend: if software_gpu { Backend::Cpu } else { Backend::Wgpu }, ..TrainPanel::default() }
-    }
-
+impl TrainingRun {
     pub fn running(&self) -> bool {
         self.stop.is_some()
     }
 
-    pub fn cancel(&self) {
+    pub fn cancel(&mut self) {
         if let Some(s) = &self.stop {
             s.store(true, Ordering::SeqCst);
+            self.status = "cancelling after this step…".into();
         }
     }
 
@@ -131,23 +178,20 @@ impl TrainPanel {
         }
     }
 
-    fn default_out(&self) -> PathBuf {
-        let stamp = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
-        let base = super::settings::Settings::default_path().and_then(|p| p.parent().map(|d| d.join("runs"))).unwrap_or_else(std::env::temp_dir);
-        base.join(format!("{}-{stamp}", self.variant))
-    }
-
-    /// Starts a run on `dataset`; messages go to `send`.
-    pub fn start(&mut self, dataset: Arc<Dataset>, send: impl Fn(TrainMsg) + Send + Sync + 'static) {
-        let out = self.out.clone().unwrap_or_else(|| self.default_out());
+    /// Starts a run of `req` on `dataset`; messages go to `send`.
+    pub fn start(&mut self, req: &TrainRequest, dataset: Arc<Dataset>, send: impl Fn(TrainMsg) + Send + Sync + 'static) {
+        if self.running() {
+            return;
+        }
+        let out = req.out.clone().unwrap_or_else(|| default_out(req.variant));
         let stop = Arc::new(AtomicBool::new(false));
         self.stop = Some(stop.clone());
         self.batches.clear();
         self.epochs_done.clear();
         self.progress = None;
-        self.status = format!("training {} into {}", self.variant, out.display());
-        let (variant, backend, background) = (self.variant, self.backend, self.background_priority);
-        let config = TrainConfig { epochs: self.epochs.max(1), ..TrainConfig::preset(self.preset) };
+        self.status = format!("training {} into {}", req.variant, out.display());
+        let (variant, backend, background) = (req.variant, req.backend, req.background_priority);
+        let config = TrainConfig { epochs: req.epochs.max(1), ..TrainConfig::preset(req.preset) };
         self.thread = Some(std::thread::spawn(move || {
             // Background work: the window's frames come first. Set before anything below
             // starts threads, so the training pool and a software GPU's compute threads
@@ -176,56 +220,8 @@ impl TrainPanel {
         }));
     }
 
-    /// The panel; returns whether the user asked to choose the output folder.
-    /// `log`: the loaded checkpoint's own training log (name, epochs), shown beside a live run.
-    pub fn ui(
-        &mut self,
-        ui: &mut egui::Ui,
-        dataset: Option<Arc<Dataset>>,
-        log: Option<(String, &[crate::compare::LogPoint])>,
-        send: impl Fn(TrainMsg) + Send + Sync + 'static,
-    ) -> bool {
-        let mut choose = false;
-        ui.horizontal_wrapped(|ui| {
-            ui.add_enabled_ui(!self.running(), |ui| {
-                egui::ComboBox::from_label("variant").selected_text(self.variant.name()).show_ui(ui, |ui| {
-                    for v in Variant::ALL {
-                        ui.selectable_value(&mut self.variant, v, v.name());
-                    }
-                });
-                let before = self.preset;
-                egui::ComboBox::from_label("preset").selected_text(format!("{:?}", self.preset).to_lowercase()).show_ui(ui, |ui| {
-                    ui.selectable_value(&mut self.preset, Preset::Quick, "quick");
-                    ui.selectable_value(&mut self.preset, Preset::Paper, "paper");
-                });
-                if before != self.preset {
-                    self.epochs = TrainConfig::preset(self.preset).epochs;
-                }
-                ui.add(egui::DragValue::new(&mut self.epochs).range(1..=1000).prefix("epochs "));
-                egui::ComboBox::from_label("backend").selected_text(self.backend.name()).show_ui(ui, |ui| {
-                    ui.selectable_value(&mut self.backend, Backend::Wgpu, Backend::Wgpu.name());
-                    ui.selectable_value(&mut self.backend, Backend::Cpu, Backend::Cpu.name());
-                });
-                ui.checkbox(&mut self.background_priority, "background").on_hover_text(
-                    "Train at the lowest CPU priority: the window stays smooth and training takes what it leaves (on a small machine with a software GPU, little while the view plays). Off: both share the cores equally.",
-                );
-                if ui.button("Output folder…").clicked() {
-                    choose = true;
-                }
-            });
-            ui.label(self.out.as_ref().map_or("(a new folder under the config dir)".to_string(), |p| p.display().to_string()));
-            ui.separator();
-            if self.running() {
-                if ui.button("Cancel training").clicked() {
-                    self.cancel();
-                    self.status = "cancelling after this step…".into();
-                }
-            } else if ui.add_enabled(dataset.is_some(), egui::Button::new("Start training")).clicked() {
-                if let Some(d) = dataset {
-                    self.start(d, send);
-                }
-            }
-        });
+    /// Progress, status and the loss curves.
+    fn ui(&self, ui: &mut egui::Ui, log: Option<(String, &[crate::compare::LogPoint])>) {
         if let Some((epoch, epochs, batch, batches)) = self.progress {
             let done = (epoch.saturating_sub(1) * batches + batch) as f32 / (epochs * batches).max(1) as f32;
             ui.add(egui::ProgressBar::new(done).text(format!("epoch {epoch}/{epochs}, batch {batch}/{batches}")));
@@ -255,8 +251,14 @@ impl TrainPanel {
                 }
             });
         });
-        choose
     }
+}
+
+/// A new run folder under the config directory.
+fn default_out(variant: Variant) -> PathBuf {
+    let stamp = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    let base = super::settings::Settings::default_path().and_then(|p| p.parent().map(|d| d.join("runs"))).unwrap_or_else(std::env::temp_dir);
+    base.join(format!("{variant}-{stamp}"))
 }
 
 /// Lowers the calling thread's priority to the lowest (when `background`), then starts the pool a run's rayon work

@@ -6,11 +6,12 @@ use std::path::Path;
 use eframe::egui;
 use eframe::egui_wgpu::{self, wgpu};
 
-use super::Current;
+use super::command::Command;
+use super::dialogs::Pick;
 use super::settings::Settings;
-use super::timeline::Playback;
+use super::state::{Selection, State, View};
 use crate::inspect::Shown;
-use crate::render::scene::{BodyStyle, Layout, Scene, ViewOptions, colors};
+use crate::render::scene::{BodyStyle, Layout, Scene, colors};
 use crate::render::{Antialiasing, OrbitCamera, RenderError, Renderer};
 
 pub struct Viewport {
@@ -22,14 +23,8 @@ pub struct Viewport {
     egui_renderer: Option<std::sync::Arc<egui::mutex::RwLock<egui_wgpu::Renderer>>>,
     texture: Option<(egui::TextureId, [u32; 2])>,
     pub camera: OrbitCamera,
-    pub options: ViewOptions,
-    pub filmstrip: bool,
-    /// Draw a recorded sample's generated behaviour with reach (its hand retargeted to the
-    /// user's with Pepper's arm) instead of the learned poses alone. The live handshake has its
-    /// own switch in its tab.
-    pub reach: bool,
-    /// The sample the camera was last framed for.
-    framed: Option<usize>,
+    /// What the camera was last framed for (the filmstrip of this selection).
+    framed: Option<Selection>,
     /// The reached behaviour of the sample shown (its index and length), computed once.
     reached: Option<(usize, usize, crate::generate::Behaviour)>,
     /// The last scene drawn and its size (PNG export renders it again).
@@ -65,9 +60,6 @@ impl Viewport {
             egui_renderer,
             texture: None,
             camera: settings.camera.camera(),
-            options: settings.view,
-            filmstrip: false,
-            reach: false,
             framed: None,
             reached: None,
             last: None,
@@ -91,31 +83,33 @@ impl Viewport {
         crate::render::write_png(path, &rgba, size)
     }
 
-    /// The toolbar and the view of `view.current` at the playback's time; says what the user
-    /// asked for.
-    pub fn ui(&mut self, ui: &mut egui::Ui, view: ViewInput<'_, '_>) -> ViewResponse {
-        let ViewInput { current, playback, keys: (key_gt, key_gen), mut handle } = view;
-        let mut response_out = ViewResponse::default();
-        let mut save = false;
+    /// The toolbar and the view of the shown sample at the playback's time; view changes,
+    /// the handshake handle and "Save PNG…" are asked for as commands.
+    pub fn ui(&mut self, ui: &mut egui::Ui, state: &State, cmds: &mut Vec<Command>) {
+        let (current, playback) = (state.current.as_ref(), &state.playback);
+        let (key_gt, key_gen) = state.key_poses();
+        let live = state.handshake.live.is_some();
+        let handle = live.then_some(state.handshake.target);
+        let mut view = state.view;
         let mut reframe = false;
         ui.horizontal_wrapped(|ui| {
-            ui.selectable_value(&mut self.options.layout, Layout::Overlay, "Overlay");
-            ui.selectable_value(&mut self.options.layout, Layout::SideBySide, "Side by side");
+            ui.selectable_value(&mut view.options.layout, Layout::Overlay, "Overlay");
+            ui.selectable_value(&mut view.options.layout, Layout::SideBySide, "Side by side");
             ui.separator();
-            ui.selectable_value(&mut self.options.style, BodyStyle::Pepper, "Pepper body");
-            ui.selectable_value(&mut self.options.style, BodyStyle::Stick, "Stick figure");
+            ui.selectable_value(&mut view.options.style, BodyStyle::Pepper, "Pepper body");
+            ui.selectable_value(&mut view.options.style, BodyStyle::Stick, "Stick figure");
             ui.separator();
-            if ui.toggle_value(&mut self.filmstrip, "Filmstrip").on_hover_text("Poses every 0.5 s, key poses thick (the paper's Fig. 5)").changed() {
+            if ui.toggle_value(&mut view.filmstrip, "Filmstrip").on_hover_text("Poses every 0.5 s, key poses thick (the paper's Fig. 5)").changed() {
                 reframe = true;
             }
             ui.separator();
-            ui.checkbox(&mut self.options.show_user, egui::RichText::new("User").color(egui::Color32::from_rgb(70, 130, 240)));
-            ui.checkbox(&mut self.options.show_ground_truth, egui::RichText::new("Ground truth").color(figure_color(colors::GROUND_TRUTH)));
-            ui.checkbox(&mut self.options.show_generated, egui::RichText::new("Generated").color(figure_color(colors::GENERATED)));
-            ui.checkbox(&mut self.reach, "+ reach").on_hover_text(
+            ui.checkbox(&mut view.options.show_user, egui::RichText::new("User").color(egui::Color32::from_rgb(70, 130, 240)));
+            ui.checkbox(&mut view.options.show_ground_truth, egui::RichText::new("Ground truth").color(figure_color(colors::GROUND_TRUTH)));
+            ui.checkbox(&mut view.options.show_generated, egui::RichText::new("Generated").color(figure_color(colors::GENERATED)));
+            ui.checkbox(&mut view.reach, "+ reach").on_hover_text(
                 "Draw the generated behaviour with reach: while it reaches for a handshake, Pepper's arm is retargeted so that its hand meets the user's (velocity-limited, as on the robot). Off: the learned poses alone.",
             );
-            ui.checkbox(&mut self.options.grid, "Floor");
+            ui.checkbox(&mut view.options.grid, "Floor");
             let before = self.antialiasing;
             egui::ComboBox::from_id_salt("antialiasing")
                 .selected_text(format!("AA: {}", self.antialiasing.label()))
@@ -136,17 +130,20 @@ impl Viewport {
             ui.separator();
             if ui.button("Reset camera").clicked() {
                 self.camera = OrbitCamera::default();
-                reframe = self.filmstrip;
+                reframe = view.filmstrip;
             }
             if ui.button("Save PNG…").clicked() {
-                save = true;
+                cmds.push(Command::Ask(Pick::SavePng));
             }
         });
+        if view != state.view {
+            cmds.push(Command::SetView(view));
+        }
         let size = ui.available_size().max(egui::vec2(64.0, 64.0));
         let (rect, response) = ui.allocate_exact_size(size, egui::Sense::click_and_drag());
         // A drag that starts on the handshake handle moves the handle, not the camera.
         let handle_id = response.id.with("handle drag");
-        if let (Some(t), Some(pos)) = (handle.as_deref(), response.interact_pointer_pos()) {
+        if let (Some(t), Some(pos)) = (handle.as_ref(), response.interact_pointer_pos()) {
             if response.drag_started_by(egui::PointerButton::Primary) {
                 let at = self.camera.project(super::handshake::handle_position(t), rect.width(), rect.height());
                 let near = at.is_some_and(|[u, v]| (rect.min + egui::vec2(u, v)).distance(pos) < 24.0);
@@ -155,12 +152,11 @@ impl Viewport {
         }
         let dragging_handle = response.dragged_by(egui::PointerButton::Primary) && ui.data(|d| d.get_temp::<bool>(handle_id)).unwrap_or(false);
         if dragging_handle {
-            if let (Some(t), Some(pos)) = (handle.as_deref_mut(), response.interact_pointer_pos()) {
+            if let (Some(t), Some(pos)) = (handle.as_ref(), response.interact_pointer_pos()) {
                 let local = pos - rect.min;
                 let (o, d) = self.camera.ray(local.x, local.y, rect.width(), rect.height());
-                if let Some(new) = super::handshake::target_on_ray(t, o, d) {
-                    *t = new;
-                    response_out.handle_moved = true;
+                if let Some(new) = super::handshake::target_on_ray(t, o, d).filter(|n| n != t) {
+                    cmds.push(Command::SetHandTarget(new));
                 }
             }
         } else if response.dragged_by(egui::PointerButton::Primary) {
@@ -182,32 +178,34 @@ impl Viewport {
         }
         let Some(current) = current else {
             ui.painter().text(rect.center(), egui::Align2::CENTER_CENTER, "Select a sample", egui::FontId::proportional(18.0), ui.visuals().weak_text_color());
-            return ViewResponse { save, handle_moved: response_out.handle_moved };
+            return;
         };
+        let View { options, filmstrip, .. } = state.view;
         let user = current.user.as_deref().unwrap_or(&[]);
-        let generated = if self.reach && current.index != super::LIVE && !user.is_empty() {
-            current.generated.as_ref().map(|g| {
-                let fresh = self.reached.as_ref().is_some_and(|(i, n, _)| *i == current.index && *n == g.len());
+        // Reach on a recorded sample (the live handshake has its own switch).
+        let reach = state.view.reach && current.index().is_some();
+        let generated = match (current.generated(), current.index()) {
+            (Some(g), Some(index)) if reach && !user.is_empty() => {
+                let fresh = self.reached.as_ref().is_some_and(|(i, n, _)| *i == index && *n == g.len());
                 if !fresh {
                     let (b, _) = crate::generate::reach::apply(g, &crate::generate::reach::user_hands(user));
-                    self.reached = Some((current.index, g.len(), b));
+                    self.reached = Some((index, g.len(), b));
                 }
-                &self.reached.as_ref().expect("just computed").2
-            })
-        } else {
-            current.generated.as_ref()
+                self.reached.as_ref().map(|r| &r.2)
+            }
+            (g, _) => g,
         };
-        let shown = Shown { user, ground_truth: &current.ground_truth, generated, key_gt, key_gen };
-        let mut scene = shown.scene(playback.frame(), &self.options, self.filmstrip);
+        let shown = Shown { user, ground_truth: current.ground_truth(), generated, key_gt, key_gen };
+        let mut scene = shown.scene(playback.frame(), &options, filmstrip);
         // Another sample in the filmstrip: frame its whole strip again.
-        let reframe = reframe || (self.filmstrip && self.framed != Some(current.index));
-        self.framed = Some(current.index);
-        if let Some(t) = handle.as_deref() {
+        let reframe = reframe || (filmstrip && self.framed != Some(current.selection));
+        self.framed = Some(current.selection);
+        if let Some(t) = handle.as_ref() {
             scene.ball(super::handshake::handle_position(t), 0.045, [1.0, 0.85, 0.1, 1.0]);
         }
         let ppp = ui.ctx().pixels_per_point();
         let px = [(rect.width() * ppp).round() as u32, (rect.height() * ppp).round() as u32];
-        if reframe && self.filmstrip {
+        if reframe && filmstrip {
             if let Some((lo, hi)) = scene.bounds() {
                 self.camera = OrbitCamera::filmstrip(lo, hi, rect.width() / rect.height());
             }
@@ -216,12 +214,12 @@ impl Viewport {
         }
         let (Some(renderer), Some(egui_renderer)) = (self.renderer.as_mut(), self.egui_renderer.as_ref()) else {
             ui.painter().text(rect.center(), egui::Align2::CENTER_CENTER, self.error.as_deref().unwrap_or(""), egui::FontId::proportional(16.0), ui.visuals().warn_fg_color);
-            return ViewResponse { save, handle_moved: response_out.handle_moved };
+            return;
         };
         let started = std::time::Instant::now();
         renderer.render(&scene, &self.camera, px);
         self.renders += 1;
-        let Some(view) = renderer.texture_view() else { return ViewResponse { save, handle_moved: response_out.handle_moved } };
+        let Some(view) = renderer.texture_view() else { return };
         let id = match self.texture {
             Some((id, s)) if s == px => {
                 // Same texture object, new contents: nothing to tell egui.
@@ -241,7 +239,7 @@ impl Viewport {
         ui.painter().image(id, rect, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
         // Legend and key-pose note, drawn by egui over the image.
         let mut legend = format!("{}  t = {:.1} s", current.name, playback.seconds());
-        if !self.filmstrip {
+        if !filmstrip {
             if key_gen == Some(playback.frame()) {
                 legend += "  · generated key pose";
             }
@@ -251,16 +249,15 @@ impl Viewport {
         }
         ui.painter().text(rect.left_top() + egui::vec2(10.0, 8.0), egui::Align2::LEFT_TOP, legend, egui::FontId::proportional(15.0), egui::Color32::from_gray(230));
         // Which figure is which, in the figures' own colours (top right).
-        let reach = self.reach && current.index != super::LIVE;
         let mut entries: Vec<(&str, [f32; 4])> = Vec::new();
-        if self.options.show_user && !user.is_empty() {
+        if options.show_user && !user.is_empty() {
             entries.push(("user", colors::USER));
         }
-        if self.options.show_generated && current.generated.is_some() {
+        if options.show_generated && current.generated().is_some() {
             entries.push((if reach { "generated + reach" } else { "generated" }, colors::GENERATED));
         }
-        if self.options.show_ground_truth {
-            entries.push((if self.options.layout == Layout::Overlay && !self.filmstrip { "ground truth (thin)" } else { "ground truth" }, colors::GROUND_TRUTH));
+        if options.show_ground_truth {
+            entries.push((if options.layout == Layout::Overlay && !filmstrip { "ground truth (thin)" } else { "ground truth" }, colors::GROUND_TRUTH));
         }
         let mut y = 8.0;
         for (text, c) in entries {
@@ -272,7 +269,7 @@ impl Viewport {
             ui.painter().rect_filled(egui::Rect::from_min_size(at - egui::vec2(w + 16.0, -3.0), egui::vec2(10.0, 10.0)), 2.0, color);
             y += 18.0;
         }
-        if self.filmstrip {
+        if filmstrip {
             // Each pose's time under it; the key poses say so.
             let frames = shown.filmstrip_frames();
             for (i, &f) in frames.iter().enumerate() {
@@ -291,7 +288,7 @@ impl Viewport {
                 ui.painter().text(rect.min + egui::vec2(u, v + 4.0), egui::Align2::CENTER_TOP, text, egui::FontId::proportional(size), color);
             }
         }
-        if self.options.layout == Layout::SideBySide && !self.filmstrip {
+        if options.layout == Layout::SideBySide && !filmstrip {
             for (x, text) in [(-crate::render::scene::SIDE_BY_SIDE_M, "generated"), (crate::render::scene::SIDE_BY_SIDE_M, "ground truth")] {
                 if let Some([u, v]) = self.camera.project(glam::Vec3::new(x, 0.75, 0.0), rect.width(), rect.height()) {
                     ui.painter().text(rect.min + egui::vec2(u, v), egui::Align2::CENTER_BOTTOM, text, egui::FontId::proportional(14.0), egui::Color32::from_gray(220));
@@ -299,7 +296,6 @@ impl Viewport {
             }
         }
         self.last = Some((scene, px));
-        ViewResponse { save, handle_moved: response_out.handle_moved }
     }
 }
 
@@ -307,22 +303,4 @@ impl Viewport {
 fn figure_color(c: [f32; 4]) -> egui::Color32 {
     let byte = |v: f32| (v * 255.0).round().clamp(0.0, 255.0) as u8;
     egui::Color32::from_rgb(byte(c[0]), byte(c[1]), byte(c[2]))
-}
-
-/// What the viewport draws: the shown sample, the time cursor, the key poses (ground truth,
-/// generated) and the live handshake's hand target, drawn as a yellow handle a drag moves.
-pub struct ViewInput<'a, 'h> {
-    pub current: Option<&'a Current>,
-    pub playback: &'a Playback,
-    pub keys: (Option<usize>, Option<usize>),
-    pub handle: Option<&'h mut crate::data::synthetic::scenes::HandshakeTarget>,
-}
-
-/// What the user asked of the viewport this frame.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct ViewResponse {
-    /// "Save PNG…" was pressed.
-    pub save: bool,
-    /// The handshake handle was dragged (the target moved).
-    pub handle_moved: bool,
 }

@@ -57,11 +57,35 @@ impl SampleFiles {
     }
 }
 
-/// What a folder holds: complete samples, and one warning line per incomplete one.
+/// What a folder holds: complete samples, and the incomplete ones.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Discovery {
     pub samples: Vec<SampleFiles>,
-    pub warnings: Vec<String>,
+    pub skipped: Vec<Skipped>,
+}
+
+/// A sample left out while loading, and why (shown as a warning line; the window lists them).
+#[derive(Clone, Debug, thiserror::Error)]
+pub enum Skipped {
+    #[error("skipping sample {id}: {missing} is missing in {}", dir.display())]
+    Incomplete { id: SampleId, missing: String, dir: PathBuf },
+    #[error("skipping sample {id}: {why}")]
+    Unreadable { id: SampleId, why: std::sync::Arc<DataError> },
+}
+
+impl Skipped {
+    pub fn id(&self) -> SampleId {
+        match self {
+            Skipped::Incomplete { id, .. } | Skipped::Unreadable { id, .. } => *id,
+        }
+    }
+}
+
+impl PartialEq for Skipped {
+    /// The same sample skipped for the same reason (errors compare by their message).
+    fn eq(&self, other: &Skipped) -> bool {
+        self.id() == other.id() && self.to_string() == other.to_string()
+    }
 }
 
 /// Finds the samples under `dir` (recursively) by their `CcccPpppAaaaSsss.joint` names. A sample
@@ -90,7 +114,7 @@ pub fn discover(dir: &Path) -> Result<Discovery, DataError> {
             (Some(c001), Some(c002)) => out.samples.push(SampleFiles { id, c001, c002, c003 }),
             (c001, _) => {
                 let missing = if c001.is_none() { Camera::C001.file_name(id) } else { Camera::C002.file_name(id) };
-                out.warnings.push(format!("warning: skipping sample {id}: {missing} is missing in {}", dir.display()));
+                out.skipped.push(Skipped::Incomplete { id, missing: missing.to_string(), dir: dir.to_path_buf() });
             }
         }
     }
@@ -127,8 +151,8 @@ pub struct DatasetSample {
 pub struct Dataset {
     pub origin: Origin,
     pub samples: Vec<DatasetSample>,
-    /// Samples skipped while loading, one line each.
-    pub warnings: Vec<String>,
+    /// Samples skipped while loading.
+    pub skipped: Vec<Skipped>,
 }
 
 impl Dataset {
@@ -146,7 +170,7 @@ impl Dataset {
         })
         .into_iter()
         .collect::<Result<Vec<_>, _>>()?;
-        Ok(Dataset { origin: Origin::Synthetic(config.clone()), samples, warnings: Vec::new() })
+        Ok(Dataset { origin: Origin::Synthetic(config.clone()), samples, skipped: Vec::new() })
     }
 
     /// Loads every complete sample under `dir`. Incomplete samples are skipped with a warning;
@@ -163,23 +187,24 @@ impl Dataset {
             let sample = files.load(false)?;
             Ok(DatasetSample { id: files.id, features: Features::extract(&sample)?, files: Some(files.clone()) })
         });
-        let mut warnings = found.warnings;
+        let mut skipped = found.skipped;
         let mut samples = Vec::with_capacity(loaded.len());
-        let mut first_error = None;
         for (files, r) in found.samples.iter().zip(loaded) {
             match r {
                 Ok(s) => samples.push(s),
                 Err(e) if strict == Strictness::Strict => return Err(e),
-                Err(e) => {
-                    warnings.push(format!("warning: skipping sample {}: {e}", files.id));
-                    first_error.get_or_insert(e);
-                }
+                Err(e) => skipped.push(Skipped::Unreadable { id: files.id, why: std::sync::Arc::new(e) }),
             }
         }
         if samples.is_empty() {
-            return Err(first_error.unwrap_or(DataError::Empty { path: dir.to_path_buf() }));
+            // Nothing could be read: the first sample's error is the folder's.
+            let first = skipped.into_iter().find_map(|s| match s {
+                Skipped::Unreadable { why, .. } => std::sync::Arc::into_inner(why),
+                Skipped::Incomplete { .. } => None,
+            });
+            return Err(first.unwrap_or(DataError::Empty { path: dir.to_path_buf() }));
         }
-        Ok(Dataset { origin: Origin::Folder(dir.to_path_buf()), samples, warnings })
+        Ok(Dataset { origin: Origin::Folder(dir.to_path_buf()), samples, skipped })
     }
 
     /// [`Dataset::load_dir_with`], skipping unreadable samples.
@@ -199,10 +224,6 @@ impl Dataset {
         }
     }
 
-    /// The samples that were skipped while loading (one line each).
-    pub fn skipped(&self) -> usize {
-        self.warnings.iter().filter(|w| w.starts_with("warning: skipping sample")).count()
-    }
 
     pub fn describe(&self) -> String {
         match &self.origin {
@@ -328,6 +349,6 @@ impl Dataset {
         for names in split.values_mut() {
             names.sort();
         }
-        DatasetStats { dataset: self.describe(), scenarios, total, samples, split, warnings: self.warnings.clone() }
+        DatasetStats { dataset: self.describe(), scenarios, total, samples, split, warnings: self.skipped.iter().map(|w| format!("warning: {w}")).collect() }
     }
 }

@@ -428,8 +428,8 @@ fn train_and_evaluate(
     use crate::model::training::Progress;
     let scenarios: Vec<ScenarioId> = spec.scenarios.iter().map(|s| s.parse().map_err(|e: String| anyhow::anyhow!(e))).collect::<Result<_>>()?;
     let mut dataset = Dataset::open(manifest.data.as_deref())?;
-    for w in &dataset.warnings {
-        log.line(w);
+    for w in &dataset.skipped {
+        log.line(&format!("warning: {w}"));
     }
     if !scenarios.is_empty() {
         dataset.samples.retain(|s| scenarios.contains(&s.id.scenario));

@@ -1,0 +1,269 @@
+//! The workbench's one state: the dataset, the model and its evaluation, what is selected and
+//! the time cursor, the view, the annotations, the live handshake and the training run. Panels
+//! read it; only [`super::command`] (what the user asked) and [`super::jobs`] (what background
+//! work reports) change it.
+
+use std::sync::Arc;
+
+use crate::data::Dataset;
+use crate::eval::{Evaluation, Stage};
+use crate::generate::Behaviour;
+use crate::inspect::LoadedModel;
+use crate::metrics::Scores;
+use crate::render::scene::{UserSkeleton, ViewOptions};
+
+use super::handshake::Session;
+use super::plots::Tab;
+use super::timeline::Playback;
+use super::train::TrainingRun;
+
+/// What the window shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Selection {
+    /// Sample `index` of the dataset.
+    Sample(usize),
+    /// The live handshake; leaving it shows `back_to` again.
+    LiveHandshake { back_to: Option<usize> },
+}
+
+/// Where the shown behaviours live: borrowed from the evaluation when it has the sample.
+enum Behaviours {
+    Evaluated { evaluation: Arc<Evaluation>, result: usize },
+    /// No model, or its evaluation is still running: the recording alone.
+    Recorded(Behaviour),
+    /// The live handshake's, as far as it went.
+    Live { ground_truth: Behaviour, generated: Behaviour },
+}
+
+/// The sample (or live handshake) on screen.
+pub struct Current {
+    pub selection: Selection,
+    pub name: String,
+    behaviours: Behaviours,
+    /// The user's skeletons; None until read (a folder's raw frames are read in the background).
+    pub user: Option<Vec<Option<UserSkeleton>>>,
+}
+
+impl Current {
+    /// Sample `index` of `data`, with its evaluated result when `evaluated` has one.
+    pub fn sample(data: &Dataset, index: usize, evaluated: Option<(&Arc<Evaluation>, usize)>) -> Option<Current> {
+        let s = data.samples.get(index)?;
+        let behaviours = match evaluated {
+            Some((e, result)) => Behaviours::Evaluated { evaluation: e.clone(), result },
+            None => Behaviours::Recorded(Behaviour::ground_truth(&s.features)),
+        };
+        Some(Current { selection: Selection::Sample(index), name: s.id.to_string(), behaviours, user: None })
+    }
+
+    pub fn live(back_to: Option<usize>, ground_truth: Behaviour, generated: Behaviour, user: Vec<Option<UserSkeleton>>) -> Current {
+        Current { selection: Selection::LiveHandshake { back_to }, name: "live handshake".into(), behaviours: Behaviours::Live { ground_truth, generated }, user: Some(user) }
+    }
+
+    /// The dataset sample shown (None for the live handshake).
+    pub fn index(&self) -> Option<usize> {
+        match self.selection {
+            Selection::Sample(i) => Some(i),
+            Selection::LiveHandshake { .. } => None,
+        }
+    }
+
+    pub fn ground_truth(&self) -> &Behaviour {
+        match &self.behaviours {
+            Behaviours::Evaluated { evaluation, result } => &evaluation.results[*result].ground_truth,
+            Behaviours::Recorded(b) => b,
+            Behaviours::Live { ground_truth, .. } => ground_truth,
+        }
+    }
+
+    pub fn generated(&self) -> Option<&Behaviour> {
+        match &self.behaviours {
+            Behaviours::Evaluated { evaluation, result } => Some(&evaluation.results[*result].generated),
+            Behaviours::Recorded(_) => None,
+            Behaviours::Live { generated, .. } => Some(generated),
+        }
+    }
+
+    pub fn scores(&self) -> Option<Scores> {
+        match &self.behaviours {
+            Behaviours::Evaluated { evaluation, result } => Some(evaluation.results[*result].scores),
+            _ => None,
+        }
+    }
+
+    /// Its behaviours come from `evaluation` (not an older one).
+    pub fn is_from(&self, evaluation: &Arc<Evaluation>) -> bool {
+        matches!(&self.behaviours, Behaviours::Evaluated { evaluation: e, .. } if Arc::ptr_eq(e, evaluation))
+    }
+}
+
+/// How the 3D view draws (the camera and the GPU side are the viewport's own).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct View {
+    pub options: ViewOptions,
+    /// Poses every 0.5 s side by side (the paper's Fig. 5).
+    pub filmstrip: bool,
+    /// Draw a recorded sample's generated behaviour with reach (its hand retargeted to the
+    /// user's with Pepper's arm). The live handshake has its own switch.
+    pub reach: bool,
+}
+
+/// What is still loading.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Loading {
+    pub data: bool,
+    pub model: bool,
+    /// The evaluation's progress while it runs.
+    pub evaluation: Option<Stage>,
+}
+
+/// How serious a status-bar line is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Level {
+    Info,
+    Warning,
+    Error,
+}
+
+/// One line of the status bar, made from a typed error or result where it reaches the window.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Notice {
+    pub level: Level,
+    pub text: String,
+}
+
+impl Notice {
+    pub fn error(e: impl std::fmt::Display) -> Notice {
+        Notice { level: Level::Error, text: e.to_string() }
+    }
+
+    pub fn warning(w: impl std::fmt::Display) -> Notice {
+        Notice { level: Level::Warning, text: w.to_string() }
+    }
+
+    pub fn info(text: impl Into<String>) -> Notice {
+        Notice { level: Level::Info, text: text.into() }
+    }
+}
+
+pub struct State {
+    pub dataset: Option<Arc<Dataset>>,
+    pub model: Option<Arc<LoadedModel>>,
+    /// The loaded checkpoint's training log, when it has one.
+    pub model_log: Vec<crate::compare::LogPoint>,
+    pub evaluation: Option<Arc<Evaluation>>,
+    /// The evaluation again, with the baselines (slower; it follows the first).
+    pub baselines: Option<Arc<Evaluation>>,
+    pub loading: Loading,
+    /// Dataset sample index → index into the evaluation's results.
+    result_of: Vec<Option<usize>>,
+    pub current: Option<Current>,
+    pub playback: Playback,
+    pub view: View,
+    pub tab: Tab,
+    /// The dataset's annotations (None: not loaded, or its file was refused).
+    pub annotations: Option<crate::annotate::Store>,
+    pub handshake: Session,
+    pub training: TrainingRun,
+    /// The status bar's lines (newest last).
+    pub messages: Vec<Notice>,
+}
+
+impl State {
+    pub fn new(playback: Playback, view: View, tab: Tab) -> State {
+        State {
+            dataset: None,
+            model: None,
+            model_log: Vec::new(),
+            evaluation: None,
+            baselines: None,
+            loading: Loading::default(),
+            result_of: Vec::new(),
+            current: None,
+            playback,
+            view,
+            tab,
+            annotations: None,
+            handshake: Session::default(),
+            training: TrainingRun::default(),
+            messages: Vec::new(),
+        }
+    }
+
+    pub fn sample_names(&self) -> Vec<String> {
+        self.dataset.iter().flat_map(|d| d.samples.iter().map(|s| s.id.to_string())).collect()
+    }
+
+    pub fn find(&self, name: &str) -> Option<usize> {
+        self.dataset.as_ref()?.samples.iter().position(|s| s.id.to_string() == name)
+    }
+
+    /// The dataset sample selected (also while the live handshake is shown: the one it returns to).
+    pub fn selected_sample(&self) -> Option<usize> {
+        match self.current.as_ref()?.selection {
+            Selection::Sample(i) => Some(i),
+            Selection::LiveHandshake { back_to } => back_to,
+        }
+    }
+
+    /// Sample `index`'s result in the evaluation.
+    pub fn result_index(&self, index: usize) -> Option<usize> {
+        self.result_of.get(index).copied().flatten()
+    }
+
+    /// Dataset sample index → result index, for every sample.
+    pub fn results_by_sample(&self) -> &[Option<usize>] {
+        &self.result_of
+    }
+
+    /// Takes a new evaluation of the loaded dataset.
+    pub fn set_evaluation(&mut self, e: Arc<Evaluation>) {
+        let n = self.dataset.as_ref().map_or(0, |d| d.samples.len());
+        self.result_of = vec![None; n];
+        for (k, r) in e.results.iter().enumerate() {
+            if r.index < n {
+                self.result_of[r.index] = Some(k);
+            }
+        }
+        self.evaluation = Some(e);
+    }
+
+    /// Forgets the evaluation (the dataset or the model changed).
+    pub fn clear_evaluation(&mut self) {
+        self.evaluation = None;
+        self.baselines = None;
+        self.result_of.clear();
+    }
+
+    /// Key poses of the shown sample: (ground truth, generated).
+    pub fn key_poses(&self) -> (Option<usize>, Option<usize>) {
+        let Some(c) = &self.current else { return (None, None) };
+        match c.scores() {
+            Some(s) => (Some(s.key_gt), Some(s.key_gen)),
+            None => (crate::metrics::key_pose(&c.ground_truth().positions).ok(), None),
+        }
+    }
+
+    /// Nothing loading or evaluating (the baselines may still be running), no live handshake
+    /// running, the shown sample's user read.
+    pub fn is_settled(&self) -> bool {
+        !self.handshake.running
+            && !self.loading.data
+            && !self.loading.model
+            && self.loading.evaluation.is_none()
+            && self.current.as_ref().is_none_or(|c| c.user.is_some())
+            && (self.model.is_none() || self.evaluation.is_some())
+    }
+
+    /// The live handshake as the current "sample": the user reaching for the target, the
+    /// recorded responder of that motion as ground truth, and what the robot did so far.
+    pub fn show_live_handshake(&mut self) {
+        let Some(live) = &self.handshake.live else { return };
+        let back_to = self.selected_sample();
+        let generated = live.behaviour(self.handshake.reach);
+        let now = generated.len().saturating_sub(1);
+        self.current = Some(Current::live(back_to, Behaviour::ground_truth(&live.features), generated, live.user.clone()));
+        self.playback.frames = live.frames();
+        self.playback.playing = false;
+        self.playback.seek(now);
+    }
+}

@@ -983,7 +983,7 @@ fn compare(a: CompareArgs) -> Result<()> {
         };
         let log_path = a.logs.get(k).cloned().or_else(|| log_beside(input));
         let log = match &log_path {
-            Some(p) => read_log(p).map_err(|e| anyhow::anyhow!(e))?,
+            Some(p) => read_log(p).map_err(anyhow::Error::msg)?,
             None => Vec::new(),
         };
         entries.push(Entry { label: label_for(input), report, log });

@@ -28,13 +28,22 @@ pub struct LogPoint {
     pub validation_s: Option<[f64; 3]>,
 }
 
+/// Why a training log could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    #[error("{}: {source}", path.display())]
+    Read { path: PathBuf, source: std::io::Error },
+    #[error("{}: line {line}: not a training log record: {source}", path.display())]
+    Record { path: PathBuf, line: usize, source: serde_json::Error },
+}
+
 /// Reads a `train.jsonl`; a line that is not a log record is an error naming the line.
-pub fn read_log(path: &Path) -> Result<Vec<LogPoint>, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+pub fn read_log(path: &Path) -> Result<Vec<LogPoint>, LogError> {
+    let text = std::fs::read_to_string(path).map_err(|source| LogError::Read { path: path.to_path_buf(), source })?;
     text.lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(i, l)| serde_json::from_str(l).map_err(|e| format!("{}: line {}: not a training log record: {e}", path.display(), i + 1)))
+        .map(|(i, l)| serde_json::from_str(l).map_err(|source| LogError::Record { path: path.to_path_buf(), line: i + 1, source }))
         .collect()
 }
 
@@ -275,6 +284,6 @@ mod tests {
         assert_eq!(log[1].validation_s, Some([0.1, 0.2, 0.3]));
         std::fs::write(&p, "{\"epoch\":1}\nnot json\n").unwrap();
         let err = read_log(&p).unwrap_err();
-        assert!(err.contains("line 1"), "{err}");
+        assert!(matches!(err, LogError::Record { line: 1, .. }) && err.to_string().contains("line 1"), "{err}");
     }
 }

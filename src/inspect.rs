@@ -38,7 +38,7 @@ impl LoadedModel {
 
     /// The training log of this checkpoint: `train.jsonl` beside it (the bundled one's too,
     /// see [`checkpoint::bundled_path`]).
-    pub fn training_log(&self) -> Option<Result<Vec<crate::compare::LogPoint>, String>> {
+    pub fn training_log(&self) -> Option<Result<Vec<crate::compare::LogPoint>, crate::compare::LogError>> {
         let path = crate::compare::log_beside(&self.path)?;
         Some(crate::compare::read_log(&path))
     }

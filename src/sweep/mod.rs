@@ -631,7 +631,7 @@ pub fn collect(dir: &Path) -> Result<Collected> {
         let report = if state.is_done() { Some(read_report(&rdir)?) } else { None };
         if let Some(r) = &report {
             let log_path = rdir.join("train.jsonl");
-            let log = if log_path.exists() { crate::compare::read_log(&log_path).map_err(|e| anyhow::anyhow!(e))? } else { Vec::new() };
+            let log = if log_path.exists() { crate::compare::read_log(&log_path).map_err(anyhow::Error::msg)? } else { Vec::new() };
             entries.push(crate::compare::Entry { label: spec.name.clone(), report: r.clone(), log });
         }
         runs.push(CollectedRun {

@@ -447,4 +447,11 @@ fn commands_pushed_in_one_frame_apply_in_order() {
     h.step();
     assert_eq!(shown(&h), (Selection::Sample(2), b));
     assert!(h.state().state.handshake.live.is_none());
+
+    // The browser lays out only the rows in view, and brings a sample selected elsewhere into it.
+    let last = names.last().unwrap().clone();
+    h.state_mut().command(Command::SelectByName(last.clone()));
+    h.run_steps(3);
+    assert!(h.query_by_label(&last).is_some(), "the selected last row is scrolled into view");
+    assert!(h.query_by_label(&names[0]).is_none(), "the first row is out of view and not laid out");
 }

@@ -35,6 +35,8 @@ pub struct Browser {
     pub scroll_to_selection: bool,
     /// Rows in display order (dataset indices), rebuilt when something changes.
     rows: Option<Vec<usize>>,
+    /// Each sample's side of the folder's own split (computed with the rows).
+    sides: Vec<crate::data::windows::SplitSide>,
     key: (String, Option<ScenarioId>, Column, bool, bool),
 }
 
@@ -48,6 +50,7 @@ impl Default for Browser {
             misrecognised_only: false,
             scroll_to_selection: false,
             rows: None,
+            sides: Vec::new(),
             key: (String::new(), None, Column::Name, true, false),
         }
     }
@@ -132,7 +135,10 @@ impl Browser {
             let recognition = eval.is_some_and(|e| e.report.recognition.is_some());
             ui.add_enabled(recognition, egui::Checkbox::new(&mut self.misrecognised_only, "misrecognised"))
                 .on_hover_text("Only the samples whose generated behaviour the behaviour classifier recognises as another class: the failure candidates");
-            let current = selected.filter(|&i| i < data.samples.len()).map(|i| (i, row(data, eval, result_of, &data.splits(), i)));
+            if self.rows.is_none() || self.sides.len() != data.samples.len() {
+                self.sides = data.splits();
+            }
+            let current = selected.filter(|&i| i < data.samples.len()).map(|i| (i, row(data, eval, result_of, &self.sides, i)));
             let wrong = current.as_ref().and_then(|(i, r)| r.recognised.as_ref().filter(|x| x.2).map(|x| (*i, x.0.clone())));
             let label = wrong.as_ref().map_or_else(|| "Tag as misrecognised".to_string(), |(_, c)| format!("Tag as {}", misrecognised_tag(c)));
             if ui.add_enabled(wrong.is_some() && annotations.is_some(), egui::Button::new(label)).on_hover_text("Annotate the selected sample, its whole length, with the class it was mistaken for").clicked() {
@@ -146,7 +152,7 @@ impl Browser {
                 self.filter.clear();
             }
         });
-        let sides = data.splits();
+        let sides = std::mem::take(&mut self.sides);
         let key = (self.filter.clone(), self.scenario, self.sort, self.ascending, self.misrecognised_only);
         if self.rows.is_none() || key != self.key {
             self.key = key;
@@ -177,27 +183,25 @@ impl Browser {
         }
         let rows = self.rows.clone().unwrap_or_default();
         ui.label(format!("{} of {} samples", rows.len(), data.samples.len()));
-        egui::ScrollArea::both().auto_shrink([false, false]).show(ui, |ui| {
-            egui::Grid::new("samples").striped(true).num_columns(11).spacing([10.0, 3.0]).show(ui, |ui| {
-                // The scores next to the name, so that they are in view at the default width;
-                // the rest (also in the name) after them.
-                for (col, title) in [(Column::Name, "Sample"), (Column::Scenario, "Scen."), (Column::S1, "S1"), (Column::S2, "S2"), (Column::S3, "S3")] {
-                    self.header(ui, col, title);
+        // Only the rows in view are laid out (the real dataset has 5,250 samples): one row
+        // height for all, the header as row 0.
+        let spacing = [10.0, ui.spacing().item_spacing.y];
+        let row_height = ui.spacing().interact_size.y;
+        let mut area = egui::ScrollArea::both().auto_shrink([false, false]);
+        if let Some(k) = selected.filter(|_| self.scroll_to_selection).and_then(|i| rows.iter().position(|&r| r == i)) {
+            self.scroll_to_selection = false;
+            let y = (k + 1) as f32 * (row_height + spacing[1]) - ui.available_height() / 2.0;
+            area = area.vertical_scroll_offset(y.max(0.0));
+        }
+        area.show_rows(ui, row_height, rows.len() + 1, |ui, range| {
+            egui::Grid::new("samples").striped(true).num_columns(11).spacing(spacing).min_row_height(row_height).show(ui, |ui| {
+                if range.start == 0 {
+                    self.columns(ui);
                 }
-                ui.strong("Recognised").on_hover_text("The class the behaviour classifier recognises in the generated behaviour (docs/metrics.md)");
-                ui.strong("Model").on_hover_text("Whether the loaded checkpoint was trained on the sample (\"trained\") or not (\"held out\"); hover a row for the folder's own split");
-                for (col, title) in [(Column::Length, "Len s"), (Column::Performer, "Perf."), (Column::Setup, "Setup")] {
-                    self.header(ui, col, title);
-                }
-                ui.strong("Notes").on_hover_text("Annotations of the sample");
-                ui.end_row();
-                for &i in &rows {
+                for &i in &rows[range.start.saturating_sub(1)..range.end.saturating_sub(1)] {
                     let r = row(data, eval, result_of, &sides, i);
-                    let response = ui.selectable_label(selected == Some(i), r.name.as_str()).on_hover_text(r.scenario.label());
-                    if response.clicked() {
+                    if ui.selectable_label(selected == Some(i), r.name.as_str()).on_hover_text(r.scenario.label()).clicked() {
                         cmds.push(Command::Select(i));
-                    } else if selected == Some(i) && std::mem::take(&mut self.scroll_to_selection) {
-                        response.scroll_to_me(Some(egui::Align::Center));
                     }
                     ui.label(r.scenario.to_string());
                     match r.s {
@@ -245,6 +249,22 @@ impl Browser {
                 }
             });
         });
+        self.sides = sides;
+    }
+
+    /// The header row: the scores next to the name, so that they are in view at the default
+    /// width; the rest (also in the name) after them.
+    fn columns(&mut self, ui: &mut egui::Ui) {
+        for (col, title) in [(Column::Name, "Sample"), (Column::Scenario, "Scen."), (Column::S1, "S1"), (Column::S2, "S2"), (Column::S3, "S3")] {
+            self.header(ui, col, title);
+        }
+        ui.strong("Recognised").on_hover_text("The class the behaviour classifier recognises in the generated behaviour (docs/metrics.md)");
+        ui.strong("Model").on_hover_text("Whether the loaded checkpoint was trained on the sample (\"trained\") or not (\"held out\"); hover a row for the folder's own split");
+        for (col, title) in [(Column::Length, "Len s"), (Column::Performer, "Perf."), (Column::Setup, "Setup")] {
+            self.header(ui, col, title);
+        }
+        ui.strong("Notes").on_hover_text("Annotations of the sample");
+        ui.end_row();
     }
 
     fn header(&mut self, ui: &mut egui::Ui, col: Column, title: &str) {

@@ -279,41 +279,87 @@ pub fn evaluate(
             }
         }
     }
-    let fitted = (!req.baselines.is_empty()).then(|| Baselines::fit(&training_features(req)));
-    // The nearest neighbour's queries are the users' windows, whatever was generated: one
-    // batched search for the whole selection.
-    let mut neighbours = match &fitted {
-        Some(b) if req.baselines.contains(&Baseline::NearestNeighbour) => b.nearest_neighbour_all(&features).into_iter().map(Some).collect(),
-        _ => Vec::new(),
-    };
+    let mut fitted = FittedBaselines::new(req, &features);
     let mut results = Vec::with_capacity(total);
     for (k, ((&(index, side), f), generated)) in scorable.iter().zip(&features).zip(generated).enumerate() {
         let ground_truth = Behaviour::ground_truth(f);
-        let score = |b: &Behaviour| metrics::score(&ground_truth.trajectory(), &b.trajectory());
-        let scores = match score(&generated) {
+        let scores = match metrics::score(&ground_truth.trajectory(), &generated.trajectory()) {
             Ok(s) => s,
             Err(e) => {
                 warnings.push(format!("{}: skipped: {e}", f.id));
                 continue;
             }
         };
-        let mut baselines = Vec::new();
-        if let Some(fitted) = &fitted {
-            for &b in &req.baselines {
-                let behaviour = match b {
-                    Baseline::NearestNeighbour => neighbours.get_mut(k).and_then(Option::take).unwrap_or_else(|| fitted.behaviour(b, f)),
-                    _ => fitted.behaviour(b, f),
-                };
-                if let Ok(s) = score(&behaviour) {
-                    baselines.push((b, behaviour, s));
-                }
-            }
-        }
+        let baselines = fitted.for_sample(k, f, &ground_truth);
         results.push(SampleResult { index, side, ground_truth, generated, scores, baselines });
         progress(Stage::Scoring { done: k + 1, total });
     }
     let seen = seen_by_baselines(req);
     let mut report = build_report(checkpoint, req, &results, warnings, started.elapsed().as_secs_f64());
+    for s in &mut report.samples {
+        s.seen = seen.iter().any(|id| id.to_string() == s.name);
+    }
+    Evaluation { report, results }
+}
+
+/// The request's baselines, fitted, with the nearest neighbour's behaviours for all of the
+/// evaluated samples: its queries are the users' windows, whatever was generated, so one
+/// batched search serves the whole selection.
+struct FittedBaselines {
+    which: Vec<Baseline>,
+    fitted: Option<Baselines>,
+    neighbours: Vec<Option<Behaviour>>,
+}
+
+impl FittedBaselines {
+    fn new(req: &EvalRequest<'_>, features: &[&Features]) -> FittedBaselines {
+        let fitted = (!req.baselines.is_empty()).then(|| Baselines::fit(&training_features(req)));
+        let neighbours = match &fitted {
+            Some(b) if req.baselines.contains(&Baseline::NearestNeighbour) => b.nearest_neighbour_all(features).into_iter().map(Some).collect(),
+            _ => Vec::new(),
+        };
+        FittedBaselines { which: req.baselines.clone(), fitted, neighbours }
+    }
+
+    /// The baselines' behaviours and scores for sample `k` of the features given to `new`
+    /// (a baseline whose behaviour cannot be scored is left out).
+    fn for_sample(&mut self, k: usize, f: &Features, ground_truth: &Behaviour) -> Vec<(Baseline, Behaviour, Scores)> {
+        let Some(fitted) = &self.fitted else { return Vec::new() };
+        let truth = ground_truth.trajectory();
+        let mut out = Vec::with_capacity(self.which.len());
+        for &b in &self.which {
+            let behaviour = match b {
+                Baseline::NearestNeighbour => self.neighbours.get_mut(k).and_then(Option::take).unwrap_or_else(|| fitted.behaviour(b, f)),
+                _ => fitted.behaviour(b, f),
+            };
+            if let Ok(s) = metrics::score(&truth, &behaviour.trajectory()) {
+                out.push((b, behaviour, s));
+            }
+        }
+        out
+    }
+}
+
+/// `first` (an evaluation of the same selection without baselines) with the request's
+/// baselines added, the model's behaviours taken from it rather than generated again (the
+/// window's second pass).
+pub fn add_baselines(first: &Evaluation, checkpoint: CheckpointInfo, req: &EvalRequest<'_>) -> Evaluation {
+    let started = std::time::Instant::now();
+    let features: Vec<&Features> = first.results.iter().map(|r| &req.dataset.samples[r.index].features).collect();
+    let mut fitted = FittedBaselines::new(req, &features);
+    let results: Vec<SampleResult> = first
+        .results
+        .iter()
+        .zip(&features)
+        .enumerate()
+        .map(|(k, (r, f))| {
+            let baselines = fitted.for_sample(k, f, &r.ground_truth);
+            SampleResult { index: r.index, side: r.side, ground_truth: r.ground_truth.clone(), generated: r.generated.clone(), scores: r.scores, baselines }
+        })
+        .collect();
+    let seen = seen_by_baselines(req);
+    let seconds = first.report.seconds + started.elapsed().as_secs_f64();
+    let mut report = build_report(checkpoint, req, &results, first.report.warnings.clone(), seconds);
     for s in &mut report.samples {
         s.seen = seen.iter().any(|id| id.to_string() == s.name);
     }
@@ -586,6 +632,29 @@ pub fn write_csv(out: &mut dyn Write, r: &Report) -> std::io::Result<()> {
 mod tests {
     use super::*;
     use crate::data::synthetic::SynthConfig;
+
+    /// The window's two passes (the model, then its behaviours with the baselines added) give
+    /// what one evaluation with the baselines gives.
+    #[test]
+    fn adding_the_baselines_to_an_evaluation_equals_evaluating_with_them() {
+        let dev = Device::flex();
+        let data = Dataset::synthetic(&SynthConfig { seed: 4, per_scenario: 6, scenarios: vec![ScenarioId(1), ScenarioId(5)] }).unwrap();
+        let c = ModelConfig::paper(Variant::Full);
+        let g = Generator::new(&c, &dev);
+        let with = EvalRequest { dataset: &data, split: SplitChoice::All, scenarios: vec![], baselines: Baseline::ALL.to_vec(), reach: false, baselines_from: None };
+        let without = EvalRequest { dataset: &data, split: SplitChoice::All, scenarios: vec![], baselines: Vec::new(), reach: false, baselines_from: None };
+        let whole = evaluate(&g, &c, CheckpointInfo::default(), &with, &dev, |_| {});
+        let first = evaluate(&g, &c, CheckpointInfo::default(), &without, &dev, |_| {});
+        assert!(first.results.iter().all(|r| r.baselines.is_empty()));
+        let added = add_baselines(&first, CheckpointInfo::default(), &with);
+        assert_eq!(added.results.len(), whole.results.len());
+        for (a, b) in added.results.iter().zip(&whole.results) {
+            assert_eq!((a.index, a.scores), (b.index, b.scores));
+            assert_eq!(a.baselines.iter().map(|x| (x.0, x.2)).collect::<Vec<_>>(), b.baselines.iter().map(|x| (x.0, x.2)).collect::<Vec<_>>());
+        }
+        let strip = |r: &Report| Report { seconds: 0.0, ..r.clone() };
+        assert_eq!(strip(&added.report), strip(&whole.report));
+    }
 
     #[test]
     fn a_report_has_rows_per_scenario_and_baselines_and_writes_tables() {

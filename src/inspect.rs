@@ -8,9 +8,8 @@ use crate::data::format::KinectJoint;
 use crate::data::{Dataset, USER_SLOT};
 use crate::data::dataset::DataError;
 use crate::data::extraction::DOWNSAMPLE;
-use crate::eval::{CheckpointInfo, EvalRequest, Evaluation, SplitChoice, Stage};
+use crate::eval::CheckpointInfo;
 use crate::generate::Behaviour;
-use crate::generate::baselines::Baseline;
 use crate::metrics::KEY_JOINTS;
 use crate::model::checkpoint::{self, Checkpoint, CheckpointError};
 use crate::model::host::HostGenerator;
@@ -49,14 +48,6 @@ impl LoadedModel {
         let name = self.path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         format!("{name} ({}, epoch {})", h.model.variant, h.epoch)
     }
-}
-
-/// Generates and scores every sample of `dataset` (both splits) with the model and the
-/// baselines: what the sample browser and the plots show.
-pub fn evaluate_all(model: &LoadedModel, dataset: &Dataset, device: &burn::tensor::Device, progress: impl FnMut(Stage)) -> Evaluation {
-    let req = EvalRequest { dataset, split: SplitChoice::All, scenarios: Vec::new(), baselines: Baseline::ALL.to_vec(), reach: false, baselines_from: None };
-    let ck = &model.checkpoint;
-    crate::eval::evaluate(&ck.generator, &ck.header.model, model.info(), &req, device, progress)
 }
 
 /// The user of sample `index` at the model's 10 Hz (every third Kinect frame, as the poses are

@@ -117,12 +117,15 @@ impl Jobs {
             if let Some(c) = &classifier {
                 crate::eval::add_recognition(&mut e, &data, c);
             }
-            let _ = tx.send(Msg::Evaluated(generation, Arc::new(e)));
+            let e = Arc::new(e);
+            let _ = tx.send(Msg::Evaluated(generation, e.clone()));
             ctx.request_repaint();
             if !baselines {
                 return;
             }
-            let mut with = inspect::evaluate_all(&model, &data, &device, |_| {});
+            // The model's behaviours as they are; only the baselines are new.
+            let req = crate::eval::EvalRequest { baselines: crate::generate::baselines::Baseline::ALL.to_vec(), ..req };
+            let mut with = crate::eval::add_baselines(&e, model.info(), &req);
             if let Some(c) = &classifier {
                 crate::eval::add_recognition(&mut with, &data, c);
             }

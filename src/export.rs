@@ -43,6 +43,19 @@ pub struct NaoqiMotion {
     /// Frames whose angles were outside Pepper's limits and were clamped.
     #[serde(rename = "clamped_frames")]
     pub clamped_frames: usize,
+    /// Where the base goes (a reach that steps toward the user's hand); absent when it stays.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub base: Option<BaseMotion>,
+}
+
+/// The base's path, on the same key times as the angles: positions in NAOqi's FRAME_ROBOT as it
+/// was at the start (x forward, y left, metres), played as `ALMotion.move` velocities from key
+/// to key (the robot does not turn).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct BaseMotion {
+    pub times: Vec<f64>,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
 }
 
 /// The shortest time (s) to go from `a` to `b` without any joint above `VELOCITY_SHARE` of its
@@ -76,9 +89,11 @@ pub enum ExportError {
     Write { path: PathBuf, source: std::io::Error },
 }
 
-/// The motion for `frames` (10 Hz): rest → frames → rest. A NaN or infinite angle is refused
-/// (naming the frame and the joint): a motion for a real robot never carries one.
-pub fn naoqi_motion(frames: &[PepperAngles]) -> Result<NaoqiMotion, NonFiniteAngle> {
+/// The motion for `frames` (10 Hz): rest → frames → rest; with `base` (one per frame, the
+/// robot's frame, empty when the base stays) the base's path on the same key times, back at its
+/// start by the end. A NaN or infinite angle is refused (naming the frame and the joint): a
+/// motion for a real robot never carries one.
+pub fn naoqi_motion(frames: &[PepperAngles], base: &[glam::DVec3]) -> Result<NaoqiMotion, NonFiniteAngle> {
     for (frame, a) in frames.iter().enumerate() {
         if let Some(&joint) = PepperJoint::ALL.iter().find(|j| !a.get(**j).is_finite()) {
             return Err(NonFiniteAngle { frame, joint, value: a.get(joint) });
@@ -105,8 +120,22 @@ pub fn naoqi_motion(frames: &[PepperAngles]) -> Result<NaoqiMotion, NonFiniteAng
         keys.push((t, *pose));
         prev = *pose;
     }
-    t += min_step_time(&prev, &PepperAngles::REST).max(REST_TRANSITION_MIN_S);
+    // The way back to rest also brings the base home, at no more than half its top speed on
+    // average (NAOqi accelerates and brakes inside the segment).
+    let home = base.last().map_or(0.0, |b| b.length() / (0.5 * crate::robot::base::MAX_SPEED_MPS));
+    t += min_step_time(&prev, &PepperAngles::REST).max(REST_TRANSITION_MIN_S).max(home);
     keys.push((t, PepperAngles::REST));
+    let base = (!base.is_empty()).then(|| {
+        // The robot's frame (x right, z back) → FRAME_ROBOT (x forward, y left); the first key
+        // (the first frame) is where the base starts.
+        let at = |i: usize| base.get(i).copied().unwrap_or_default();
+        let n = keys.len();
+        BaseMotion {
+            times: std::iter::once(0.0).chain(keys.iter().map(|k| round6(k.0))).collect(),
+            x: std::iter::once(0.0).chain((0..n).map(|i| if i + 1 == n { 0.0 } else { round6(-at(i).z) })).collect(),
+            y: std::iter::once(0.0).chain((0..n).map(|i| if i + 1 == n { 0.0 } else { round6(-at(i).x) })).collect(),
+        }
+    });
     Ok(NaoqiMotion {
         names: PepperJoint::ALL.iter().map(|j| j.name().to_string()).collect(),
         angle_lists: (0..ANGLES).map(|k| keys.iter().map(|(_, a)| round6(a.0[k])).collect()).collect(),
@@ -116,6 +145,7 @@ pub fn naoqi_motion(frames: &[PepperAngles]) -> Result<NaoqiMotion, NonFiniteAng
         duration_10hz_s: poses.len().saturating_sub(1) as f64 * step,
         duration_s: round6(t),
         clamped_frames,
+        base,
     })
 }
 
@@ -186,13 +216,49 @@ pub fn python_script(m: &NaoqiMotion, header: &[String]) -> String {
         s.push_str(&format!("    {},\n", py_list(l)));
     }
     s.push_str("]\n\nisAbsolute = True\n\n");
+    let Some(base) = &m.base else {
+        s.push_str(
+            "\ndef main(ip=\"127.0.0.1\", port=9559):\n\
+             \x20   from naoqi import ALProxy\n\
+             \x20   motion = ALProxy(\"ALMotion\", ip, port)\n\
+             \x20   motion.wakeUp()\n\
+             \x20   print(\"playing %d joints, %.1f s\" % (len(names), timeLists[0][-1]))\n\
+             \x20   motion.angleInterpolation(names, angleLists, timeLists, isAbsolute)\n\
+             \x20   motion.rest()\n\
+             \n\n\
+             if __name__ == \"__main__\":\n\
+             \x20   args = sys.argv[1:]\n\
+             \x20   main(args[0] if args else \"127.0.0.1\", int(args[1]) if len(args) > 1 else 9559)\n",
+        );
+        return s;
+    };
+    s.push_str("# The base steps toward the user's hand and back (FRAME_ROBOT at the start: x forward, y left,\n# metres), key by key with the angles.\n");
+    s.push_str(&format!("baseTimes = {}\n", py_list(&base.times)));
+    s.push_str(&format!("baseX = {}\n", py_list(&base.x)));
+    s.push_str(&format!("baseY = {}\n\n", py_list(&base.y)));
     s.push_str(
-        "\ndef main(ip=\"127.0.0.1\", port=9559):\n\
+        "\ndef drive(motion, start):\n\
+         \x20   import time\n\
+         \x20   for k in range(1, len(baseTimes)):\n\
+         \x20       dt = baseTimes[k] - baseTimes[k - 1]\n\
+         \x20       motion.move((baseX[k] - baseX[k - 1]) / dt, (baseY[k] - baseY[k - 1]) / dt, 0.0)\n\
+         \x20       delay = start + baseTimes[k] - time.time()\n\
+         \x20       if delay > 0:\n\
+         \x20           time.sleep(delay)\n\
+         \x20   motion.stopMove()\n\
+         \n\n\
+         def main(ip=\"127.0.0.1\", port=9559):\n\
+         \x20   import time\n\
          \x20   from naoqi import ALProxy\n\
          \x20   motion = ALProxy(\"ALMotion\", ip, port)\n\
          \x20   motion.wakeUp()\n\
-         \x20   print(\"playing %d joints, %.1f s\" % (len(names), timeLists[0][-1]))\n\
-         \x20   motion.angleInterpolation(names, angleLists, timeLists, isAbsolute)\n\
+         \x20   print(\"playing %d joints and the base, %.1f s\" % (len(names), timeLists[0][-1]))\n\
+         \x20   task = motion.post.angleInterpolation(names, angleLists, timeLists, isAbsolute)\n\
+         \x20   try:\n\
+         \x20       drive(motion, time.time())\n\
+         \x20   finally:\n\
+         \x20       motion.stopMove()\n\
+         \x20   motion.wait(task, 0)\n\
          \x20   motion.rest()\n\
          \n\n\
          if __name__ == \"__main__\":\n\
@@ -237,7 +303,7 @@ pub fn write_behaviour(behaviour: &Behaviour, format: Format, out: &Path, source
     let pretty = |json: &serde_json::Value| format!("{}\n", serde_json::to_string_pretty(json).expect("a JSON value always serialises"));
     match format {
         Format::Naoqi => {
-            let m = naoqi_motion(&behaviour.angles).map_err(|source| ExportError::Motion { path: out.to_path_buf(), source })?;
+            let m = naoqi_motion(&behaviour.angles, &behaviour.base).map_err(|source| ExportError::Motion { path: out.to_path_buf(), source })?;
             let twin = naoqi_json_path(out);
             if twin == out {
                 return Err(ExportError::TwinIsScript { path: out.to_path_buf() });
@@ -296,7 +362,7 @@ mod tests {
 
     #[test]
     fn slow_behaviours_keep_10_hz_and_start_and_end_at_rest() {
-        let m = naoqi_motion(&wave(30, 0.05)).unwrap();
+        let m = naoqi_motion(&wave(30, 0.05), &[]).unwrap();
         check(&m);
         assert!(m.slowed_steps.is_empty());
         let t = &m.time_lists[0];
@@ -311,7 +377,7 @@ mod tests {
 
     #[test]
     fn fast_steps_are_slowed_to_the_velocity_limits_and_reported() {
-        let m = naoqi_motion(&wave(40, 1.7)).unwrap();
+        let m = naoqi_motion(&wave(40, 1.7), &[]).unwrap();
         check(&m);
         assert!(!m.slowed_steps.is_empty());
         assert!(m.duration_s > m.duration_10hz_s + 2.0 * REST_TRANSITION_MIN_S - 1e-9);
@@ -321,7 +387,7 @@ mod tests {
     fn out_of_limit_angles_are_clamped_and_counted() {
         let mut a = PepperAngles::REST;
         a.set(PepperJoint::HipPitch, -3.0);
-        let m = naoqi_motion(&[a, a]).unwrap();
+        let m = naoqi_motion(&[a, a], &[]).unwrap();
         check(&m);
         assert_eq!(m.clamped_frames, 2);
         assert!((m.angle_lists[0][0] - PepperJoint::HipPitch.limits().0).abs() < 1e-6);
@@ -329,7 +395,7 @@ mod tests {
 
     #[test]
     fn the_script_carries_the_same_numbers_as_the_json() {
-        let m = naoqi_motion(&wave(12, 0.3)).unwrap();
+        let m = naoqi_motion(&wave(12, 0.3), &[]).unwrap();
         let s = python_script(&m, &["made by a test".into()]);
         assert!(s.contains("    u\"made by a test\",\n"));
         assert!(s.contains("angleInterpolation(names, angleLists, timeLists, isAbsolute)"));
@@ -365,14 +431,14 @@ mod tests {
     fn a_non_finite_angle_is_refused_with_its_frame_and_joint() {
         let mut frames = wave(5, 0.1);
         frames[3].set(PepperJoint::RElbowRoll, f64::NAN);
-        let e = naoqi_motion(&frames).unwrap_err();
+        let e = naoqi_motion(&frames, &[]).unwrap_err();
         assert_eq!((e.frame, e.joint), (3, PepperJoint::RElbowRoll));
         assert!(e.to_string().contains("frame 3 (0.3 s): RElbowRoll is NaN"), "{e}");
         frames[3].set(PepperJoint::RElbowRoll, f64::INFINITY);
-        assert!(naoqi_motion(&frames).unwrap_err().to_string().contains("RElbowRoll is inf"));
+        assert!(naoqi_motion(&frames, &[]).unwrap_err().to_string().contains("RElbowRoll is inf"));
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("m.py");
-        let b = Behaviour { angles: frames.clone(), positions: frames.iter().map(PepperAngles::forward_kinematics).collect(), outside_limits: vec![false; frames.len()] };
+        let b = Behaviour { angles: frames.clone(), positions: frames.iter().map(PepperAngles::forward_kinematics).collect(), outside_limits: vec![false; frames.len()], base: Vec::new() };
         let e = write_behaviour(&b, Format::Naoqi, &out, &[]).unwrap_err().to_string();
         assert!(e.starts_with(&out.display().to_string()) && e.lines().count() == 1, "{e}");
         assert!(std::fs::read_dir(dir.path()).unwrap().next().is_none(), "nothing written");
@@ -386,7 +452,7 @@ mod tests {
             eprintln!("skipped: no python3");
             return;
         }
-        let m = naoqi_motion(&wave(8, 0.2)).unwrap();
+        let m = naoqi_motion(&wave(8, 0.2), &[]).unwrap();
         let header: Vec<String> = HOSTILE.iter().map(|s| s.to_string()).collect();
         let script = python_script(&m, &header);
         let dir = tempfile::tempdir().unwrap();
@@ -395,6 +461,37 @@ mod tests {
         let (statements, source) = parse_script(&path);
         assert_eq!(statements, EXPECTED_STATEMENTS, "{script}");
         assert_eq!(source, header);
+    }
+
+    /// A reach that steps: the base's path rides on the angles' key times, in NAOqi's robot
+    /// frame (x forward, y left), starts and ends at home, and the script drives it with
+    /// `ALMotion.move` beside a non-blocking `angleInterpolation` (parsed by Python where present).
+    #[test]
+    fn a_stepping_base_is_exported_on_the_same_key_times() {
+        let frames = wave(20, 0.2);
+        // Forward (−z) and to the right (+x), then back.
+        let base: Vec<glam::DVec3> = (0..20).map(|i| glam::DVec3::new(0.01, 0.0, -0.02) * (10.0 - (i as f64 - 10.0).abs())).collect();
+        let m = naoqi_motion(&frames, &base).unwrap();
+        let b = m.base.as_ref().expect("the base moves");
+        assert_eq!(b.times.len(), m.time_lists[0].len() + 1);
+        assert_eq!(&b.times[1..], &m.time_lists[0][..]);
+        assert_eq!((b.x[0], b.y[0], *b.x.last().unwrap(), *b.y.last().unwrap()), (0.0, 0.0, 0.0, 0.0));
+        assert!((b.x[11] - 0.2).abs() < 1e-9 && (b.y[11] + 0.1).abs() < 1e-9, "frame 10: forward 0.2, right 0.1: {} {}", b.x[11], b.y[11]);
+        assert!(naoqi_motion(&frames, &[]).unwrap().base.is_none());
+        let script = python_script(&m, &["made by a test".into()]);
+        assert!(script.contains("motion.post.angleInterpolation(names, angleLists, timeLists, isAbsolute)"));
+        assert!(script.contains(&format!("baseX = {}", py_list(&b.x))));
+        let json = serde_json::to_value(&m).unwrap();
+        assert_eq!(json["base"]["times"].as_array().unwrap().len(), b.times.len());
+        if python_here() {
+            let dir = tempfile::tempdir().unwrap();
+            let path = dir.path().join("m.py");
+            std::fs::write(&path, &script).unwrap();
+            let (statements, _) = parse_script(&path);
+            let mut expected: Vec<&str> = EXPECTED_STATEMENTS[..7].to_vec();
+            expected.extend(["Assign baseTimes", "Assign baseX", "Assign baseY", "FunctionDef drive", "FunctionDef main", "If"]);
+            assert_eq!(statements, expected, "{script}");
+        }
     }
 }
 

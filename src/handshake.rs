@@ -43,6 +43,12 @@ pub struct SweepPoint {
     /// The robot's right hand at its key pose, same axes.
     pub robot_lateral_m: f64,
     pub robot_height_m: f64,
+    /// The user's tracked right hand at that frame, same axes (the target where it is not
+    /// tracked). The synthetic user does not put its hand exactly on the target: it offers it
+    /// where a human responder, who does not step, can comfortably take it (low targets end
+    /// higher), so this is what a robot meeting the hand has to follow.
+    pub user_lateral_m: f64,
+    pub user_height_m: f64,
     /// Distance between the robot's right hand and the user's tracked right hand at that frame
     /// (3D; the target where the hand is not tracked).
     pub gap_m: f64,
@@ -59,8 +65,12 @@ pub struct AxisFit {
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct SweepReport {
+    /// The robot's hand against the targets.
     pub lateral: AxisFit,
     pub vertical: AxisFit,
+    /// The robot's hand against the user's hand at the same moment (does it follow the hand?).
+    pub hand_lateral: AxisFit,
+    pub hand_vertical: AxisFit,
     pub gap_mean_m: f64,
     pub gap_max_m: f64,
     pub points: Vec<SweepPoint>,
@@ -164,7 +174,7 @@ fn hand_at(b: &Behaviour, at: Option<usize>) -> Option<(f64, f64, glam::DVec3, u
         Some(k) => k.min(b.len().checked_sub(1)?),
         None => key_pose(&b.positions).ok()?,
     };
-    let w = crate::robot::arm::right_hand(&b.angles[k]);
+    let w = b.right_hand(k);
     // Body frame (x right, y up, z back) → the world of the synthetic scene (robot faces +z).
     let world = glam::DVec3::new(-w.x, TORSO_HEIGHT_M + w.y, -w.z);
     Some((w.x, TORSO_HEIGHT_M + w.y, world, k))
@@ -181,16 +191,18 @@ pub fn report(targets: &[HandshakeTarget], users: &[SweepUser], behaviours: &[Be
         .filter_map(|((t, u), b)| {
             let (lateral, height, world, key_frame) = hand_at(b, handshake_frame(&u.hands, t))?;
             // The hands meet or not: the user's tracked hand then (the target where untracked).
-            let robot = crate::robot::arm::right_hand(&b.angles[key_frame]);
-            let gap_m = match u.hands.get(key_frame).copied().flatten() {
-                Some(h) => robot.distance(h.position),
-                None => world.distance(t.world()),
+            let robot = b.right_hand(key_frame);
+            let (gap_m, user_lateral_m, user_height_m) = match u.hands.get(key_frame).copied().flatten() {
+                Some(h) => (robot.distance(h.position), h.position.x, TORSO_HEIGHT_M + h.position.y),
+                None => (world.distance(t.world()), t.right_m, t.height_m),
             };
             Some(SweepPoint {
                 target_lateral_m: t.right_m,
                 target_height_m: t.height_m,
                 robot_lateral_m: lateral,
                 robot_height_m: height,
+                user_lateral_m,
+                user_height_m,
                 gap_m,
                 key_frame,
             })
@@ -199,10 +211,19 @@ pub fn report(targets: &[HandshakeTarget], users: &[SweepUser], behaviours: &[Be
     let col = |f: fn(&SweepPoint) -> f64| points.iter().map(f).collect::<Vec<f64>>();
     let lateral = fit(&col(|p| p.target_lateral_m), &col(|p| p.robot_lateral_m));
     let vertical = fit(&col(|p| p.target_height_m), &col(|p| p.robot_height_m));
+    let hand_lateral = fit(&col(|p| p.user_lateral_m), &col(|p| p.robot_lateral_m));
+    let hand_vertical = fit(&col(|p| p.user_height_m), &col(|p| p.robot_height_m));
     let gaps = col(|p| p.gap_m);
     let gap_mean_m = if gaps.is_empty() { f64::NAN } else { gaps.iter().sum::<f64>() / gaps.len() as f64 };
     let gap_max_m = gaps.iter().copied().fold(f64::NAN, f64::max);
-    SweepReport { lateral, vertical, gap_mean_m, gap_max_m, points }
+    SweepReport { lateral, vertical, hand_lateral, hand_vertical, gap_mean_m, gap_max_m, points }
+}
+
+/// The user's own hand at the moment of the handshake against the targets (lateral, vertical):
+/// how far the hand a robot has to meet follows the grid.
+pub fn user_hand_fit(report: &SweepReport) -> (AxisFit, AxisFit) {
+    let col = |f: fn(&SweepPoint) -> f64| report.points.iter().map(f).collect::<Vec<f64>>();
+    (fit(&col(|p| p.target_lateral_m), &col(|p| p.user_lateral_m)), fit(&col(|p| p.target_height_m), &col(|p| p.user_height_m)))
 }
 
 /// The sweep's three rows.
@@ -254,9 +275,11 @@ pub struct LiveHandshake {
     pub user: Vec<Option<UserSkeleton>>,
     /// What the robot did so far, one pose per step (unclamped, as generated).
     pub generated: Vec<crate::robot::PepperAngles>,
-    /// The commands with reach, one per generated pose (inside the limits), and their weights.
+    /// The commands with reach, one per generated pose (inside the limits), their weights and
+    /// where the base stood.
     pub reached: Vec<crate::robot::PepperAngles>,
     pub reach_weight: Vec<f64>,
+    pub reach_base: Vec<glam::DVec3>,
     stepper: generate::Stepper,
     reach: reach::Reach,
     series: crate::data::windows::Series,
@@ -299,6 +322,7 @@ impl LiveHandshake {
             generated: vec![first],
             reached: vec![command.angles],
             reach_weight: vec![command.weight],
+            reach_base: vec![command.base],
             stepper,
             reach,
             series,
@@ -345,6 +369,7 @@ impl LiveHandshake {
         self.generated.push(next);
         self.reached.push(command.angles);
         self.reach_weight.push(command.weight);
+        self.reach_base.push(command.base);
         true
     }
 
@@ -352,7 +377,9 @@ impl LiveHandshake {
     /// reach.
     pub fn behaviour(&self, with_reach: bool) -> Behaviour {
         if with_reach {
-            Behaviour::from_raw_angles(self.reached.iter().copied())
+            let mut b = Behaviour::from_raw_angles(self.reached.iter().copied());
+            b.set_base(self.reach_base.clone());
+            b
         } else {
             Behaviour::from_raw_angles(self.generated.iter().copied())
         }
@@ -362,11 +389,9 @@ impl LiveHandshake {
     /// hand (where the real robot's would be), both as the viewport places them (metres).
     pub fn hand_gap(&self, with_reach: bool) -> Vec<f64> {
         let b = self.behaviour(with_reach);
-        b.angles
-            .iter()
-            .enumerate()
-            .map(|(i, a)| {
-                let w = crate::robot::arm::right_hand(a).as_vec3();
+        (0..b.len())
+            .map(|i| {
+                let w = b.right_hand(i).as_vec3();
                 match self.user.get(i).copied().flatten().and_then(|s| crate::inspect::right_hand(&s)) {
                     Some(h) => h.distance(w) as f64,
                     None => f64::NAN,
@@ -383,11 +408,10 @@ impl LiveHandshake {
 
     /// The robot's right hand per generated frame: (to its right, height above the floor).
     pub fn robot_hand(&self, with_reach: bool) -> Vec<(f64, f64)> {
-        self.behaviour(with_reach)
-            .angles
-            .iter()
-            .map(|a| {
-                let w = crate::robot::arm::right_hand(a);
+        let b = self.behaviour(with_reach);
+        (0..b.len())
+            .map(|i| {
+                let w = b.right_hand(i);
                 (w.x, TORSO_HEIGHT_M + w.y)
             })
             .collect()

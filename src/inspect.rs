@@ -118,6 +118,7 @@ impl<'a> Shown<'a> {
             generated: self.generated.and_then(|g| g.angles.get(frame)),
             ground_truth_key: self.key_gt == Some(frame),
             generated_key: self.key_gen == Some(frame),
+            generated_base: self.generated.map(|g| g.base_at(frame).as_vec3()).unwrap_or_default(),
         }
     }
 

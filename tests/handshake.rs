@@ -34,9 +34,12 @@ fn a_tiny_sweep_is_deterministic_and_keeps_its_shape() {
     }
     assert_ne!(sweep(&["--grid", "2x2", "--seed", "2"]), a, "another seed, other users");
     // Three rows; the top level is the learned row.
+    for k in ["lateral", "vertical"] {
+        assert!(a["user_hand"][k]["slope"].is_f64(), "user_hand {k}");
+    }
     for row in ["recorded", "learned", "reach"] {
         let r = &a["rows"][row];
-        for k in ["lateral", "vertical"] {
+        for k in ["lateral", "vertical", "hand_lateral", "hand_vertical"] {
             assert!(r[k]["slope"].is_f64() && r[k]["r"].is_f64(), "{row} {k}");
         }
         assert!(r["gap_mean_m"].as_f64().unwrap() <= r["gap_max_m"].as_f64().unwrap() + 1e-12, "{row}");
@@ -53,25 +56,37 @@ fn bad_grids_are_refused() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("2 to 50"));
 }
 
-/// Reach brings the hands together on the bundled checkpoint: over the 5 × 5 grid the mean gap
-/// at the moment of the handshake falls to under half the learned model's, and the hand
-/// follows the target further on both axes (measured: docs/handshake.md).
+/// Reach brings the hands together on the bundled checkpoint (5 × 5 grid, docs/handshake.md):
+/// the mean gap at the moment of the handshake is at most 5 cm; every hand is met within 10 cm
+/// except where it is held higher than Pepper's gripper goes at all (its shoulder's height plus
+/// the arm's usable reach straight up); the robot's hand follows the user's hand with slope 0.9–1.1 and
+/// r ≥ 0.98 on both axes, and the targets so sideways (vertically the user's own hand follows
+/// the targets with a slope of only ≈ 0.8: see the ignored test below).
 #[test]
 fn reach_brings_the_bundled_handshake_to_the_hand() {
     let r = sweep(&["--grid", "5x5"]);
     let (learned, reach) = (&r["rows"]["learned"], &r["rows"]["reach"]);
     let f = |v: &serde_json::Value| v.as_f64().unwrap();
-    assert!(f(&reach["gap_mean_m"]) < 0.5 * f(&learned["gap_mean_m"]), "gap {} vs {}", reach["gap_mean_m"], learned["gap_mean_m"]);
-    for k in ["lateral", "vertical"] {
-        assert!(f(&reach[k]["slope"]) > f(&learned[k]["slope"]), "{k}: {} vs {}", reach[k]["slope"], learned[k]["slope"]);
+    assert!(f(&reach["gap_mean_m"]) <= 0.05, "gap {} (learned {})", reach["gap_mean_m"], learned["gap_mean_m"]);
+    let highest = behave::handshake::TORSO_HEIGHT_M
+        + behave::robot::arm::shoulder(0.0, behave::robot::kinematics::Side::Right).y
+        + behave::robot::arm::usable_reach_m();
+    for p in reach["points"].as_array().unwrap() {
+        assert!(f(&p["gap_m"]) <= 0.10 || f(&p["user_height_m"]) > highest, "{p} (Pepper's highest reach {highest:.3} m)");
     }
+    for k in ["hand_lateral", "hand_vertical"] {
+        assert!((0.9..=1.1).contains(&f(&reach[k]["slope"])) && f(&reach[k]["r"]) >= 0.98, "{k}: {}", reach[k]);
+    }
+    assert!((0.9..=1.1).contains(&f(&reach["lateral"]["slope"])) && f(&reach["lateral"]["r"]) >= 0.98, "{}", reach["lateral"]);
+    assert!(f(&reach["vertical"]["slope"]) > f(&learned["vertical"]["slope"]), "{} vs {}", reach["vertical"], learned["vertical"]);
 }
 
-/// The issue's bar for the bundled checkpoint (learned + reach: mean gap ≤ 5 cm, max ≤ 10 cm,
-/// slopes 0.9–1.1 and r ≥ 0.98; learned alone: r ≥ 0.9 on both axes). Not met
-/// (docs/handshake.md: part of the grid is out of the reach of Pepper's right arm even leaning
-/// in, and the learned vertical following is r ≈ 0.8). Run with
-/// `cargo test --test handshake -- --ignored`.
+/// The issue's bar for the bundled checkpoint, as written (learned + reach: mean gap ≤ 5 cm,
+/// max ≤ 10 cm, slopes against the targets 0.9–1.1 and r ≥ 0.98; learned alone: r ≥ 0.9 on
+/// both axes). Not met (docs/handshake.md): one corner's hand is higher than Pepper can reach,
+/// the synthetic user's own hand follows the targets vertically with slope ≈ 0.8 and r ≈ 0.97
+/// (a robot that meets it cannot do better), and the learned vertical following is r ≈ 0.8.
+/// Run with `cargo test --test handshake -- --ignored`.
 #[test]
 #[ignore]
 fn the_bundled_handshake_meets_the_users_hand() {

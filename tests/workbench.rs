@@ -191,9 +191,9 @@ fn annotate_from_the_timeline_list_jump_delete_undo() {
     assert!(std::fs::read_to_string(&file).unwrap().contains(&name));
 }
 
-/// Runs the live handshake toward a preset to its end; the robot's right wrist height at its
-/// key pose and the user's highest hand position.
-fn live_handshake(h: &mut Harness<'static, Workbench>, preset: &str) -> (f32, f32) {
+/// Runs the live handshake toward a preset to its end; the robot's right hand height and the
+/// user's at the moment of the handshake, and the user's highest hand position.
+fn live_handshake(h: &mut Harness<'static, Workbench>, preset: &str) -> (f32, f32, f32) {
     h.get_by_label(preset).click();
     h.run_steps(1);
     match h.query_by_label("Restart handshake") {
@@ -207,11 +207,12 @@ fn live_handshake(h: &mut Harness<'static, Workbench>, preset: &str) -> (f32, f3
     // The robot's hand (where the real robot's would be) at the moment of the handshake.
     let b = live.behaviour(w.state.handshake.reach);
     let k = live.handshake_frame().unwrap();
-    let robot = behave::robot::arm::right_hand(&b.angles[k]).y as f32;
+    let robot = b.right_hand(k).y as f32;
+    let user_then = live.user[k].as_ref().and_then(behave::inspect::right_hand).unwrap().y;
     // Where the user's hand went: its highest point (the handshake), not its end (arm down).
     let user = live.user.iter().flatten().filter_map(behave::inspect::right_hand).map(|p| p.y).fold(f32::MIN, f32::max);
     assert_eq!(w.state.current.as_ref().unwrap().name, "live handshake", "the viewport shows it");
-    (robot, user)
+    (robot, user_then, user)
 }
 
 #[test]
@@ -219,19 +220,23 @@ fn the_live_handshake_follows_a_preset_up_and_down() {
     let (mut h, _notes) = harness(Vec::new());
     h.get_by_label("Handshake").click();
     h.run_steps(1);
-    // With reach (the default): the robot's hand goes up by at least 80 % of the target's move.
+    // With reach (the default): the robot's hand goes up by at least 80 % of the user's hand's
+    // move at the moment of the handshake. (The synthetic user holds a low hand higher than its
+    // target, where a human responder who does not step could take it: for the 0.40 m between
+    // the Low and High targets its hand moves ≈ 0.3 m; docs/handshake.md.)
     assert!(h.state().state.handshake.reach, "reach is on by default");
-    let (robot_low, user_low) = live_handshake(&mut h, "Low");
-    let (robot_high, user_high) = live_handshake(&mut h, "High");
+    let (robot_low, then_low, user_low) = live_handshake(&mut h, "Low");
+    let (robot_high, then_high, user_high) = live_handshake(&mut h, "High");
     assert!(user_high > user_low + 0.2, "the user's hand goes where the preset says: {user_low} → {user_high}");
-    let target_move = (behave::handshake::preset("high").unwrap().height_m - behave::handshake::preset("low").unwrap().height_m) as f32;
-    assert!(robot_high - robot_low >= 0.8 * target_move, "with reach the robot's hand follows: {robot_low} → {robot_high} for a target move of {target_move}");
+    let hand_move = then_high - then_low;
+    assert!(hand_move > 0.2, "the user's hand at the handshake: {then_low} → {then_high}");
+    assert!(robot_high - robot_low >= 0.8 * hand_move, "with reach the robot's hand follows: {robot_low} → {robot_high} for a hand move of {hand_move}");
     // The learned poses alone (the box off) follow too, less far.
     h.get_by_label("Reach").click();
     h.run_steps(1);
     assert!(!h.state().state.handshake.reach);
-    let (learned_low, _) = live_handshake(&mut h, "Low");
-    let (learned_high, _) = live_handshake(&mut h, "High");
+    let (learned_low, ..) = live_handshake(&mut h, "Low");
+    let (learned_high, ..) = live_handshake(&mut h, "High");
     assert!(learned_high > learned_low + 0.01, "the learned hand follows: {learned_low} → {learned_high}");
     assert!(robot_high - robot_low > learned_high - learned_low, "reach follows further than the learned poses");
 }

@@ -55,6 +55,12 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
             r.lateral.slope, r.lateral.r, r.vertical.slope, r.vertical.r, r.gap_mean_m, r.gap_max_m
         )?;
     }
+    let (ul, uv) = handshake::user_hand_fit(&rows.learned);
+    writeln!(out, "{:<20} {:>14.3} {:>7.3} {:>15.3} {:>7.3}", "the user's hand", ul.slope, ul.r, uv.slope, uv.r)?;
+    writeln!(out, "against the user's hand (robot hand vs the user's hand at the same moment):")?;
+    for (name, r) in [("recorded responders", &rows.recorded), ("learned", &rows.learned), ("learned + reach", &rows.reach)] {
+        writeln!(out, "{name:<20} {:>14.3} {:>7.3} {:>15.3} {:>7.3}", r.hand_lateral.slope, r.hand_lateral.r, r.hand_vertical.slope, r.hand_vertical.r)?;
+    }
     if let Some(p) = &a.json {
         let json = serde_json::json!({
             "checkpoint": path.display().to_string(),
@@ -70,6 +76,7 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
             "points": rows.learned.points,
             "ground_truth": rows.recorded,
             "rows": rows,
+            "user_hand": { "lateral": ul, "vertical": uv },
         });
         crate::fsutil::write_atomically(p, |w| {
             serde_json::to_writer_pretty(&mut *w, &json).map_err(std::io::Error::other)?;

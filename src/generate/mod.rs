@@ -27,11 +27,16 @@ use crate::robot::{ANGLES, PepperAngles, PepperJoint};
 
 /// A robot behaviour at 10 Hz: the commanded angles (inside Pepper's limits), their FK joint
 /// positions (torso at the origin, metres), and per frame whether the source had to be clamped.
+/// A behaviour with [reach](reach) may also move the robot's base: then `base` says where it
+/// stands per frame, relative to where it started (floor plane, metres; the robot's frame: x
+/// right, z back). The positions and the metrics stay in the robot's own frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Behaviour {
     pub angles: Vec<PepperAngles>,
     pub positions: Vec<UpperBody>,
     pub outside_limits: Vec<bool>,
+    /// Empty when the base never moves (every learned behaviour); else one per frame.
+    pub base: Vec<glam::DVec3>,
 }
 
 impl Behaviour {
@@ -43,7 +48,23 @@ impl Behaviour {
             angles.push(a.clamped());
         }
         let positions = angles.iter().map(PepperAngles::forward_kinematics).collect();
-        Behaviour { angles, positions, outside_limits }
+        Behaviour { angles, positions, outside_limits, base: Vec::new() }
+    }
+
+    /// Sets where the base stands per frame (kept empty when it never leaves its start).
+    pub fn set_base(&mut self, base: Vec<glam::DVec3>) {
+        self.base = if base.iter().all(|b| *b == glam::DVec3::ZERO) { Vec::new() } else { base };
+    }
+
+    /// Where the base stands at frame `i`, relative to where it started.
+    pub fn base_at(&self, i: usize) -> glam::DVec3 {
+        self.base.get(i).copied().unwrap_or_default()
+    }
+
+    /// Where the real robot's right hand is at frame `i`, in the frame the robot started in
+    /// (URDF arm, base included).
+    pub fn right_hand(&self, i: usize) -> glam::DVec3 {
+        crate::robot::arm::right_hand(&self.angles[i]) + self.base_at(i)
     }
 
     /// The responder's behaviour of a sample (B_gt).
@@ -82,26 +103,34 @@ fn position_columns() -> Vec<String> {
 }
 
 impl Behaviour {
-    /// Per frame: time, the ten angles, whether the source was clamped, the nine FK positions.
+    /// Per frame: time, the ten angles, whether the source was clamped, the nine FK positions,
+    /// and where the base stands (`[x, z]`, only when it moves).
     pub fn frames_json(&self) -> serde_json::Value {
         let frames: Vec<serde_json::Value> = (0..self.len())
             .map(|i| {
-                serde_json::json!({
+                let mut frame = serde_json::json!({
                     "t": Behaviour::seconds(i),
                     "angles": self.angles[i].0,
                     "outside_limits": self.outside_limits[i],
                     "positions": self.positions[i].0.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(),
-                })
+                });
+                if !self.base.is_empty() {
+                    let b = self.base_at(i);
+                    frame["base"] = serde_json::json!([b.x, b.z]);
+                }
+                frame
             })
             .collect();
         serde_json::Value::Array(frames)
     }
 
     /// The behaviour as CSV: `t`, the ten angles (radians), `outside_limits` (0/1), then x, y, z
-    /// of the nine joints (metres, torso at the origin).
+    /// of the nine joints (metres, torso at the origin), and `base_x`, `base_z` when the base
+    /// moves.
     pub fn write_csv(&self, out: &mut dyn std::io::Write) -> std::io::Result<()> {
         let angle_names: Vec<&str> = PepperJoint::ALL.iter().map(|j| j.name()).collect();
-        writeln!(out, "t,{},outside_limits,{}", angle_names.join(","), position_columns().join(","))?;
+        let base_columns = if self.base.is_empty() { "" } else { ",base_x,base_z" };
+        writeln!(out, "t,{},outside_limits,{}{base_columns}", angle_names.join(","), position_columns().join(","))?;
         for i in 0..self.len() {
             write!(out, "{:.1}", Behaviour::seconds(i))?;
             for a in self.angles[i].0 {
@@ -110,6 +139,10 @@ impl Behaviour {
             write!(out, ",{}", u8::from(self.outside_limits[i]))?;
             for p in self.positions[i].0 {
                 write!(out, ",{:.6},{:.6},{:.6}", p.x, p.y, p.z)?;
+            }
+            if !self.base.is_empty() {
+                let b = self.base_at(i);
+                write!(out, ",{:.6},{:.6}", b.x, b.z)?;
             }
             writeln!(out)?;
         }
@@ -123,7 +156,7 @@ pub fn layout_json() -> serde_json::Value {
         "hz": MODEL_HZ,
         "angle_names": PepperJoint::ALL.iter().map(|j| j.name()).collect::<Vec<_>>(),
         "joint_names": PaperJoint::ALL.iter().map(|j| j.name()).collect::<Vec<_>>(),
-        "units": "angles in radians (NAOqi conventions, inside Pepper's limits); positions in metres relative to the torso, robot body frame (x right, y up, z backward)",
+        "units": "angles in radians (NAOqi conventions, inside Pepper's limits); positions in metres relative to the torso, robot body frame (x right, y up, z backward); base (where present): [x, z] in metres from where the robot started, same axes",
     })
 }
 

@@ -8,13 +8,18 @@
 //!    generated right arm is out in front while the left one is not (a hug, a blocked face and a
 //!    bow use both arms or none), and the user's hand is held out toward the robot, at a
 //!    handshake's height and within a step of it. It is 0 unless every part says so;
-//! 2. the inverse kinematics of the real arm ([`crate::robot::arm::reach_right`]) puts the
-//!    robot's hand at the user's (leaning in if the arm alone is short, at full extension toward
-//!    it when it is out of reach);
-//! 3. the command is the generated pose moved toward that solution by the weight, then
+//! 2. a hand beyond the arm's comfortable reach makes the robot *step*: its wheeled base
+//!    ([`crate::robot::base`]) moves, in the floor plane, the shortest way that brings the hand
+//!    within reach (at most half a metre, within the base's speed and acceleration), and goes
+//!    back where it started when the reach ends;
+//! 3. the inverse kinematics of the real arm ([`crate::robot::arm::reach_right`]) puts the
+//!    robot's hand at the user's from where the base is (leaning in if the arm alone is short, at
+//!    full extension toward it when it is still out of reach);
+//! 4. the command is the generated pose moved toward that solution by the weight, then
 //!    rate-limited to Pepper's joint velocities from the previous command (never a jump), inside
-//!    the joint limits. With a weight of 0 (and once the hand-back after a reach has caught up)
-//!    the command is exactly the generated pose: reach never alters a bow or a hug.
+//!    the joint limits. With a weight of 0 (and once the hand-back after a reach has caught up
+//!    and the base is back) the command is exactly the generated pose: reach never alters a bow
+//!    or a hug.
 //!
 //! The network's own loop is untouched: it keeps feeding back what it generated, so reach never
 //! puts the learned model out of its distribution; it only changes what the robot is told.
@@ -25,6 +30,7 @@ use crate::data::format::KinectJoint;
 use crate::generate::Behaviour;
 use crate::render::scene::{FLOOR_Y, UserSkeleton};
 use crate::robot::arm::{self, ArmPoints};
+use crate::robot::base::{self, Base};
 use crate::robot::kinematics::Side;
 use crate::robot::{ANGLES, PepperAngles, PepperJoint};
 
@@ -81,8 +87,17 @@ pub struct ReachCues {
 }
 
 impl ReachCues {
+    /// The weight to *start* a reach: every cue agrees.
     pub fn weight(&self) -> f64 {
-        self.right_arm_out * self.right_hand_low * (1.0 - self.both_arms) * self.user_offers * self.user_near
+        self.keep() * (1.0 - self.both_arms)
+    }
+
+    /// Whether a reach once started goes on: the one-armed cue is left out. A learned
+    /// handshake's left arm drifts out and back while its right one holds (the bundled model's
+    /// does by up to 0.2 of the reach), which would drop a reach in the middle of the hold; a
+    /// hug or a blocked face never starts one, so it never gets here.
+    pub fn keep(&self) -> f64 {
+        self.right_arm_out * self.right_hand_low * self.user_offers * self.user_near
     }
 }
 
@@ -93,7 +108,8 @@ pub fn arm_out(a: &PepperAngles, side: Side) -> f64 {
     arm::arm_points(0.0, &a.arm(side), side).hand.distance(rest) / arm::max_reach_m()
 }
 
-/// The cues of one step.
+/// The cues of one step (the weight of a step also depends on the steps before it:
+/// [`Reach::step`]).
 pub fn cues(generated: &PepperAngles, user: Option<&UserHand>) -> ReachCues {
     // A bow's or a stare's hands move at most 0.39 of the reach from rest; a handshake's right
     // hand 0.5–1.3 with the left one far behind it; a hug and a blocked face move both alike
@@ -123,7 +139,14 @@ pub struct ReachStep {
     /// What the robot is told (inside the limits, within the velocity limits of the last one).
     pub angles: PepperAngles,
     pub weight: f64,
+    /// Where the base stands after this step, relative to where it started (floor plane).
+    pub base: DVec3,
 }
+
+/// How far from the shoulder a hand counts as comfortably in reach (share of the arm's full
+/// reach): beyond it the base steps in, so that the elbow stays bent as in a human handshake
+/// and the arm has room to follow the hand.
+pub const COMFORT_SHARE: f64 = 0.85;
 
 /// The reach filter of one interaction: feed it each generated pose and the user's hand.
 #[derive(Clone, Debug, Default)]
@@ -131,7 +154,15 @@ pub struct Reach {
     last: Option<PepperAngles>,
     /// The last command differed from the generated pose (reach was on, or is handing back).
     engaged: bool,
+    base: Base,
+    /// The last step's weight.
+    weight: f64,
+    /// A reach has started and its cues still hold.
+    committed: bool,
 }
+
+/// Steps (10 Hz) from the start of a reach to its full weight.
+pub const COMMIT_STEPS: usize = 3;
 
 impl Reach {
     pub fn new() -> Reach {
@@ -142,7 +173,26 @@ impl Reach {
     /// is). The first command is the generated pose itself (the robot is where it is).
     pub fn step(&mut self, generated: &PepperAngles, user: Option<&UserHand>) -> ReachStep {
         let generated = generated.clamped();
-        let weight = cues(&generated, user).weight();
+        // A reach starts when every cue agrees (weight ≥ ½) and, once started, the robot commits:
+        // the weight rises to 1 within [`COMMIT_STEPS`] while the hand is still offered and the
+        // learned arm still out ([`ReachCues::keep`] ≥ ¼); when they end, the weight is the cues'
+        // again (the joints' velocity limits make the hand-back smooth).
+        let c = cues(&generated, user);
+        self.committed = if self.committed { c.keep() >= 0.25 } else { c.weight() >= 0.5 };
+        let weight = if self.committed { (self.weight + 1.0 / COMMIT_STEPS as f64).min(1.0).max(c.weight()) } else { c.weight() };
+        self.weight = weight;
+        // The base steps in while the reach is on and back home when it ends (it moves only
+        // after the first command: the robot starts where it is).
+        let step_in = match user {
+            Some(u) if weight > 0.0 => {
+                let shoulder = arm::shoulder(generated.get(PepperJoint::HipPitch), Side::Right);
+                base::step_toward(u.position, shoulder, arm::max_reach_m() * COMFORT_SHARE, arm::usable_reach_m()) * weight
+            }
+            _ => DVec3::ZERO,
+        };
+        if self.last.is_some() {
+            self.base.step(step_in, STEP_S);
+        }
         let mut wanted = generated;
         if weight > 0.0 {
             if let Some(u) = user {
@@ -150,7 +200,8 @@ impl Reach {
                 let from = self.last.unwrap_or(generated);
                 let mut start = generated;
                 start.set_arm(Side::Right, from.arm(Side::Right));
-                let sol = arm::reach_right(u.position, &start);
+                // The hand as seen from where the base now stands.
+                let sol = arm::reach_right(u.position - self.base.offset, &start);
                 let mut target = generated;
                 target.set(PepperJoint::HipPitch, sol.hip_pitch);
                 target.set_arm(Side::Right, sol.arm);
@@ -168,7 +219,7 @@ impl Reach {
         };
         self.engaged = angles != generated;
         self.last = Some(angles);
-        ReachStep { angles, weight }
+        ReachStep { angles, weight, base: self.base.offset }
     }
 }
 
@@ -187,19 +238,12 @@ pub fn rate_limited(last: &PepperAngles, wanted: &PepperAngles) -> PepperAngles 
 /// the weight of each frame.
 pub fn apply(behaviour: &Behaviour, user: &[Option<UserHand>]) -> (Behaviour, Vec<f64>) {
     let mut reach = Reach::new();
-    let (angles, weights): (Vec<PepperAngles>, Vec<f64>) = behaviour
-        .angles
-        .iter()
-        .enumerate()
-        .map(|(i, a)| {
-            let s = reach.step(a, user.get(i).copied().flatten().as_ref());
-            (s.angles, s.weight)
-        })
-        .unzip();
-    let mut out = Behaviour::from_raw_angles(angles);
+    let steps: Vec<ReachStep> = behaviour.angles.iter().enumerate().map(|(i, a)| reach.step(a, user.get(i).copied().flatten().as_ref())).collect();
+    let mut out = Behaviour::from_raw_angles(steps.iter().map(|s| s.angles));
+    out.set_base(steps.iter().map(|s| s.base).collect());
     // Whether the network's output had to be clamped stays what it was.
     out.outside_limits.clone_from(&behaviour.outside_limits);
-    (out, weights)
+    (out, steps.iter().map(|s| s.weight).collect())
 }
 
 /// The user's hand per frame of a user track.
@@ -240,17 +284,70 @@ mod tests {
 
     #[test]
     fn reach_meets_a_hand_in_reach_and_keeps_to_the_velocity_limits() {
-        let hand = DVec3::new(0.2, 0.35, -0.30);
-        let mut reach = Reach::new();
-        let mut sent = vec![reach.step(&PepperAngles::REST, Some(&offered(hand))).angles];
-        for _ in 0..30 {
-            let s = reach.step(&handshake_pose(), Some(&offered(hand)));
-            assert!(s.angles.in_limits());
-            sent.push(s.angles);
+        // In the arm's comfortable reach (the base stays), and beyond it (the base steps in).
+        for (hand, steps) in [(DVec3::new(0.2, 0.30, -0.18), false), (DVec3::new(0.2, 0.35, -0.30), true), (DVec3::new(0.35, 0.2, -0.55), true)] {
+            let mut reach = Reach::new();
+            let first = reach.step(&PepperAngles::REST, Some(&offered(hand)));
+            let (mut sent, mut base) = (vec![first.angles], vec![first.base]);
+            for _ in 0..30 {
+                let s = reach.step(&handshake_pose(), Some(&offered(hand)));
+                assert!(s.angles.in_limits());
+                sent.push(s.angles);
+                base.push(s.base);
+            }
+            assert!(velocity_use(&sent).iter().all(|&v| v <= 1.0 + 1e-9), "{:?}", velocity_use(&sent));
+            let (speed, accel) = base::speed_and_acceleration(&base, STEP_S);
+            assert!(speed <= base::MAX_SPEED_MPS + 1e-9 && accel <= base::MAX_ACCEL_MPS2 + 1e-9, "{speed} m/s, {accel} m/s²");
+            let at = *base.last().unwrap();
+            assert_eq!(at != DVec3::ZERO, steps, "{hand}: base at {at}");
+            let gap = (arm::right_hand(sent.last().unwrap()) + at).distance(hand);
+            assert!(gap < 0.01, "{hand}: gap {gap}");
         }
-        assert!(velocity_use(&sent).iter().all(|&v| v <= 1.0 + 1e-9), "{:?}", velocity_use(&sent));
-        let gap = arm::right_hand(sent.last().unwrap()).distance(hand);
-        assert!(gap < 0.01, "gap {gap}");
+    }
+
+    /// Once started, a reach goes on while the left arm drifts out (which alone would stop one
+    /// from starting), and ends when the user withdraws the hand.
+    #[test]
+    fn a_started_reach_commits_until_the_hand_is_withdrawn() {
+        let hand = DVec3::new(0.2, 0.30, -0.18);
+        // The left arm most of the way from rest to the right arm's mirror image.
+        let mut drifting = handshake_pose();
+        let mirror = ArmAnglesExt::mirror(&drifting.arm(Side::Right));
+        let rest = PepperAngles::REST.arm(Side::Left);
+        let l = |a: f64, b: f64| a + 0.82 * (b - a);
+        drifting.set_arm(Side::Left, crate::robot::kinematics::ArmAngles {
+            shoulder_pitch: l(rest.shoulder_pitch, mirror.shoulder_pitch),
+            shoulder_roll: l(rest.shoulder_roll, mirror.shoulder_roll),
+            elbow_yaw: l(rest.elbow_yaw, mirror.elbow_yaw),
+            elbow_roll: l(rest.elbow_roll, mirror.elbow_roll),
+        });
+        assert!(cues(&drifting, Some(&offered(hand))).weight() < 0.5, "{:?}", cues(&drifting, Some(&offered(hand))));
+        assert!(cues(&drifting, Some(&offered(hand))).keep() > 0.99);
+        let mut never = Reach::new();
+        never.step(&PepperAngles::REST, None);
+        assert!((0..10).all(|_| never.step(&drifting, Some(&offered(hand))).weight < 0.5), "does not start");
+        let mut reach = Reach::new();
+        reach.step(&PepperAngles::REST, None);
+        reach.step(&handshake_pose(), Some(&offered(hand)));
+        let w: Vec<f64> = (0..COMMIT_STEPS + 4).map(|_| reach.step(&drifting, Some(&offered(hand))).weight).collect();
+        assert!(w[COMMIT_STEPS..].iter().all(|&x| x == 1.0), "{w:?}");
+        assert_eq!(reach.step(&drifting, Some(&UserHand { position: hand, held_out_m: 0.0 })).weight, 0.0);
+    }
+
+    #[test]
+    fn the_base_goes_home_when_the_hand_is_withdrawn() {
+        let far = DVec3::new(0.35, 0.2, -0.55);
+        let mut reach = Reach::new();
+        reach.step(&PepperAngles::REST, Some(&offered(far)));
+        for _ in 0..20 {
+            reach.step(&handshake_pose(), Some(&offered(far)));
+        }
+        let mut last = reach.step(&handshake_pose(), Some(&offered(far)));
+        assert!(last.base.length() > 0.1, "{}", last.base);
+        for _ in 0..40 {
+            last = reach.step(&PepperAngles::REST, None);
+        }
+        assert_eq!((last.base, last.angles, last.weight), (DVec3::ZERO, PepperAngles::REST, 0.0));
     }
 
     #[test]

@@ -170,6 +170,9 @@ pub struct Moment<'a> {
     /// This frame is the key pose of B_gt / B_gen: drawn thick and dark.
     pub ground_truth_key: bool,
     pub generated_key: bool,
+    /// Where the generated robot's base stands, relative to where it started (a reach may step
+    /// toward the user's hand); zero for every learned behaviour.
+    pub generated_base: Vec3,
 }
 
 /// The scene of one moment.
@@ -201,7 +204,7 @@ pub fn moment_scene(m: &Moment<'_>, opts: &ViewOptions) -> Scene {
     if opts.show_generated {
         if let Some(a) = m.generated {
             let color = if m.generated_key { colors::GENERATED_KEY } else { colors::GENERATED };
-            draw_pepper(&mut scene, a, gen_at, color, 1.0, m.generated_key, opts.style);
+            draw_pepper(&mut scene, a, gen_at + m.generated_base, color, 1.0, m.generated_key, opts.style);
         }
     }
     scene
@@ -271,7 +274,7 @@ pub fn filmstrip_scene(frames: &[FilmFrame<'_>], opts: &ViewOptions) -> Scene {
         if opts.show_generated {
             if let Some(a) = m.generated {
                 let color = if m.generated_key { colors::GENERATED_KEY } else { colors::GENERATED };
-                draw_pepper(&mut scene, a, at, color, 1.0, m.generated_key, BodyStyle::Stick);
+                draw_pepper(&mut scene, a, at + m.generated_base, color, 1.0, m.generated_key, BodyStyle::Stick);
             }
         }
     }

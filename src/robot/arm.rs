@@ -88,6 +88,12 @@ pub fn max_reach_m() -> f64 {
     p.hand.distance(p.shoulder)
 }
 
+/// The farthest from the shoulder the inverse kinematics puts the gripper: a hair short of the
+/// straight arm ([`REACH_SHARE`] of [`max_reach_m`]); beyond it a target is out of reach.
+pub fn usable_reach_m() -> f64 {
+    max_reach_m() * REACH_SHARE
+}
+
 /// What the inverse kinematics found.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ReachSolution {
@@ -245,7 +251,7 @@ const SEEDS: [[f64; 4]; 8] = [
 /// [`MAX_EXTRA_LEAN`] more); one still out of reach gets the arm at full extension on the line
 /// from the shoulder toward it. Always inside Pepper's limits.
 pub fn reach_right(target: DVec3, from: &PepperAngles) -> ReachSolution {
-    let reach = max_reach_m() * REACH_SHARE;
+    let reach = usable_reach_m();
     let hip = lean_for(target, from.get(PepperJoint::HipPitch), reach).clamp(PepperJoint::HipPitch.limits().0, PepperJoint::HipPitch.limits().1);
     let s = shoulder(hip, Side::Right);
     let to = target - s;

@@ -3,9 +3,11 @@
 //!
 //! Kinematics — angles from a human skeleton and positions from angles, with the paper's link
 //! lengths — live in [`kinematics`]; the real robot's arms (URDF geometry, the right hand's
-//! inverse kinematics) in [`arm`].
+//! inverse kinematics) in [`arm`]; the wheeled base that steps toward a hand out of the arm's
+//! reach in [`base`].
 
 pub mod arm;
+pub mod base;
 pub mod kinematics;
 
 use std::fmt;

@@ -250,15 +250,19 @@ pub fn ground_truth(users: &[SweepUser], targets: &[HandshakeTarget]) -> SweepRe
 }
 
 /// The sweep's chart: each row's reached hand positions joined to their targets, lateral ×
-/// height.
+/// height, and where the user's own hand was at that moment.
 pub fn plot(path: &std::path::Path, rows: &SweepRows, title: &str) -> Result<(), String> {
-    let series: Vec<crate::plot::PairSeries> = [("recorded responders", &rows.recorded), ("learned", &rows.learned), ("learned + reach", &rows.reach)]
+    let mut series: Vec<crate::plot::PairSeries> = [("recorded responders", &rows.recorded), ("learned", &rows.learned), ("learned + reach", &rows.reach)]
         .into_iter()
         .map(|(name, r)| crate::plot::PairSeries {
-            name: name.into(),
+            name: format!("robot's right hand: {name}"),
             pairs: r.points.iter().map(|p| ((p.target_lateral_m, p.target_height_m), (p.robot_lateral_m, p.robot_height_m))).collect(),
         })
         .collect();
+    series.push(crate::plot::PairSeries {
+        name: "the user's right hand then".into(),
+        pairs: rows.learned.points.iter().map(|p| ((p.target_lateral_m, p.target_height_m), (p.user_lateral_m, p.user_height_m))).collect(),
+    });
     crate::plot::pair_chart(path, title, "to the robot's right (m)", "height above the floor (m)", &series, (900, 720))
 }
 

@@ -211,13 +211,15 @@ pub fn pair_chart(path: &Path, title: &str, x_label: &str, y_label: &str, series
                 .legend(|(x, y)| Circle::new((x + 10, y), 5, GREY.stroke_width(2)));
         }
         for (k, s) in series.iter().enumerate() {
-            let c = [PALETTE[5], PALETTE[0], PALETTE[2]][k % 3];
+            let c = [PALETTE[5], PALETTE[0], PALETTE[2], RGBColor(60, 60, 60)][k % 4];
+            // A fourth series (a reference, e.g. where the user's hand really was) is drawn small.
+            let r_px = if k == 3 { 3 } else { 5 };
             chart.draw_series(s.pairs.iter().map(|(t, r)| PathElement::new(vec![*t, *r], c.mix(0.35).stroke_width(1)))).map_err(draw_err)?;
             chart
-                .draw_series(s.pairs.iter().map(|(_, r)| Circle::new(*r, 5, c.filled())))
+                .draw_series(s.pairs.iter().map(|(_, r)| Circle::new(*r, r_px, c.filled())))
                 .map_err(draw_err)?
-                .label(format!("robot's right hand: {}", s.name))
-                .legend(move |(x, y)| Circle::new((x + 10, y), 5, c.filled()));
+                .label(s.name.clone())
+                .legend(move |(x, y)| Circle::new((x + 10, y), r_px, c.filled()));
         }
         chart
             .configure_series_labels()

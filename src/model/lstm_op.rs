@@ -17,7 +17,8 @@
 //! the `gemm` crate burn's CPU backend uses, the gates vectorised (branch-free exp compiled for
 //! AVX-512 / AVX2 + FMA, picked at run time). On Cube (wgpu, and the other cubecl runtimes,
 //! through burn's fusion) the trait's default bodies: burn's matmul for the products and its
-//! elementwise ops for the gates, which burn's fusion compiles into a few kernels per step.
+//! elementwise ops for the gates, written so that burn's fusion compiles all four gates of a
+//! step into one kernel (one activation pass over [B, 4H]; docs/model.md).
 
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
@@ -40,7 +41,7 @@ pub trait LstmOps: Backend {
     /// The last state [h_T, c_T] ([B, 2H]) of T steps from hc0 [B, 2H], given gx [T, B, 4H]
     /// and w [H, 4H].
     fn lstm_recurrence(gx: FloatTensor<Self>, hc0: FloatTensor<Self>, w: FloatTensor<Self>) -> FloatTensor<Self> {
-        Self::lstm_recurrence_taped(gx, hc0, w).0
+        composed::last_state::<Self>(gx, hc0, w)
     }
 
     /// [`LstmOps::lstm_recurrence`] with what its backward needs: (hc_T [B, 2H], the gates
@@ -222,25 +223,69 @@ mod composed {
         B::float_add_scalar(B::float_neg(x), 1.0f32.into())
     }
 
+    /// The four gates' activations of one step in one elementwise pass over [B, 4H]: σ on the
+    /// input, forget and output gates, tanh on the cell gate as 2σ(2x) − 1, by a per-column
+    /// scale (1, 1, 2, 1 per block) before σ and a scale and shift (2 and −1 on the cell block)
+    /// after it. Slicing the gates into blocks first would cut burn's fusion into one kernel
+    /// per block and one more to put them back together.
+    struct Activation<B: Backend> {
+        pre: FloatTensor<B>,
+        post: FloatTensor<B>,
+        shift: FloatTensor<B>,
+    }
+
+    impl<B: Backend> Activation<B> {
+        fn new(h: usize, device: &B::Device) -> Self {
+            let block = |i: f32, f: f32, g: f32, o: f32| {
+                let v: Vec<f32> = [i, f, g, o].iter().flat_map(|&x| std::iter::repeat_n(x, h)).collect();
+                B::float_from_data(burn::tensor::TensorData::new(v, [1, 4 * h]), device)
+            };
+            Activation { pre: block(1.0, 1.0, 2.0, 1.0), post: block(1.0, 1.0, 2.0, 1.0), shift: block(0.0, 0.0, -1.0, 0.0) }
+        }
+
+        fn apply(&self, gates: FloatTensor<B>) -> FloatTensor<B> {
+            let s = B::sigmoid(B::float_mul(gates, self.pre.clone()));
+            B::float_add(B::float_mul(s, self.post.clone()), self.shift.clone())
+        }
+    }
+
+    /// One step: (activations [B, 4H], h, c).
+    fn cell<B: Backend>(act: &Activation<B>, gx: FloatTensor<B>, hs: FloatTensor<B>, c: FloatTensor<B>, w: FloatTensor<B>, h: usize) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
+        let a = act.apply(B::float_add(gx, B::float_matmul(hs, w)));
+        let (i, f, g, o) = (cols::<B>(a.clone(), 0, h), cols::<B>(a.clone(), h, 2 * h), cols::<B>(a.clone(), 2 * h, 3 * h), cols::<B>(a.clone(), 3 * h, 4 * h));
+        let c = B::float_add(B::float_mul(f, c), B::float_mul(i, g));
+        let hs = B::float_mul(o, B::float_tanh(c.clone()));
+        (a, hs, c)
+    }
+
     pub fn forward<B: Backend>(gx: FloatTensor<B>, hc0: FloatTensor<B>, w: FloatTensor<B>) -> super::Taped<B> {
         let [t, _, g4] = gx.shape().dims::<3>();
         let h = g4 / 4;
+        let act = Activation::<B>::new(h, &gx.device());
         let mut hs = cols::<B>(hc0.clone(), 0, h);
         let mut c = cols::<B>(hc0, h, 2 * h);
         let (mut acts, mut h_prev, mut cs) = (Vec::with_capacity(t), Vec::with_capacity(t), vec![c.clone()]);
         for s in 0..t {
-            let gates = B::float_add(step::<B>(gx.clone(), s), B::float_matmul(hs.clone(), w.clone()));
-            let i_f = B::sigmoid(cols::<B>(gates.clone(), 0, 2 * h));
-            let g = B::float_tanh(cols::<B>(gates.clone(), 2 * h, 3 * h));
-            let o = B::sigmoid(cols::<B>(gates, 3 * h, 4 * h));
-            let (i, f) = (cols::<B>(i_f.clone(), 0, h), cols::<B>(i_f.clone(), h, 2 * h));
-            c = B::float_add(B::float_mul(f, c), B::float_mul(i, g.clone()));
+            let (a, next_h, next_c) = cell::<B>(&act, step::<B>(gx.clone(), s), hs.clone(), c, w.clone(), h);
             h_prev.push(hs);
-            hs = B::float_mul(o.clone(), B::float_tanh(c.clone()));
-            acts.push(B::float_cat(vec![i_f, g, o], 1));
+            acts.push(a);
+            (hs, c) = (next_h, next_c);
             cs.push(c.clone());
         }
         (B::float_cat(vec![hs, c], 1), stack::<B>(acts), stack::<B>(h_prev), stack::<B>(cs))
+    }
+
+    /// The last state alone (inference: nothing kept for a backward).
+    pub fn last_state<B: Backend>(gx: FloatTensor<B>, hc0: FloatTensor<B>, w: FloatTensor<B>) -> FloatTensor<B> {
+        let [t, _, g4] = gx.shape().dims::<3>();
+        let h = g4 / 4;
+        let act = Activation::<B>::new(h, &gx.device());
+        let mut hs = cols::<B>(hc0.clone(), 0, h);
+        let mut c = cols::<B>(hc0, h, 2 * h);
+        for s in 0..t {
+            (_, hs, c) = cell::<B>(&act, step::<B>(gx.clone(), s), hs, c, w.clone(), h);
+        }
+        B::float_cat(vec![hs, c], 1)
     }
 
     pub fn backward<B: Backend>(

@@ -10,8 +10,8 @@
 //!    handshake's height and within a step of it. It is 0 unless every part says so;
 //! 2. a hand beyond the arm's comfortable reach makes the robot *step*: its wheeled base
 //!    ([`crate::robot::base`]) moves, in the floor plane, the shortest way that brings the hand
-//!    within reach (at most half a metre, within the base's speed and acceleration), and goes
-//!    back where it started when the reach ends;
+//!    within reach (at most half a metre, never nearer than 0.6 m to the user's body, within the
+//!    base's speed and acceleration), and goes back where it started when the reach ends;
 //! 3. the inverse kinematics of the real arm ([`crate::robot::arm::reach_right`]) puts the
 //!    robot's hand at the user's from where the base is (leaning in if the arm alone is short, at
 //!    full extension toward it when it is still out of reach);
@@ -44,6 +44,9 @@ pub struct UserHand {
     pub position: DVec3,
     /// Hand ahead of the user's spine toward the robot (metres).
     pub held_out_m: f64,
+    /// The user's spine (mid, or base where that is not tracked): the body a step of the
+    /// robot's base keeps clear of.
+    pub spine: DVec3,
 }
 
 impl UserHand {
@@ -56,7 +59,7 @@ impl UserHand {
         let spine = spine.as_dvec3();
         // Toward the robot (the origin), in the floor plane.
         let toward = DVec3::new(-spine.x, 0.0, -spine.z).normalize_or_zero();
-        Some(UserHand { position, held_out_m: (position - spine).dot(toward) })
+        Some(UserHand { position, held_out_m: (position - spine).dot(toward), spine })
     }
 
     /// Height above the floor (metres).
@@ -186,7 +189,8 @@ impl Reach {
         let step_in = match user {
             Some(u) if weight > 0.0 => {
                 let shoulder = arm::shoulder(generated.get(PepperJoint::HipPitch), Side::Right);
-                base::step_toward(u.position, shoulder, arm::max_reach_m() * COMFORT_SHARE, arm::usable_reach_m()) * weight
+                let step = base::step_toward(u.position, shoulder, arm::max_reach_m() * COMFORT_SHARE, arm::usable_reach_m());
+                base::keep_clear(step, u.spine) * weight
             }
             _ => DVec3::ZERO,
         };
@@ -268,8 +272,9 @@ pub fn velocity_use(angles: &[PepperAngles]) -> [f64; ANGLES] {
 mod tests {
     use super::*;
 
+    /// A hand held out 0.45 m ahead of a user standing 1.2 m in front of the robot.
     fn offered(at: DVec3) -> UserHand {
-        UserHand { position: at, held_out_m: 0.45 }
+        UserHand { position: at, held_out_m: 0.45, spine: DVec3::new(at.x, 0.3, -1.2) }
     }
 
     /// A generated handshake: right forearm forward, left arm down.
@@ -331,7 +336,24 @@ mod tests {
         reach.step(&handshake_pose(), Some(&offered(hand)));
         let w: Vec<f64> = (0..COMMIT_STEPS + 4).map(|_| reach.step(&drifting, Some(&offered(hand))).weight).collect();
         assert!(w[COMMIT_STEPS..].iter().all(|&x| x == 1.0), "{w:?}");
-        assert_eq!(reach.step(&drifting, Some(&UserHand { position: hand, held_out_m: 0.0 })).weight, 0.0);
+        assert_eq!(reach.step(&drifting, Some(&UserHand { held_out_m: 0.0, ..offered(hand) })).weight, 0.0);
+    }
+
+    /// A user standing close with the hand far out to the side: the base steps toward it but
+    /// stops 0.6 m from the user's body, on every step.
+    #[test]
+    fn the_base_keeps_clear_of_a_user_standing_close() {
+        let hand = DVec3::new(0.55, 0.25, -0.45);
+        let user = UserHand { spine: DVec3::new(0.45, 0.3, -0.78), ..offered(hand) };
+        let mut reach = Reach::new();
+        reach.step(&PepperAngles::REST, None);
+        let mut nearest = f64::INFINITY;
+        for _ in 0..40 {
+            let s = reach.step(&handshake_pose(), Some(&user));
+            nearest = nearest.min(DVec3::new(user.spine.x - s.base.x, 0.0, user.spine.z - s.base.z).length());
+        }
+        assert!(nearest >= base::MIN_CLEARANCE_M - 1e-9, "{nearest}");
+        assert!(nearest < base::MIN_CLEARANCE_M + 0.01, "the clearance, not the hand, stopped it: {nearest}");
     }
 
     #[test]
@@ -356,7 +378,7 @@ mod tests {
         let hand = DVec3::new(0.2, 0.35, -0.35);
         assert!(cues(&pose, Some(&offered(hand))).weight() > 0.99);
         assert_eq!(cues(&pose, None).weight(), 0.0);
-        assert_eq!(cues(&pose, Some(&UserHand { position: hand, held_out_m: 0.05 })).weight(), 0.0);
+        assert_eq!(cues(&pose, Some(&UserHand { held_out_m: 0.05, ..offered(hand) })).weight(), 0.0);
         let mut hug = pose;
         hug.set_arm(Side::Left, ArmAnglesExt::mirror(&pose.arm(Side::Right)));
         assert_eq!(cues(&hug, Some(&offered(hand))).weight(), 0.0);

@@ -44,6 +44,31 @@ pub fn step_toward(target: DVec3, shoulder: DVec3, comfort: f64, full: f64) -> D
     if step.length() > MAX_TRAVEL_M { step.normalize() * MAX_TRAVEL_M } else { step }
 }
 
+/// How close the base's centre may come to the user's body (floor plane, metres): Pepper's
+/// base reaches about 0.25 m from its centre, a person's trunk about 0.15 m from the spine, and
+/// 0.2 m are left between them.
+pub const MIN_CLEARANCE_M: f64 = 0.6;
+
+/// `step` shortened (along itself) so that the base, once there, keeps [`MIN_CLEARANCE_M`] from
+/// `body` (the user's spine, in the frame the robot started in). A base already closer than
+/// that does not step at all.
+pub fn keep_clear(step: DVec3, body: DVec3) -> DVec3 {
+    let body = flat(body);
+    let clear = |k: f64| body.distance(step * k) >= MIN_CLEARANCE_M;
+    if clear(1.0) {
+        return step;
+    }
+    if !clear(0.0) {
+        return DVec3::ZERO;
+    }
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..40 {
+        let mid = 0.5 * (lo + hi);
+        if clear(mid) { lo = mid } else { hi = mid }
+    }
+    step * lo
+}
+
 /// Where the base is and how fast it moves (floor plane; y is always 0).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Base {
@@ -132,6 +157,21 @@ mod tests {
         assert!(b.normalize().dot(flat(t - s).normalize()) > 1.0 - 1e-12, "toward the target");
         // Never farther than a step.
         assert!((step_toward(s + DVec3::new(0.0, 0.0, -3.0), s, 0.32, 0.35).length() - MAX_TRAVEL_M).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_step_keeps_clear_of_the_users_body() {
+        let body = DVec3::new(0.1, 0.4, -1.0);
+        // Short of it: unchanged.
+        let short = DVec3::new(0.0, 0.0, -0.3);
+        assert_eq!(keep_clear(short, body), short);
+        // Too far: cut to the clearance, along the same line.
+        let long = DVec3::new(0.05, 0.0, -0.6);
+        let cut = keep_clear(long, body);
+        assert!((flat(body).distance(cut) - MIN_CLEARANCE_M).abs() < 1e-6, "{cut}");
+        assert!(cut.normalize().dot(long.normalize()) > 1.0 - 1e-12 && cut.length() < long.length());
+        // Already too close: no step.
+        assert_eq!(keep_clear(long, DVec3::new(0.0, 0.0, -0.5)), DVec3::ZERO);
     }
 
     #[test]

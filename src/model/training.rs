@@ -66,6 +66,12 @@ pub struct TrainConfig {
     /// encoding's units (paper: 0). In operation the seed is the pose generated a step before,
     /// never exactly the ground truth; noise teaches the first step not to trust it blindly.
     pub seed_noise: f64,
+    /// Where the seed noise ends, as a fraction of [`TrainConfig::seed_noise`]: it follows the
+    /// learning rates' half cosine from 1 to this over the run (paper and presets: 1, constant).
+    /// Noise on the seed makes the closed loop stable but also teaches the decoder to distrust
+    /// the seed — where a motion such as a bow is carried (docs/results.md); a noise that fades
+    /// keeps the first and gives back the second.
+    pub seed_noise_to: f64,
     /// Standard deviation of one Gaussian offset per window added alike to its seed R_t, its
     /// targets R̄_t and its real future R̄_{t+l}, in the same units (paper: 0). Each performer
     /// has a rest pose of their own that only the seed tells; without this the best guess of
@@ -141,6 +147,7 @@ impl TrainConfig {
             clip_norm: 1.0,
             teacher_forcing: 0.5,
             seed_noise: 0.0,
+            seed_noise_to: 1.0,
             offset_noise: 0.0,
             seed_lag: 0,
             rollout_seeds: 0.0,
@@ -180,6 +187,7 @@ impl TrainConfig {
         positive("lr_generator", self.lr_generator)?;
         positive("lr_discriminator", self.lr_discriminator)?;
         finite_in("lr_decay_to", self.lr_decay_to, f64::MIN_POSITIVE, 1.0, "in (0, 1] (a fraction of the starting rate)")?;
+        finite_in("seed_noise_to", self.seed_noise_to, 0.0, 1.0, "in [0, 1] (a fraction of seed_noise)")?;
         finite_in("adam_beta1", self.adam_beta1 as f64, 0.0, 1.0 - f64::EPSILON, "in [0, 1)")?;
         finite_in("adam_beta2", self.adam_beta2 as f64, 0.0, 1.0 - f64::EPSILON, "in [0, 1)")?;
         positive("adam_epsilon", self.adam_epsilon as f64)?;
@@ -207,8 +215,12 @@ impl TrainConfig {
 
     /// The factor on both learning rates at `position` (0 = the run's start, 1 = its end).
     pub fn lr_factor(&self, position: f64) -> f64 {
-        let p = position.clamp(0.0, 1.0);
-        self.lr_decay_to + (1.0 - self.lr_decay_to) * 0.5 * (1.0 + (std::f64::consts::PI * p).cos())
+        half_cosine(position, self.lr_decay_to)
+    }
+
+    /// The seed noise's standard deviation at `position`.
+    pub fn seed_noise_at(&self, position: f64) -> f64 {
+        self.seed_noise * half_cosine(position, self.seed_noise_to)
     }
 
     pub fn preset(p: Preset) -> TrainConfig {
@@ -222,6 +234,13 @@ impl TrainConfig {
     fn adam(&self) -> ModuleOptimizer {
         AdamConfig::new().with_beta_1(self.adam_beta1).with_beta_2(self.adam_beta2).with_epsilon(self.adam_epsilon).init()
     }
+}
+
+/// From 1 at the run's start to `to` at its end along a half cosine (exactly 1 throughout when
+/// `to` is 1).
+fn half_cosine(position: f64, to: f64) -> f64 {
+    let p = position.clamp(0.0, 1.0);
+    to + (1.0 - to) * 0.5 * (1.0 + (std::f64::consts::PI * p).cos())
 }
 
 /// Losses of one iteration (or their mean over an epoch).
@@ -627,7 +646,7 @@ impl Trainer {
                 Tensor::<2>::from_data(burn::tensor::TensorData::new(v, [b, r]), &device)
             })
         };
-        if let Some(noise) = draw(self.config.seed_noise) {
+        if let Some(noise) = draw(self.config.seed_noise_at(self.position)) {
             batch.seed = batch.seed + noise;
         }
         if let Some(offset) = draw(self.config.offset_noise) {
@@ -963,6 +982,7 @@ mod tests {
             (TrainConfig { seed_noise: -1.0, ..q.clone() }, "seed_noise = -1"),
             (TrainConfig { clip_norm: 0.0, ..q.clone() }, "clip_norm = 0"),
             (TrainConfig { lr_decay_to: 0.0, ..q.clone() }, "lr_decay_to = 0"),
+            (TrainConfig { seed_noise_to: 1.5, ..q.clone() }, "seed_noise_to = 1.5: must be in [0, 1]"),
             (TrainConfig { mse_weight: 0.0, adversarial_weight: 0.0, ..q.clone() }, "would learn nothing"),
             (TrainConfig { seed_lag: 15, ..q.clone() }, "seed_lag = 15"),
         ] {
@@ -990,7 +1010,12 @@ mod tests {
         }
         // A header written before the schedule existed reads as constant.
         let old: TrainConfig = toml::from_str("epochs = 3").unwrap();
-        assert_eq!(old.lr_decay_to, 1.0);
+        assert_eq!((old.lr_decay_to, old.seed_noise_to), (1.0, 1.0));
+        // The seed noise: constant by default (exactly), fading along the same cosine when asked.
+        assert!([0.0, 0.4, 1.0].iter().all(|&x| q.seed_noise_at(x) == q.seed_noise));
+        let fading = TrainConfig { seed_noise_to: 0.0, ..q.clone() };
+        assert_eq!((fading.seed_noise_at(0.0), fading.seed_noise_at(1.0)), (0.1, 0.0));
+        assert!((fading.seed_noise_at(0.5) - 0.05).abs() < 1e-12);
     }
 
     #[test]

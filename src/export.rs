@@ -149,9 +149,10 @@ pub fn naoqi_motion(frames: &[PepperAngles], base: &[glam::DVec3]) -> Result<Nao
     })
 }
 
-/// Six decimals: what the files carry (µrad and µs), so script and JSON agree exactly.
+/// Six decimals: what the files carry (µrad and µs), so script and JSON agree exactly (and no
+/// `-0.000000`: adding +0 turns −0 into +0).
 fn round6(v: f64) -> f64 {
-    (v * 1e6).round() / 1e6
+    (v * 1e6).round() / 1e6 + 0.0
 }
 
 fn py_list(v: &[f64]) -> String {

@@ -163,11 +163,14 @@ fn plots(ui: &mut egui::Ui, live: &LiveHandshake) {
     let learned = egui::Color32::from_rgb(245, 120, 30);
     let reached = egui::Color32::from_rgb(40, 190, 120);
     ui.horizontal(|ui| {
-        Plot::new("hand gap").width(w).height(h).legend(Legend::default()).include_y(0.0).x_axis_label("s").y_axis_label("distance between the hands (m)").show(ui, |p| {
-            for (name, with_reach, color) in [("learned", false, learned), ("learned + reach", true, reached)] {
+        Plot::new("hand gap").width(w).height(h).legend(Legend::default()).include_y(0.0).x_axis_label("s").y_axis_label("distance (m)").show(ui, |p| {
+            for (name, with_reach, color) in [("between the hands, learned", false, learned), ("between the hands, + reach", true, reached)] {
                 let pts: PlotPoints = live.hand_gap(with_reach).iter().enumerate().filter(|(_, v)| v.is_finite()).map(|(i, v)| [i as f64 / 10.0, *v]).collect();
                 p.line(Line::new(name, pts).color(color));
             }
+            // How far reach has stepped the base toward the user's hand (0 when the arm suffices).
+            let step: PlotPoints = live.reach_base.iter().enumerate().map(|(i, b)| [i as f64 / 10.0, b.length()]).collect();
+            p.line(Line::new("the base's step (reach)", step).color(egui::Color32::from_gray(150)).style(egui_plot::LineStyle::dashed_loose()));
         });
         // Frame the targets as well as both paths (with a margin for the markers).
         let targets: Vec<[f64; 2]> = live.target_changes.iter().map(|(_, t)| [t.right_m, t.height_m]).collect();

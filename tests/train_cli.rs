@@ -25,6 +25,8 @@ fn a_run_writes_its_log_and_checkpoints_resumes_and_survives_divergence() {
     let line: serde_json::Value = serde_json::from_str(log.lines().next().unwrap()).unwrap();
     assert_eq!(line["epoch"], 1);
     assert!(line["validation_mse"].as_f64().unwrap().is_finite());
+    let d_right = line["discriminator_accuracy"].as_f64().expect("D's accuracy is logged");
+    assert!((0.0..=1.0).contains(&d_right), "{d_right}");
     let best = checkpoint::read_header(&out.join("best.ckpt")).unwrap();
     assert_eq!(best.epoch, 1);
     assert_eq!(best.data.train_windows, 7843, "trained on the embedded set's training split");

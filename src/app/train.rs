@@ -153,7 +153,8 @@ impl TrainingRun {
                 None
             }
             TrainMsg::Progress(Progress::Epoch(r)) => {
-                self.status = format!("epoch {} done in {:.1} s (val mse {:.5})", r.epoch, r.seconds, r.validation_mse);
+                let d = r.discriminator_accuracy.map(|a| format!(", D right {:.0} %: 50 % is chance", 100.0 * a)).unwrap_or_default();
+                self.status = format!("epoch {} done in {:.1} s (val mse {:.5}{d})", r.epoch, r.seconds, r.validation_mse);
                 self.epochs_done.push(r);
                 None
             }

@@ -254,6 +254,10 @@ pub struct Losses {
     pub mse: f64,
     /// The adversarial BCE term of L_G (before weighting).
     pub adversarial: f64,
+    /// Share of the batch's real and generated futures that D tells apart (logit > 0 for the
+    /// ground truth, < 0 for the generated), before its update; 0 without a discriminator.
+    /// 0.5 is chance: a D that stays there gives G no signal.
+    pub discriminator_accuracy: f64,
 }
 
 impl Losses {
@@ -332,15 +336,21 @@ pub fn clip_global_norm<M: Module>(module: &M, mut grads: GradientsParams, max_n
 }
 
 /// L_D on ground-truth windows (label 1) and generated ones (label 0, already detached from
-/// G), both [B, n, R], passed through D as one batch of 2B; and its value.
-fn discriminator_loss(d: &Discriminator, real: Tensor<3>, fake: Tensor<3>, weight: f64) -> (Tensor<1>, f64) {
+/// G), both [B, n, R], passed through D as one batch of 2B; its value, and the share of the 2B
+/// windows D classifies right.
+fn discriminator_loss(d: &Discriminator, real: Tensor<3>, fake: Tensor<3>, weight: f64) -> (Tensor<1>, f64, f64) {
     let [b, _, _] = real.dims();
     let logits = d.forward(Tensor::cat(vec![real, fake], 0));
+    let right = {
+        let v: Vec<f32> = logits.clone().detach().into_data().iter::<f32>().collect();
+        let (real, fake) = v.split_at(b.min(v.len()));
+        (real.iter().filter(|&&x| x > 0.0).count() + fake.iter().filter(|&&x| x < 0.0).count()) as f64 / v.len().max(1) as f64
+    };
     let real = bce_with_logits(logits.clone().slice([0..b, 0..1]), true);
     let fake = bce_with_logits(logits.slice([b..2 * b, 0..1]), false);
     let loss = (real + fake).mul_scalar(weight);
     let value = loss.clone().into_scalar::<f32>() as f64;
-    (loss, value)
+    (loss, value, right)
 }
 
 /// How many threads a batch is cut into on `device` (see the module's notes).
@@ -371,8 +381,8 @@ struct Rollout {
     first: Tensor<3>,
     future: Tensor<3>,
     target: Tensor<3>,
-    /// D's gradient on this shard and L_D's value (with a D).
-    d_part: Option<(GradientsParams, f64)>,
+    /// D's gradient on this shard, L_D's value and D's accuracy (with a D).
+    d_part: Option<(GradientsParams, f64, f64)>,
 }
 
 /// A copy of `module` whose parameters are new autodiff leaves (same values, same ids): its
@@ -433,7 +443,7 @@ fn on_threads<T: Send, R: Send>(items: impl Iterator<Item = T>, f: impl Fn(T) ->
 /// One update of D (see [`discriminator_loss`]); returns the updated D and L_D before it.
 #[cfg(test)]
 fn discriminator_step(d: Discriminator, opt: &mut ModuleOptimizer, real: Tensor<3>, fake: Tensor<3>, c: &TrainConfig) -> (Discriminator, f64) {
-    let (loss, value) = discriminator_loss(&d, real, fake, c.discriminator_weight);
+    let (loss, value, _) = discriminator_loss(&d, real, fake, c.discriminator_weight);
     let grads = GradientsParams::from_grads(loss.backward(), &d);
     let (grads, _) = clip_global_norm(&d, grads, c.clip_norm);
     (opt.step(c.lr_discriminator, d, grads), value)
@@ -575,8 +585,8 @@ impl Trainer {
         let rollouts: Vec<Rollout> = on_threads(parts.into_iter().map(|(_, b)| (b, leaf_copy(&self.generator), self.discriminator.as_ref().map(leaf_copy))), |(b, g, d)| {
             let (first, future) = g.rollout(&model, b.users, b.seed, &b.target, &force);
             let d_part = d.map(|d| {
-                let (loss, value) = discriminator_loss(&d, b.future, future.clone().detach(), c.discriminator_weight);
-                (GradientsParams::from_grads(loss.backward(), &d), value)
+                let (loss, value, right) = discriminator_loss(&d, b.future, future.clone().detach(), c.discriminator_weight);
+                (GradientsParams::from_grads(loss.backward(), &d), value, right)
             });
             Rollout { generator: g, first, future, target: b.target, d_part }
         });
@@ -584,8 +594,9 @@ impl Trainer {
         if let (Some(d), Some(opt_d)) = (self.discriminator.clone(), self.opt_d.as_mut()) {
             let mut shards = Vec::new();
             for (r, w) in rollouts.iter_mut().zip(&weights) {
-                let (grads, value) = r.d_part.take().expect("a D part per shard");
+                let (grads, value, right) = r.d_part.take().expect("a D part per shard");
                 losses.discriminator += w * value;
+                losses.discriminator_accuracy += w * right;
                 shards.push((grads, *w));
             }
             let grads = merge_grads(&d, shards);
@@ -748,6 +759,9 @@ pub struct EpochRecord {
     pub loss_discriminator: f64,
     pub mse: f64,
     pub adversarial: f64,
+    /// Mean share of real and generated futures D told apart (0.5: chance), with a D.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub discriminator_accuracy: Option<f64>,
     /// Closed-loop MSE on the test windows (network units).
     pub validation_mse: f64,
     /// S1, S2, S3 of closed-loop generation on the test samples (overall rows), when measured.
@@ -764,10 +778,11 @@ impl EpochRecord {
     /// The epoch as `behave train` and the sweep tasks print it.
     pub fn line(&self) -> String {
         format!(
-            "epoch {:>3}: L_G {:.4}  L_D {:.4}  mse {:.5}  val mse {:.5}{}{}  {:.1} s",
+            "epoch {:>3}: L_G {:.4}  L_D {:.4}{}  mse {:.5}  val mse {:.5}{}{}  {:.1} s",
             self.epoch,
             self.loss_generator,
             self.loss_discriminator,
+            self.discriminator_accuracy.map(|a| format!(" (D right {:.0} %)", 100.0 * a)).unwrap_or_default(),
             self.mse,
             self.validation_mse,
             self.validation_s.map(|s| format!("  S1 {:.3} S2 {:.3} S3 {:.3}", s[0], s[1], s[2])).unwrap_or_default(),
@@ -834,6 +849,7 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
             sum.discriminator += losses.discriminator;
             sum.mse += losses.mse;
             sum.adversarial += losses.adversarial;
+            sum.discriminator_accuracy += losses.discriminator_accuracy;
             windows += idx.len();
             progress(Progress::Batch { epoch: trainer.epoch + 1, batch: i + 1, batches: batches.len(), losses });
             if run.stop.load(Ordering::SeqCst) {
@@ -860,6 +876,7 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
             loss_discriminator: sum.discriminator / k,
             mse: sum.mse / k,
             adversarial: sum.adversarial / k,
+            discriminator_accuracy: trainer.discriminator.is_some().then_some(sum.discriminator_accuracy / k),
             validation_mse,
             validation_s,
             best: improved,
@@ -1050,6 +1067,14 @@ mod tests {
         let first = first.unwrap();
         assert!((first - 0.693).abs() < 0.05, "starts at chance: {first}");
         assert!(last < 0.35, "L_D after 60 steps: {last} (from {first})");
+        // Its accuracy says the same: fresh windows of each kind are told apart, and a pair of
+        // identical sets cannot be (every window is on one side of 0, so half are right).
+        let real = Tensor::<3>::random([b, n, r], burn::tensor::Distribution::Normal(0.2, 0.1), &dev);
+        let fake = Tensor::<3>::random([b, n, r], burn::tensor::Distribution::Normal(-0.2, 0.1), &dev);
+        let (_, _, right) = discriminator_loss(&d, real.clone(), fake, 0.5);
+        assert!(right >= 0.9, "D tells {right} of fresh windows apart");
+        let (_, _, same) = discriminator_loss(&d, real.clone(), real, 0.5);
+        assert!((same - 0.5).abs() < 1e-9, "the same windows on both sides: {same}");
     }
 
     /// Cutting the batch into shards on threads, or computing the gradients with the host engine,
@@ -1278,3 +1303,4 @@ mod tests {
         assert_eq!(after, seed_before);
     }
 }
+

@@ -26,6 +26,12 @@ pub struct LogPoint {
     pub validation_mse: f64,
     #[serde(default)]
     pub validation_s: Option<[f64; 3]>,
+    /// L_D (0 for a run without D; absent in very old logs).
+    #[serde(default)]
+    pub loss_discriminator: Option<f64>,
+    /// Share of futures D told apart (logs since 2026-12-15; absent without D).
+    #[serde(default)]
+    pub discriminator_accuracy: Option<f64>,
 }
 
 /// Why a training log could not be read.
@@ -127,6 +133,16 @@ pub fn markdown(entries: &[Entry]) -> String {
     for e in entries {
         let s = &e.report.overall;
         let _ = writeln!(md, "| {} | {:.3} | {:.2} | {:.2} | {:.2} |", e.label, s.angle_rmse, 100.0 * s.limit_share, s.jerk_gen, s.key_within_half_second);
+    }
+    // Whether each run's D learned anything (0.5 and ln 2 are chance: docs/results.md).
+    let logged: Vec<(&Entry, &LogPoint)> = entries.iter().filter_map(|e| e.log.last().map(|p| (e, p))).collect();
+    if logged.iter().any(|(_, p)| p.loss_discriminator.is_some_and(|l| l > 0.0)) {
+        let _ = writeln!(md, "\n| the discriminator, last logged epoch | epoch | L_D (chance: 0.693) | D right (chance: 50 %) |\n|---|---:|---:|---:|");
+        for (e, p) in &logged {
+            let l = p.loss_discriminator.filter(|&l| l > 0.0).map(|l| format!("{l:.4}")).unwrap_or_else(|| "no D".into());
+            let a = p.discriminator_accuracy.map(|a| format!("{:.0} %", 100.0 * a)).unwrap_or_else(|| "–".into());
+            let _ = writeln!(md, "| {} | {} | {l} | {a} |", e.label, p.epoch);
+        }
     }
     // Per scenario: S1 / S2 / S3 of each entry.
     let scenarios: std::collections::BTreeSet<&String> = entries.iter().flat_map(|e| e.report.scenarios.keys()).collect();
@@ -254,7 +270,7 @@ mod tests {
             report.scenarios.insert(sc.to_string(), Summary { errors: Errors { s1, s2: 2.0 * s1, s3: 3.0 * s1, ..Default::default() }, samples: 1, ..Default::default() });
         }
         report.overall = Summary::mean_of_rows(report.scenarios.values());
-        Entry { label: label.into(), report, log: vec![LogPoint { epoch: 1, validation_mse: 0.1, validation_s: Some([s1, 2.0 * s1, 3.0 * s1]) }] }
+        Entry { label: label.into(), report, log: vec![LogPoint { epoch: 1, validation_mse: 0.1, validation_s: Some([s1, 2.0 * s1, 3.0 * s1]), loss_discriminator: Some(0.6931), discriminator_accuracy: Some(0.5) }] }
     }
 
     #[test]
@@ -266,6 +282,13 @@ mod tests {
         }
         // The single-behaviour mean row is the mean of the two single runs' own rows.
         assert!(md.contains("| mean | 0.020 |"), "{md}");
+        // Each run's discriminator at its last logged epoch; a run without D says so.
+        assert!(md.contains("| all | 1 | 0.6931 | 50 % |"), "{md}");
+        let mut no_d = entry("no-gan", &["A001"], 0.02);
+        no_d.log[0].loss_discriminator = Some(0.0);
+        no_d.log[0].discriminator_accuracy = None;
+        let md = markdown(&[entry("all", &["A001", "A005"], 0.02), no_d]);
+        assert!(md.contains("| no-gan | 1 | no D | – |"), "{md}");
         let dir = tempfile::tempdir().unwrap();
         let files = write(dir.path(), &entries).unwrap();
         let names: Vec<String> = files.iter().map(|p| p.file_name().unwrap().to_string_lossy().into_owned()).collect();
@@ -282,6 +305,7 @@ mod tests {
         let log = read_log(&p).unwrap();
         assert_eq!(log.len(), 2);
         assert_eq!(log[1].validation_s, Some([0.1, 0.2, 0.3]));
+        assert_eq!((log[1].loss_discriminator, log[1].discriminator_accuracy), (None, None), "older logs still read");
         std::fs::write(&p, "{\"epoch\":1}\nnot json\n").unwrap();
         let err = read_log(&p).unwrap_err();
         assert!(matches!(err, LogError::Record { line: 1, .. }) && err.to_string().contains("line 1"), "{err}");

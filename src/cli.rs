@@ -468,7 +468,7 @@ fn synth(out: &Path, config: SynthConfig) -> Result<()> {
     synthetic::for_each_sample(&config, |sample| -> Result<()> {
         synthetic::write_sample(&sample, out).with_context(|| format!("{}: cannot write sample {}", out.display(), sample.id))?;
         written += 1;
-        if written % 50 == 0 || written == total {
+        if written.is_multiple_of(50) || written == total {
             eprintln!("wrote {written}/{total} samples");
         }
         Ok(())

@@ -57,10 +57,9 @@ pub fn read_log(path: &Path) -> Result<Vec<LogPoint>, LogError> {
 /// (`runs/no-gan/best.ckpt` → `no-gan`), else the file stem.
 pub fn label_for(path: &Path) -> String {
     let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    if matches!(stem.as_str(), "best" | "last") {
-        if let Some(dir) = path.parent().and_then(Path::file_name) {
-            return dir.to_string_lossy().into_owned();
-        }
+    if matches!(stem.as_str(), "best" | "last")
+        && let Some(dir) = path.parent().and_then(Path::file_name) {
+        return dir.to_string_lossy().into_owned();
     }
     stem
 }

@@ -71,11 +71,10 @@ impl AnnotationPanel {
                 }
             });
             ui.add(egui::TextEdit::singleline(&mut self.note).hint_text("note").desired_width(260.0));
-            if ui.add_enabled(sample.is_some(), egui::Button::new("Add annotation")).clicked() {
-                if let Some((name, _)) = sample {
-                    let range = (self.start.min(self.end), self.start.max(self.end));
-                    cmds.push(Command::Annotate(Edit::Add { sample: name.to_string(), range, tag: self.tag.clone(), note: std::mem::take(&mut self.note) }));
-                }
+            if ui.add_enabled(sample.is_some(), egui::Button::new("Add annotation")).clicked()
+                && let Some((name, _)) = sample {
+                let range = (self.start.min(self.end), self.start.max(self.end));
+                cmds.push(Command::Annotate(Edit::Add { sample: name.to_string(), range, tag: self.tag.clone(), note: std::mem::take(&mut self.note) }));
             }
             if ui.add_enabled(store.can_undo(), egui::Button::new("Undo")).clicked() {
                 cmds.push(Command::Annotate(Edit::Undo));

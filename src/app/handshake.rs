@@ -76,10 +76,9 @@ impl Session {
     /// The user's hand target changed (sliders, presets, the handle in the view): the user's
     /// motion from the next step on goes there.
     pub fn retarget(&mut self, model: Option<&LoadedModel>) {
-        if let (Some(live), Some(m)) = (self.live.as_mut(), model) {
-            if let Err(e) = live.set_target(self.target, &m.checkpoint.header.model) {
-                self.error = Some(e.to_string());
-            }
+        if let (Some(live), Some(m)) = (self.live.as_mut(), model)
+            && let Err(e) = live.set_target(self.target, &m.checkpoint.header.model) {
+            self.error = Some(e.to_string());
         }
     }
 

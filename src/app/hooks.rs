@@ -68,10 +68,9 @@ impl Hooks {
     /// The first evaluation is in: go to the asked frame (or the generated key pose), start
     /// the asked live handshake.
     pub fn evaluated(&mut self, queue: &mut Vec<Command>, state: &State) {
-        if self.sample.take().is_some() || self.screenshot.is_some() {
-            if let Some(f) = self.frame.take().or(state.key_poses().1) {
-                queue.push(Command::Seek(f));
-            }
+        if (self.sample.take().is_some() || self.screenshot.is_some())
+            && let Some(f) = self.frame.take().or(state.key_poses().1) {
+            queue.push(Command::Seek(f));
         }
         if let (Some(t), true) = (self.handshake.take(), state.model.is_some()) {
             queue.extend([Command::SetHandTarget(t), Command::StartHandshake, Command::SetTab(Tab::Handshake)]);

@@ -140,10 +140,9 @@ impl Workbench {
         s.speed = self.state.playback.speed;
         s.looping = self.state.playback.looping;
         s.tab = self.state.tab;
-        if let Some(p) = &self.settings_path {
-            if let Err(e) = s.save(p) {
-                self.state.messages.push(Notice::error(format!("{}: cannot save the settings: {e}", p.display())));
-            }
+        if let Some(p) = &self.settings_path
+            && let Err(e) = s.save(p) {
+            self.state.messages.push(Notice::error(format!("{}: cannot save the settings: {e}", p.display())));
         }
     }
 
@@ -253,7 +252,7 @@ impl eframe::App for Workbench {
             return;
         }
         self.screenshot_step(ui);
-        if self.hooks.frames_drawn % 600 == 0 {
+        if self.hooks.frames_drawn.is_multiple_of(600) {
             self.save_settings();
         }
     }

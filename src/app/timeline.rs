@@ -125,10 +125,9 @@ pub fn scrub_bar(ui: &mut egui::Ui, p: &Playback, markers: &Markers) -> (Option<
     let frame_at = |x: f32| (((x - track.left()) / track.width()).clamp(0.0, 1.0) * n as f32).round() as usize;
     let shift = ui.input(|i| i.modifiers.shift);
     let id = response.id.with("range start");
-    if shift && response.drag_started() {
-        if let Some(pos) = response.interact_pointer_pos() {
-            ui.data_mut(|d| d.insert_temp(id, frame_at(pos.x)));
-        }
+    if shift && response.drag_started()
+        && let Some(pos) = response.interact_pointer_pos() {
+        ui.data_mut(|d| d.insert_temp(id, frame_at(pos.x)));
     }
     let start: Option<usize> = ui.data(|d| d.get_temp(id));
     if let (Some(s), Some(pos)) = (start, response.interact_pointer_pos()) {
@@ -139,10 +138,9 @@ pub fn scrub_bar(ui: &mut egui::Ui, p: &Playback, markers: &Markers) -> (Option<
             range = Some((s.min(e), s.max(e)));
             ui.data_mut(|d| d.remove::<usize>(id));
         }
-    } else if let Some(pos) = response.interact_pointer_pos() {
-        if response.dragged() || response.clicked() {
-            seek = Some(frame_at(pos.x));
-        }
+    } else if let Some(pos) = response.interact_pointer_pos()
+        && (response.dragged() || response.clicked()) {
+        seek = Some(frame_at(pos.x));
     }
     response.on_hover_text("Drag to scrub, shift-drag to mark a range for an annotation. Markers: key pose of the ground truth (below, grey) and of the generated behaviour (above, orange); annotated ranges in purple.");
     (seek, range)

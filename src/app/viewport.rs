@@ -120,12 +120,11 @@ impl Viewport {
                 })
                 .response
                 .on_hover_text("Anti-aliasing: 4× multisampling (best; 3–4× the frame on a software GPU), FXAA (one post-process pass) or off");
-            if self.antialiasing != before {
-                if let Some((device, queue)) = &self.gpu {
-                    self.renderer = Some(Renderer::with_antialiasing(device, queue, self.antialiasing));
-                    // A new texture object: tell egui on the next frame.
-                    self.texture = self.texture.map(|(id, _)| (id, [0, 0]));
-                }
+            if self.antialiasing != before
+                && let Some((device, queue)) = &self.gpu {
+                self.renderer = Some(Renderer::with_antialiasing(device, queue, self.antialiasing));
+                // A new texture object: tell egui on the next frame.
+                self.texture = self.texture.map(|(id, _)| (id, [0, 0]));
             }
             ui.separator();
             if ui.button("Reset camera").clicked() {
@@ -143,12 +142,11 @@ impl Viewport {
         let (rect, response) = ui.allocate_exact_size(size, egui::Sense::click_and_drag());
         // A drag that starts on the handshake handle moves the handle, not the camera.
         let handle_id = response.id.with("handle drag");
-        if let (Some(t), Some(pos)) = (handle.as_ref(), response.interact_pointer_pos()) {
-            if response.drag_started_by(egui::PointerButton::Primary) {
-                let at = self.camera.project(super::handshake::handle_position(t), rect.width(), rect.height());
-                let near = at.is_some_and(|[u, v]| (rect.min + egui::vec2(u, v)).distance(pos) < 24.0);
-                ui.data_mut(|d| d.insert_temp(handle_id, near));
-            }
+        if let (Some(t), Some(pos)) = (handle.as_ref(), response.interact_pointer_pos())
+            && response.drag_started_by(egui::PointerButton::Primary) {
+            let at = self.camera.project(super::handshake::handle_position(t), rect.width(), rect.height());
+            let near = at.is_some_and(|[u, v]| (rect.min + egui::vec2(u, v)).distance(pos) < 24.0);
+            ui.data_mut(|d| d.insert_temp(handle_id, near));
         }
         let dragging_handle = response.dragged_by(egui::PointerButton::Primary) && ui.data(|d| d.get_temp::<bool>(handle_id)).unwrap_or(false);
         if dragging_handle {

@@ -39,10 +39,9 @@ pub struct ViewArgs {
 }
 
 pub fn view(a: ViewArgs) -> Result<()> {
-    if let Some(d) = &a.data {
-        if !d.is_dir() {
-            bail!("{}: not a folder", d.display());
-        }
+    if let Some(d) = &a.data
+        && !d.is_dir() {
+        bail!("{}: not a folder", d.display());
     }
     crate::app::run(crate::app::Startup {
         data: a.data,

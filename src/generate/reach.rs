@@ -198,21 +198,20 @@ impl Reach {
             self.base.step(step_in, STEP_S);
         }
         let mut wanted = generated;
-        if weight > 0.0 {
-            if let Some(u) = user {
-                // Warm start from the last command: consecutive steps are near each other.
-                let from = self.last.unwrap_or(generated);
-                let mut start = generated;
-                start.set_arm(Side::Right, from.arm(Side::Right));
-                // The hand as seen from where the base now stands.
-                let sol = arm::reach_right(u.position - self.base.offset, &start);
-                let mut target = generated;
-                target.set(PepperJoint::HipPitch, sol.hip_pitch);
-                target.set_arm(Side::Right, sol.arm);
-                for j in [PepperJoint::HipPitch, PepperJoint::RShoulderPitch, PepperJoint::RShoulderRoll, PepperJoint::RElbowYaw, PepperJoint::RElbowRoll] {
-                    let (g, t) = (generated.get(j), target.get(j));
-                    wanted.set(j, g + weight * (t - g));
-                }
+        if weight > 0.0
+            && let Some(u) = user {
+            // Warm start from the last command: consecutive steps are near each other.
+            let from = self.last.unwrap_or(generated);
+            let mut start = generated;
+            start.set_arm(Side::Right, from.arm(Side::Right));
+            // The hand as seen from where the base now stands.
+            let sol = arm::reach_right(u.position - self.base.offset, &start);
+            let mut target = generated;
+            target.set(PepperJoint::HipPitch, sol.hip_pitch);
+            target.set_arm(Side::Right, sol.arm);
+            for j in [PepperJoint::HipPitch, PepperJoint::RShoulderPitch, PepperJoint::RShoulderRoll, PepperJoint::RElbowYaw, PepperJoint::RElbowRoll] {
+                let (g, t) = (generated.get(j), target.get(j));
+                wanted.set(j, g + weight * (t - g));
             }
         }
         // Outside a reach the command is the generated pose itself (the learned behaviour is not

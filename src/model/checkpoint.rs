@@ -5,8 +5,8 @@
 //!
 //! Layout: the magic line `BEHAVE-CHECKPOINT 2\n`, a u32 (little endian) header length, the
 //! JSON header, the sections back to back with the lengths the header records, and last a u32
-//! (little endian) CRC-32 of every byte before it. Files are written atomically (temporary file
-//! + rename); a truncated, corrupted (checksum) or foreign file is an error, so a byte flipped
+//! (little endian) CRC-32 of every byte before it. Files are written atomically (a temporary
+//! file, then a rename); a truncated, corrupted (checksum) or foreign file is an error, so a byte flipped
 //! by a bad disk or a partial copy is never loaded as changed weights. Format 1 (the same
 //! without the checksum, written before 2026-12-15) is still read.
 
@@ -208,10 +208,9 @@ fn parse<'a>(path: &Path, bytes: &'a [u8]) -> Result<(CheckpointHeader, &'a [u8]
         let found = crc32fast::hash(content);
         if recorded != found {
             // A file cut short reads as truncated when its header still says how long it was.
-            if let Ok(h) = serde_json::from_slice::<CheckpointHeader>(json) {
-                if expected_total(h.sections.total()) != bytes.len() as u64 {
-                    return Err(truncated(expected_total(h.sections.total())));
-                }
+            if let Ok(h) = serde_json::from_slice::<CheckpointHeader>(json)
+                && expected_total(h.sections.total()) != bytes.len() as u64 {
+                return Err(truncated(expected_total(h.sections.total())));
             }
             return Err(CheckpointError::Corrupt { path: path.into(), recorded, found });
         }

@@ -142,6 +142,9 @@ pub(super) fn exp(x: f32) -> f32 {
     const LN2_HI: f32 = 0.693_359_4;
     const LN2_LO: f32 = -2.121_944_4e-4;
     const SHIFT: f32 = 12_582_912.0;
+    // max/min as before, not clamp (which would propagate a NaN where this returns a bound):
+    // the kernels' numbers stay bit for bit what the tests and the golden file recorded.
+    #[allow(clippy::manual_clamp)]
     let x = x.max(-87.0).min(87.0);
     let t = x * std::f32::consts::LOG2_E + SHIFT;
     let k = t - SHIFT;
@@ -262,7 +265,7 @@ impl HostGenerator {
     /// user poses `users` [m·U], step-major.
     pub fn step(&self, users: &[f32], prev: &[f32]) -> Vec<f32> {
         let u = self.user_dim();
-        assert!(u > 0 && users.len() % u == 0, "host generator: a user window of {} values is not whole poses of {u}", users.len());
+        assert!(u > 0 && users.len().is_multiple_of(u), "host generator: a user window of {} values is not whole poses of {u}", users.len());
         let (eh, dh) = (self.encoder.size, self.decoder.size);
         let (mut h, mut c, mut gates) = (vec![0.0; eh], vec![0.0; eh], vec![0.0; 4 * eh]);
         for x in users.chunks_exact(u) {

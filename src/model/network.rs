@@ -152,7 +152,7 @@ impl Generator {
         const ENCODE_CHUNK: usize = 1024;
         let [rows, m, u] = users.dims();
         let [s, r] = seed.dims();
-        let steps = if s == 0 { 0 } else { rows / s };
+        let steps = rows.checked_div(s).unwrap_or(0);
         if steps == 0 {
             return Tensor::zeros([0, s, r], &seed.device());
         }

@@ -802,8 +802,11 @@ pub struct Run<'a> {
     pub stop: &'a AtomicBool,
     /// Measures S1, S2, S3 of a generator on the test samples (the evaluation's closed-loop
     /// generation); when given, the best checkpoint is chosen by their sum.
-    pub select: Option<&'a dyn Fn(&Generator) -> [f64; 3]>,
+    pub select: Option<Selection<'a>>,
 }
+
+/// Measures S1, S2, S3 of a generator (see [`Run::select`]).
+pub type Selection<'a> = &'a dyn Fn(&Generator) -> [f64; 3];
 
 /// Trains until the configured number of epochs: after each epoch it validates, appends a line
 /// to `out/train.jsonl`, and writes `out/last.ckpt` (training state) and, when validation

@@ -181,31 +181,28 @@ pub fn moment_scene(m: &Moment<'_>, opts: &ViewOptions) -> Scene {
     if opts.grid {
         floor_grid(&mut scene, 3.0, 0.5);
     }
-    if opts.show_user {
-        if let Some(user) = m.user {
-            draw_user(&mut scene, user, Vec3::ZERO);
-        }
+    if opts.show_user
+        && let Some(user) = m.user {
+        draw_user(&mut scene, user, Vec3::ZERO);
     }
     let (gen_at, gt_at) = match opts.layout {
         Layout::Overlay => (Vec3::ZERO, Vec3::ZERO),
         Layout::SideBySide => (Vec3::new(-SIDE_BY_SIDE_M, 0.0, 0.0), Vec3::new(SIDE_BY_SIDE_M, 0.0, 0.0)),
     };
     let both = opts.show_generated && m.generated.is_some();
-    if opts.show_ground_truth {
-        if let Some(a) = m.ground_truth {
-            let color = if m.ground_truth_key { colors::GROUND_TRUTH_KEY } else { colors::GROUND_TRUTH };
-            if both && opts.layout == Layout::Overlay {
-                draw_ghost(&mut scene, a, gt_at, color, m.ground_truth_key, opts.style);
-            } else {
-                draw_pepper(&mut scene, a, gt_at, color, 1.0, m.ground_truth_key, opts.style);
-            }
+    if opts.show_ground_truth
+        && let Some(a) = m.ground_truth {
+        let color = if m.ground_truth_key { colors::GROUND_TRUTH_KEY } else { colors::GROUND_TRUTH };
+        if both && opts.layout == Layout::Overlay {
+            draw_ghost(&mut scene, a, gt_at, color, m.ground_truth_key, opts.style);
+        } else {
+            draw_pepper(&mut scene, a, gt_at, color, 1.0, m.ground_truth_key, opts.style);
         }
     }
-    if opts.show_generated {
-        if let Some(a) = m.generated {
-            let color = if m.generated_key { colors::GENERATED_KEY } else { colors::GENERATED };
-            draw_pepper(&mut scene, a, gen_at + m.generated_base, color, 1.0, m.generated_key, opts.style);
-        }
+    if opts.show_generated
+        && let Some(a) = m.generated {
+        let color = if m.generated_key { colors::GENERATED_KEY } else { colors::GENERATED };
+        draw_pepper(&mut scene, a, gen_at + m.generated_base, color, 1.0, m.generated_key, opts.style);
     }
     scene
 }
@@ -251,31 +248,27 @@ pub fn filmstrip_scene(frames: &[FilmFrame<'_>], opts: &ViewOptions) -> Scene {
     for (i, f) in frames.iter().enumerate() {
         let at = Vec3::new(filmstrip_x(i, frames.len()), 0.0, 0.0);
         let m = &f.moment;
-        if opts.show_user {
-            if let Some(user) = m.user {
-                if let Some(torso) = user[KinectJoint::SpineBase.index()] {
-                    let turned: UserSkeleton = user.map(|p| p.map(|p| Vec3::new(2.0 * torso.x - p.x, p.y, 2.0 * torso.z - p.z)));
-                    let shift = Vec3::new(at.x - torso.x, FILM_USER_ROW_LIFT, -torso.z);
-                    draw_user(&mut scene, &turned, shift);
-                }
+        if opts.show_user
+            && let Some(user) = m.user
+                && let Some(torso) = user[KinectJoint::SpineBase.index()] {
+                let turned: UserSkeleton = user.map(|p| p.map(|p| Vec3::new(2.0 * torso.x - p.x, p.y, 2.0 * torso.z - p.z)));
+                let shift = Vec3::new(at.x - torso.x, FILM_USER_ROW_LIFT, -torso.z);
+                draw_user(&mut scene, &turned, shift);
             }
-        }
         let both = opts.show_generated && m.generated.is_some();
-        if opts.show_ground_truth {
-            if let Some(a) = m.ground_truth {
-                let color = if m.ground_truth_key { colors::GROUND_TRUTH_KEY } else { colors::GROUND_TRUTH };
-                if both {
-                    draw_ghost(&mut scene, a, at, color, m.ground_truth_key, BodyStyle::Stick);
-                } else {
-                    draw_pepper(&mut scene, a, at, color, 1.0, m.ground_truth_key, BodyStyle::Stick);
-                }
+        if opts.show_ground_truth
+            && let Some(a) = m.ground_truth {
+            let color = if m.ground_truth_key { colors::GROUND_TRUTH_KEY } else { colors::GROUND_TRUTH };
+            if both {
+                draw_ghost(&mut scene, a, at, color, m.ground_truth_key, BodyStyle::Stick);
+            } else {
+                draw_pepper(&mut scene, a, at, color, 1.0, m.ground_truth_key, BodyStyle::Stick);
             }
         }
-        if opts.show_generated {
-            if let Some(a) = m.generated {
-                let color = if m.generated_key { colors::GENERATED_KEY } else { colors::GENERATED };
-                draw_pepper(&mut scene, a, at + m.generated_base, color, 1.0, m.generated_key, BodyStyle::Stick);
-            }
+        if opts.show_generated
+            && let Some(a) = m.generated {
+            let color = if m.generated_key { colors::GENERATED_KEY } else { colors::GENERATED };
+            draw_pepper(&mut scene, a, at + m.generated_base, color, 1.0, m.generated_key, BodyStyle::Stick);
         }
     }
     scene

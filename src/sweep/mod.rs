@@ -263,13 +263,12 @@ fn epochs_logged(dir: &Path) -> usize {
 
 /// The state of the run in `dir`.
 pub fn run_state(dir: &Path) -> RunState {
-    if let Ok(text) = std::fs::read_to_string(dir.join("state.json")) {
-        if let Ok(e) = serde_json::from_str::<Ended>(&text) {
-            match e.state.as_str() {
-                "done" if dir.join("eval.json").exists() => return RunState::Done,
-                "failed" => return RunState::Failed { error: e.error.unwrap_or_default(), log_tail: e.log_tail },
-                _ => {}
-            }
+    if let Ok(text) = std::fs::read_to_string(dir.join("state.json"))
+        && let Ok(e) = serde_json::from_str::<Ended>(&text) {
+        match e.state.as_str() {
+            "done" if dir.join("eval.json").exists() => return RunState::Done,
+            "failed" => return RunState::Failed { error: e.error.unwrap_or_default(), log_tail: e.log_tail },
+            _ => {}
         }
     }
     let epoch = epochs_logged(dir);

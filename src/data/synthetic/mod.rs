@@ -153,7 +153,7 @@ impl Kinect {
         Kinect { position, rotation: DMat3::from_cols(x, y, f).transpose() }
     }
 
-    fn to_camera(&self, p: DVec3) -> DVec3 {
+    fn to_camera(self, p: DVec3) -> DVec3 {
         self.rotation * (p - self.position)
     }
 

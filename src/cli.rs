@@ -284,6 +284,10 @@ pub struct TrainArgs {
     /// Architecture (the paper's §4.3 variants).
     #[arg(long, value_enum, default_value_t = Variant::Full)]
     variant: Variant,
+    /// Beyond the paper: the decoder also reads its seed's motion over this many 10 Hz steps
+    /// (its velocity; 0: the paper's one-pose seed; at most n − 1 = 4).
+    #[arg(long, default_value_t = 0)]
+    seed_motion: usize,
     /// Training settings to start from: the paper's, or a quick run for a CPU.
     #[arg(long, value_enum, default_value_t = Preset::Quick)]
     preset: Preset,
@@ -604,7 +608,8 @@ fn train(args: TrainArgs, strict: Strictness) -> Result<()> {
     };
     let dataset = open_training_data(args.data.as_deref(), &args.scenarios, strict)?;
     let last = args.out.join(training::LAST_CHECKPOINT);
-    let job = TrainJob { dataset: &dataset, variant: args.variant, backend: args.backend, out: args.out.clone(), start, command: std::env::args().collect() };
+    let model = crate::model::ModelConfig::paper(args.variant).with_seed_motion(args.seed_motion);
+    let job = TrainJob { dataset: &dataset, model, backend: args.backend, out: args.out.clone(), start, command: std::env::args().collect() };
     let _ = ctrlc::set_handler(|| {
         eprintln!("\nstopping after this step (Ctrl-C again to abort)…");
         if STOP.swap(true, std::sync::atomic::Ordering::SeqCst) {

@@ -77,7 +77,7 @@ fn outputs(g: &behave::model::network::Generator, model: &ModelConfig, device: &
     let mut pose = Tensor::<2>::from_data(TensorData::new(r, [1, model.robot_dim]), device);
     let mut out = Vec::new();
     for _ in 0..5 {
-        pose = g.step(users.clone(), pose);
+        pose = g.step(users.clone(), pose.unsqueeze_dim(1));
         out.extend(pose.to_data().try_to_vec::<f32>().unwrap());
     }
     out
@@ -146,6 +146,37 @@ fn a_checkpoint_of_another_variant_or_size_is_refused_with_what_differs() {
     checkpoint::save(&odd, header, checkpoint::Parts { generator: &g, discriminator: None, optimizers: None }).unwrap();
     let msg = checkpoint::load(&odd, &Device::flex(), None).err().unwrap().to_string();
     assert!(msg.contains("decoder hidden: 256 vs 512"), "{msg}");
+    // A decoder that reads its seed's motion: the header says so, the file loads as it was
+    // saved (a checkpoint without the field is the paper's decoder), and a run that asks for
+    // the paper's decoder is told what differs.
+    let moving = ModelConfig::paper(Variant::Full).with_seed_motion(3);
+    let trainer = Trainer::new(moving, TrainConfig::paper(), Device::flex());
+    let path = dir.path().join("motion.ckpt");
+    trainer.save_generator(&path, &summary(), None).unwrap();
+    let back = checkpoint::load(&path, &Device::flex(), None).unwrap();
+    assert_eq!(back.header.model, moving);
+    let recent = Tensor::<3>::from_data(TensorData::new((0..40).map(|i| (i as f32 * 0.37).sin()).collect::<Vec<f32>>(), [1, 4, 10]), &Device::flex());
+    let users = Tensor::<3>::zeros([1, moving.windows.m, moving.user_dim], &Device::flex());
+    let (a, b) = (trainer.generator.valid().step(users.clone(), recent.clone()), back.generator.step(users, recent.clone()));
+    assert!((a - b).abs().max().into_scalar::<f32>() < 1e-6);
+    let msg = checkpoint::load(&path, &Device::flex(), Some(&model)).err().unwrap().to_string();
+    assert!(msg.contains("seed motion (steps): 0 vs 3"), "{msg}");
+    let mut header = trainer.header(&summary(), None);
+    header.model.seed_motion = 7;
+    let wrong = dir.path().join("wrong.ckpt");
+    checkpoint::save(&wrong, header, checkpoint::Parts { generator: &back.generator, discriminator: None, optimizers: None }).unwrap();
+    let msg = checkpoint::load(&wrong, &Device::flex(), None).err().unwrap().to_string();
+    assert!(msg.contains("must be less than n = 5"), "{msg}");
+    // A paper checkpoint starts a run that reads the seed's motion (`--init`): the velocity's
+    // weights at zero, so it generates what the paper checkpoint does, whatever the motion.
+    let mut widened = Trainer::new(moving, TrainConfig::paper(), Device::flex());
+    widened.init_from(&dir.path().join("full.ckpt")).unwrap();
+    let paper = checkpoint::load(&dir.path().join("full.ckpt"), &Device::flex(), None).unwrap();
+    let users = Tensor::<3>::from_data(TensorData::new((0..15 * 25).map(|i| (i as f32 * 0.11).cos()).collect::<Vec<f32>>(), [1, 15, 25]), &Device::flex());
+    let newest = recent.clone().slice([0..1, 3..4]);
+    let want = paper.generator.step(users.clone(), newest);
+    let got = widened.generator.valid().step(users, recent);
+    assert!((got - want).abs().max().into_scalar::<f32>() < 1e-6);
 }
 
 #[test]

@@ -202,7 +202,7 @@ impl TrainingRun {
                     // The same job `behave train` runs: run.json, checkpoints, selection.
                     let job = crate::model::job::TrainJob {
                         dataset: &dataset,
-                        variant,
+                        model: crate::model::ModelConfig::paper(variant),
                         backend,
                         out: out.clone(),
                         start: crate::model::job::Start::Fresh { config, init: None },

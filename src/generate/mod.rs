@@ -213,20 +213,22 @@ pub fn generate(
 
 /// Generation one step at a time, as on the robot: give it the newest user pose every 100 ms,
 /// get the next robot pose. Keeps the last m user poses (padded with the first) and the last
-/// generated pose. Owns no model: the generator (its host copy, [`HostGenerator`]: one
+/// generated poses the decoder's seed holds ([`ModelConfig::seed_depth`]). Owns no model: the generator (its host copy, [`HostGenerator`]: one
 /// sequence is a vector–matrix product per layer) is passed to each step, so a window can keep
 /// a stepper beside a shared checkpoint.
 pub struct Stepper {
     config: ModelConfig,
     users: std::collections::VecDeque<Vec<f32>>,
-    prev: Vec<f32>,
+    /// The last poses fed back, oldest first (the start repeated until there are enough).
+    recent: std::collections::VecDeque<Vec<f32>>,
 }
 
 impl Stepper {
     /// Starts from the robot's current pose `start` (in the variant's encoding, e.g.
     /// `PepperAngles::scaled` for angles).
     pub fn new(config: &ModelConfig, start: &[f32]) -> Stepper {
-        Stepper { config: *config, users: std::collections::VecDeque::new(), prev: start.to_vec() }
+        let recent = std::iter::repeat_n(start.to_vec(), config.seed_depth()).collect();
+        Stepper { config: *config, users: std::collections::VecDeque::new(), recent }
     }
 
     /// Feeds the user pose at the current step (in the variant's user encoding) and returns the
@@ -241,10 +243,13 @@ impl Stepper {
             self.users.pop_front();
         }
         let window: Vec<f32> = self.users.iter().flatten().copied().collect();
-        let y = generator.step(&window, &self.prev);
+        let seed: Vec<f32> = self.recent.iter().flatten().copied().collect();
+        let y = generator.step(&window, &seed);
         let re = self.config.variant.robot_encoding();
-        self.prev = y.clone();
-        re.feed_back(&mut self.prev);
+        let mut fed = y.clone();
+        re.feed_back(&mut fed);
+        self.recent.pop_front();
+        self.recent.push_back(fed);
         decode_pose(re, &y)
     }
 }
@@ -285,15 +290,17 @@ mod tests {
         let dev = Device::flex();
         let data = small();
         let f = &data.samples[0].features;
-        let c = ModelConfig::paper(Variant::Full);
-        let g = Generator::new(&c, &dev);
-        let batched = &generate(&g, &c, &[f], &dev, |_, _| {})[0];
-        let host = HostGenerator::new(&g);
-        let mut stepper = Stepper::new(&c, &f.robot[0].clamped().scaled());
-        for t in 0..5 {
-            let next = stepper.step(&host, &f.user[t]).clamped();
-            for (x, y) in next.0.iter().zip(&batched.angles[t + 1].0) {
-                assert!((x - y).abs() < 1e-4, "step {t}: {x} vs {y}");
+        for k in [0, 2] {
+            let c = ModelConfig::paper(Variant::Full).with_seed_motion(k);
+            let g = Generator::new(&c, &dev);
+            let batched = &generate(&g, &c, &[f], &dev, |_, _| {})[0];
+            let host = HostGenerator::new(&g);
+            let mut stepper = Stepper::new(&c, &f.robot[0].clamped().scaled());
+            for t in 0..6 {
+                let next = stepper.step(&host, &f.user[t]).clamped();
+                for (x, y) in next.0.iter().zip(&batched.angles[t + 1].0) {
+                    assert!((x - y).abs() < 1e-4, "seed motion {k}, step {t}: {x} vs {y}");
+                }
             }
         }
     }

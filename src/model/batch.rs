@@ -12,8 +12,8 @@ use crate::model::network::Generator;
 pub struct Batch {
     /// User poses t−m+1 … t+l: [B, m + l, U].
     pub users: Tensor<3>,
-    /// R_t: [B, R].
-    pub seed: Tensor<2>,
+    /// R_{t−k} … R_t: [B, 1 + k, R], k = [`ModelConfig::seed_motion`] (0: the paper's R_t).
+    pub seed: Tensor<3>,
     /// R̄_t = t+1 … t+n: [B, n, R].
     pub target: Tensor<3>,
     /// R̄_{t+l} = t+l+1 … t+l+n: [B, n, R] (the discriminator's real window).
@@ -53,10 +53,9 @@ impl Batch {
                     let [_, a, b] = t.dims();
                     t.clone().slice([start..end, 0..a, 0..b])
                 };
-                let [_, r] = self.seed.dims();
                 let part = Batch {
                     users: cut3(&self.users),
-                    seed: self.seed.clone().slice([start..end, 0..r]),
+                    seed: cut3(&self.seed),
                     target: cut3(&self.target),
                     future: cut3(&self.future),
                 };
@@ -103,14 +102,16 @@ impl WindowSet {
     /// is the ground truth R_t): an earlier ground-truth pose, or the pose a closed-loop
     /// rollout of the window's sample had reached at t (`rollouts`, from
     /// [`WindowSet::rollouts`]; without them the ground truth). Users, targets and futures
-    /// stay those of the window.
+    /// stay those of the window. A seed that reads its motion holds the poses before it from
+    /// the same source (the first pose before a sample's start).
     pub fn batch_with_seeds(&self, indices: &[usize], seeds: &[Seed], rollouts: Option<&[Vec<f32>]>, device: &Device) -> Batch {
         let c = &self.config;
         let (m, n, l) = (c.windows.m, c.windows.n, c.variant.future_offset(&c.windows));
         let frames = m + l;
         let b = indices.len();
+        let depth = c.seed_depth();
         let mut users = Vec::with_capacity(b * frames * c.user_dim);
-        let mut seed = Vec::with_capacity(b * c.robot_dim);
+        let mut seed = Vec::with_capacity(b * depth * c.robot_dim);
         let mut target = Vec::with_capacity(b * n * c.robot_dim);
         let mut future = Vec::with_capacity(b * n * c.robot_dim);
         let r = c.robot_dim;
@@ -118,17 +119,23 @@ impl WindowSet {
             let (si, t) = self.windows[i % self.windows.len()];
             let (s, t) = (&self.series[si as usize], t as usize);
             s.push_user_window(t + l, frames, &mut users);
-            match (seeds.get(k).copied().unwrap_or(Seed::Truth), rollouts) {
-                (Seed::Lag(lag), _) => seed.extend_from_slice(s.robot_at(t as isize - lag as isize)),
-                (Seed::Rollout, Some(poses)) => seed.extend_from_slice(&poses[si as usize][t * r..(t + 1) * r]),
-                _ => seed.extend_from_slice(s.robot_at(t as isize)),
+            for back in (0..depth as isize).rev() {
+                let at = t as isize - back;
+                match (seeds.get(k).copied().unwrap_or(Seed::Truth), rollouts) {
+                    (Seed::Lag(lag), _) => seed.extend_from_slice(s.robot_at(at - lag as isize)),
+                    (Seed::Rollout, Some(poses)) => {
+                        let j = at.max(0) as usize;
+                        seed.extend_from_slice(&poses[si as usize][j * r..(j + 1) * r])
+                    }
+                    _ => seed.extend_from_slice(s.robot_at(at)),
+                }
             }
             s.push_robot_window(t, 0, n, &mut target);
             s.push_robot_window(t, l, n, &mut future);
         }
         Batch {
             users: Tensor::from_data(TensorData::new(users, [b, frames, c.user_dim]), device),
-            seed: Tensor::from_data(TensorData::new(seed, [b, c.robot_dim]), device),
+            seed: Tensor::from_data(TensorData::new(seed, [b, depth, c.robot_dim]), device),
             target: Tensor::from_data(TensorData::new(target, [b, n, c.robot_dim]), device),
             future: Tensor::from_data(TensorData::new(future, [b, n, c.robot_dim]), device),
         }
@@ -195,6 +202,32 @@ mod tests {
         let moved = (0..indices.len()).filter(|k| lagged.0[k * r..(k + 1) * r] != plain.0[k * r..(k + 1) * r]).count();
         assert!(moved >= 3, "lags change seeds where the pose moved ({moved})");
         assert_eq!(set.batch_with_seeds(&indices, &[], None, &device).seed.into_data().iter::<f32>().collect::<Vec<f32>>(), plain.0);
+    }
+
+    /// A seed that reads its motion holds the k poses before R_t, oldest first, from the same
+    /// source as R_t (the first pose repeated before a sample's start; a lag shifts them all).
+    #[test]
+    fn a_seed_with_motion_holds_the_poses_before_it() {
+        let config = SynthConfig { seed: 3, per_scenario: 1, scenarios: vec![ScenarioId(1)] };
+        let ds = Dataset::synthetic(&config).unwrap();
+        let plain = ModelConfig::paper(Variant::Full);
+        let model = plain.with_seed_motion(3);
+        let (one, four) = (WindowSet::new(ds.samples.iter().map(|s| &s.features), &plain), WindowSet::new(ds.samples.iter().map(|s| &s.features), &model));
+        let device = Device::flex();
+        let r = model.robot_dim;
+        let seed_of = |set: &WindowSet, t: usize, lag: usize| -> Vec<f32> {
+            set.batch_with_seeds(&[t], &[Seed::Lag(lag)], None, &device).seed.into_data().iter::<f32>().collect()
+        };
+        for (t, lag) in [(0, 0), (1, 0), (2, 1), (10, 0), (30, 2)] {
+            let deep = seed_of(&four, t, lag);
+            assert_eq!(deep.len(), 4 * r);
+            for back in 0..4 {
+                let at = (t as isize - lag as isize - (3 - back as isize)).max(0) as usize;
+                assert_eq!(deep[back * r..(back + 1) * r], seed_of(&one, at, 0)[..], "window {t} lag {lag}, pose {back}");
+            }
+        }
+        let b = four.batch(&[5, 6], &device);
+        assert_eq!(b.seed.dims(), [2, 4, r]);
     }
 
     /// The rollouts are the evaluation's closed-loop generation, equal to the host's one step

@@ -53,7 +53,7 @@ pub fn run(device: Device, backend: &str, iterations: usize) -> BenchReport {
     let uniform = Distribution::Uniform(0.0, 1.0);
     let batch = || Batch {
         users: Tensor::random([b, m + l, model.user_dim], uniform, &ad),
-        seed: Tensor::random([b, model.robot_dim], uniform, &ad),
+        seed: Tensor::random([b, 1, model.robot_dim], uniform, &ad),
         target: Tensor::random([b, n, model.robot_dim], uniform, &ad),
         future: Tensor::random([b, n, model.robot_dim], uniform, &ad),
     };
@@ -79,7 +79,7 @@ pub fn run(device: Device, backend: &str, iterations: usize) -> BenchReport {
         if k == WARM_UP {
             timed = Instant::now();
         }
-        pose = g.step(users.clone(), pose);
+        pose = g.step(users.clone(), pose.unsqueeze_dim(1));
         // A robot needs the pose every tick: reading it back is part of the step.
         let _ = pose.to_data();
     }

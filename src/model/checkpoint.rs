@@ -232,8 +232,9 @@ fn parse<'a>(path: &Path, bytes: &'a [u8]) -> Result<(CheckpointHeader, &'a [u8]
 pub fn load(path: &Path, device: &Device, expect: Option<&ModelConfig>) -> Result<Checkpoint, CheckpointError> {
     let bytes = read_file(path)?;
     let (header, body) = parse(path, &bytes)?;
-    let code = ModelConfig::paper(header.model.variant);
+    let code = ModelConfig::paper(header.model.variant).with_seed_motion(header.model.seed_motion);
     let mut differences = header.model.differences(&code);
+    differences.extend(header.model.validate().err());
     if let Some(want) = expect {
         differences = want.differences(&header.model).into_iter().map(|d| format!("requested {d} (checkpoint)")).chain(differences).collect();
     }

@@ -261,11 +261,28 @@ impl HostGenerator {
         self.out.d_out
     }
 
-    /// [`Generator::step`] for one sequence: the next pose after `prev` [R] given the last m
-    /// user poses `users` [m·U], step-major.
-    pub fn step(&self, users: &[f32], prev: &[f32]) -> Vec<f32> {
-        let u = self.user_dim();
+    /// Whether the decoder reads its seed's motion ([`crate::model::ModelConfig::seed_motion`]):
+    /// then [`HostGenerator::step`] needs the poses before the previous one as well.
+    pub fn reads_seed_motion(&self) -> bool {
+        self.decoder.input.d_in == 2 * self.robot_dim()
+    }
+
+    /// [`Generator::step`] for one sequence: the next pose after the last poses `recent`
+    /// [(1 + k)·R] (oldest first; the previous pose alone for the paper's decoder) given the
+    /// last m user poses `users` [m·U], step-major.
+    pub fn step(&self, users: &[f32], recent: &[f32]) -> Vec<f32> {
+        let (u, r) = (self.user_dim(), self.robot_dim());
         assert!(u > 0 && users.len().is_multiple_of(u), "host generator: a user window of {} values is not whole poses of {u}", users.len());
+        assert!(recent.len() >= r && recent.len().is_multiple_of(r), "host generator: {} seed values are not whole poses of {r}", recent.len());
+        let newest = &recent[recent.len() - r..];
+        let pose_input: Vec<f32> = if self.reads_seed_motion() {
+            let k = recent.len() / r - 1;
+            assert!(k > 0, "host generator: this decoder reads its seed's motion and needs the poses before the previous one");
+            let scale = super::network::STEPS_PER_SECOND / k as f32;
+            newest.iter().copied().chain(newest.iter().zip(&recent[..r]).map(|(a, b)| (a - b) * scale)).collect()
+        } else {
+            newest.to_vec()
+        };
         let (eh, dh) = (self.encoder.size, self.decoder.size);
         let (mut h, mut c, mut gates) = (vec![0.0; eh], vec![0.0; eh], vec![0.0; 4 * eh]);
         for x in users.chunks_exact(u) {
@@ -279,7 +296,7 @@ impl HostGenerator {
         hc.iter_mut().for_each(|v| *v = tanh(*v));
         let (mut h, mut c) = (hc[..dh].to_vec(), hc[dh..].to_vec());
         let mut gates = vec![0.0; 4 * dh];
-        self.decoder.input.apply(prev, &mut gates);
+        self.decoder.input.apply(&pose_input, &mut gates);
         self.from_z.accumulate(&z, &mut gates);
         self.decoder.cell(&mut gates, &mut h, &mut c);
         let mut y = vec![0.0; self.robot_dim()];
@@ -297,15 +314,17 @@ mod tests {
     #[test]
     fn a_host_step_equals_the_burn_step_for_every_variant() {
         let dev = Device::flex();
-        for v in Variant::ALL {
-            let c = ModelConfig::paper(v);
+        // Every variant, and a decoder that reads its seed's motion over 3 steps.
+        for c in Variant::ALL.map(ModelConfig::paper).into_iter().chain([ModelConfig::paper(Variant::Full).with_seed_motion(3)]) {
+            let v = format!("{} (seed motion {})", c.variant, c.seed_motion);
             let g = Generator::new(&c, &dev);
             let host = HostGenerator::new(&g);
             assert_eq!((host.user_dim(), host.robot_dim()), (c.user_dim, c.robot_dim));
+            assert_eq!(host.reads_seed_motion(), c.seed_motion > 0);
             let users = Tensor::<3>::random([1, c.windows.m, c.user_dim], Distribution::Uniform(-1.0, 1.0), &dev);
-            let prev = Tensor::<2>::random([1, c.robot_dim], Distribution::Uniform(-1.0, 1.0), &dev);
-            let burn_y = host_values(g.step(users.clone(), prev.clone()));
-            let host_y = host.step(&host_values(users), &host_values(prev));
+            let recent = Tensor::<3>::random([1, c.seed_depth(), c.robot_dim], Distribution::Uniform(-1.0, 1.0), &dev);
+            let burn_y = host_values(g.step(users.clone(), recent.clone()));
+            let host_y = host.step(&host_values(users), &host_values(recent));
             assert_eq!(host_y.len(), burn_y.len());
             let scale = burn_y.iter().fold(0f32, |a, v| a.max(v.abs()));
             assert!(scale > 1e-3, "{v}: outputs are not trivially zero");

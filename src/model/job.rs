@@ -16,7 +16,7 @@ use crate::data::windows::SplitSide;
 use crate::model::batch::WindowSet;
 use crate::model::checkpoint::{self, DataSummary};
 use crate::model::training::{self, LAST_CHECKPOINT, PREVIOUS_CHECKPOINT, Progress, Run, TrainConfig, Trainer};
-use crate::model::{Backend, ModelConfig, Variant};
+use crate::model::{Backend, ModelConfig};
 use crate::model::network::Generator;
 
 pub struct TrainingData<'a> {
@@ -74,7 +74,8 @@ pub enum Start {
 /// cut to the run's scenarios), what to train, where, and how it starts.
 pub struct TrainJob<'a> {
     pub dataset: &'a Dataset,
-    pub variant: Variant,
+    /// The network: a variant's sizes (and whether its decoder reads the seed's motion).
+    pub model: ModelConfig,
     pub backend: Backend,
     pub out: PathBuf,
     pub start: Start,
@@ -124,7 +125,8 @@ pub enum JobEvent<'a> {
 /// Runs a training job to its end (or to `stop`): prepares the windows, starts or resumes the
 /// trainer, writes `out/run.json`, and trains with the paper's model selection.
 pub fn run(job: TrainJob<'_>, stop: &AtomicBool, mut events: impl FnMut(JobEvent<'_>)) -> anyhow::Result<()> {
-    let model = ModelConfig::paper(job.variant);
+    let model = job.model;
+    model.validate().map_err(|e| anyhow::anyhow!("model: {e}"))?;
     let device = job.backend.device().map_err(|e| anyhow::anyhow!(e))?;
     let prepared = TrainingData::new(job.dataset, &model);
     let out = &job.out;

@@ -510,7 +510,7 @@ mod timing {
         let c = crate::model::ModelConfig::paper(crate::model::Variant::Full);
         let g = crate::model::network::Generator::new(&c, &ad);
         let users = Tensor::<3>::random([100, c.rollout_user_frames(), c.user_dim], Distribution::Uniform(0.0, 1.0), &ad);
-        let seed = Tensor::<2>::random([100, c.robot_dim], Distribution::Uniform(0.0, 1.0), &ad);
+        let seed = Tensor::<3>::random([100, 1, c.robot_dim], Distribution::Uniform(0.0, 1.0), &ad);
         let target = Tensor::<3>::random([100, 5, c.robot_dim], Distribution::Uniform(0.0, 1.0), &ad);
         time("rollout fwd", || {
             let (a, b) = g.rollout(&c, users.clone(), seed.clone(), &target, &[true, false, true, false]);

@@ -116,6 +116,12 @@ pub struct ModelConfig {
     pub discriminator_hidden: usize,
     /// Window sizes m, n, l.
     pub windows: WindowConfig,
+    /// How many 10 Hz steps back the decoder also reads its seed's motion (0: the paper, the
+    /// previous pose alone). With k > 0, each decoder step reads [r, (r − r_k) · 10 / k]: the
+    /// previous pose and its velocity per second over the last k steps, so that a motion under
+    /// way (a bow going down) is carried by the seed and not only by where the pose is.
+    #[serde(default)]
+    pub seed_motion: usize,
 }
 
 impl ModelConfig {
@@ -130,7 +136,32 @@ impl ModelConfig {
             decoder_hidden: 512,
             discriminator_hidden: 512,
             windows: WindowConfig::default(),
+            seed_motion: 0,
         }
+    }
+
+    /// The same sizes, with the decoder reading its seed's motion over `k` steps.
+    pub fn with_seed_motion(self, k: usize) -> ModelConfig {
+        ModelConfig { seed_motion: k, ..self }
+    }
+
+    /// Poses a decoder seed holds: the previous pose and the k before it, oldest first.
+    pub fn seed_depth(&self) -> usize {
+        1 + self.seed_motion
+    }
+
+    /// Width of the decoder's pose input: the pose, and its velocity when the seed's motion is read.
+    pub fn decoder_pose_input(&self) -> usize {
+        if self.seed_motion > 0 { 2 * self.robot_dim } else { self.robot_dim }
+    }
+
+    /// Why these sizes cannot be built, if they cannot: the seed's motion must come from
+    /// within one window of n poses (a closed-loop window seeds the next with its last poses).
+    pub fn validate(&self) -> Result<(), String> {
+        if self.seed_motion >= self.windows.n {
+            return Err(format!("seed motion over {} steps: must be less than n = {} (the poses of one window)", self.seed_motion, self.windows.n));
+        }
+        Ok(())
     }
 
     /// Windows in one rollout: the current one and, for a GAN with l > 0, the closed-loop
@@ -160,6 +191,7 @@ impl ModelConfig {
         check("decoder hidden", self.decoder_hidden.to_string(), other.decoder_hidden.to_string());
         check("discriminator hidden", self.discriminator_hidden.to_string(), other.discriminator_hidden.to_string());
         check("windows (m, n, l)", format!("{:?}", self.windows), format!("{:?}", other.windows));
+        check("seed motion (steps)", self.seed_motion.to_string(), other.seed_motion.to_string());
         d
     }
 }

@@ -4,7 +4,9 @@
 //! - Decoder: (h, c) = split(tanh(Linear(z))); an LSTM(512) whose input at every step is
 //!   [previous robot pose, z] (the paper's skip connection from the input to all LSTM units);
 //!   each output → Linear → one robot pose. The seed is R_t. The input map of [pose, z] is kept
-//!   as its two blocks so that z's part is computed once per window.
+//!   as its two blocks so that z's part is computed once per window. With
+//!   [`ModelConfig::seed_motion`] k > 0 (beyond the paper) the pose block reads [pose,
+//!   velocity], the velocity over the last k poses fed, and a seed is R_{t−k} … R_t.
 //! - Discriminator: LSTM(robot pose → 512) over n poses; the last output → Linear → a logit.
 //!
 //! Parameter counts (full variant): encoder 321,664, decoder 1,470,474, generator 1,792,138,
@@ -14,6 +16,8 @@
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig};
 use burn::tensor::activation::tanh;
+use std::collections::VecDeque;
+
 use burn::tensor::{Device, Tensor, TensorData};
 
 use crate::data::windows::{RobotEncoding, Series};
@@ -62,11 +66,25 @@ impl Generator {
             },
             decoder: Decoder {
                 init: LinearConfig::new(config.z_dim, 2 * config.decoder_hidden).init(device),
-                lstm: lstm(config.robot_dim, config.decoder_hidden),
+                lstm: lstm(config.decoder_pose_input(), config.decoder_hidden),
                 from_z: LinearConfig::new(config.z_dim, 4 * config.decoder_hidden).with_bias(false).init(device),
                 out: LinearConfig::new(config.decoder_hidden, config.robot_dim).init(device),
             },
         }
+    }
+
+    /// This generator with a decoder that also reads its seed's motion
+    /// ([`ModelConfig::seed_motion`]), the velocity's weights at zero: it generates exactly what
+    /// it did, so a paper checkpoint can be fine-tuned into one that reads the motion. A decoder
+    /// that reads it already is returned as it is.
+    pub fn reading_seed_motion(mut self) -> Generator {
+        let w = self.decoder.lstm.input.weight.val();
+        let [d_in, gates] = w.dims();
+        if d_in == self.decoder.out.weight.dims()[1] {
+            let zeros = Tensor::zeros([d_in, gates], &w.device());
+            self.decoder.lstm.input.weight = burn::module::Param::from_tensor(Tensor::cat(vec![w, zeros], 0).detach());
+        }
+        self
     }
 
     /// z of a user window [B, m, U].
@@ -79,26 +97,29 @@ impl Generator {
         tanh(self.decoder.init.forward(z.clone()))
     }
 
-    /// Decodes `steps` poses after `seed` [B, R] given z; where `teacher` is given, step s + 1
-    /// is fed the target pose s instead of the generated one when `force[s]`.
-    pub fn decode(&self, z: Tensor<2>, seed: Tensor<2>, steps: usize, teacher: Option<(&Tensor<3>, &[bool])>) -> Tensor<3> {
+    /// Decodes `steps` poses after `seed` [B, 1 + k, R] (the last k + 1 poses, oldest first;
+    /// k = [`ModelConfig::seed_motion`]) given z; where `teacher` is given, step s + 1 is fed
+    /// the target pose s instead of the generated one when `force[s]`.
+    pub fn decode(&self, z: Tensor<2>, seed: Tensor<3>, steps: usize, teacher: Option<(&Tensor<3>, &[bool])>) -> Tensor<3> {
         let zx = self.decoder.from_z.forward(z.clone());
         let mut state = self.initial_state(&z);
         let [b, _] = z.dims();
         let h = self.decoder.lstm.hidden_size();
-        let mut prev = seed;
+        let mut recent = seed_poses(seed);
         let mut outs = Vec::with_capacity(steps);
         for s in 0..steps {
-            let gates = self.decoder.lstm.input.forward(prev) + zx.clone();
+            let gates = self.decoder.lstm.input.forward(pose_input(&recent)) + zx.clone();
             state = self.decoder.lstm.cell(gates, state);
             let y = self.decoder.out.forward(state.clone().slice([0..b, 0..h]));
-            prev = match teacher {
+            let fed = match teacher {
                 Some((target, force)) if s + 1 < steps && force.get(s).copied().unwrap_or(false) => {
                     let [b, _, r] = target.dims();
                     target.clone().slice([0..b, s..s + 1, 0..r]).reshape([b, r])
                 }
                 _ => y.clone(),
             };
+            recent.pop_front();
+            recent.push_back(fed);
             outs.push(y);
         }
         Tensor::stack(outs, 1)
@@ -107,8 +128,9 @@ impl Generator {
     /// One training rollout (paper §3.5, SPEC §4): the current window R̄_t (teacher forced
     /// where `force` says), then closed-loop windows — the user window shifted by n each time,
     /// seeded by the last generated pose — until the window l ahead. `users` is [B, m + l, U],
-    /// frames t−m+1 … t+l. Returns (R̄_t, R̄_{t+l}); with one window both are R̄_t.
-    pub fn rollout(&self, config: &ModelConfig, users: Tensor<3>, seed: Tensor<2>, target: &Tensor<3>, force: &[bool]) -> (Tensor<3>, Tensor<3>) {
+    /// frames t−m+1 … t+l; `seed` is [B, 1 + k, R] (see [`Generator::decode`]). Returns
+    /// (R̄_t, R̄_{t+l}); with one window both are R̄_t.
+    pub fn rollout(&self, config: &ModelConfig, users: Tensor<3>, seed: Tensor<3>, target: &Tensor<3>, force: &[bool]) -> (Tensor<3>, Tensor<3>) {
         let (m, n) = (config.windows.m, config.windows.n);
         let k = config.rollout_windows();
         let [b, _, u] = users.dims();
@@ -120,19 +142,20 @@ impl Generator {
         let window_z = |w: usize| z_all.clone().slice([w * b..(w + 1) * b, 0..zd]);
         let first = self.decode(window_z(0), seed, n, Some((target, force)));
         let mut last = first.clone();
+        let depth = config.seed_depth();
         for w in 1..k {
             let [_, _, r] = last.dims();
-            let prev = last.clone().slice([0..b, n - 1..n, 0..r]).reshape([b, r]);
-            last = self.decode(window_z(w), prev, n, None);
+            let seed = last.clone().slice([0..b, n - depth..n, 0..r]);
+            last = self.decode(window_z(w), seed, n, None);
         }
         (first, last)
     }
 
-    /// One step of generation in operation (n = 1): the next pose [B, R] after `prev` given the
-    /// last m user poses [B, m, U].
-    pub fn step(&self, users: Tensor<3>, prev: Tensor<2>) -> Tensor<2> {
+    /// One step of generation in operation (n = 1): the next pose [B, R] after the last poses
+    /// `recent` [B, 1 + k, R] (oldest first) given the last m user poses [B, m, U].
+    pub fn step(&self, users: Tensor<3>, recent: Tensor<3>) -> Tensor<2> {
         let z = self.encode(users);
-        let out = self.decode(z, prev, 1, None);
+        let out = self.decode(z, recent, 1, None);
         let [b, _, r] = out.dims();
         out.reshape([b, r])
     }
@@ -143,12 +166,14 @@ impl Generator {
     /// `users` holds, step-major, the user window ending at each step t = 0..T−1
     /// ([T·S, m, U]: rows t·S .. t·S + S are step t); `seed` is each sequence's first pose
     /// [S, R]. Step t decodes one pose from z of window t, seeded by the pose of step t − 1
-    /// after `feedback` (e.g. clamping into the limits). Returns the raw outputs [T, S, R].
+    /// after `feedback` (e.g. clamping into the limits) and the `depth` − 1 before it (the first
+    /// pose where there are none yet, as training pads a sample's start). Returns the raw
+    /// outputs [T, S, R].
     ///
     /// The user windows do not depend on what is generated, so all of them are encoded (and
     /// mapped to the decoder's initial state and z-gates) in large batches first; only the
     /// single decoder step runs T times.
-    pub fn closed_loop(&self, users: Tensor<3>, seed: Tensor<2>, feedback: impl Fn(Tensor<2>) -> Tensor<2>) -> Tensor<3> {
+    pub fn closed_loop(&self, users: Tensor<3>, seed: Tensor<2>, depth: usize, feedback: impl Fn(Tensor<2>) -> Tensor<2>) -> Tensor<3> {
         const ENCODE_CHUNK: usize = 1024;
         let [rows, m, u] = users.dims();
         let [s, r] = seed.dims();
@@ -164,17 +189,40 @@ impl Generator {
         let h = self.decoder.lstm.hidden_size();
         let zx = self.decoder.from_z.forward(z.clone());
         let hc = tanh(self.decoder.init.forward(z));
-        let mut prev = seed;
+        let mut recent: VecDeque<Tensor<2>> = std::iter::repeat_n(seed, depth.max(1)).collect();
         let mut outs = Vec::with_capacity(steps);
         for t in 0..steps {
             let rows = t * s..(t + 1) * s;
             let state = hc.clone().slice([rows.clone(), 0..2 * h]);
-            let gates = self.decoder.lstm.input.forward(prev) + zx.clone().slice([rows, 0..4 * h]);
+            let gates = self.decoder.lstm.input.forward(pose_input(&recent)) + zx.clone().slice([rows, 0..4 * h]);
             let y = self.decoder.out.forward(self.decoder.lstm.cell(gates, state).slice([0..s, 0..h]));
-            prev = feedback(y.clone());
+            recent.pop_front();
+            recent.push_back(feedback(y.clone()));
             outs.push(y);
         }
         Tensor::stack(outs, 0)
+    }
+}
+
+/// Velocity units: the poses are 10 Hz steps, the velocity is per second.
+pub(crate) const STEPS_PER_SECOND: f32 = 10.0;
+
+/// A seed [B, 1 + k, R] as its poses [B, R], oldest first.
+fn seed_poses(seed: Tensor<3>) -> VecDeque<Tensor<2>> {
+    let [b, depth, r] = seed.dims();
+    (0..depth).map(|i| seed.clone().slice([0..b, i..i + 1, 0..r]).reshape([b, r])).collect()
+}
+
+/// The decoder's pose input from the last poses fed (oldest first): the newest pose alone, or
+/// with its velocity over the poses held ([`ModelConfig::seed_motion`]).
+fn pose_input(recent: &VecDeque<Tensor<2>>) -> Tensor<2> {
+    let newest = recent.back().expect("a seed pose").clone();
+    match recent.front() {
+        Some(oldest) if recent.len() > 1 => {
+            let velocity = (newest.clone() - oldest.clone()).mul_scalar(STEPS_PER_SECOND / (recent.len() - 1) as f32);
+            Tensor::cat(vec![newest, velocity], 1)
+        }
+        _ => newest,
     }
 }
 
@@ -215,7 +263,7 @@ impl Generator {
                     RobotEncoding::Angles => y.clamp(-1.0, 1.0),
                     RobotEncoding::Vectors => y,
                 };
-                self.closed_loop(users, seed, feedback).into_data().iter::<f32>().collect()
+                self.closed_loop(users, seed, config.seed_depth(), feedback).into_data().iter::<f32>().collect()
             };
             for (k, &i) in group.iter().enumerate() {
                 let len = series[i].len;
@@ -271,43 +319,87 @@ mod tests {
         assert_eq!(d.num_params(), 1_071_617);
     }
 
+    /// The batched loop is the single step repeated, with the seed's motion too: a decoder
+    /// that reads it is fed the last k + 1 poses (the first pose repeated at the start).
     #[test]
     fn closed_loop_steps_match_single_steps() {
         let dev = cpu();
-        let c = ModelConfig::paper(Variant::Full);
-        let g = Generator::new(&c, &dev);
-        let (steps, s) = (3, 2);
-        let users = Tensor::<3>::random([steps * s, c.windows.m, c.user_dim], burn::tensor::Distribution::Uniform(-1.0, 1.0), &dev);
-        let seed = Tensor::<2>::random([s, c.robot_dim], burn::tensor::Distribution::Uniform(-1.0, 1.0), &dev);
-        let all = g.closed_loop(users.clone(), seed.clone(), |y| y.clamp(-1.0, 1.0));
-        assert_eq!(all.dims(), [steps, s, c.robot_dim]);
-        let mut prev = seed;
-        for t in 0..steps {
-            let window = users.clone().slice([t * s..(t + 1) * s]);
-            let y = g.step(window, prev);
-            let from_loop = all.clone().slice([t..t + 1]).reshape([s, c.robot_dim]);
-            let diff = (y.clone() - from_loop).abs().max().into_scalar::<f32>();
-            assert!(diff < 1e-5, "step {t}: {diff}");
-            prev = y.clamp(-1.0, 1.0);
+        for k in [0, 3] {
+            let c = ModelConfig::paper(Variant::Full).with_seed_motion(k);
+            let g = Generator::new(&c, &dev);
+            let (steps, s) = (6, 2);
+            let users = Tensor::<3>::random([steps * s, c.windows.m, c.user_dim], burn::tensor::Distribution::Uniform(-1.0, 1.0), &dev);
+            let seed = Tensor::<2>::random([s, c.robot_dim], burn::tensor::Distribution::Uniform(-1.0, 1.0), &dev);
+            let all = g.closed_loop(users.clone(), seed.clone(), c.seed_depth(), |y| y.clamp(-1.0, 1.0));
+            assert_eq!(all.dims(), [steps, s, c.robot_dim]);
+            let mut recent: Vec<Tensor<2>> = vec![seed; c.seed_depth()];
+            for t in 0..steps {
+                let window = users.clone().slice([t * s..(t + 1) * s]);
+                let y = g.step(window, Tensor::stack(recent.clone(), 1));
+                let from_loop = all.clone().slice([t..t + 1]).reshape([s, c.robot_dim]);
+                let diff = (y.clone() - from_loop).abs().max().into_scalar::<f32>();
+                assert!(diff < 1e-5, "k {k} step {t}: {diff}");
+                recent.remove(0);
+                recent.push(y.clamp(-1.0, 1.0));
+            }
         }
+    }
+
+    /// A decoder that reads its seed's motion sees the velocity (r − r_k)·10/k: the same last
+    /// pose after other poses gives another output, and a still seed is the pose repeated.
+    #[test]
+    fn the_seed_motion_reaches_the_decoder() {
+        let dev = cpu();
+        let c = ModelConfig::paper(Variant::Full).with_seed_motion(2);
+        assert_eq!(c.decoder_pose_input(), 20);
+        let g = Generator::new(&c, &dev);
+        assert_eq!(g.decoder.lstm.input.weight.dims(), [20, 4 * c.decoder_hidden]);
+        assert_eq!(g.decoder.num_params(), ModelConfig::paper(Variant::Full).robot_dim * 4 * c.decoder_hidden + 1_470_474);
+        let u = burn::tensor::Distribution::Uniform(-1.0, 1.0);
+        let users = Tensor::<3>::random([1, c.windows.m, c.user_dim], u, &dev);
+        let last = Tensor::<2>::random([1, c.robot_dim], u, &dev);
+        let before = Tensor::<2>::random([1, c.robot_dim], u, &dev);
+        let still = g.step(users.clone(), Tensor::stack(vec![last.clone(); 3], 1));
+        let moving = g.step(users.clone(), Tensor::stack(vec![before.clone(), before.clone(), last.clone()], 1));
+        let diff = (still.clone() - moving.clone()).abs().max().into_scalar::<f32>();
+        assert!(diff > 1e-4, "the velocity changes the output ({diff})");
+        // Only the oldest and the newest pose enter: another middle one changes nothing.
+        let middle = Tensor::<2>::random([1, c.robot_dim], u, &dev);
+        let other = g.step(users, Tensor::stack(vec![before, middle, last], 1));
+        assert!((other - moving).abs().max().into_scalar::<f32>() < 1e-6);
+        assert!(ModelConfig::paper(Variant::Full).with_seed_motion(5).validate().is_err(), "k must stay within one window (n = 5)");
+        // A paper generator widened to read the motion generates what it did, whatever the motion
+        // (on the autodiff device, where training widens it).
+        let dev = dev.autodiff();
+        let paper = Generator::new(&ModelConfig::paper(Variant::Full), &dev);
+        let users = Tensor::<3>::random([2, c.windows.m, c.user_dim], u, &dev);
+        let recent = Tensor::<3>::random([2, 3, c.robot_dim], u, &dev);
+        let newest = recent.clone().slice([0..2, 2..3]);
+        let want = paper.step(users.clone(), newest);
+        let widened = paper.reading_seed_motion();
+        assert_eq!(widened.decoder.lstm.input.weight.dims(), [20, 4 * c.decoder_hidden]);
+        assert!((widened.step(users.clone(), recent.clone()) - want.clone()).abs().max().into_scalar::<f32>() < 1e-6);
+        let twice = widened.reading_seed_motion();
+        assert!((twice.step(users, recent) - want).abs().max().into_scalar::<f32>() < 1e-6, "widening is done once");
+        assert!(ModelConfig::paper(Variant::Full).with_seed_motion(4).validate().is_ok());
     }
 
     #[test]
     fn shapes_follow_the_variant() {
         let dev = cpu();
-        for v in Variant::ALL {
-            let c = ModelConfig::paper(v);
+        for (v, k) in Variant::ALL.into_iter().map(|v| (v, 0)).chain([(Variant::Full, 4)]) {
+            let c = ModelConfig::paper(v).with_seed_motion(k);
             let g = Generator::new(&c, &dev);
             let b = 3;
             let users = Tensor::<3>::zeros([b, c.rollout_user_frames(), c.user_dim], &dev);
-            let seed = Tensor::<2>::zeros([b, c.robot_dim], &dev);
+            let seed = Tensor::<3>::zeros([b, c.seed_depth(), c.robot_dim], &dev);
             let target = Tensor::<3>::zeros([b, c.windows.n, c.robot_dim], &dev);
             let (first, last) = g.rollout(&c, users, seed.clone(), &target, &[true, false, true, false]);
             assert_eq!(first.dims(), [b, 5, c.robot_dim], "{v}");
             assert_eq!(last.dims(), [b, 5, c.robot_dim], "{v}");
             let d = Discriminator::new(&c, &dev);
             assert_eq!(d.forward(last).dims(), [b, 1]);
-            let step = g.step(Tensor::zeros([1, c.windows.m, c.user_dim], &dev), Tensor::zeros([1, c.robot_dim], &dev));
+            let step = g.step(Tensor::zeros([1, c.windows.m, c.user_dim], &dev), Tensor::zeros([1, c.seed_depth(), c.robot_dim], &dev));
             assert_eq!(step.dims(), [1, c.robot_dim]);
         }
     }

@@ -520,14 +520,20 @@ impl Trainer {
     /// Takes the generator (and the discriminator, when the file has one) of a checkpoint with
     /// the same sizes; the optimizers and the epoch stay fresh. The checkpoint may be of another
     /// variant with the same pose encodings (e.g. a *no-gan* generator to start *full* GAN
-    /// training from, as GANs are often pretrained).
+    /// training from, as GANs are often pretrained), and a paper decoder may start one that reads
+    /// its seed's motion ([`Generator::reading_seed_motion`]: the velocity's weights at zero).
     pub fn init_from(&mut self, path: &Path) -> Result<(), TrainError> {
-        let theirs = checkpoint::read_header(path)?.model.variant;
+        let header = checkpoint::read_header(path)?.model;
+        let theirs = header.variant;
         let same_encodings = theirs.user_encoding() == self.model.variant.user_encoding()
             && theirs.robot_encoding() == self.model.variant.robot_encoding();
-        let expect = if same_encodings { ModelConfig { variant: theirs, ..self.model } } else { self.model };
+        let mut expect = if same_encodings { ModelConfig { variant: theirs, ..self.model } } else { self.model };
+        let widen = self.model.seed_motion > 0 && header.seed_motion == 0;
+        if widen {
+            expect.seed_motion = 0;
+        }
         let ck = checkpoint::load(path, &self.train_device, Some(&expect))?;
-        self.generator = ck.generator;
+        self.generator = if widen { ck.generator.reading_seed_motion() } else { ck.generator };
         if let (Some(d), true) = (ck.discriminator, self.discriminator.is_some()) {
             self.discriminator = Some(d);
         }
@@ -649,7 +655,9 @@ impl Trainer {
     /// trainer's seeded stream, so runs repeat; nothing is drawn for a zero sd, so older runs
     /// repeat too).
     fn perturb_seed(&mut self, mut batch: Batch) -> Batch {
-        let [b, r] = batch.seed.dims();
+        // One draw per window, alike on every pose of its seed: the noise stands for the seed
+        // pose being off, and leaves the seed's motion (when it is read) as recorded.
+        let [b, _, r] = batch.seed.dims();
         let device = batch.seed.device();
         let mut draw = |sd: f64| -> Option<Tensor<2>> {
             (sd > 0.0).then(|| {
@@ -658,11 +666,11 @@ impl Trainer {
             })
         };
         if let Some(noise) = draw(self.config.seed_noise_at(self.position)) {
-            batch.seed = batch.seed + noise;
+            batch.seed = batch.seed + noise.unsqueeze_dim::<3>(1);
         }
         if let Some(offset) = draw(self.config.offset_noise) {
-            let per_step = offset.clone().unsqueeze_dim::<3>(1);
-            batch.seed = batch.seed + offset;
+            let per_step = offset.unsqueeze_dim::<3>(1);
+            batch.seed = batch.seed + per_step.clone();
             batch.target = batch.target + per_step.clone();
             batch.future = batch.future + per_step;
         }
@@ -1099,12 +1107,12 @@ mod tests {
         let (b, m, n, l) = (50, model.windows.m, model.windows.n, model.windows.l);
         let batch = Batch {
             users: Tensor::random([b, m + l, model.user_dim], u, &ad),
-            seed: Tensor::random([b, model.robot_dim], u, &ad),
+            seed: Tensor::random([b, 1, model.robot_dim], u, &ad),
             target: Tensor::random([b, n, model.robot_dim], u, &ad),
             future: Tensor::random([b, n, model.robot_dim], u, &ad),
         };
         assert_eq!(batch.clone().shards(2).iter().map(|(r, _)| *r).collect::<Vec<_>>(), vec![25, 25]);
-        let probe = (Tensor::<3>::random([4, m, model.user_dim], u, &dev), Tensor::<2>::random([4, model.robot_dim], u, &dev));
+        let probe = (Tensor::<3>::random([4, m, model.user_dim], u, &dev), Tensor::<3>::random([4, 1, model.robot_dim], u, &dev));
         let out = |t: &Trainer| t.generator.valid().step(probe.0.clone(), probe.1.clone()).into_data().iter::<f32>().collect::<Vec<f32>>();
         let before = out(&whole);
         let a = whole.step(batch.clone());
@@ -1173,7 +1181,7 @@ mod tests {
         };
         let batch = Batch {
             users: pattern([b, m + l, model.user_dim], 0.1),
-            seed: pattern([b, 1, model.robot_dim], 0.2).reshape([b, model.robot_dim]),
+            seed: pattern([b, 1, model.robot_dim], 0.2),
             target: pattern([b, n, model.robot_dim], 0.3),
             future: pattern([b, n, model.robot_dim], 0.4),
         };
@@ -1238,15 +1246,14 @@ mod tests {
         let (b, m, n, l, r) = (64, model.windows.m, model.windows.n, model.windows.l, model.robot_dim);
         let batch = Batch {
             users: Tensor::random([b, m + l, model.user_dim], u, &dev),
-            seed: Tensor::random([b, r], u, &dev),
+            seed: Tensor::random([b, 1, r], u, &dev),
             target: Tensor::random([b, n, r], u, &dev),
             future: Tensor::random([b, n, r], u, &dev),
         };
-        let values = |t: Tensor<2>| t.into_data().iter::<f32>().collect::<Vec<f32>>();
         let values3 = |t: Tensor<3>| t.into_data().iter::<f32>().collect::<Vec<f32>>();
         let mut t = Trainer::new(model, TrainConfig { offset_noise: 0.2, ..TrainConfig::paper() }, dev.clone());
         let moved = t.perturb_seed(batch.clone());
-        let seed = values(moved.seed.clone()).iter().zip(values(batch.seed.clone())).map(|(a, b)| a - b).collect::<Vec<f32>>();
+        let seed = values3(moved.seed.clone()).iter().zip(values3(batch.seed.clone())).map(|(a, b)| a - b).collect::<Vec<f32>>();
         for (after, before) in [(moved.target.clone(), batch.target.clone()), (moved.future.clone(), batch.future.clone())] {
             let shift: Vec<f32> = values3(after).iter().zip(values3(before)).map(|(a, b)| a - b).collect();
             for w in 0..b {
@@ -1264,9 +1271,9 @@ mod tests {
         assert!(distinct > seed.len() * 9 / 10, "one offset per window and angle, not one for all");
         assert_eq!(values3(moved.users), values3(batch.users.clone()), "user poses untouched");
         let mut again = Trainer::new(model, TrainConfig { offset_noise: 0.2, ..TrainConfig::paper() }, dev.clone());
-        assert_eq!(values(again.perturb_seed(batch.clone()).seed), values(moved.seed), "repeatable with the seed");
+        assert_eq!(values3(again.perturb_seed(batch.clone()).seed), values3(moved.seed), "repeatable with the seed");
         let mut none = Trainer::new(model, TrainConfig::paper(), dev);
-        assert_eq!(values(none.perturb_seed(batch.clone()).seed), values(batch.seed), "no noise, no change");
+        assert_eq!(values3(none.perturb_seed(batch.clone()).seed), values3(batch.seed), "no noise, no change");
     }
 
     /// Seed noise changes what the first decoder step sees (so the loss), repeats with the
@@ -1280,7 +1287,7 @@ mod tests {
         let (b, m, n, l) = (8, model.windows.m, model.windows.n, model.windows.l);
         let batch = Batch {
             users: Tensor::random([b, m + l, model.user_dim], u, &ad),
-            seed: Tensor::random([b, model.robot_dim], u, &ad),
+            seed: Tensor::random([b, 1, model.robot_dim], u, &ad),
             target: Tensor::random([b, n, model.robot_dim], u, &ad),
             future: Tensor::random([b, n, model.robot_dim], u, &ad),
         };

@@ -438,7 +438,7 @@ fn train_and_evaluate(
     }
     let job = TrainJob {
         dataset: &dataset,
-        variant: spec.variant,
+        model: crate::model::ModelConfig::paper(spec.variant),
         backend: manifest.backend,
         out: run_dir.to_path_buf(),
         start: Start::Continue { config: spec.train.clone() },

@@ -288,6 +288,10 @@ pub struct TrainArgs {
     /// (its velocity; 0: the paper's one-pose seed; at most n − 1 = 4).
     #[arg(long, default_value_t = 0)]
     seed_motion: usize,
+    /// Beyond the paper: user poses per window, the encoder's view of the past at 10 Hz (the
+    /// paper's m = 15, 1.5 s; at most 100).
+    #[arg(long, default_value_t = 15, value_name = "M")]
+    user_window: usize,
     /// Training settings to start from: the paper's, or a quick run for a CPU.
     #[arg(long, value_enum, default_value_t = Preset::Quick)]
     preset: Preset,
@@ -608,7 +612,7 @@ fn train(args: TrainArgs, strict: Strictness) -> Result<()> {
     };
     let dataset = open_training_data(args.data.as_deref(), &args.scenarios, strict)?;
     let last = args.out.join(training::LAST_CHECKPOINT);
-    let model = crate::model::ModelConfig::paper(args.variant).with_seed_motion(args.seed_motion);
+    let model = crate::model::ModelConfig::paper(args.variant).with_seed_motion(args.seed_motion).with_user_window(args.user_window);
     let job = TrainJob { dataset: &dataset, model, backend: args.backend, out: args.out.clone(), start, command: std::env::args().collect() };
     let _ = ctrlc::set_handler(|| {
         eprintln!("\nstopping after this step (Ctrl-C again to abort)…");

@@ -177,6 +177,25 @@ fn a_checkpoint_of_another_variant_or_size_is_refused_with_what_differs() {
     let want = paper.generator.step(users.clone(), newest);
     let got = widened.generator.valid().step(users, recent);
     assert!((got - want).abs().max().into_scalar::<f32>() < 1e-6);
+    // An encoder that reads 30 user poses (`--user-window 30`): saved and loaded as it was, a
+    // run of the paper's window is told what differs, a window of 0 or over 100 poses is refused,
+    // and a paper checkpoint starts such a run unchanged (its weights do not depend on m).
+    let long = ModelConfig::paper(Variant::Full).with_user_window(30);
+    assert_eq!(long.windows.m, 30);
+    let trainer = Trainer::new(long, TrainConfig::paper(), Device::flex());
+    let path = dir.path().join("long.ckpt");
+    trainer.save_generator(&path, &summary(), None).unwrap();
+    assert_eq!(checkpoint::load(&path, &Device::flex(), None).unwrap().header.model, long);
+    let msg = checkpoint::load(&path, &Device::flex(), Some(&model)).err().unwrap().to_string();
+    assert!(msg.contains("windows (m, n, l)") && msg.contains("m: 15") && msg.contains("m: 30"), "{msg}");
+    for m in [0, 101] {
+        let e = ModelConfig::paper(Variant::Full).with_user_window(m).validate().unwrap_err();
+        assert!(e.contains(&format!("user window of {m} poses")), "{e}");
+    }
+    let mut longer = Trainer::new(long, TrainConfig::paper(), Device::flex());
+    longer.init_from(&dir.path().join("full.ckpt")).unwrap();
+    assert_eq!(longer.model.windows.m, 30);
+    assert_eq!(params(&longer.generator.valid()), params(&paper.generator));
 }
 
 #[test]

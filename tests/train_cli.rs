@@ -77,6 +77,8 @@ fn bad_training_options_are_one_line_errors() {
         (vec!["train", "--out", o, "--set", "batch_size=0", "--epochs", "1"], "training setting batch_size = 0: must be at least 1"),
         (vec!["train", "--out", o, "--set", "teacher_forcing=1.5"], "teacher_forcing = 1.5: must be a probability in [0, 1]"),
         (vec!["train", "--out", o, "--set", "lr_generator=-1e-3"], "lr_generator = -0.001: must be a positive number"),
+        (vec!["train", "--out", o, "--user-window", "0"], "model: user window of 0 poses: must be 1 to 100"),
+        (vec!["train", "--out", o, "--seed-motion", "5"], "must be less than n = 5"),
     ] {
         let r = behave(&args);
         let stderr = String::from_utf8_lossy(&r.stderr);

@@ -232,7 +232,7 @@ fn parse<'a>(path: &Path, bytes: &'a [u8]) -> Result<(CheckpointHeader, &'a [u8]
 pub fn load(path: &Path, device: &Device, expect: Option<&ModelConfig>) -> Result<Checkpoint, CheckpointError> {
     let bytes = read_file(path)?;
     let (header, body) = parse(path, &bytes)?;
-    let code = ModelConfig::paper(header.model.variant).with_seed_motion(header.model.seed_motion);
+    let code = ModelConfig::paper(header.model.variant).with_seed_motion(header.model.seed_motion).with_user_window(header.model.windows.m);
     let mut differences = header.model.differences(&code);
     differences.extend(header.model.validate().err());
     if let Some(want) = expect {

@@ -124,6 +124,9 @@ pub struct ModelConfig {
     pub seed_motion: usize,
 }
 
+/// The most user poses one window may hold (10 s at 10 Hz).
+pub const MAX_USER_WINDOW: usize = 100;
+
 impl ModelConfig {
     /// The paper's sizes for a variant.
     pub fn paper(variant: Variant) -> ModelConfig {
@@ -145,6 +148,12 @@ impl ModelConfig {
         ModelConfig { seed_motion: k, ..self }
     }
 
+    /// The same sizes, with the encoder reading `m` user poses per window (the paper's m = 15,
+    /// 1.5 s). The weights do not depend on m, so a checkpoint can be fine-tuned with another.
+    pub fn with_user_window(self, m: usize) -> ModelConfig {
+        ModelConfig { windows: WindowConfig { m, ..self.windows }, ..self }
+    }
+
     /// Poses a decoder seed holds: the previous pose and the k before it, oldest first.
     pub fn seed_depth(&self) -> usize {
         1 + self.seed_motion
@@ -158,6 +167,9 @@ impl ModelConfig {
     /// Why these sizes cannot be built, if they cannot: the seed's motion must come from
     /// within one window of n poses (a closed-loop window seeds the next with its last poses).
     pub fn validate(&self) -> Result<(), String> {
+        if !(1..=MAX_USER_WINDOW).contains(&self.windows.m) {
+            return Err(format!("user window of {} poses: must be 1 to {MAX_USER_WINDOW} (10 s at 10 Hz)", self.windows.m));
+        }
         if self.seed_motion >= self.windows.n {
             return Err(format!("seed motion over {} steps: must be less than n = {} (the poses of one window)", self.seed_motion, self.windows.n));
         }

@@ -532,6 +532,8 @@ impl Trainer {
         if widen {
             expect.seed_motion = 0;
         }
+        // The weights do not depend on how many user poses the encoder reads.
+        expect.windows.m = header.windows.m;
         let ck = checkpoint::load(path, &self.train_device, Some(&expect))?;
         self.generator = if widen { ck.generator.reading_seed_motion() } else { ck.generator };
         if let (Some(d), true) = (ck.discriminator, self.discriminator.is_some()) {

@@ -345,6 +345,23 @@ pub enum ClassifierCommand {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// FID between the recorded responders' behaviours of two datasets, in the classifier's
+    /// features: what two sets of real recordings score against each other (the floor for a
+    /// model's FID in `behave eval`).
+    Fid {
+        /// One AIR-Act2Act folder (default: the embedded synthetic set).
+        #[arg(long)]
+        data: Option<PathBuf>,
+        /// The other (default: the embedded synthetic set).
+        #[arg(long)]
+        other: Option<PathBuf>,
+        /// Which samples of each.
+        #[arg(long, value_enum, default_value_t = SplitChoice::All)]
+        split: SplitChoice,
+        /// The classifier whose features FID is measured in (default: the bundled one).
+        #[arg(long)]
+        classifier: Option<PathBuf>,
+    },
 }
 
 #[derive(Subcommand, Debug)]
@@ -409,6 +426,7 @@ pub fn run(cli: Cli) -> Result<()> {
         }
         Command::Data { command: DataCommand::Stats { data, json } } => stats(data.as_deref(), json, strict),
         Command::Classifier { command: ClassifierCommand::Train { data, out, epochs, seed } } => train_classifier(data.as_deref(), &out, epochs, seed, strict),
+        Command::Classifier { command: ClassifierCommand::Fid { data, other, split, classifier } } => recorded_fid(data.as_deref(), other.as_deref(), split, classifier.as_deref(), strict),
         Command::Features { user, robot, body } => features(user, robot, body),
         Command::Train(args) => train(args, strict),
         Command::Bench { render: true, iters, json, .. } => view::bench_render(iters.max(10), [1280, 720], json),
@@ -427,6 +445,25 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::HandshakeSweep(a) => handshake::sweep(a),
         Command::Sweep { command } => sweep::run(command),
     }
+}
+
+fn recorded_fid(data: Option<&Path>, other: Option<&Path>, split: SplitChoice, classifier: Option<&Path>, strict: Strictness) -> Result<()> {
+    use crate::recognition::classifier::Classifier;
+    let (a, b) = (Dataset::open_with(data, strict)?, Dataset::open_with(other, strict)?);
+    for w in a.skipped.iter().chain(&b.skipped) {
+        eprintln!("warning: {w}");
+    }
+    let cpu = burn::tensor::Device::flex();
+    let classifier = match classifier {
+        Some(p) => Classifier::load(p, &cpu)?,
+        None => Classifier::bundled(&cpu)?,
+    };
+    let (fid, na, nb) = crate::eval::recorded_fid(&a, &b, split, &classifier);
+    if na < 2 || nb < 2 {
+        bail!("{}: too few recorded behaviours for FID ({na} and {nb} in the {} split; at least 2 each)", if na < 2 { a.describe() } else { b.describe() }, split.name());
+    }
+    println!("FID {fid:.3} between the recorded behaviours of {} ({na}) and {} ({nb}), {} split", a.describe(), b.describe(), split.name());
+    Ok(())
 }
 
 fn train_classifier(data: Option<&Path>, out: &Path, epochs: usize, seed: u64, strict: Strictness) -> Result<()> {

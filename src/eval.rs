@@ -40,7 +40,7 @@ impl SplitChoice {
         }
     }
 
-    fn admits(self, side: SplitSide) -> bool {
+    pub fn admits(self, side: SplitSide) -> bool {
         match self {
             SplitChoice::All => true,
             SplitChoice::Test => side == SplitSide::Test,
@@ -439,6 +439,23 @@ pub fn add_recognition(ev: &mut Evaluation, dataset: &Dataset, classifier: &Clas
     ev.report.ground_truth_recognition = Some(Recognition::of(&truth, &reference));
     let h = &classifier.header;
     ev.report.classifier = Some(format!("{} classes ({}), trained on {} behaviours of {}", h.classes.len(), h.classes.join(", "), h.training_behaviours, h.trained_on));
+}
+
+/// FID between the recorded responders' behaviours of two datasets (each cut to `split`), in
+/// the classifier's features: what two sets of real recordings score against each other, the
+/// floor against which a model's FID (and nearest-neighbour's, which replays recordings) reads.
+/// Returns the FID and the two counts; NaN when either side has fewer than two behaviours.
+pub fn recorded_fid(a: &Dataset, b: &Dataset, split: SplitChoice, classifier: &Classifier) -> (f64, usize, usize) {
+    let features = |d: &Dataset| -> Vec<Vec<f64>> {
+        d.samples
+            .iter()
+            .zip(d.splits())
+            .filter(|(s, side)| split.admits(*side) && s.features.len() >= 2)
+            .map(|(s, _)| classifier.recognise(&Behaviour::ground_truth(&s.features).angles).2)
+            .collect()
+    };
+    let (fa, fb) = (features(a), features(b));
+    (crate::recognition::fid(&fa, &fb), fa.len(), fb.len())
 }
 
 /// The model-selection measure of the paper (mean of the scenario rows of S1, S2, S3) on a set

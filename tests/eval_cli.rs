@@ -245,3 +245,22 @@ fn the_checkpoints_own_training_samples_are_not_scored_by_accident() {
         assert_eq!(s["seen_by_checkpoint"], s["split"] == "train", "{}", s["name"]);
     }
 }
+
+/// `behave classifier fid`: the recorded behaviours of a set against themselves score 0, against
+/// another set of real recordings more (the floor a model's FID is read against); a split too
+/// small for FID is a one-line error.
+#[test]
+fn the_fid_of_two_recorded_sets() {
+    let out = ok(&behave(&["classifier", "fid"]));
+    assert!(out.starts_with("FID 0.000 between") && out.contains("(140) and") && out.contains("all split"), "{out}");
+    let dir = tempfile::tempdir().unwrap();
+    let other = dir.path().join("other");
+    ok(&behave(&["synth", "--out", other.to_str().unwrap(), "--per-scenario", "3", "--seed", "2"]));
+    let out = ok(&behave(&["classifier", "fid", "--other", other.to_str().unwrap()]));
+    let fid: f64 = out.split_whitespace().nth(1).unwrap().parse().unwrap();
+    assert!(fid > 0.01 && fid.is_finite(), "{out}");
+    assert!(out.contains("(21), all split"), "{out}");
+    let one = dir.path().join("one");
+    ok(&behave(&["synth", "--out", one.to_str().unwrap(), "--per-scenario", "1", "--scenarios", "A005"]));
+    fails_with(&["classifier", "fid", "--other", one.to_str().unwrap()], "too few recorded behaviours for FID (140 and 1");
+}

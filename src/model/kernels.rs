@@ -298,8 +298,8 @@ pub(super) fn transpose(w: &[f32], rows: usize, cols: usize) -> Vec<f32> {
 
 
 /// A recurrent map W [H, 4H] ready for the products of every step: packed into panels for
-/// h·W and its transpose for dgates·Wᵀ (on CPUs with AVX-512; the general product
-/// elsewhere, which repacks its right operand on every call).
+/// h·W and its transpose for dgates·Wᵀ (on CPUs with AVX-512 or AVX2 + FMA; the general
+/// product elsewhere, which repacks its right operand on every call).
 pub(super) struct StepWeight {
     w: Vec<f32>,
     pub hidden: usize,

@@ -1,5 +1,6 @@
 //! Products x·W for host training with W packed once into panels of 64 columns ([`Panels`]),
-//! on an AVX-512 kernel of our own (6 rows × 64 columns of accumulators in registers), for the
+//! on kernels of our own — AVX-512 (6 rows × 64 columns of accumulators in registers) or AVX2 +
+//! FMA (6 rows × 16 columns, four strips per panel: 12 of its 16 vector registers) — for the
 //! recurrent maps that are multiplied at every step of a sequence (35 decoder steps, 15 encoder
 //! steps, 5 discriminator steps per pass). The general product (the `gemm` crate) repacks its
 //! right operand on every call: for the decoder's [522, 2048] map at 100 rows that is 4 MB a
@@ -8,7 +9,8 @@
 //! (The weight gradients over all steps at once, thousands of rows deep, stay on `gemm`: this
 //! kernel with a packed slice of dy was slower there, 450 vs 410 ms an iteration.)
 //!
-//! Without AVX-512, [`Panels::pack`] gives `None`; callers then use the general product.
+//! Without AVX-512 or AVX2 + FMA, [`Panels::pack`] gives `None`; callers then use the general
+//! product.
 
 use rayon::join;
 
@@ -35,21 +37,32 @@ const PARALLEL_WORK: usize = 1 << 18;
 pub(super) struct Panels {
     k: usize,
     n: usize,
+    kernel: Kernel,
     buf: Vec<f32>,
     /// Index in `buf` of the first value, 64-byte aligned.
     start: usize,
 }
 
-/// Whether this CPU runs the kernel.
-pub(super) fn supported() -> bool {
+/// The instruction sets a product kernel is written for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Kernel {
+    Avx512,
+    Avx2,
+}
+
+/// The kernels this CPU can run, fastest first (empty where it has neither).
+pub(super) fn kernels() -> Vec<Kernel> {
+    let mut found = Vec::new();
     #[cfg(target_arch = "x86_64")]
     {
-        std::arch::is_x86_feature_detected!("avx512f")
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            found.push(Kernel::Avx512);
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            found.push(Kernel::Avx2);
+        }
     }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    found
 }
 
 /// Copies columns c0..c0 + 64 of `rows` rows of `src` (row stride `n`) into `dst` (64 floats
@@ -64,11 +77,11 @@ fn pack_slice(dst: &mut [f32], src: &[f32], n: usize, c0: usize, rows: std::ops:
 
 impl Panels {
     /// Zeroed storage for `len` values starting on a cache line.
-    fn zeroed(k: usize, n: usize, len: usize) -> Panels {
+    fn zeroed(k: usize, n: usize, kernel: Kernel, len: usize) -> Panels {
         let buf = vec![0.0f32; len + 16];
         let start = buf.as_ptr().align_offset(64);
         assert!(start < 16, "an f32 buffer reaches a 64-byte boundary within 16 values");
-        Panels { k, n, buf, start }
+        Panels { k, n, kernel, buf, start }
     }
 
     fn len(&self) -> usize {
@@ -79,19 +92,23 @@ impl Panels {
         &self.buf[self.start..self.start + self.len()]
     }
 
-    /// Packs W [k, n] (row-major); `None` where the CPU lacks the kernel's instructions.
+    /// Packs W [k, n] (row-major) for the fastest kernel this CPU runs; `None` where it runs
+    /// none of them.
     pub(super) fn pack(w: &[f32], k: usize, n: usize) -> Option<Panels> {
+        kernels().first().map(|&kernel| Panels::pack_for(w, k, n, kernel))
+    }
+
+    /// Packs W [k, n] for `kernel` (one of [`kernels`]: the caller checks).
+    pub(super) fn pack_for(w: &[f32], k: usize, n: usize, kernel: Kernel) -> Panels {
         assert_eq!(w.len(), k * n, "panels: a [{k}, {n}] matrix holds {} values, not {}", k * n, w.len());
-        if !supported() {
-            return None;
-        }
+        assert!(kernels().contains(&kernel), "panels: this CPU does not run the {kernel:?} kernel");
         let count = n.div_ceil(NR);
-        let mut p = Panels::zeroed(k, n, count * k * NR);
+        let mut p = Panels::zeroed(k, n, kernel, count * k * NR);
         let (start, len) = (p.start, p.len());
         for (i, panel) in p.buf[start..start + len].chunks_exact_mut((k * NR).max(1)).enumerate().take(count) {
             pack_slice(panel, w, n, i * NR, 0..k);
         }
-        Some(p)
+        p
     }
 
     /// out [m, n] = a [m, k] · W, or += with `accumulate`.
@@ -111,12 +128,15 @@ impl Panels {
         let target = Target(out.as_mut_ptr());
         let run = |range: std::ops::Range<usize>| {
             #[cfg(target_arch = "x86_64")]
-            // SAFETY: `pack` made panels only where the CPU has AVX-512; `a` holds m·k values
-            // and `out` m·n (asserted above); the kernel reads panel p's k·64 values and
-            // writes columns 64p..min(64p + 64, n) of the m rows, disjoint between the ranges
-            // of a `join`.
+            // SAFETY: `pack_for` made panels only for a kernel whose instructions the CPU has;
+            // `a` holds m·k values and `out` m·n (asserted above); the kernel reads panel p's
+            // k·64 values and writes columns 64p..min(64p + 64, n) of the m rows, disjoint
+            // between the ranges of a `join`.
             unsafe {
-                avx512::product(self, a, m, target.get(), accumulate, range)
+                match self.kernel {
+                    Kernel::Avx512 => avx512::product(self, a, m, target.get(), accumulate, range),
+                    Kernel::Avx2 => avx2::product(self, a, m, target.get(), accumulate, range),
+                }
             }
             #[cfg(not(target_arch = "x86_64"))]
             {
@@ -136,7 +156,7 @@ impl Panels {
 impl Clone for Panels {
     // Field by field would copy `buf` to a new address where `start` may not be aligned.
     fn clone(&self) -> Panels {
-        let mut p = Panels::zeroed(self.k, self.n, self.len());
+        let mut p = Panels::zeroed(self.k, self.n, self.kernel, self.len());
         let (start, len) = (p.start, p.len());
         p.buf[start..start + len].copy_from_slice(self.data());
         p
@@ -145,13 +165,13 @@ impl Clone for Panels {
 
 impl PartialEq for Panels {
     fn eq(&self, other: &Panels) -> bool {
-        (self.k, self.n) == (other.k, other.n) && self.data() == other.data()
+        (self.k, self.n, self.kernel) == (other.k, other.n, other.kernel) && self.data() == other.data()
     }
 }
 
 impl std::fmt::Debug for Panels {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "Panels [{}, {}]", self.k, self.n)
+        write!(f, "Panels [{}, {}] ({:?})", self.k, self.n, self.kernel)
     }
 }
 
@@ -271,6 +291,112 @@ mod avx512 {
     }
 }
 
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{KC, MC, MR, NR, Panels};
+    use std::arch::x86_64::*;
+
+    /// Columns of a panel one block covers: two 8-lane vectors, so that 6 rows of them (12
+    /// accumulators) plus the two panel vectors and a broadcast fit AVX2's 16 registers.
+    const STRIP: usize = 16;
+
+    /// Calls `block` for `rows` (≤ 6) rows and the vectors `cols` (≤ 16) needs.
+    macro_rules! dispatch {
+        ($rows:expr, $cols:expr, ($($arg:expr),*)) => {{
+            macro_rules! by_rows {
+                ($v:literal) => {
+                    match $rows {
+                        6 => block::<6, $v>($($arg),*),
+                        5 => block::<5, $v>($($arg),*),
+                        4 => block::<4, $v>($($arg),*),
+                        3 => block::<3, $v>($($arg),*),
+                        2 => block::<2, $v>($($arg),*),
+                        _ => block::<1, $v>($($arg),*),
+                    }
+                };
+            }
+            if $cols > 8 { by_rows!(2) } else { by_rows!(1) }
+        }};
+    }
+
+    /// Panels `range` of `p` times the m rows of `a` [m, k], into `out` [m, n]: the same
+    /// blocking as the AVX-512 kernel, each panel's 64 columns as four strips of 16.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn product(p: &Panels, a: &[f32], m: usize, out: *mut f32, accumulate: bool, range: std::ops::Range<usize>) {
+        let (k, n) = (p.k, p.n);
+        let base = p.data().as_ptr();
+        // SAFETY (for the block): the caller's contract (see `Panels::product`); every pointer
+        // formed stays inside the panels, `a` or `out`.
+        unsafe {
+            for m0 in (0..m).step_by(MC) {
+                let mc = MC.min(m - m0);
+                for panel in range.clone() {
+                    let c0 = panel * NR;
+                    let cols = NR.min(n - c0);
+                    for k0 in (0..k).step_by(KC) {
+                        let kc = KC.min(k - k0);
+                        let add = accumulate || k0 > 0;
+                        for s0 in (0..cols).step_by(STRIP) {
+                            let width = STRIP.min(cols - s0);
+                            let b = base.add((panel * k + k0) * NR + s0);
+                            for r0 in (m0..m0 + mc).step_by(MR) {
+                                let (a, c) = (a.as_ptr().add(r0 * k + k0), out.add(r0 * n + c0 + s0));
+                                dispatch!(MR.min(m - r0), width, (kc, a, k, b, c, n, width, add));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// R rows × V vectors of 8: R rows of `a` (kc values each, `stride` apart) times the
+    /// strip `b` (kc rows of a panel, 64 values apart, 32-byte aligned) into the first `cols`
+    /// columns of R rows of `c` (stride `ldc`), written or (`add`) added.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn block<const R: usize, const V: usize>(kc: usize, a: *const f32, stride: usize, b: *const f32, c: *mut f32, ldc: usize, cols: usize, add: bool) {
+        // SAFETY (for the block): the caller passes R rows of kc values at `a`, kc rows of at
+        // least 8·V values 64 apart at `b` and R rows of at least `cols` values at `c`.
+        unsafe {
+            let mut rows = [a; R];
+            for (i, r) in rows.iter_mut().enumerate() {
+                *r = a.add(i * stride);
+            }
+            let mut acc = [[_mm256_setzero_ps(); V]; R];
+            for q in 0..kc {
+                let mut bv = [_mm256_setzero_ps(); V];
+                for (v, bv) in bv.iter_mut().enumerate() {
+                    *bv = _mm256_load_ps(b.add(q * NR + 8 * v));
+                }
+                for (row, acc) in rows.iter().zip(acc.iter_mut()) {
+                    let av = _mm256_broadcast_ss(&*row.add(q));
+                    for (acc, bv) in acc.iter_mut().zip(&bv) {
+                        *acc = _mm256_fmadd_ps(av, *bv, *acc);
+                    }
+                }
+            }
+            let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+            for (i, acc) in acc.iter().enumerate() {
+                for (v, acc) in acc.iter().enumerate() {
+                    let lanes = cols.saturating_sub(8 * v).min(8);
+                    let at = c.add(i * ldc).wrapping_add(8 * v);
+                    if lanes == 8 {
+                        let value = if add { _mm256_add_ps(*acc, _mm256_loadu_ps(at)) } else { *acc };
+                        _mm256_storeu_ps(at, value);
+                    } else {
+                        // Masked lanes are neither read nor written.
+                        let mask = _mm256_cmpgt_epi32(_mm256_set1_epi32(lanes as i32), lane);
+                        let value = if add { _mm256_add_ps(*acc, _mm256_maskload_ps(at, mask)) } else { *acc };
+                        _mm256_maskstore_ps(at, mask, value);
+                    }
+                }
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -306,60 +432,72 @@ mod tests {
     const SIZES: [(usize, usize, usize); 10] =
         [(1, 1, 1), (3, 5, 7), (10, 16, 32), (23, 37, 45), (100, 522, 2048), (101, 64, 522), (7, 300, 33), (6, 129, 70), (250, 256, 1024), (4, 0, 3)];
 
+    /// The kernels this CPU runs, each of them tested; where it runs none (not x86-64, or an
+    /// x86-64 without AVX2 + FMA) there are no panels, and the callers' general product is the
+    /// one their own tests check.
+    fn each_kernel() -> Vec<Kernel> {
+        let found = kernels();
+        if found.is_empty() {
+            assert!(Panels::pack(&[1.0], 1, 1).is_none(), "no kernel runs here, so nothing may be packed");
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            assert!(found.contains(&Kernel::Avx2), "an AVX2 + FMA CPU runs the AVX2 kernel");
+        }
+        found
+    }
+
     #[test]
     fn the_packed_product_equals_the_plain_one_for_ragged_sizes() {
-        if !supported() {
-            eprintln!("no AVX-512 here: callers use the general product, nothing to compare");
-            return;
-        }
         let mut rng = Rng::new(7);
-        for &(m, k, n) in &SIZES {
-            let (a, w) = (random(&mut rng, m * k), random(&mut rng, k * n));
-            let want = naive(&a, &w, (m, k, n), false);
-            let p = Panels::pack(&w, k, n).expect("AVX-512 is here");
-            for accumulate in [false, true] {
-                let base: Vec<f32> = (0..m * n).map(|i| (i % 5) as f32).collect();
-                let mut out = base.clone();
-                p.product(&a, m, &mut out, accumulate);
-                let want: Vec<f32> = want.iter().zip(&base).map(|(w, b)| if accumulate { w + b } else { *w }).collect();
-                assert_close(&format!("{m}x{k}x{n} accumulate {accumulate}"), &out, &want, k, n);
+        for kernel in each_kernel() {
+            for &(m, k, n) in &SIZES {
+                let (a, w) = (random(&mut rng, m * k), random(&mut rng, k * n));
+                let want = naive(&a, &w, (m, k, n), false);
+                let p = Panels::pack_for(&w, k, n, kernel);
+                for accumulate in [false, true] {
+                    let base: Vec<f32> = (0..m * n).map(|i| (i % 5) as f32).collect();
+                    let mut out = base.clone();
+                    p.product(&a, m, &mut out, accumulate);
+                    let want: Vec<f32> = want.iter().zip(&base).map(|(w, b)| if accumulate { w + b } else { *w }).collect();
+                    assert_close(&format!("{kernel:?} {m}x{k}x{n} accumulate {accumulate}"), &out, &want, k, n);
+                }
             }
         }
     }
 
     #[test]
     fn a_clone_is_aligned_and_multiplies_the_same() {
-        if !supported() {
-            eprintln!("no AVX-512 here: nothing to check");
-            return;
-        }
         let mut rng = Rng::new(9);
-        let (m, k, n) = (7, 33, 130);
-        let (a, w) = (random(&mut rng, m * k), random(&mut rng, k * n));
-        let p = Panels::pack(&w, k, n).unwrap();
-        let q = p.clone();
-        assert_eq!(p, q);
-        assert_eq!(q.data().as_ptr() as usize % 64, 0, "a clone's panels start on a cache line");
-        let (mut x, mut y) = (vec![0.0; m * n], vec![0.0; m * n]);
-        p.product(&a, m, &mut x, false);
-        q.product(&a, m, &mut y, false);
-        assert_eq!(x, y);
+        for kernel in each_kernel() {
+            let (m, k, n) = (7, 33, 130);
+            let (a, w) = (random(&mut rng, m * k), random(&mut rng, k * n));
+            let p = Panels::pack_for(&w, k, n, kernel);
+            let q = p.clone();
+            assert_eq!(p, q);
+            assert_eq!(q.data().as_ptr() as usize % 64, 0, "a clone's panels start on a cache line");
+            let (mut x, mut y) = (vec![0.0; m * n], vec![0.0; m * n]);
+            p.product(&a, m, &mut x, false);
+            q.product(&a, m, &mut y, false);
+            assert_eq!(x, y);
+        }
     }
 
     #[test]
     fn a_product_writes_only_its_output() {
-        if !supported() {
-            eprintln!("no AVX-512 here: nothing to check");
-            return;
+        for kernel in each_kernel() {
+            // The masked stores of a last, partial panel or strip must stay inside each row:
+            // rows of 67 (a panel and 3) and 21 columns (a strip and 5), checked by a sentinel
+            // after the matrix.
+            for n in [67, 21, 3] {
+                let (m, k) = (3, 4);
+                let p = Panels::pack_for(&vec![1.0; k * n], k, n, kernel);
+                let mut buf = vec![-1.0; m * n + 20];
+                p.product(&vec![1.0; m * k], m, &mut buf[..m * n], false);
+                assert!(buf[..m * n].iter().all(|&v| v == 4.0), "{kernel:?} n {n}");
+                assert!(buf[m * n..].iter().all(|&v| v == -1.0), "{kernel:?} n {n}");
+            }
         }
-        // The masked stores of the last, partial panel must stay inside each row: rows of 67
-        // columns (a panel and 3), checked by a sentinel after the matrix.
-        let (m, k, n) = (3, 4, 67);
-        let p = Panels::pack(&vec![1.0; k * n], k, n).unwrap();
-        let mut buf = vec![-1.0; m * n + 20];
-        p.product(&vec![1.0; m * k], m, &mut buf[..m * n], false);
-        assert!(buf[..m * n].iter().all(|&v| v == 4.0));
-        assert!(buf[m * n..].iter().all(|&v| v == -1.0));
     }
 }
 
@@ -391,12 +529,14 @@ mod timing {
         for &(m, k, n) in &[(100, 522, 2048), (100, 2048, 522), (700, 256, 1024), (700, 1024, 256), (200, 512, 2048)] {
             let a: Vec<f32> = (0..m * k).map(|_| rng.normal() as f32).collect();
             let w: Vec<f32> = (0..k * n).map(|_| rng.normal() as f32).collect();
-            let p = Panels::pack(&w, k, n).unwrap();
             let mut out = vec![0.0; m * n];
-            let ours = time(100, || p.product(&a, m, &mut out, true));
             let theirs = time(100, || gemm(&mut out, &a, &w, (m, k, n)));
             let g = (m * n * k) as f64 / 1e6;
-            eprintln!("x·W {m}x{k}x{n}: panels {ours:.3} ms ({:.0} GFMA/s), gemm {theirs:.3} ms ({:.0} GFMA/s)", g / ours, g / theirs);
+            for kernel in kernels() {
+                let p = Panels::pack_for(&w, k, n, kernel);
+                let ours = time(100, || p.product(&a, m, &mut out, true));
+                eprintln!("x·W {m}x{k}x{n}: panels ({kernel:?}) {ours:.3} ms ({:.0} GFMA/s), gemm {theirs:.3} ms ({:.0} GFMA/s)", g / ours, g / theirs);
+            }
         }
     }
 }

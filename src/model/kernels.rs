@@ -260,7 +260,17 @@ pub(super) fn recurrence_backward(
     }
     // dw = Σ_t h_{t−1}ᵀ · dgates_t, one product over all steps.
     let mut dw = vec![0.0; hidden * g4];
-    matmul(&mut dw, h_prev, &dgx, (hidden, steps * rows, g4), true, false, false);
+    let depth = steps * rows;
+    match super::panels::kernels().first() {
+        // On AVX2 machines `gemm` runs at a quarter of the panel kernel's rate (18 against 70
+        // GFMA/s on these shapes, docs/PERFORMANCE.md): packing dgates and transposing h for
+        // this one product pays for itself. On AVX-512 `gemm` is the faster one here.
+        Some(&kernel @ super::panels::Kernel::Avx2) => {
+            let packed = Panels::pack_for(&dgx, depth, g4, kernel);
+            packed.product(&transpose(h_prev, depth, hidden), hidden, &mut dw, false);
+        }
+        _ => matmul(&mut dw, h_prev, &dgx, (hidden, depth, g4), true, false, false),
+    }
     (dgx, join_state(&dh, &dc, hidden), dw)
 }
 

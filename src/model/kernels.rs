@@ -262,9 +262,10 @@ pub(super) fn recurrence_backward(
     let mut dw = vec![0.0; hidden * g4];
     let depth = steps * rows;
     match super::panels::kernels().first() {
-        // On AVX2 machines `gemm` runs at a quarter of the panel kernel's rate (18 against 70
-        // GFMA/s on these shapes, docs/PERFORMANCE.md): packing dgates and transposing h for
-        // this one product pays for itself. On AVX-512 `gemm` is the faster one here.
+        // On AVX2 machines `gemm` built in the dev/test profile runs at a quarter of the panel
+        // kernel's rate (18 against 70 GFMA/s on these shapes; in a release build the two are
+        // even, docs/PERFORMANCE.md): packing dgates and transposing h for this one product
+        // pays for itself there and costs nothing in release. On AVX-512 `gemm` is faster.
         Some(&kernel @ super::panels::Kernel::Avx2) => {
             let packed = Panels::pack_for(&dgx, depth, g4, kernel);
             packed.product(&transpose(h_prev, depth, hidden), hidden, &mut dw, false);

@@ -306,3 +306,16 @@ fn the_fused_lstm_op_on_wgpu_equals_plain_burn_ops() {
         assert!(a.worst() < 1e-4, "{size:?}: {a:?}");
     }
 }
+
+/// The fused decoder window on wgpu (Cube: the trait's default bodies in burn's ops) equals the
+/// step-by-step composition in plain burn ops, in its output and every input's gradient, at odd
+/// sizes, with the seed's motion, and at the paper's window.
+#[test]
+fn the_fused_decoder_window_on_wgpu_equals_plain_burn_ops() {
+    use behave::model::lstm_op::{DECODE_SIZES, decode_agreement};
+    let Some(device) = wgpu() else { return };
+    for (i, size) in [DECODE_SIZES[1], DECODE_SIZES[2], DECODE_SIZES[4]].into_iter().enumerate() {
+        let worst = decode_agreement(&device, size, 0b0101, 41 + i as u64);
+        assert!(worst < 1e-4, "{size:?}: {worst}");
+    }
+}

@@ -60,11 +60,77 @@ pub trait LstmOps: Backend {
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
         composed::backward::<Self>(w, act, h_prev, c, dhc)
     }
+
+    /// One window of the decoder's closed loop, `T` poses [B, T, R]: from the state hc0
+    /// [B, 2H], each step's gates are gz [B, 4H] (z's part and the bias) + p·w_in + h·w_hh,
+    /// p the pose input from the last D poses fed (the newest, and its velocity where D > 1;
+    /// `seed` [B, D, R] is the first D), the pose y = h·w_out + b_out, fed back to the next step,
+    /// or the teacher's pose s ([B, T, R]) where `force` has bit s set. See
+    /// `kernels::decode_forward`.
+    #[allow(clippy::too_many_arguments)]
+    fn lstm_decode(
+        gz: FloatTensor<Self>,
+        hc0: FloatTensor<Self>,
+        seed: FloatTensor<Self>,
+        teacher: FloatTensor<Self>,
+        w_in: FloatTensor<Self>,
+        w_hh: FloatTensor<Self>,
+        w_out: FloatTensor<Self>,
+        b_out: FloatTensor<Self>,
+        force: u64,
+    ) -> FloatTensor<Self> {
+        composed::decode::<Self>(gz, hc0, seed, teacher, [w_in, w_hh, w_out, b_out], force).0
+    }
+
+    /// [`LstmOps::lstm_decode`] with what its backward needs: (y, the pose inputs [T, B, P],
+    /// the gates after σ / tanh [T, B, 4H], h_t and c_t for t = 0..T [T + 1, B, H]).
+    #[allow(clippy::too_many_arguments)]
+    fn lstm_decode_taped(
+        gz: FloatTensor<Self>,
+        hc0: FloatTensor<Self>,
+        seed: FloatTensor<Self>,
+        teacher: FloatTensor<Self>,
+        w_in: FloatTensor<Self>,
+        w_hh: FloatTensor<Self>,
+        w_out: FloatTensor<Self>,
+        b_out: FloatTensor<Self>,
+        force: u64,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        let (y, [p, act, h, c]) = composed::decode::<Self>(gz, hc0, seed, teacher, [w_in, w_hh, w_out, b_out], force);
+        (y, p, act, h, c)
+    }
+
+    /// The gradients (on gz, hc0, the seed, w_in, w_hh, w_out, b_out) of a loss whose gradient
+    /// on y is `dy` [B, T, R], in that order; `tape` is what [`LstmOps::lstm_decode_taped`]
+    /// returned after y (p, act, h, c), `depth` the seed's D.
+    #[allow(clippy::too_many_arguments)]
+    fn lstm_decode_backward(
+        w_in: FloatTensor<Self>,
+        w_hh: FloatTensor<Self>,
+        w_out: FloatTensor<Self>,
+        p: FloatTensor<Self>,
+        act: FloatTensor<Self>,
+        h: FloatTensor<Self>,
+        c: FloatTensor<Self>,
+        dy: FloatTensor<Self>,
+        force: u64,
+        depth: usize,
+    ) -> Vec<FloatTensor<Self>> {
+        composed::decode_backward::<Self>([w_in, w_hh, w_out], [p, act, h, c], dy, force, depth)
+    }
 }
 
 /// The recurrence from `Tensor` code: see the module.
 pub fn recurrence(gx: Tensor<3>, hc0: Tensor<2>, w: Tensor<2>) -> Tensor<2> {
     Tensor::from_dispatch(<Dispatch as LstmOps>::lstm_recurrence(gx.into_dispatch(), hc0.into_dispatch(), w.into_dispatch()))
+}
+
+/// One window of the decoder's closed loop from `Tensor` code (see [`LstmOps::lstm_decode`]):
+/// y [B, T, R]. `teacher` [B, T, R] is data (no gradient flows into it).
+#[allow(clippy::too_many_arguments)]
+pub fn decode_window(gz: Tensor<2>, hc0: Tensor<2>, seed: Tensor<3>, teacher: Tensor<3>, w_in: Tensor<2>, w_hh: Tensor<2>, w_out: Tensor<2>, b_out: Tensor<1>, force: u64) -> Tensor<3> {
+    let d = |t: Tensor<2>| t.into_dispatch();
+    Tensor::from_dispatch(<Dispatch as LstmOps>::lstm_decode(d(gz), d(hc0), seed.into_dispatch(), teacher.into_dispatch(), d(w_in), d(w_hh), d(w_out), b_out.into_dispatch(), force))
 }
 
 /// Cube's implementation is the trait's default (burn's ops, fused by burn).
@@ -119,6 +185,105 @@ impl<B: LstmOps, C: CheckpointStrategy> LstmOps for Autodiff<B, C> {
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
         let (dgx, dhc0, dw) = B::lstm_recurrence_backward(Self::inner(w), Self::inner(act), Self::inner(h_prev), Self::inner(c), Self::inner(dhc));
         (Self::from_inner(dgx), Self::from_inner(dhc0), Self::from_inner(dw))
+    }
+
+    fn lstm_decode(
+        gz: FloatTensor<Self>,
+        hc0: FloatTensor<Self>,
+        seed: FloatTensor<Self>,
+        teacher: FloatTensor<Self>,
+        w_in: FloatTensor<Self>,
+        w_hh: FloatTensor<Self>,
+        w_out: FloatTensor<Self>,
+        b_out: FloatTensor<Self>,
+        force: u64,
+    ) -> FloatTensor<Self> {
+        decode_node::<B, C>(gz, hc0, seed, teacher, w_in, w_hh, w_out, b_out, force)
+    }
+
+    fn lstm_decode_taped(
+        gz: FloatTensor<Self>,
+        hc0: FloatTensor<Self>,
+        seed: FloatTensor<Self>,
+        teacher: FloatTensor<Self>,
+        w_in: FloatTensor<Self>,
+        w_hh: FloatTensor<Self>,
+        w_out: FloatTensor<Self>,
+        b_out: FloatTensor<Self>,
+        force: u64,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        let i = Self::inner;
+        let (y, p, act, h, c) = B::lstm_decode_taped(i(gz), i(hc0), i(seed), i(teacher), i(w_in), i(w_hh), i(w_out), i(b_out), force);
+        (Self::from_inner(y), Self::from_inner(p), Self::from_inner(act), Self::from_inner(h), Self::from_inner(c))
+    }
+
+    fn lstm_decode_backward(
+        w_in: FloatTensor<Self>,
+        w_hh: FloatTensor<Self>,
+        w_out: FloatTensor<Self>,
+        p: FloatTensor<Self>,
+        act: FloatTensor<Self>,
+        h: FloatTensor<Self>,
+        c: FloatTensor<Self>,
+        dy: FloatTensor<Self>,
+        force: u64,
+        depth: usize,
+    ) -> Vec<FloatTensor<Self>> {
+        let i = Self::inner;
+        B::lstm_decode_backward(i(w_in), i(w_hh), i(w_out), i(p), i(act), i(h), i(c), i(dy), force, depth).into_iter().map(Self::from_inner).collect()
+    }
+}
+
+/// The decoder window under autodiff: one graph node for all its steps.
+#[allow(clippy::too_many_arguments)]
+fn decode_node<B: LstmOps, C: CheckpointStrategy>(
+    gz: FloatTensor<Autodiff<B, C>>,
+    hc0: FloatTensor<Autodiff<B, C>>,
+    seed: FloatTensor<Autodiff<B, C>>,
+    teacher: FloatTensor<Autodiff<B, C>>,
+    w_in: FloatTensor<Autodiff<B, C>>,
+    w_hh: FloatTensor<Autodiff<B, C>>,
+    w_out: FloatTensor<Autodiff<B, C>>,
+    b_out: FloatTensor<Autodiff<B, C>>,
+    force: u64,
+) -> FloatTensor<Autodiff<B, C>> {
+    {
+        #[derive(Debug)]
+        struct DecodeBackward;
+
+        impl<B: LstmOps> Backward<B, 7> for DecodeBackward {
+            /// w_in, w_hh, w_out, the tape, the teacher's steps and the seed's depth.
+            type State = (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, [FloatTensor<B>; 4], u64, usize);
+
+            fn backward(self, ops: Ops<Self::State, 7>, grads: &mut Gradients, _checkpointer: &mut Checkpointer) {
+                let dy = grads.consume::<B>(&ops.node);
+                let (w_in, w_hh, w_out, [p, act, h, c], force, depth) = ops.state;
+                let each = B::lstm_decode_backward(w_in, w_hh, w_out, p, act, h, c, dy, force, depth);
+                for (node, grad) in ops.parents.into_iter().zip(each) {
+                    if let Some(node) = node {
+                        grads.register::<B>(node.id, grad);
+                    }
+                }
+            }
+        }
+
+        let depth = dims::<3>(&seed)[1];
+        let (gz, gz_node) = gz.into_parts();
+        let (hc0, hc0_node) = hc0.into_parts();
+        let (seed, seed_node) = seed.into_parts();
+        let (teacher, _) = teacher.into_parts();
+        let (w_in, w_in_node) = w_in.into_parts();
+        let (w_hh, w_hh_node) = w_hh.into_parts();
+        let (w_out, w_out_node) = w_out.into_parts();
+        let (b_out, b_out_node) = b_out.into_parts();
+        let nodes = [gz_node, hc0_node, seed_node, w_in_node, w_hh_node, w_out_node, b_out_node];
+        match DecodeBackward.prepare::<C>(nodes).compute_bound().stateful() {
+            OpsKind::Tracked(prep) => {
+                let (y, p, act, h, c) = B::lstm_decode_taped(gz, hc0, seed, teacher, w_in.clone(), w_hh.clone(), w_out.clone(), b_out, force);
+                prep.finish((w_in, w_hh, w_out, [p, act, h, c], force, depth), y)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(B::lstm_decode(gz, hc0, seed, teacher, w_in, w_hh, w_out, b_out, force)),
+        }
     }
 }
 
@@ -189,6 +354,68 @@ impl LstmOps for Flex {
             kernels::recurrence_backward(&step_weight(&w, h), &flex_values(&act), &flex_values(&h_prev), &flex_values(&c), &flex_values(&dhc), (t, b, h));
         (flex_tensor(dgx, &[t, b, g4]), flex_tensor(dhc0, &[b, 2 * h]), flex_tensor(dw, &[h, g4]))
     }
+
+    fn lstm_decode(gz: FlexTensor, hc0: FlexTensor, seed: FlexTensor, teacher: FlexTensor, w_in: FlexTensor, w_hh: FlexTensor, w_out: FlexTensor, b_out: FlexTensor, force: u64) -> FlexTensor {
+        let shape = decode_shape(&seed, &teacher, &w_hh);
+        let (w_in, w_out, b_out) = (flex_values(&w_in), flex_values(&w_out), flex_values(&b_out));
+        let weights = kernels::DecodeWeights { w_in: &w_in, w_hh: &step_weight(&w_hh, shape.hidden), w_out: &w_out, b_out: &b_out };
+        let y = kernels::decode_forward(&flex_values(&gz), &flex_values(&hc0), &flex_values(&seed), &flex_values(&teacher), force, &weights, shape, None);
+        flex_tensor(y, &[shape.rows, shape.steps, shape.robot])
+    }
+
+    fn lstm_decode_taped(
+        gz: FlexTensor,
+        hc0: FlexTensor,
+        seed: FlexTensor,
+        teacher: FlexTensor,
+        w_in: FlexTensor,
+        w_hh: FlexTensor,
+        w_out: FlexTensor,
+        b_out: FlexTensor,
+        force: u64,
+    ) -> (FlexTensor, FlexTensor, FlexTensor, FlexTensor, FlexTensor) {
+        let shape = decode_shape(&seed, &teacher, &w_hh);
+        let (w_in, w_out, b_out) = (flex_values(&w_in), flex_values(&w_out), flex_values(&b_out));
+        let weights = kernels::DecodeWeights { w_in: &w_in, w_hh: &step_weight(&w_hh, shape.hidden), w_out: &w_out, b_out: &b_out };
+        let mut tape = kernels::DecodeTape::new(shape);
+        let y = kernels::decode_forward(&flex_values(&gz), &flex_values(&hc0), &flex_values(&seed), &flex_values(&teacher), force, &weights, shape, Some(&mut tape));
+        let (t, b, h) = (shape.steps, shape.rows, shape.hidden);
+        (
+            flex_tensor(y, &[b, t, shape.robot]),
+            flex_tensor(tape.p, &[t, b, shape.pose_input()]),
+            flex_tensor(tape.act, &[t, b, 4 * h]),
+            flex_tensor(tape.h, &[t + 1, b, h]),
+            flex_tensor(tape.c, &[t + 1, b, h]),
+        )
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn lstm_decode_backward(w_in: FlexTensor, w_hh: FlexTensor, w_out: FlexTensor, p: FlexTensor, act: FlexTensor, h: FlexTensor, c: FlexTensor, dy: FlexTensor, force: u64, depth: usize) -> Vec<FlexTensor> {
+        let [steps, rows, _] = dims::<3>(&p);
+        let [hidden, robot] = dims::<2>(&w_out);
+        let shape = kernels::DecodeShape { steps, rows, hidden, robot, depth };
+        let (w_in_v, w_out_v) = (flex_values(&w_in), flex_values(&w_out));
+        let weights = kernels::DecodeWeights { w_in: &w_in_v, w_hh: &step_weight(&w_hh, hidden), w_out: &w_out_v, b_out: &[] };
+        let (p, act, h, c) = (flex_values(&p), flex_values(&act), flex_values(&h), flex_values(&c));
+        let g = kernels::decode_backward(&weights, kernels::DecodeTapeRef { p: &p, act: &act, h: &h, c: &c }, force, &flex_values(&dy), shape);
+        let pin = shape.pose_input();
+        vec![
+            flex_tensor(g.gz, &[rows, 4 * hidden]),
+            flex_tensor(g.hc0, &[rows, 2 * hidden]),
+            flex_tensor(g.seed, &[rows, depth, robot]),
+            flex_tensor(g.w_in, &[pin, 4 * hidden]),
+            flex_tensor(g.w_hh, &[hidden, 4 * hidden]),
+            flex_tensor(g.w_out, &[hidden, robot]),
+            flex_tensor(g.b_out, &[robot]),
+        ]
+    }
+}
+
+/// The sizes of a decoder window from its seed [B, D, R], teacher [B, T, R] and w_hh [H, 4H].
+fn decode_shape(seed: &FlexTensor, teacher: &FlexTensor, w_hh: &FlexTensor) -> kernels::DecodeShape {
+    let [rows, depth, robot] = dims::<3>(seed);
+    let steps = dims::<3>(teacher)[1];
+    kernels::DecodeShape { steps, rows, hidden: dims::<2>(w_hh)[0], robot, depth }
 }
 
 /// The recurrence in burn's own ops, for any backend (Cube's implementation, and the
@@ -288,6 +515,32 @@ mod composed {
         B::float_cat(vec![hs, c], 1)
     }
 
+    /// One step back: from dh on h_t and dc on c_t, the gradient on the step's
+    /// pre-activation gates, on h_{t−1} (through wᵀ, given as `w_t`) and on c_{t−1}.
+    fn cell_backward<B: Backend>(
+        a: FloatTensor<B>,
+        c_prev: FloatTensor<B>,
+        c_t: FloatTensor<B>,
+        dh: FloatTensor<B>,
+        dc: FloatTensor<B>,
+        w_t: &FloatTensor<B>,
+        h: usize,
+    ) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
+        let g4 = 4 * h;
+        let (i, f, g, o) = (cols::<B>(a.clone(), 0, h), cols::<B>(a.clone(), h, 2 * h), cols::<B>(a.clone(), 2 * h, 3 * h), cols::<B>(a, 3 * h, g4));
+        let tanh_c = B::float_tanh(c_t);
+        // dc_t = dc + dh · o · (1 − tanh² c_t)
+        let dct = B::float_add(dc, B::float_mul(B::float_mul(dh.clone(), o.clone()), one_minus::<B>(B::float_mul(tanh_c.clone(), tanh_c.clone()))));
+        let d_o = B::float_mul(B::float_mul(dh, tanh_c), B::float_mul(o.clone(), one_minus::<B>(o)));
+        let di = B::float_mul(B::float_mul(dct.clone(), g.clone()), B::float_mul(i.clone(), one_minus::<B>(i.clone())));
+        let dg = B::float_mul(B::float_mul(dct.clone(), i), one_minus::<B>(B::float_mul(g.clone(), g)));
+        let df = B::float_mul(B::float_mul(dct.clone(), c_prev), B::float_mul(f.clone(), one_minus::<B>(f.clone())));
+        let dc = B::float_mul(dct, f);
+        let d = B::float_cat(vec![di, df, dg, d_o], 1);
+        let dh = B::float_matmul(d.clone(), w_t.clone());
+        (d, dh, dc)
+    }
+
     pub fn backward<B: Backend>(
         w: FloatTensor<B>,
         act: FloatTensor<B>,
@@ -302,19 +555,8 @@ mod composed {
         let w_t = B::float_transpose(w);
         let mut dgates = vec![None; t];
         for s in (0..t).rev() {
-            let a = step::<B>(act.clone(), s);
-            let (i, f, g, o) = (cols::<B>(a.clone(), 0, h), cols::<B>(a.clone(), h, 2 * h), cols::<B>(a.clone(), 2 * h, 3 * h), cols::<B>(a, 3 * h, g4));
-            let tanh_c = B::float_tanh(step::<B>(c.clone(), s + 1));
-            let c_prev = step::<B>(c.clone(), s);
-            // dc_t = dc + dh · o · (1 − tanh² c_t)
-            let dct = B::float_add(dc, B::float_mul(B::float_mul(dh.clone(), o.clone()), one_minus::<B>(B::float_mul(tanh_c.clone(), tanh_c.clone()))));
-            let d_o = B::float_mul(B::float_mul(dh, tanh_c), B::float_mul(o.clone(), one_minus::<B>(o)));
-            let di = B::float_mul(B::float_mul(dct.clone(), g.clone()), B::float_mul(i.clone(), one_minus::<B>(i.clone())));
-            let dg = B::float_mul(B::float_mul(dct.clone(), i), one_minus::<B>(B::float_mul(g.clone(), g)));
-            let df = B::float_mul(B::float_mul(dct.clone(), c_prev), B::float_mul(f.clone(), one_minus::<B>(f.clone())));
-            dc = B::float_mul(dct, f);
-            let d = B::float_cat(vec![di, df, dg, d_o], 1);
-            dh = B::float_matmul(d.clone(), w_t.clone());
+            let d;
+            (d, dh, dc) = cell_backward::<B>(step::<B>(act.clone(), s), step::<B>(c.clone(), s), step::<B>(c.clone(), s + 1), dh, dc, &w_t, h);
             dgates[s] = Some(d);
         }
         let dgx = stack::<B>(dgates.into_iter().map(|d| d.expect("every step's gradient")).collect());
@@ -323,6 +565,138 @@ mod composed {
         let dw = B::float_matmul(B::float_transpose(hp), B::float_reshape(dgx.clone(), [t * b, g4].into()));
         (dgx, B::float_cat(vec![dh, dc], 1), dw)
     }
+    /// Pose s [B, R] of poses [B, T, R].
+    fn pose<B: Backend>(t: FloatTensor<B>, s: usize) -> FloatTensor<B> {
+        let [b, _, r] = t.shape().dims::<3>();
+        B::float_reshape(B::float_slice(t, &[Slice::from(0..b), Slice::from(s..s + 1), Slice::from(0..r)]), [b, r].into())
+    }
+
+    /// Poses [B, R] as [B, T, R].
+    fn poses<B: Backend>(each: Vec<FloatTensor<B>>) -> FloatTensor<B> {
+        let each = each
+            .into_iter()
+            .map(|t| {
+                let [b, r] = t.shape().dims::<2>();
+                B::float_reshape(t, [b, 1, r].into())
+            })
+            .collect();
+        B::float_cat(each, 1)
+    }
+
+    fn velocity_scale(depth: usize) -> f32 {
+        crate::model::network::STEPS_PER_SECOND / depth.saturating_sub(1).max(1) as f32
+    }
+
+    /// The decoder's pose input of step s from the poses fed so far (the seed's D first).
+    fn pose_input<B: Backend>(fed: &[FloatTensor<B>], s: usize, depth: usize) -> FloatTensor<B> {
+        let newest = fed[s + depth - 1].clone();
+        if depth == 1 {
+            return newest;
+        }
+        let velocity = B::float_mul_scalar(B::float_sub(newest.clone(), fed[s].clone()), velocity_scale(depth).into());
+        B::float_cat(vec![newest, velocity], 1)
+    }
+
+    /// The decoder window (see `LstmOps::lstm_decode`) in burn's ops: y and the tape
+    /// [p, act, h, c].
+    pub fn decode<B: Backend>(
+        gz: FloatTensor<B>,
+        hc0: FloatTensor<B>,
+        seed: FloatTensor<B>,
+        teacher: FloatTensor<B>,
+        [w_in, w_hh, w_out, b_out]: [FloatTensor<B>; 4],
+        force: u64,
+    ) -> (FloatTensor<B>, [FloatTensor<B>; 4]) {
+        let [b, depth, r] = seed.shape().dims::<3>();
+        let steps = teacher.shape().dims::<3>()[1];
+        let h = w_hh.shape().dims::<2>()[0];
+        let shape = super::kernels::DecodeShape { steps, rows: b, hidden: h, robot: r, depth };
+        let act = Activation::<B>::new(h, &gz.device());
+        let b_out = B::float_expand(B::float_reshape(b_out, [1, r].into()), [b, r].into());
+        let mut fed: Vec<FloatTensor<B>> = (0..depth).map(|i| pose::<B>(seed.clone(), i)).collect();
+        let mut hs = cols::<B>(hc0.clone(), 0, h);
+        let mut c = cols::<B>(hc0, h, 2 * h);
+        let (mut ys, mut ps, mut acts, mut h_all, mut c_all) = (Vec::new(), Vec::new(), Vec::new(), vec![hs.clone()], vec![c.clone()]);
+        for s in 0..steps {
+            let p = pose_input::<B>(&fed, s, depth);
+            let gx = B::float_add(gz.clone(), B::float_matmul(p.clone(), w_in.clone()));
+            let a;
+            (a, hs, c) = cell::<B>(&act, gx, hs, c, w_hh.clone(), h);
+            let y = B::float_add(B::float_matmul(hs.clone(), w_out.clone()), b_out.clone());
+            fed.push(if shape.forced(force, s) { pose::<B>(teacher.clone(), s) } else { y.clone() });
+            ys.push(y);
+            ps.push(p);
+            acts.push(a);
+            h_all.push(hs.clone());
+            c_all.push(c.clone());
+        }
+        (poses::<B>(ys), [stack::<B>(ps), stack::<B>(acts), stack::<B>(h_all), stack::<B>(c_all)])
+    }
+
+    /// The backward of [`decode`] in burn's ops: the gradients on gz, hc0, the seed, w_in,
+    /// w_hh, w_out and b_out.
+    pub fn decode_backward<B: Backend>(
+        [w_in, w_hh, w_out]: [FloatTensor<B>; 3],
+        [p, act, h_all, c]: [FloatTensor<B>; 4],
+        dy: FloatTensor<B>,
+        force: u64,
+        depth: usize,
+    ) -> Vec<FloatTensor<B>> {
+        let [steps, b, pin] = p.shape().dims::<3>();
+        let h = w_hh.shape().dims::<2>()[0];
+        let r = w_out.shape().dims::<2>()[1];
+        let g4 = 4 * h;
+        let shape = super::kernels::DecodeShape { steps, rows: b, hidden: h, robot: r, depth };
+        let device = dy.device();
+        let zeros = |dims: [usize; 2]| B::float_zeros(dims.into(), &device, burn::tensor::FloatDType::F32);
+        let (w_in_t, w_hh_t, w_out_t) = (B::float_transpose(w_in), B::float_transpose(w_hh), B::float_transpose(w_out));
+        let v = velocity_scale(depth);
+        let mut dfed: Vec<Option<FloatTensor<B>>> = vec![None; depth + steps];
+        let add_to = |slot: &mut Option<FloatTensor<B>>, g: FloatTensor<B>| {
+            *slot = Some(match slot.take() {
+                Some(x) => B::float_add(x, g),
+                None => g,
+            })
+        };
+        let (mut dh_next, mut dc) = (zeros([b, h]), zeros([b, h]));
+        let (mut dgates, mut dyt) = (vec![None; steps], vec![None; steps]);
+        for s in (0..steps).rev() {
+            let mut dys = pose::<B>(dy.clone(), s);
+            if !shape.forced(force, s)
+                && let Some(f) = dfed[s + depth].take()
+            {
+                dys = B::float_add(dys, f);
+            }
+            let dh = B::float_add(dh_next, B::float_matmul(dys.clone(), w_out_t.clone()));
+            let d;
+            (d, dh_next, dc) = cell_backward::<B>(step::<B>(act.clone(), s), step::<B>(c.clone(), s), step::<B>(c.clone(), s + 1), dh, dc, &w_hh_t, h);
+            let dp = B::float_matmul(d.clone(), w_in_t.clone());
+            if depth > 1 {
+                let dv = cols::<B>(dp.clone(), r, pin);
+                add_to(&mut dfed[s + depth - 1], B::float_add(cols::<B>(dp, 0, r), B::float_mul_scalar(dv.clone(), v.into())));
+                add_to(&mut dfed[s], B::float_mul_scalar(dv, (-v).into()));
+            } else {
+                add_to(&mut dfed[s + depth - 1], dp);
+            }
+            dgates[s] = Some(d);
+            dyt[s] = Some(dys);
+        }
+        let every = |v: Vec<Option<FloatTensor<B>>>| v.into_iter().map(|t| t.expect("every step's gradient")).collect::<Vec<_>>();
+        let dg = B::float_reshape(stack::<B>(every(dgates)), [steps * b, g4].into());
+        let dyt = B::float_reshape(stack::<B>(every(dyt)), [steps * b, r].into());
+        let rows = |t: FloatTensor<B>, from: usize, width: usize| {
+            let [_, _, w] = t.shape().dims::<3>();
+            B::float_reshape(B::float_slice(t, &[Slice::from(from..from + steps), Slice::from(0..b), Slice::from(0..w)]), [steps * b, width].into())
+        };
+        let dgz = B::float_reshape(B::float_sum_dim(B::float_reshape(dg.clone(), [steps, b * g4].into()), 0), [b, g4].into());
+        let dw_in = B::float_matmul(B::float_transpose(B::float_reshape(p, [steps * b, pin].into())), dg.clone());
+        let dw_hh = B::float_matmul(B::float_transpose(rows(h_all.clone(), 0, h)), dg);
+        let dw_out = B::float_matmul(B::float_transpose(rows(h_all, 1, h)), dyt.clone());
+        let db_out = B::float_reshape(B::float_sum_dim(dyt, 0), [r].into());
+        let dseed = poses::<B>(dfed.into_iter().take(depth).map(|d| d.unwrap_or_else(|| zeros([b, r]))).collect());
+        vec![dgz, B::float_cat(vec![dh_next, dc], 1), dseed, dw_in, dw_hh, dw_out, db_out]
+    }
+
 }
 
 /// The recurrence in plain burn `Tensor` ops (slices, matmul, σ, tanh) under burn's own
@@ -344,6 +718,103 @@ pub fn plain_recurrence(gx: Tensor<3>, hc0: Tensor<2>, w: Tensor<2>) -> Tensor<2
     }
     Tensor::cat(vec![hs, c], 1)
 }
+
+/// The decoder window in plain burn `Tensor` ops, a step at a time (each step's cell
+/// through [`plain_recurrence`]) under burn's own autodiff: what [`decode_window`] must equal.
+#[allow(clippy::too_many_arguments)]
+pub fn plain_decode(gz: Tensor<2>, hc0: Tensor<2>, seed: Tensor<3>, teacher: Tensor<3>, w_in: Tensor<2>, w_hh: Tensor<2>, w_out: Tensor<2>, b_out: Tensor<1>, force: u64) -> Tensor<3> {
+    let [b, depth, r] = seed.dims();
+    let [_, steps, _] = teacher.dims();
+    let shape = kernels::DecodeShape { steps, rows: b, hidden: w_hh.dims()[0], robot: r, depth };
+    let pose = |t: &Tensor<3>, s: usize| t.clone().slice([0..b, s..s + 1, 0..r]).reshape([b, r]);
+    let mut fed: Vec<Tensor<2>> = (0..depth).map(|i| pose(&seed, i)).collect();
+    let mut state = hc0;
+    let mut ys = Vec::new();
+    for s in 0..steps {
+        let newest = fed[s + depth - 1].clone();
+        let p = if depth > 1 {
+            let velocity = (newest.clone() - fed[s].clone()).mul_scalar(super::network::STEPS_PER_SECOND / (depth - 1) as f32);
+            Tensor::cat(vec![newest, velocity], 1)
+        } else {
+            newest
+        };
+        let gx = gz.clone() + p.matmul(w_in.clone());
+        state = plain_recurrence(gx.unsqueeze_dim(0), state, w_hh.clone());
+        let h = shape.hidden;
+        let y = state.clone().slice([0..b, 0..h]).matmul(w_out.clone()) + b_out.clone().unsqueeze_dim(0);
+        fed.push(if shape.forced(force, s) { pose(&teacher, s) } else { y.clone() });
+        ys.push(y);
+    }
+    Tensor::stack(ys, 1)
+}
+
+/// The sizes of a decoder window to compare: T steps, B rows, H units, R pose values, a seed
+/// of D poses.
+#[derive(Clone, Copy, Debug)]
+pub struct DecodeSize {
+    pub steps: usize,
+    pub rows: usize,
+    pub hidden: usize,
+    pub robot: usize,
+    pub depth: usize,
+}
+
+/// How far [`decode_window`] is from [`plain_decode`] on random inputs of one size with the
+/// teacher forcing `force`: the largest relative error over the output and the gradients of
+/// Σ r ⊙ y on gz, hc0, the seed and the four weights.
+pub fn decode_agreement(device: &burn::tensor::Device, size: DecodeSize, force: u64, seed: u64) -> f64 {
+    use burn::tensor::Distribution;
+    let DecodeSize { steps, rows: b, hidden: h, robot: r, depth } = size;
+    let ad = device.clone().autodiff();
+    ad.seed(seed);
+    let k = 1.0 / (h as f64).sqrt();
+    let u = |lo: f64, hi: f64| Distribution::Uniform(lo, hi);
+    let pin = if depth > 1 { 2 * r } else { r };
+    let gz = Tensor::<2>::random([b, 4 * h], u(-1.0, 1.0), &ad);
+    let hc0 = Tensor::<2>::random([b, 2 * h], u(-1.0, 1.0), &ad);
+    let pose_seed = Tensor::<3>::random([b, depth, r], u(-1.0, 1.0), &ad);
+    let teacher = Tensor::<3>::random([b, steps, r], u(-1.0, 1.0), &ad);
+    // The velocity enters ×10 / k: smaller weights on it keep the gates out of saturation.
+    let w_in = Tensor::<2>::random([pin, 4 * h], u(-0.3, 0.3), &ad);
+    let w_hh = Tensor::<2>::random([h, 4 * h], u(-k, k), &ad);
+    let w_out = Tensor::<2>::random([h, r], u(-k, k), &ad);
+    let b_out = Tensor::<1>::random([r], u(-0.5, 0.5), &ad);
+    let weight = Tensor::<3>::random([b, steps, r], u(-1.0, 1.0), &ad);
+    type Decode = fn(Tensor<2>, Tensor<2>, Tensor<3>, Tensor<3>, Tensor<2>, Tensor<2>, Tensor<2>, Tensor<1>, u64) -> Tensor<3>;
+    let run = |f: Decode| {
+        let leaf2 = |t: &Tensor<2>| t.clone().detach().require_grad();
+        let (gz, hc0, w_in, w_hh, w_out) = (leaf2(&gz), leaf2(&hc0), leaf2(&w_in), leaf2(&w_hh), leaf2(&w_out));
+        let pose_seed = pose_seed.clone().detach().require_grad();
+        let b_out = b_out.clone().detach().require_grad();
+        let y = f(gz.clone(), hc0.clone(), pose_seed.clone(), teacher.clone(), w_in.clone(), w_hh.clone(), w_out.clone(), b_out.clone(), force);
+        let grads = (y.clone() * weight.clone()).sum().backward();
+        let g2 = |t: &Tensor<2>| t.grad(&grads).expect("a gradient").into_data();
+        (
+            vec![y.inner().into_data(), g2(&gz), g2(&hc0), pose_seed.grad(&grads).expect("a gradient on the seed").into_data(), g2(&w_in), g2(&w_hh), g2(&w_out)],
+            b_out.grad(&grads).expect("a gradient on b_out").into_data(),
+        )
+    };
+    let (fused, fused_b) = run(decode_window);
+    let (plain, plain_b) = run(plain_decode);
+    let rel = |a: &burn::tensor::TensorData, b: &burn::tensor::TensorData| {
+        let (a, b): (Vec<f32>, Vec<f32>) = (a.iter::<f32>().collect(), b.iter::<f32>().collect());
+        assert_eq!(a.len(), b.len());
+        let scale = b.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-12) as f64;
+        a.iter().zip(&b).fold(0f64, |m, (x, y)| m.max((x - y).abs() as f64)) / scale
+    };
+    fused.iter().zip(&plain).map(|(a, b)| rel(a, b)).fold(rel(&fused_b, &plain_b), f64::max)
+}
+
+/// Sizes of decoder windows: a single unit and step, odd ones, a seed with its motion, and the
+/// paper's window (5 steps of 100 rows, 512 units, 10 pose values) with and without it.
+pub const DECODE_SIZES: [DecodeSize; 6] = [
+    DecodeSize { steps: 1, rows: 1, hidden: 1, robot: 1, depth: 1 },
+    DecodeSize { steps: 5, rows: 3, hidden: 7, robot: 4, depth: 1 },
+    DecodeSize { steps: 4, rows: 5, hidden: 9, robot: 3, depth: 3 },
+    DecodeSize { steps: 3, rows: 2, hidden: 33, robot: 5, depth: 4 },
+    DecodeSize { steps: 5, rows: 100, hidden: 512, robot: 10, depth: 1 },
+    DecodeSize { steps: 5, rows: 50, hidden: 512, robot: 10, depth: 3 },
+];
 
 /// How far [`recurrence`] is from [`plain_recurrence`] on random inputs of one size, as the
 /// largest error relative to the largest magnitude of each compared quantity.
@@ -409,6 +880,54 @@ mod tests {
         for (i, size) in SIZES.into_iter().enumerate() {
             let a = agreement(&Device::flex(), size, 11 + i as u64);
             assert!(a.worst() < 1e-4, "{size:?}: {a:?}");
+        }
+    }
+
+    /// The decoder window on the CPU equals the step-by-step composition in plain burn ops,
+    /// in its output and every input's gradient, with and without teacher forcing.
+    #[test]
+    fn the_flex_decoder_window_equals_plain_burn_ops_in_values_and_gradients() {
+        for (i, size) in DECODE_SIZES.into_iter().enumerate() {
+            for force in [0, 0b0101, u64::MAX] {
+                let worst = decode_agreement(&Device::flex(), size, force, 31 + i as u64);
+                assert!(worst < 1e-4, "{size:?} force {force:b}: {worst}");
+            }
+        }
+    }
+
+    /// Cube's decoder window (the trait's default bodies) on Flex equals the CPU kernels.
+    #[test]
+    fn the_composed_decoder_window_equals_the_cpu_kernels() {
+        use burn::tensor::Distribution;
+        let dev = Device::flex();
+        for size in [DECODE_SIZES[1], DECODE_SIZES[2], DECODE_SIZES[3]] {
+            let DecodeSize { steps, rows: b, hidden: h, robot: r, depth } = size;
+            let pin = if depth > 1 { 2 * r } else { r };
+            let f2 = |dims: [usize; 2]| flex_of(Tensor::<2>::random(dims, Distribution::Uniform(-0.5, 0.5), &dev).into_dispatch());
+            let f3 = |dims: [usize; 3]| flex_of(Tensor::<3>::random(dims, Distribution::Uniform(-0.5, 0.5), &dev).into_dispatch());
+            let (gz, hc0, seed, teacher) = (f2([b, 4 * h]), f2([b, 2 * h]), f3([b, depth, r]), f3([b, steps, r]));
+            let (w_in, w_hh, w_out) = (f2([pin, 4 * h]), f2([h, 4 * h]), f2([h, r]));
+            let b_out = flex_of(Tensor::<1>::random([r], Distribution::Uniform(-0.5, 0.5), &dev).into_dispatch());
+            let dy = f3([b, steps, r]);
+            let force = 0b10;
+            let fast = <Flex as LstmOps>::lstm_decode_taped(gz.clone(), hc0.clone(), seed.clone(), teacher.clone(), w_in.clone(), w_hh.clone(), w_out.clone(), b_out.clone(), force);
+            let (y, tape) = composed::decode::<Flex>(gz, hc0, seed, teacher, [w_in.clone(), w_hh.clone(), w_out.clone(), b_out], force);
+            let close = |a: &FlexTensor, b: &FlexTensor, what: &str| {
+                let (a, b) = (flex_values(a), flex_values(b));
+                assert_eq!(a.len(), b.len(), "{what}");
+                let scale = b.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-6);
+                let diff = a.iter().zip(b.iter()).fold(0f32, |m, (x, y)| m.max((x - y).abs()));
+                assert!(diff / scale < 1e-5, "{what} {size:?}: {}", diff / scale);
+            };
+            close(&fast.0, &y, "y");
+            for (what, (a, b)) in ["p", "act", "h", "c"].into_iter().zip([&fast.1, &fast.2, &fast.3, &fast.4].into_iter().zip(&tape)) {
+                close(a, b, what);
+            }
+            let fast = <Flex as LstmOps>::lstm_decode_backward(w_in.clone(), w_hh.clone(), w_out.clone(), fast.1, fast.2, fast.3, fast.4, dy.clone(), force, depth);
+            let slow = composed::decode_backward::<Flex>([w_in, w_hh, w_out], tape, dy, force, depth);
+            for (what, (a, b)) in ["gz", "hc0", "seed", "w_in", "w_hh", "w_out", "b_out"].into_iter().zip(fast.iter().zip(&slow)) {
+                close(a, b, what);
+            }
         }
     }
 
@@ -507,6 +1026,22 @@ mod timing {
                 }
             });
         }
+        // The decoder's 35 steps as 7 windows of 5 (the rollout's), fused.
+        let u = Distribution::Uniform(-0.5, 0.5);
+        let (b, h, r) = (100, 512, 10);
+        let gz = Tensor::<2>::random([b, 4 * h], u, &ad);
+        let hc0 = Tensor::<2>::random([b, 2 * h], u, &ad);
+        let seed = Tensor::<3>::random([b, 1, r], u, &ad);
+        let teacher = Tensor::<3>::random([b, 5, r], u, &ad);
+        let ws: Vec<Tensor<2>> = [[r, 4 * h], [h, 4 * h], [h, r]].into_iter().map(|d| Tensor::<2>::random(d, Distribution::Uniform(-0.05, 0.05), &ad).require_grad()).collect();
+        let b_out = Tensor::<1>::random([r], u, &ad).require_grad();
+        time("decode window fwd+bwd 5x100x512 x7", || {
+            for _ in 0..7 {
+                let y = decode_window(gz.clone().require_grad(), hc0.clone().require_grad(), seed.clone().require_grad(), teacher.clone(), ws[0].clone(), ws[1].clone(), ws[2].clone(), b_out.clone(), 0b1010);
+                let g = y.sum().backward();
+                let _ = ws[1].grad(&g).unwrap().into_data();
+            }
+        });
         let c = crate::model::ModelConfig::paper(crate::model::Variant::Full);
         let g = crate::model::network::Generator::new(&c, &ad);
         let users = Tensor::<3>::random([100, c.rollout_user_frames(), c.user_dim], Distribution::Uniform(0.0, 1.0), &ad);

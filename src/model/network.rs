@@ -24,6 +24,7 @@ use crate::data::windows::{RobotEncoding, Series};
 
 use super::ModelConfig;
 use super::lstm::{FusedLstm, FusedLstmConfig};
+use super::lstm_op::decode_window;
 
 #[derive(Module, Debug)]
 pub struct Encoder {
@@ -100,29 +101,34 @@ impl Generator {
     /// Decodes `steps` poses after `seed` [B, 1 + k, R] (the last k + 1 poses, oldest first;
     /// k = [`ModelConfig::seed_motion`]) given z; where `teacher` is given, step s + 1 is fed
     /// the target pose s instead of the generated one when `force[s]`.
+    ///
+    /// The whole window is one fused op ([`decode_window`]): under autodiff one graph node
+    /// whose backward takes each weight's gradient over all steps in one product, instead of a
+    /// dozen nodes a step. Teacher forcing is defined for the first 64 steps.
     pub fn decode(&self, z: Tensor<2>, seed: Tensor<3>, steps: usize, teacher: Option<(&Tensor<3>, &[bool])>) -> Tensor<3> {
-        let zx = self.decoder.from_z.forward(z.clone());
-        let mut state = self.initial_state(&z);
-        let [b, _] = z.dims();
-        let h = self.decoder.lstm.hidden_size();
-        let mut recent = seed_poses(seed);
-        let mut outs = Vec::with_capacity(steps);
-        for s in 0..steps {
-            let gates = self.decoder.lstm.input.forward(pose_input(&recent)) + zx.clone();
-            state = self.decoder.lstm.cell(gates, state);
-            let y = self.decoder.out.forward(state.clone().slice([0..b, 0..h]));
-            let fed = match teacher {
-                Some((target, force)) if s + 1 < steps && force.get(s).copied().unwrap_or(false) => {
-                    let [b, _, r] = target.dims();
-                    target.clone().slice([0..b, s..s + 1, 0..r]).reshape([b, r])
-                }
-                _ => y.clone(),
-            };
-            recent.pop_front();
-            recent.push_back(fed);
-            outs.push(y);
+        let d = &self.decoder;
+        let mut gz = d.from_z.forward(z.clone());
+        if let Some(bias) = &d.lstm.input.bias {
+            gz = gz + bias.val().unsqueeze_dim(0);
         }
-        Tensor::stack(outs, 1)
+        let [b, _] = z.dims();
+        let [_, _, r] = seed.dims();
+        let device = z.device();
+        let (teacher, force) = match teacher {
+            Some((target, force)) => {
+                let [_, have, _] = target.dims();
+                let bits = force.iter().take(steps.min(have).min(64)).enumerate().fold(0u64, |bits, (s, &f)| if f { bits | 1 << s } else { bits });
+                let target = target.clone().slice([0..b, 0..steps.min(have), 0..r]);
+                let target = if have < steps { Tensor::cat(vec![target, Tensor::zeros([b, steps - have, r], &device)], 1) } else { target };
+                (target, bits)
+            }
+            None => (Tensor::zeros([b, steps, r], &device), 0),
+        };
+        let out_bias = match &d.out.bias {
+            Some(bias) => bias.val(),
+            None => Tensor::zeros([r], &device),
+        };
+        decode_window(gz, self.initial_state(&z), seed, teacher, d.lstm.input.weight.val(), d.lstm.hidden.weight.val(), d.out.weight.val(), out_bias, force)
     }
 
     /// One training rollout (paper §3.5, SPEC §4): the current window R̄_t (teacher forced
@@ -206,12 +212,6 @@ impl Generator {
 
 /// Velocity units: the poses are 10 Hz steps, the velocity is per second.
 pub(crate) const STEPS_PER_SECOND: f32 = 10.0;
-
-/// A seed [B, 1 + k, R] as its poses [B, R], oldest first.
-fn seed_poses(seed: Tensor<3>) -> VecDeque<Tensor<2>> {
-    let [b, depth, r] = seed.dims();
-    (0..depth).map(|i| seed.clone().slice([0..b, i..i + 1, 0..r]).reshape([b, r])).collect()
-}
 
 /// The decoder's pose input from the last poses fed (oldest first): the newest pose alone, or
 /// with its velocity over the poses held ([`ModelConfig::seed_motion`]).

@@ -309,12 +309,14 @@ fn the_fused_lstm_op_on_wgpu_equals_plain_burn_ops() {
 
 /// The fused decoder window on wgpu (Cube: the trait's default bodies in burn's ops) equals the
 /// step-by-step composition in plain burn ops, in its output and every input's gradient, at odd
-/// sizes, with the seed's motion, and at the paper's window.
+/// sizes and with the seed's motion. (The paper's window is checked on Flex, where the same
+/// comparison takes a second; on lavapipe it took minutes, and the recurrence test above
+/// already runs the paper's decoder shapes through Cube's code.)
 #[test]
 fn the_fused_decoder_window_on_wgpu_equals_plain_burn_ops() {
     use behave::model::lstm_op::{DECODE_SIZES, decode_agreement};
     let Some(device) = wgpu() else { return };
-    for (i, size) in [DECODE_SIZES[1], DECODE_SIZES[2], DECODE_SIZES[4]].into_iter().enumerate() {
+    for (i, size) in [DECODE_SIZES[1], DECODE_SIZES[2], DECODE_SIZES[3]].into_iter().enumerate() {
         let worst = decode_agreement(&device, size, 0b0101, 41 + i as u64);
         assert!(worst < 1e-4, "{size:?}: {worst}");
     }

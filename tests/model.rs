@@ -321,3 +321,13 @@ fn the_fused_decoder_window_on_wgpu_equals_plain_burn_ops() {
         assert!(worst < 1e-4, "{size:?}: {worst}");
     }
 }
+
+/// The whole-sequence op (input map inside) on wgpu equals the composition in plain burn ops.
+#[test]
+fn the_fused_sequence_on_wgpu_equals_plain_burn_ops() {
+    let Some(device) = wgpu() else { return };
+    for (i, size) in [(3, 5, 7, 2), (4, 3, 33, 10)].into_iter().enumerate() {
+        let worst = behave::model::lstm_op::sequence_agreement(&device, size, 61 + i as u64);
+        assert!(worst < 1e-4, "{size:?}: {worst}");
+    }
+}

@@ -208,11 +208,44 @@ fn split_state(hc: &[f32], hidden: usize) -> (Vec<f32>, Vec<f32>) {
     (h, c)
 }
 
+/// The input part of each step's gates.
+#[derive(Clone, Copy)]
+pub(super) enum GateInput<'a> {
+    /// Given for all steps, [T, B, 4H].
+    Gates(&'a [f32]),
+    /// The input x [T, B, D] projected by w_in [D, 4H] with the bias b_in [4H], a step at a
+    /// time (no [T, B, 4H] buffer of them).
+    Project { x: &'a [f32], w_in: &'a [f32], b_in: &'a [f32], d: usize },
+}
+
+/// The gradients of the input projection of [`GateInput::Project`] from the gates' gradient
+/// dgx [T·B, 4H]: on x [T·B, D] (empty unless `need_dx`), w_in [D, 4H] and b_in [4H].
+pub(super) fn projection_backward(x: &[f32], w_in: &[f32], dgx: &[f32], (depth, d, g4): (usize, usize, usize), need_dx: bool) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let mut dw_in = vec![0.0; d * g4];
+    matmul(&mut dw_in, x, dgx, (d, depth, g4), true, false, false);
+    let mut db_in = vec![0.0; g4];
+    for row in dgx.chunks_exact(g4) {
+        for (a, &g) in db_in.iter_mut().zip(row) {
+            *a += g;
+        }
+    }
+    let mut dx = Vec::new();
+    if need_dx {
+        dx = vec![0.0; depth * d];
+        matmul(&mut dx, dgx, w_in, (depth, g4, d), false, true, false);
+    }
+    (dx, dw_in, db_in)
+}
+
 /// T steps of the LSTM from hc0 [B, 2H] given gx [T, B, 4H] and w [H, 4H]: the last state
 /// [B, 2H]; the tape filled when given.
-pub(super) fn recurrence_forward(gx: &[f32], hc0: &[f32], w: &StepWeight, (steps, rows, hidden): (usize, usize, usize), mut tape: Option<&mut Tape>) -> Vec<f32> {
+pub(super) fn recurrence_forward(gx: GateInput, hc0: &[f32], w: &StepWeight, (steps, rows, hidden): (usize, usize, usize), mut tape: Option<&mut Tape>) -> Vec<f32> {
     let (block, g4) = (rows * hidden, 4 * hidden);
-    assert!(gx.len() == steps * rows * g4 && hc0.len() == 2 * block && w.hidden == hidden, "lstm recurrence: sizes do not fit");
+    let fits = match gx {
+        GateInput::Gates(gx) => gx.len() == steps * rows * g4,
+        GateInput::Project { x, w_in, b_in, d } => x.len() == steps * rows * d && w_in.len() == d * g4 && b_in.len() == g4,
+    };
+    assert!(fits && hc0.len() == 2 * block && w.hidden == hidden, "lstm recurrence: sizes do not fit");
     let (mut h, mut c) = split_state(hc0, hidden);
     let mut c_next = vec![0.0; block];
     let mut tanh_c = vec![0.0; block];
@@ -221,7 +254,15 @@ pub(super) fn recurrence_forward(gx: &[f32], hc0: &[f32], w: &StepWeight, (steps
         tape.c[..block].copy_from_slice(&c);
     }
     for t in 0..steps {
-        gates.copy_from_slice(&gx[t * rows * g4..(t + 1) * rows * g4]);
+        match gx {
+            GateInput::Gates(gx) => gates.copy_from_slice(&gx[t * rows * g4..(t + 1) * rows * g4]),
+            GateInput::Project { x, w_in, b_in, d } => {
+                for row in gates.chunks_exact_mut(g4) {
+                    row.copy_from_slice(b_in);
+                }
+                matmul(&mut gates, &x[t * rows * d..(t + 1) * rows * d], w_in, (rows, d, g4), false, false, true);
+            }
+        }
         w.add_product(&h, rows, &mut gates);
         if let Some(tape) = tape.as_deref_mut() {
             tape.h_prev[t * block..(t + 1) * block].copy_from_slice(&h);

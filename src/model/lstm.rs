@@ -1,5 +1,6 @@
-//! An LSTM layer: one linear map x → 4H for the input (all steps of a sequence in one
-//! product) and the recurrence as one fused op ([`super::lstm_op`]), gates in PyTorch's order
+//! An LSTM layer: one linear map x → 4H for the input and the recurrence, a whole sequence
+//! as one fused op ([`super::lstm_op::sequence`]; a single step from given gates through
+//! [`super::lstm_op::recurrence`]), gates in PyTorch's order
 //! (input, forget, cell, output). Its state is [h, c] in one [B, 2H] tensor, as the op takes
 //! and returns it.
 
@@ -7,7 +8,7 @@ use burn::module::Module;
 use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::tensor::{Device, Tensor};
 
-use super::lstm_op::recurrence;
+use super::lstm_op::{recurrence, sequence};
 
 #[derive(Module, Debug)]
 pub struct FusedLstm {
@@ -52,9 +53,13 @@ impl FusedLstm {
     pub fn last_hidden(&self, x: Tensor<3>) -> Tensor<2> {
         let [b, _, _] = x.dims();
         let h = self.hidden_size();
-        // Step-major, so that each step's gates are one contiguous block for the op.
-        let gx = self.input.forward(x.swap_dims(0, 1));
-        let hc = recurrence(gx, Tensor::zeros([b, 2 * h], &self.hidden.weight.device()), self.hidden.weight.val());
+        let device = self.hidden.weight.device();
+        let bias = match &self.input.bias {
+            Some(bias) => bias.val(),
+            None => Tensor::zeros([4 * h], &device),
+        };
+        // Step-major, so that each step's input is one contiguous block for the op.
+        let hc = sequence(x.swap_dims(0, 1), self.input.weight.val(), bias, Tensor::zeros([b, 2 * h], &device), self.hidden.weight.val());
         hc.slice([0..b, 0..h])
     }
 }

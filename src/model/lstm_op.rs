@@ -66,6 +66,37 @@ pub trait LstmOps: Backend {
         composed::backward::<Self>(w, act, h_prev, c, dhc)
     }
 
+    /// A whole sequence: the input x [T, B, D] projected by w_in [D, 4H] with the gates' bias
+    /// b_in [4H], then T steps of the recurrence from hc0 [B, 2H] with the hidden map w_hh
+    /// [H, 4H]; the last state [h_T, c_T] ([B, 2H]). The encoder and the discriminator.
+    fn lstm_sequence(x: FloatTensor<Self>, w_in: FloatTensor<Self>, b_in: FloatTensor<Self>, hc0: FloatTensor<Self>, w_hh: FloatTensor<Self>) -> FloatTensor<Self> {
+        Self::lstm_recurrence(composed::project::<Self>(x, w_in, b_in), hc0, w_hh)
+    }
+
+    /// [`LstmOps::lstm_sequence`] with what its backward needs, as
+    /// [`LstmOps::lstm_recurrence_taped`] gives it.
+    fn lstm_sequence_taped(x: FloatTensor<Self>, w_in: FloatTensor<Self>, b_in: FloatTensor<Self>, hc0: FloatTensor<Self>, w_hh: FloatTensor<Self>) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        Self::lstm_recurrence_taped(composed::project::<Self>(x, w_in, b_in), hc0, w_hh)
+    }
+
+    /// The gradients on x (zeros unless `need_dx`), w_in, b_in, hc0 and w_hh, in that order, of
+    /// a loss whose gradient on hc_T is `dhc`.
+    #[allow(clippy::too_many_arguments)]
+    fn lstm_sequence_backward(
+        x: FloatTensor<Self>,
+        w_in: FloatTensor<Self>,
+        w_hh: FloatTensor<Self>,
+        act: FloatTensor<Self>,
+        h_prev: FloatTensor<Self>,
+        c: FloatTensor<Self>,
+        dhc: FloatTensor<Self>,
+        need_dx: bool,
+    ) -> Vec<FloatTensor<Self>> {
+        let (dgx, dhc0, dw_hh) = Self::lstm_recurrence_backward(w_hh, act, h_prev, c, dhc);
+        let (dx, dw_in, db_in) = composed::projection_backward::<Self>(x, w_in, dgx, need_dx);
+        vec![dx, dw_in, db_in, dhc0, dw_hh]
+    }
+
     /// One window of the decoder's closed loop, `T` poses [B, T, R]: from the state hc0
     /// [B, 2H], each step's gates are gz [B, 4H] (z's part and the bias) + p·w_in + h·w_hh,
     /// p the pose input from the last D poses fed (the newest, and its velocity where D > 1;
@@ -130,6 +161,11 @@ pub fn recurrence(gx: Tensor<3>, hc0: Tensor<2>, w: Tensor<2>) -> Tensor<2> {
     Tensor::from_dispatch(<Dispatch as LstmOps>::lstm_recurrence(gx.into_dispatch(), hc0.into_dispatch(), w.into_dispatch()))
 }
 
+/// A whole sequence from `Tensor` code (see [`LstmOps::lstm_sequence`]): x [T, B, D], step-major.
+pub fn sequence(x: Tensor<3>, w_in: Tensor<2>, b_in: Tensor<1>, hc0: Tensor<2>, w_hh: Tensor<2>) -> Tensor<2> {
+    Tensor::from_dispatch(<Dispatch as LstmOps>::lstm_sequence(x.into_dispatch(), w_in.into_dispatch(), b_in.into_dispatch(), hc0.into_dispatch(), w_hh.into_dispatch()))
+}
+
 /// One window of the decoder's closed loop from `Tensor` code (see [`LstmOps::lstm_decode`]):
 /// y [B, T, R]. `teacher` [B, T, R] is data (no gradient flows into it).
 #[allow(clippy::too_many_arguments)]
@@ -190,6 +226,61 @@ impl<B: LstmOps, C: CheckpointStrategy> LstmOps for Autodiff<B, C> {
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
         let (dgx, dhc0, dw) = B::lstm_recurrence_backward(Self::inner(w), Self::inner(act), Self::inner(h_prev), Self::inner(c), Self::inner(dhc));
         (Self::from_inner(dgx), Self::from_inner(dhc0), Self::from_inner(dw))
+    }
+
+    fn lstm_sequence(x: FloatTensor<Self>, w_in: FloatTensor<Self>, b_in: FloatTensor<Self>, hc0: FloatTensor<Self>, w_hh: FloatTensor<Self>) -> FloatTensor<Self> {
+        #[derive(Debug)]
+        struct SequenceBackward;
+
+        impl<B: LstmOps> Backward<B, 5> for SequenceBackward {
+            /// x, w_in, w_hh and the recurrence's tape.
+            type State = (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, FloatTensor<B>);
+
+            fn backward(self, ops: Ops<Self::State, 5>, grads: &mut Gradients, _checkpointer: &mut Checkpointer) {
+                let dhc = grads.consume::<B>(&ops.node);
+                let (x, w_in, w_hh, act, h_prev, c) = ops.state;
+                let need_dx = ops.parents[0].is_some();
+                let each = B::lstm_sequence_backward(x, w_in, w_hh, act, h_prev, c, dhc, need_dx);
+                for (node, grad) in ops.parents.into_iter().zip(each) {
+                    if let Some(node) = node {
+                        grads.register::<B>(node.id, grad);
+                    }
+                }
+            }
+        }
+
+        let (x, x_node) = x.into_parts();
+        let (w_in, w_in_node) = w_in.into_parts();
+        let (b_in, b_in_node) = b_in.into_parts();
+        let (hc0, hc0_node) = hc0.into_parts();
+        let (w_hh, w_hh_node) = w_hh.into_parts();
+        match SequenceBackward.prepare::<C>([x_node, w_in_node, b_in_node, hc0_node, w_hh_node]).compute_bound().stateful() {
+            OpsKind::Tracked(prep) => {
+                let (hc, act, h_prev, c) = B::lstm_sequence_taped(x.clone(), w_in.clone(), b_in, hc0, w_hh.clone());
+                prep.finish((x, w_in, w_hh, act, h_prev, c), hc)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(B::lstm_sequence(x, w_in, b_in, hc0, w_hh)),
+        }
+    }
+
+    fn lstm_sequence_taped(x: FloatTensor<Self>, w_in: FloatTensor<Self>, b_in: FloatTensor<Self>, hc0: FloatTensor<Self>, w_hh: FloatTensor<Self>) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        let i = Self::inner;
+        let (hc, act, h_prev, c) = B::lstm_sequence_taped(i(x), i(w_in), i(b_in), i(hc0), i(w_hh));
+        (Self::from_inner(hc), Self::from_inner(act), Self::from_inner(h_prev), Self::from_inner(c))
+    }
+
+    fn lstm_sequence_backward(
+        x: FloatTensor<Self>,
+        w_in: FloatTensor<Self>,
+        w_hh: FloatTensor<Self>,
+        act: FloatTensor<Self>,
+        h_prev: FloatTensor<Self>,
+        c: FloatTensor<Self>,
+        dhc: FloatTensor<Self>,
+        need_dx: bool,
+    ) -> Vec<FloatTensor<Self>> {
+        let i = Self::inner;
+        B::lstm_sequence_backward(i(x), i(w_in), i(w_hh), i(act), i(h_prev), i(c), i(dhc), need_dx).into_iter().map(Self::from_inner).collect()
     }
 
     fn lstm_decode(
@@ -340,7 +431,7 @@ fn step_weight(w: &FlexTensor, hidden: usize) -> std::sync::Arc<kernels::StepWei
 impl LstmOps for Flex {
     fn lstm_recurrence(gx: FlexTensor, hc0: FlexTensor, w: FlexTensor) -> FlexTensor {
         let [t, b, g4] = dims::<3>(&gx);
-        let hc = kernels::recurrence_forward(&flex_values(&gx), &flex_values(&hc0), &step_weight(&w, g4 / 4), (t, b, g4 / 4), None);
+        let hc = kernels::recurrence_forward(kernels::GateInput::Gates(&flex_values(&gx)), &flex_values(&hc0), &step_weight(&w, g4 / 4), (t, b, g4 / 4), None);
         flex_tensor(hc, &[b, g4 / 2])
     }
 
@@ -348,7 +439,7 @@ impl LstmOps for Flex {
         let [t, b, g4] = dims::<3>(&gx);
         let h = g4 / 4;
         let mut tape = kernels::Tape::new(t, b, h);
-        let hc = kernels::recurrence_forward(&flex_values(&gx), &flex_values(&hc0), &step_weight(&w, h), (t, b, h), Some(&mut tape));
+        let hc = kernels::recurrence_forward(kernels::GateInput::Gates(&flex_values(&gx)), &flex_values(&hc0), &step_weight(&w, h), (t, b, h), Some(&mut tape));
         (flex_tensor(hc, &[b, 2 * h]), flex_tensor(tape.act, &[t, b, g4]), flex_tensor(tape.h_prev, &[t, b, h]), flex_tensor(tape.c, &[t + 1, b, h]))
     }
 
@@ -358,6 +449,34 @@ impl LstmOps for Flex {
         let (dgx, dhc0, dw) =
             kernels::recurrence_backward(&step_weight(&w, h), &flex_values(&act), &flex_values(&h_prev), &flex_values(&c), &flex_values(&dhc), (t, b, h));
         (flex_tensor(dgx, &[t, b, g4]), flex_tensor(dhc0, &[b, 2 * h]), flex_tensor(dw, &[h, g4]))
+    }
+
+    fn lstm_sequence(x: FlexTensor, w_in: FlexTensor, b_in: FlexTensor, hc0: FlexTensor, w_hh: FlexTensor) -> FlexTensor {
+        let ([t, b, d], h) = (dims::<3>(&x), dims::<2>(&w_hh)[0]);
+        let (x, w_in, b_in) = (flex_values(&x), flex_values(&w_in), flex_values(&b_in));
+        let input = kernels::GateInput::Project { x: &x, w_in: &w_in, b_in: &b_in, d };
+        let hc = kernels::recurrence_forward(input, &flex_values(&hc0), &step_weight(&w_hh, h), (t, b, h), None);
+        flex_tensor(hc, &[b, 2 * h])
+    }
+
+    fn lstm_sequence_taped(x: FlexTensor, w_in: FlexTensor, b_in: FlexTensor, hc0: FlexTensor, w_hh: FlexTensor) -> (FlexTensor, FlexTensor, FlexTensor, FlexTensor) {
+        let ([t, b, d], h) = (dims::<3>(&x), dims::<2>(&w_hh)[0]);
+        let (x, w_in, b_in) = (flex_values(&x), flex_values(&w_in), flex_values(&b_in));
+        let input = kernels::GateInput::Project { x: &x, w_in: &w_in, b_in: &b_in, d };
+        let mut tape = kernels::Tape::new(t, b, h);
+        let hc = kernels::recurrence_forward(input, &flex_values(&hc0), &step_weight(&w_hh, h), (t, b, h), Some(&mut tape));
+        (flex_tensor(hc, &[b, 2 * h]), flex_tensor(tape.act, &[t, b, 4 * h]), flex_tensor(tape.h_prev, &[t, b, h]), flex_tensor(tape.c, &[t + 1, b, h]))
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn lstm_sequence_backward(x: FlexTensor, w_in: FlexTensor, w_hh: FlexTensor, act: FlexTensor, h_prev: FlexTensor, c: FlexTensor, dhc: FlexTensor, need_dx: bool) -> Vec<FlexTensor> {
+        let [t, b, g4] = dims::<3>(&act);
+        let (h, d) = (g4 / 4, dims::<3>(&x)[2]);
+        let (dgx, dhc0, dw_hh) =
+            kernels::recurrence_backward(&step_weight(&w_hh, h), &flex_values(&act), &flex_values(&h_prev), &flex_values(&c), &flex_values(&dhc), (t, b, h));
+        let (dx, dw_in, db_in) = kernels::projection_backward(&flex_values(&x), &flex_values(&w_in), &dgx, (t * b, d, g4), need_dx);
+        let dx = if need_dx { flex_tensor(dx, &[t, b, d]) } else { flex_tensor(vec![0.0; t * b * d], &[t, b, d]) };
+        vec![dx, flex_tensor(dw_in, &[d, g4]), flex_tensor(db_in, &[g4]), flex_tensor(dhc0, &[b, 2 * h]), flex_tensor(dw_hh, &[h, g4])]
     }
 
     fn lstm_decode(gz: FlexTensor, hc0: FlexTensor, seed: FlexTensor, teacher: FlexTensor, w_in: FlexTensor, w_hh: FlexTensor, w_out: FlexTensor, b_out: FlexTensor, force: u64) -> FlexTensor {
@@ -432,6 +551,31 @@ mod composed {
     fn cols<B: Backend>(t: FloatTensor<B>, from: usize, to: usize) -> FloatTensor<B> {
         let [rows, _] = t.shape().dims::<2>();
         B::float_slice(t, &[Slice::from(0..rows), Slice::from(from..to)])
+    }
+
+    /// x [T, B, D] · w_in [D, 4H] + b_in [4H]: the input part of every step's gates.
+    pub fn project<B: Backend>(x: FloatTensor<B>, w_in: FloatTensor<B>, b_in: FloatTensor<B>) -> FloatTensor<B> {
+        let [t, b, d] = x.shape().dims::<3>();
+        let g4 = w_in.shape().dims::<2>()[1];
+        let gx = B::float_matmul(B::float_reshape(x, [t * b, d].into()), w_in);
+        let bias = B::float_expand(B::float_reshape(b_in, [1, g4].into()), [t * b, g4].into());
+        B::float_reshape(B::float_add(gx, bias), [t, b, g4].into())
+    }
+
+    /// The gradients of [`project`] from the gates' gradient dgx [T, B, 4H]: on x (zeros
+    /// unless `need_dx`), w_in and b_in.
+    pub fn projection_backward<B: Backend>(x: FloatTensor<B>, w_in: FloatTensor<B>, dgx: FloatTensor<B>, need_dx: bool) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
+        let [t, b, d] = x.shape().dims::<3>();
+        let g4 = w_in.shape().dims::<2>()[1];
+        let dgx = B::float_reshape(dgx, [t * b, g4].into());
+        let dw_in = B::float_matmul(B::float_transpose(B::float_reshape(x.clone(), [t * b, d].into())), dgx.clone());
+        let db_in = B::float_reshape(B::float_sum_dim(dgx.clone(), 0), [g4].into());
+        let dx = if need_dx {
+            B::float_reshape(B::float_matmul(dgx, B::float_transpose(w_in)), [t, b, d].into())
+        } else {
+            B::float_zeros([t, b, d].into(), &x.device(), burn::tensor::FloatDType::F32)
+        };
+        (dx, dw_in, db_in)
     }
 
     fn step<B: Backend>(t: FloatTensor<B>, s: usize) -> FloatTensor<B> {
@@ -724,6 +868,48 @@ pub fn plain_recurrence(gx: Tensor<3>, hc0: Tensor<2>, w: Tensor<2>) -> Tensor<2
     Tensor::cat(vec![hs, c], 1)
 }
 
+/// A whole sequence in plain burn `Tensor` ops (the input map for all steps, then
+/// [`plain_recurrence`]): what [`sequence`] must equal.
+pub fn plain_sequence(x: Tensor<3>, w_in: Tensor<2>, b_in: Tensor<1>, hc0: Tensor<2>, w_hh: Tensor<2>) -> Tensor<2> {
+    let gx = x.matmul(w_in.unsqueeze_dim(0)) + b_in.unsqueeze_dim::<2>(0).unsqueeze_dim(0);
+    plain_recurrence(gx, hc0, w_hh)
+}
+
+/// How far [`sequence`] is from [`plain_sequence`] for T steps of B rows, H units and D input
+/// values: the largest relative error over the last state and the gradients of Σ r ⊙ hc_T on
+/// x, w_in, b_in, hc0 and w_hh.
+pub fn sequence_agreement(device: &burn::tensor::Device, (t, b, h, d): (usize, usize, usize, usize), seed: u64) -> f64 {
+    use burn::tensor::Distribution;
+    let ad = device.clone().autodiff();
+    ad.seed(seed);
+    let k = 1.0 / (h as f64).sqrt();
+    let u = |lo: f64, hi: f64| Distribution::Uniform(lo, hi);
+    let x = Tensor::<3>::random([t, b, d], u(-1.0, 1.0), &ad);
+    let w_in = Tensor::<2>::random([d, 4 * h], u(-0.5, 0.5), &ad);
+    let b_in = Tensor::<1>::random([4 * h], u(-0.5, 0.5), &ad);
+    let hc0 = Tensor::<2>::random([b, 2 * h], u(-1.0, 1.0), &ad);
+    let w_hh = Tensor::<2>::random([h, 4 * h], u(-k, k), &ad);
+    let r = Tensor::<2>::random([b, 2 * h], u(-1.0, 1.0), &ad);
+    let run = |f: fn(Tensor<3>, Tensor<2>, Tensor<1>, Tensor<2>, Tensor<2>) -> Tensor<2>| {
+        let (x, b_in) = (x.clone().detach().require_grad(), b_in.clone().detach().require_grad());
+        let (w_in, hc0, w_hh) = (w_in.clone().detach().require_grad(), hc0.clone().detach().require_grad(), w_hh.clone().detach().require_grad());
+        let hc = f(x.clone(), w_in.clone(), b_in.clone(), hc0.clone(), w_hh.clone());
+        let grads = (hc.clone() * r.clone()).sum().backward();
+        let g2 = |t: &Tensor<2>| t.grad(&grads).expect("a gradient").into_data();
+        vec![hc.inner().into_data(), x.grad(&grads).expect("a gradient on x").into_data(), g2(&w_in), b_in.grad(&grads).expect("a gradient on b_in").into_data(), g2(&hc0), g2(&w_hh)]
+    };
+    let (fused, plain) = (run(sequence), run(plain_sequence));
+    fused.iter().zip(&plain).map(|(a, b)| relative_error_data(a, b)).fold(0.0, f64::max)
+}
+
+/// The largest difference between two tensors' values relative to the second's largest magnitude.
+fn relative_error_data(a: &burn::tensor::TensorData, b: &burn::tensor::TensorData) -> f64 {
+    let (a, b): (Vec<f32>, Vec<f32>) = (a.iter::<f32>().collect(), b.iter::<f32>().collect());
+    assert_eq!(a.len(), b.len());
+    let scale = b.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-12) as f64;
+    a.iter().zip(&b).fold(0f64, |m, (x, y)| m.max((x - y).abs() as f64)) / scale
+}
+
 /// The decoder window in plain burn `Tensor` ops, a step at a time (each step's cell
 /// through [`plain_recurrence`]) under burn's own autodiff: what [`decode_window`] must equal.
 #[allow(clippy::too_many_arguments)]
@@ -801,13 +987,7 @@ pub fn decode_agreement(device: &burn::tensor::Device, size: DecodeSize, force: 
     };
     let (fused, fused_b) = run(decode_window);
     let (plain, plain_b) = run(plain_decode);
-    let rel = |a: &burn::tensor::TensorData, b: &burn::tensor::TensorData| {
-        let (a, b): (Vec<f32>, Vec<f32>) = (a.iter::<f32>().collect(), b.iter::<f32>().collect());
-        assert_eq!(a.len(), b.len());
-        let scale = b.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-12) as f64;
-        a.iter().zip(&b).fold(0f64, |m, (x, y)| m.max((x - y).abs() as f64)) / scale
-    };
-    fused.iter().zip(&plain).map(|(a, b)| rel(a, b)).fold(rel(&fused_b, &plain_b), f64::max)
+    fused.iter().zip(&plain).map(|(a, b)| relative_error_data(a, b)).fold(relative_error_data(&fused_b, &plain_b), f64::max)
 }
 
 /// Sizes of decoder windows: a single unit and step, odd ones, a seed with its motion, and the
@@ -885,6 +1065,17 @@ mod tests {
         for (i, size) in SIZES.into_iter().enumerate() {
             let a = agreement(&Device::flex(), size, 11 + i as u64);
             assert!(a.worst() < 1e-4, "{size:?}: {a:?}");
+        }
+    }
+
+    /// A whole sequence with its input map on the CPU equals the composition in plain burn ops
+    /// (values and the gradients on x, w_in, b_in, hc0, w_hh), at odd sizes and the paper's
+    /// encoder (15 steps of 100 windows, 25 → 256) and discriminator (5 steps, 10 → 512).
+    #[test]
+    fn the_flex_sequence_equals_plain_burn_ops_in_values_and_gradients() {
+        for (i, size) in [(1, 1, 1, 1), (3, 5, 7, 2), (4, 3, 33, 10), (15, 100, 256, 25), (5, 100, 512, 10)].into_iter().enumerate() {
+            let worst = sequence_agreement(&Device::flex(), size, 51 + i as u64);
+            assert!(worst < 1e-4, "{size:?}: {worst}");
         }
     }
 

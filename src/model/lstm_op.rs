@@ -879,17 +879,15 @@ pub fn plain_sequence(x: Tensor<3>, w_in: Tensor<2>, b_in: Tensor<1>, hc0: Tenso
 /// values: the largest relative error over the last state and the gradients of Σ r ⊙ hc_T on
 /// x, w_in, b_in, hc0 and w_hh.
 pub fn sequence_agreement(device: &burn::tensor::Device, (t, b, h, d): (usize, usize, usize, usize), seed: u64) -> f64 {
-    use burn::tensor::Distribution;
     let ad = device.clone().autodiff();
-    ad.seed(seed);
+    let mut rng = crate::rng::Rng::new(seed);
     let k = 1.0 / (h as f64).sqrt();
-    let u = |lo: f64, hi: f64| Distribution::Uniform(lo, hi);
-    let x = Tensor::<3>::random([t, b, d], u(-1.0, 1.0), &ad);
-    let w_in = Tensor::<2>::random([d, 4 * h], u(-0.5, 0.5), &ad);
-    let b_in = Tensor::<1>::random([4 * h], u(-0.5, 0.5), &ad);
-    let hc0 = Tensor::<2>::random([b, 2 * h], u(-1.0, 1.0), &ad);
-    let w_hh = Tensor::<2>::random([h, 4 * h], u(-k, k), &ad);
-    let r = Tensor::<2>::random([b, 2 * h], u(-1.0, 1.0), &ad);
+    let x = uniform::<3>(&mut rng, [t, b, d], (-1.0, 1.0), &ad);
+    let w_in = uniform::<2>(&mut rng, [d, 4 * h], (-0.5, 0.5), &ad);
+    let b_in = uniform::<1>(&mut rng, [4 * h], (-0.5, 0.5), &ad);
+    let hc0 = uniform::<2>(&mut rng, [b, 2 * h], (-1.0, 1.0), &ad);
+    let w_hh = uniform::<2>(&mut rng, [h, 4 * h], (-k, k), &ad);
+    let r = uniform::<2>(&mut rng, [b, 2 * h], (-1.0, 1.0), &ad);
     let run = |f: fn(Tensor<3>, Tensor<2>, Tensor<1>, Tensor<2>, Tensor<2>) -> Tensor<2>| {
         let (x, b_in) = (x.clone().detach().require_grad(), b_in.clone().detach().require_grad());
         let (w_in, hc0, w_hh) = (w_in.clone().detach().require_grad(), hc0.clone().detach().require_grad(), w_hh.clone().detach().require_grad());
@@ -954,23 +952,21 @@ pub struct DecodeSize {
 /// teacher forcing `force`: the largest relative error over the output and the gradients of
 /// Σ r ⊙ y on gz, hc0, the seed and the four weights.
 pub fn decode_agreement(device: &burn::tensor::Device, size: DecodeSize, force: u64, seed: u64) -> f64 {
-    use burn::tensor::Distribution;
     let DecodeSize { steps, rows: b, hidden: h, robot: r, depth } = size;
     let ad = device.clone().autodiff();
-    ad.seed(seed);
+    let mut rng = crate::rng::Rng::new(seed);
     let k = 1.0 / (h as f64).sqrt();
-    let u = |lo: f64, hi: f64| Distribution::Uniform(lo, hi);
     let pin = if depth > 1 { 2 * r } else { r };
-    let gz = Tensor::<2>::random([b, 4 * h], u(-1.0, 1.0), &ad);
-    let hc0 = Tensor::<2>::random([b, 2 * h], u(-1.0, 1.0), &ad);
-    let pose_seed = Tensor::<3>::random([b, depth, r], u(-1.0, 1.0), &ad);
-    let teacher = Tensor::<3>::random([b, steps, r], u(-1.0, 1.0), &ad);
+    let gz = uniform::<2>(&mut rng, [b, 4 * h], (-1.0, 1.0), &ad);
+    let hc0 = uniform::<2>(&mut rng, [b, 2 * h], (-1.0, 1.0), &ad);
+    let pose_seed = uniform::<3>(&mut rng, [b, depth, r], (-1.0, 1.0), &ad);
+    let teacher = uniform::<3>(&mut rng, [b, steps, r], (-1.0, 1.0), &ad);
     // The velocity enters ×10 / k: smaller weights on it keep the gates out of saturation.
-    let w_in = Tensor::<2>::random([pin, 4 * h], u(-0.3, 0.3), &ad);
-    let w_hh = Tensor::<2>::random([h, 4 * h], u(-k, k), &ad);
-    let w_out = Tensor::<2>::random([h, r], u(-k, k), &ad);
-    let b_out = Tensor::<1>::random([r], u(-0.5, 0.5), &ad);
-    let weight = Tensor::<3>::random([b, steps, r], u(-1.0, 1.0), &ad);
+    let w_in = uniform::<2>(&mut rng, [pin, 4 * h], (-0.3, 0.3), &ad);
+    let w_hh = uniform::<2>(&mut rng, [h, 4 * h], (-k, k), &ad);
+    let w_out = uniform::<2>(&mut rng, [h, r], (-k, k), &ad);
+    let b_out = uniform::<1>(&mut rng, [r], (-0.5, 0.5), &ad);
+    let weight = uniform::<3>(&mut rng, [b, steps, r], (-1.0, 1.0), &ad);
     type Decode = fn(Tensor<2>, Tensor<2>, Tensor<3>, Tensor<3>, Tensor<2>, Tensor<2>, Tensor<2>, Tensor<1>, u64) -> Tensor<3>;
     let run = |f: Decode| {
         let leaf2 = |t: &Tensor<2>| t.clone().detach().require_grad();
@@ -1023,17 +1019,24 @@ fn relative_error<const D: usize>(a: Tensor<D>, b: Tensor<D>) -> f64 {
     diff / scale.max(1e-12)
 }
 
+/// Values uniform in [lo, hi) from our own seeded stream: the comparisons below do not reseed
+/// the device's generator, which tests running beside them (on other threads of the same
+/// process) draw their models' weights from.
+fn uniform<const D: usize>(rng: &mut crate::rng::Rng, dims: [usize; D], (lo, hi): (f64, f64), device: &burn::tensor::Device) -> Tensor<D> {
+    let values: Vec<f32> = (0..dims.iter().product::<usize>()).map(|_| rng.uniform(lo, hi) as f32).collect();
+    Tensor::from_data(TensorData::new(values, dims), device)
+}
+
 /// Runs both on `device` (the plain one under autodiff) for T steps of B rows, H hidden units,
 /// and compares the last state and the gradients of Σ r ⊙ hc_T on gx, hc0 and w.
 pub fn agreement(device: &burn::tensor::Device, (t, b, h): (usize, usize, usize), seed: u64) -> Agreement {
-    use burn::tensor::Distribution;
     let ad = device.clone().autodiff();
-    ad.seed(seed);
+    let mut rng = crate::rng::Rng::new(seed);
     let k = 1.0 / (h as f64).sqrt();
-    let gx = Tensor::<3>::random([t, b, 4 * h], Distribution::Uniform(-1.5, 1.5), &ad);
-    let hc0 = Tensor::<2>::random([b, 2 * h], Distribution::Uniform(-1.0, 1.0), &ad);
-    let w = Tensor::<2>::random([h, 4 * h], Distribution::Uniform(-k, k), &ad);
-    let r = Tensor::<2>::random([b, 2 * h], Distribution::Uniform(-1.0, 1.0), &ad);
+    let gx = uniform::<3>(&mut rng, [t, b, 4 * h], (-1.5, 1.5), &ad);
+    let hc0 = uniform::<2>(&mut rng, [b, 2 * h], (-1.0, 1.0), &ad);
+    let w = uniform::<2>(&mut rng, [h, 4 * h], (-k, k), &ad);
+    let r = uniform::<2>(&mut rng, [b, 2 * h], (-1.0, 1.0), &ad);
     let run = |f: fn(Tensor<3>, Tensor<2>, Tensor<2>) -> Tensor<2>| {
         let (gx, hc0, w) = (gx.clone().detach().require_grad(), hc0.clone().detach().require_grad(), w.clone().detach().require_grad());
         let hc = f(gx.clone(), hc0.clone(), w.clone());

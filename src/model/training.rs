@@ -1294,13 +1294,19 @@ mod tests {
             future: Tensor::random([b, n, model.robot_dim], u, &ad),
         };
         let seed_before: Vec<f32> = batch.seed.clone().into_data().iter::<f32>().collect();
+        // One set of initial models for every run: a trainer draws its weights from the device's
+        // generator, which tests on other threads of this process draw from (and reseed) too.
+        let initial = Trainer::new(model, TrainConfig::quick(), dev.clone());
         let first_loss = |sd: f64| {
-            let mut t = Trainer::new(model, TrainConfig { seed_noise: sd, teacher_forcing: 0.0, ..TrainConfig::quick() }, dev.clone());
-            t.shards = 1;
-            let perturbed: Vec<f32> = t.perturb_seed(batch.clone()).seed.into_data().iter::<f32>().collect();
-            let mut t = Trainer::new(model, TrainConfig { seed_noise: sd, teacher_forcing: 0.0, ..TrainConfig::quick() }, dev.clone());
-            t.shards = 1;
-            (t.step(batch.clone()).mse, perturbed)
+            let trainer = || {
+                let mut t = Trainer::new(model, TrainConfig { seed_noise: sd, teacher_forcing: 0.0, ..TrainConfig::quick() }, dev.clone());
+                t.shards = 1;
+                t.generator = initial.generator.clone();
+                t.discriminator = initial.discriminator.clone();
+                t
+            };
+            let perturbed: Vec<f32> = trainer().perturb_seed(batch.clone()).seed.into_data().iter::<f32>().collect();
+            (trainer().step(batch.clone()).mse, perturbed)
         };
         let (clean, same) = first_loss(0.0);
         assert_eq!(same, seed_before, "no noise, no change");

@@ -322,6 +322,18 @@ fn the_fused_decoder_window_on_wgpu_equals_plain_burn_ops() {
     }
 }
 
+/// Cube's own cell kernels (one launch for a step's gates forward, one back) on wgpu equal the
+/// step in plain burn ops, at odd sizes and the paper's (100 rows of 256, 512, 1,024 units).
+#[test]
+fn the_cell_kernels_on_wgpu_equal_plain_burn_ops() {
+    use behave::model::lstm_op::{CELL_SIZES, cell_agreement};
+    let Some(device) = wgpu() else { return };
+    for (i, size) in CELL_SIZES.into_iter().enumerate() {
+        let worst = cell_agreement(&device, size, 81 + i as u64);
+        assert!(worst < 1e-4, "{size:?}: {worst}");
+    }
+}
+
 /// The whole-sequence op (input map inside) on wgpu equals the composition in plain burn ops.
 #[test]
 fn the_fused_sequence_on_wgpu_equals_plain_burn_ops() {

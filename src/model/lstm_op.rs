@@ -21,9 +21,11 @@
 //! Implementations: on Flex (the CPU) our own loops on the raw values: the products through
 //! the `gemm` crate burn's CPU backend uses, the gates vectorised (branch-free exp compiled for
 //! AVX-512 / AVX2 + FMA, picked at run time). On Cube (wgpu, and the other cubecl runtimes,
-//! through burn's fusion) the trait's default bodies: burn's matmul for the products and its
-//! elementwise ops for the gates, written so that burn's fusion compiles all four gates of a
-//! step into one kernel (one activation pass over [B, 4H]; docs/model.md).
+//! through burn's fusion) the trait's default bodies: burn's matmul for the products, and each
+//! step's gate arithmetic through `lstm_cell` / `lstm_cell_backward`, which on Cube are one
+//! hand-written cubecl kernel each (`cube_cell`), opaque operations in burn's fusion stream.
+//! Every op's default body steps through those two, so the one-step cell is written once for
+//! every backend without kernels of its own (the default cell is burn's ops).
 
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
@@ -41,21 +43,46 @@ pub type Taped<B> = (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, FloatTensor
 /// What [`LstmOps::lstm_recurrence_backward`] returns: the gradients on gx, hc0 and w.
 pub type RecurrenceGrads<B> = (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>);
 
-#[backend_extension(Flex, Cube, Autodiff)]
+#[backend_extension(Flex, Cube, Fusion, Autodiff)]
 pub trait LstmOps: Backend {
+    /// One step's gate arithmetic: from the pre-activation gates `pre` [B, 4H] (x·W_in + b +
+    /// h_{t−1}·W_hh) and c_{t−1} [B, H], (the gates after σ / tanh [B, 4H], h_t, c_t). Every
+    /// op's composition (the default bodies) steps through it; Cube's is one cubecl kernel
+    /// (`cube_cell`).
+    #[fusion(meta = |pre, c_prev| (pre.clone(), c_prev.clone(), c_prev.clone()))]
+    fn lstm_cell(pre: FloatTensor<Self>, c_prev: FloatTensor<Self>) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        composed::gates::<Self>(pre, c_prev)
+    }
+
+    /// One step of [`LstmOps::lstm_cell`] back: from its activations, c_{t−1}, c_t and the
+    /// gradients dh on h_t and dc on c_t, (the gradient on `pre` [B, 4H], on c_{t−1}).
+    #[fusion(meta = |act, c_prev, _c_t, _dh, _dc| (act.clone(), c_prev.clone()))]
+    fn lstm_cell_backward(
+        act: FloatTensor<Self>,
+        c_prev: FloatTensor<Self>,
+        c_t: FloatTensor<Self>,
+        dh: FloatTensor<Self>,
+        dc: FloatTensor<Self>,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+        composed::gates_backward::<Self>(act, c_prev, c_t, dh, dc)
+    }
+
     /// The last state [h_T, c_T] ([B, 2H]) of T steps from hc0 [B, 2H], given gx [T, B, 4H]
     /// and w [H, 4H].
+    #[fusion(default)]
     fn lstm_recurrence(gx: FloatTensor<Self>, hc0: FloatTensor<Self>, w: FloatTensor<Self>) -> FloatTensor<Self> {
         composed::last_state::<Self>(gx, hc0, w)
     }
 
     /// [`LstmOps::lstm_recurrence`] with what its backward needs: (hc_T [B, 2H], the gates
     /// after σ / tanh [T, B, 4H], h_{t−1} [T, B, H], c_t for t = 0..T [T + 1, B, H]).
+    #[fusion(default)]
     fn lstm_recurrence_taped(gx: FloatTensor<Self>, hc0: FloatTensor<Self>, w: FloatTensor<Self>) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
         composed::forward::<Self>(gx, hc0, w)
     }
 
     /// The gradients (on gx, hc0, w) of a loss whose gradient on hc_T is `dhc` [B, 2H].
+    #[fusion(default)]
     fn lstm_recurrence_backward(
         w: FloatTensor<Self>,
         act: FloatTensor<Self>,
@@ -69,18 +96,21 @@ pub trait LstmOps: Backend {
     /// A whole sequence: the input x [T, B, D] projected by w_in [D, 4H] with the gates' bias
     /// b_in [4H], then T steps of the recurrence from hc0 [B, 2H] with the hidden map w_hh
     /// [H, 4H]; the last state [h_T, c_T] ([B, 2H]). The encoder and the discriminator.
+    #[fusion(default)]
     fn lstm_sequence(x: FloatTensor<Self>, w_in: FloatTensor<Self>, b_in: FloatTensor<Self>, hc0: FloatTensor<Self>, w_hh: FloatTensor<Self>) -> FloatTensor<Self> {
         Self::lstm_recurrence(composed::project::<Self>(x, w_in, b_in), hc0, w_hh)
     }
 
     /// [`LstmOps::lstm_sequence`] with what its backward needs, as
     /// [`LstmOps::lstm_recurrence_taped`] gives it.
+    #[fusion(default)]
     fn lstm_sequence_taped(x: FloatTensor<Self>, w_in: FloatTensor<Self>, b_in: FloatTensor<Self>, hc0: FloatTensor<Self>, w_hh: FloatTensor<Self>) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
         Self::lstm_recurrence_taped(composed::project::<Self>(x, w_in, b_in), hc0, w_hh)
     }
 
     /// The gradients on x (zeros unless `need_dx`), w_in, b_in, hc0 and w_hh, in that order, of
     /// a loss whose gradient on hc_T is `dhc`.
+    #[fusion(default)]
     #[allow(clippy::too_many_arguments)]
     fn lstm_sequence_backward(
         x: FloatTensor<Self>,
@@ -103,6 +133,7 @@ pub trait LstmOps: Backend {
     /// `seed` [B, D, R] is the first D), the pose y = h·w_out + b_out, fed back to the next step,
     /// or the teacher's pose s ([B, T, R]) where `force` has bit s set. See
     /// `kernels::decode_forward`.
+    #[fusion(default)]
     #[allow(clippy::too_many_arguments)]
     fn lstm_decode(
         gz: FloatTensor<Self>,
@@ -120,6 +151,7 @@ pub trait LstmOps: Backend {
 
     /// [`LstmOps::lstm_decode`] with what its backward needs: (y, the pose inputs [T, B, P],
     /// the gates after σ / tanh [T, B, 4H], h_t and c_t for t = 0..T [T + 1, B, H]).
+    #[fusion(default)]
     #[allow(clippy::too_many_arguments)]
     fn lstm_decode_taped(
         gz: FloatTensor<Self>,
@@ -139,6 +171,7 @@ pub trait LstmOps: Backend {
     /// The gradients (on gz, hc0, the seed, w_in, w_hh, w_out, b_out) of a loss whose gradient
     /// on y is `dy` [B, T, R], in that order; `tape` is what [`LstmOps::lstm_decode_taped`]
     /// returned after y (p, act, h, c), `depth` the seed's D.
+    #[fusion(default)]
     #[allow(clippy::too_many_arguments)]
     fn lstm_decode_backward(
         w_in: FloatTensor<Self>,
@@ -161,6 +194,21 @@ pub fn recurrence(gx: Tensor<3>, hc0: Tensor<2>, w: Tensor<2>) -> Tensor<2> {
     Tensor::from_dispatch(<Dispatch as LstmOps>::lstm_recurrence(gx.into_dispatch(), hc0.into_dispatch(), w.into_dispatch()))
 }
 
+/// One step's gate arithmetic from `Tensor` code (see [`LstmOps::lstm_cell`]): (the
+/// activations [B, 4H], h_t, c_t) from the pre-activation gates [B, 4H] and c_{t−1} [B, H].
+pub fn cell(pre: Tensor<2>, c_prev: Tensor<2>) -> (Tensor<2>, Tensor<2>, Tensor<2>) {
+    let (a, h, c) = <Dispatch as LstmOps>::lstm_cell(pre.into_dispatch(), c_prev.into_dispatch());
+    (Tensor::from_dispatch(a), Tensor::from_dispatch(h), Tensor::from_dispatch(c))
+}
+
+/// [`cell`]'s step back from `Tensor` code (see [`LstmOps::lstm_cell_backward`]): the
+/// gradients on the pre-activation gates and on c_{t−1}.
+pub fn cell_backward(act: Tensor<2>, c_prev: Tensor<2>, c_t: Tensor<2>, dh: Tensor<2>, dc: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+    let d = |t: Tensor<2>| t.into_dispatch();
+    let (dpre, dc_prev) = <Dispatch as LstmOps>::lstm_cell_backward(d(act), d(c_prev), d(c_t), d(dh), d(dc));
+    (Tensor::from_dispatch(dpre), Tensor::from_dispatch(dc_prev))
+}
+
 /// A whole sequence from `Tensor` code (see [`LstmOps::lstm_sequence`]): x [T, B, D], step-major.
 pub fn sequence(x: Tensor<3>, w_in: Tensor<2>, b_in: Tensor<1>, hc0: Tensor<2>, w_hh: Tensor<2>) -> Tensor<2> {
     Tensor::from_dispatch(<Dispatch as LstmOps>::lstm_sequence(x.into_dispatch(), w_in.into_dispatch(), b_in.into_dispatch(), hc0.into_dispatch(), w_hh.into_dispatch()))
@@ -173,9 +221,6 @@ pub fn decode_window(gz: Tensor<2>, hc0: Tensor<2>, seed: Tensor<3>, teacher: Te
     let d = |t: Tensor<2>| t.into_dispatch();
     Tensor::from_dispatch(<Dispatch as LstmOps>::lstm_decode(d(gz), d(hc0), seed.into_dispatch(), teacher.into_dispatch(), d(w_in), d(w_hh), d(w_out), b_out.into_dispatch(), force))
 }
-
-/// Cube's implementation is the trait's default (burn's ops, fused by burn).
-impl LstmOps for burn::backend::Cube {}
 
 impl<B: LstmOps, C: CheckpointStrategy> LstmOps for Autodiff<B, C> {
     fn lstm_recurrence(gx: FloatTensor<Self>, hc0: FloatTensor<Self>, w: FloatTensor<Self>) -> FloatTensor<Self> {
@@ -548,6 +593,8 @@ mod composed {
     use burn::backend::tensor::FloatTensor;
     use burn::backend::{Backend, Slice, TensorMetadata};
 
+    use super::LstmOps;
+
     fn cols<B: Backend>(t: FloatTensor<B>, from: usize, to: usize) -> FloatTensor<B> {
         let [rows, _] = t.shape().dims::<2>();
         B::float_slice(t, &[Slice::from(0..rows), Slice::from(from..to)])
@@ -599,50 +646,44 @@ mod composed {
         B::float_add_scalar(B::float_neg(x), 1.0f32.into())
     }
 
-    /// The four gates' activations of one step in one elementwise pass over [B, 4H]: σ on the
-    /// input, forget and output gates, tanh on the cell gate as 2σ(2x) − 1, by a per-column
-    /// scale (1, 1, 2, 1 per block) before σ and a scale and shift (2 and −1 on the cell block)
-    /// after it. Slicing the gates into blocks first would cut burn's fusion into one kernel
-    /// per block and one more to put them back together.
-    struct Activation<B: Backend> {
-        pre: FloatTensor<B>,
-        post: FloatTensor<B>,
-        shift: FloatTensor<B>,
+    /// The gate arithmetic of one step in burn's ops (the default [`LstmOps::lstm_cell`]):
+    /// σ on the input, forget and output gates, tanh on the cell gate.
+    pub fn gates<B: Backend>(pre: FloatTensor<B>, c_prev: FloatTensor<B>) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
+        let h = pre.shape().dims::<2>()[1] / 4;
+        let (i, f) = (B::sigmoid(cols::<B>(pre.clone(), 0, h)), B::sigmoid(cols::<B>(pre.clone(), h, 2 * h)));
+        let (g, o) = (B::float_tanh(cols::<B>(pre.clone(), 2 * h, 3 * h)), B::sigmoid(cols::<B>(pre, 3 * h, 4 * h)));
+        let c = B::float_add(B::float_mul(f.clone(), c_prev), B::float_mul(i.clone(), g.clone()));
+        let hs = B::float_mul(o.clone(), B::float_tanh(c.clone()));
+        (B::float_cat(vec![i, f, g, o], 1), hs, c)
     }
 
-    impl<B: Backend> Activation<B> {
-        fn new(h: usize, device: &B::Device) -> Self {
-            let block = |i: f32, f: f32, g: f32, o: f32| {
-                let v: Vec<f32> = [i, f, g, o].iter().flat_map(|&x| std::iter::repeat_n(x, h)).collect();
-                B::float_from_data(burn::tensor::TensorData::new(v, [1, 4 * h]), device)
-            };
-            Activation { pre: block(1.0, 1.0, 2.0, 1.0), post: block(1.0, 1.0, 2.0, 1.0), shift: block(0.0, 0.0, -1.0, 0.0) }
-        }
-
-        fn apply(&self, gates: FloatTensor<B>) -> FloatTensor<B> {
-            let s = B::sigmoid(B::float_mul(gates, self.pre.clone()));
-            B::float_add(B::float_mul(s, self.post.clone()), self.shift.clone())
-        }
+    /// The backward of [`gates`] in burn's ops (the default [`LstmOps::lstm_cell_backward`]).
+    pub fn gates_backward<B: Backend>(a: FloatTensor<B>, c_prev: FloatTensor<B>, c_t: FloatTensor<B>, dh: FloatTensor<B>, dc: FloatTensor<B>) -> (FloatTensor<B>, FloatTensor<B>) {
+        let h = a.shape().dims::<2>()[1] / 4;
+        let (i, f, g, o) = (cols::<B>(a.clone(), 0, h), cols::<B>(a.clone(), h, 2 * h), cols::<B>(a.clone(), 2 * h, 3 * h), cols::<B>(a, 3 * h, 4 * h));
+        let tanh_c = B::float_tanh(c_t);
+        // dc_t = dc + dh · o · (1 − tanh² c_t)
+        let dct = B::float_add(dc, B::float_mul(B::float_mul(dh.clone(), o.clone()), one_minus::<B>(B::float_mul(tanh_c.clone(), tanh_c.clone()))));
+        let d_o = B::float_mul(B::float_mul(dh, tanh_c), B::float_mul(o.clone(), one_minus::<B>(o)));
+        let di = B::float_mul(B::float_mul(dct.clone(), g.clone()), B::float_mul(i.clone(), one_minus::<B>(i.clone())));
+        let dg = B::float_mul(B::float_mul(dct.clone(), i), one_minus::<B>(B::float_mul(g.clone(), g)));
+        let df = B::float_mul(B::float_mul(dct.clone(), c_prev), B::float_mul(f.clone(), one_minus::<B>(f.clone())));
+        (B::float_cat(vec![di, df, dg, d_o], 1), B::float_mul(dct, f))
     }
 
     /// One step: (activations [B, 4H], h, c).
-    fn cell<B: Backend>(act: &Activation<B>, gx: FloatTensor<B>, hs: FloatTensor<B>, c: FloatTensor<B>, w: FloatTensor<B>, h: usize) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
-        let a = act.apply(B::float_add(gx, B::float_matmul(hs, w)));
-        let (i, f, g, o) = (cols::<B>(a.clone(), 0, h), cols::<B>(a.clone(), h, 2 * h), cols::<B>(a.clone(), 2 * h, 3 * h), cols::<B>(a.clone(), 3 * h, 4 * h));
-        let c = B::float_add(B::float_mul(f, c), B::float_mul(i, g));
-        let hs = B::float_mul(o, B::float_tanh(c.clone()));
-        (a, hs, c)
+    fn cell<B: LstmOps>(gx: FloatTensor<B>, hs: FloatTensor<B>, c: FloatTensor<B>, w: FloatTensor<B>) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
+        B::lstm_cell(B::float_add(gx, B::float_matmul(hs, w)), c)
     }
 
-    pub fn forward<B: Backend>(gx: FloatTensor<B>, hc0: FloatTensor<B>, w: FloatTensor<B>) -> super::Taped<B> {
+    pub fn forward<B: LstmOps>(gx: FloatTensor<B>, hc0: FloatTensor<B>, w: FloatTensor<B>) -> super::Taped<B> {
         let [t, _, g4] = gx.shape().dims::<3>();
         let h = g4 / 4;
-        let act = Activation::<B>::new(h, &gx.device());
         let mut hs = cols::<B>(hc0.clone(), 0, h);
         let mut c = cols::<B>(hc0, h, 2 * h);
         let (mut acts, mut h_prev, mut cs) = (Vec::with_capacity(t), Vec::with_capacity(t), vec![c.clone()]);
         for s in 0..t {
-            let (a, next_h, next_c) = cell::<B>(&act, step::<B>(gx.clone(), s), hs.clone(), c, w.clone(), h);
+            let (a, next_h, next_c) = cell::<B>(step::<B>(gx.clone(), s), hs.clone(), c, w.clone());
             h_prev.push(hs);
             acts.push(a);
             (hs, c) = (next_h, next_c);
@@ -652,45 +693,26 @@ mod composed {
     }
 
     /// The last state alone (inference: nothing kept for a backward).
-    pub fn last_state<B: Backend>(gx: FloatTensor<B>, hc0: FloatTensor<B>, w: FloatTensor<B>) -> FloatTensor<B> {
+    pub fn last_state<B: LstmOps>(gx: FloatTensor<B>, hc0: FloatTensor<B>, w: FloatTensor<B>) -> FloatTensor<B> {
         let [t, _, g4] = gx.shape().dims::<3>();
         let h = g4 / 4;
-        let act = Activation::<B>::new(h, &gx.device());
         let mut hs = cols::<B>(hc0.clone(), 0, h);
         let mut c = cols::<B>(hc0, h, 2 * h);
         for s in 0..t {
-            (_, hs, c) = cell::<B>(&act, step::<B>(gx.clone(), s), hs, c, w.clone(), h);
+            (_, hs, c) = cell::<B>(step::<B>(gx.clone(), s), hs, c, w.clone());
         }
         B::float_cat(vec![hs, c], 1)
     }
 
     /// One step back: from dh on h_t and dc on c_t, the gradient on the step's
     /// pre-activation gates, on h_{t−1} (through wᵀ, given as `w_t`) and on c_{t−1}.
-    fn cell_backward<B: Backend>(
-        a: FloatTensor<B>,
-        c_prev: FloatTensor<B>,
-        c_t: FloatTensor<B>,
-        dh: FloatTensor<B>,
-        dc: FloatTensor<B>,
-        w_t: &FloatTensor<B>,
-        h: usize,
-    ) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
-        let g4 = 4 * h;
-        let (i, f, g, o) = (cols::<B>(a.clone(), 0, h), cols::<B>(a.clone(), h, 2 * h), cols::<B>(a.clone(), 2 * h, 3 * h), cols::<B>(a, 3 * h, g4));
-        let tanh_c = B::float_tanh(c_t);
-        // dc_t = dc + dh · o · (1 − tanh² c_t)
-        let dct = B::float_add(dc, B::float_mul(B::float_mul(dh.clone(), o.clone()), one_minus::<B>(B::float_mul(tanh_c.clone(), tanh_c.clone()))));
-        let d_o = B::float_mul(B::float_mul(dh, tanh_c), B::float_mul(o.clone(), one_minus::<B>(o)));
-        let di = B::float_mul(B::float_mul(dct.clone(), g.clone()), B::float_mul(i.clone(), one_minus::<B>(i.clone())));
-        let dg = B::float_mul(B::float_mul(dct.clone(), i), one_minus::<B>(B::float_mul(g.clone(), g)));
-        let df = B::float_mul(B::float_mul(dct.clone(), c_prev), B::float_mul(f.clone(), one_minus::<B>(f.clone())));
-        let dc = B::float_mul(dct, f);
-        let d = B::float_cat(vec![di, df, dg, d_o], 1);
+    fn cell_backward<B: LstmOps>(a: FloatTensor<B>, c_prev: FloatTensor<B>, c_t: FloatTensor<B>, dh: FloatTensor<B>, dc: FloatTensor<B>, w_t: &FloatTensor<B>) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
+        let (d, dc) = B::lstm_cell_backward(a, c_prev, c_t, dh, dc);
         let dh = B::float_matmul(d.clone(), w_t.clone());
         (d, dh, dc)
     }
 
-    pub fn backward<B: Backend>(
+    pub fn backward<B: LstmOps>(
         w: FloatTensor<B>,
         act: FloatTensor<B>,
         h_prev: FloatTensor<B>,
@@ -705,7 +727,7 @@ mod composed {
         let mut dgates = vec![None; t];
         for s in (0..t).rev() {
             let d;
-            (d, dh, dc) = cell_backward::<B>(step::<B>(act.clone(), s), step::<B>(c.clone(), s), step::<B>(c.clone(), s + 1), dh, dc, &w_t, h);
+            (d, dh, dc) = cell_backward::<B>(step::<B>(act.clone(), s), step::<B>(c.clone(), s), step::<B>(c.clone(), s + 1), dh, dc, &w_t);
             dgates[s] = Some(d);
         }
         let dgx = stack::<B>(dgates.into_iter().map(|d| d.expect("every step's gradient")).collect());
@@ -748,7 +770,7 @@ mod composed {
 
     /// The decoder window (see `LstmOps::lstm_decode`) in burn's ops: y and the tape
     /// [p, act, h, c].
-    pub fn decode<B: Backend>(
+    pub fn decode<B: LstmOps>(
         gz: FloatTensor<B>,
         hc0: FloatTensor<B>,
         seed: FloatTensor<B>,
@@ -760,7 +782,6 @@ mod composed {
         let steps = teacher.shape().dims::<3>()[1];
         let h = w_hh.shape().dims::<2>()[0];
         let shape = super::kernels::DecodeShape { steps, rows: b, hidden: h, robot: r, depth };
-        let act = Activation::<B>::new(h, &gz.device());
         let b_out = B::float_expand(B::float_reshape(b_out, [1, r].into()), [b, r].into());
         let mut fed: Vec<FloatTensor<B>> = (0..depth).map(|i| pose::<B>(seed.clone(), i)).collect();
         let mut hs = cols::<B>(hc0.clone(), 0, h);
@@ -770,7 +791,7 @@ mod composed {
             let p = pose_input::<B>(&fed, s, depth);
             let gx = B::float_add(gz.clone(), B::float_matmul(p.clone(), w_in.clone()));
             let a;
-            (a, hs, c) = cell::<B>(&act, gx, hs, c, w_hh.clone(), h);
+            (a, hs, c) = cell::<B>(gx, hs, c, w_hh.clone());
             let y = B::float_add(B::float_matmul(hs.clone(), w_out.clone()), b_out.clone());
             fed.push(if shape.forced(force, s) { pose::<B>(teacher.clone(), s) } else { y.clone() });
             ys.push(y);
@@ -784,7 +805,7 @@ mod composed {
 
     /// The backward of [`decode`] in burn's ops: the gradients on gz, hc0, the seed, w_in,
     /// w_hh, w_out and b_out.
-    pub fn decode_backward<B: Backend>(
+    pub fn decode_backward<B: LstmOps>(
         [w_in, w_hh, w_out]: [FloatTensor<B>; 3],
         [p, act, h_all, c]: [FloatTensor<B>; 4],
         dy: FloatTensor<B>,
@@ -818,7 +839,7 @@ mod composed {
             }
             let dh = B::float_add(dh_next, B::float_matmul(dys.clone(), w_out_t.clone()));
             let d;
-            (d, dh_next, dc) = cell_backward::<B>(step::<B>(act.clone(), s), step::<B>(c.clone(), s), step::<B>(c.clone(), s + 1), dh, dc, &w_hh_t, h);
+            (d, dh_next, dc) = cell_backward::<B>(step::<B>(act.clone(), s), step::<B>(c.clone(), s), step::<B>(c.clone(), s + 1), dh, dc, &w_hh_t);
             let dp = B::float_matmul(d.clone(), w_in_t.clone());
             if depth > 1 {
                 let dv = cols::<B>(dp.clone(), r, pin);
@@ -1027,6 +1048,43 @@ fn uniform<const D: usize>(rng: &mut crate::rng::Rng, dims: [usize; D], (lo, hi)
     Tensor::from_data(TensorData::new(values, dims), device)
 }
 
+/// (B, H) of the cell checks: odd sizes, and the paper's 100 rows of the encoder's 256, the
+/// discriminator's 512 and the decoder's 1,024 units.
+pub const CELL_SIZES: [(usize, usize); 5] = [(1, 1), (3, 7), (100, 256), (100, 512), (100, 1024)];
+
+/// How far one step of [`cell`] and [`cell_backward`] on `device` (no autodiff: the
+/// backend's own implementation, Cube's kernels on wgpu) is from the same step in plain burn
+/// ops under burn's autodiff, for B rows and H units: the largest relative error over the
+/// activations, h_t, c_t and the gradients of Σ (r_h ⊙ h_t + r_c ⊙ c_t) on the pre-activation
+/// gates and on c_{t−1}.
+pub fn cell_agreement(device: &burn::tensor::Device, (b, h): (usize, usize), seed: u64) -> f64 {
+    use burn::tensor::activation::{sigmoid, tanh};
+    let mut rng = crate::rng::Rng::new(seed);
+    // Wide enough that σ and tanh saturate for some units.
+    let pre = uniform::<2>(&mut rng, [b, 4 * h], (-6.0, 6.0), device);
+    let c_prev = uniform::<2>(&mut rng, [b, h], (-2.0, 2.0), device);
+    let (rh, rc) = (uniform::<2>(&mut rng, [b, h], (-1.0, 1.0), device), uniform::<2>(&mut rng, [b, h], (-1.0, 1.0), device));
+    let (act, h_t, c_t) = cell(pre.clone(), c_prev.clone());
+    let (dpre, dc_prev) = cell_backward(act.clone(), c_prev.clone(), c_t.clone(), rh.clone(), rc.clone());
+    let ad = device.clone().autodiff();
+    let (pre_ad, c_ad) = (Tensor::<2>::from_data(pre.into_data(), &ad).require_grad(), Tensor::<2>::from_data(c_prev.into_data(), &ad).require_grad());
+    let gate = |from: usize| pre_ad.clone().slice([0..b, from * h..(from + 1) * h]);
+    let (i, f, g, o) = (sigmoid(gate(0)), sigmoid(gate(1)), tanh(gate(2)), sigmoid(gate(3)));
+    let plain_act = Tensor::cat(vec![i.clone(), f.clone(), g.clone(), o.clone()], 1);
+    let plain_c = f * c_ad.clone() + i * g;
+    let plain_h = o * tanh(plain_c.clone());
+    let on = |t: Tensor<2>| Tensor::<2>::from_data(t.into_data(), &ad);
+    let grads = (plain_h.clone() * on(rh) + plain_c.clone() * on(rc)).sum().backward();
+    let pairs = [
+        (act.into_data(), plain_act.inner().into_data()),
+        (h_t.into_data(), plain_h.inner().into_data()),
+        (c_t.into_data(), plain_c.inner().into_data()),
+        (dpre.into_data(), pre_ad.grad(&grads).expect("a gradient on pre").into_data()),
+        (dc_prev.into_data(), c_ad.grad(&grads).expect("a gradient on c_prev").into_data()),
+    ];
+    pairs.iter().map(|(a, b)| relative_error_data(a, b)).fold(0.0, f64::max)
+}
+
 /// Runs both on `device` (the plain one under autodiff) for T steps of B rows, H hidden units,
 /// and compares the last state and the gradients of Σ r ⊙ hc_T on gx, hc0 and w.
 pub fn agreement(device: &burn::tensor::Device, (t, b, h): (usize, usize, usize), seed: u64) -> Agreement {
@@ -1079,6 +1137,17 @@ mod tests {
         for (i, size) in [(1, 1, 1, 1), (3, 5, 7, 2), (4, 3, 33, 10), (15, 100, 256, 25), (5, 100, 512, 10)].into_iter().enumerate() {
             let worst = sequence_agreement(&Device::flex(), size, 51 + i as u64);
             assert!(worst < 1e-4, "{size:?}: {worst}");
+        }
+    }
+
+    /// The default gate arithmetic (burn's ops; what every backend without its own cell
+    /// runs) equals the step in plain burn ops under autodiff, at odd sizes and the paper's
+    /// (100 rows of 256, 512 and 1,024 units).
+    #[test]
+    fn the_default_cell_equals_plain_burn_ops_in_values_and_gradients() {
+        for (i, size) in CELL_SIZES.into_iter().enumerate() {
+            let worst = cell_agreement(&Device::flex(), size, 71 + i as u64);
+            assert!(worst < 1e-5, "{size:?}: {worst}");
         }
     }
 

@@ -18,6 +18,7 @@ pub mod bench;
 pub mod checkpoint;
 pub mod host;
 pub(crate) mod kernels;
+mod cube_cell;
 pub mod lstm;
 pub mod lstm_op;
 pub mod network;

@@ -167,6 +167,41 @@ fn fresh_id(taken: &[Annotation]) -> u64 {
     }
 }
 
+/// An exclusive lock on `.<file>.lock` beside the annotations, held while one change is read,
+/// merged and written. (Not on the file itself: every save replaces it by a rename, and a lock
+/// on the old file would not exclude a writer that opened the new one.)
+struct SaveLock {
+    _held: std::fs::File,
+}
+
+impl SaveLock {
+    /// How long a save waits for another window's save before it gives up.
+    const PATIENCE: std::time::Duration = std::time::Duration::from_secs(10);
+
+    fn take(path: &Path) -> std::io::Result<SaveLock> {
+        use std::os::fd::AsRawFd;
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let lock_path = path.with_file_name(format!(".{name}.lock"));
+        let file = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&lock_path)?;
+        let started = std::time::Instant::now();
+        loop {
+            // SAFETY: flock on a descriptor this function owns; no memory is passed.
+            if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } == 0 {
+                // Released when the file is closed (dropped).
+                return Ok(SaveLock { _held: file });
+            }
+            let e = std::io::Error::last_os_error();
+            if e.raw_os_error() != Some(libc::EWOULDBLOCK) {
+                return Err(e);
+            }
+            if started.elapsed() > Self::PATIENCE {
+                return Err(std::io::Error::other(format!("another window has been saving for {} s ({} is locked)", Self::PATIENCE.as_secs(), lock_path.display())));
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+    }
+}
+
 impl Store {
     /// Opens (or starts) the annotations at `path`. Refuses a file it cannot read or that a
     /// newer version wrote, without touching it.
@@ -219,9 +254,15 @@ impl Store {
         Ok(())
     }
 
-    /// Applies `change` to the file as it is now on disk and writes it. On any error nothing
-    /// changes, in memory or on disk.
+    /// Applies `change` to the file as it is now on disk and writes it, holding the file's
+    /// lock from the read to the rename, so that another window's save in between cannot be
+    /// overwritten. On any error nothing changes, in memory or on disk.
     fn apply(&mut self, change: Change) -> Result<(), AnnotateError> {
+        let write_err = |e: std::io::Error| AnnotateError::Write { path: self.path.clone(), message: e.to_string() };
+        if let Some(dir) = self.path.parent() {
+            std::fs::create_dir_all(dir).map_err(write_err)?;
+        }
+        let _lock = SaveLock::take(&self.path).map_err(write_err)?;
         let mut file = if self.changed_on_disk() { read(&self.path)?.0 } else { self.file.clone() };
         match &change {
             Change::Put(a) => match file.annotations.iter_mut().find(|x| x.id == a.id) {
@@ -233,9 +274,6 @@ impl Store {
         file.annotations.sort_by(|a, b| a.sample.cmp(&b.sample).then(a.start_frame.cmp(&b.start_frame)).then(a.id.cmp(&b.id)));
         let mut bytes = serde_json::to_vec_pretty(&file).map_err(|e| AnnotateError::Invalid(e.to_string()))?;
         bytes.push(b'\n');
-        if let Some(dir) = self.path.parent() {
-            std::fs::create_dir_all(dir).map_err(|e| AnnotateError::Write { path: self.path.clone(), message: e.to_string() })?;
-        }
         (self.writer)(&self.path, &bytes).map_err(|e| AnnotateError::Write { path: self.path.clone(), message: e.to_string() })?;
         self.file = file;
         self.seen = Some(bytes);
@@ -306,10 +344,19 @@ impl Store {
     }
 }
 
-/// The annotations as CSV (one row each).
+/// A text cell of a CSV file: quoted, and never a formula. A spreadsheet runs a cell that
+/// starts with `=`, `+`, `-`, `@`, a tab or a carriage return as a formula (OWASP's "CSV
+/// injection"); a note is free text, so such a cell gets a leading `'`, which spreadsheets
+/// show as text and do not evaluate.
+pub fn csv_text(s: &str) -> String {
+    let guard = if s.starts_with(['=', '+', '-', '@', '\t', '\r']) { "'" } else { "" };
+    format!("\"{guard}{}\"", s.replace('"', "\"\""))
+}
+
+/// The annotations as CSV (one row each; text cells through [`csv_text`]).
 pub fn write_csv(out: &mut dyn std::io::Write, all: &[Annotation]) -> std::io::Result<()> {
     writeln!(out, "id,sample,start_frame,end_frame,start_s,end_s,tag,note,checkpoint,modified")?;
-    let q = |s: &str| format!("\"{}\"", s.replace('"', "\"\""));
+    let q = csv_text;
     for a in all {
         writeln!(
             out,
@@ -380,7 +427,8 @@ mod tests {
         assert!(err.to_string().contains("previous file is intact"), "{err}");
         assert_eq!(std::fs::read(&path).unwrap(), before);
         assert_eq!(s.all().len(), 1);
-        assert!(std::fs::read_dir(dir.path()).unwrap().count() == 1, "no temporary file left");
+        let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(left.len(), 2, "the file and its lock, no temporary file: {left:?}");
     }
 
     #[test]
@@ -414,6 +462,52 @@ mod tests {
         assert!(two.changed_on_disk());
         two.reload().unwrap();
         assert_eq!(two.all(), disk.all());
+    }
+
+    /// Windows (here threads, each with its own store and its own lock descriptor) saving at
+    /// the same moment: every addition survives.
+    #[test]
+    fn saves_at_the_same_moment_lose_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(FILE_NAME);
+        let (windows, each) = (4, 25);
+        std::thread::scope(|scope| {
+            for w in 0..windows {
+                let path = &path;
+                scope.spawn(move || {
+                    let mut s = Store::open(path).unwrap();
+                    for k in 0..each {
+                        s.add(&format!("P{:03}A005S001", w + 1), (k, k + 1), "jitter", &format!("window {w} note {k}"), None).unwrap();
+                    }
+                });
+            }
+        });
+        assert_eq!(Store::open(&path).unwrap().all().len(), windows * each);
+    }
+
+    #[test]
+    fn csv_cells_are_never_formulas() {
+        for bad in ["=HYPERLINK(\"x\")", "+1", "-2+3", "@SUM(A1)", "\tx", "\rx"] {
+            let cell = csv_text(bad);
+            assert!(cell.starts_with("\"'"), "{bad:?} -> {cell}");
+        }
+        assert_eq!(csv_text("fine, \"quoted\""), "\"fine, \"\"quoted\"\"\"");
+        let a = Annotation {
+            id: 1,
+            sample: "P001A005S001".into(),
+            start_frame: 0,
+            end_frame: 1,
+            tag: "other".into(),
+            note: "=cmd|' /C calc'!A0".into(),
+            checkpoint: None,
+            created_unix: 0,
+            modified_unix: 0,
+            modified: utc_text(0),
+        };
+        let mut out = Vec::new();
+        write_csv(&mut out, &[a]).unwrap();
+        let text = String::from_utf8(out).unwrap();
+        assert!(text.lines().nth(1).unwrap().contains(",\"'=cmd|' /C calc'!A0\","), "{text}");
     }
 
     #[test]

@@ -47,6 +47,13 @@ pub struct Cli {
     pub command: Command,
 }
 
+/// A whole number in `LO..=HI` for a command-line option (clap's ranged parsers stop at u64;
+/// a typo's 10¹¹ should be refused at once, not run out of memory later).
+fn whole_in<const LO: usize, const HI: usize>(s: &str) -> Result<usize, String> {
+    let v: usize = s.trim().parse().map_err(|e| format!("{s}: {e}"))?;
+    if (LO..=HI).contains(&v) { Ok(v) } else { Err(format!("{v}: must be {LO} to {HI}")) }
+}
+
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Write synthetic interactions as AIR-Act2Act .joint files (three views per sample).
@@ -58,8 +65,8 @@ gives the same files.")]
         /// Folder to write into (created if missing).
         #[arg(long)]
         out: PathBuf,
-        /// Samples per scenario (the paper has 250).
-        #[arg(long, default_value_t = 20)]
+        /// Samples per scenario (the paper has 250; at most 10,000).
+        #[arg(long, default_value_t = 20, value_parser = whole_in::<1, 10_000>)]
         per_scenario: usize,
         /// Seed of the generator.
         #[arg(long, default_value_t = 1)]
@@ -193,8 +200,8 @@ in grey) and, when training logs exist (the train.jsonl beside each checkpoint, 
     Bench {
         #[arg(long, value_enum, default_value_t = Backend::Cpu)]
         backend: Backend,
-        /// Timed training iterations (after one warm-up).
-        #[arg(long, default_value_t = 5)]
+        /// Timed training iterations (after one warm-up; at most 10,000).
+        #[arg(long, default_value_t = 5, value_parser = whole_in::<1, 10_000>)]
         iters: usize,
         /// Print JSON.
         #[arg(long)]
@@ -340,7 +347,7 @@ pub enum ClassifierCommand {
         /// Where to write it.
         #[arg(long, default_value = "classifier.bin")]
         out: PathBuf,
-        #[arg(long, default_value_t = 120)]
+        #[arg(long, default_value_t = 120, value_parser = whole_in::<1, 100_000>)]
         epochs: usize,
         #[arg(long, default_value_t = 1)]
         seed: u64,

@@ -166,6 +166,11 @@ pub struct Report {
     /// What recognised them (the classifier's classes and training data).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub classifier: Option<String>,
+    /// Scenarios of the evaluated samples whose behaviour class the classifier does not know:
+    /// their samples are left out of recognition (a classifier cannot recognise a class it
+    /// was never shown), and the report says so.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub unrecognisable_scenarios: Vec<String>,
 }
 
 /// One evaluated sample with its behaviours (what the workbench draws).
@@ -412,24 +417,42 @@ fn build_report(checkpoint: CheckpointInfo, req: &EvalRequest<'_>, results: &[Sa
         recognition: None,
         ground_truth_recognition: None,
         classifier: None,
+        unrecognisable_scenarios: Vec::new(),
     }
 }
 
 /// Adds recognition to an evaluation's report: every behaviour (the model's, each baseline's,
 /// the ground truth's) through `classifier`, measured against the ground truth's features.
+/// Only samples whose class the classifier knows take part; the scenarios of the others are
+/// listed in [`Report::unrecognisable_scenarios`], and where no sample is left there are no
+/// recognition figures at all (not a row of zeros).
 pub fn add_recognition(ev: &mut Evaluation, dataset: &Dataset, classifier: &Classifier) {
+    let h = &classifier.header;
     let scenario = |r: &SampleResult| dataset.samples[r.index].id.scenario;
-    let truth: Vec<Recognised> = ev.results.iter().map(|r| classifier.recognised(&r.ground_truth.angles, scenario(r))).collect();
+    let known = |r: &SampleResult| h.classes.contains(&crate::recognition::class_of(scenario(r)));
+    let mut unknown: Vec<String> = ev.results.iter().filter(|r| !known(r)).map(|r| scenario(r).to_string()).collect();
+    unknown.sort();
+    unknown.dedup();
+    ev.report.unrecognisable_scenarios = unknown;
+    ev.report.classifier = Some(format!("{} classes ({}), trained on {} behaviours of {}", h.classes.len(), h.classes.join(", "), h.training_behaviours, h.trained_on));
+    let results: Vec<&SampleResult> = ev.results.iter().filter(|r| known(r)).collect();
+    if results.is_empty() {
+        return;
+    }
+    let truth: Vec<Recognised> = results.iter().map(|r| classifier.recognised(&r.ground_truth.angles, scenario(r))).collect();
     let reference: Vec<Vec<f64>> = truth.iter().map(|g| g.features.clone()).collect();
-    let model: Vec<Recognised> = ev.results.iter().map(|r| classifier.recognised(&r.generated.angles, scenario(r))).collect();
-    for ((sample, m), t) in ev.report.samples.iter_mut().zip(&model).zip(&truth) {
-        sample.recognised = Some(m.class.clone());
-        sample.recognised_confidence = Some(m.confidence);
-        sample.ground_truth_recognised = Some(t.class.clone());
+    let model: Vec<Recognised> = results.iter().map(|r| classifier.recognised(&r.generated.angles, scenario(r))).collect();
+    for ((r, m), t) in results.iter().zip(&model).zip(&truth) {
+        // Results and report rows share their order; find the row by the sample's name.
+        let name = dataset.samples[r.index].id.to_string();
+        if let Some(sample) = ev.report.samples.iter_mut().find(|s| s.name == name) {
+            sample.recognised = Some(m.class.clone());
+            sample.recognised_confidence = Some(m.confidence);
+            sample.ground_truth_recognised = Some(t.class.clone());
+        }
     }
     for (name, method) in ev.report.baselines.iter_mut() {
-        let items: Vec<Recognised> = ev
-            .results
+        let items: Vec<Recognised> = results
             .iter()
             .filter_map(|r| r.baselines.iter().find(|(b, _, _)| b.name() == name).map(|(_, b, _)| classifier.recognised(&b.angles, scenario(r))))
             .collect();
@@ -437,8 +460,6 @@ pub fn add_recognition(ev: &mut Evaluation, dataset: &Dataset, classifier: &Clas
     }
     ev.report.recognition = Some(Recognition::of(&model, &reference));
     ev.report.ground_truth_recognition = Some(Recognition::of(&truth, &reference));
-    let h = &classifier.header;
-    ev.report.classifier = Some(format!("{} classes ({}), trained on {} behaviours of {}", h.classes.len(), h.classes.join(", "), h.training_behaviours, h.trained_on));
 }
 
 /// FID between the recorded responders' behaviours of two datasets (each cut to `split`), in
@@ -557,6 +578,14 @@ pub fn write_tables(out: &mut dyn Write, r: &Report, markdown: bool) -> std::io:
             let header: Vec<String> = header.iter().map(|h| widen(h)).collect();
             write_rows(out, &header.iter().map(String::as_str).collect::<Vec<_>>(), &rows, false)?;
         }
+    }
+    if !r.unrecognisable_scenarios.is_empty() {
+        let left_out = r.unrecognisable_scenarios.join(", ");
+        let scope = if r.recognition.is_some() { "their samples are left out of recognition" } else { "no recognition figures" };
+        writeln!(
+            out,
+            "\nrecognition: the classifier does not know the behaviours of {left_out} ({scope}); train one on this data with `behave classifier train --data DIR` and pass it with --classifier"
+        )?;
     }
     if let (Some(model), Some(truth)) = (&r.recognition, &r.ground_truth_recognition) {
         title(out, &format!("recognition: {}", r.classifier.as_deref().unwrap_or("behaviour classifier")))?;

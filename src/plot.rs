@@ -274,6 +274,9 @@ mod tests {
         line_panels(&lines, &[panel], (320, 200)).unwrap();
         let (_, _, px) = decode(&lines);
         assert!(px.chunks(3).any(|p| p == [PALETTE[0].0, PALETTE[0].1, PALETTE[0].2]));
-        assert!(!dir.path().join(".bars.png.tmp").exists());
+        // Nothing but the two charts is left in the folder (no temporary file of any name).
+        let mut left: Vec<String> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        left.sort();
+        assert_eq!(left, ["bars.png", "lines.png"]);
     }
 }

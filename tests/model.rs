@@ -220,7 +220,8 @@ fn truncated_or_foreign_files_are_errors_not_panics() {
     }
     let p = dir.path().join("damaged.ckpt");
     std::fs::write(&p, &bad).unwrap();
-    let _ = checkpoint::load(&p, &Device::flex(), None).map(|c| c.header.epoch);
+    let err = checkpoint::load(&p, &Device::flex(), None).err().expect("a damaged checkpoint loaded");
+    assert!(matches!(err, CheckpointError::Corrupt { .. }), "{err}");
     let p = dir.path().join("text.ckpt");
     std::fs::write(&p, "hello").unwrap();
     assert!(matches!(checkpoint::load(&p, &Device::flex(), None), Err(CheckpointError::Foreign { .. })));

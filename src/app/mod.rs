@@ -28,6 +28,7 @@ pub use command::{Command, Edit, KeyPose};
 pub use hooks::SCREENSHOT_FAILED;
 pub use plots::Tab;
 pub use state::{Current, Level, Notice, Selection, State, View};
+pub use viewport::Framing;
 use dialogs::{Dialogs, NativeDialogs};
 use settings::Settings;
 use timeline::Playback;
@@ -136,7 +137,7 @@ impl Workbench {
     fn save_settings(&mut self) {
         let s = &mut self.settings;
         s.view = self.state.view.options;
-        s.camera = self.panels.viewport.camera.into();
+        s.camera = self.panels.viewport.free_camera().into();
         s.speed = self.state.playback.speed;
         s.looping = self.state.playback.looping;
         s.tab = self.state.tab;

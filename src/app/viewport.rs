@@ -12,7 +12,53 @@ use super::settings::Settings;
 use super::state::{Selection, State, View};
 use crate::inspect::Shown;
 use crate::render::scene::{BodyStyle, Layout, Scene, colors};
+use crate::data::synthetic::scenes::HandshakeTarget;
 use crate::render::{Antialiasing, OrbitCamera, RenderError, Renderer};
+
+/// What the viewport's camera is framed for: the free camera of a recorded sample (the
+/// user's to move), one sample's filmstrip, or the live handshake (each framed when entered).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Framing {
+    Free,
+    Filmstrip(Selection),
+    Handshake,
+}
+
+/// The viewport's camera, what it is framed for now, and the free camera kept while the
+/// filmstrip or the live handshake has a camera of its own (given back when they are left).
+struct CameraRig {
+    camera: OrbitCamera,
+    framing: Framing,
+    free_camera: OrbitCamera,
+}
+
+impl CameraRig {
+    /// Points the camera for `framing`: when it changes (into the filmstrip, to another
+    /// sample's strip, into or out of the live handshake) or on `reset`. Leaving for a framed
+    /// view keeps the free camera, and coming back gives it back.
+    fn frame(&mut self, framing: Framing, reset: bool, bounds: Option<(glam::Vec3, glam::Vec3)>, handle: Option<&HandshakeTarget>, aspect: f32) {
+        if framing == self.framing && !reset {
+            return;
+        }
+        if self.framing == Framing::Free && framing != Framing::Free {
+            self.free_camera = self.camera;
+        }
+        self.camera = match (framing, bounds) {
+            (Framing::Free, _) if reset => OrbitCamera::default(),
+            (Framing::Free, _) => self.free_camera,
+            (Framing::Filmstrip(_), Some((lo, hi))) => OrbitCamera::filmstrip(lo, hi, aspect),
+            (Framing::Handshake, Some((lo, hi))) => {
+                // The target too, and the user's whole reach, whatever the first frame shows.
+                let t = handle.map(super::handshake::handle_position).unwrap_or(lo);
+                let (lo, hi) = (lo.min(t).min(glam::Vec3::new(-0.4, -0.85, -1.3)), hi.max(t).max(glam::Vec3::new(0.5, 0.9, 0.2)));
+                OrbitCamera::handshake(lo, hi, aspect)
+            }
+            (_, None) => OrbitCamera::default(),
+        };
+        self.framing = framing;
+    }
+
+}
 
 pub struct Viewport {
     renderer: Option<Renderer>,
@@ -22,9 +68,8 @@ pub struct Viewport {
     pub antialiasing: Antialiasing,
     egui_renderer: Option<std::sync::Arc<egui::mutex::RwLock<egui_wgpu::Renderer>>>,
     texture: Option<(egui::TextureId, [u32; 2])>,
-    pub camera: OrbitCamera,
-    /// What the camera was last framed for (the filmstrip of this selection).
-    framed: Option<Selection>,
+    /// The camera and what it is framed for.
+    rig: CameraRig,
     /// The reached behaviour of the sample shown (its index and length), computed once.
     reached: Option<(usize, usize, crate::generate::Behaviour)>,
     /// The last scene drawn and its size (PNG export renders it again).
@@ -59,8 +104,7 @@ impl Viewport {
             antialiasing,
             egui_renderer,
             texture: None,
-            camera: settings.camera.camera(),
-            framed: None,
+            rig: CameraRig { camera: settings.camera.camera(), framing: Framing::Free, free_camera: settings.camera.camera() },
             reached: None,
             last: None,
             error,
@@ -68,7 +112,22 @@ impl Viewport {
         }
     }
 
-    /// Renders the last scene again and writes it as PNG.
+    /// The camera in use.
+    pub fn camera(&self) -> OrbitCamera {
+        self.rig.camera
+    }
+
+    /// What the camera is framed for now (tests read it).
+    pub fn framing(&self) -> Framing {
+        self.rig.framing
+    }
+
+    /// The camera a recorded sample is seen with: the one in use, or the one kept while the
+    /// filmstrip or the live handshake frames its own (what the settings remember).
+    pub fn free_camera(&self) -> OrbitCamera {
+        if self.rig.framing == Framing::Free { self.rig.camera } else { self.rig.free_camera }
+    }
+
     /// The scene drawn last (what the window shows; tests read it).
     pub fn last_scene(&self) -> Option<&Scene> {
         self.last.as_ref().map(|(s, _)| s)
@@ -78,7 +137,7 @@ impl Viewport {
         let (Some(r), Some((scene, size))) = (self.renderer.as_mut(), self.last.as_ref()) else {
             return Err(RenderError::Readback("nothing drawn yet".into()));
         };
-        r.render(scene, &self.camera, *size);
+        r.render(scene, &self.rig.camera, *size);
         let (rgba, size) = r.read_rgba()?;
         crate::render::write_png(path, &rgba, size)
     }
@@ -99,9 +158,7 @@ impl Viewport {
             ui.selectable_value(&mut view.options.style, BodyStyle::Pepper, "Pepper body");
             ui.selectable_value(&mut view.options.style, BodyStyle::Stick, "Stick figure");
             ui.separator();
-            if ui.toggle_value(&mut view.filmstrip, "Filmstrip").on_hover_text("Poses every 0.5 s, key poses thick (the paper's Fig. 5)").changed() {
-                reframe = true;
-            }
+            ui.toggle_value(&mut view.filmstrip, "Filmstrip").on_hover_text("Poses every 0.5 s, key poses thick (the paper's Fig. 5)");
             ui.separator();
             ui.checkbox(&mut view.options.show_user, egui::RichText::new("User").color(egui::Color32::from_rgb(70, 130, 240)));
             ui.checkbox(&mut view.options.show_ground_truth, egui::RichText::new("Ground truth").color(figure_color(colors::GROUND_TRUTH)));
@@ -128,8 +185,7 @@ impl Viewport {
             }
             ui.separator();
             if ui.button("Reset camera").clicked() {
-                self.camera = OrbitCamera::default();
-                reframe = view.filmstrip;
+                reframe = true;
             }
             if ui.button("Save PNG…").clicked() {
                 cmds.push(Command::Ask(Pick::SavePng));
@@ -144,7 +200,7 @@ impl Viewport {
         let handle_id = response.id.with("handle drag");
         if let (Some(t), Some(pos)) = (handle.as_ref(), response.interact_pointer_pos())
             && response.drag_started_by(egui::PointerButton::Primary) {
-            let at = self.camera.project(super::handshake::handle_position(t), rect.width(), rect.height());
+            let at = self.rig.camera.project(super::handshake::handle_position(t), rect.width(), rect.height());
             let near = at.is_some_and(|[u, v]| (rect.min + egui::vec2(u, v)).distance(pos) < 24.0);
             ui.data_mut(|d| d.insert_temp(handle_id, near));
         }
@@ -152,27 +208,27 @@ impl Viewport {
         if dragging_handle {
             if let (Some(t), Some(pos)) = (handle.as_ref(), response.interact_pointer_pos()) {
                 let local = pos - rect.min;
-                let (o, d) = self.camera.ray(local.x, local.y, rect.width(), rect.height());
+                let (o, d) = self.rig.camera.ray(local.x, local.y, rect.width(), rect.height());
                 if let Some(new) = super::handshake::target_on_ray(t, o, d).filter(|n| n != t) {
                     cmds.push(Command::SetHandTarget(new));
                 }
             }
         } else if response.dragged_by(egui::PointerButton::Primary) {
             let d = response.drag_delta();
-            self.camera.orbit(d.x, d.y);
+            self.rig.camera.orbit(d.x, d.y);
         }
         if response.dragged_by(egui::PointerButton::Secondary) || response.dragged_by(egui::PointerButton::Middle) {
             let d = response.drag_delta();
-            self.camera.pan(d.x, d.y, rect.height());
+            self.rig.camera.pan(d.x, d.y, rect.height());
         }
         if response.hovered() {
             let scroll = ui.input(|i| i.smooth_scroll_delta.y);
             if scroll != 0.0 {
-                self.camera.zoom(scroll / 50.0);
+                self.rig.camera.zoom(scroll / 50.0);
             }
         }
         if response.double_clicked() {
-            self.camera = OrbitCamera::default();
+            reframe = true;
         }
         let Some(current) = current else {
             ui.painter().text(rect.center(), egui::Align2::CENTER_CENTER, "Select a sample", egui::FontId::proportional(18.0), ui.visuals().weak_text_color());
@@ -195,27 +251,23 @@ impl Viewport {
         };
         let shown = Shown { user, ground_truth: current.ground_truth(), generated, key_gt, key_gen };
         let mut scene = shown.scene(playback.frame(), &options, filmstrip);
-        // Another sample in the filmstrip: frame its whole strip again.
-        let reframe = reframe || (filmstrip && self.framed != Some(current.selection));
-        self.framed = Some(current.selection);
         if let Some(t) = handle.as_ref() {
             scene.ball(super::handshake::handle_position(t), 0.045, [1.0, 0.85, 0.1, 1.0]);
         }
+        let framing = match current.selection {
+            Selection::LiveHandshake { .. } => Framing::Handshake,
+            selection if filmstrip => Framing::Filmstrip(selection),
+            Selection::Sample(_) => Framing::Free,
+        };
+        self.rig.frame(framing, reframe, scene.bounds(), handle.as_ref(), rect.width() / rect.height());
         let ppp = ui.ctx().pixels_per_point();
         let px = [(rect.width() * ppp).round() as u32, (rect.height() * ppp).round() as u32];
-        if reframe && filmstrip {
-            if let Some((lo, hi)) = scene.bounds() {
-                self.camera = OrbitCamera::filmstrip(lo, hi, rect.width() / rect.height());
-            }
-        } else if reframe {
-            self.camera = OrbitCamera::default();
-        }
         let (Some(renderer), Some(egui_renderer)) = (self.renderer.as_mut(), self.egui_renderer.as_ref()) else {
             ui.painter().text(rect.center(), egui::Align2::CENTER_CENTER, self.error.as_deref().unwrap_or(""), egui::FontId::proportional(16.0), ui.visuals().warn_fg_color);
             return;
         };
         let started = std::time::Instant::now();
-        renderer.render(&scene, &self.camera, px);
+        renderer.render(&scene, &self.rig.camera, px);
         self.renders += 1;
         let Some(view) = renderer.texture_view() else { return };
         let id = match self.texture {
@@ -272,7 +324,7 @@ impl Viewport {
             let frames = shown.filmstrip_frames();
             for (i, &f) in frames.iter().enumerate() {
                 let x = crate::render::scene::filmstrip_x(i, frames.len());
-                let Some([u, v]) = self.camera.project(glam::Vec3::new(x, crate::render::scene::FLOOR_Y, 0.0), rect.width(), rect.height()) else { continue };
+                let Some([u, v]) = self.rig.camera.project(glam::Vec3::new(x, crate::render::scene::FLOOR_Y, 0.0), rect.width(), rect.height()) else { continue };
                 let mut text = format!("{:.1} s", f as f64 / 10.0);
                 let (mut color, mut size) = (egui::Color32::from_gray(200), 12.0);
                 if key_gen == Some(f) {
@@ -288,7 +340,7 @@ impl Viewport {
         }
         if options.layout == Layout::SideBySide && !filmstrip {
             for (x, text) in [(-crate::render::scene::SIDE_BY_SIDE_M, "generated"), (crate::render::scene::SIDE_BY_SIDE_M, "ground truth")] {
-                if let Some([u, v]) = self.camera.project(glam::Vec3::new(x, 0.75, 0.0), rect.width(), rect.height()) {
+                if let Some([u, v]) = self.rig.camera.project(glam::Vec3::new(x, 0.75, 0.0), rect.width(), rect.height()) {
                     ui.painter().text(rect.min + egui::vec2(u, v), egui::Align2::CENTER_BOTTOM, text, egui::FontId::proportional(14.0), egui::Color32::from_gray(220));
                 }
             }

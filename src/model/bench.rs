@@ -16,6 +16,9 @@ use super::host::HostGenerator;
 use super::training::{EngineInfo, TrainConfig, Trainer};
 use super::{ModelConfig, Variant};
 
+/// The recurrent products on our panel kernels against `gemm` (`cargo bench --bench ops`).
+pub use super::panels::{ProductTiming, time_products};
+
 /// What `behave bench` prints.
 #[derive(Clone, Debug, Serialize)]
 pub struct BenchReport {

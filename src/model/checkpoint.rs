@@ -299,39 +299,95 @@ const BUNDLED: &[u8] = include_bytes!("../../assets/checkpoints/full.ckpt");
 const BUNDLED_LOG: &str = include_str!("../../docs/training/bundled-train.jsonl");
 
 /// The checkpoint shipped with the project (full variant, trained on the embedded synthetic set;
-/// see docs/model.md): the copy in the binary, written once (atomically) to
-/// `$XDG_CACHE_HOME/behave/bundled-<crc>/full.ckpt` (else `~/.cache/…`, else the temporary
-/// folder) with its log beside it as `train.jsonl`, where every other checkpoint keeps its log.
-/// The folder is named by the contents' checksum, so a rebuilt binary with another bundled
-/// checkpoint never meets a stale copy.
+/// see docs/model.md): the copy in the binary, written (atomically) to
+/// `$XDG_CACHE_HOME/behave/bundled-<crc>/full.ckpt` (else `~/.cache/…`) with its log beside it
+/// as `train.jsonl`, where every other checkpoint keeps its log. The folder is named by the
+/// contents' checksum, so a rebuilt binary with another bundled checkpoint never meets a stale
+/// copy.
+///
+/// The copy is compared byte for byte with the binary's on every start and rewritten when it
+/// differs (a damaged disk, an interrupted copy, an edit), so a bad copy never outlives one
+/// run. Its folder must be a real folder (not a link) owned by this user and writable by no
+/// one else; otherwise the next base is tried, and last a fresh private folder made here in the
+/// temporary folder (made by this process, so no other user can have prepared it).
 pub fn bundled_path() -> PathBuf {
     static PATH: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
     PATH.get_or_init(|| {
         let name = format!("bundled-{:08x}", crc32fast::hash(BUNDLED));
         let home_cache = std::env::var_os("HOME").filter(|h| !h.is_empty()).map(|h| PathBuf::from(h).join(".cache"));
-        let bases = std::env::var_os("XDG_CACHE_HOME").filter(|c| !c.is_empty()).map(PathBuf::from).into_iter().chain(home_cache).chain([std::env::temp_dir()]);
-        let mut first = None;
+        let bases = std::env::var_os("XDG_CACHE_HOME").filter(|c| !c.is_empty()).map(PathBuf::from).into_iter().chain(home_cache);
         for base in bases {
             let dir = base.join("behave").join(&name);
-            let path = dir.join("full.ckpt");
-            first.get_or_insert_with(|| path.clone());
-            if materialise(&dir, &path).is_ok() {
-                return path;
+            if private::make_dir_all(&dir).and_then(|()| materialise(&dir)).is_ok() {
+                return dir.join("full.ckpt");
             }
         }
-        // Nowhere writable: loading then says which file is missing.
-        first.unwrap_or_else(|| PathBuf::from("full.ckpt"))
+        match private::fresh_temp_dir(&name).and_then(|dir| materialise(&dir).map(|()| dir)) {
+            Ok(dir) => dir.join("full.ckpt"),
+            // Nowhere writable: loading then says which file is missing.
+            Err(_) => PathBuf::from("full.ckpt"),
+        }
     })
     .clone()
 }
 
-fn materialise(dir: &Path, path: &Path) -> std::io::Result<()> {
-    let complete = |p: &Path, len: usize| std::fs::metadata(p).map(|m| m.len() == len as u64).unwrap_or(false);
-    let log = dir.join("train.jsonl");
-    if complete(path, BUNDLED.len()) && complete(&log, BUNDLED_LOG.len()) {
-        return Ok(());
+/// Writes the bundled checkpoint and its log into `dir` (already checked private) unless an
+/// identical copy is there.
+fn materialise(dir: &Path) -> std::io::Result<()> {
+    for (file, bytes) in [("train.jsonl", BUNDLED_LOG.as_bytes()), ("full.ckpt", BUNDLED)] {
+        let path = dir.join(file);
+        if !private::holds(&path, bytes) {
+            crate::fsutil::write_atomically(&path, |w| w.write_all(bytes))?;
+        }
     }
-    std::fs::create_dir_all(dir)?;
-    crate::fsutil::write_atomically(&log, |w| w.write_all(BUNDLED_LOG.as_bytes()))?;
-    crate::fsutil::write_atomically(path, |w| w.write_all(BUNDLED))
+    Ok(())
+}
+
+/// Folders only this user can have written to.
+mod private {
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt};
+    use std::path::{Path, PathBuf};
+
+    fn refused(dir: &Path, why: &str) -> std::io::Error {
+        std::io::Error::new(std::io::ErrorKind::PermissionDenied, format!("{}: {why}", dir.display()))
+    }
+
+    /// Whether `dir` is a folder (not a link to one) owned by this user that nobody else may
+    /// write to.
+    pub fn check(dir: &Path) -> std::io::Result<()> {
+        let m = std::fs::symlink_metadata(dir)?;
+        // SAFETY: geteuid has no preconditions and cannot fail.
+        let me = unsafe { libc::geteuid() };
+        if !m.file_type().is_dir() {
+            Err(refused(dir, "not a folder"))
+        } else if m.uid() != me {
+            Err(refused(dir, "owned by another user"))
+        } else if m.mode() & 0o022 != 0 {
+            Err(refused(dir, "writable by other users"))
+        } else {
+            Ok(())
+        }
+    }
+
+    /// Creates `dir` and its missing parents readable by this user only, then checks it.
+    pub fn make_dir_all(dir: &Path) -> std::io::Result<()> {
+        std::fs::DirBuilder::new().recursive(true).mode(0o700).create(dir)?;
+        check(dir)
+    }
+
+    /// A new folder under the temporary folder, created by this call (it fails if the name
+    /// exists, so a folder someone else made first is never used).
+    pub fn fresh_temp_dir(name: &str) -> std::io::Result<PathBuf> {
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.subsec_nanos()).unwrap_or(0);
+        let dir = std::env::temp_dir().join(format!("behave-{name}-{}-{nanos}", std::process::id()));
+        std::fs::DirBuilder::new().mode(0o700).create(&dir)?;
+        check(&dir)?;
+        Ok(dir)
+    }
+
+    /// Whether `path` is a plain file (not a link) holding exactly `bytes`.
+    pub fn holds(path: &Path, bytes: &[u8]) -> bool {
+        let plain = std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_file() && m.len() == bytes.len() as u64);
+        plain && std::fs::read(path).is_ok_and(|b| b == bytes)
+    }
 }

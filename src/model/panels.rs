@@ -501,42 +501,45 @@ mod tests {
     }
 }
 
-#[cfg(test)]
-mod timing {
-    //! `cargo test --release --lib panels::timing -- --ignored --nocapture`: these kernels
-    //! against `gemm` on the shapes of one training iteration (docs/PERFORMANCE.md).
-    use super::*;
+/// One product shape timed on one of this CPU's kernels and on `gemm` (milliseconds a
+/// product, and multiply–adds a second).
+#[derive(Clone, Debug)]
+pub struct ProductTiming {
+    /// (rows, inner, columns).
+    pub shape: (usize, usize, usize),
+    pub kernel: String,
+    pub panels_ms: f64,
+    pub gemm_ms: f64,
+}
 
-    fn gemm(out: &mut [f32], a: &[f32], b: &[f32], (m, k, n): (usize, usize, usize)) {
-        // SAFETY: the buffers hold m·k, k·n and m·n values and the strides address them.
-        unsafe { gemm::gemm(m, n, k, out.as_mut_ptr(), 1, n as isize, true, a.as_ptr(), 1, k as isize, b.as_ptr(), 1, n as isize, 1.0, 1.0, false, false, false, gemm::Parallelism::Rayon(0)) }
-    }
-
+/// The shapes of one training iteration's recurrent products (per step: decoder forward and
+/// backward, encoder forward and backward, D forward), each on every kernel this CPU runs and
+/// on `gemm`, `reps` times after one warm-up (`cargo bench --bench ops`; docs/PERFORMANCE.md).
+pub fn time_products(reps: usize) -> Vec<ProductTiming> {
     fn time(reps: usize, mut f: impl FnMut()) -> f64 {
         f();
         let t = std::time::Instant::now();
         for _ in 0..reps {
             f();
         }
-        t.elapsed().as_secs_f64() / reps as f64 * 1e3
+        t.elapsed().as_secs_f64() / reps.max(1) as f64 * 1e3
     }
-
-    #[test]
-    #[ignore = "timing, not a check"]
-    fn products_against_gemm() {
-        let mut rng = crate::rng::Rng::new(1);
-        // Per step: decoder forward / backward, encoder forward / backward, D forward.
-        for &(m, k, n) in &[(100, 522, 2048), (100, 2048, 522), (700, 256, 1024), (700, 1024, 256), (200, 512, 2048)] {
-            let a: Vec<f32> = (0..m * k).map(|_| rng.normal() as f32).collect();
-            let w: Vec<f32> = (0..k * n).map(|_| rng.normal() as f32).collect();
-            let mut out = vec![0.0; m * n];
-            let theirs = time(100, || gemm(&mut out, &a, &w, (m, k, n)));
-            let g = (m * n * k) as f64 / 1e6;
-            for kernel in kernels() {
-                let p = Panels::pack_for(&w, k, n, kernel);
-                let ours = time(100, || p.product(&a, m, &mut out, true));
-                eprintln!("x·W {m}x{k}x{n}: panels ({kernel:?}) {ours:.3} ms ({:.0} GFMA/s), gemm {theirs:.3} ms ({:.0} GFMA/s)", g / ours, g / theirs);
-            }
+    fn gemm(out: &mut [f32], a: &[f32], b: &[f32], (m, k, n): (usize, usize, usize)) {
+        // SAFETY: the buffers hold m·k, k·n and m·n values and the strides address them.
+        unsafe { gemm::gemm(m, n, k, out.as_mut_ptr(), 1, n as isize, true, a.as_ptr(), 1, k as isize, b.as_ptr(), 1, n as isize, 1.0, 1.0, false, false, false, gemm::Parallelism::Rayon(0)) }
+    }
+    let mut rng = crate::rng::Rng::new(1);
+    let mut timings = Vec::new();
+    for &(m, k, n) in &[(100, 522, 2048), (100, 2048, 522), (700, 256, 1024), (700, 1024, 256), (200, 512, 2048)] {
+        let a: Vec<f32> = (0..m * k).map(|_| rng.normal() as f32).collect();
+        let w: Vec<f32> = (0..k * n).map(|_| rng.normal() as f32).collect();
+        let mut out = vec![0.0; m * n];
+        let gemm_ms = time(reps, || gemm(&mut out, &a, &w, (m, k, n)));
+        for kernel in kernels() {
+            let p = Panels::pack_for(&w, k, n, kernel);
+            let panels_ms = time(reps, || p.product(&a, m, &mut out, true));
+            timings.push(ProductTiming { shape: (m, k, n), kernel: format!("{kernel:?}"), panels_ms, gemm_ms });
         }
     }
+    timings
 }

@@ -110,6 +110,12 @@ impl Default for TrainConfig {
     }
 }
 
+/// The largest `epochs` accepted: the paper trains 300; a typo's 10⁹ would run for years.
+pub const MAX_EPOCHS: usize = 100_000;
+/// The largest `batch_size` accepted: about 12 GB of activations and gradients at the paper's
+/// sizes (the embedded set has about 7,800 training windows in all).
+pub const MAX_BATCH_SIZE: usize = 4096;
+
 /// Named sets of training settings.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -181,9 +187,20 @@ impl TrainConfig {
         if self.epochs == 0 {
             return Err("epochs = 0: must be at least 1".into());
         }
+        if self.epochs > MAX_EPOCHS {
+            return Err(format!("epochs = {}: must be at most {MAX_EPOCHS}", self.epochs));
+        }
         if self.batch_size == 0 {
             return Err("batch_size = 0: must be at least 1".into());
         }
+        if self.batch_size > MAX_BATCH_SIZE {
+            return Err(format!(
+                "batch_size = {}: must be at most {MAX_BATCH_SIZE} (a training batch holds about 3 MB a window at the paper's sizes)",
+                self.batch_size
+            ));
+        }
+        // No upper bound on the rates: a huge one is how a divergence is provoked on purpose
+        // (the tests of the divergence guard), and training stops at the first non-finite loss.
         positive("lr_generator", self.lr_generator)?;
         positive("lr_discriminator", self.lr_discriminator)?;
         finite_in("lr_decay_to", self.lr_decay_to, f64::MIN_POSITIVE, 1.0, "in (0, 1] (a fraction of the starting rate)")?;
@@ -1003,6 +1020,8 @@ mod tests {
         let q = TrainConfig::quick();
         for (c, want) in [
             (TrainConfig { batch_size: 0, ..q.clone() }, "batch_size = 0: must be at least 1"),
+            (TrainConfig { batch_size: 99_999_999_999, ..q.clone() }, "batch_size = 99999999999: must be at most 4096"),
+            (TrainConfig { epochs: 1_000_000_000, ..q.clone() }, "epochs = 1000000000: must be at most 100000"),
             (TrainConfig { epochs: 0, ..q.clone() }, "epochs = 0"),
             (TrainConfig { lr_generator: 0.0, ..q.clone() }, "lr_generator = 0: must be a positive number"),
             (TrainConfig { lr_discriminator: f64::NAN, ..q.clone() }, "lr_discriminator = NaN"),

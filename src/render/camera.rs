@@ -89,6 +89,14 @@ impl OrbitCamera {
         camera
     }
 
+    /// The live handshake's camera: from the robot's right (the side of the hand it shakes
+    /// with), a little toward its front and from above, so that the robot's hand, the user's and the target
+    /// between the two bodies are seen apart rather than against either body; framed on
+    /// `lo`..`hi` (the robot, the user and the target).
+    pub fn handshake(lo: Vec3, hi: Vec3, aspect: f32) -> OrbitCamera {
+        OrbitCamera::framing(lo, hi, -1.77, 0.18, aspect, 0.75)
+    }
+
     /// The ray (origin on the near plane, unit direction) through pixel (`x`, `y`) of a
     /// `width` × `height` image: for picking and dragging things in the view.
     pub fn ray(&self, x: f32, y: f32, width: f32, height: f32) -> (Vec3, Vec3) {
@@ -144,6 +152,33 @@ mod tests {
                     assert!((0.0..=1600.0).contains(&u) && (0.0..=900.0).contains(&v), "{u} {v}");
                 }
             }
+        }
+    }
+
+    /// Robot at the origin facing −z, the user 1.1 m in front, the two right hands meeting
+    /// half-way at 1 m: from the handshake camera the hands are in view, clear of both torsos
+    /// on screen, and the target is not hidden behind either body.
+    #[test]
+    fn the_handshake_camera_shows_the_hands_apart_from_the_bodies() {
+        let (w, h) = (900.0, 600.0);
+        let robot_torso = Vec3::new(0.0, 0.0, 0.0);
+        let user_torso = Vec3::new(0.0, 0.35, -1.1);
+        let target = Vec3::new(0.2, 0.05, -0.5);
+        let robot_hand = Vec3::new(0.18, 0.02, -0.4);
+        let (lo, hi) = (Vec3::new(-0.35, -0.85, -1.3), Vec3::new(0.4, 0.9, 0.2));
+        let cam = OrbitCamera::handshake(lo, hi, w / h);
+        let at = |p: Vec3| cam.project(p, w, h).unwrap();
+        for p in [robot_torso, user_torso, target, robot_hand] {
+            let [u, v] = at(p);
+            assert!((0.0..=w).contains(&u) && (0.0..=h).contains(&v), "{p} at {u} {v}");
+        }
+        // Horizontally the hands sit between the two torsos, each torso well away.
+        let [rt, ut, tg, rh] = [robot_torso, user_torso, target, robot_hand].map(|p| at(p)[0]);
+        let (left, right) = (rt.min(ut), rt.max(ut));
+        eprintln!("torsos at {rt:.0} and {ut:.0}, target at {tg:.0}, robot's hand at {rh:.0} of {w}");
+        assert!(right - left > 0.2 * w, "the bodies are seen apart: {rt} {ut}");
+        for x in [tg, rh] {
+            assert!(x > left + 0.05 * w && x < right - 0.05 * w, "a hand at {x} between {left} and {right}");
         }
     }
 

@@ -16,6 +16,8 @@ use behave::render::scene::{BodyStyle, Layout, ViewOptions};
 use behave::render::{Antialiasing, OrbitCamera, Renderer};
 use behave::robot::PepperAngles;
 
+use crate::support::{blue, orange, read_png, skip_without, teal};
+
 const CHANNEL_TOLERANCE: u8 = 24;
 const MAX_DIFFERING: f64 = 0.001;
 const SIZE: [u32; 2] = [480, 320];
@@ -25,8 +27,7 @@ fn renderer() -> Option<Renderer> {
     match Renderer::headless() {
         Ok(r) => Some(r),
         Err(e) => {
-            assert!(std::env::var("BEHAVE_REQUIRE_GPU").as_deref() != Ok("1"), "BEHAVE_REQUIRE_GPU=1 but {e}");
-            eprintln!("skipping: {e}");
+            skip_without("BEHAVE_REQUIRE_GPU", &e.to_string());
             None
         }
     }
@@ -34,16 +35,6 @@ fn renderer() -> Option<Renderer> {
 
 fn snapshot_path(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/snapshots").join(format!("{name}.png"))
-}
-
-fn read_png(path: &Path) -> (Vec<u8>, [u32; 2]) {
-    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))));
-    let mut reader = decoder.read_info().unwrap();
-    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
-    let info = reader.next_frame(&mut buf).unwrap();
-    buf.truncate(info.buffer_size());
-    assert_eq!(info.color_type, png::ColorType::Rgba, "{}", path.display());
-    (buf, [info.width, info.height])
 }
 
 /// Share of pixels that differ by more than the channel tolerance.
@@ -55,11 +46,17 @@ fn differing(a: &[u8], b: &[u8]) -> f64 {
 
 fn check_snapshot(name: &str, rgba: &[u8], size: [u32; 2]) {
     let path = snapshot_path(name);
-    if std::env::var_os("UPDATE_SNAPSHOTS").is_some() || !path.exists() {
+    if std::env::var_os("UPDATE_SNAPSHOTS").is_some() {
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
         behave::render::write_png(&path, rgba, size).unwrap();
         eprintln!("wrote {}", path.display());
         return;
+    }
+    // A missing snapshot is a failure: writing it here would pass whatever was drawn.
+    if !path.exists() {
+        let new = path.with_extension("new.png");
+        behave::render::write_png(&new, rgba, size).unwrap();
+        panic!("{name}: no stored snapshot {}; look at {} and, if it is right, run with UPDATE_SNAPSHOTS=1", path.display(), new.display());
     }
     let (want, want_size) = read_png(&path);
     assert_eq!(want_size, size, "{name}: size");
@@ -107,21 +104,6 @@ fn draw(r: &mut Renderer, shown: &Shown<'_>, frame: usize, opts: &ViewOptions, f
     };
     r.render(&scene, &camera, SIZE);
     r.read_rgba().unwrap().0
-}
-
-/// Pixels whose hue is clearly the user's blue / the generated orange (shading scales all
-/// channels, so compare ratios).
-fn blue(rgba: &[u8]) -> usize {
-    rgba.chunks(4).filter(|p| p[2] > 50 && p[2] as f32 > 1.6 * p[0] as f32 && p[2] as f32 > 1.2 * p[1] as f32).count()
-}
-
-fn orange(rgba: &[u8]) -> usize {
-    rgba.chunks(4).filter(|p| p[0] > 60 && p[0] as f32 > 1.12 * p[1] as f32 && p[1] as f32 > 1.05 * p[2] as f32).count()
-}
-
-/// Pixels of the ground truth's teal (green and blue well above red, green leading).
-fn teal(rgba: &[u8]) -> usize {
-    rgba.chunks(4).filter(|p| p[1] > 60 && p[1] as f32 > 2.0 * p[0] as f32 && p[2] as f32 > 1.6 * p[0] as f32 && p[1] >= p[2]).count()
 }
 
 #[test]

@@ -75,6 +75,8 @@ fn bad_training_options_are_one_line_errors() {
         (vec!["train", "--out", o, "--scenarios", "A042"], "no samples of scenario"),
         (vec!["train", "--out", o, "--resume"], "last.ckpt"),
         (vec!["train", "--out", o, "--set", "batch_size=0", "--epochs", "1"], "training setting batch_size = 0: must be at least 1"),
+        (vec!["train", "--out", o, "--set", "batch_size=99999999999"], "batch_size = 99999999999: must be at most 4096"),
+        (vec!["train", "--out", o, "--set", "epochs=99999999999"], "epochs = 99999999999: must be at most 100000"),
         (vec!["train", "--out", o, "--set", "teacher_forcing=1.5"], "teacher_forcing = 1.5: must be a probability in [0, 1]"),
         (vec!["train", "--out", o, "--set", "lr_generator=-1e-3"], "lr_generator = -0.001: must be a positive number"),
         (vec!["train", "--out", o, "--user-window", "0"], "model: user window of 0 poses: must be 1 to 100"),
@@ -86,6 +88,25 @@ fn bad_training_options_are_one_line_errors() {
         assert!(stderr.contains(needle), "{args:?}: {stderr}");
         assert!(!stderr.contains("panicked"), "{stderr}");
         assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+        assert!(!out.exists(), "{args:?}: nothing written");
+    }
+}
+
+/// Counts that would run for days or fill the memory are refused by the command line itself.
+#[test]
+fn counts_beyond_their_bound_are_refused_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x");
+    let o = out.to_str().unwrap();
+    for args in [
+        vec!["synth", "--out", o, "--per-scenario", "99999999999"],
+        vec!["bench", "--iters", "100000000"],
+        vec!["classifier", "train", "--out", o, "--epochs", "0"],
+    ] {
+        let r = behave(&args);
+        let stderr = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains("must be 1 to"), "{args:?}: {stderr}");
         assert!(!out.exists(), "{args:?}: nothing written");
     }
 }

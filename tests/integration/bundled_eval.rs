@@ -6,7 +6,7 @@
 //! meets the S1, S2 and nearest-neighbour parts but not S3 in the bows, the handshake and the
 //! block face: after a bow its lean settles 0.04–0.05 rad forward of upright and stays there
 //! (docs/results.md, "Training on other seeds"). The test is ignored until a checkpoint that
-//! meets it is bundled (`cargo test --test bundled_eval -- --ignored` shows where it stands).
+//! meets it is bundled (`cargo test --test integration bundled_eval -- --ignored` shows where it stands).
 //! What it does reach is checked by `the_bundled_checkpoint_is_far_better_than_an_untrained_network`.
 
 use behave::data::Dataset;

@@ -264,3 +264,40 @@ fn the_fid_of_two_recorded_sets() {
     ok(&behave(&["synth", "--out", one.to_str().unwrap(), "--per-scenario", "1", "--scenarios", "A005"]));
     fails_with(&["classifier", "fid", "--other", one.to_str().unwrap()], "too few recorded behaviours for FID (140 and 1");
 }
+
+/// A folder whose scenarios the classifier was never trained on (here A101, as a new dataset
+/// would number its own) gets no recognition rows of zeros, but one line naming those
+/// scenarios and how to train a classifier for them; mixed with known ones, only the known
+/// samples are recognised.
+#[test]
+fn recognition_says_which_scenarios_the_classifier_does_not_know() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    ok(&behave(&["synth", "--out", data.to_str().unwrap(), "--per-scenario", "3", "--scenarios", "A005"]));
+    // Samples 1 and 2 become scenario A101 (the same files under a name the project does not know).
+    for entry in std::fs::read_dir(&data).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        if !name.contains("P003") {
+            std::fs::rename(&path, data.join(name.replace("A005", "A101"))).unwrap();
+        }
+    }
+    let d = data.to_str().unwrap();
+    let only_unknown = ok(&behave(&["eval", "--quiet", "--data", d, "--split", "all", "--allow-seen", "--scenarios", "A101", "--baseline", "stand-still"]));
+    assert!(only_unknown.contains("the classifier does not know the behaviours of A101 (no recognition figures)"), "{only_unknown}");
+    assert!(only_unknown.contains("behave classifier train --data DIR"), "{only_unknown}");
+    assert!(!only_unknown.contains("accuracy %"), "no recognition table: {only_unknown}");
+
+    let json = dir.path().join("r.json");
+    let mixed = ok(&behave(&["eval", "--quiet", "--data", d, "--split", "all", "--allow-seen", "--baseline", "stand-still", "--json", json.to_str().unwrap()]));
+    assert!(mixed.contains("A101 (their samples are left out of recognition)"), "{mixed}");
+    assert!(mixed.contains("accuracy %"), "{mixed}");
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(r["unrecognisable_scenarios"], serde_json::json!(["A101"]));
+    for s in r["samples"].as_array().unwrap() {
+        let known = s["scenario"].as_str().unwrap() == "A005";
+        assert_eq!(s["recognised"].is_string(), known, "{s}");
+    }
+    // The ground truth of the one known sample is recognised as a handshake: 1 of 1.
+    assert_eq!(r["ground_truth_recognition"]["per_class"]["handshake"].as_f64(), Some(1.0), "{}", r["ground_truth_recognition"]);
+}

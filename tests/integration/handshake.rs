@@ -86,7 +86,7 @@ fn reach_brings_the_bundled_handshake_to_the_hand() {
 /// both axes). Not met (docs/handshake.md): one corner's hand is higher than Pepper can reach,
 /// the synthetic user's own hand follows the targets vertically with slope ≈ 0.8 and r ≈ 0.97
 /// (a robot that meets it cannot do better), and the learned vertical following is r ≈ 0.8.
-/// Run with `cargo test --test handshake -- --ignored`.
+/// Run with `cargo test --test integration handshake -- --ignored`.
 #[test]
 #[ignore]
 fn the_bundled_handshake_meets_the_users_hand() {

@@ -87,7 +87,7 @@ fn bad_export_requests_fail_with_one_line_and_write_nothing() {
 fn names_from_files_never_become_code_in_the_script() {
     use std::os::unix::ffi::OsStrExt;
     if !behave::export::python_here() {
-        eprintln!("skipped: no python3");
+        crate::support::skip_without("BEHAVE_REQUIRE_PYTHON", "no python3");
         return;
     }
     let dir = tempfile::tempdir().unwrap();

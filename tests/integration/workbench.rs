@@ -460,3 +460,68 @@ fn commands_pushed_in_one_frame_apply_in_order() {
     assert!(h.query_by_label(&last).is_some(), "the selected last row is scrolled into view");
     assert!(h.query_by_label(&names[0]).is_none(), "the first row is out of view and not laid out");
 }
+
+/// Every corner of the box `lo`..`hi` projects inside a `size` view of `camera`.
+fn inside(camera: &behave::render::OrbitCamera, (lo, hi): (glam::Vec3, glam::Vec3), [w, h]: [u32; 2]) -> Result<(), String> {
+    let (w, h) = (w as f32, h as f32);
+    for x in [lo.x, hi.x] {
+        for y in [lo.y, hi.y] {
+            for z in [lo.z, hi.z] {
+                let p = glam::Vec3::new(x, y, z);
+                match camera.project(p, w, h) {
+                    Some([u, v]) if (0.0..=w).contains(&u) && (0.0..=h).contains(&v) => {}
+                    at => return Err(format!("{p} lands at {at:?} in {w}×{h}")),
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The filmstrip opens framed on its whole strip — the longest sample's, users' row included —
+/// without "Reset camera"; the live handshake opens on its side view, where the two hands and
+/// the target are seen apart; leaving either gives back the camera the sample had. Snapshots
+/// of both.
+#[test]
+fn the_filmstrip_and_the_live_handshake_open_framed_and_give_the_camera_back() {
+    use behave::app::{Framing, Selection};
+    let (mut h, _notes) = harness(Vec::new());
+    let longest = {
+        let data = h.state().state.dataset.as_ref().unwrap();
+        (0..data.samples.len()).max_by_key(|&i| data.samples[i].features.len()).unwrap()
+    };
+    h.state_mut().command(Command::Select(longest));
+    wait_until(&mut h, "the longest sample's user", |w| w.state.current.as_ref().is_some_and(|c| c.selection == Selection::Sample(longest) && c.user.is_some() && c.generated().is_some()));
+    h.run_steps(2);
+    let free = h.state().viewport().camera();
+
+    h.get_by_label("Filmstrip").click();
+    h.run_steps(3);
+    let vp = h.state().viewport();
+    assert_eq!(vp.framing(), Framing::Filmstrip(Selection::Sample(longest)));
+    let bounds = vp.last_scene().and_then(|s| s.bounds()).expect("a strip was drawn");
+    inside(&vp.camera(), bounds, vp.size().unwrap()).unwrap_or_else(|e| panic!("the first view of the strip cuts it: {e}"));
+    h.snapshot("workbench-filmstrip");
+    h.get_by_label("Filmstrip").click();
+    h.run_steps(2);
+    assert_eq!(h.state().viewport().framing(), Framing::Free);
+    assert_eq!(h.state().viewport().camera(), free, "leaving the filmstrip gives the sample's camera back");
+
+    h.get_by_label("Handshake").click();
+    h.run_steps(1);
+    h.get_by_label("Start handshake").click();
+    h.run_steps(1);
+    assert!(h.state().state.handshake.live.is_some(), "started: {:?}", h.state().state.handshake.error);
+    wait_until(&mut h, "the handshake to end", |w| w.state.handshake.live.is_some() && !w.state.handshake.running);
+    h.run_steps(2);
+    let vp = h.state().viewport();
+    assert_eq!(vp.framing(), Framing::Handshake);
+    assert_ne!(vp.camera(), free);
+    let bounds = vp.last_scene().and_then(|s| s.bounds()).unwrap();
+    inside(&vp.camera(), bounds, vp.size().unwrap()).unwrap_or_else(|e| panic!("the handshake is not all in view: {e}"));
+    h.snapshot("workbench-live-handshake");
+    h.state_mut().command(Command::LeaveHandshake);
+    h.run_steps(2);
+    assert_eq!(h.state().viewport().framing(), Framing::Free);
+    assert_eq!(h.state().viewport().camera(), free, "leaving the live handshake gives the sample's camera back");
+}

@@ -22,8 +22,7 @@ fn can_hide_the_source_tree() -> Result<(), String> {
 #[test]
 fn a_copied_binary_evaluates_and_opens_the_workbench_with_the_source_tree_hidden() {
     if let Err(why) = can_hide_the_source_tree() {
-        assert!(std::env::var("BEHAVE_REQUIRE_NAMESPACES").as_deref() != Ok("1"), "BEHAVE_REQUIRE_NAMESPACES=1 but {why}");
-        eprintln!("skipping: {why}");
+        crate::support::skip_without("BEHAVE_REQUIRE_NAMESPACES", &why);
         return;
     }
     let work = tempfile::tempdir().unwrap();

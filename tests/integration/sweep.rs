@@ -261,8 +261,7 @@ fn submit(cluster: &Cluster, dir: &Path) -> (Option<String>, String) {
 #[test]
 fn a_sweep_on_slurm_survives_a_cancelled_task_and_collects_the_local_table() {
     if !slurm_available() {
-        assert!(std::env::var_os("BEHAVE_REQUIRE_SLURM").is_none(), "BEHAVE_REQUIRE_SLURM is set but Slurm (slurmctld, slurmd, munged, sbatch) or root is missing");
-        eprintln!("skipped: no Slurm here (apt-get install slurm-wlm munge, as root)");
+        crate::support::skip_without("BEHAVE_REQUIRE_SLURM", "no Slurm here (slurmctld, slurmd, munged, sbatch as root: scripts/setup installs them)");
         return;
     }
     let tmp = tempfile::tempdir().unwrap();

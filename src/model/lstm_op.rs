@@ -1216,12 +1216,13 @@ mod tests {
     }
 
     /// Cube's implementation (the trait's default bodies) checked on Flex: the same code the
-    /// wgpu device runs, against the CPU kernels.
+    /// wgpu device runs, against the CPU kernels, at odd sizes and the paper's encoder and
+    /// discriminator shapes (the wgpu test runs the decoder's step there).
     #[test]
     fn the_composed_implementation_equals_the_cpu_kernels() {
         use burn::tensor::Distribution;
         let dev = Device::flex();
-        for (t, b, h) in [(1, 2, 3), (4, 5, 9), (15, 20, 64)] {
+        for (t, b, h) in [(1, 2, 3), (4, 5, 9), (15, 20, 64), (15, 100, 256), (5, 100, 512)] {
             let prim = |t: Tensor<3>| -> FlexTensor { flex_of(t.into_dispatch()) };
             let prim2 = |t: Tensor<2>| -> FlexTensor { flex_of(t.into_dispatch()) };
             let gx = prim(Tensor::random([t, b, 4 * h], Distribution::Uniform(-1.0, 1.0), &dev));

@@ -507,12 +507,14 @@ fn the_filmstrip_and_the_live_handshake_open_framed_and_give_the_camera_back() {
     assert_eq!(h.state().viewport().framing(), Framing::Free);
     assert_eq!(h.state().viewport().camera(), free, "leaving the filmstrip gives the sample's camera back");
 
-    h.get_by_label("Handshake").click();
-    h.run_steps(1);
-    h.get_by_label("Start handshake").click();
+    // (The Handshake tab's button pushes this command; `the_live_handshake_follows_a_preset_up_and_down` clicks it.)
+    h.state_mut().command(Command::StartHandshake);
     h.run_steps(1);
     assert!(h.state().state.handshake.live.is_some(), "started: {:?}", h.state().state.handshake.error);
     wait_until(&mut h, "the handshake to end", |w| w.state.handshake.live.is_some() && !w.state.handshake.running);
+    // Back to the moment of the handshake, where the hands meet.
+    let k = h.state().state.handshake.live.as_ref().unwrap().handshake_frame().expect("a handshake frame");
+    h.state_mut().command(Command::Seek(k));
     h.run_steps(2);
     let vp = h.state().viewport();
     assert_eq!(vp.framing(), Framing::Handshake);

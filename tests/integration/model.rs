@@ -18,8 +18,7 @@ fn wgpu() -> Option<Device> {
     match Backend::Wgpu.device() {
         Ok(d) => Some(d),
         Err(e) => {
-            assert!(std::env::var("BEHAVE_REQUIRE_GPU").as_deref() != Ok("1"), "BEHAVE_REQUIRE_GPU=1 but {e}");
-            eprintln!("skipping the wgpu part: {e}");
+            crate::support::skip_without("BEHAVE_REQUIRE_GPU", &e);
             None
         }
     }
@@ -62,12 +61,37 @@ fn a_fixed_batch_is_learned_on_the_cpu() {
     assert!(last < first / 5.0, "mse {first} -> {last}");
 }
 
+/// Training on wgpu is the same training: from the same weights and optimizer state, steps on
+/// wgpu give the CPU's losses (to float32 summation order), so what
+/// `a_fixed_batch_is_learned_on_the_cpu` shows holds there too. (This replaced a 40-step
+/// overfit run on wgpu, which took 9 minutes of CI on lavapipe and checked less: a wrong
+/// gradient can still descend. docs/PERFORMANCE.md, "CI time".)
 #[test]
-fn a_fixed_batch_is_learned_on_wgpu() {
-    let Some(device) = wgpu() else { return };
-    let (first, last) = overfit(device, 40);
-    eprintln!("wgpu: mse {first:.5} -> {last:.5}");
-    assert!(last < first / 5.0, "mse {first} -> {last}");
+fn training_steps_on_wgpu_equal_the_steps_on_the_cpu() {
+    let Some(gpu) = wgpu() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let model = ModelConfig::paper(Variant::Full);
+    let ds = small_dataset();
+    let set = windows(&ds, &model);
+    // Teacher forcing always: no draw that the two could make differently.
+    let config = TrainConfig { teacher_forcing: 1.0, ..quick(2e-3) };
+    let start = dir.path().join("start.ckpt");
+    Trainer::new(model, config.clone(), Device::flex()).save(&start, &summary(), None).unwrap();
+    let mut on_cpu = Trainer::resume(&start, config.clone(), Device::flex(), &model).unwrap();
+    let mut on_gpu = Trainer::resume(&start, config, gpu, &model).unwrap();
+    let idx: Vec<usize> = (0..16).map(|i| i * 7).collect();
+    let mut mse = Vec::new();
+    for step in 0..3 {
+        let (a, b) = (on_cpu.batch(&set, &idx), on_gpu.batch(&set, &idx));
+        let (a, b) = (on_cpu.step(a), on_gpu.step(b));
+        eprintln!("step {step}: cpu {a:?}\n        wgpu {b:?}");
+        for (name, x, y) in [("L_G", a.generator, b.generator), ("L_D", a.discriminator, b.discriminator), ("MSE", a.mse, b.mse), ("adversarial", a.adversarial, b.adversarial)] {
+            assert!((x - y).abs() <= 2e-3 * x.abs().max(1e-2), "step {step}: {name} cpu {x} vs wgpu {y}");
+        }
+        mse.push(b.mse);
+    }
+    // The steps did something: the fitted batch's error fell on both.
+    assert!(mse[2] < mse[0], "wgpu mse {mse:?}");
 }
 
 fn outputs(g: &behave::model::network::Generator, model: &ModelConfig, device: &Device) -> Vec<f32> {
@@ -298,11 +322,15 @@ fn resume_continues_from_the_saved_epoch_with_the_same_optimizer_state() {
 }
 
 /// The fused LSTM op on wgpu (Cube, through burn's fusion) equals the same recurrence in plain
-/// burn ops, in values and in every input's gradient, at odd sizes and the paper's.
+/// burn ops, in values and in every input's gradient, at odd sizes and the paper's decoder step
+/// (1 step of 100 windows, 512 units). The paper's encoder (15, 100, 256) and discriminator
+/// (5, 100, 512) shapes are checked where the same code runs in a second — Cube's default bodies
+/// on Flex (`lstm_op::tests`) — and Cube's own kernels at every paper width on wgpu
+/// (`the_cell_kernels_on_wgpu_equal_plain_burn_ops`); here they took 3 of CI's minutes.
 #[test]
 fn the_fused_lstm_op_on_wgpu_equals_plain_burn_ops() {
     let Some(device) = wgpu() else { return };
-    for (i, size) in [(1, 1, 1), (3, 5, 7), (15, 100, 256), (1, 100, 512), (5, 100, 512)].into_iter().enumerate() {
+    for (i, size) in [(1, 1, 1), (3, 5, 7), (1, 100, 512)].into_iter().enumerate() {
         let a = behave::model::lstm_op::agreement(&device, size, 21 + i as u64);
         assert!(a.worst() < 1e-4, "{size:?}: {a:?}");
     }

@@ -24,14 +24,19 @@ fn view_screenshot_under_xvfb_shows_the_three_figures() {
     assert!(o.status.success(), "behave view failed: {}", String::from_utf8_lossy(&o.stderr));
     let (rgba, [w, h]) = read_png(&shot);
     assert!(w >= 800 && h >= 500, "{w}×{h}");
-    // egui's panels are greys and its accents blue-grey: none of them passes as teal, so only
-    // the ground truth's figure counts here.
-    let (blue, orange, teal) = (blue(&rgba), orange(&rgba), teal(&rgba));
+    // egui's panels are greys and its accents blue-grey: none of them passes as teal. The
+    // toolbar's "Ground truth" label and the legend's swatch are teal too, so the ground truth
+    // is counted below them: in the rows from a fifth to three quarters of the window's height,
+    // where the figures stand and no teal text is.
+    let (blue, orange) = (blue(&rgba), orange(&rgba));
+    let row = 4 * w as usize;
+    let teal = teal(&rgba[row * (h as usize / 5)..row * (3 * h as usize / 4)]);
+    eprintln!("pixels: blue {blue}, orange {orange}, teal (figure rows) {teal}");
     let distinct: std::collections::HashSet<[u8; 4]> = rgba.chunks(4).map(|p| [p[0], p[1], p[2], p[3]]).collect();
     assert!(distinct.len() > 200, "a blank image ({} colours)", distinct.len());
     assert!(blue > 500, "the user ({blue} blue pixels)");
     assert!(orange > 500, "the generated pose ({orange} orange pixels)");
-    assert!(teal > 500, "the ground truth ({teal} teal pixels)");
+    assert!(teal > 150, "the ground truth ({teal} teal pixels)");
     // Settings were remembered where asked.
     assert!(dir.path().join("config/workbench.json").exists());
 }

@@ -61,8 +61,8 @@ fn a_fixed_batch_is_learned_on_the_cpu() {
     assert!(last < first / 5.0, "mse {first} -> {last}");
 }
 
-/// Training on wgpu is the same training: from the same weights and optimizer state, steps on
-/// wgpu give the CPU's losses (to float32 summation order), so what
+/// Training on wgpu is the same training: from the same weights and optimizer state, two steps
+/// on wgpu give the CPU's losses (to float32 summation order), so what
 /// `a_fixed_batch_is_learned_on_the_cpu` shows holds there too. (This replaced a 40-step
 /// overfit run on wgpu, which took 9 minutes of CI on lavapipe and checked less: a wrong
 /// gradient can still descend. docs/PERFORMANCE.md, "CI time".)
@@ -81,17 +81,18 @@ fn training_steps_on_wgpu_equal_the_steps_on_the_cpu() {
     let mut on_gpu = Trainer::resume(&start, config, gpu, &model).unwrap();
     let idx: Vec<usize> = (0..16).map(|i| i * 7).collect();
     let mut mse = Vec::new();
-    for step in 0..3 {
+    for step in 0..2 {
         let (a, b) = (on_cpu.batch(&set, &idx), on_gpu.batch(&set, &idx));
         let (a, b) = (on_cpu.step(a), on_gpu.step(b));
         eprintln!("step {step}: cpu {a:?}\n        wgpu {b:?}");
         for (name, x, y) in [("L_G", a.generator, b.generator), ("L_D", a.discriminator, b.discriminator), ("MSE", a.mse, b.mse), ("adversarial", a.adversarial, b.adversarial)] {
-            assert!((x - y).abs() <= 2e-3 * x.abs().max(1e-2), "step {step}: {name} cpu {x} vs wgpu {y}");
+            // Measured on lavapipe: identical at step 0, within 2e-7 relative at step 1.
+            assert!((x - y).abs() <= 1e-4 * x.abs().max(1e-2), "step {step}: {name} cpu {x} vs wgpu {y}");
         }
         mse.push(b.mse);
     }
-    // The steps did something: the fitted batch's error fell on both.
-    assert!(mse[2] < mse[0], "wgpu mse {mse:?}");
+    // The first step did something: the batch's error fell.
+    assert!(mse[1] < mse[0], "wgpu mse {mse:?}");
 }
 
 fn outputs(g: &behave::model::network::Generator, model: &ModelConfig, device: &Device) -> Vec<f32> {

@@ -129,7 +129,7 @@ def main():
                 started = time.perf_counter()
             pose = g.step(users, pose)
             # A robot needs the pose every tick: reading it back is part of the step.
-            _ = pose.numpy().tolist()
+            _ = pose.tolist()
     generate_ms = (time.perf_counter() - started) * 1e3 / steps
 
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0

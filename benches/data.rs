@@ -56,10 +56,8 @@ fn main() {
     // leave it): the parser's general path, not its fast path for compact files.
     let spaced_dir = std::env::temp_dir().join("behave-bench-joint-spaced");
     std::fs::create_dir_all(&spaced_dir).expect("temp dir");
-    let spaced: Vec<Vec<u8>> = files
-        .iter()
-        .map(|f| f.iter().flat_map(|&b| if b == b':' || b == b',' { vec![b, b' '] } else { vec![b] }).collect())
-        .collect();
+    let spaced: Vec<Vec<u8>> =
+        files.iter().map(|f| f.iter().flat_map(|&b| if b == b':' || b == b',' { vec![b, b' '] } else { vec![b] }).collect()).collect();
     for (i, f) in spaced.iter().enumerate() {
         std::fs::write(spaced_dir.join(format!("{i:03}.joint")), f).expect("write spaced");
     }

@@ -66,13 +66,25 @@ fn main() {
     let hc0 = Tensor::<2>::random([b, 2 * h], u, &ad);
     let seed = Tensor::<3>::random([b, 1, r], u, &ad);
     let teacher = Tensor::<3>::random([b, 5, r], u, &ad);
-    let ws: Vec<Tensor<2>> =
-        [[r, 4 * h], [h, 4 * h], [h, r]].into_iter().map(|d| Tensor::<2>::random(d, Distribution::Uniform(-0.05, 0.05), &ad).require_grad()).collect();
+    let ws: Vec<Tensor<2>> = [[r, 4 * h], [h, 4 * h], [h, r]]
+        .into_iter()
+        .map(|d| Tensor::<2>::random(d, Distribution::Uniform(-0.05, 0.05), &ad).require_grad())
+        .collect();
     let b_out = Tensor::<1>::random([r], u, &ad).require_grad();
     time("decode window fwd+bwd 5x100x512 x7", || {
         for _ in 0..7 {
             let (w_in, w_hh, w_out) = (ws[0].clone(), ws[1].clone(), ws[2].clone());
-            let y = decode_window(gz.clone().require_grad(), hc0.clone().require_grad(), seed.clone().require_grad(), teacher.clone(), w_in, w_hh, w_out, b_out.clone(), 0b1010);
+            let y = decode_window(
+                gz.clone().require_grad(),
+                hc0.clone().require_grad(),
+                seed.clone().require_grad(),
+                teacher.clone(),
+                w_in,
+                w_hh,
+                w_out,
+                b_out.clone(),
+                0b1010,
+            );
             let g = y.sum().backward();
             let _ = ws[1].grad(&g).unwrap().into_data();
         }

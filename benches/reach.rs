@@ -32,5 +32,10 @@ fn main() {
     }
     per_step.sort_by(f64::total_cmp);
     let median = per_step[per_step.len() / 2];
-    println!("reach: {:.4} ms per 10 Hz step (median of {} repeats over {steps} steps, {:.0} % of them reaching)", median * 1e3, per_step.len(), 100.0 * reaching as f64 / steps as f64);
+    println!(
+        "reach: {:.4} ms per 10 Hz step (median of {} repeats over {steps} steps, {:.0} % of them reaching)",
+        median * 1e3,
+        per_step.len(),
+        100.0 * reaching as f64 / steps as f64
+    );
 }

@@ -32,7 +32,8 @@ fn main() {
         let t = Instant::now();
         behave(&["sweep".as_ref(), "task".as_ref(), dir.as_os_str(), i.to_string().as_ref()]);
         let wall = t.elapsed().as_secs_f64();
-        let state: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join(format!("runs/full-all-tiny-s{}/state.json", i + 1))).unwrap()).unwrap();
+        let state: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join(format!("runs/full-all-tiny-s{}/state.json", i + 1))).unwrap()).unwrap();
         let (train, eval) = (state["training_seconds"].as_f64().unwrap(), state["evaluation_seconds"].as_f64().unwrap());
         println!("task {i}: wall {wall:.2} s, training {train:.2} s, evaluation {eval:.2} s, overhead {:.2} s", wall - train - eval);
         overhead.push(wall - train - eval);
@@ -63,9 +64,21 @@ fn main() {
     std::fs::write(big.join("sweep.json"), serde_json::to_string(&manifest).unwrap()).unwrap();
     let collect = |out: &Path| {
         let t = Instant::now();
-        behave(&["sweep".as_ref(), "collect".as_ref(), big.as_os_str(), "--out".as_ref(), out.as_os_str(), "--json".as_ref(), out.join("c.json").as_os_str()]);
+        behave(&[
+            "sweep".as_ref(),
+            "collect".as_ref(),
+            big.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            "--json".as_ref(),
+            out.join("c.json").as_os_str(),
+        ]);
         t.elapsed().as_secs_f64()
     };
     let times: Vec<f64> = (0..5).map(|k| collect(&tmp.path().join(format!("c{k}")))).collect();
-    println!("collect of 40 runs (tables, JSON, charts): median {:.2} s over 5 (all: {:?})", median(times.clone()), times.iter().map(|t| format!("{t:.2}")).collect::<Vec<_>>());
+    println!(
+        "collect of 40 runs (tables, JSON, charts): median {:.2} s over 5 (all: {:?})",
+        median(times.clone()),
+        times.iter().map(|t| format!("{t:.2}")).collect::<Vec<_>>()
+    );
 }

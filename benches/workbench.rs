@@ -29,7 +29,8 @@ fn frames(h: &mut Harness<'static, Workbench>, n: usize) -> (f64, f64, f64) {
 
 fn main() {
     let frames_n: usize = std::env::var("BEHAVE_BENCH_FRAMES").ok().and_then(|v| v.parse().ok()).unwrap_or(40);
-    let size: Vec<f32> = std::env::var("BEHAVE_BENCH_SIZE").unwrap_or_else(|_| "1600x1000".into()).split('x').filter_map(|v| v.parse().ok()).collect();
+    let size: Vec<f32> =
+        std::env::var("BEHAVE_BENCH_SIZE").unwrap_or_else(|_| "1600x1000".into()).split('x').filter_map(|v| v.parse().ok()).collect();
     let (width, height) = (size.first().copied().unwrap_or(1600.0), size.get(1).copied().unwrap_or(1000.0));
     let mut h = Harness::builder().with_size(egui::vec2(width, height)).wgpu().build_eframe(|cc| Workbench::new(cc, Startup::default()));
     let started = Instant::now();
@@ -47,7 +48,9 @@ fn main() {
         v.sort_by(f64::total_cmp);
         v
     };
-    println!("ui frame while playing ({width}×{height}): median {median:.1} ms, p90 {p90:.1} ms over {frames_n} frames (egui pass alone: median {pass:.1} ms)");
+    println!(
+        "ui frame while playing ({width}×{height}): median {median:.1} ms, p90 {p90:.1} ms over {frames_n} frames (egui pass alone: median {pass:.1} ms)"
+    );
     println!("  of which the viewport's render submission: median {:.1} ms", viewport[viewport.len() / 2]);
 
     h.get_by_label("Training").click();
@@ -60,7 +63,9 @@ fn main() {
         h.step();
     }
     let (median, p90, pass) = frames(&mut h, frames_n);
-    println!("ui frame while training in the background: median {median:.1} ms, p90 {p90:.1} ms over {frames_n} frames (egui pass alone: median {pass:.1} ms)");
+    println!(
+        "ui frame while training in the background: median {median:.1} ms, p90 {p90:.1} ms over {frames_n} frames (egui pass alone: median {pass:.1} ms)"
+    );
     h.get_by_label("Cancel training").click();
     h.step();
 }

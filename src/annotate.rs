@@ -51,7 +51,11 @@ pub struct AnnotationFile {
 
 impl Default for AnnotationFile {
     fn default() -> Self {
-        AnnotationFile { schema_version: SCHEMA_VERSION, tags: DEFAULT_TAGS.iter().map(|t| t.to_string()).collect(), annotations: Vec::new() }
+        AnnotationFile {
+            schema_version: SCHEMA_VERSION,
+            tags: DEFAULT_TAGS.iter().map(|t| t.to_string()).collect(),
+            annotations: Vec::new(),
+        }
     }
 }
 
@@ -129,7 +133,8 @@ fn read(path: &Path) -> Result<(AnnotationFile, Option<Vec<u8>>), AnnotateError>
     if v.schema_version > SCHEMA_VERSION {
         return Err(AnnotateError::NewerSchema { path: path.into(), found: v.schema_version });
     }
-    let file: AnnotationFile = serde_json::from_slice(&bytes).map_err(|e| AnnotateError::Unreadable { path: path.into(), message: e.to_string() })?;
+    let file: AnnotationFile =
+        serde_json::from_slice(&bytes).map_err(|e| AnnotateError::Unreadable { path: path.into(), message: e.to_string() })?;
     Ok((file, Some(bytes)))
 }
 
@@ -195,7 +200,11 @@ impl SaveLock {
                 return Err(e);
             }
             if started.elapsed() > Self::PATIENCE {
-                return Err(std::io::Error::other(format!("another window has been saving for {} s ({} is locked)", Self::PATIENCE.as_secs(), lock_path.display())));
+                return Err(std::io::Error::other(format!(
+                    "another window has been saving for {} s ({} is locked)",
+                    Self::PATIENCE.as_secs(),
+                    lock_path.display()
+                )));
             }
             std::thread::sleep(std::time::Duration::from_millis(5));
         }
@@ -291,7 +300,14 @@ impl Store {
     }
 
     /// Adds an annotation (its id, times are set here) and saves; returns its id.
-    pub fn add(&mut self, sample: &str, range: (usize, usize), tag: &str, note: &str, checkpoint: Option<String>) -> Result<u64, AnnotateError> {
+    pub fn add(
+        &mut self,
+        sample: &str,
+        range: (usize, usize),
+        tag: &str,
+        note: &str,
+        checkpoint: Option<String>,
+    ) -> Result<u64, AnnotateError> {
         let now = now_unix();
         let a = Annotation {
             id: fresh_id(&self.file.annotations),

@@ -8,13 +8,13 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
+use crate::data::SampleId;
 use crate::data::dataset::{DatasetStats, Strictness};
 use crate::data::extraction;
 use crate::data::format::{JointFile, SLOTS};
 use crate::data::scenario::{PAPER_SCENARIOS, ScenarioId};
 use crate::data::synthetic::{self, SynthConfig};
 use crate::data::{Dataset, RESPONDER_SLOT, USER_SLOT};
-use crate::data::SampleId;
 use crate::eval::{CheckpointInfo, EvalRequest, SplitChoice, Stage};
 use crate::generate::Behaviour;
 use crate::generate::baselines::Baseline;
@@ -432,19 +432,65 @@ pub fn run(cli: Cli) -> Result<()> {
             synth(&out, SynthConfig { seed, per_scenario, scenarios })
         }
         Command::Data { command: DataCommand::Stats { data, json } } => stats(data.as_deref(), json, strict),
-        Command::Classifier { command: ClassifierCommand::Train { data, out, epochs, seed } } => train_classifier(data.as_deref(), &out, epochs, seed, strict),
-        Command::Classifier { command: ClassifierCommand::Fid { data, other, split, classifier } } => recorded_fid(data.as_deref(), other.as_deref(), split, classifier.as_deref(), strict),
+        Command::Classifier { command: ClassifierCommand::Train { data, out, epochs, seed } } => {
+            train_classifier(data.as_deref(), &out, epochs, seed, strict)
+        }
+        Command::Classifier { command: ClassifierCommand::Fid { data, other, split, classifier } } => {
+            recorded_fid(data.as_deref(), other.as_deref(), split, classifier.as_deref(), strict)
+        }
         Command::Features { user, robot, body } => features(user, robot, body),
         Command::Train(args) => train(args, strict),
         Command::Bench { render: true, iters, json, .. } => view::bench_render(iters.max(10), [1280, 720], json),
         Command::Bench { backend, iters, json, .. } => bench(backend, iters, json),
         Command::Generate { checkpoint, sample, data, user, out, backend } => generate(checkpoint, sample, data, user, &out, backend),
-        Command::Eval { checkpoint, data, split, scenarios, baseline, no_baselines, json, csv, markdown, backend, quiet, reach, baselines_from, allow_seen, classifier, no_recognition } => {
-            let baselines = if no_baselines { Vec::new() } else if baseline.is_empty() { Baseline::ALL.to_vec() } else { baseline };
-            let opts = EvalArgs { checkpoint, data, split, scenarios, baselines, json, csv, markdown, backend, quiet, reach, strict, baselines_from, allow_seen, classifier, no_recognition };
+        Command::Eval {
+            checkpoint,
+            data,
+            split,
+            scenarios,
+            baseline,
+            no_baselines,
+            json,
+            csv,
+            markdown,
+            backend,
+            quiet,
+            reach,
+            baselines_from,
+            allow_seen,
+            classifier,
+            no_recognition,
+        } => {
+            let baselines = if no_baselines {
+                Vec::new()
+            } else if baseline.is_empty() {
+                Baseline::ALL.to_vec()
+            } else {
+                baseline
+            };
+            let opts = EvalArgs {
+                checkpoint,
+                data,
+                split,
+                scenarios,
+                baselines,
+                json,
+                csv,
+                markdown,
+                backend,
+                quiet,
+                reach,
+                strict,
+                baselines_from,
+                allow_seen,
+                classifier,
+                no_recognition,
+            };
             eval(opts)
         }
-        Command::Compare { inputs, data, split, out, logs, backend, quiet } => compare(CompareArgs { inputs, data, split, out, logs, backend, quiet }),
+        Command::Compare { inputs, data, split, out, logs, backend, quiet } => {
+            compare(CompareArgs { inputs, data, split, out, logs, backend, quiet })
+        }
         Command::View(a) => view::view(a),
         Command::Render(a) => view::render(a),
         Command::Export(a) => export::export(a),
@@ -454,7 +500,13 @@ pub fn run(cli: Cli) -> Result<()> {
     }
 }
 
-fn recorded_fid(data: Option<&Path>, other: Option<&Path>, split: SplitChoice, classifier: Option<&Path>, strict: Strictness) -> Result<()> {
+fn recorded_fid(
+    data: Option<&Path>,
+    other: Option<&Path>,
+    split: SplitChoice,
+    classifier: Option<&Path>,
+    strict: Strictness,
+) -> Result<()> {
     use crate::recognition::classifier::Classifier;
     let (a, b) = (Dataset::open_with(data, strict)?, Dataset::open_with(other, strict)?);
     for w in a.skipped.iter().chain(&b.skipped) {
@@ -467,7 +519,11 @@ fn recorded_fid(data: Option<&Path>, other: Option<&Path>, split: SplitChoice, c
     };
     let (fid, na, nb) = crate::eval::recorded_fid(&a, &b, split, &classifier);
     if na < 2 || nb < 2 {
-        bail!("{}: too few recorded behaviours for FID ({na} and {nb} in the {} split; at least 2 each)", if na < 2 { a.describe() } else { b.describe() }, split.name());
+        bail!(
+            "{}: too few recorded behaviours for FID ({na} and {nb} in the {} split; at least 2 each)",
+            if na < 2 { a.describe() } else { b.describe() },
+            split.name()
+        );
     }
     println!("FID {fid:.3} between the recorded behaviours of {} ({na}) and {} ({nb}), {} split", a.describe(), b.describe(), split.name());
     Ok(())
@@ -598,7 +654,8 @@ fn apply_overrides(config: TrainConfig, sets: &[String]) -> Result<TrainConfig> 
             let known: Vec<&str> = table.keys().map(String::as_str).collect();
             bail!("--set {s}: unknown setting `{key}` (known: {})", known.join(", "));
         }
-        let parsed: toml::Table = toml::from_str(&format!("v = {}", value.trim())).with_context(|| format!("--set {s}: not a TOML value"))?;
+        let parsed: toml::Table =
+            toml::from_str(&format!("v = {}", value.trim())).with_context(|| format!("--set {s}: not a TOML value"))?;
         let v = parsed.get("v").cloned().context("--set: missing value")?;
         table.insert(key.to_string(), v);
     }
@@ -618,7 +675,8 @@ fn train_config(args: &TrainArgs, base: TrainConfig) -> Result<TrainConfig> {
             }
             table.insert(k, v);
         }
-        config = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| anyhow::anyhow!("{}: {}", path.display(), e.message()))?;
+        config =
+            toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| anyhow::anyhow!("{}: {}", path.display(), e.message()))?;
     }
     config = apply_overrides(config, &args.set)?;
     if let Some(e) = args.epochs {
@@ -657,7 +715,8 @@ fn train(args: TrainArgs, strict: Strictness) -> Result<()> {
     let dataset = open_training_data(args.data.as_deref(), &args.scenarios, strict)?;
     let last = args.out.join(training::LAST_CHECKPOINT);
     let model = crate::model::ModelConfig::paper(args.variant).with_seed_motion(args.seed_motion).with_user_window(args.user_window);
-    let job = TrainJob { dataset: &dataset, model, backend: args.backend, out: args.out.clone(), start, command: std::env::args().collect() };
+    let job =
+        TrainJob { dataset: &dataset, model, backend: args.backend, out: args.out.clone(), start, command: std::env::args().collect() };
     let _ = ctrlc::set_handler(|| {
         eprintln!("\nstopping after this step (Ctrl-C again to abort)…");
         if STOP.swap(true, std::sync::atomic::Ordering::SeqCst) {
@@ -701,7 +760,11 @@ pub(crate) fn open_training_data(data: Option<&Path>, scenarios: &[ScenarioId], 
     if !scenarios.is_empty() {
         dataset.samples.retain(|s| scenarios.contains(&s.id.scenario));
         if dataset.samples.is_empty() {
-            bail!("{}: no samples of scenario(s) {}", dataset.describe(), scenarios.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "));
+            bail!(
+                "{}: no samples of scenario(s) {}",
+                dataset.describe(),
+                scenarios.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")
+            );
         }
     }
     Ok(dataset)
@@ -764,7 +827,14 @@ fn output_kind(path: &Path) -> Result<&'static str> {
     }
 }
 
-fn generate(checkpoint: Option<PathBuf>, sample: Option<SampleId>, data: Option<PathBuf>, user: Option<PathBuf>, out: &Path, backend: Backend) -> Result<()> {
+fn generate(
+    checkpoint: Option<PathBuf>,
+    sample: Option<SampleId>,
+    data: Option<PathBuf>,
+    user: Option<PathBuf>,
+    out: &Path,
+    backend: Backend,
+) -> Result<()> {
     let kind = output_kind(out)?;
     prefer_cpu_default(backend);
     let device = backend.device().map_err(|e| anyhow::anyhow!(e))?;
@@ -774,7 +844,11 @@ fn generate(checkpoint: Option<PathBuf>, sample: Option<SampleId>, data: Option<
     let (features, source, with_truth) = if let Some(user) = &user {
         let file = JointFile::read(user)?;
         let name = user.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        let id = crate::data::Camera::parse_file_name(&name).map(|(_, id)| id).unwrap_or(SampleId { performer: 0, scenario: ScenarioId(0), setup: 0 });
+        let id = crate::data::Camera::parse_file_name(&name).map(|(_, id)| id).unwrap_or(SampleId {
+            performer: 0,
+            scenario: ScenarioId(0),
+            setup: 0,
+        });
         let start = responder_start(user).unwrap_or(crate::robot::PepperAngles::REST);
         let f = extraction::Features::user_only(&file, &user.display().to_string(), USER_SLOT, id, start)?;
         (f, serde_json::json!({ "user": user.display().to_string() }), false)
@@ -894,7 +968,11 @@ fn eval(a: EvalArgs) -> Result<()> {
         None if a.baselines.iter().any(|b| *b != Baseline::StandStill) => {
             let found = checkpoint_training_data(&ck.header.data, &dataset);
             if let Some(d) = &found {
-                eprintln!("note: the baselines are fitted on what the checkpoint was trained on: {} samples of {}", d.samples.len(), d.describe());
+                eprintln!(
+                    "note: the baselines are fitted on what the checkpoint was trained on: {} samples of {}",
+                    d.samples.len(),
+                    d.describe()
+                );
             }
             found
         }
@@ -909,7 +987,12 @@ fn eval(a: EvalArgs) -> Result<()> {
         baselines_from: baseline_data.as_ref(),
     };
     if crate::eval::select(&req).is_empty() {
-        bail!("{}: no samples in the {} split{}", dataset.describe(), a.split.name(), if a.scenarios.is_empty() { String::new() } else { " of the chosen scenarios".into() });
+        bail!(
+            "{}: no samples in the {} split{}",
+            dataset.describe(),
+            a.split.name(),
+            if a.scenarios.is_empty() { String::new() } else { " of the chosen scenarios".into() }
+        );
     }
     let seen = crate::eval::seen_by_baselines(&req);
     if !seen.is_empty() && a.allow_seen {
@@ -926,7 +1009,10 @@ fn eval(a: EvalArgs) -> Result<()> {
     }
     let trained_on = crate::eval::seen_by_checkpoint(&ck.header.data, &req);
     if !trained_on.is_empty() && a.allow_seen {
-        eprintln!("note: the checkpoint was trained on {} evaluated sample(s); their rows are marked `seen_by_checkpoint`", trained_on.len());
+        eprintln!(
+            "note: the checkpoint was trained on {} evaluated sample(s); their rows are marked `seen_by_checkpoint`",
+            trained_on.len()
+        );
     }
     if !trained_on.is_empty() && !a.allow_seen {
         bail!(
@@ -941,11 +1027,15 @@ fn eval(a: EvalArgs) -> Result<()> {
     let unseen: std::collections::BTreeSet<String> =
         dataset.samples.iter().map(|s| s.id.scenario.to_string()).filter(|s| !trained.is_empty() && !trained.contains(s)).collect();
     if !unseen.is_empty() && a.scenarios.is_empty() {
-        eprintln!("note: the checkpoint was not trained on {} (use --scenarios to leave them out)", unseen.into_iter().collect::<Vec<_>>().join(", "));
+        eprintln!(
+            "note: the checkpoint was not trained on {} (use --scenarios to leave them out)",
+            unseen.into_iter().collect::<Vec<_>>().join(", ")
+        );
     }
     let bar = if a.quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(0) };
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} samples | ETA {eta}").unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} samples | ETA {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let evaluation = crate::eval::evaluate(&ck.generator, &ck.header.model, checkpoint_info(&ck_path, &ck), &req, &device, |stage| {
         let (msg, done, total) = match stage {
@@ -987,7 +1077,11 @@ fn eval(a: EvalArgs) -> Result<()> {
     crate::eval::write_tables(&mut out, report, a.markdown)?;
     writeln!(out, "\n{} samples evaluated in {:.2} s", report.samples.len(), report.seconds)?;
     if !dataset.skipped.is_empty() {
-        writeln!(out, "{} sample(s) of the folder skipped: they cannot be read (named above; --strict refuses such a folder)", dataset.skipped.len())?;
+        writeln!(
+            out,
+            "{} sample(s) of the folder skipped: they cannot be read (named above; --strict refuses such a folder)",
+            dataset.skipped.len()
+        )?;
     }
     Ok(())
 }
@@ -1009,7 +1103,11 @@ fn compare(a: CompareArgs) -> Result<()> {
         bail!("give at least one checkpoint (.ckpt) or evaluation report (.json)");
     }
     if !a.logs.is_empty() && a.logs.len() != a.inputs.len() {
-        bail!("--log: give one training log per input ({} inputs, {} logs), or none to use the train.jsonl beside each checkpoint", a.inputs.len(), a.logs.len());
+        bail!(
+            "--log: give one training log per input ({} inputs, {} logs), or none to use the train.jsonl beside each checkpoint",
+            a.inputs.len(),
+            a.logs.len()
+        );
     }
     prefer_cpu_default(a.backend);
     let needs_model = a.inputs.iter().any(|p| p.extension().and_then(|e| e.to_str()) != Some("json"));
@@ -1026,9 +1124,11 @@ fn compare(a: CompareArgs) -> Result<()> {
             // Each run is evaluated on the scenarios it was trained on (a single-behaviour run on its own,
             // as in the paper's Table 3).
             let trained: Vec<ScenarioId> = ck.header.data.scenarios.iter().filter_map(|s| s.parse().ok()).collect();
-            let present: Vec<ScenarioId> = trained.iter().copied().filter(|s| dataset.samples.iter().any(|d| d.id.scenario == *s)).collect();
+            let present: Vec<ScenarioId> =
+                trained.iter().copied().filter(|s| dataset.samples.iter().any(|d| d.id.scenario == *s)).collect();
             let scenarios = if !present.is_empty() && present.len() == trained.len() { present } else { Vec::new() };
-            let req = EvalRequest { dataset, split: a.split, scenarios, baselines: Baseline::ALL.to_vec(), reach: false, baselines_from: None };
+            let req =
+                EvalRequest { dataset, split: a.split, scenarios, baselines: Baseline::ALL.to_vec(), reach: false, baselines_from: None };
             if !a.quiet {
                 eprintln!("evaluating {} …", input.display());
             }

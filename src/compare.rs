@@ -58,7 +58,8 @@ pub fn read_log(path: &Path) -> Result<Vec<LogPoint>, LogError> {
 pub fn label_for(path: &Path) -> String {
     let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     if matches!(stem.as_str(), "best" | "last")
-        && let Some(dir) = path.parent().and_then(Path::file_name) {
+        && let Some(dir) = path.parent().and_then(Path::file_name)
+    {
         return dir.to_string_lossy().into_owned();
     }
     stem
@@ -85,7 +86,8 @@ fn row(label: &str, s: &Summary) -> String {
     )
 }
 
-const TABLE3_HEADER: &str = "| | S1 | head | L wrist | R wrist | S2 | head | L wrist | R wrist | S3 |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+const TABLE3_HEADER: &str =
+    "| | S1 | head | L wrist | R wrist | S2 | head | L wrist | R wrist | S3 |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
 
 fn scenario_name(key: &str) -> String {
     match key.parse::<crate::data::scenario::ScenarioId>().ok().and_then(|s| s.info()) {
@@ -131,12 +133,23 @@ pub fn markdown(entries: &[Entry]) -> String {
     let _ = writeln!(md, "\n| | angle RMSE (rad) | outside limits (%) | jerk (m/s³) | key pose within 0.5 s |\n|---|---:|---:|---:|---:|");
     for e in entries {
         let s = &e.report.overall;
-        let _ = writeln!(md, "| {} | {:.3} | {:.2} | {:.2} | {:.2} |", e.label, s.angle_rmse, 100.0 * s.limit_share, s.jerk_gen, s.key_within_half_second);
+        let _ = writeln!(
+            md,
+            "| {} | {:.3} | {:.2} | {:.2} | {:.2} |",
+            e.label,
+            s.angle_rmse,
+            100.0 * s.limit_share,
+            s.jerk_gen,
+            s.key_within_half_second
+        );
     }
     // Whether each run's D learned anything (0.5 and ln 2 are chance: docs/results.md).
     let logged: Vec<(&Entry, &LogPoint)> = entries.iter().filter_map(|e| e.log.last().map(|p| (e, p))).collect();
     if logged.iter().any(|(_, p)| p.loss_discriminator.is_some_and(|l| l > 0.0)) {
-        let _ = writeln!(md, "\n| the discriminator, last logged epoch | epoch | L_D (chance: 0.693) | D right (chance: 50 %) |\n|---|---:|---:|---:|");
+        let _ = writeln!(
+            md,
+            "\n| the discriminator, last logged epoch | epoch | L_D (chance: 0.693) | D right (chance: 50 %) |\n|---|---:|---:|---:|"
+        );
         for (e, p) in &logged {
             let l = p.loss_discriminator.filter(|&l| l > 0.0).map(|l| format!("{l:.4}")).unwrap_or_else(|| "no D".into());
             let a = p.discriminator_accuracy.map(|a| format!("{:.0} %", 100.0 * a)).unwrap_or_else(|| "–".into());
@@ -206,7 +219,8 @@ pub fn write_with_notes(out: &Path, entries: &[Entry], notes: &str) -> Result<Ve
     if has_logs {
         md.push_str("\n![validation per epoch](training.png)\n");
     }
-    crate::fsutil::write_atomically(&md_path, |w| std::io::Write::write_all(w, md.as_bytes())).map_err(|e| format!("{}: {e}", md_path.display()))?;
+    crate::fsutil::write_atomically(&md_path, |w| std::io::Write::write_all(w, md.as_bytes()))
+        .map_err(|e| format!("{}: {e}", md_path.display()))?;
     written.push(md_path);
     let json_path = out.join("compare.json");
     let reports: BTreeMap<&str, &Report> = entries.iter().map(|e| (e.label.as_str(), &e.report)).collect();
@@ -244,10 +258,20 @@ pub fn write_with_notes(out: &Path, entries: &[Entry], notes: &str) -> Result<Ve
                 })
                 .collect()
         };
-        let mut panels = vec![LinePanel { title: "validation MSE (next 5 poses)".into(), x_label: "epoch".into(), y_label: "MSE (network units)".into(), lines: series(None) }];
+        let mut panels = vec![LinePanel {
+            title: "validation MSE (next 5 poses)".into(),
+            x_label: "epoch".into(),
+            y_label: "MSE (network units)".into(),
+            lines: series(None),
+        }];
         if entries.iter().any(|e| e.log.iter().any(|p| p.validation_s.is_some())) {
             for (k, name) in ["S1", "S2", "S3"].iter().enumerate() {
-                panels.push(LinePanel { title: format!("{name} on the test split"), x_label: "epoch".into(), y_label: "metres".into(), lines: series(Some(k)) });
+                panels.push(LinePanel {
+                    title: format!("{name} on the test split"),
+                    x_label: "epoch".into(),
+                    y_label: "metres".into(),
+                    lines: series(Some(k)),
+                });
             }
         }
         let png = out.join("training.png");
@@ -264,12 +288,28 @@ mod tests {
     use crate::metrics::Errors;
 
     fn entry(label: &str, trained_on: &[&str], s1: f64) -> Entry {
-        let mut report = Report { checkpoint: CheckpointInfo { trained_on: trained_on.iter().map(|s| s.to_string()).collect(), ..Default::default() }, ..Default::default() };
+        let mut report = Report {
+            checkpoint: CheckpointInfo { trained_on: trained_on.iter().map(|s| s.to_string()).collect(), ..Default::default() },
+            ..Default::default()
+        };
         for sc in trained_on {
-            report.scenarios.insert(sc.to_string(), Summary { errors: Errors { s1, s2: 2.0 * s1, s3: 3.0 * s1, ..Default::default() }, samples: 1, ..Default::default() });
+            report.scenarios.insert(
+                sc.to_string(),
+                Summary { errors: Errors { s1, s2: 2.0 * s1, s3: 3.0 * s1, ..Default::default() }, samples: 1, ..Default::default() },
+            );
         }
         report.overall = Summary::mean_of_rows(report.scenarios.values());
-        Entry { label: label.into(), report, log: vec![LogPoint { epoch: 1, validation_mse: 0.1, validation_s: Some([s1, 2.0 * s1, 3.0 * s1]), loss_discriminator: Some(0.6931), discriminator_accuracy: Some(0.5) }] }
+        Entry {
+            label: label.into(),
+            report,
+            log: vec![LogPoint {
+                epoch: 1,
+                validation_mse: 0.1,
+                validation_s: Some([s1, 2.0 * s1, 3.0 * s1]),
+                loss_discriminator: Some(0.6931),
+                discriminator_accuracy: Some(0.5),
+            }],
+        }
     }
 
     #[test]
@@ -300,7 +340,8 @@ mod tests {
         assert_eq!(label_for(Path::new("assets/checkpoints/full.ckpt")), "full");
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("train.jsonl");
-        std::fs::write(&p, "{\"epoch\":1,\"validation_mse\":0.5}\n{\"epoch\":2,\"validation_mse\":0.4,\"validation_s\":[0.1,0.2,0.3]}\n").unwrap();
+        std::fs::write(&p, "{\"epoch\":1,\"validation_mse\":0.5}\n{\"epoch\":2,\"validation_mse\":0.4,\"validation_s\":[0.1,0.2,0.3]}\n")
+            .unwrap();
         let log = read_log(&p).unwrap();
         assert_eq!(log.len(), 2);
         assert_eq!(log[1].validation_s, Some([0.1, 0.2, 0.3]));

@@ -67,9 +67,15 @@ pub struct EvalRequest<'a> {
 /// Where an evaluation is.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Stage {
-    Generating { done: usize, total: usize },
+    Generating {
+        done: usize,
+        total: usize,
+    },
     /// Ground truth, baselines and metrics for sample `done` of `total`.
-    Scoring { done: usize, total: usize },
+    Scoring {
+        done: usize,
+        total: usize,
+    },
 }
 
 /// The checkpoint a report is about.
@@ -241,7 +247,12 @@ pub fn seen_by_checkpoint(data: &crate::model::checkpoint::DataSummary, req: &Ev
     let picked = select(req);
     if !data.train_recordings.is_empty() {
         let trained: std::collections::HashSet<&str> = data.train_recordings.iter().map(String::as_str).collect();
-        return picked.into_iter().map(|(i, _)| &req.dataset.samples[i].features).filter(|f| trained.contains(f.recording_key().as_str())).map(|f| f.id).collect();
+        return picked
+            .into_iter()
+            .map(|(i, _)| &req.dataset.samples[i].features)
+            .filter(|f| trained.contains(f.recording_key().as_str()))
+            .map(|f| f.id)
+            .collect();
     }
     if data.dataset == req.dataset.describe() {
         return picked.into_iter().filter(|(_, side)| *side == SplitSide::Train).map(|(i, _)| req.dataset.samples[i].id).collect();
@@ -320,7 +331,9 @@ impl FittedBaselines {
     fn new(req: &EvalRequest<'_>, features: &[&Features]) -> FittedBaselines {
         let fitted = (!req.baselines.is_empty()).then(|| Baselines::fit(&training_features(req)));
         let neighbours = match &fitted {
-            Some(b) if req.baselines.contains(&Baseline::NearestNeighbour) => b.nearest_neighbour_all(features).into_iter().map(Some).collect(),
+            Some(b) if req.baselines.contains(&Baseline::NearestNeighbour) => {
+                b.nearest_neighbour_all(features).into_iter().map(Some).collect()
+            }
             _ => Vec::new(),
         };
         FittedBaselines { which: req.baselines.clone(), fitted, neighbours }
@@ -359,7 +372,14 @@ pub fn add_baselines(first: &Evaluation, checkpoint: CheckpointInfo, req: &EvalR
         .enumerate()
         .map(|(k, (r, f))| {
             let baselines = fitted.for_sample(k, f, &r.ground_truth);
-            SampleResult { index: r.index, side: r.side, ground_truth: r.ground_truth.clone(), generated: r.generated.clone(), scores: r.scores, baselines }
+            SampleResult {
+                index: r.index,
+                side: r.side,
+                ground_truth: r.ground_truth.clone(),
+                generated: r.generated.clone(),
+                scores: r.scores,
+                baselines,
+            }
         })
         .collect();
     let seen = seen_by_baselines(req);
@@ -371,7 +391,13 @@ pub fn add_baselines(first: &Evaluation, checkpoint: CheckpointInfo, req: &EvalR
     Evaluation { report, results }
 }
 
-fn build_report(checkpoint: CheckpointInfo, req: &EvalRequest<'_>, results: &[SampleResult], warnings: Vec<String>, seconds: f64) -> Report {
+fn build_report(
+    checkpoint: CheckpointInfo,
+    req: &EvalRequest<'_>,
+    results: &[SampleResult],
+    warnings: Vec<String>,
+    seconds: f64,
+) -> Report {
     let id = |r: &SampleResult| req.dataset.samples[r.index].id;
     let model = MethodReport::from_scores(results.iter().map(|r| (id(r).scenario, &r.scores)));
     let baselines = req
@@ -434,7 +460,13 @@ pub fn add_recognition(ev: &mut Evaluation, dataset: &Dataset, classifier: &Clas
     unknown.sort();
     unknown.dedup();
     ev.report.unrecognisable_scenarios = unknown;
-    ev.report.classifier = Some(format!("{} classes ({}), trained on {} behaviours of {}", h.classes.len(), h.classes.join(", "), h.training_behaviours, h.trained_on));
+    ev.report.classifier = Some(format!(
+        "{} classes ({}), trained on {} behaviours of {}",
+        h.classes.len(),
+        h.classes.join(", "),
+        h.training_behaviours,
+        h.trained_on
+    ));
     let results: Vec<&SampleResult> = ev.results.iter().filter(|r| known(r)).collect();
     if results.is_empty() {
         return;
@@ -454,7 +486,9 @@ pub fn add_recognition(ev: &mut Evaluation, dataset: &Dataset, classifier: &Clas
     for (name, method) in ev.report.baselines.iter_mut() {
         let items: Vec<Recognised> = results
             .iter()
-            .filter_map(|r| r.baselines.iter().find(|(b, _, _)| b.name() == name).map(|(_, b, _)| classifier.recognised(&b.angles, scenario(r))))
+            .filter_map(|r| {
+                r.baselines.iter().find(|(b, _, _)| b.name() == name).map(|(_, b, _)| classifier.recognised(&b.angles, scenario(r)))
+            })
             .collect();
         method.recognition = Some(Recognition::of(&items, &reference));
     }
@@ -545,7 +579,12 @@ pub fn write_tables(out: &mut dyn Write, r: &Report, markdown: bool) -> std::io:
         out,
         &format!(
             "{} ({variant}, epoch {}{}) on {}, {} split: {} samples — metres, FK positions relative to the torso",
-            r.checkpoint.path, r.checkpoint.epoch, if r.reach { ", with reach" } else { "" }, r.dataset, r.split, r.overall.samples
+            r.checkpoint.path,
+            r.checkpoint.epoch,
+            if r.reach { ", with reach" } else { "" },
+            r.dataset,
+            r.split,
+            r.overall.samples
         ),
     )?;
     let mut rows: Vec<(String, Vec<String>)> =
@@ -602,7 +641,12 @@ pub fn write_tables(out: &mut dyn Write, r: &Report, markdown: bool) -> std::io:
         classes.dedup();
         let rows: Vec<(String, Vec<String>)> = classes
             .iter()
-            .map(|t| (t.to_string(), classes.iter().map(|c| model.confusion.get(*t).and_then(|m| m.get(*c)).copied().unwrap_or(0).to_string()).collect()))
+            .map(|t| {
+                (
+                    t.to_string(),
+                    classes.iter().map(|c| model.confusion.get(*t).and_then(|m| m.get(*c)).copied().unwrap_or(0).to_string()).collect(),
+                )
+            })
             .collect();
         let header: Vec<&str> = classes.iter().map(|c| c.as_str()).collect();
         write_rows(out, &header, &rows, markdown)?;
@@ -620,7 +664,13 @@ pub fn write_tables(out: &mut dyn Write, r: &Report, markdown: bool) -> std::io:
 fn other_row(label: &str, s: &Summary) -> (String, Vec<String>) {
     (
         label.to_string(),
-        vec![f3(s.angle_rmse), format!("{:.2}", 100.0 * s.limit_share), format!("{:.2}", s.jerk_gen), format!("{:.2}", s.jerk_gt), format!("{:.2}", s.key_within_half_second)],
+        vec![
+            f3(s.angle_rmse),
+            format!("{:.2}", 100.0 * s.limit_share),
+            format!("{:.2}", s.jerk_gen),
+            format!("{:.2}", s.jerk_gt),
+            format!("{:.2}", s.key_within_half_second),
+        ],
     )
 }
 
@@ -687,8 +737,22 @@ mod tests {
         let data = Dataset::synthetic(&SynthConfig { seed: 4, per_scenario: 6, scenarios: vec![ScenarioId(1), ScenarioId(5)] }).unwrap();
         let c = ModelConfig::paper(Variant::Full);
         let g = Generator::new(&c, &dev);
-        let with = EvalRequest { dataset: &data, split: SplitChoice::All, scenarios: vec![], baselines: Baseline::ALL.to_vec(), reach: false, baselines_from: None };
-        let without = EvalRequest { dataset: &data, split: SplitChoice::All, scenarios: vec![], baselines: Vec::new(), reach: false, baselines_from: None };
+        let with = EvalRequest {
+            dataset: &data,
+            split: SplitChoice::All,
+            scenarios: vec![],
+            baselines: Baseline::ALL.to_vec(),
+            reach: false,
+            baselines_from: None,
+        };
+        let without = EvalRequest {
+            dataset: &data,
+            split: SplitChoice::All,
+            scenarios: vec![],
+            baselines: Vec::new(),
+            reach: false,
+            baselines_from: None,
+        };
         let whole = evaluate(&g, &c, CheckpointInfo::default(), &with, &dev, |_| {});
         let first = evaluate(&g, &c, CheckpointInfo::default(), &without, &dev, |_| {});
         assert!(first.results.iter().all(|r| r.baselines.is_empty()));
@@ -696,7 +760,10 @@ mod tests {
         assert_eq!(added.results.len(), whole.results.len());
         for (a, b) in added.results.iter().zip(&whole.results) {
             assert_eq!((a.index, a.scores), (b.index, b.scores));
-            assert_eq!(a.baselines.iter().map(|x| (x.0, x.2)).collect::<Vec<_>>(), b.baselines.iter().map(|x| (x.0, x.2)).collect::<Vec<_>>());
+            assert_eq!(
+                a.baselines.iter().map(|x| (x.0, x.2)).collect::<Vec<_>>(),
+                b.baselines.iter().map(|x| (x.0, x.2)).collect::<Vec<_>>()
+            );
         }
         let strip = |r: &Report| Report { seconds: 0.0, ..r.clone() };
         assert_eq!(strip(&added.report), strip(&whole.report));
@@ -708,7 +775,14 @@ mod tests {
         let data = Dataset::synthetic(&SynthConfig { seed: 9, per_scenario: 10, scenarios: vec![ScenarioId(1), ScenarioId(5)] }).unwrap();
         let c = ModelConfig::paper(Variant::Full);
         let g = Generator::new(&c, &dev);
-        let req = EvalRequest { dataset: &data, split: SplitChoice::Test, scenarios: vec![], baselines: Baseline::ALL.to_vec(), reach: false, baselines_from: None };
+        let req = EvalRequest {
+            dataset: &data,
+            split: SplitChoice::Test,
+            scenarios: vec![],
+            baselines: Baseline::ALL.to_vec(),
+            reach: false,
+            baselines_from: None,
+        };
         let mut stages = 0;
         let ev = evaluate(&g, &c, CheckpointInfo::default(), &req, &dev, |_| stages += 1);
         let r = &ev.report;

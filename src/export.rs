@@ -61,10 +61,7 @@ pub struct BaseMotion {
 /// The shortest time (s) to go from `a` to `b` without any joint above `VELOCITY_SHARE` of its
 /// limit.
 pub fn min_step_time(a: &PepperAngles, b: &PepperAngles) -> f64 {
-    PepperJoint::ALL
-        .iter()
-        .map(|&j| (b.get(j) - a.get(j)).abs() / (j.max_velocity() * VELOCITY_SHARE))
-        .fold(0.0, f64::max)
+    PepperJoint::ALL.iter().map(|&j| (b.get(j) - a.get(j)).abs() / (j.max_velocity() * VELOCITY_SHARE)).fold(0.0, f64::max)
 }
 
 /// A frame whose angle is NaN or infinite (a motion for a real robot never carries one).
@@ -299,12 +296,14 @@ pub fn naoqi_json_path(script: &Path) -> PathBuf {
 /// produced it, for the files' headers.
 pub fn write_behaviour(behaviour: &Behaviour, format: Format, out: &Path, source: &[String]) -> Result<Vec<PathBuf>, ExportError> {
     let write = |path: &Path, bytes: &[u8]| -> Result<(), ExportError> {
-        crate::fsutil::write_atomically(path, |w| w.write_all(bytes)).map_err(|source| ExportError::Write { path: path.to_path_buf(), source })
+        crate::fsutil::write_atomically(path, |w| w.write_all(bytes))
+            .map_err(|source| ExportError::Write { path: path.to_path_buf(), source })
     };
     let pretty = |json: &serde_json::Value| format!("{}\n", serde_json::to_string_pretty(json).expect("a JSON value always serialises"));
     match format {
         Format::Naoqi => {
-            let m = naoqi_motion(&behaviour.angles, &behaviour.base).map_err(|source| ExportError::Motion { path: out.to_path_buf(), source })?;
+            let m = naoqi_motion(&behaviour.angles, &behaviour.base)
+                .map_err(|source| ExportError::Motion { path: out.to_path_buf(), source })?;
             let twin = naoqi_json_path(out);
             if twin == out {
                 return Err(ExportError::TwinIsScript { path: out.to_path_buf() });
@@ -439,7 +438,12 @@ mod tests {
         assert!(naoqi_motion(&frames, &[]).unwrap_err().to_string().contains("RElbowRoll is inf"));
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("m.py");
-        let b = Behaviour { angles: frames.clone(), positions: frames.iter().map(PepperAngles::forward_kinematics).collect(), outside_limits: vec![false; frames.len()], base: Vec::new() };
+        let b = Behaviour {
+            angles: frames.clone(),
+            positions: frames.iter().map(PepperAngles::forward_kinematics).collect(),
+            outside_limits: vec![false; frames.len()],
+            base: Vec::new(),
+        };
         let e = write_behaviour(&b, Format::Naoqi, &out, &[]).unwrap_err().to_string();
         assert!(e.starts_with(&out.display().to_string()) && e.lines().count() == 1, "{e}");
         assert!(std::fs::read_dir(dir.path()).unwrap().next().is_none(), "nothing written");

@@ -98,7 +98,13 @@ pub fn fit(x: &[f64], y: &[f64]) -> AxisFit {
 pub fn grid(cols: usize, rows: usize) -> Vec<HandshakeTarget> {
     let at = |(a, b): (f64, f64), i: usize, n: usize| if n < 2 { (a + b) / 2.0 } else { a + (b - a) * i as f64 / (n - 1) as f64 };
     (0..rows)
-        .flat_map(|j| (0..cols).map(move |i| HandshakeTarget { right_m: at(LATERAL_RANGE_M, i, cols), height_m: at(HEIGHT_RANGE_M, j, rows), forward_m: FORWARD_M }))
+        .flat_map(|j| {
+            (0..cols).map(move |i| HandshakeTarget {
+                right_m: at(LATERAL_RANGE_M, i, cols),
+                height_m: at(HEIGHT_RANGE_M, j, rows),
+                forward_m: FORWARD_M,
+            })
+        })
         .collect()
 }
 
@@ -126,7 +132,11 @@ pub fn samples(targets: &[HandshakeTarget], seed: u64, performer: u16) -> Result
 /// user really stood relative to the responder (not where the front camera beside it saw it:
 /// the robot's own sensor is at the robot) — the last tracked skeleton held over untracked
 /// frames.
-fn user_of(seed: u64, id: SampleId, target: HandshakeTarget) -> Result<(Features, Vec<Option<UserSkeleton>>), crate::data::extraction::ExtractError> {
+fn user_of(
+    seed: u64,
+    id: SampleId,
+    target: HandshakeTarget,
+) -> Result<(Features, Vec<Option<UserSkeleton>>), crate::data::extraction::ExtractError> {
     let (sample, camera) = synthetic::handshake_sample_filmed(seed, id, target);
     let f = Features::extract(&sample)?;
     // World (responder at the origin facing +z, y up from the floor) → the robot's frame
@@ -155,7 +165,8 @@ pub fn handshake_frame(hands: &[Option<UserHand>], target: &HandshakeTarget) -> 
     let t = glam::DVec3::new(target.right_m, target.height_m - TORSO_HEIGHT_M, -target.forward_m);
     let hands: Vec<(usize, UserHand)> = hands.iter().enumerate().filter_map(|(i, h)| h.map(|h| (i, h))).collect();
     let farthest = hands.iter().map(|x| x.1.held_out_m).fold(f64::NEG_INFINITY, f64::max);
-    let out: Vec<(usize, f64)> = hands.iter().filter(|x| x.1.held_out_m >= farthest - OUT_M).map(|x| (x.0, x.1.position.distance(t))).collect();
+    let out: Vec<(usize, f64)> =
+        hands.iter().filter(|x| x.1.held_out_m >= farthest - OUT_M).map(|x| (x.0, x.1.position.distance(t))).collect();
     let nearest = out.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
     let hold: Vec<usize> = out.iter().filter(|x| x.1 <= nearest + HOLD_M).map(|x| x.0).collect();
     hold.get(hold.len() / 2).copied()
@@ -236,7 +247,13 @@ pub struct SweepRows {
 
 /// The sweep with a generator: closed-loop generation of every target's sample, alone and
 /// with reach, beside the recorded responders.
-pub fn sweep(g: &Generator, config: &ModelConfig, users: &[SweepUser], targets: &[HandshakeTarget], device: &burn::tensor::Device) -> SweepRows {
+pub fn sweep(
+    g: &Generator,
+    config: &ModelConfig,
+    users: &[SweepUser],
+    targets: &[HandshakeTarget],
+    device: &burn::tensor::Device,
+) -> SweepRows {
     let refs: Vec<&Features> = users.iter().map(|u| &u.features).collect();
     let learned = generate::generate(g, config, &refs, device, |_, _| {});
     let reached: Vec<Behaviour> = learned.iter().zip(users).map(|(b, u)| reach::apply(b, &u.hands).0).collect();
@@ -252,13 +269,14 @@ pub fn ground_truth(users: &[SweepUser], targets: &[HandshakeTarget]) -> SweepRe
 /// The sweep's chart: each row's reached hand positions joined to their targets, lateral ×
 /// height, and where the user's own hand was at that moment.
 pub fn plot(path: &std::path::Path, rows: &SweepRows, title: &str) -> Result<(), String> {
-    let mut series: Vec<crate::plot::PairSeries> = [("recorded responders", &rows.recorded), ("learned", &rows.learned), ("learned + reach", &rows.reach)]
-        .into_iter()
-        .map(|(name, r)| crate::plot::PairSeries {
-            name: format!("robot's right hand: {name}"),
-            pairs: r.points.iter().map(|p| ((p.target_lateral_m, p.target_height_m), (p.robot_lateral_m, p.robot_height_m))).collect(),
-        })
-        .collect();
+    let mut series: Vec<crate::plot::PairSeries> =
+        [("recorded responders", &rows.recorded), ("learned", &rows.learned), ("learned + reach", &rows.reach)]
+            .into_iter()
+            .map(|(name, r)| crate::plot::PairSeries {
+                name: format!("robot's right hand: {name}"),
+                pairs: r.points.iter().map(|p| ((p.target_lateral_m, p.target_height_m), (p.robot_lateral_m, p.robot_height_m))).collect(),
+            })
+            .collect();
     series.push(crate::plot::PairSeries {
         name: "the user's right hand then".into(),
         pairs: rows.learned.points.iter().map(|p| ((p.target_lateral_m, p.target_height_m), (p.user_lateral_m, p.user_height_m))).collect(),
@@ -304,12 +322,21 @@ pub fn preset(name: &str) -> Option<HandshakeTarget> {
     Some(HandshakeTarget { right_m, height_m, forward_m: FORWARD_M })
 }
 
-fn live_features(seed: u64, performer: u16, target: HandshakeTarget) -> Result<(Features, Vec<Option<UserSkeleton>>), crate::data::extraction::ExtractError> {
+fn live_features(
+    seed: u64,
+    performer: u16,
+    target: HandshakeTarget,
+) -> Result<(Features, Vec<Option<UserSkeleton>>), crate::data::extraction::ExtractError> {
     user_of(seed, SampleId { performer, scenario: ScenarioId(5), setup: 1 }, target)
 }
 
 impl LiveHandshake {
-    pub fn new(seed: u64, performer: u16, target: HandshakeTarget, config: &ModelConfig) -> Result<LiveHandshake, crate::data::extraction::ExtractError> {
+    pub fn new(
+        seed: u64,
+        performer: u16,
+        target: HandshakeTarget,
+        config: &ModelConfig,
+    ) -> Result<LiveHandshake, crate::data::extraction::ExtractError> {
         let (features, user) = live_features(seed, performer, target)?;
         let series = crate::data::windows::Series::new(&features, config.variant.user_encoding(), config.variant.robot_encoding());
         let stepper = generate::Stepper::new(config, series.robot_at(0));
@@ -459,7 +486,9 @@ mod tests {
         live.set_target(preset("high").unwrap(), &c).unwrap();
         assert_eq!(live.user[..5], before[..5], "the past is kept");
         // The hand's highest point (the handshake itself).
-        let hand = |u: &[Option<crate::render::scene::UserSkeleton>]| u.iter().flatten().filter_map(crate::inspect::right_hand).map(|p| p.y).fold(f32::MIN, f32::max);
+        let hand = |u: &[Option<crate::render::scene::UserSkeleton>]| {
+            u.iter().flatten().filter_map(crate::inspect::right_hand).map(|p| p.y).fold(f32::MIN, f32::max)
+        };
         assert!(hand(&live.user) > hand(&before) + 0.2, "the user's hand now goes higher");
         while live.step(&g) {}
         assert_eq!(live.generated.len(), live.frames());

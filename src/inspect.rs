@@ -4,10 +4,10 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::data::format::KinectJoint;
-use crate::data::{Dataset, USER_SLOT};
 use crate::data::dataset::DataError;
 use crate::data::extraction::DOWNSAMPLE;
+use crate::data::format::KinectJoint;
+use crate::data::{Dataset, USER_SLOT};
 use crate::eval::CheckpointInfo;
 use crate::generate::Behaviour;
 use crate::metrics::KEY_JOINTS;
@@ -32,7 +32,12 @@ impl LoadedModel {
 
     pub fn info(&self) -> CheckpointInfo {
         let h = &self.checkpoint.header;
-        CheckpointInfo { path: self.path.display().to_string(), variant: Some(h.model.variant), epoch: h.epoch, trained_on: h.data.scenarios.clone() }
+        CheckpointInfo {
+            path: self.path.display().to_string(),
+            variant: Some(h.model.variant),
+            epoch: h.epoch,
+            trained_on: h.data.scenarios.clone(),
+        }
     }
 
     /// The training log of this checkpoint: `train.jsonl` beside it (the bundled one's too,
@@ -165,7 +170,12 @@ mod tests {
 
     #[test]
     fn user_frames_follow_the_features_length() {
-        let data = Dataset::synthetic(&crate::data::synthetic::SynthConfig { seed: 2, per_scenario: 1, scenarios: vec![crate::data::ScenarioId(5)] }).unwrap();
+        let data = Dataset::synthetic(&crate::data::synthetic::SynthConfig {
+            seed: 2,
+            per_scenario: 1,
+            scenarios: vec![crate::data::ScenarioId(5)],
+        })
+        .unwrap();
         let n = data.samples[0].features.len();
         let u = user_frames(&data, 0, n).unwrap();
         assert_eq!(u.len(), n);

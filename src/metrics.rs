@@ -72,7 +72,19 @@ impl Errors {
     const FIELDS: usize = 11;
 
     fn to_array(self) -> [f64; Errors::FIELDS] {
-        [self.s1, self.s2, self.s3, self.s2_head, self.s2_lwrist, self.s2_rwrist, self.s3_head, self.s3_lwrist, self.s3_rwrist, self.angle_rmse, self.limit_share]
+        [
+            self.s1,
+            self.s2,
+            self.s3,
+            self.s2_head,
+            self.s2_lwrist,
+            self.s2_rwrist,
+            self.s3_head,
+            self.s3_lwrist,
+            self.s3_rwrist,
+            self.angle_rmse,
+            self.limit_share,
+        ]
     }
 
     fn from_array(a: [f64; Errors::FIELDS]) -> Errors {
@@ -449,7 +461,8 @@ mod tests {
         assert!((m.s1 - 0.1).abs() < 1e-12);
         assert_eq!(m.samples, 2);
         assert!((m.key_within_half_second - 0.5).abs() < 1e-12);
-        let rows = Summary::mean_of_rows([&m, &Summary { errors: Errors { s1: 0.3, ..Default::default() }, samples: 1, ..Default::default() }]);
+        let rows =
+            Summary::mean_of_rows([&m, &Summary { errors: Errors { s1: 0.3, ..Default::default() }, samples: 1, ..Default::default() }]);
         assert!((rows.s1 - 0.2).abs() < 1e-12);
         assert_eq!(rows.samples, 3);
         assert_eq!(Summary::mean([]), Summary::default());

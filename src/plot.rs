@@ -214,7 +214,9 @@ pub fn pair_chart(path: &Path, title: &str, x_label: &str, y_label: &str, series
             let c = [PALETTE[5], PALETTE[0], PALETTE[2], RGBColor(60, 60, 60)][k % 4];
             // A fourth series (a reference, e.g. where the user's hand really was) is drawn small.
             let r_px = if k == 3 { 3 } else { 5 };
-            chart.draw_series(s.pairs.iter().map(|(t, r)| PathElement::new(vec![*t, *r], c.mix(0.35).stroke_width(1)))).map_err(draw_err)?;
+            chart
+                .draw_series(s.pairs.iter().map(|(t, r)| PathElement::new(vec![*t, *r], c.mix(0.35).stroke_width(1))))
+                .map_err(draw_err)?;
             chart
                 .draw_series(s.pairs.iter().map(|(_, r)| Circle::new(*r, r_px, c.filled())))
                 .map_err(draw_err)?
@@ -262,7 +264,11 @@ mod tests {
     fn bar_and_line_charts_are_pngs_with_ink() {
         let dir = tempfile::tempdir().unwrap();
         let bars = dir.path().join("bars.png");
-        let panel = BarPanel { title: "S1".into(), y_label: "m".into(), bars: vec![("full".into(), 0.02, false), ("stand-still".into(), 0.05, true)] };
+        let panel = BarPanel {
+            title: "S1".into(),
+            y_label: "m".into(),
+            bars: vec![("full".into(), 0.02, false), ("stand-still".into(), 0.05, true)],
+        };
         bar_panels(&bars, &[panel], (300, 240)).unwrap();
         let (w, h, px) = decode(&bars);
         assert_eq!((w, h), (300, 240));
@@ -270,12 +276,18 @@ mod tests {
         let has = |c: RGBColor| px.chunks(3).any(|p| p == [c.0, c.1, c.2]);
         assert!(has(PALETTE[0]) && has(GREY));
         let lines = dir.path().join("lines.png");
-        let panel = LinePanel { title: "val".into(), x_label: "epoch".into(), y_label: "S".into(), lines: vec![("a".into(), vec![(1.0, 0.3), (2.0, 0.2)])] };
+        let panel = LinePanel {
+            title: "val".into(),
+            x_label: "epoch".into(),
+            y_label: "S".into(),
+            lines: vec![("a".into(), vec![(1.0, 0.3), (2.0, 0.2)])],
+        };
         line_panels(&lines, &[panel], (320, 200)).unwrap();
         let (_, _, px) = decode(&lines);
         assert!(px.chunks(3).any(|p| p == [PALETTE[0].0, PALETTE[0].1, PALETTE[0].2]));
         // Nothing but the two charts is left in the folder (no temporary file of any name).
-        let mut left: Vec<String> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        let mut left: Vec<String> =
+            std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
         left.sort();
         assert_eq!(left, ["bars.png", "lines.png"]);
     }

@@ -72,9 +72,15 @@ impl AnnotationPanel {
             });
             ui.add(egui::TextEdit::singleline(&mut self.note).hint_text("note").desired_width(260.0));
             if ui.add_enabled(sample.is_some(), egui::Button::new("Add annotation")).clicked()
-                && let Some((name, _)) = sample {
+                && let Some((name, _)) = sample
+            {
                 let range = (self.start.min(self.end), self.start.max(self.end));
-                cmds.push(Command::Annotate(Edit::Add { sample: name.to_string(), range, tag: self.tag.clone(), note: std::mem::take(&mut self.note) }));
+                cmds.push(Command::Annotate(Edit::Add {
+                    sample: name.to_string(),
+                    range,
+                    tag: self.tag.clone(),
+                    note: std::mem::take(&mut self.note),
+                }));
             }
             if ui.add_enabled(store.can_undo(), egui::Button::new("Undo")).clicked() {
                 cmds.push(Command::Annotate(Edit::Undo));
@@ -82,12 +88,15 @@ impl AnnotationPanel {
         });
         ui.separator();
         ui.horizontal(|ui| {
-            egui::ComboBox::from_label("Show tag").selected_text(self.filter_tag.clone().unwrap_or_else(|| "all".into())).show_ui(ui, |ui| {
-                ui.selectable_value(&mut self.filter_tag, None, "all");
-                for t in store.tags() {
-                    ui.selectable_value(&mut self.filter_tag, Some(t.clone()), t.as_str());
-                }
-            });
+            egui::ComboBox::from_label("Show tag").selected_text(self.filter_tag.clone().unwrap_or_else(|| "all".into())).show_ui(
+                ui,
+                |ui| {
+                    ui.selectable_value(&mut self.filter_tag, None, "all");
+                    for t in store.tags() {
+                        ui.selectable_value(&mut self.filter_tag, Some(t.clone()), t.as_str());
+                    }
+                },
+            );
             ui.add(egui::TextEdit::singleline(&mut self.filter_text).hint_text("sample or note contains").desired_width(160.0));
             ui.weak(format!("{} in {}", store.all().len(), store.path().display()));
         });
@@ -117,7 +126,8 @@ impl AnnotationPanel {
                         }
                         _ => {
                             let note = if a.note.is_empty() { "(no note)" } else { a.note.as_str() };
-                            if ui.add(egui::Label::new(note).sense(egui::Sense::click())).on_hover_text("Click to edit the note").clicked() {
+                            if ui.add(egui::Label::new(note).sense(egui::Sense::click())).on_hover_text("Click to edit the note").clicked()
+                            {
                                 self.editing = Some((a.id, a.note.clone()));
                             }
                         }

@@ -130,7 +130,10 @@ pub fn transport(ui: &mut egui::Ui, state: &State, cmds: &mut Vec<Command>) {
         }
     });
     let ranges = match (&state.annotations, &state.current) {
-        (Some(store), Some(c)) => store.for_sample(&c.name).map(|a| (a.start_frame, a.end_frame, egui::Color32::from_rgba_unmultiplied(200, 60, 200, 110))).collect(),
+        (Some(store), Some(c)) => store
+            .for_sample(&c.name)
+            .map(|a| (a.start_frame, a.end_frame, egui::Color32::from_rgba_unmultiplied(200, 60, 200, 110)))
+            .collect(),
         _ => Vec::new(),
     };
     let markers = timeline::Markers { ground_truth: key_gt, generated: key_gen, ranges };
@@ -141,7 +144,13 @@ pub fn transport(ui: &mut egui::Ui, state: &State, cmds: &mut Vec<Command>) {
 
 pub fn tabs(ui: &mut egui::Ui, state: &State, cmds: &mut Vec<Command>) {
     ui.horizontal(|ui| {
-        for (tab, label) in [(Tab::Sample, "Sample curves"), (Tab::Scenarios, "Scenario scores"), (Tab::Annotations, "Annotations"), (Tab::Handshake, "Handshake"), (Tab::Training, "Training")] {
+        for (tab, label) in [
+            (Tab::Sample, "Sample curves"),
+            (Tab::Scenarios, "Scenario scores"),
+            (Tab::Annotations, "Annotations"),
+            (Tab::Handshake, "Handshake"),
+            (Tab::Training, "Training"),
+        ] {
             if ui.selectable_label(state.tab == tab, label).clicked() {
                 cmds.push(Command::SetTab(tab));
             }
@@ -155,7 +164,13 @@ pub fn keyboard(ui: &egui::Ui, cmds: &mut Vec<Command>) {
         return;
     }
     use egui::Key;
-    for (key, c) in [(Key::Space, Command::TogglePlay), (Key::ArrowLeft, Command::Step(-1)), (Key::ArrowRight, Command::Step(1)), (Key::Home, Command::Home), (Key::End, Command::End)] {
+    for (key, c) in [
+        (Key::Space, Command::TogglePlay),
+        (Key::ArrowLeft, Command::Step(-1)),
+        (Key::ArrowRight, Command::Step(1)),
+        (Key::Home, Command::Home),
+        (Key::End, Command::End),
+    ] {
         if ui.input(|i| i.key_pressed(key)) {
             cmds.push(c);
         }
@@ -164,7 +179,8 @@ pub fn keyboard(ui: &egui::Ui, cmds: &mut Vec<Command>) {
 
 /// A folder or a `.joint` file opens its dataset, a `.ckpt` its checkpoint.
 pub fn dropped_files(ui: &egui::Ui, cmds: &mut Vec<Command>) {
-    let dropped: Vec<PathBuf> = ui.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty()).collect());
+    let dropped: Vec<PathBuf> =
+        ui.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty()).collect());
     for p in dropped {
         cmds.push(if p.is_dir() {
             Command::OpenData(Some(p))
@@ -179,5 +195,9 @@ pub fn dropped_files(ui: &egui::Ui, cmds: &mut Vec<Command>) {
 }
 
 fn short(s: &str) -> String {
-    if s.chars().count() <= 48 { s.to_string() } else { format!("…{}", s.chars().rev().take(47).collect::<Vec<_>>().into_iter().rev().collect::<String>()) }
+    if s.chars().count() <= 48 {
+        s.to_string()
+    } else {
+        format!("…{}", s.chars().rev().take(47).collect::<Vec<_>>().into_iter().rev().collect::<String>())
+    }
 }

@@ -124,24 +124,31 @@ impl Browser {
         scenarios.sort();
         scenarios.dedup();
         ui.horizontal(|ui| {
-            egui::ComboBox::from_label("Scenario")
-                .selected_text(self.scenario.map_or("all".to_string(), |s| s.to_string()))
-                .show_ui(ui, |ui| {
+            egui::ComboBox::from_label("Scenario").selected_text(self.scenario.map_or("all".to_string(), |s| s.to_string())).show_ui(
+                ui,
+                |ui| {
                     ui.selectable_value(&mut self.scenario, None, "all");
                     for s in &scenarios {
                         ui.selectable_value(&mut self.scenario, Some(*s), s.label());
                     }
-                });
+                },
+            );
             let recognition = eval.is_some_and(|e| e.report.recognition.is_some());
-            ui.add_enabled(recognition, egui::Checkbox::new(&mut self.misrecognised_only, "misrecognised"))
-                .on_hover_text("Only the samples whose generated behaviour the behaviour classifier recognises as another class: the failure candidates");
+            ui.add_enabled(recognition, egui::Checkbox::new(&mut self.misrecognised_only, "misrecognised")).on_hover_text(
+                "Only the samples whose generated behaviour the behaviour classifier recognises as another class: the failure candidates",
+            );
             if self.rows.is_none() || self.sides.len() != data.samples.len() {
                 self.sides = data.splits();
             }
             let current = selected.filter(|&i| i < data.samples.len()).map(|i| (i, row(data, eval, result_of, &self.sides, i)));
             let wrong = current.as_ref().and_then(|(i, r)| r.recognised.as_ref().filter(|x| x.2).map(|x| (*i, x.0.clone())));
-            let label = wrong.as_ref().map_or_else(|| "Tag as misrecognised".to_string(), |(_, c)| format!("Tag as {}", misrecognised_tag(c)));
-            if ui.add_enabled(wrong.is_some() && annotations.is_some(), egui::Button::new(label)).on_hover_text("Annotate the selected sample, its whole length, with the class it was mistaken for").clicked() {
+            let label =
+                wrong.as_ref().map_or_else(|| "Tag as misrecognised".to_string(), |(_, c)| format!("Tag as {}", misrecognised_tag(c)));
+            if ui
+                .add_enabled(wrong.is_some() && annotations.is_some(), egui::Button::new(label))
+                .on_hover_text("Annotate the selected sample, its whole length, with the class it was mistaken for")
+                .clicked()
+            {
                 cmds.extend(wrong.map(|(index, c)| Command::Annotate(Edit::TagWholeSample { index, tag: misrecognised_tag(&c) })));
             }
         });
@@ -161,7 +168,11 @@ impl Browser {
                 .map(|i| (i, row(data, eval, result_of, &sides, i)))
                 .filter(|(_, r)| self.scenario.is_none_or(|s| s == r.scenario))
                 .filter(|(_, r)| !self.misrecognised_only || r.recognised.as_ref().is_some_and(|x| x.2))
-                .filter(|(_, r)| needle.is_empty() || r.name.to_ascii_lowercase().contains(&needle) || r.scenario.label().to_ascii_lowercase().contains(&needle))
+                .filter(|(_, r)| {
+                    needle.is_empty()
+                        || r.name.to_ascii_lowercase().contains(&needle)
+                        || r.scenario.label().to_ascii_lowercase().contains(&needle)
+                })
                 .collect();
             let f = |r: &Row| -> f64 {
                 match self.sort {
@@ -219,7 +230,10 @@ impl Browser {
                     match &r.recognised {
                         Some((class, p, wrong)) => {
                             let text = format!("{class} {:.0}%", 100.0 * p);
-                            let hover = format!("recognised as {class} (p = {p:.2}); the sample's class: {}", crate::recognition::class_of(r.scenario));
+                            let hover = format!(
+                                "recognised as {class} (p = {p:.2}); the sample's class: {}",
+                                crate::recognition::class_of(r.scenario)
+                            );
                             if *wrong {
                                 ui.colored_label(ui.visuals().warn_fg_color, text).on_hover_text(hover);
                             } else {
@@ -255,7 +269,9 @@ impl Browser {
     /// The header row: the scores next to the name, so that they are in view at the default
     /// width; the rest (also in the name) after them.
     fn columns(&mut self, ui: &mut egui::Ui) {
-        for (col, title) in [(Column::Name, "Sample"), (Column::Scenario, "Scen."), (Column::S1, "S1"), (Column::S2, "S2"), (Column::S3, "S3")] {
+        for (col, title) in
+            [(Column::Name, "Sample"), (Column::Scenario, "Scen."), (Column::S1, "S1"), (Column::S2, "S2"), (Column::S3, "S3")]
+        {
             self.header(ui, col, title);
         }
         ui.strong("Recognised").on_hover_text("The class the behaviour classifier recognises in the generated behaviour (docs/metrics.md)");
@@ -269,7 +285,11 @@ impl Browser {
 
     fn header(&mut self, ui: &mut egui::Ui, col: Column, title: &str) {
         let arrow = if self.sort == col { if self.ascending { " ^" } else { " v" } } else { "" };
-        if ui.add(egui::Button::new(egui::RichText::new(format!("{title}{arrow}")).strong()).frame(false)).on_hover_text("Sort by this column").clicked() {
+        if ui
+            .add(egui::Button::new(egui::RichText::new(format!("{title}{arrow}")).strong()).frame(false))
+            .on_hover_text("Sort by this column")
+            .clicked()
+        {
             if self.sort == col {
                 self.ascending = !self.ascending;
             } else {

@@ -5,8 +5,8 @@
 use std::path::{Path, PathBuf};
 
 use crate::data::synthetic::scenes::HandshakeTarget;
-use crate::model::{Backend, Variant};
 use crate::model::training::Preset;
+use crate::model::{Backend, Variant};
 
 use super::Workbench;
 use super::dialogs::Pick;
@@ -23,10 +23,21 @@ pub enum KeyPose {
 /// A change to the annotations (each saved at once by the store).
 #[derive(Clone, Debug, PartialEq)]
 pub enum Edit {
-    Add { sample: String, range: (usize, usize), tag: String, note: String },
+    Add {
+        sample: String,
+        range: (usize, usize),
+        tag: String,
+        note: String,
+    },
     /// Sample `index`, its whole length, with a tag (the browser's "Tag as misrecognised").
-    TagWholeSample { index: usize, tag: String },
-    Note { id: u64, note: String },
+    TagWholeSample {
+        index: usize,
+        tag: String,
+    },
+    Note {
+        id: u64,
+        note: String,
+    },
     Delete(u64),
     Undo,
 }
@@ -172,7 +183,10 @@ impl Workbench {
             }
             Command::Export(path) => {
                 let notice = match export(s, &path) {
-                    Some(Ok(files)) => Notice::info(format!("exported {}", files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(" and "))),
+                    Some(Ok(files)) => Notice::info(format!(
+                        "exported {}",
+                        files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(" and ")
+                    )),
                     Some(Err(e)) => Notice::error(e),
                     None => Notice::warning("select a sample to export"),
                 };
@@ -264,7 +278,9 @@ fn annotate(s: &mut State, edit: Edit) {
 /// the format its extension names; None without a sample.
 fn export(s: &State, path: &Path) -> Option<Result<Vec<PathBuf>, crate::export::ExportError>> {
     let c = s.current.as_ref()?;
-    let Some(format) = crate::export::Format::from_path(path) else { return Some(Err(crate::export::ExportError::UnknownFormat { path: path.to_path_buf() })) };
+    let Some(format) = crate::export::Format::from_path(path) else {
+        return Some(Err(crate::export::ExportError::UnknownFormat { path: path.to_path_buf() }));
+    };
     let (b, what) = match c.generated() {
         Some(g) => (g, "generated"),
         None => (c.ground_truth(), "ground truth"),

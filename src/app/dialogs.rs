@@ -34,7 +34,9 @@ impl Dialogs for NativeDialogs {
                 Pick::DataFolder => d.set_title("Open an AIR-Act2Act folder").pick_folder().await,
                 Pick::TrainingFolder => d.set_title("Folder for the training run").pick_folder().await,
                 Pick::Checkpoint => d.set_title("Open a checkpoint").add_filter("behave checkpoint", &["ckpt"]).pick_file().await,
-                Pick::SavePng => d.set_title("Save the viewport as PNG").add_filter("PNG", &["png"]).set_file_name("viewport.png").save_file().await,
+                Pick::SavePng => {
+                    d.set_title("Save the viewport as PNG").add_filter("PNG", &["png"]).set_file_name("viewport.png").save_file().await
+                }
                 Pick::Export => {
                     d.set_title("Export the behaviour (.py: NAOqi script for Pepper, .csv, .json)")
                         .add_filter("NAOqi script", &["py"])

@@ -54,7 +54,14 @@ pub struct Session {
 
 impl Default for Session {
     fn default() -> Self {
-        Session { target: handshake::preset("middle").expect("a preset"), live: None, running: false, reach: true, pending_s: 0.0, error: None }
+        Session {
+            target: handshake::preset("middle").expect("a preset"),
+            live: None,
+            running: false,
+            reach: true,
+            pending_s: 0.0,
+            error: None,
+        }
     }
 }
 
@@ -77,7 +84,8 @@ impl Session {
     /// motion from the next step on goes there.
     pub fn retarget(&mut self, model: Option<&LoadedModel>) {
         if let (Some(live), Some(m)) = (self.live.as_mut(), model)
-            && let Err(e) = live.set_target(self.target, &m.checkpoint.header.model) {
+            && let Err(e) = live.set_target(self.target, &m.checkpoint.header.model)
+        {
             self.error = Some(e.to_string());
         }
     }
@@ -104,7 +112,6 @@ impl Session {
         }
         stepped
     }
-
 }
 
 /// The Handshake tab: presets, sliders, reach, start/stop; the plots of the hands.
@@ -162,28 +169,62 @@ fn plots(ui: &mut egui::Ui, live: &LiveHandshake) {
     let learned = egui::Color32::from_rgb(245, 120, 30);
     let reached = egui::Color32::from_rgb(40, 190, 120);
     ui.horizontal(|ui| {
-        Plot::new("hand gap").width(w).height(h).legend(Legend::default()).include_y(0.0).x_axis_label("s").y_axis_label("distance (m)").show(ui, |p| {
-            for (name, with_reach, color) in [("between the hands, learned", false, learned), ("between the hands, + reach", true, reached)] {
-                let pts: PlotPoints = live.hand_gap(with_reach).iter().enumerate().filter(|(_, v)| v.is_finite()).map(|(i, v)| [i as f64 / 10.0, *v]).collect();
-                p.line(Line::new(name, pts).color(color));
-            }
-            // How far reach has stepped the base toward the user's hand (0 when the arm suffices).
-            let step: PlotPoints = live.reach_base.iter().enumerate().map(|(i, b)| [i as f64 / 10.0, b.length()]).collect();
-            p.line(Line::new("the base's step (reach)", step).color(egui::Color32::from_gray(150)).style(egui_plot::LineStyle::dashed_loose()));
-        });
+        Plot::new("hand gap")
+            .width(w)
+            .height(h)
+            .legend(Legend::default())
+            .include_y(0.0)
+            .x_axis_label("s")
+            .y_axis_label("distance (m)")
+            .show(ui, |p| {
+                for (name, with_reach, color) in
+                    [("between the hands, learned", false, learned), ("between the hands, + reach", true, reached)]
+                {
+                    let pts: PlotPoints = live
+                        .hand_gap(with_reach)
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, v)| v.is_finite())
+                        .map(|(i, v)| [i as f64 / 10.0, *v])
+                        .collect();
+                    p.line(Line::new(name, pts).color(color));
+                }
+                // How far reach has stepped the base toward the user's hand (0 when the arm suffices).
+                let step: PlotPoints = live.reach_base.iter().enumerate().map(|(i, b)| [i as f64 / 10.0, b.length()]).collect();
+                p.line(
+                    Line::new("the base's step (reach)", step)
+                        .color(egui::Color32::from_gray(150))
+                        .style(egui_plot::LineStyle::dashed_loose()),
+                );
+            });
         // Frame the targets as well as both paths (with a margin for the markers).
         let targets: Vec<[f64; 2]> = live.target_changes.iter().map(|(_, t)| [t.right_m, t.height_m]).collect();
         let paths = [live.robot_hand(false), live.robot_hand(true)];
         let all = targets.iter().copied().chain(paths.iter().flatten().map(|&(x, y)| [x, y]));
-        let (lo, hi) = all.fold(([f64::MAX; 2], [f64::MIN; 2]), |(lo, hi), p| ([lo[0].min(p[0]), lo[1].min(p[1])], [hi[0].max(p[0]), hi[1].max(p[1])]));
-        let plot = Plot::new("robot hand").width(w).height(h).legend(Legend::default()).x_axis_label("to the robot's right (m)").y_axis_label("height (m)");
-        let plot = if lo[0] <= hi[0] { plot.include_x(lo[0] - 0.05).include_x(hi[0] + 0.05).include_y(lo[1] - 0.05).include_y(hi[1] + 0.05) } else { plot };
+        let (lo, hi) = all
+            .fold(([f64::MAX; 2], [f64::MIN; 2]), |(lo, hi), p| ([lo[0].min(p[0]), lo[1].min(p[1])], [hi[0].max(p[0]), hi[1].max(p[1])]));
+        let plot = Plot::new("robot hand")
+            .width(w)
+            .height(h)
+            .legend(Legend::default())
+            .x_axis_label("to the robot's right (m)")
+            .y_axis_label("height (m)");
+        let plot = if lo[0] <= hi[0] {
+            plot.include_x(lo[0] - 0.05).include_x(hi[0] + 0.05).include_y(lo[1] - 0.05).include_y(hi[1] + 0.05)
+        } else {
+            plot
+        };
         plot.show(ui, |p| {
-            for ((name, color), path) in [("robot's hand, learned", learned), ("robot's hand with reach", reached)].into_iter().zip(&paths) {
+            for ((name, color), path) in [("robot's hand, learned", learned), ("robot's hand with reach", reached)].into_iter().zip(&paths)
+            {
                 let pts: PlotPoints = path.iter().map(|(x, y)| [*x, *y]).collect();
                 p.line(Line::new(name, pts).color(color));
             }
-            p.points(Points::new("user's hand target", PlotPoints::from(targets.clone())).radius(5.0).color(egui::Color32::from_rgb(70, 130, 240)));
+            p.points(
+                Points::new("user's hand target", PlotPoints::from(targets.clone()))
+                    .radius(5.0)
+                    .color(egui::Color32::from_rgb(70, 130, 240)),
+            );
         });
     });
 }

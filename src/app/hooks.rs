@@ -69,7 +69,8 @@ impl Hooks {
     /// the asked live handshake.
     pub fn evaluated(&mut self, queue: &mut Vec<Command>, state: &State) {
         if (self.sample.take().is_some() || self.screenshot.is_some())
-            && let Some(f) = self.frame.take().or(state.key_poses().1) {
+            && let Some(f) = self.frame.take().or(state.key_poses().1)
+        {
             queue.push(Command::Seek(f));
         }
         if let (Some(t), true) = (self.handshake.take(), state.model.is_some()) {
@@ -160,7 +161,11 @@ impl Workbench {
             if m.while_training { "while training" } else { "playing" },
             m.intervals_ms.len()
         );
-        println!("viewport: {:.2} offscreen renders per frame at {:?} px", (viewport.renders - m.renders_from) as f64 / (m.intervals_ms.len() + 1) as f64, viewport.size());
+        println!(
+            "viewport: {:.2} offscreen renders per frame at {:?} px",
+            (viewport.renders - m.renders_from) as f64 / (m.intervals_ms.len() + 1) as f64,
+            viewport.size()
+        );
         if let (true, Some((from, at))) = (m.while_training, m.training_from) {
             let steps = training.batches.len() - from;
             let seconds = now.duration_since(at).as_secs_f64();

@@ -100,7 +100,14 @@ impl Jobs {
         let baselines = !self.skip_baselines;
         self.spawn(move |tx| {
             let device = burn::tensor::Device::flex();
-            let req = crate::eval::EvalRequest { dataset: &data, split: crate::eval::SplitChoice::All, scenarios: Vec::new(), baselines: Vec::new(), reach: false, baselines_from: None };
+            let req = crate::eval::EvalRequest {
+                dataset: &data,
+                split: crate::eval::SplitChoice::All,
+                scenarios: Vec::new(),
+                baselines: Vec::new(),
+                reach: false,
+                baselines_from: None,
+            };
             let ck = &model.checkpoint;
             let mut e = crate::eval::evaluate(&ck.generator, &ck.header.model, model.info(), &req, &device, |s| {
                 let _ = tx.send(Msg::Progress(generation, s));
@@ -184,7 +191,9 @@ impl Workbench {
                         s.messages.extend(d.skipped.iter().map(Notice::warning));
                         let path = match &d.origin {
                             crate::data::dataset::Origin::Folder(dir) => crate::annotate::path_for(Some(dir)),
-                            crate::data::dataset::Origin::Synthetic(_) => self.embedded_annotations.clone().unwrap_or_else(|| crate::annotate::path_for(None)),
+                            crate::data::dataset::Origin::Synthetic(_) => {
+                                self.embedded_annotations.clone().unwrap_or_else(|| crate::annotate::path_for(None))
+                            }
                         };
                         s.annotations = crate::annotate::Store::open(&path).map_err(|e| s.messages.push(Notice::error(e))).ok();
                         s.dataset = Some(d);

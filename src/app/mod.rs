@@ -25,13 +25,13 @@ use std::sync::Arc;
 use eframe::egui;
 
 pub use command::{Command, Edit, KeyPose};
+use dialogs::{Dialogs, NativeDialogs};
 pub use hooks::SCREENSHOT_FAILED;
 pub use plots::Tab;
-pub use state::{Current, Level, Notice, Selection, State, View};
-pub use viewport::Framing;
-use dialogs::{Dialogs, NativeDialogs};
 use settings::Settings;
+pub use state::{Current, Level, Notice, Selection, State, View};
 use timeline::Playback;
+pub use viewport::Framing;
 
 /// How the window starts.
 #[derive(Default)]
@@ -142,7 +142,8 @@ impl Workbench {
         s.looping = self.state.playback.looping;
         s.tab = self.state.tab;
         if let Some(p) = &self.settings_path
-            && let Err(e) = s.save(p) {
+            && let Err(e) = s.save(p)
+        {
             self.state.messages.push(Notice::error(format!("{}: cannot save the settings: {e}", p.display())));
         }
     }
@@ -193,7 +194,8 @@ impl Workbench {
             }
             Tab::Handshake => handshake::ui(ui, &s.handshake, s.model.is_some(), cmds),
             Tab::Training => {
-                let log = (!s.model_log.is_empty()).then(|| (s.model.as_ref().map(|m| m.describe()).unwrap_or_default(), s.model_log.as_slice()));
+                let log =
+                    (!s.model_log.is_empty()).then(|| (s.model.as_ref().map(|m| m.describe()).unwrap_or_default(), s.model_log.as_slice()));
                 self.panels.training.ui(ui, &s.training, s.dataset.is_some(), log, cmds);
             }
         }
@@ -277,7 +279,10 @@ pub fn run(startup: Startup) -> anyhow::Result<()> {
     let screenshot = startup.screenshot.is_some();
     let mut options = eframe::NativeOptions {
         renderer: eframe::Renderer::Wgpu,
-        viewport: egui::ViewportBuilder::default().with_title("behave workbench").with_inner_size([1600.0, 1000.0]).with_drag_and_drop(true),
+        viewport: egui::ViewportBuilder::default()
+            .with_title("behave workbench")
+            .with_inner_size([1600.0, 1000.0])
+            .with_drag_and_drop(true),
         ..Default::default()
     };
     if std::env::var_os("BEHAVE_NO_VSYNC").is_some() {

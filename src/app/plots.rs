@@ -47,11 +47,20 @@ pub fn sample_curves(ui: &mut egui::Ui, current: Option<&Current>, playback: &Pl
         ui.vertical(|ui| {
             ui.set_width(width * 0.42);
             ui.label("Distance between ground truth and generated (m)");
-            let plot = Plot::new("key joint errors").height(height - 20.0).legend(Legend::default()).allow_scroll(false).include_y(0.0).x_axis_label("s");
+            let plot = Plot::new("key joint errors")
+                .height(height - 20.0)
+                .legend(Legend::default())
+                .allow_scroll(false)
+                .include_y(0.0)
+                .x_axis_label("s");
             let r = plot.show(ui, |p| {
                 if let Some(generated) = c.generated() {
                     let names = ["head", "L wrist", "R wrist"];
-                    let colors = [egui::Color32::from_rgb(90, 200, 120), egui::Color32::from_rgb(90, 150, 250), egui::Color32::from_rgb(240, 90, 90)];
+                    let colors = [
+                        egui::Color32::from_rgb(90, 200, 120),
+                        egui::Color32::from_rgb(90, 150, 250),
+                        egui::Color32::from_rgb(240, 90, 90),
+                    ];
                     for ((e, name), color) in key_joint_errors(c.ground_truth(), generated).iter().zip(names).zip(colors) {
                         let pts: PlotPoints = e.iter().enumerate().map(|(i, v)| [seconds(i), *v]).collect();
                         p.line(Line::new(name, pts).color(color));
@@ -85,7 +94,9 @@ pub fn sample_curves(ui: &mut egui::Ui, current: Option<&Current>, playback: &Pl
                             .include_y(lo)
                             .include_y(hi);
                         let r = plot.show(ui, |p| {
-                            let series = |b: &crate::generate::Behaviour| -> PlotPoints { b.angles.iter().enumerate().map(|(i, a)| [seconds(i), a.0[k]]).collect() };
+                            let series = |b: &crate::generate::Behaviour| -> PlotPoints {
+                                b.angles.iter().enumerate().map(|(i, a)| [seconds(i), a.0[k]]).collect()
+                            };
                             p.line(Line::new("ground truth", series(c.ground_truth())).color(GT));
                             if let Some(g) = c.generated() {
                                 p.line(Line::new("generated", series(g)).color(GEN));
@@ -119,9 +130,10 @@ pub fn scenario_bars(ui: &mut egui::Ui, eval: Option<&Evaluation>, baselines: Op
     };
     let report = baselines.map_or(&e.report, |b| &b.report);
     let scenarios: Vec<&String> = report.scenarios.keys().collect();
-    let methods: Vec<(String, egui::Color32, &std::collections::BTreeMap<String, crate::metrics::Summary>)> = std::iter::once(("model".to_string(), GEN, &report.scenarios))
-        .chain(report.baselines.iter().enumerate().map(|(i, (name, m))| (format!("baseline: {name}"), baseline_gray(i), &m.scenarios)))
-        .collect();
+    let methods: Vec<(String, egui::Color32, &std::collections::BTreeMap<String, crate::metrics::Summary>)> =
+        std::iter::once(("model".to_string(), GEN, &report.scenarios))
+            .chain(report.baselines.iter().enumerate().map(|(i, (name, m))| (format!("baseline: {name}"), baseline_gray(i), &m.scenarios)))
+            .collect();
     ui.horizontal_wrapped(|ui| {
         ui.label("Bars per scenario, left to right:");
         for (name, color, _) in &methods {
@@ -143,23 +155,38 @@ pub fn scenario_bars(ui: &mut egui::Ui, eval: Option<&Evaluation>, baselines: Op
                     ui.label(format!("{measure} per scenario (m)"));
                     let group = methods.len() as f64 + 1.0;
                     let formatter = |bar: &Bar, _: &BarChart| format!("{}\n{:.3} m", bar.name, bar.value);
-                    Plot::new(("scenario bars", k)).width(width).height(height).allow_drag(false).allow_scroll(false).allow_zoom(false).include_y(0.0).show_axes([false, true]).show(ui, |p| {
-                        for (m, (name, color, rows)) in methods.iter().enumerate() {
-                            let bars: Vec<Bar> = scenarios
-                                .iter()
-                                .enumerate()
-                                .filter_map(|(i, sc)| {
-                                    let s = rows.get(*sc)?;
-                                    let v = [s.errors.s1, s.errors.s2, s.errors.s3][k];
-                                    Some(Bar::new(i as f64 * group + m as f64, v).width(0.9).name(format!("{sc}, {name}")))
-                                })
-                                .collect();
-                            p.bar_chart(BarChart::new(name.as_str(), bars).color(*color).element_formatter(Box::new(formatter)));
-                        }
-                        for (i, sc) in scenarios.iter().enumerate() {
-                            p.text(egui_plot::Text::new(sc.as_str(), egui_plot::PlotPoint::new(i as f64 * group + (group - 2.0) / 2.0, 0.0), sc.as_str()).anchor(egui::Align2::CENTER_TOP));
-                        }
-                    });
+                    Plot::new(("scenario bars", k))
+                        .width(width)
+                        .height(height)
+                        .allow_drag(false)
+                        .allow_scroll(false)
+                        .allow_zoom(false)
+                        .include_y(0.0)
+                        .show_axes([false, true])
+                        .show(ui, |p| {
+                            for (m, (name, color, rows)) in methods.iter().enumerate() {
+                                let bars: Vec<Bar> = scenarios
+                                    .iter()
+                                    .enumerate()
+                                    .filter_map(|(i, sc)| {
+                                        let s = rows.get(*sc)?;
+                                        let v = [s.errors.s1, s.errors.s2, s.errors.s3][k];
+                                        Some(Bar::new(i as f64 * group + m as f64, v).width(0.9).name(format!("{sc}, {name}")))
+                                    })
+                                    .collect();
+                                p.bar_chart(BarChart::new(name.as_str(), bars).color(*color).element_formatter(Box::new(formatter)));
+                            }
+                            for (i, sc) in scenarios.iter().enumerate() {
+                                p.text(
+                                    egui_plot::Text::new(
+                                        sc.as_str(),
+                                        egui_plot::PlotPoint::new(i as f64 * group + (group - 2.0) / 2.0, 0.0),
+                                        sc.as_str(),
+                                    )
+                                    .anchor(egui::Align2::CENTER_TOP),
+                                );
+                            }
+                        });
                 });
             }
         });
@@ -174,10 +201,11 @@ fn recognition_tables(ui: &mut egui::Ui, report: &crate::eval::Report) {
     ui.separator();
     ui.strong("Recognised by the behaviour classifier (%)").on_hover_text(report.classifier.clone().unwrap_or_default());
     // Row names differ from the legend's ("model", "baseline: …"): one name, one widget.
-    let rows: Vec<(String, &crate::recognition::Recognition)> = [("ground truth".to_string(), truth), ("model's behaviours".to_string(), model)]
-        .into_iter()
-        .chain(report.baselines.iter().filter_map(|(k, b)| b.recognition.as_ref().map(|r| (k.clone(), r))))
-        .collect();
+    let rows: Vec<(String, &crate::recognition::Recognition)> =
+        [("ground truth".to_string(), truth), ("model's behaviours".to_string(), model)]
+            .into_iter()
+            .chain(report.baselines.iter().filter_map(|(k, b)| b.recognition.as_ref().map(|r| (k.clone(), r))))
+            .collect();
     let scenarios: Vec<&String> = truth.per_scenario.keys().collect();
     egui::Grid::new("recognition per scenario").striped(true).spacing([12.0, 2.0]).show(ui, |ui| {
         ui.strong("");

@@ -28,11 +28,17 @@ pub enum Selection {
 
 /// Where the shown behaviours live: borrowed from the evaluation when it has the sample.
 enum Behaviours {
-    Evaluated { evaluation: Arc<Evaluation>, result: usize },
+    Evaluated {
+        evaluation: Arc<Evaluation>,
+        result: usize,
+    },
     /// No model, or its evaluation is still running: the recording alone.
     Recorded(Behaviour),
     /// The live handshake's, as far as it went.
-    Live { ground_truth: Behaviour, generated: Behaviour },
+    Live {
+        ground_truth: Behaviour,
+        generated: Behaviour,
+    },
 }
 
 /// The sample (or live handshake) on screen.
@@ -56,7 +62,12 @@ impl Current {
     }
 
     pub fn live(back_to: Option<usize>, ground_truth: Behaviour, generated: Behaviour, user: Vec<Option<UserSkeleton>>) -> Current {
-        Current { selection: Selection::LiveHandshake { back_to }, name: "live handshake".into(), behaviours: Behaviours::Live { ground_truth, generated }, user: Some(user) }
+        Current {
+            selection: Selection::LiveHandshake { back_to },
+            name: "live handshake".into(),
+            behaviours: Behaviours::Live { ground_truth, generated },
+            user: Some(user),
+        }
     }
 
     /// The dataset sample shown (None for the live handshake).

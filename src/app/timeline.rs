@@ -105,7 +105,10 @@ pub fn scrub_bar(ui: &mut egui::Ui, p: &Playback, markers: &Markers) -> (Option<
     }
     // Ticks every second.
     for s in (0..p.frames).step_by(MODEL_HZ) {
-        painter.line_segment([egui::pos2(x_of(s), track.bottom()), egui::pos2(x_of(s), track.bottom() + 4.0)], (1.0, visuals.weak_text_color()));
+        painter.line_segment(
+            [egui::pos2(x_of(s), track.bottom()), egui::pos2(x_of(s), track.bottom() + 4.0)],
+            (1.0, visuals.weak_text_color()),
+        );
     }
     let marker = |f: usize, color: egui::Color32, top: bool| {
         let x = x_of(f);
@@ -125,8 +128,10 @@ pub fn scrub_bar(ui: &mut egui::Ui, p: &Playback, markers: &Markers) -> (Option<
     let frame_at = |x: f32| (((x - track.left()) / track.width()).clamp(0.0, 1.0) * n as f32).round() as usize;
     let shift = ui.input(|i| i.modifiers.shift);
     let id = response.id.with("range start");
-    if shift && response.drag_started()
-        && let Some(pos) = response.interact_pointer_pos() {
+    if shift
+        && response.drag_started()
+        && let Some(pos) = response.interact_pointer_pos()
+    {
         ui.data_mut(|d| d.insert_temp(id, frame_at(pos.x)));
     }
     let start: Option<usize> = ui.data(|d| d.get_temp(id));
@@ -139,7 +144,8 @@ pub fn scrub_bar(ui: &mut egui::Ui, p: &Playback, markers: &Markers) -> (Option<
             ui.data_mut(|d| d.remove::<usize>(id));
         }
     } else if let Some(pos) = response.interact_pointer_pos()
-        && (response.dragged() || response.clicked()) {
+        && (response.dragged() || response.clicked())
+    {
         seek = Some(frame_at(pos.x));
     }
     response.on_hover_text("Drag to scrub, shift-drag to mark a range for an annotation. Markers: key pose of the ground truth (below, grey) and of the generated behaviour (above, orange); annotated ranges in purple.");

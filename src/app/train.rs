@@ -48,12 +48,26 @@ impl TrainForm {
     }
 
     pub fn request(&self) -> TrainRequest {
-        TrainRequest { variant: self.variant, preset: self.preset, backend: self.backend, epochs: self.epochs, out: self.out.clone(), background_priority: self.background_priority }
+        TrainRequest {
+            variant: self.variant,
+            preset: self.preset,
+            backend: self.backend,
+            epochs: self.epochs,
+            out: self.out.clone(),
+            background_priority: self.background_priority,
+        }
     }
 
     /// The tab: the form, start/cancel, progress and the loss curves. `log`: the loaded
     /// checkpoint's own training log (name, epochs), shown beside a live run.
-    pub fn ui(&mut self, ui: &mut egui::Ui, run: &TrainingRun, has_data: bool, log: Option<(String, &[crate::compare::LogPoint])>, cmds: &mut Vec<Command>) {
+    pub fn ui(
+        &mut self,
+        ui: &mut egui::Ui,
+        run: &TrainingRun,
+        has_data: bool,
+        log: Option<(String, &[crate::compare::LogPoint])>,
+        cmds: &mut Vec<Command>,
+    ) {
         ui.horizontal_wrapped(|ui| {
             ui.add_enabled_ui(!run.running(), |ui| {
                 egui::ComboBox::from_label("variant").selected_text(self.variant.name()).show_ui(ui, |ui| {
@@ -242,7 +256,8 @@ impl TrainingRun {
             Plot::new("epoch validation").width(w).height(h).legend(Legend::default()).x_axis_label("epoch").show(ui, |p| {
                 let pts: PlotPoints = self.epochs_done.iter().map(|r| [r.epoch as f64, r.validation_mse]).collect();
                 p.line(Line::new("validation MSE", pts));
-                let s: PlotPoints = self.epochs_done.iter().filter_map(|r| r.validation_s.map(|s| [r.epoch as f64, s.iter().sum()])).collect();
+                let s: PlotPoints =
+                    self.epochs_done.iter().filter_map(|r| r.validation_s.map(|s| [r.epoch as f64, s.iter().sum()])).collect();
                 p.line(Line::new("S1+S2+S3", s));
                 if let Some((name, log)) = log {
                     let mse: PlotPoints = log.iter().map(|r| [r.epoch as f64, r.validation_mse]).collect();
@@ -258,7 +273,8 @@ impl TrainingRun {
 /// A new run folder under the config directory.
 fn default_out(variant: Variant) -> PathBuf {
     let stamp = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
-    let base = super::settings::Settings::default_path().and_then(|p| p.parent().map(|d| d.join("runs"))).unwrap_or_else(std::env::temp_dir);
+    let base =
+        super::settings::Settings::default_path().and_then(|p| p.parent().map(|d| d.join("runs"))).unwrap_or_else(std::env::temp_dir);
     base.join(format!("{variant}-{stamp}"))
 }
 

@@ -10,9 +10,9 @@ use super::command::Command;
 use super::dialogs::Pick;
 use super::settings::Settings;
 use super::state::{Selection, State, View};
+use crate::data::synthetic::scenes::HandshakeTarget;
 use crate::inspect::Shown;
 use crate::render::scene::{BodyStyle, Layout, Scene, colors};
-use crate::data::synthetic::scenes::HandshakeTarget;
 use crate::render::{Antialiasing, OrbitCamera, RenderError, Renderer};
 
 /// What the viewport's camera is framed for: the free camera of a recorded sample (the
@@ -36,7 +36,14 @@ impl CameraRig {
     /// Points the camera for `framing`: when it changes (into the filmstrip, to another
     /// sample's strip, into or out of the live handshake) or on `reset`. Leaving for a framed
     /// view keeps the free camera, and coming back gives it back.
-    fn frame(&mut self, framing: Framing, reset: bool, bounds: Option<(glam::Vec3, glam::Vec3)>, handle: Option<&HandshakeTarget>, aspect: f32) {
+    fn frame(
+        &mut self,
+        framing: Framing,
+        reset: bool,
+        bounds: Option<(glam::Vec3, glam::Vec3)>,
+        handle: Option<&HandshakeTarget>,
+        aspect: f32,
+    ) {
         if framing == self.framing && !reset {
             return;
         }
@@ -57,7 +64,6 @@ impl CameraRig {
         };
         self.framing = framing;
     }
-
 }
 
 pub struct Viewport {
@@ -199,12 +205,14 @@ impl Viewport {
         // A drag that starts on the handshake handle moves the handle, not the camera.
         let handle_id = response.id.with("handle drag");
         if let (Some(t), Some(pos)) = (handle.as_ref(), response.interact_pointer_pos())
-            && response.drag_started_by(egui::PointerButton::Primary) {
+            && response.drag_started_by(egui::PointerButton::Primary)
+        {
             let at = self.rig.camera.project(super::handshake::handle_position(t), rect.width(), rect.height());
             let near = at.is_some_and(|[u, v]| (rect.min + egui::vec2(u, v)).distance(pos) < 24.0);
             ui.data_mut(|d| d.insert_temp(handle_id, near));
         }
-        let dragging_handle = response.dragged_by(egui::PointerButton::Primary) && ui.data(|d| d.get_temp::<bool>(handle_id)).unwrap_or(false);
+        let dragging_handle =
+            response.dragged_by(egui::PointerButton::Primary) && ui.data(|d| d.get_temp::<bool>(handle_id)).unwrap_or(false);
         if dragging_handle {
             if let (Some(t), Some(pos)) = (handle.as_ref(), response.interact_pointer_pos()) {
                 let local = pos - rect.min;
@@ -231,7 +239,13 @@ impl Viewport {
             reframe = true;
         }
         let Some(current) = current else {
-            ui.painter().text(rect.center(), egui::Align2::CENTER_CENTER, "Select a sample", egui::FontId::proportional(18.0), ui.visuals().weak_text_color());
+            ui.painter().text(
+                rect.center(),
+                egui::Align2::CENTER_CENTER,
+                "Select a sample",
+                egui::FontId::proportional(18.0),
+                ui.visuals().weak_text_color(),
+            );
             return;
         };
         let View { options, filmstrip, .. } = state.view;
@@ -263,7 +277,13 @@ impl Viewport {
         let ppp = ui.ctx().pixels_per_point();
         let px = [(rect.width() * ppp).round() as u32, (rect.height() * ppp).round() as u32];
         let (Some(renderer), Some(egui_renderer)) = (self.renderer.as_mut(), self.egui_renderer.as_ref()) else {
-            ui.painter().text(rect.center(), egui::Align2::CENTER_CENTER, self.error.as_deref().unwrap_or(""), egui::FontId::proportional(16.0), ui.visuals().warn_fg_color);
+            ui.painter().text(
+                rect.center(),
+                egui::Align2::CENTER_CENTER,
+                self.error.as_deref().unwrap_or(""),
+                egui::FontId::proportional(16.0),
+                ui.visuals().warn_fg_color,
+            );
             return;
         };
         let started = std::time::Instant::now();
@@ -297,7 +317,13 @@ impl Viewport {
                 legend += "  · ground-truth key pose";
             }
         }
-        ui.painter().text(rect.left_top() + egui::vec2(10.0, 8.0), egui::Align2::LEFT_TOP, legend, egui::FontId::proportional(15.0), egui::Color32::from_gray(230));
+        ui.painter().text(
+            rect.left_top() + egui::vec2(10.0, 8.0),
+            egui::Align2::LEFT_TOP,
+            legend,
+            egui::FontId::proportional(15.0),
+            egui::Color32::from_gray(230),
+        );
         // Which figure is which, in the figures' own colours (top right).
         let mut entries: Vec<(&str, [f32; 4])> = Vec::new();
         if options.show_user && !user.is_empty() {
@@ -307,7 +333,10 @@ impl Viewport {
             entries.push((if reach { "generated + reach" } else { "generated" }, colors::GENERATED));
         }
         if options.show_ground_truth {
-            entries.push((if options.layout == Layout::Overlay && !filmstrip { "ground truth (thin)" } else { "ground truth" }, colors::GROUND_TRUTH));
+            entries.push((
+                if options.layout == Layout::Overlay && !filmstrip { "ground truth (thin)" } else { "ground truth" },
+                colors::GROUND_TRUTH,
+            ));
         }
         let mut y = 8.0;
         for (text, c) in entries {
@@ -324,7 +353,11 @@ impl Viewport {
             let frames = shown.filmstrip_frames();
             for (i, &f) in frames.iter().enumerate() {
                 let x = crate::render::scene::filmstrip_x(i, frames.len());
-                let Some([u, v]) = self.rig.camera.project(glam::Vec3::new(x, crate::render::scene::FLOOR_Y, 0.0), rect.width(), rect.height()) else { continue };
+                let Some([u, v]) =
+                    self.rig.camera.project(glam::Vec3::new(x, crate::render::scene::FLOOR_Y, 0.0), rect.width(), rect.height())
+                else {
+                    continue;
+                };
                 let mut text = format!("{:.1} s", f as f64 / 10.0);
                 let (mut color, mut size) = (egui::Color32::from_gray(200), 12.0);
                 if key_gen == Some(f) {
@@ -335,13 +368,26 @@ impl Viewport {
                     text += "\nkey (ground truth)";
                     (color, size) = (figure_color(colors::GROUND_TRUTH), 13.0);
                 }
-                ui.painter().text(rect.min + egui::vec2(u, v + 4.0), egui::Align2::CENTER_TOP, text, egui::FontId::proportional(size), color);
+                ui.painter().text(
+                    rect.min + egui::vec2(u, v + 4.0),
+                    egui::Align2::CENTER_TOP,
+                    text,
+                    egui::FontId::proportional(size),
+                    color,
+                );
             }
         }
         if options.layout == Layout::SideBySide && !filmstrip {
-            for (x, text) in [(-crate::render::scene::SIDE_BY_SIDE_M, "generated"), (crate::render::scene::SIDE_BY_SIDE_M, "ground truth")] {
+            for (x, text) in [(-crate::render::scene::SIDE_BY_SIDE_M, "generated"), (crate::render::scene::SIDE_BY_SIDE_M, "ground truth")]
+            {
                 if let Some([u, v]) = self.rig.camera.project(glam::Vec3::new(x, 0.75, 0.0), rect.width(), rect.height()) {
-                    ui.painter().text(rect.min + egui::vec2(u, v), egui::Align2::CENTER_BOTTOM, text, egui::FontId::proportional(14.0), egui::Color32::from_gray(220));
+                    ui.painter().text(
+                        rect.min + egui::vec2(u, v),
+                        egui::Align2::CENTER_BOTTOM,
+                        text,
+                        egui::FontId::proportional(14.0),
+                        egui::Color32::from_gray(220),
+                    );
                 }
             }
         }

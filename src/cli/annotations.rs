@@ -71,7 +71,8 @@ pub fn run(c: AnnotationsCommand) -> Result<()> {
                 anyhow::bail!("give --csv FILE and/or --json FILE");
             }
             if let Some(p) = &csv {
-                crate::fsutil::write_atomically(p, |w| annotate::write_csv(w, store.all())).with_context(|| format!("{}: cannot write", p.display()))?;
+                crate::fsutil::write_atomically(p, |w| annotate::write_csv(w, store.all()))
+                    .with_context(|| format!("{}: cannot write", p.display()))?;
                 eprintln!("wrote {} ({} annotations)", p.display(), store.all().len());
             }
             if let Some(p) = &json {

@@ -47,7 +47,11 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
     let rows = handshake::sweep(&ck.generator, &ck.header.model, &users, &targets, &device);
     let mut out = std::io::stdout().lock();
     writeln!(out, "handshake sweep, {} targets ({}×{}), {}", targets.len(), a.grid.0, a.grid.1, model.describe())?;
-    writeln!(out, "{:<20} {:>14} {:>7} {:>15} {:>7} {:>11} {:>10}", "", "lateral slope", "r", "vertical slope", "r", "gap mean m", "gap max m")?;
+    writeln!(
+        out,
+        "{:<20} {:>14} {:>7} {:>15} {:>7} {:>11} {:>10}",
+        "", "lateral slope", "r", "vertical slope", "r", "gap mean m", "gap max m"
+    )?;
     for (name, r) in [("recorded responders", &rows.recorded), ("learned", &rows.learned), ("learned + reach", &rows.reach)] {
         writeln!(
             out,
@@ -59,7 +63,11 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
     writeln!(out, "{:<20} {:>14.3} {:>7.3} {:>15.3} {:>7.3}", "the user's hand", ul.slope, ul.r, uv.slope, uv.r)?;
     writeln!(out, "against the user's hand (robot hand vs the user's hand at the same moment):")?;
     for (name, r) in [("recorded responders", &rows.recorded), ("learned", &rows.learned), ("learned + reach", &rows.reach)] {
-        writeln!(out, "{name:<20} {:>14.3} {:>7.3} {:>15.3} {:>7.3}", r.hand_lateral.slope, r.hand_lateral.r, r.hand_vertical.slope, r.hand_vertical.r)?;
+        writeln!(
+            out,
+            "{name:<20} {:>14.3} {:>7.3} {:>15.3} {:>7.3}",
+            r.hand_lateral.slope, r.hand_lateral.r, r.hand_vertical.slope, r.hand_vertical.r
+        )?;
     }
     if let Some(p) = &a.json {
         let json = serde_json::json!({
@@ -85,7 +93,8 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
         .with_context(|| format!("{}: cannot write", p.display()))?;
     }
     if let Some(p) = &a.plot {
-        handshake::plot(p, &rows, &format!("Handshake sweep: {}", model.describe())).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+        handshake::plot(p, &rows, &format!("Handshake sweep: {}", model.describe()))
+            .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
     }
     Ok(())
 }

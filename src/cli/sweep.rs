@@ -81,15 +81,32 @@ pub fn run(cmd: SweepCommand) -> Result<()> {
                 let detail = match &r.state {
                     RunState::Done => r.overall.map(|o| format!("S1 {:.3} S2 {:.3} S3 {:.3}", o.s1, o.s2, o.s3)).unwrap_or_default(),
                     RunState::Failed { error, .. } => error.clone(),
-                    other => format!("epoch {}", match other { RunState::Interrupted { epoch } | RunState::Running { epoch } => *epoch, _ => 0 }),
+                    other => format!(
+                        "epoch {}",
+                        match other {
+                            RunState::Interrupted { epoch } | RunState::Running { epoch } => *epoch,
+                            _ => 0,
+                        }
+                    ),
                 };
                 eprintln!("[{k}/{n}] {}: {} in {:.1} s  {detail}", r.name, r.state.name(), r.seconds);
             })?;
             let done = results.iter().filter(|r| r.state.is_done()).count();
-            let failed: Vec<&str> = results.iter().filter(|r| matches!(r.state, RunState::Failed { .. })).map(|r| r.name.as_str()).collect();
-            eprintln!("sweep {}: {done}/{} runs done, {} failed, in {:.1} s", manifest.name, results.len(), failed.len(), started.elapsed().as_secs_f64());
+            let failed: Vec<&str> =
+                results.iter().filter(|r| matches!(r.state, RunState::Failed { .. })).map(|r| r.name.as_str()).collect();
+            eprintln!(
+                "sweep {}: {done}/{} runs done, {} failed, in {:.1} s",
+                manifest.name,
+                results.len(),
+                failed.len(),
+                started.elapsed().as_secs_f64()
+            );
             if !failed.is_empty() {
-                bail!("{} run(s) failed: {} (see each run's task.log; `behave sweep run` again retries them)", failed.len(), failed.join(", "));
+                bail!(
+                    "{} run(s) failed: {} (see each run's task.log; `behave sweep run` again retries them)",
+                    failed.len(),
+                    failed.join(", ")
+                );
             }
             if done < results.len() {
                 bail!("{} run(s) did not finish", results.len() - done);
@@ -103,10 +120,19 @@ pub fn run(cmd: SweepCommand) -> Result<()> {
             };
             let s = slurm::submit(&dir, &exe, &slurm::Resources { partition, time, cpus_per_task, gpus_per_task })?;
             if !s.queued.is_empty() {
-                println!("{} run(s) already in the queue: {}", s.queued.len(), s.queued.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(","));
+                println!(
+                    "{} run(s) already in the queue: {}",
+                    s.queued.len(),
+                    s.queued.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(",")
+                );
             }
             match s.job_id {
-                Some(id) => println!("submitted job {id}: {} array task(s) {} ({})", s.indices.len(), s.indices.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(","), s.script.display()),
+                Some(id) => println!(
+                    "submitted job {id}: {} array task(s) {} ({})",
+                    s.indices.len(),
+                    s.indices.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(","),
+                    s.script.display()
+                ),
                 None => println!("nothing to submit: every run is done or queued"),
             }
             Ok(())
@@ -119,7 +145,10 @@ pub fn run(cmd: SweepCommand) -> Result<()> {
             let unfinished = c.unfinished();
             let mut notes = format!("Sweep **{}**: {} of {} runs finished.", c.name, c.entries.len(), c.runs.len());
             if !unfinished.is_empty() {
-                notes.push_str(&format!(" Not finished: {}.", unfinished.iter().map(|(n, s)| format!("{n} ({s})")).collect::<Vec<_>>().join(", ")));
+                notes.push_str(&format!(
+                    " Not finished: {}.",
+                    unfinished.iter().map(|(n, s)| format!("{n} ({s})")).collect::<Vec<_>>().join(", ")
+                ));
             }
             eprintln!("{}", notes.replace("**", ""));
             if !c.entries.is_empty() {
@@ -156,7 +185,9 @@ fn status(dir: &std::path::Path, json: bool) -> Result<()> {
         let state = sweep::run_state(&m.run_dir(dir, r));
         let (epoch, detail) = match &state {
             RunState::Running { epoch } | RunState::Interrupted { epoch } => (Some(*epoch), String::new()),
-            RunState::Failed { error, log_tail } => (None, format!("{error}{}", log_tail.last().map(|l| format!(" | {l}")).unwrap_or_default())),
+            RunState::Failed { error, log_tail } => {
+                (None, format!("{error}{}", log_tail.last().map(|l| format!(" | {l}")).unwrap_or_default()))
+            }
             _ => (None, String::new()),
         };
         let slurm_state = queue.as_ref().and_then(|q| q.get(&r.index).cloned()).or_else(|| accounting.get(&r.index).cloned());

@@ -40,7 +40,8 @@ pub struct ViewArgs {
 
 pub fn view(a: ViewArgs) -> Result<()> {
     if let Some(d) = &a.data
-        && !d.is_dir() {
+        && !d.is_dir()
+    {
         bail!("{}: not a folder", d.display());
     }
     crate::app::run(crate::app::Startup {
@@ -126,7 +127,13 @@ impl Prepared {
     }
 
     pub fn shown(&self) -> Shown<'_> {
-        Shown { user: &self.user, ground_truth: &self.ground_truth, generated: self.generated.as_ref(), key_gt: self.key_gt, key_gen: self.key_gen }
+        Shown {
+            user: &self.user,
+            ground_truth: &self.ground_truth,
+            generated: self.generated.as_ref(),
+            key_gt: self.key_gt,
+            key_gen: self.key_gen,
+        }
     }
 }
 
@@ -215,9 +222,18 @@ fn bench_render_with(frames: usize, size: [u32; 2], aa: Antialiasing, json: bool
     let p90 = times[(times.len() * 9 / 10).min(times.len() - 1)];
     let adapter = r.adapter.clone().unwrap_or_default();
     if json {
-        println!("{}", serde_json::json!({"render": adapter, "size": size, "antialiasing": aa, "frames": times.len(), "primitives": primitives, "median_ms": median, "p90_ms": p90}));
+        println!(
+            "{}",
+            serde_json::json!({"render": adapter, "size": size, "antialiasing": aa, "frames": times.len(), "primitives": primitives, "median_ms": median, "p90_ms": p90})
+        );
     } else {
-        println!("viewport {}×{}, anti-aliasing {} on {adapter}: median {median:.2} ms, p90 {p90:.2} ms over {} frames ({primitives} primitives)", size[0], size[1], aa.label(), times.len());
+        println!(
+            "viewport {}×{}, anti-aliasing {} on {adapter}: median {median:.2} ms, p90 {p90:.2} ms over {} frames ({primitives} primitives)",
+            size[0],
+            size[1],
+            aa.label(),
+            times.len()
+        );
     }
     Ok(())
 }

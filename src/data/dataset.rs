@@ -47,13 +47,7 @@ impl SampleFiles {
             _ => None,
         };
         let name = |p: Option<&PathBuf>| p.map(|p| p.display().to_string()).unwrap_or_default();
-        Ok(Sample {
-            id: self.id,
-            c001,
-            c002,
-            c003,
-            sources: [name(Some(&self.c001)), name(Some(&self.c002)), name(self.c003.as_ref())],
-        })
+        Ok(Sample { id: self.id, c001, c002, c003, sources: [name(Some(&self.c001)), name(Some(&self.c002)), name(self.c003.as_ref())] })
     }
 }
 
@@ -224,7 +218,6 @@ impl Dataset {
         }
     }
 
-
     pub fn describe(&self) -> String {
         match &self.origin {
             Origin::Folder(p) => p.display().to_string(),
@@ -255,10 +248,7 @@ impl Dataset {
 
 /// Maps `f` over `items` on all cores, keeping the order; the first error (in item order) wins.
 /// `f` over `items` on every core, each item's result in order.
-fn parallel_map<T: Sync, R: Send>(
-    items: &[T],
-    f: impl Fn(&T) -> Result<R, DataError> + Sync,
-) -> Vec<Result<R, DataError>> {
+fn parallel_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> Result<R, DataError> + Sync) -> Vec<Result<R, DataError>> {
     let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).min(items.len().max(1));
     let next = AtomicUsize::new(0);
     let results: Mutex<Vec<Option<Result<R, DataError>>>> = Mutex::new((0..items.len()).map(|_| None).collect());
@@ -349,6 +339,13 @@ impl Dataset {
         for names in split.values_mut() {
             names.sort();
         }
-        DatasetStats { dataset: self.describe(), scenarios, total, samples, split, warnings: self.skipped.iter().map(|w| format!("warning: {w}")).collect() }
+        DatasetStats {
+            dataset: self.describe(),
+            scenarios,
+            total,
+            samples,
+            split,
+            warnings: self.skipped.iter().map(|w| format!("warning: {w}")).collect(),
+        }
     }
 }

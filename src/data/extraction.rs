@@ -11,7 +11,7 @@
 //! `*_tracked` flags say which frames were measured.
 
 use super::format::JointFile;
-use super::{Camera, Sample, SampleId, RESPONDER_SLOT, USER_SLOT};
+use super::{Camera, RESPONDER_SLOT, Sample, SampleId, USER_SLOT};
 use crate::robot::PepperAngles;
 use crate::robot::kinematics::{BodyFrame, UpperBody, flatten, robot_vectors};
 
@@ -39,7 +39,9 @@ pub enum ExtractError {
     NoFrames { file: String },
     #[error("{file}: the {who} (body slot {slot}) is never tracked (no frame has all nine upper-body joints)")]
     NeverTracked { file: String, who: &'static str, slot: usize },
-    #[error("{file}: has {frames} frames but {other} has {other_frames}: the views do not cover the same recording (frame {frames} onward is missing)")]
+    #[error(
+        "{file}: has {frames} frames but {other} has {other_frames}: the views do not cover the same recording (frame {frames} onward is missing)"
+    )]
     FrameCounts { file: String, frames: usize, other: String, other_frames: usize },
 }
 
@@ -173,7 +175,13 @@ impl Features {
     /// The user's side of an interaction alone (generation from a C001 file without its
     /// responder): user poses from `slot` of `file`, and `robot_start` — the robot's pose before
     /// the interaction — at every robot frame (only the first is read, as the seed).
-    pub fn user_only(file: &JointFile, source: &str, slot: usize, id: SampleId, robot_start: PepperAngles) -> Result<Features, ExtractError> {
+    pub fn user_only(
+        file: &JointFile,
+        source: &str,
+        slot: usize,
+        id: SampleId,
+        robot_start: PepperAngles,
+    ) -> Result<Features, ExtractError> {
         if file.frames.is_empty() {
             return Err(ExtractError::NoFrames { file: source.to_string() });
         }

@@ -53,10 +53,31 @@ impl KinectJoint {
     pub const ALL: [KinectJoint; JOINTS] = {
         use KinectJoint::*;
         [
-            SpineBase, SpineMid, Neck, Head, ShoulderLeft, ElbowLeft, WristLeft, HandLeft,
-            ShoulderRight, ElbowRight, WristRight, HandRight, HipLeft, KneeLeft, AnkleLeft,
-            FootLeft, HipRight, KneeRight, AnkleRight, FootRight, SpineShoulder, HandTipLeft,
-            ThumbLeft, HandTipRight, ThumbRight,
+            SpineBase,
+            SpineMid,
+            Neck,
+            Head,
+            ShoulderLeft,
+            ElbowLeft,
+            WristLeft,
+            HandLeft,
+            ShoulderRight,
+            ElbowRight,
+            WristRight,
+            HandRight,
+            HipLeft,
+            KneeLeft,
+            AnkleLeft,
+            FootLeft,
+            HipRight,
+            KneeRight,
+            AnkleRight,
+            FootRight,
+            SpineShoulder,
+            HandTipLeft,
+            ThumbLeft,
+            HandTipRight,
+            ThumbRight,
         ]
     };
 
@@ -72,23 +93,60 @@ impl KinectJoint {
     pub const BONES: [(KinectJoint, KinectJoint); 24] = {
         use KinectJoint::*;
         [
-            (SpineBase, SpineMid), (SpineMid, SpineShoulder), (SpineShoulder, Neck), (Neck, Head),
-            (SpineShoulder, ShoulderLeft), (ShoulderLeft, ElbowLeft), (ElbowLeft, WristLeft),
-            (WristLeft, HandLeft), (HandLeft, HandTipLeft), (WristLeft, ThumbLeft),
-            (SpineShoulder, ShoulderRight), (ShoulderRight, ElbowRight), (ElbowRight, WristRight),
-            (WristRight, HandRight), (HandRight, HandTipRight), (WristRight, ThumbRight),
-            (SpineBase, HipLeft), (HipLeft, KneeLeft), (KneeLeft, AnkleLeft), (AnkleLeft, FootLeft),
-            (SpineBase, HipRight), (HipRight, KneeRight), (KneeRight, AnkleRight),
+            (SpineBase, SpineMid),
+            (SpineMid, SpineShoulder),
+            (SpineShoulder, Neck),
+            (Neck, Head),
+            (SpineShoulder, ShoulderLeft),
+            (ShoulderLeft, ElbowLeft),
+            (ElbowLeft, WristLeft),
+            (WristLeft, HandLeft),
+            (HandLeft, HandTipLeft),
+            (WristLeft, ThumbLeft),
+            (SpineShoulder, ShoulderRight),
+            (ShoulderRight, ElbowRight),
+            (ElbowRight, WristRight),
+            (WristRight, HandRight),
+            (HandRight, HandTipRight),
+            (WristRight, ThumbRight),
+            (SpineBase, HipLeft),
+            (HipLeft, KneeLeft),
+            (KneeLeft, AnkleLeft),
+            (AnkleLeft, FootLeft),
+            (SpineBase, HipRight),
+            (HipRight, KneeRight),
+            (KneeRight, AnkleRight),
             (AnkleRight, FootRight),
         ]
     };
 }
 
 const JOINT_NAMES: [&str; JOINTS] = [
-    "SpineBase", "SpineMid", "Neck", "Head", "ShoulderLeft", "ElbowLeft", "WristLeft", "HandLeft",
-    "ShoulderRight", "ElbowRight", "WristRight", "HandRight", "HipLeft", "KneeLeft", "AnkleLeft",
-    "FootLeft", "HipRight", "KneeRight", "AnkleRight", "FootRight", "SpineShoulder", "HandTipLeft",
-    "ThumbLeft", "HandTipRight", "ThumbRight",
+    "SpineBase",
+    "SpineMid",
+    "Neck",
+    "Head",
+    "ShoulderLeft",
+    "ElbowLeft",
+    "WristLeft",
+    "HandLeft",
+    "ShoulderRight",
+    "ElbowRight",
+    "WristRight",
+    "HandRight",
+    "HipLeft",
+    "KneeLeft",
+    "AnkleLeft",
+    "FootLeft",
+    "HipRight",
+    "KneeRight",
+    "AnkleRight",
+    "FootRight",
+    "SpineShoulder",
+    "HandTipLeft",
+    "ThumbLeft",
+    "HandTipRight",
+    "ThumbRight",
 ];
 
 /// One tracked (or untracked) joint as stored in the file.
@@ -205,13 +263,8 @@ impl FormatError {
 impl JointFile {
     /// Reads and parses a `.joint` file.
     pub fn read(path: &Path) -> Result<JointFile, FormatError> {
-        let bytes = std::fs::read(path)
-            .map_err(|source| FormatError::Io { path: path.to_path_buf(), source })?;
-        Self::parse(&bytes).map_err(|(place, message)| FormatError::Invalid {
-            path: path.to_path_buf(),
-            place,
-            message,
-        })
+        let bytes = std::fs::read(path).map_err(|source| FormatError::Io { path: path.to_path_buf(), source })?;
+        Self::parse(&bytes).map_err(|(place, message)| FormatError::Invalid { path: path.to_path_buf(), place, message })
     }
 
     /// Parses the bytes of a `.joint` file. The error names the place and the cause.
@@ -270,8 +323,13 @@ fn write_frame(buf: &mut String, frame: &Frame) {
                     let _ = write!(
                         buf,
                         "{{\"x\":{},\"y\":{},\"z\":{},\"depthX\":{},\"depthY\":{},\"colorX\":{},\"colorY\":{}}}",
-                        finite(joint.x), finite(joint.y), finite(joint.z), finite(joint.depth_x),
-                        finite(joint.depth_y), finite(joint.color_x), finite(joint.color_y)
+                        finite(joint.x),
+                        finite(joint.y),
+                        finite(joint.z),
+                        finite(joint.depth_x),
+                        finite(joint.depth_y),
+                        finite(joint.color_x),
+                        finite(joint.color_y)
                     );
                 }
                 buf.push_str("]}");
@@ -287,10 +345,8 @@ fn finite(v: f32) -> f32 {
 }
 
 /// Exact powers of ten in f64 (10^22 is the largest that is exact).
-const POW10: [f64; 23] = [
-    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
-    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
-];
+const POW10: [f64; 23] =
+    [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22];
 
 /// The leading ASCII digits of `bytes` appended to `acc` (wrapping: callers only trust the
 /// value for at most 19 digits in all), and how many there were.
@@ -475,7 +531,8 @@ impl<'a> Parser<'a> {
         if n_int == 0 {
             return Err(match b.get(start) {
                 Some(b'N' | b'I' | b'-') => {
-                    let word: String = b[start..].iter().take(9).take_while(|c| c.is_ascii_alphanumeric() || **c == b'-').map(|&c| c as char).collect();
+                    let word: String =
+                        b[start..].iter().take(9).take_while(|c| c.is_ascii_alphanumeric() || **c == b'-').map(|&c| c as char).collect();
                     format!("invalid number `{word}`: a coordinate must be a finite number")
                 }
                 _ => format!("invalid type: expected a number, found {}", self.found()),
@@ -727,17 +784,20 @@ impl<'a> Parser<'a> {
         let mut v = [0.0f32; 7];
         for (i, (slot, key)) in v.iter_mut().zip(KEYS).enumerate() {
             let open = if i == 0 { b'{' } else { b',' };
-            let ok = self.peek() == Some(open) && {
-                self.pos += 1;
-                self.ws();
-                self.bytes[self.pos..].starts_with(key)
-            } && {
-                self.pos += key.len();
-                self.peek() == Some(b':')
-            } && {
-                self.pos += 1;
-                self.number().map(|x| *slot = x).is_ok()
-            };
+            let ok = self.peek() == Some(open)
+                && {
+                    self.pos += 1;
+                    self.ws();
+                    self.bytes[self.pos..].starts_with(key)
+                }
+                && {
+                    self.pos += key.len();
+                    self.peek() == Some(b':')
+                }
+                && {
+                    self.pos += 1;
+                    self.number().map(|x| *slot = x).is_ok()
+                };
             if !ok {
                 self.pos = save;
                 return None;

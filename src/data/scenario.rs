@@ -17,10 +17,7 @@ impl std::str::FromStr for ScenarioId {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
         let digits = s.strip_prefix('A').or_else(|| s.strip_prefix('a')).unwrap_or(s);
-        digits
-            .parse::<u16>()
-            .map(ScenarioId)
-            .map_err(|_| format!("`{s}` is not a scenario ID (expected e.g. A005)"))
+        digits.parse::<u16>().map(ScenarioId).map_err(|_| format!("`{s}` is not a scenario ID (expected e.g. A005)"))
     }
 }
 

@@ -181,9 +181,7 @@ pub fn split_by_identity(ids: &[SampleId], test_share: f64) -> Vec<SplitSide> {
         }
         test.extend(performers.iter().take(k).map(|&p| (scenario, p)));
     }
-    ids.iter()
-        .map(|id| if test.contains(&(id.scenario, id.performer)) { SplitSide::Test } else { SplitSide::Train })
-        .collect()
+    ids.iter().map(|id| if test.contains(&(id.scenario, id.performer)) { SplitSide::Test } else { SplitSide::Train }).collect()
 }
 
 fn identity_hash(scenario: ScenarioId, performer: u16) -> u64 {

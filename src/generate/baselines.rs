@@ -80,7 +80,9 @@ impl Baselines {
     pub fn behaviour(&self, which: Baseline, f: &Features) -> Behaviour {
         let len = f.len();
         match which {
-            Baseline::StandStill => Behaviour::from_raw_angles(std::iter::repeat_n(f.robot.first().copied().unwrap_or_default().clamped(), len)),
+            Baseline::StandStill => {
+                Behaviour::from_raw_angles(std::iter::repeat_n(f.robot.first().copied().unwrap_or_default().clamped(), len))
+            }
             Baseline::MeanBehaviour => {
                 let m = self.mean_by_scenario.get(&f.id.scenario).unwrap_or(&self.mean_overall);
                 Behaviour::from_raw_angles(resample(m, len))
@@ -287,7 +289,8 @@ impl NeighbourIndex {
         let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).clamp(1, samples.len().max(1));
         let chunk = samples.len().div_ceil(workers).max(1);
         std::thread::scope(|scope| {
-            let handles: Vec<_> = samples.chunks(chunk).map(|part| scope.spawn(move || part.iter().map(|f| one(f)).collect::<Vec<_>>())).collect();
+            let handles: Vec<_> =
+                samples.chunks(chunk).map(|part| scope.spawn(move || part.iter().map(|f| one(f)).collect::<Vec<_>>())).collect();
             handles.into_iter().flat_map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))).collect()
         })
     }
@@ -338,7 +341,9 @@ mod tests {
 
     #[test]
     fn the_batched_search_finds_what_the_exhaustive_one_finds() {
-        let data = Dataset::synthetic(&SynthConfig { seed: 5, per_scenario: 2, scenarios: vec![ScenarioId(1), ScenarioId(5), ScenarioId(6)] }).unwrap();
+        let data =
+            Dataset::synthetic(&SynthConfig { seed: 5, per_scenario: 2, scenarios: vec![ScenarioId(1), ScenarioId(5), ScenarioId(6)] })
+                .unwrap();
         let train: Vec<&Features> = data.samples.iter().skip(1).map(|s| &s.features).collect();
         let index = NeighbourIndex::new(&train);
         // Queries from a sample the index has not seen, one from a window it holds (its own

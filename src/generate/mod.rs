@@ -258,8 +258,8 @@ impl Stepper {
 mod tests {
     use super::*;
     use crate::data::Dataset;
-    use crate::data::synthetic::SynthConfig;
     use crate::data::scenario::ScenarioId;
+    use crate::data::synthetic::SynthConfig;
     use crate::model::Variant;
 
     fn small() -> Dataset {

@@ -199,7 +199,8 @@ impl Reach {
         }
         let mut wanted = generated;
         if weight > 0.0
-            && let Some(u) = user {
+            && let Some(u) = user
+        {
             // Warm start from the last command: consecutive steps are near each other.
             let from = self.last.unwrap_or(generated);
             let mut start = generated;
@@ -209,7 +210,13 @@ impl Reach {
             let mut target = generated;
             target.set(PepperJoint::HipPitch, sol.hip_pitch);
             target.set_arm(Side::Right, sol.arm);
-            for j in [PepperJoint::HipPitch, PepperJoint::RShoulderPitch, PepperJoint::RShoulderRoll, PepperJoint::RElbowYaw, PepperJoint::RElbowRoll] {
+            for j in [
+                PepperJoint::HipPitch,
+                PepperJoint::RShoulderPitch,
+                PepperJoint::RShoulderRoll,
+                PepperJoint::RElbowYaw,
+                PepperJoint::RElbowRoll,
+            ] {
                 let (g, t) = (generated.get(j), target.get(j));
                 wanted.set(j, g + weight * (t - g));
             }
@@ -241,7 +248,8 @@ pub fn rate_limited(last: &PepperAngles, wanted: &PepperAngles) -> PepperAngles 
 /// the weight of each frame.
 pub fn apply(behaviour: &Behaviour, user: &[Option<UserHand>]) -> (Behaviour, Vec<f64>) {
     let mut reach = Reach::new();
-    let steps: Vec<ReachStep> = behaviour.angles.iter().enumerate().map(|(i, a)| reach.step(a, user.get(i).copied().flatten().as_ref())).collect();
+    let steps: Vec<ReachStep> =
+        behaviour.angles.iter().enumerate().map(|(i, a)| reach.step(a, user.get(i).copied().flatten().as_ref())).collect();
     let mut out = Behaviour::from_raw_angles(steps.iter().map(|s| s.angles));
     out.set_base(steps.iter().map(|s| s.base).collect());
     // Whether the network's output had to be clamped stays what it was.
@@ -289,7 +297,9 @@ mod tests {
     #[test]
     fn reach_meets_a_hand_in_reach_and_keeps_to_the_velocity_limits() {
         // In the arm's comfortable reach (the base stays), and beyond it (the base steps in).
-        for (hand, steps) in [(DVec3::new(0.2, 0.30, -0.18), false), (DVec3::new(0.2, 0.35, -0.30), true), (DVec3::new(0.35, 0.2, -0.55), true)] {
+        for (hand, steps) in
+            [(DVec3::new(0.2, 0.30, -0.18), false), (DVec3::new(0.2, 0.35, -0.30), true), (DVec3::new(0.35, 0.2, -0.55), true)]
+        {
             let mut reach = Reach::new();
             let first = reach.step(&PepperAngles::REST, Some(&offered(hand)));
             let (mut sent, mut base) = (vec![first.angles], vec![first.base]);
@@ -319,12 +329,15 @@ mod tests {
         let mirror = ArmAnglesExt::mirror(&drifting.arm(Side::Right));
         let rest = PepperAngles::REST.arm(Side::Left);
         let l = |a: f64, b: f64| a + 0.82 * (b - a);
-        drifting.set_arm(Side::Left, crate::robot::kinematics::ArmAngles {
-            shoulder_pitch: l(rest.shoulder_pitch, mirror.shoulder_pitch),
-            shoulder_roll: l(rest.shoulder_roll, mirror.shoulder_roll),
-            elbow_yaw: l(rest.elbow_yaw, mirror.elbow_yaw),
-            elbow_roll: l(rest.elbow_roll, mirror.elbow_roll),
-        });
+        drifting.set_arm(
+            Side::Left,
+            crate::robot::kinematics::ArmAngles {
+                shoulder_pitch: l(rest.shoulder_pitch, mirror.shoulder_pitch),
+                shoulder_roll: l(rest.shoulder_roll, mirror.shoulder_roll),
+                elbow_yaw: l(rest.elbow_yaw, mirror.elbow_yaw),
+                elbow_roll: l(rest.elbow_roll, mirror.elbow_roll),
+            },
+        );
         assert!(cues(&drifting, Some(&offered(hand))).weight() < 0.5, "{:?}", cues(&drifting, Some(&offered(hand))));
         assert!(cues(&drifting, Some(&offered(hand))).keep() > 0.99);
         let mut never = Reach::new();
@@ -393,7 +406,12 @@ mod tests {
     }
     impl ArmAnglesExt for crate::robot::kinematics::ArmAngles {
         fn mirror(&self) -> Self {
-            crate::robot::kinematics::ArmAngles { shoulder_pitch: self.shoulder_pitch, shoulder_roll: -self.shoulder_roll, elbow_yaw: -self.elbow_yaw, elbow_roll: -self.elbow_roll }
+            crate::robot::kinematics::ArmAngles {
+                shoulder_pitch: self.shoulder_pitch,
+                shoulder_roll: -self.shoulder_roll,
+                elbow_yaw: -self.elbow_yaw,
+                elbow_roll: -self.elbow_roll,
+            }
         }
     }
 

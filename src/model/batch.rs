@@ -53,12 +53,8 @@ impl Batch {
                     let [_, a, b] = t.dims();
                     t.clone().slice([start..end, 0..a, 0..b])
                 };
-                let part = Batch {
-                    users: cut3(&self.users),
-                    seed: cut3(&self.seed),
-                    target: cut3(&self.target),
-                    future: cut3(&self.future),
-                };
+                let part =
+                    Batch { users: cut3(&self.users), seed: cut3(&self.seed), target: cut3(&self.target), future: cut3(&self.future) };
                 (end - start, part)
             })
             .collect()
@@ -212,7 +208,10 @@ mod tests {
         let ds = Dataset::synthetic(&config).unwrap();
         let plain = ModelConfig::paper(Variant::Full);
         let model = plain.with_seed_motion(3);
-        let (one, four) = (WindowSet::new(ds.samples.iter().map(|s| &s.features), &plain), WindowSet::new(ds.samples.iter().map(|s| &s.features), &model));
+        let (one, four) = (
+            WindowSet::new(ds.samples.iter().map(|s| &s.features), &plain),
+            WindowSet::new(ds.samples.iter().map(|s| &s.features), &model),
+        );
         let device = Device::flex();
         let r = model.robot_dim;
         let seed_of = |set: &WindowSet, t: usize, lag: usize| -> Vec<f32> {

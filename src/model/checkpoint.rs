@@ -113,7 +113,8 @@ pub struct Checkpoint {
 }
 
 fn module_bytes<M: Module>(m: &M, path: &Path, section: &'static str) -> Result<Vec<u8>, CheckpointError> {
-    let bytes = m.clone().into_record().into_bytes().map_err(|e| CheckpointError::Encode { path: path.into(), section, message: e.to_string() })?;
+    let bytes =
+        m.clone().into_record().into_bytes().map_err(|e| CheckpointError::Encode { path: path.into(), section, message: e.to_string() })?;
     Ok(bytes.to_vec())
 }
 
@@ -209,7 +210,8 @@ fn parse<'a>(path: &Path, bytes: &'a [u8]) -> Result<(CheckpointHeader, &'a [u8]
         if recorded != found {
             // A file cut short reads as truncated when its header still says how long it was.
             if let Ok(h) = serde_json::from_slice::<CheckpointHeader>(json)
-                && expected_total(h.sections.total()) != bytes.len() as u64 {
+                && expected_total(h.sections.total()) != bytes.len() as u64
+            {
                 return Err(truncated(expected_total(h.sections.total())));
             }
             return Err(CheckpointError::Corrupt { path: path.into(), recorded, found });
@@ -236,7 +238,8 @@ pub fn load(path: &Path, device: &Device, expect: Option<&ModelConfig>) -> Resul
     let mut differences = header.model.differences(&code);
     differences.extend(header.model.validate().err());
     if let Some(want) = expect {
-        differences = want.differences(&header.model).into_iter().map(|d| format!("requested {d} (checkpoint)")).chain(differences).collect();
+        differences =
+            want.differences(&header.model).into_iter().map(|d| format!("requested {d} (checkpoint)")).chain(differences).collect();
     }
     if !differences.is_empty() {
         return Err(CheckpointError::Mismatch { path: path.into(), differences });
@@ -246,8 +249,11 @@ pub fn load(path: &Path, device: &Device, expect: Option<&ModelConfig>) -> Resul
     let (d, rest) = rest.split_at(s.discriminator as usize);
     let (og, od) = rest.split_at(s.generator_optimizer as usize);
     let record = |section: &'static str, b: &[u8]| {
-        ModuleRecord::from_bytes(Bytes::from_bytes_vec(b.to_vec()))
-            .map_err(|e| CheckpointError::Section { path: path.into(), section, message: e.to_string() })
+        ModuleRecord::from_bytes(Bytes::from_bytes_vec(b.to_vec())).map_err(|e| CheckpointError::Section {
+            path: path.into(),
+            section,
+            message: e.to_string(),
+        })
     };
     let generator = Generator::new(&header.model, device)
         .try_load_record(record("generator", g)?)
@@ -279,9 +285,11 @@ impl Checkpoint {
         discriminator: Option<ModuleOptimizer>,
     ) -> Result<(ModuleOptimizer, Option<ModuleOptimizer>), CheckpointError> {
         let restore = |o: ModuleOptimizer, b: &Option<Vec<u8>>, section: &'static str| match b {
-            Some(b) => o
-                .from_bytes(Bytes::from_bytes_vec(b.clone()))
-                .map_err(|e| CheckpointError::Section { path: path.into(), section, message: e.to_string() }),
+            Some(b) => o.from_bytes(Bytes::from_bytes_vec(b.clone())).map_err(|e| CheckpointError::Section {
+                path: path.into(),
+                section,
+                message: e.to_string(),
+            }),
             None => Ok(o),
         };
         let g = restore(generator, &self.optimizer_bytes[0], "generator optimizer")?;

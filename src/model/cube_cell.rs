@@ -15,13 +15,13 @@
 
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{DType, TensorMetadata};
+use burn_cubecl::CubeBackend;
 use burn_cubecl::cubecl;
-use burn_cubecl::cubecl::prelude::*;
 use burn_cubecl::cubecl::calculate_cube_count_elemwise;
+use burn_cubecl::cubecl::prelude::*;
 use burn_cubecl::kernel::into_contiguous;
 use burn_cubecl::ops::numeric::empty_device_contiguous_dtype;
 use burn_cubecl::tensor::CubeTensor;
-use burn_cubecl::CubeBackend;
 
 use super::lstm_op::LstmOps;
 
@@ -41,7 +41,14 @@ fn tanh(x: f32) -> f32 {
 /// One unit (row b, unit j) of a step: pre [B, 4H] and c_prev [B, H] in, the activations
 /// [B, 4H], h and c [B, H] out.
 #[cube(launch)]
-fn cell_forward_kernel(pre: &Tensor<f32>, c_prev: &Tensor<f32>, act: &mut Tensor<f32>, h: &mut Tensor<f32>, c: &mut Tensor<f32>, hidden: u32) {
+fn cell_forward_kernel(
+    pre: &Tensor<f32>,
+    c_prev: &Tensor<f32>,
+    act: &mut Tensor<f32>,
+    h: &mut Tensor<f32>,
+    c: &mut Tensor<f32>,
+    hidden: u32,
+) {
     let unit = ABSOLUTE_POS;
     if unit >= h.len() {
         terminate!();

@@ -272,8 +272,16 @@ impl HostGenerator {
     /// last m user poses `users` [m·U], step-major.
     pub fn step(&self, users: &[f32], recent: &[f32]) -> Vec<f32> {
         let (u, r) = (self.user_dim(), self.robot_dim());
-        assert!(u > 0 && users.len().is_multiple_of(u), "host generator: a user window of {} values is not whole poses of {u}", users.len());
-        assert!(recent.len() >= r && recent.len().is_multiple_of(r), "host generator: {} seed values are not whole poses of {r}", recent.len());
+        assert!(
+            u > 0 && users.len().is_multiple_of(u),
+            "host generator: a user window of {} values is not whole poses of {u}",
+            users.len()
+        );
+        assert!(
+            recent.len() >= r && recent.len().is_multiple_of(r),
+            "host generator: {} seed values are not whole poses of {r}",
+            recent.len()
+        );
         let newest = &recent[recent.len() - r..];
         let pose_input: Vec<f32> = if self.reads_seed_motion() {
             let k = recent.len() / r - 1;

@@ -15,9 +15,9 @@ use crate::data::extraction::Features;
 use crate::data::windows::SplitSide;
 use crate::model::batch::WindowSet;
 use crate::model::checkpoint::{self, DataSummary};
+use crate::model::network::Generator;
 use crate::model::training::{self, LAST_CHECKPOINT, PREVIOUS_CHECKPOINT, Progress, Run, TrainConfig, Trainer};
 use crate::model::{Backend, ModelConfig};
-use crate::model::network::Generator;
 
 pub struct TrainingData<'a> {
     pub train: WindowSet,
@@ -147,7 +147,10 @@ pub fn run(job: TrainJob<'_>, stop: &AtomicBool, mut events: impl FnMut(JobEvent
             (t, true, None)
         }
         Start::Fresh { .. } if has_run => {
-            anyhow::bail!("{}: a run is already here (pass --resume to continue it, or choose another --out)", out.join(LAST_CHECKPOINT).display())
+            anyhow::bail!(
+                "{}: a run is already here (pass --resume to continue it, or choose another --out)",
+                out.join(LAST_CHECKPOINT).display()
+            )
         }
         Start::Fresh { config, init } => {
             let mut t = Trainer::new(model, config, device.clone());

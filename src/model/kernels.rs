@@ -184,7 +184,11 @@ pub(super) struct Tape {
 
 impl Tape {
     pub fn new(steps: usize, rows: usize, hidden: usize) -> Tape {
-        Tape { act: vec![0.0; steps * rows * 4 * hidden], h_prev: vec![0.0; steps * rows * hidden], c: vec![0.0; (steps + 1) * rows * hidden] }
+        Tape {
+            act: vec![0.0; steps * rows * 4 * hidden],
+            h_prev: vec![0.0; steps * rows * hidden],
+            c: vec![0.0; (steps + 1) * rows * hidden],
+        }
     }
 }
 
@@ -220,7 +224,13 @@ pub(super) enum GateInput<'a> {
 
 /// The gradients of the input projection of [`GateInput::Project`] from the gates' gradient
 /// dgx [T·B, 4H]: on x [T·B, D] (empty unless `need_dx`), w_in [D, 4H] and b_in [4H].
-pub(super) fn projection_backward(x: &[f32], w_in: &[f32], dgx: &[f32], (depth, d, g4): (usize, usize, usize), need_dx: bool) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+pub(super) fn projection_backward(
+    x: &[f32],
+    w_in: &[f32],
+    dgx: &[f32],
+    (depth, d, g4): (usize, usize, usize),
+    need_dx: bool,
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     let mut dw_in = vec![0.0; d * g4];
     matmul(&mut dw_in, x, dgx, (d, depth, g4), true, false, false);
     let mut db_in = vec![0.0; g4];
@@ -239,7 +249,13 @@ pub(super) fn projection_backward(x: &[f32], w_in: &[f32], dgx: &[f32], (depth, 
 
 /// T steps of the LSTM from hc0 [B, 2H] given gx [T, B, 4H] and w [H, 4H]: the last state
 /// [B, 2H]; the tape filled when given.
-pub(super) fn recurrence_forward(gx: GateInput, hc0: &[f32], w: &StepWeight, (steps, rows, hidden): (usize, usize, usize), mut tape: Option<&mut Tape>) -> Vec<f32> {
+pub(super) fn recurrence_forward(
+    gx: GateInput,
+    hc0: &[f32],
+    w: &StepWeight,
+    (steps, rows, hidden): (usize, usize, usize),
+    mut tape: Option<&mut Tape>,
+) -> Vec<f32> {
     let (block, g4) = (rows * hidden, 4 * hidden);
     let fits = match gx {
         GateInput::Gates(gx) => gx.len() == steps * rows * g4,
@@ -288,7 +304,10 @@ pub(super) fn recurrence_backward(
     (steps, rows, hidden): (usize, usize, usize),
 ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     let (block, g4) = (rows * hidden, 4 * hidden);
-    assert!(act.len() == steps * rows * g4 && h_prev.len() == steps * block && c.len() == (steps + 1) * block && dhc.len() == 2 * block, "lstm recurrence backward: sizes do not fit");
+    assert!(
+        act.len() == steps * rows * g4 && h_prev.len() == steps * block && c.len() == (steps + 1) * block && dhc.len() == 2 * block,
+        "lstm recurrence backward: sizes do not fit"
+    );
     let (mut dh, mut dc) = split_state(dhc, hidden);
     let mut dgx = vec![0.0; steps * rows * g4];
     let mut tanh_c = vec![0.0; block];
@@ -353,7 +372,6 @@ pub(super) fn transpose(w: &[f32], rows: usize, cols: usize) -> Vec<f32> {
     }
     t
 }
-
 
 /// A recurrent map W [H, 4H] ready for the products of every step: packed into panels for
 /// h·W and its transpose for dgates·Wᵀ (on CPUs with AVX-512 or AVX2 + FMA; the general
@@ -446,7 +464,12 @@ pub(super) struct DecodeTape {
 impl DecodeTape {
     pub fn new(shape: DecodeShape) -> DecodeTape {
         let (t, b, h) = (shape.steps, shape.rows, shape.hidden);
-        DecodeTape { p: vec![0.0; t * b * shape.pose_input()], act: vec![0.0; t * b * 4 * h], h: vec![0.0; (t + 1) * b * h], c: vec![0.0; (t + 1) * b * h] }
+        DecodeTape {
+            p: vec![0.0; t * b * shape.pose_input()],
+            act: vec![0.0; t * b * 4 * h],
+            h: vec![0.0; (t + 1) * b * h],
+            c: vec![0.0; (t + 1) * b * h],
+        }
     }
 }
 
@@ -476,11 +499,27 @@ fn fed_poses(seed: &[f32], shape: &DecodeShape) -> Vec<f32> {
 /// the last D poses fed, the pose y = h·W_out + b_out, fed back — or, where `force` has bit s
 /// set, the teacher's pose s [B, T, R] instead. `seed` [B, D, R], oldest first. Returns y
 /// [B, T, R]; the tape is filled when given.
-pub(super) fn decode_forward(gz: &[f32], hc0: &[f32], seed: &[f32], teacher: &[f32], force: u64, w: &DecodeWeights, shape: DecodeShape, mut tape: Option<&mut DecodeTape>) -> Vec<f32> {
+pub(super) fn decode_forward(
+    gz: &[f32],
+    hc0: &[f32],
+    seed: &[f32],
+    teacher: &[f32],
+    force: u64,
+    w: &DecodeWeights,
+    shape: DecodeShape,
+    mut tape: Option<&mut DecodeTape>,
+) -> Vec<f32> {
     let DecodeShape { steps, rows: b, hidden, robot: r, depth: d } = shape;
     let (g4, pin, v) = (4 * hidden, shape.pose_input(), shape.velocity_scale());
     assert!(
-        gz.len() == b * g4 && hc0.len() == 2 * b * hidden && seed.len() == b * d * r && teacher.len() == b * steps * r && w.w_in.len() == pin * g4 && w.w_hh.hidden == hidden && w.w_out.len() == hidden * r && w.b_out.len() == r,
+        gz.len() == b * g4
+            && hc0.len() == 2 * b * hidden
+            && seed.len() == b * d * r
+            && teacher.len() == b * steps * r
+            && w.w_in.len() == pin * g4
+            && w.w_hh.hidden == hidden
+            && w.w_out.len() == hidden * r
+            && w.b_out.len() == r,
         "lstm decode: sizes do not fit"
     );
     let mut fed = fed_poses(seed, &shape);
@@ -558,7 +597,11 @@ pub(super) fn decode_backward(w: &DecodeWeights, tape: DecodeTapeRef, force: u64
     let (g4, pin, v) = (4 * hidden, shape.pose_input(), shape.velocity_scale());
     let block = b * hidden;
     assert!(
-        dy.len() == b * steps * r && tape.p.len() == steps * b * pin && tape.act.len() == steps * b * g4 && tape.h.len() == (steps + 1) * block && tape.c.len() == (steps + 1) * block,
+        dy.len() == b * steps * r
+            && tape.p.len() == steps * b * pin
+            && tape.act.len() == steps * b * g4
+            && tape.h.len() == (steps + 1) * block
+            && tape.c.len() == (steps + 1) * block,
         "lstm decode backward: sizes do not fit"
     );
     // The gradient on each pose fed, step-major as in `fed_poses`, gathered from the steps
@@ -585,7 +628,15 @@ pub(super) fn decode_backward(w: &DecodeWeights, tape: DecodeTapeRef, force: u64
         matmul(&mut dh, dys, w.w_out, (b, r, hidden), false, true, true);
         tanh_into(&tape.c[(s + 1) * block..(s + 2) * block], &mut tanh_c);
         let gates = s * b * g4..(s + 1) * b * g4;
-        cell_backward(&tape.act[gates.clone()], &tape.c[s * block..(s + 1) * block], &tanh_c, &dh, &mut dc, &mut dgates[gates.clone()], hidden);
+        cell_backward(
+            &tape.act[gates.clone()],
+            &tape.c[s * block..(s + 1) * block],
+            &tanh_c,
+            &dh,
+            &mut dc,
+            &mut dgates[gates.clone()],
+            hidden,
+        );
         matmul(&mut dp, &dgates[gates.clone()], w.w_in, (b, g4, pin), false, true, false);
         let (before, after) = dfed.split_at_mut((s + d - 1) * b * r);
         let newest = &mut after[..b * r];

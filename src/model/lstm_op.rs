@@ -77,7 +77,11 @@ pub trait LstmOps: Backend {
     /// [`LstmOps::lstm_recurrence`] with what its backward needs: (hc_T [B, 2H], the gates
     /// after σ / tanh [T, B, 4H], h_{t−1} [T, B, H], c_t for t = 0..T [T + 1, B, H]).
     #[fusion(default)]
-    fn lstm_recurrence_taped(gx: FloatTensor<Self>, hc0: FloatTensor<Self>, w: FloatTensor<Self>) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+    fn lstm_recurrence_taped(
+        gx: FloatTensor<Self>,
+        hc0: FloatTensor<Self>,
+        w: FloatTensor<Self>,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
         composed::forward::<Self>(gx, hc0, w)
     }
 
@@ -97,14 +101,26 @@ pub trait LstmOps: Backend {
     /// b_in [4H], then T steps of the recurrence from hc0 [B, 2H] with the hidden map w_hh
     /// [H, 4H]; the last state [h_T, c_T] ([B, 2H]). The encoder and the discriminator.
     #[fusion(default)]
-    fn lstm_sequence(x: FloatTensor<Self>, w_in: FloatTensor<Self>, b_in: FloatTensor<Self>, hc0: FloatTensor<Self>, w_hh: FloatTensor<Self>) -> FloatTensor<Self> {
+    fn lstm_sequence(
+        x: FloatTensor<Self>,
+        w_in: FloatTensor<Self>,
+        b_in: FloatTensor<Self>,
+        hc0: FloatTensor<Self>,
+        w_hh: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
         Self::lstm_recurrence(composed::project::<Self>(x, w_in, b_in), hc0, w_hh)
     }
 
     /// [`LstmOps::lstm_sequence`] with what its backward needs, as
     /// [`LstmOps::lstm_recurrence_taped`] gives it.
     #[fusion(default)]
-    fn lstm_sequence_taped(x: FloatTensor<Self>, w_in: FloatTensor<Self>, b_in: FloatTensor<Self>, hc0: FloatTensor<Self>, w_hh: FloatTensor<Self>) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+    fn lstm_sequence_taped(
+        x: FloatTensor<Self>,
+        w_in: FloatTensor<Self>,
+        b_in: FloatTensor<Self>,
+        hc0: FloatTensor<Self>,
+        w_hh: FloatTensor<Self>,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
         Self::lstm_recurrence_taped(composed::project::<Self>(x, w_in, b_in), hc0, w_hh)
     }
 
@@ -211,15 +227,41 @@ pub fn cell_backward(act: Tensor<2>, c_prev: Tensor<2>, c_t: Tensor<2>, dh: Tens
 
 /// A whole sequence from `Tensor` code (see [`LstmOps::lstm_sequence`]): x [T, B, D], step-major.
 pub fn sequence(x: Tensor<3>, w_in: Tensor<2>, b_in: Tensor<1>, hc0: Tensor<2>, w_hh: Tensor<2>) -> Tensor<2> {
-    Tensor::from_dispatch(<Dispatch as LstmOps>::lstm_sequence(x.into_dispatch(), w_in.into_dispatch(), b_in.into_dispatch(), hc0.into_dispatch(), w_hh.into_dispatch()))
+    Tensor::from_dispatch(<Dispatch as LstmOps>::lstm_sequence(
+        x.into_dispatch(),
+        w_in.into_dispatch(),
+        b_in.into_dispatch(),
+        hc0.into_dispatch(),
+        w_hh.into_dispatch(),
+    ))
 }
 
 /// One window of the decoder's closed loop from `Tensor` code (see [`LstmOps::lstm_decode`]):
 /// y [B, T, R]. `teacher` [B, T, R] is data (no gradient flows into it).
 #[allow(clippy::too_many_arguments)]
-pub fn decode_window(gz: Tensor<2>, hc0: Tensor<2>, seed: Tensor<3>, teacher: Tensor<3>, w_in: Tensor<2>, w_hh: Tensor<2>, w_out: Tensor<2>, b_out: Tensor<1>, force: u64) -> Tensor<3> {
+pub fn decode_window(
+    gz: Tensor<2>,
+    hc0: Tensor<2>,
+    seed: Tensor<3>,
+    teacher: Tensor<3>,
+    w_in: Tensor<2>,
+    w_hh: Tensor<2>,
+    w_out: Tensor<2>,
+    b_out: Tensor<1>,
+    force: u64,
+) -> Tensor<3> {
     let d = |t: Tensor<2>| t.into_dispatch();
-    Tensor::from_dispatch(<Dispatch as LstmOps>::lstm_decode(d(gz), d(hc0), seed.into_dispatch(), teacher.into_dispatch(), d(w_in), d(w_hh), d(w_out), b_out.into_dispatch(), force))
+    Tensor::from_dispatch(<Dispatch as LstmOps>::lstm_decode(
+        d(gz),
+        d(hc0),
+        seed.into_dispatch(),
+        teacher.into_dispatch(),
+        d(w_in),
+        d(w_hh),
+        d(w_out),
+        b_out.into_dispatch(),
+        force,
+    ))
 }
 
 impl<B: LstmOps, C: CheckpointStrategy> LstmOps for Autodiff<B, C> {
@@ -257,7 +299,11 @@ impl<B: LstmOps, C: CheckpointStrategy> LstmOps for Autodiff<B, C> {
     }
 
     // The tape and the backward are the inner backend's business: as constants here.
-    fn lstm_recurrence_taped(gx: FloatTensor<Self>, hc0: FloatTensor<Self>, w: FloatTensor<Self>) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+    fn lstm_recurrence_taped(
+        gx: FloatTensor<Self>,
+        hc0: FloatTensor<Self>,
+        w: FloatTensor<Self>,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
         let (hc, act, h_prev, c) = B::lstm_recurrence_taped(Self::inner(gx), Self::inner(hc0), Self::inner(w));
         (Self::from_inner(hc), Self::from_inner(act), Self::from_inner(h_prev), Self::from_inner(c))
     }
@@ -269,11 +315,18 @@ impl<B: LstmOps, C: CheckpointStrategy> LstmOps for Autodiff<B, C> {
         c: FloatTensor<Self>,
         dhc: FloatTensor<Self>,
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
-        let (dgx, dhc0, dw) = B::lstm_recurrence_backward(Self::inner(w), Self::inner(act), Self::inner(h_prev), Self::inner(c), Self::inner(dhc));
+        let (dgx, dhc0, dw) =
+            B::lstm_recurrence_backward(Self::inner(w), Self::inner(act), Self::inner(h_prev), Self::inner(c), Self::inner(dhc));
         (Self::from_inner(dgx), Self::from_inner(dhc0), Self::from_inner(dw))
     }
 
-    fn lstm_sequence(x: FloatTensor<Self>, w_in: FloatTensor<Self>, b_in: FloatTensor<Self>, hc0: FloatTensor<Self>, w_hh: FloatTensor<Self>) -> FloatTensor<Self> {
+    fn lstm_sequence(
+        x: FloatTensor<Self>,
+        w_in: FloatTensor<Self>,
+        b_in: FloatTensor<Self>,
+        hc0: FloatTensor<Self>,
+        w_hh: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
         #[derive(Debug)]
         struct SequenceBackward;
 
@@ -308,7 +361,13 @@ impl<B: LstmOps, C: CheckpointStrategy> LstmOps for Autodiff<B, C> {
         }
     }
 
-    fn lstm_sequence_taped(x: FloatTensor<Self>, w_in: FloatTensor<Self>, b_in: FloatTensor<Self>, hc0: FloatTensor<Self>, w_hh: FloatTensor<Self>) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+    fn lstm_sequence_taped(
+        x: FloatTensor<Self>,
+        w_in: FloatTensor<Self>,
+        b_in: FloatTensor<Self>,
+        hc0: FloatTensor<Self>,
+        w_hh: FloatTensor<Self>,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
         let i = Self::inner;
         let (hc, act, h_prev, c) = B::lstm_sequence_taped(i(x), i(w_in), i(b_in), i(hc0), i(w_hh));
         (Self::from_inner(hc), Self::from_inner(act), Self::from_inner(h_prev), Self::from_inner(c))
@@ -325,7 +384,10 @@ impl<B: LstmOps, C: CheckpointStrategy> LstmOps for Autodiff<B, C> {
         need_dx: bool,
     ) -> Vec<FloatTensor<Self>> {
         let i = Self::inner;
-        B::lstm_sequence_backward(i(x), i(w_in), i(w_hh), i(act), i(h_prev), i(c), i(dhc), need_dx).into_iter().map(Self::from_inner).collect()
+        B::lstm_sequence_backward(i(x), i(w_in), i(w_hh), i(act), i(h_prev), i(c), i(dhc), need_dx)
+            .into_iter()
+            .map(Self::from_inner)
+            .collect()
     }
 
     fn lstm_decode(
@@ -371,7 +433,10 @@ impl<B: LstmOps, C: CheckpointStrategy> LstmOps for Autodiff<B, C> {
         depth: usize,
     ) -> Vec<FloatTensor<Self>> {
         let i = Self::inner;
-        B::lstm_decode_backward(i(w_in), i(w_hh), i(w_out), i(p), i(act), i(h), i(c), i(dy), force, depth).into_iter().map(Self::from_inner).collect()
+        B::lstm_decode_backward(i(w_in), i(w_hh), i(w_out), i(p), i(act), i(h), i(c), i(dy), force, depth)
+            .into_iter()
+            .map(Self::from_inner)
+            .collect()
     }
 }
 
@@ -420,7 +485,8 @@ fn decode_node<B: LstmOps, C: CheckpointStrategy>(
         let nodes = [gz_node, hc0_node, seed_node, w_in_node, w_hh_node, w_out_node, b_out_node];
         match DecodeBackward.prepare::<C>(nodes).compute_bound().stateful() {
             OpsKind::Tracked(prep) => {
-                let (y, p, act, h, c) = B::lstm_decode_taped(gz, hc0, seed, teacher, w_in.clone(), w_hh.clone(), w_out.clone(), b_out, force);
+                let (y, p, act, h, c) =
+                    B::lstm_decode_taped(gz, hc0, seed, teacher, w_in.clone(), w_hh.clone(), w_out.clone(), b_out, force);
                 prep.finish((w_in, w_hh, w_out, [p, act, h, c], force, depth), y)
             }
             OpsKind::UnTracked(prep) => prep.finish(B::lstm_decode(gz, hc0, seed, teacher, w_in, w_hh, w_out, b_out, force)),
@@ -476,23 +542,56 @@ fn step_weight(w: &FlexTensor, hidden: usize) -> std::sync::Arc<kernels::StepWei
 impl LstmOps for Flex {
     fn lstm_recurrence(gx: FlexTensor, hc0: FlexTensor, w: FlexTensor) -> FlexTensor {
         let [t, b, g4] = dims::<3>(&gx);
-        let hc = kernels::recurrence_forward(kernels::GateInput::Gates(&flex_values(&gx)), &flex_values(&hc0), &step_weight(&w, g4 / 4), (t, b, g4 / 4), None);
+        let hc = kernels::recurrence_forward(
+            kernels::GateInput::Gates(&flex_values(&gx)),
+            &flex_values(&hc0),
+            &step_weight(&w, g4 / 4),
+            (t, b, g4 / 4),
+            None,
+        );
         flex_tensor(hc, &[b, g4 / 2])
     }
 
-    fn lstm_recurrence_taped(gx: FlexTensor, hc0: FlexTensor, w: FlexTensor) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+    fn lstm_recurrence_taped(
+        gx: FlexTensor,
+        hc0: FlexTensor,
+        w: FlexTensor,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
         let [t, b, g4] = dims::<3>(&gx);
         let h = g4 / 4;
         let mut tape = kernels::Tape::new(t, b, h);
-        let hc = kernels::recurrence_forward(kernels::GateInput::Gates(&flex_values(&gx)), &flex_values(&hc0), &step_weight(&w, h), (t, b, h), Some(&mut tape));
-        (flex_tensor(hc, &[b, 2 * h]), flex_tensor(tape.act, &[t, b, g4]), flex_tensor(tape.h_prev, &[t, b, h]), flex_tensor(tape.c, &[t + 1, b, h]))
+        let hc = kernels::recurrence_forward(
+            kernels::GateInput::Gates(&flex_values(&gx)),
+            &flex_values(&hc0),
+            &step_weight(&w, h),
+            (t, b, h),
+            Some(&mut tape),
+        );
+        (
+            flex_tensor(hc, &[b, 2 * h]),
+            flex_tensor(tape.act, &[t, b, g4]),
+            flex_tensor(tape.h_prev, &[t, b, h]),
+            flex_tensor(tape.c, &[t + 1, b, h]),
+        )
     }
 
-    fn lstm_recurrence_backward(w: FlexTensor, act: FlexTensor, h_prev: FlexTensor, c: FlexTensor, dhc: FlexTensor) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+    fn lstm_recurrence_backward(
+        w: FlexTensor,
+        act: FlexTensor,
+        h_prev: FlexTensor,
+        c: FlexTensor,
+        dhc: FlexTensor,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
         let [t, b, g4] = dims::<3>(&act);
         let h = g4 / 4;
-        let (dgx, dhc0, dw) =
-            kernels::recurrence_backward(&step_weight(&w, h), &flex_values(&act), &flex_values(&h_prev), &flex_values(&c), &flex_values(&dhc), (t, b, h));
+        let (dgx, dhc0, dw) = kernels::recurrence_backward(
+            &step_weight(&w, h),
+            &flex_values(&act),
+            &flex_values(&h_prev),
+            &flex_values(&c),
+            &flex_values(&dhc),
+            (t, b, h),
+        );
         (flex_tensor(dgx, &[t, b, g4]), flex_tensor(dhc0, &[b, 2 * h]), flex_tensor(dw, &[h, g4]))
     }
 
@@ -504,31 +603,76 @@ impl LstmOps for Flex {
         flex_tensor(hc, &[b, 2 * h])
     }
 
-    fn lstm_sequence_taped(x: FlexTensor, w_in: FlexTensor, b_in: FlexTensor, hc0: FlexTensor, w_hh: FlexTensor) -> (FlexTensor, FlexTensor, FlexTensor, FlexTensor) {
+    fn lstm_sequence_taped(
+        x: FlexTensor,
+        w_in: FlexTensor,
+        b_in: FlexTensor,
+        hc0: FlexTensor,
+        w_hh: FlexTensor,
+    ) -> (FlexTensor, FlexTensor, FlexTensor, FlexTensor) {
         let ([t, b, d], h) = (dims::<3>(&x), dims::<2>(&w_hh)[0]);
         let (x, w_in, b_in) = (flex_values(&x), flex_values(&w_in), flex_values(&b_in));
         let input = kernels::GateInput::Project { x: &x, w_in: &w_in, b_in: &b_in, d };
         let mut tape = kernels::Tape::new(t, b, h);
         let hc = kernels::recurrence_forward(input, &flex_values(&hc0), &step_weight(&w_hh, h), (t, b, h), Some(&mut tape));
-        (flex_tensor(hc, &[b, 2 * h]), flex_tensor(tape.act, &[t, b, 4 * h]), flex_tensor(tape.h_prev, &[t, b, h]), flex_tensor(tape.c, &[t + 1, b, h]))
+        (
+            flex_tensor(hc, &[b, 2 * h]),
+            flex_tensor(tape.act, &[t, b, 4 * h]),
+            flex_tensor(tape.h_prev, &[t, b, h]),
+            flex_tensor(tape.c, &[t + 1, b, h]),
+        )
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn lstm_sequence_backward(x: FlexTensor, w_in: FlexTensor, w_hh: FlexTensor, act: FlexTensor, h_prev: FlexTensor, c: FlexTensor, dhc: FlexTensor, need_dx: bool) -> Vec<FlexTensor> {
+    fn lstm_sequence_backward(
+        x: FlexTensor,
+        w_in: FlexTensor,
+        w_hh: FlexTensor,
+        act: FlexTensor,
+        h_prev: FlexTensor,
+        c: FlexTensor,
+        dhc: FlexTensor,
+        need_dx: bool,
+    ) -> Vec<FlexTensor> {
         let [t, b, g4] = dims::<3>(&act);
         let (h, d) = (g4 / 4, dims::<3>(&x)[2]);
-        let (dgx, dhc0, dw_hh) =
-            kernels::recurrence_backward(&step_weight(&w_hh, h), &flex_values(&act), &flex_values(&h_prev), &flex_values(&c), &flex_values(&dhc), (t, b, h));
+        let (dgx, dhc0, dw_hh) = kernels::recurrence_backward(
+            &step_weight(&w_hh, h),
+            &flex_values(&act),
+            &flex_values(&h_prev),
+            &flex_values(&c),
+            &flex_values(&dhc),
+            (t, b, h),
+        );
         let (dx, dw_in, db_in) = kernels::projection_backward(&flex_values(&x), &flex_values(&w_in), &dgx, (t * b, d, g4), need_dx);
         let dx = if need_dx { flex_tensor(dx, &[t, b, d]) } else { flex_tensor(vec![0.0; t * b * d], &[t, b, d]) };
         vec![dx, flex_tensor(dw_in, &[d, g4]), flex_tensor(db_in, &[g4]), flex_tensor(dhc0, &[b, 2 * h]), flex_tensor(dw_hh, &[h, g4])]
     }
 
-    fn lstm_decode(gz: FlexTensor, hc0: FlexTensor, seed: FlexTensor, teacher: FlexTensor, w_in: FlexTensor, w_hh: FlexTensor, w_out: FlexTensor, b_out: FlexTensor, force: u64) -> FlexTensor {
+    fn lstm_decode(
+        gz: FlexTensor,
+        hc0: FlexTensor,
+        seed: FlexTensor,
+        teacher: FlexTensor,
+        w_in: FlexTensor,
+        w_hh: FlexTensor,
+        w_out: FlexTensor,
+        b_out: FlexTensor,
+        force: u64,
+    ) -> FlexTensor {
         let shape = decode_shape(&seed, &teacher, &w_hh);
         let (w_in, w_out, b_out) = (flex_values(&w_in), flex_values(&w_out), flex_values(&b_out));
         let weights = kernels::DecodeWeights { w_in: &w_in, w_hh: &step_weight(&w_hh, shape.hidden), w_out: &w_out, b_out: &b_out };
-        let y = kernels::decode_forward(&flex_values(&gz), &flex_values(&hc0), &flex_values(&seed), &flex_values(&teacher), force, &weights, shape, None);
+        let y = kernels::decode_forward(
+            &flex_values(&gz),
+            &flex_values(&hc0),
+            &flex_values(&seed),
+            &flex_values(&teacher),
+            force,
+            &weights,
+            shape,
+            None,
+        );
         flex_tensor(y, &[shape.rows, shape.steps, shape.robot])
     }
 
@@ -547,7 +691,16 @@ impl LstmOps for Flex {
         let (w_in, w_out, b_out) = (flex_values(&w_in), flex_values(&w_out), flex_values(&b_out));
         let weights = kernels::DecodeWeights { w_in: &w_in, w_hh: &step_weight(&w_hh, shape.hidden), w_out: &w_out, b_out: &b_out };
         let mut tape = kernels::DecodeTape::new(shape);
-        let y = kernels::decode_forward(&flex_values(&gz), &flex_values(&hc0), &flex_values(&seed), &flex_values(&teacher), force, &weights, shape, Some(&mut tape));
+        let y = kernels::decode_forward(
+            &flex_values(&gz),
+            &flex_values(&hc0),
+            &flex_values(&seed),
+            &flex_values(&teacher),
+            force,
+            &weights,
+            shape,
+            Some(&mut tape),
+        );
         let (t, b, h) = (shape.steps, shape.rows, shape.hidden);
         (
             flex_tensor(y, &[b, t, shape.robot]),
@@ -559,14 +712,26 @@ impl LstmOps for Flex {
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn lstm_decode_backward(w_in: FlexTensor, w_hh: FlexTensor, w_out: FlexTensor, p: FlexTensor, act: FlexTensor, h: FlexTensor, c: FlexTensor, dy: FlexTensor, force: u64, depth: usize) -> Vec<FlexTensor> {
+    fn lstm_decode_backward(
+        w_in: FlexTensor,
+        w_hh: FlexTensor,
+        w_out: FlexTensor,
+        p: FlexTensor,
+        act: FlexTensor,
+        h: FlexTensor,
+        c: FlexTensor,
+        dy: FlexTensor,
+        force: u64,
+        depth: usize,
+    ) -> Vec<FlexTensor> {
         let [steps, rows, _] = dims::<3>(&p);
         let [hidden, robot] = dims::<2>(&w_out);
         let shape = kernels::DecodeShape { steps, rows, hidden, robot, depth };
         let (w_in_v, w_out_v) = (flex_values(&w_in), flex_values(&w_out));
         let weights = kernels::DecodeWeights { w_in: &w_in_v, w_hh: &step_weight(&w_hh, hidden), w_out: &w_out_v, b_out: &[] };
         let (p, act, h, c) = (flex_values(&p), flex_values(&act), flex_values(&h), flex_values(&c));
-        let g = kernels::decode_backward(&weights, kernels::DecodeTapeRef { p: &p, act: &act, h: &h, c: &c }, force, &flex_values(&dy), shape);
+        let g =
+            kernels::decode_backward(&weights, kernels::DecodeTapeRef { p: &p, act: &act, h: &h, c: &c }, force, &flex_values(&dy), shape);
         let pin = shape.pose_input();
         vec![
             flex_tensor(g.gz, &[rows, 4 * hidden]),
@@ -611,7 +776,12 @@ mod composed {
 
     /// The gradients of [`project`] from the gates' gradient dgx [T, B, 4H]: on x (zeros
     /// unless `need_dx`), w_in and b_in.
-    pub fn projection_backward<B: Backend>(x: FloatTensor<B>, w_in: FloatTensor<B>, dgx: FloatTensor<B>, need_dx: bool) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
+    pub fn projection_backward<B: Backend>(
+        x: FloatTensor<B>,
+        w_in: FloatTensor<B>,
+        dgx: FloatTensor<B>,
+        need_dx: bool,
+    ) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
         let [t, b, d] = x.shape().dims::<3>();
         let g4 = w_in.shape().dims::<2>()[1];
         let dgx = B::float_reshape(dgx, [t * b, g4].into());
@@ -658,12 +828,22 @@ mod composed {
     }
 
     /// The backward of [`gates`] in burn's ops (the default [`LstmOps::lstm_cell_backward`]).
-    pub fn gates_backward<B: Backend>(a: FloatTensor<B>, c_prev: FloatTensor<B>, c_t: FloatTensor<B>, dh: FloatTensor<B>, dc: FloatTensor<B>) -> (FloatTensor<B>, FloatTensor<B>) {
+    pub fn gates_backward<B: Backend>(
+        a: FloatTensor<B>,
+        c_prev: FloatTensor<B>,
+        c_t: FloatTensor<B>,
+        dh: FloatTensor<B>,
+        dc: FloatTensor<B>,
+    ) -> (FloatTensor<B>, FloatTensor<B>) {
         let h = a.shape().dims::<2>()[1] / 4;
-        let (i, f, g, o) = (cols::<B>(a.clone(), 0, h), cols::<B>(a.clone(), h, 2 * h), cols::<B>(a.clone(), 2 * h, 3 * h), cols::<B>(a, 3 * h, 4 * h));
+        let (i, f, g, o) =
+            (cols::<B>(a.clone(), 0, h), cols::<B>(a.clone(), h, 2 * h), cols::<B>(a.clone(), 2 * h, 3 * h), cols::<B>(a, 3 * h, 4 * h));
         let tanh_c = B::float_tanh(c_t);
         // dc_t = dc + dh · o · (1 − tanh² c_t)
-        let dct = B::float_add(dc, B::float_mul(B::float_mul(dh.clone(), o.clone()), one_minus::<B>(B::float_mul(tanh_c.clone(), tanh_c.clone()))));
+        let dct = B::float_add(
+            dc,
+            B::float_mul(B::float_mul(dh.clone(), o.clone()), one_minus::<B>(B::float_mul(tanh_c.clone(), tanh_c.clone()))),
+        );
         let d_o = B::float_mul(B::float_mul(dh, tanh_c), B::float_mul(o.clone(), one_minus::<B>(o)));
         let di = B::float_mul(B::float_mul(dct.clone(), g.clone()), B::float_mul(i.clone(), one_minus::<B>(i.clone())));
         let dg = B::float_mul(B::float_mul(dct.clone(), i), one_minus::<B>(B::float_mul(g.clone(), g)));
@@ -672,7 +852,12 @@ mod composed {
     }
 
     /// One step: (activations [B, 4H], h, c).
-    fn cell<B: LstmOps>(gx: FloatTensor<B>, hs: FloatTensor<B>, c: FloatTensor<B>, w: FloatTensor<B>) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
+    fn cell<B: LstmOps>(
+        gx: FloatTensor<B>,
+        hs: FloatTensor<B>,
+        c: FloatTensor<B>,
+        w: FloatTensor<B>,
+    ) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
         B::lstm_cell(B::float_add(gx, B::float_matmul(hs, w)), c)
     }
 
@@ -706,7 +891,14 @@ mod composed {
 
     /// One step back: from dh on h_t and dc on c_t, the gradient on the step's
     /// pre-activation gates, on h_{t−1} (through wᵀ, given as `w_t`) and on c_{t−1}.
-    fn cell_backward<B: LstmOps>(a: FloatTensor<B>, c_prev: FloatTensor<B>, c_t: FloatTensor<B>, dh: FloatTensor<B>, dc: FloatTensor<B>, w_t: &FloatTensor<B>) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
+    fn cell_backward<B: LstmOps>(
+        a: FloatTensor<B>,
+        c_prev: FloatTensor<B>,
+        c_t: FloatTensor<B>,
+        dh: FloatTensor<B>,
+        dc: FloatTensor<B>,
+        w_t: &FloatTensor<B>,
+    ) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
         let (d, dc) = B::lstm_cell_backward(a, c_prev, c_t, dh, dc);
         let dh = B::float_matmul(d.clone(), w_t.clone());
         (d, dh, dc)
@@ -839,7 +1031,8 @@ mod composed {
             }
             let dh = B::float_add(dh_next, B::float_matmul(dys.clone(), w_out_t.clone()));
             let d;
-            (d, dh_next, dc) = cell_backward::<B>(step::<B>(act.clone(), s), step::<B>(c.clone(), s), step::<B>(c.clone(), s + 1), dh, dc, &w_hh_t);
+            (d, dh_next, dc) =
+                cell_backward::<B>(step::<B>(act.clone(), s), step::<B>(c.clone(), s), step::<B>(c.clone(), s + 1), dh, dc, &w_hh_t);
             let dp = B::float_matmul(d.clone(), w_in_t.clone());
             if depth > 1 {
                 let dv = cols::<B>(dp.clone(), r, pin);
@@ -856,7 +1049,10 @@ mod composed {
         let dyt = B::float_reshape(stack::<B>(every(dyt)), [steps * b, r].into());
         let rows = |t: FloatTensor<B>, from: usize, width: usize| {
             let [_, _, w] = t.shape().dims::<3>();
-            B::float_reshape(B::float_slice(t, &[Slice::from(from..from + steps), Slice::from(0..b), Slice::from(0..w)]), [steps * b, width].into())
+            B::float_reshape(
+                B::float_slice(t, &[Slice::from(from..from + steps), Slice::from(0..b), Slice::from(0..w)]),
+                [steps * b, width].into(),
+            )
         };
         let dgz = B::float_reshape(B::float_sum_dim(B::float_reshape(dg.clone(), [steps, b * g4].into()), 0), [b, g4].into());
         let dw_in = B::float_matmul(B::float_transpose(B::float_reshape(p, [steps * b, pin].into())), dg.clone());
@@ -866,7 +1062,6 @@ mod composed {
         let dseed = poses::<B>(dfed.into_iter().take(depth).map(|d| d.unwrap_or_else(|| zeros([b, r]))).collect());
         vec![dgz, B::float_cat(vec![dh_next, dc], 1), dseed, dw_in, dw_hh, dw_out, db_out]
     }
-
 }
 
 /// The recurrence in plain burn `Tensor` ops (slices, matmul, σ, tanh) under burn's own
@@ -911,11 +1106,19 @@ pub fn sequence_agreement(device: &burn::tensor::Device, (t, b, h, d): (usize, u
     let r = uniform::<2>(&mut rng, [b, 2 * h], (-1.0, 1.0), &ad);
     let run = |f: fn(Tensor<3>, Tensor<2>, Tensor<1>, Tensor<2>, Tensor<2>) -> Tensor<2>| {
         let (x, b_in) = (x.clone().detach().require_grad(), b_in.clone().detach().require_grad());
-        let (w_in, hc0, w_hh) = (w_in.clone().detach().require_grad(), hc0.clone().detach().require_grad(), w_hh.clone().detach().require_grad());
+        let (w_in, hc0, w_hh) =
+            (w_in.clone().detach().require_grad(), hc0.clone().detach().require_grad(), w_hh.clone().detach().require_grad());
         let hc = f(x.clone(), w_in.clone(), b_in.clone(), hc0.clone(), w_hh.clone());
         let grads = (hc.clone() * r.clone()).sum().backward();
         let g2 = |t: &Tensor<2>| t.grad(&grads).expect("a gradient").into_data();
-        vec![hc.inner().into_data(), x.grad(&grads).expect("a gradient on x").into_data(), g2(&w_in), b_in.grad(&grads).expect("a gradient on b_in").into_data(), g2(&hc0), g2(&w_hh)]
+        vec![
+            hc.inner().into_data(),
+            x.grad(&grads).expect("a gradient on x").into_data(),
+            g2(&w_in),
+            b_in.grad(&grads).expect("a gradient on b_in").into_data(),
+            g2(&hc0),
+            g2(&w_hh),
+        ]
     };
     let (fused, plain) = (run(sequence), run(plain_sequence));
     fused.iter().zip(&plain).map(|(a, b)| relative_error_data(a, b)).fold(0.0, f64::max)
@@ -932,7 +1135,17 @@ fn relative_error_data(a: &burn::tensor::TensorData, b: &burn::tensor::TensorDat
 /// The decoder window in plain burn `Tensor` ops, a step at a time (each step's cell
 /// through [`plain_recurrence`]) under burn's own autodiff: what [`decode_window`] must equal.
 #[allow(clippy::too_many_arguments)]
-pub fn plain_decode(gz: Tensor<2>, hc0: Tensor<2>, seed: Tensor<3>, teacher: Tensor<3>, w_in: Tensor<2>, w_hh: Tensor<2>, w_out: Tensor<2>, b_out: Tensor<1>, force: u64) -> Tensor<3> {
+pub fn plain_decode(
+    gz: Tensor<2>,
+    hc0: Tensor<2>,
+    seed: Tensor<3>,
+    teacher: Tensor<3>,
+    w_in: Tensor<2>,
+    w_hh: Tensor<2>,
+    w_out: Tensor<2>,
+    b_out: Tensor<1>,
+    force: u64,
+) -> Tensor<3> {
     let [b, depth, r] = seed.dims();
     let [_, steps, _] = teacher.dims();
     let shape = kernels::DecodeShape { steps, rows: b, hidden: w_hh.dims()[0], robot: r, depth };
@@ -994,11 +1207,20 @@ pub fn decode_agreement(device: &burn::tensor::Device, size: DecodeSize, force: 
         let (gz, hc0, w_in, w_hh, w_out) = (leaf2(&gz), leaf2(&hc0), leaf2(&w_in), leaf2(&w_hh), leaf2(&w_out));
         let pose_seed = pose_seed.clone().detach().require_grad();
         let b_out = b_out.clone().detach().require_grad();
-        let y = f(gz.clone(), hc0.clone(), pose_seed.clone(), teacher.clone(), w_in.clone(), w_hh.clone(), w_out.clone(), b_out.clone(), force);
+        let y =
+            f(gz.clone(), hc0.clone(), pose_seed.clone(), teacher.clone(), w_in.clone(), w_hh.clone(), w_out.clone(), b_out.clone(), force);
         let grads = (y.clone() * weight.clone()).sum().backward();
         let g2 = |t: &Tensor<2>| t.grad(&grads).expect("a gradient").into_data();
         (
-            vec![y.inner().into_data(), g2(&gz), g2(&hc0), pose_seed.grad(&grads).expect("a gradient on the seed").into_data(), g2(&w_in), g2(&w_hh), g2(&w_out)],
+            vec![
+                y.inner().into_data(),
+                g2(&gz),
+                g2(&hc0),
+                pose_seed.grad(&grads).expect("a gradient on the seed").into_data(),
+                g2(&w_in),
+                g2(&w_hh),
+                g2(&w_out),
+            ],
             b_out.grad(&grads).expect("a gradient on b_out").into_data(),
         )
     };
@@ -1067,7 +1289,8 @@ pub fn cell_agreement(device: &burn::tensor::Device, (b, h): (usize, usize), see
     let (act, h_t, c_t) = cell(pre.clone(), c_prev.clone());
     let (dpre, dc_prev) = cell_backward(act.clone(), c_prev.clone(), c_t.clone(), rh.clone(), rc.clone());
     let ad = device.clone().autodiff();
-    let (pre_ad, c_ad) = (Tensor::<2>::from_data(pre.into_data(), &ad).require_grad(), Tensor::<2>::from_data(c_prev.into_data(), &ad).require_grad());
+    let (pre_ad, c_ad) =
+        (Tensor::<2>::from_data(pre.into_data(), &ad).require_grad(), Tensor::<2>::from_data(c_prev.into_data(), &ad).require_grad());
     let gate = |from: usize| pre_ad.clone().slice([0..b, from * h..(from + 1) * h]);
     let (i, f, g, o) = (sigmoid(gate(0)), sigmoid(gate(1)), tanh(gate(2)), sigmoid(gate(3)));
     let plain_act = Tensor::cat(vec![i.clone(), f.clone(), g.clone(), o.clone()], 1);
@@ -1178,7 +1401,17 @@ mod tests {
             let b_out = flex_of(Tensor::<1>::random([r], Distribution::Uniform(-0.5, 0.5), &dev).into_dispatch());
             let dy = f3([b, steps, r]);
             let force = 0b10;
-            let fast = <Flex as LstmOps>::lstm_decode_taped(gz.clone(), hc0.clone(), seed.clone(), teacher.clone(), w_in.clone(), w_hh.clone(), w_out.clone(), b_out.clone(), force);
+            let fast = <Flex as LstmOps>::lstm_decode_taped(
+                gz.clone(),
+                hc0.clone(),
+                seed.clone(),
+                teacher.clone(),
+                w_in.clone(),
+                w_hh.clone(),
+                w_out.clone(),
+                b_out.clone(),
+                force,
+            );
             let (y, tape) = composed::decode::<Flex>(gz, hc0, seed, teacher, [w_in.clone(), w_hh.clone(), w_out.clone(), b_out], force);
             let close = |a: &FlexTensor, b: &FlexTensor, what: &str| {
                 let (a, b) = (flex_values(a), flex_values(b));
@@ -1191,7 +1424,18 @@ mod tests {
             for (what, (a, b)) in ["p", "act", "h", "c"].into_iter().zip([&fast.1, &fast.2, &fast.3, &fast.4].into_iter().zip(&tape)) {
                 close(a, b, what);
             }
-            let fast = <Flex as LstmOps>::lstm_decode_backward(w_in.clone(), w_hh.clone(), w_out.clone(), fast.1, fast.2, fast.3, fast.4, dy.clone(), force, depth);
+            let fast = <Flex as LstmOps>::lstm_decode_backward(
+                w_in.clone(),
+                w_hh.clone(),
+                w_out.clone(),
+                fast.1,
+                fast.2,
+                fast.3,
+                fast.4,
+                dy.clone(),
+                force,
+                depth,
+            );
             let slow = composed::decode_backward::<Flex>([w_in, w_hh, w_out], tape, dy, force, depth);
             for (what, (a, b)) in ["gz", "hc0", "seed", "w_in", "w_hh", "w_out", "b_out"].into_iter().zip(fast.iter().zip(&slow)) {
                 close(a, b, what);

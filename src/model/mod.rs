@@ -16,14 +16,14 @@
 pub mod batch;
 pub mod bench;
 pub mod checkpoint;
-pub mod host;
-pub(crate) mod kernels;
 mod cube_cell;
+pub mod host;
+pub mod job;
+pub(crate) mod kernels;
 pub mod lstm;
 pub mod lstm_op;
 pub mod network;
 mod panels;
-pub mod job;
 pub mod training;
 
 use std::fmt;
@@ -172,7 +172,10 @@ impl ModelConfig {
             return Err(format!("user window of {} poses: must be 1 to {MAX_USER_WINDOW} (10 s at 10 Hz)", self.windows.m));
         }
         if self.seed_motion >= self.windows.n {
-            return Err(format!("seed motion over {} steps: must be less than n = {} (the poses of one window)", self.seed_motion, self.windows.n));
+            return Err(format!(
+                "seed motion over {} steps: must be less than n = {} (the poses of one window)",
+                self.seed_motion, self.windows.n
+            ));
         }
         Ok(())
     }

@@ -117,7 +117,8 @@ impl Generator {
         let (teacher, force) = match teacher {
             Some((target, force)) => {
                 let [_, have, _] = target.dims();
-                let bits = force.iter().take(steps.min(have).min(64)).enumerate().fold(0u64, |bits, (s, &f)| if f { bits | 1 << s } else { bits });
+                let bits =
+                    force.iter().take(steps.min(have).min(64)).enumerate().fold(0u64, |bits, (s, &f)| if f { bits | 1 << s } else { bits });
                 let target = target.clone().slice([0..b, 0..steps.min(have), 0..r]);
                 let target = if have < steps { Tensor::cat(vec![target, Tensor::zeros([b, steps - have, r], &device)], 1) } else { target };
                 (target, bits)
@@ -128,7 +129,17 @@ impl Generator {
             Some(bias) => bias.val(),
             None => Tensor::zeros([r], &device),
         };
-        decode_window(gz, self.initial_state(&z), seed, teacher, d.lstm.input.weight.val(), d.lstm.hidden.weight.val(), d.out.weight.val(), out_bias, force)
+        decode_window(
+            gz,
+            self.initial_state(&z),
+            seed,
+            teacher,
+            d.lstm.input.weight.val(),
+            d.lstm.hidden.weight.val(),
+            d.out.weight.val(),
+            out_bias,
+            force,
+        )
     }
 
     /// One training rollout (paper §3.5, SPEC §4): the current window R̄_t (teacher forced
@@ -136,7 +147,14 @@ impl Generator {
     /// seeded by the last generated pose — until the window l ahead. `users` is [B, m + l, U],
     /// frames t−m+1 … t+l; `seed` is [B, 1 + k, R] (see [`Generator::decode`]). Returns
     /// (R̄_t, R̄_{t+l}); with one window both are R̄_t.
-    pub fn rollout(&self, config: &ModelConfig, users: Tensor<3>, seed: Tensor<3>, target: &Tensor<3>, force: &[bool]) -> (Tensor<3>, Tensor<3>) {
+    pub fn rollout(
+        &self,
+        config: &ModelConfig,
+        users: Tensor<3>,
+        seed: Tensor<3>,
+        target: &Tensor<3>,
+        force: &[bool],
+    ) -> (Tensor<3>, Tensor<3>) {
         let (m, n) = (config.windows.m, config.windows.n);
         let k = config.rollout_windows();
         let [b, _, u] = users.dims();

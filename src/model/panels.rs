@@ -114,7 +114,12 @@ impl Panels {
     /// out [m, n] = a [m, k] · W, or += with `accumulate`.
     pub(super) fn product(&self, a: &[f32], m: usize, out: &mut [f32], accumulate: bool) {
         let (k, n) = (self.k, self.n);
-        assert!(a.len() == m * k && out.len() == m * n, "panels: a {m}x{k} by {k}x{n} product does not fit the buffers ({}, {})", a.len(), out.len());
+        assert!(
+            a.len() == m * k && out.len() == m * n,
+            "panels: a {m}x{k} by {k}x{n} product does not fit the buffers ({}, {})",
+            a.len(),
+            out.len()
+        );
         if m == 0 || n == 0 {
             return;
         }
@@ -251,7 +256,16 @@ mod avx512 {
     #[target_feature(enable = "avx512f")]
     #[inline]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn block<const R: usize, const V: usize>(kc: usize, a: *const f32, stride: usize, b: *const f32, c: *mut f32, ldc: usize, cols: usize, add: bool) {
+    unsafe fn block<const R: usize, const V: usize>(
+        kc: usize,
+        a: *const f32,
+        stride: usize,
+        b: *const f32,
+        c: *mut f32,
+        ldc: usize,
+        cols: usize,
+        add: bool,
+    ) {
         // SAFETY (for the block): the caller passes R rows of kc values at `a`, kc·64 at `b`
         // (64-byte aligned) and R rows of at least `cols` values at `c`.
         unsafe {
@@ -356,7 +370,16 @@ mod avx2 {
     #[target_feature(enable = "avx2,fma")]
     #[inline]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn block<const R: usize, const V: usize>(kc: usize, a: *const f32, stride: usize, b: *const f32, c: *mut f32, ldc: usize, cols: usize, add: bool) {
+    unsafe fn block<const R: usize, const V: usize>(
+        kc: usize,
+        a: *const f32,
+        stride: usize,
+        b: *const f32,
+        c: *mut f32,
+        ldc: usize,
+        cols: usize,
+        add: bool,
+    ) {
         // SAFETY (for the block): the caller passes R rows of kc values at `a`, kc rows of at
         // least 8·V values 64 apart at `b` and R rows of at least `cols` values at `c`.
         unsafe {
@@ -429,8 +452,18 @@ mod tests {
 
     /// Rows not a multiple of 5 or 6, columns not of 16 or 64, depths past one 128-deep slice,
     /// and sizes large enough to split between threads.
-    const SIZES: [(usize, usize, usize); 10] =
-        [(1, 1, 1), (3, 5, 7), (10, 16, 32), (23, 37, 45), (100, 522, 2048), (101, 64, 522), (7, 300, 33), (6, 129, 70), (250, 256, 1024), (4, 0, 3)];
+    const SIZES: [(usize, usize, usize); 10] = [
+        (1, 1, 1),
+        (3, 5, 7),
+        (10, 16, 32),
+        (23, 37, 45),
+        (100, 522, 2048),
+        (101, 64, 522),
+        (7, 300, 33),
+        (6, 129, 70),
+        (250, 256, 1024),
+        (4, 0, 3),
+    ];
 
     /// The kernels this CPU runs, each of them tested; where it runs none (not x86-64, or an
     /// x86-64 without AVX2 + FMA) there are no panels, and the callers' general product is the
@@ -526,7 +559,29 @@ pub fn time_products(reps: usize) -> Vec<ProductTiming> {
     }
     fn gemm(out: &mut [f32], a: &[f32], b: &[f32], (m, k, n): (usize, usize, usize)) {
         // SAFETY: the buffers hold m·k, k·n and m·n values and the strides address them.
-        unsafe { gemm::gemm(m, n, k, out.as_mut_ptr(), 1, n as isize, true, a.as_ptr(), 1, k as isize, b.as_ptr(), 1, n as isize, 1.0, 1.0, false, false, false, gemm::Parallelism::Rayon(0)) }
+        unsafe {
+            gemm::gemm(
+                m,
+                n,
+                k,
+                out.as_mut_ptr(),
+                1,
+                n as isize,
+                true,
+                a.as_ptr(),
+                1,
+                k as isize,
+                b.as_ptr(),
+                1,
+                n as isize,
+                1.0,
+                1.0,
+                false,
+                false,
+                false,
+                gemm::Parallelism::Rayon(0),
+            )
+        }
     }
     let mut rng = crate::rng::Rng::new(1);
     let mut timings = Vec::new();

@@ -32,10 +32,10 @@ use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
+use super::ModelConfig;
 use super::batch::{Batch, Seed, WindowSet};
 use super::checkpoint::{self, CheckpointHeader, DataSummary, Parts, ROBOT_SCALING};
 use super::network::{Discriminator, Generator};
-use super::ModelConfig;
 use crate::rng::Rng;
 
 /// Every training setting, with the paper's values as defaults. A TOML file or the command
@@ -459,7 +459,13 @@ fn on_threads<T: Send, R: Send>(items: impl Iterator<Item = T>, f: impl Fn(T) ->
 
 /// One update of D (see [`discriminator_loss`]); returns the updated D and L_D before it.
 #[cfg(test)]
-fn discriminator_step(d: Discriminator, opt: &mut ModuleOptimizer, real: Tensor<3>, fake: Tensor<3>, c: &TrainConfig) -> (Discriminator, f64) {
+fn discriminator_step(
+    d: Discriminator,
+    opt: &mut ModuleOptimizer,
+    real: Tensor<3>,
+    fake: Tensor<3>,
+    c: &TrainConfig,
+) -> (Discriminator, f64) {
     let (loss, value, _) = discriminator_loss(&d, real, fake, c.discriminator_weight);
     let grads = GradientsParams::from_grads(loss.backward(), &d);
     let (grads, _) = clip_global_norm(&d, grads, c.clip_norm);
@@ -542,8 +548,8 @@ impl Trainer {
     pub fn init_from(&mut self, path: &Path) -> Result<(), TrainError> {
         let header = checkpoint::read_header(path)?.model;
         let theirs = header.variant;
-        let same_encodings = theirs.user_encoding() == self.model.variant.user_encoding()
-            && theirs.robot_encoding() == self.model.variant.robot_encoding();
+        let same_encodings =
+            theirs.user_encoding() == self.model.variant.user_encoding() && theirs.robot_encoding() == self.model.variant.robot_encoding();
         let mut expect = if same_encodings { ModelConfig { variant: theirs, ..self.model } } else { self.model };
         let widen = self.model.seed_motion > 0 && header.seed_motion == 0;
         if widen {
@@ -607,14 +613,17 @@ impl Trainer {
         let mut losses = Losses::default();
 
         // Rollouts, and D's gradient on each shard's (ground truth, detached generated) future.
-        let rollouts: Vec<Rollout> = on_threads(parts.into_iter().map(|(_, b)| (b, leaf_copy(&self.generator), self.discriminator.as_ref().map(leaf_copy))), |(b, g, d)| {
-            let (first, future) = g.rollout(&model, b.users, b.seed, &b.target, &force);
-            let d_part = d.map(|d| {
-                let (loss, value, right) = discriminator_loss(&d, b.future, future.clone().detach(), c.discriminator_weight);
-                (GradientsParams::from_grads(loss.backward(), &d), value, right)
-            });
-            Rollout { generator: g, first, future, target: b.target, d_part }
-        });
+        let rollouts: Vec<Rollout> = on_threads(
+            parts.into_iter().map(|(_, b)| (b, leaf_copy(&self.generator), self.discriminator.as_ref().map(leaf_copy))),
+            |(b, g, d)| {
+                let (first, future) = g.rollout(&model, b.users, b.seed, &b.target, &force);
+                let d_part = d.map(|d| {
+                    let (loss, value, right) = discriminator_loss(&d, b.future, future.clone().detach(), c.discriminator_weight);
+                    (GradientsParams::from_grads(loss.backward(), &d), value, right)
+                });
+                Rollout { generator: g, first, future, target: b.target, d_part }
+            },
+        );
         let mut rollouts = rollouts;
         if let (Some(d), Some(opt_d)) = (self.discriminator.clone(), self.opt_d.as_mut()) {
             let mut shards = Vec::new();
@@ -631,18 +640,19 @@ impl Trainer {
 
         // G's loss on each shard, through the updated D.
         let (mse_w, adv_w) = (c.mse_weight, c.adversarial_weight);
-        let parts: Vec<(GradientsParams, [f64; 3])> = on_threads(rollouts.into_iter().map(|r| (r, self.discriminator.as_ref().map(leaf_copy))), |(r, d)| {
-            let mse_term = mse(r.first, r.target);
-            let mut values = [mse_term.clone().into_scalar::<f32>() as f64, 0.0, 0.0];
-            let mut loss_g = mse_term.mul_scalar(mse_w);
-            if let Some(d) = d {
-                let adv = bce_with_logits(d.forward(r.future), true);
-                values[1] = adv.clone().into_scalar::<f32>() as f64;
-                loss_g = loss_g + adv.mul_scalar(adv_w);
-            }
-            values[2] = loss_g.clone().into_scalar::<f32>() as f64;
-            (GradientsParams::from_grads(loss_g.backward(), &r.generator), values)
-        });
+        let parts: Vec<(GradientsParams, [f64; 3])> =
+            on_threads(rollouts.into_iter().map(|r| (r, self.discriminator.as_ref().map(leaf_copy))), |(r, d)| {
+                let mse_term = mse(r.first, r.target);
+                let mut values = [mse_term.clone().into_scalar::<f32>() as f64, 0.0, 0.0];
+                let mut loss_g = mse_term.mul_scalar(mse_w);
+                if let Some(d) = d {
+                    let adv = bce_with_logits(d.forward(r.future), true);
+                    values[1] = adv.clone().into_scalar::<f32>() as f64;
+                    loss_g = loss_g + adv.mul_scalar(adv_w);
+                }
+                values[2] = loss_g.clone().into_scalar::<f32>() as f64;
+                (GradientsParams::from_grads(loss_g.backward(), &r.generator), values)
+            });
         let mut shards = Vec::new();
         for ((grads, [m, a, g]), w) in parts.into_iter().zip(&weights) {
             losses.mse += w * m;
@@ -771,11 +781,22 @@ pub fn validation_mse(g: &Generator, model: &ModelConfig, set: &WindowSet, devic
 #[derive(Clone, Debug)]
 pub enum Progress {
     /// A run starts (or resumes) at `epoch` of `epochs`, with `batches` per epoch.
-    Start { epoch: usize, epochs: usize, batches: usize },
-    Batch { epoch: usize, batch: usize, batches: usize, losses: Losses },
+    Start {
+        epoch: usize,
+        epochs: usize,
+        batches: usize,
+    },
+    Batch {
+        epoch: usize,
+        batch: usize,
+        batches: usize,
+        losses: Losses,
+    },
     Epoch(EpochRecord),
     /// Ctrl-C (or a cancel) was honoured after a finished step; the state is saved.
-    Stopped { epoch: usize },
+    Stopped {
+        epoch: usize,
+    },
 }
 
 /// One line of the training log (`train.jsonl`).
@@ -1142,7 +1163,12 @@ mod tests {
         let moved = ya.iter().zip(&before).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
         assert!(moved > 1e-3, "the step changes the generator ({moved})");
         for (what, other, y) in [("shards", s, ys)] {
-            for (x, y) in [(a.generator, other.generator), (a.discriminator, other.discriminator), (a.mse, other.mse), (a.adversarial, other.adversarial)] {
+            for (x, y) in [
+                (a.generator, other.generator),
+                (a.discriminator, other.discriminator),
+                (a.mse, other.mse),
+                (a.adversarial, other.adversarial),
+            ] {
                 assert!((x - y).abs() < 1e-5 * x.abs().max(1.0), "{what}: losses {a:?} vs {other:?}");
             }
             let diff = ya.iter().zip(&y).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
@@ -1188,7 +1214,13 @@ mod tests {
     #[test]
     fn one_training_step_reproduces_the_golden_file() {
         let dev = Device::flex();
-        let model = ModelConfig { encoder_hidden: 16, z_dim: 8, decoder_hidden: 24, discriminator_hidden: 16, ..ModelConfig::paper(crate::model::Variant::Full) };
+        let model = ModelConfig {
+            encoder_hidden: 16,
+            z_dim: 8,
+            decoder_hidden: 24,
+            discriminator_hidden: 16,
+            ..ModelConfig::paper(crate::model::Variant::Full)
+        };
         let c = TrainConfig { lr_generator: 1e-3, lr_discriminator: 1e-3, seed: 3, ..TrainConfig::paper() };
         let mut t = Trainer::new(model, c, dev.clone());
         let ad = dev.clone().autodiff();
@@ -1220,10 +1252,18 @@ mod tests {
         for key in ["losses", "generator", "discriminator"] {
             let (a, g) = (now[key].as_array().unwrap(), golden[key].as_array().unwrap());
             assert_eq!(a.len(), g.len(), "{key}: sizes");
-            let worst = a.iter().zip(g).map(|(x, y)| (x.as_f64().unwrap() - y.as_f64().unwrap()).abs() / y.as_f64().unwrap().abs().max(1.0)).fold(0.0, f64::max);
+            let worst = a
+                .iter()
+                .zip(g)
+                .map(|(x, y)| (x.as_f64().unwrap() - y.as_f64().unwrap()).abs() / y.as_f64().unwrap().abs().max(1.0))
+                .fold(0.0, f64::max);
             assert!(worst < 1e-4, "{key}: off the golden step by {worst}");
         }
-        let moved = parameter_values(&patterned(t.generator.clone(), &ad)).iter().zip(now["generator"].as_array().unwrap()).map(|(p, q)| (*p as f64 - q.as_f64().unwrap()).abs()).fold(0.0, f64::max);
+        let moved = parameter_values(&patterned(t.generator.clone(), &ad))
+            .iter()
+            .zip(now["generator"].as_array().unwrap())
+            .map(|(p, q)| (*p as f64 - q.as_f64().unwrap()).abs())
+            .fold(0.0, f64::max);
         assert!(moved > 5e-4, "the step moved the parameters ({moved})");
     }
 
@@ -1340,4 +1380,3 @@ mod tests {
         assert_eq!(after, seed_before);
     }
 }
-

@@ -18,8 +18,8 @@ use serde::{Deserialize, Serialize};
 use super::class_of;
 use crate::data::scenario::ScenarioId;
 use crate::model::lstm::{FusedLstm, FusedLstmConfig};
-use crate::robot::{ANGLES, PepperAngles};
 use crate::rng::Rng;
+use crate::robot::{ANGLES, PepperAngles};
 
 const MAGIC: &[u8] = b"BEHAVE-CLASSIFIER 1\n";
 /// Hidden units of the LSTM and the feature size.
@@ -161,10 +161,17 @@ impl Classifier {
             }
             let (mut loss_sum, mut hits) = (0.0, 0usize);
             for batch in order.chunks(settings.batch.max(1)) {
-                let logits: Vec<Tensor<2>> = batch.iter().map(|&i| net.forward(behaviour_tensor(&augment(behaviours[i].0, &mut rng), &ad)).1).collect();
+                let logits: Vec<Tensor<2>> =
+                    batch.iter().map(|&i| net.forward(behaviour_tensor(&augment(behaviours[i].0, &mut rng), &ad)).1).collect();
                 let logits = Tensor::cat(logits, 0);
                 let c = classes.len().max(1);
-                let onehot: Vec<f32> = batch.iter().flat_map(|&i| { let label = labels[i]; (0..c).map(move |k| if k == label { 1.0 } else { 0.0 }) }).collect();
+                let onehot: Vec<f32> = batch
+                    .iter()
+                    .flat_map(|&i| {
+                        let label = labels[i];
+                        (0..c).map(move |k| if k == label { 1.0 } else { 0.0 })
+                    })
+                    .collect();
                 let onehot = Tensor::<2>::from_data(TensorData::new(onehot, [batch.len(), c]), &ad);
                 let predicted: Vec<usize> = argmax_rows(&logits.clone().inner());
                 hits += batch.iter().zip(&predicted).filter(|(i, p)| labels[**i] == **p).count();
@@ -179,7 +186,13 @@ impl Classifier {
             accuracy = hits as f64 / behaviours.len().max(1) as f64;
             progress(epoch + 1, loss_sum / behaviours.len().max(1) as f64, accuracy);
         }
-        let header = ClassifierHeader { classes, trained_on: trained_on.into(), training_behaviours: behaviours.len(), epochs: settings.epochs, training_accuracy: accuracy };
+        let header = ClassifierHeader {
+            classes,
+            trained_on: trained_on.into(),
+            training_behaviours: behaviours.len(),
+            epochs: settings.epochs,
+            training_accuracy: accuracy,
+        };
         Classifier { header, net: net.valid(), device: device.clone() }
     }
 
@@ -195,13 +208,24 @@ impl Classifier {
     /// [`Classifier::recognise`] as a [`super::Recognised`] of a behaviour of `scenario`.
     pub fn recognised(&self, angles: &[PepperAngles], scenario: ScenarioId) -> super::Recognised {
         let (class, confidence, features) = self.recognise(angles);
-        super::Recognised { scenario, truth: class_of(scenario), class: self.header.classes.get(class).cloned().unwrap_or_default(), confidence, features }
+        super::Recognised {
+            scenario,
+            truth: class_of(scenario),
+            class: self.header.classes.get(class).cloned().unwrap_or_default(),
+            confidence,
+            features,
+        }
     }
 
     /// Writes the classifier atomically: magic, header length, header JSON, weights.
     pub fn save(&self, path: &Path) -> Result<(), ClassifierError> {
         let io = |source| ClassifierError::Io { path: path.into(), source };
-        let weights = self.net.clone().into_record().into_bytes().map_err(|e| ClassifierError::Corrupt { path: path.into(), message: e.to_string() })?;
+        let weights = self
+            .net
+            .clone()
+            .into_record()
+            .into_bytes()
+            .map_err(|e| ClassifierError::Corrupt { path: path.into(), message: e.to_string() })?;
         let json = serde_json::to_vec(&self.header).map_err(|e| ClassifierError::Corrupt { path: path.into(), message: e.to_string() })?;
         crate::fsutil::write_atomically(path, |w| {
             w.write_all(MAGIC)?;
@@ -221,11 +245,17 @@ impl Classifier {
     pub fn from_bytes(path: &Path, bytes: &[u8], device: &Device) -> Result<Classifier, ClassifierError> {
         let corrupt = |message: String| ClassifierError::Corrupt { path: path.into(), message };
         let rest = bytes.strip_prefix(MAGIC).ok_or_else(|| ClassifierError::Foreign { path: path.into() })?;
-        let len = rest.get(..4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize).ok_or_else(|| corrupt("truncated header".into()))?;
+        let len = rest
+            .get(..4)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
+            .ok_or_else(|| corrupt("truncated header".into()))?;
         let json = rest.get(4..4 + len).ok_or_else(|| corrupt("truncated header".into()))?;
         let header: ClassifierHeader = serde_json::from_slice(json).map_err(|e| corrupt(format!("unreadable header: {e}")))?;
-        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(rest[4 + len..].to_vec())).map_err(|e| corrupt(format!("unreadable weights: {e}")))?;
-        let net = ClassifierNet::new(header.classes.len().max(1), device).try_load_record(record).map_err(|e| corrupt(format!("weights do not fit: {e}")))?;
+        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(rest[4 + len..].to_vec()))
+            .map_err(|e| corrupt(format!("unreadable weights: {e}")))?;
+        let net = ClassifierNet::new(header.classes.len().max(1), device)
+            .try_load_record(record)
+            .map_err(|e| corrupt(format!("weights do not fit: {e}")))?;
         Ok(Classifier { header, net, device: device.clone() })
     }
 
@@ -273,7 +303,8 @@ mod tests {
     fn the_classifier_learns_to_tell_a_bow_from_a_raised_arm() {
         let dev = Device::flex();
         let mut rng = Rng::new(5);
-        let train: Vec<(Vec<PepperAngles>, ScenarioId)> = (0..24).map(|i| (constructed(&mut rng, i % 2 == 0), ScenarioId(if i % 2 == 0 { 1 } else { 5 }))).collect();
+        let train: Vec<(Vec<PepperAngles>, ScenarioId)> =
+            (0..24).map(|i| (constructed(&mut rng, i % 2 == 0), ScenarioId(if i % 2 == 0 { 1 } else { 5 }))).collect();
         let refs: Vec<(&[PepperAngles], ScenarioId)> = train.iter().map(|(a, s)| (a.as_slice(), *s)).collect();
         let c = Classifier::train(&refs, "constructed", ClassifierTraining { epochs: 25, ..Default::default() }, &dev, |_, _, _| {});
         assert_eq!(c.header.classes, vec!["bow".to_string(), "handshake".to_string()]);

@@ -119,7 +119,8 @@ pub fn multimodality(features: &[Vec<f64>], labels: &[&str], pairs: usize, seed:
     for (f, l) in features.iter().zip(labels) {
         groups.entry(l).or_default().push(f.clone());
     }
-    let values: Vec<f64> = groups.values().filter(|g| g.len() >= 2).enumerate().map(|(k, g)| diversity(g, pairs, seed + k as u64)).collect();
+    let values: Vec<f64> =
+        groups.values().filter(|g| g.len() >= 2).enumerate().map(|(k, g)| diversity(g, pairs, seed + k as u64)).collect();
     if values.is_empty() { f64::NAN } else { values.iter().sum::<f64>() / values.len() as f64 }
 }
 
@@ -153,7 +154,8 @@ fn symmetric_eigen(mut a: Vec<f64>, d: usize) -> (Vec<f64>, Vec<f64>) {
         v[i * d + i] = 1.0;
     }
     for _sweep in 0..100 {
-        let off: f64 = (0..d).flat_map(|i| (0..d).filter(move |&j| j != i).map(move |j| (i, j))).map(|(i, j)| a[i * d + j] * a[i * d + j]).sum();
+        let off: f64 =
+            (0..d).flat_map(|i| (0..d).filter(move |&j| j != i).map(move |j| (i, j))).map(|(i, j)| a[i * d + j] * a[i * d + j]).sum();
         if off < 1e-22 {
             break;
         }
@@ -275,7 +277,13 @@ mod tests {
 
     #[test]
     fn the_confusion_matrix_and_the_shares_count_every_behaviour() {
-        let item = |s: u16, class: &str| Recognised { scenario: ScenarioId(s), truth: class_of(ScenarioId(s)), class: class.into(), confidence: 0.9, features: vec![s as f64, 0.0] };
+        let item = |s: u16, class: &str| Recognised {
+            scenario: ScenarioId(s),
+            truth: class_of(ScenarioId(s)),
+            class: class.into(),
+            confidence: 0.9,
+            features: vec![s as f64, 0.0],
+        };
         let items = vec![item(1, "bow"), item(10, "bow"), item(10, "stare"), item(5, "handshake"), item(99, "A099")];
         let r = Recognition::of(&items, &[vec![0.0, 0.0], vec![1.0, 1.0]]);
         assert_eq!(r.count, 5);

@@ -147,7 +147,10 @@ impl Renderer {
         }))
         .map_err(|e| RenderError::Device(e.to_string()))?;
         let info = adapter.get_info();
-        Ok(Renderer { adapter: Some(format!("{} ({:?})", info.name, info.backend)), ..Renderer::with_antialiasing(&device, &queue, antialiasing) })
+        Ok(Renderer {
+            adapter: Some(format!("{} ({:?})", info.name, info.backend)),
+            ..Renderer::with_antialiasing(&device, &queue, antialiasing)
+        })
     }
 
     pub fn new(device: &wgpu::Device, queue: &wgpu::Queue) -> Renderer {
@@ -239,7 +242,11 @@ impl Renderer {
         ];
         let mesh = |label: &str, verts: Vec<[f32; 4]>| {
             let bytes: Vec<u8> = verts.iter().flatten().flat_map(|f| f.to_le_bytes()).collect();
-            let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: &bytes, usage: wgpu::BufferUsages::VERTEX });
+            let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents: &bytes,
+                usage: wgpu::BufferUsages::VERTEX,
+            });
             (buffer, verts.len() as u32)
         };
         Renderer {
@@ -396,8 +403,16 @@ impl Renderer {
         });
         let mut encoder = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
         encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo { texture: &target.resolved, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-            wgpu::TexelCopyBufferInfo { buffer: &buffer, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded), rows_per_image: Some(h) } },
+            wgpu::TexelCopyTextureInfo {
+                texture: &target.resolved,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &buffer,
+                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded), rows_per_image: Some(h) },
+            },
             wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
         );
         self.queue.submit([encoder.finish()]);
@@ -460,7 +475,12 @@ impl FxaaPass {
         let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("fxaa"),
             layout: Some(&pipeline_layout),
-            vertex: wgpu::VertexState { module: &shader, entry_point: Some("vs_fullscreen"), compilation_options: Default::default(), buffers: &[] },
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs_fullscreen"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
             primitive: wgpu::PrimitiveState::default(),
             depth_stencil: None,
             multisample: wgpu::MultisampleState::default(),
@@ -507,8 +527,13 @@ impl Target {
             wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_SRC,
         );
         let fxaa_input = fxaa.map(|pass| {
-            let view = texture("viewport before fxaa", COLOR_FORMAT, 1, wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING)
-                .create_view(&Default::default());
+            let view = texture(
+                "viewport before fxaa",
+                COLOR_FORMAT,
+                1,
+                wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+            )
+            .create_view(&Default::default());
             let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("fxaa input"),
                 layout: &pass.layout,

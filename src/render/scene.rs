@@ -114,7 +114,14 @@ pub struct ViewOptions {
 
 impl Default for ViewOptions {
     fn default() -> Self {
-        ViewOptions { layout: Layout::Overlay, style: BodyStyle::Pepper, show_user: true, show_ground_truth: true, show_generated: true, grid: true }
+        ViewOptions {
+            layout: Layout::Overlay,
+            style: BodyStyle::Pepper,
+            show_user: true,
+            show_ground_truth: true,
+            show_generated: true,
+            grid: true,
+        }
     }
 }
 
@@ -136,17 +143,13 @@ pub fn user_track(file: &JointFile, slot: usize) -> Vec<Option<UserSkeleton>> {
     let feet = bodies.iter().flatten().flat_map(|s| [s[KinectJoint::FootLeft.index()], s[KinectJoint::FootRight.index()]]).flatten();
     let lowest = feet.map(|p| p.y).fold(f32::INFINITY, f32::min);
     let lift = if lowest.is_finite() { FLOOR_Y - lowest } else { 0.0 };
-    bodies
-        .into_iter()
-        .map(|b| b.map(|s| s.map(|p| p.map(|p| p + Vec3::Y * lift))))
-        .collect()
+    bodies.into_iter().map(|b| b.map(|s| s.map(|p| p.map(|p| p + Vec3::Y * lift)))).collect()
 }
 
 /// A body slot of a file with every tracked joint placed in the scene by `to_scene` (camera
 /// space → scene), at every 30 Hz frame.
 pub fn placed_track(file: &JointFile, slot: usize, to_scene: impl Fn(DVec3) -> Vec3) -> Vec<Option<UserSkeleton>> {
-    file
-        .frames
+    file.frames
         .iter()
         .map(|f| {
             f.body(slot).map(|b| {
@@ -182,7 +185,8 @@ pub fn moment_scene(m: &Moment<'_>, opts: &ViewOptions) -> Scene {
         floor_grid(&mut scene, 3.0, 0.5);
     }
     if opts.show_user
-        && let Some(user) = m.user {
+        && let Some(user) = m.user
+    {
         draw_user(&mut scene, user, Vec3::ZERO);
     }
     let (gen_at, gt_at) = match opts.layout {
@@ -191,7 +195,8 @@ pub fn moment_scene(m: &Moment<'_>, opts: &ViewOptions) -> Scene {
     };
     let both = opts.show_generated && m.generated.is_some();
     if opts.show_ground_truth
-        && let Some(a) = m.ground_truth {
+        && let Some(a) = m.ground_truth
+    {
         let color = if m.ground_truth_key { colors::GROUND_TRUTH_KEY } else { colors::GROUND_TRUTH };
         if both && opts.layout == Layout::Overlay {
             draw_ghost(&mut scene, a, gt_at, color, m.ground_truth_key, opts.style);
@@ -200,7 +205,8 @@ pub fn moment_scene(m: &Moment<'_>, opts: &ViewOptions) -> Scene {
         }
     }
     if opts.show_generated
-        && let Some(a) = m.generated {
+        && let Some(a) = m.generated
+    {
         let color = if m.generated_key { colors::GENERATED_KEY } else { colors::GENERATED };
         draw_pepper(&mut scene, a, gen_at + m.generated_base, color, 1.0, m.generated_key, opts.style);
     }
@@ -250,14 +256,16 @@ pub fn filmstrip_scene(frames: &[FilmFrame<'_>], opts: &ViewOptions) -> Scene {
         let m = &f.moment;
         if opts.show_user
             && let Some(user) = m.user
-                && let Some(torso) = user[KinectJoint::SpineBase.index()] {
-                let turned: UserSkeleton = user.map(|p| p.map(|p| Vec3::new(2.0 * torso.x - p.x, p.y, 2.0 * torso.z - p.z)));
-                let shift = Vec3::new(at.x - torso.x, FILM_USER_ROW_LIFT, -torso.z);
-                draw_user(&mut scene, &turned, shift);
-            }
+            && let Some(torso) = user[KinectJoint::SpineBase.index()]
+        {
+            let turned: UserSkeleton = user.map(|p| p.map(|p| Vec3::new(2.0 * torso.x - p.x, p.y, 2.0 * torso.z - p.z)));
+            let shift = Vec3::new(at.x - torso.x, FILM_USER_ROW_LIFT, -torso.z);
+            draw_user(&mut scene, &turned, shift);
+        }
         let both = opts.show_generated && m.generated.is_some();
         if opts.show_ground_truth
-            && let Some(a) = m.ground_truth {
+            && let Some(a) = m.ground_truth
+        {
             let color = if m.ground_truth_key { colors::GROUND_TRUTH_KEY } else { colors::GROUND_TRUTH };
             if both {
                 draw_ghost(&mut scene, a, at, color, m.ground_truth_key, BodyStyle::Stick);
@@ -266,7 +274,8 @@ pub fn filmstrip_scene(frames: &[FilmFrame<'_>], opts: &ViewOptions) -> Scene {
             }
         }
         if opts.show_generated
-            && let Some(a) = m.generated {
+            && let Some(a) = m.generated
+        {
             let color = if m.generated_key { colors::GENERATED_KEY } else { colors::GENERATED };
             draw_pepper(&mut scene, a, at + m.generated_base, color, 1.0, m.generated_key, BodyStyle::Stick);
         }
@@ -372,10 +381,9 @@ fn draw_pepper_body(scene: &mut Scene, angles: &PepperAngles, at: Vec3, tint: [f
     let head = p(PaperJoint::Head);
     scene.bone(neck, neck + (head - neck) * 0.4, 0.035, shell);
     scene.ellipsoid(head, Vec3::new(0.1, 0.11, 0.1), shell);
-    for (s, e, w) in [
-        (PaperJoint::LShoulder, PaperJoint::LElbow, PaperJoint::LWrist),
-        (PaperJoint::RShoulder, PaperJoint::RElbow, PaperJoint::RWrist),
-    ] {
+    for (s, e, w) in
+        [(PaperJoint::LShoulder, PaperJoint::LElbow, PaperJoint::LWrist), (PaperJoint::RShoulder, PaperJoint::RElbow, PaperJoint::RWrist)]
+    {
         let (ps, pe, pw) = (p(s), p(e), p(w));
         scene.ball(ps, 0.05, shell);
         scene.frustum(ps, 0.045, pe, 0.038, shell);
@@ -426,7 +434,8 @@ mod tests {
         let overlay = moment_scene(&m, &opts);
         // The ground truth is an opaque teal stick figure with no body shell around it; over
         // the generated stick figure it is the thinner of the two.
-        let gt: Vec<&Prim> = overlay.frustums.iter().chain(&overlay.ellipsoids).filter(|p| p.color[..3] == colors::GROUND_TRUTH[..3]).collect();
+        let gt: Vec<&Prim> =
+            overlay.frustums.iter().chain(&overlay.ellipsoids).filter(|p| p.color[..3] == colors::GROUND_TRUTH[..3]).collect();
         assert_eq!(gt.len(), 8 + 9);
         assert!(gt.iter().all(|p| p.color[3] == 1.0));
         let sticks = moment_scene(&m, &ViewOptions { style: BodyStyle::Stick, ..opts });

@@ -68,7 +68,8 @@ pub fn arm_points(hip_pitch: f64, arm: &ArmAngles, side: Side) -> ArmPoints {
     let s = DVec3::Z * TORSO_ABOVE_HIP_PITCH_M + mirror(R_SHOULDER, side);
     let upper = DMat3::from_rotation_y(arm.shoulder_pitch) * DMat3::from_rotation_z(arm.shoulder_roll);
     let e = s + upper * mirror(R_ELBOW, side);
-    let fore = upper * DMat3::from_rotation_y(ELBOW_FRAME_PITCH) * DMat3::from_rotation_x(arm.elbow_yaw) * DMat3::from_rotation_z(arm.elbow_roll);
+    let fore =
+        upper * DMat3::from_rotation_y(ELBOW_FRAME_PITCH) * DMat3::from_rotation_x(arm.elbow_yaw) * DMat3::from_rotation_z(arm.elbow_roll);
     let w = e + fore * DVec3::X * FOREARM_M;
     let h = w + fore * DVec3::X * GRIPPER_M;
     let p = |v: DVec3| from_naoqi(trunk * v);
@@ -252,7 +253,8 @@ const SEEDS: [[f64; 4]; 8] = [
 /// from the shoulder toward it. Always inside Pepper's limits.
 pub fn reach_right(target: DVec3, from: &PepperAngles) -> ReachSolution {
     let reach = usable_reach_m();
-    let hip = lean_for(target, from.get(PepperJoint::HipPitch), reach).clamp(PepperJoint::HipPitch.limits().0, PepperJoint::HipPitch.limits().1);
+    let hip =
+        lean_for(target, from.get(PepperJoint::HipPitch), reach).clamp(PepperJoint::HipPitch.limits().0, PepperJoint::HipPitch.limits().1);
     let s = shoulder(hip, Side::Right);
     let to = target - s;
     // Out of reach: the nearest point the arm gets to on the line toward the target (a hair

@@ -42,7 +42,18 @@ impl PepperJoint {
 
     /// The NAOqi joint name (as `ALMotion` expects it).
     pub fn name(self) -> &'static str {
-        ["HipPitch", "HeadPitch", "LShoulderPitch", "LShoulderRoll", "LElbowYaw", "LElbowRoll", "RShoulderPitch", "RShoulderRoll", "RElbowYaw", "RElbowRoll"][self as usize]
+        [
+            "HipPitch",
+            "HeadPitch",
+            "LShoulderPitch",
+            "LShoulderRoll",
+            "LElbowYaw",
+            "LElbowRoll",
+            "RShoulderPitch",
+            "RShoulderRoll",
+            "RElbowYaw",
+            "RElbowRoll",
+        ][self as usize]
     }
 
     /// Position limits (radians) from Pepper's URDF (`ros-naoqi/pepper_robot`).
@@ -69,16 +80,16 @@ impl fmt::Display for PepperJoint {
 }
 
 const LIMITS: [(f64, f64); ANGLES] = [
-    (-1.0385, 1.0385),   // HipPitch
-    (-0.7069, 0.6370),   // HeadPitch
-    (-2.0857, 2.0857),   // LShoulderPitch
-    (0.0087, 1.5621),    // LShoulderRoll
-    (-2.0857, 2.0857),   // LElbowYaw
-    (-1.5621, -0.0087),  // LElbowRoll
-    (-2.0857, 2.0857),   // RShoulderPitch
-    (-1.5621, -0.0087),  // RShoulderRoll
-    (-2.0857, 2.0857),   // RElbowYaw
-    (0.0087, 1.5621),    // RElbowRoll
+    (-1.0385, 1.0385),  // HipPitch
+    (-0.7069, 0.6370),  // HeadPitch
+    (-2.0857, 2.0857),  // LShoulderPitch
+    (0.0087, 1.5621),   // LShoulderRoll
+    (-2.0857, 2.0857),  // LElbowYaw
+    (-1.5621, -0.0087), // LElbowRoll
+    (-2.0857, 2.0857),  // RShoulderPitch
+    (-1.5621, -0.0087), // RShoulderRoll
+    (-2.0857, 2.0857),  // RElbowYaw
+    (0.0087, 1.5621),   // RElbowRoll
 ];
 
 /// A robot pose: the ten Pepper angles in radians, NAOqi sign conventions, in the order of

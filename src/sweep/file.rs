@@ -113,9 +113,11 @@ pub fn is_plain_name(s: &str) -> bool {
 }
 
 fn one_of<T: Copy>(key: &str, value: &str, known: &[(&str, T)]) -> Result<T, String> {
-    known.iter().find(|(n, _)| *n == value).map(|(_, v)| *v).ok_or_else(|| {
-        format!("{key}: unknown value `{value}` (known: {})", known.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "))
-    })
+    known
+        .iter()
+        .find(|(n, _)| *n == value)
+        .map(|(_, v)| *v)
+        .ok_or_else(|| format!("{key}: unknown value `{value}` (known: {})", known.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")))
 }
 
 /// The 1-based line of a byte offset.
@@ -153,7 +155,8 @@ pub fn parse_sets(sets: &[String]) -> Result<toml::Table, String> {
     let mut table = toml::Table::new();
     for s in sets {
         let Some((key, value)) = s.split_once('=') else { return Err(format!("--set {s}: expected KEY=VALUE")) };
-        let parsed: toml::Table = toml::from_str(&format!("v = {}", value.trim())).map_err(|_| format!("--set {s}: `{}` is not a TOML value", value.trim()))?;
+        let parsed: toml::Table =
+            toml::from_str(&format!("v = {}", value.trim())).map_err(|_| format!("--set {s}: `{}` is not a TOML value", value.trim()))?;
         let v = parsed.get("v").cloned().ok_or_else(|| format!("--set {s}: missing value"))?;
         table.insert(key.trim().to_string(), v);
     }
@@ -211,14 +214,18 @@ impl SweepFile {
             presets.push(one_of("grid.presets", &p, &presets_known).map_err(err)?);
         }
         let seeds = raw.grid.seeds.unwrap_or_else(|| vec![1]);
-        for (axis, empty) in [("grid.scenarios", scenarios.is_empty()), ("grid.presets", presets.is_empty()), ("grid.seeds", seeds.is_empty())] {
+        for (axis, empty) in
+            [("grid.scenarios", scenarios.is_empty()), ("grid.presets", presets.is_empty()), ("grid.seeds", seeds.is_empty())]
+        {
             if empty {
                 return Err(err(format!("{axis}: give at least one value (or leave the key out)")));
             }
         }
         for (k, table) in &raw.grid.settings {
             if !is_plain_name(k) {
-                return Err(err(format!("grid.settings.{k}: a setting set's name must be letters, digits, `-`, `_` or `.` (it names the runs)")));
+                return Err(err(format!(
+                    "grid.settings.{k}: a setting set's name must be letters, digits, `-`, `_` or `.` (it names the runs)"
+                )));
             }
             check_settings(&format!("grid.settings.{k}"), table).map_err(err)?;
             if table.contains_key("seed") {
@@ -231,7 +238,8 @@ impl SweepFile {
         }
         let split = match raw.eval.split.as_deref() {
             None => SplitChoice::Test,
-            Some(s) => one_of("eval.split", s, &[("test", SplitChoice::Test), ("train", SplitChoice::Train), ("all", SplitChoice::All)]).map_err(err)?,
+            Some(s) => one_of("eval.split", s, &[("test", SplitChoice::Test), ("train", SplitChoice::Train), ("all", SplitChoice::All)])
+                .map_err(err)?,
         };
         let baselines_known: Vec<(&str, Baseline)> = Baseline::ALL.iter().map(|b| (b.name(), *b)).collect();
         let baselines = match raw.eval.baselines {
@@ -303,7 +311,10 @@ mod tests {
             ("[grid]\nvariants = []\n", "grid.variants: give at least one"),
             ("[grid]\nvariants = [\"full\"]\n[set]\nseed = 3\n", "set.seed: give seeds in grid.seeds"),
             ("[grid]\nvariants = [\"full\"]\n[set]\nbatch_size = 0\n", "set.batch_size: batch_size = 0: must be at least 1"),
-            ("[grid]\nvariants = [\"full\"]\n[grid.settings]\nx = { teacher_forcing = 2.0 }\n", "grid.settings.x.teacher_forcing: teacher_forcing = 2: must be a probability"),
+            (
+                "[grid]\nvariants = [\"full\"]\n[grid.settings]\nx = { teacher_forcing = 2.0 }\n",
+                "grid.settings.x.teacher_forcing: teacher_forcing = 2: must be a probability",
+            ),
         ] {
             let e = read(text).unwrap_err();
             assert!(e.contains("s.toml: ") && e.contains(key), "{text:?}: {e}");

@@ -69,7 +69,10 @@ impl Manifest {
         let path = dir.join(MANIFEST);
         let text = std::fs::read_to_string(&path).map_err(|e| {
             if e.kind() == std::io::ErrorKind::NotFound {
-                anyhow::anyhow!("{}: not a sweep folder (no {MANIFEST}; make one with `behave sweep plan FILE.toml --out DIR`)", dir.display())
+                anyhow::anyhow!(
+                    "{}: not a sweep folder (no {MANIFEST}; make one with `behave sweep plan FILE.toml --out DIR`)",
+                    dir.display()
+                )
             } else {
                 anyhow::anyhow!("{}: {e}", path.display())
             }
@@ -82,7 +85,14 @@ impl Manifest {
     }
 
     pub fn run(&self, index: usize) -> Result<&RunSpec> {
-        self.runs.get(index).ok_or_else(|| anyhow::anyhow!("sweep {} has {} runs (indices 0 to {}); there is no run {index}", self.name, self.runs.len(), self.runs.len().saturating_sub(1)))
+        self.runs.get(index).ok_or_else(|| {
+            anyhow::anyhow!(
+                "sweep {} has {} runs (indices 0 to {}); there is no run {index}",
+                self.name,
+                self.runs.len(),
+                self.runs.len().saturating_sub(1)
+            )
+        })
     }
 }
 
@@ -186,7 +196,8 @@ pub fn plan(path: &Path, extra_sets: &[String], out: &Path) -> Result<Manifest> 
     };
     std::fs::create_dir_all(out.join("runs")).with_context(|| format!("{}: cannot create folder", out.display()))?;
     let text = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    crate::fsutil::write_atomically(&out.join("sweep.toml"), |w| w.write_all(&text)).with_context(|| format!("{}: cannot write", out.display()))?;
+    crate::fsutil::write_atomically(&out.join("sweep.toml"), |w| w.write_all(&text))
+        .with_context(|| format!("{}: cannot write", out.display()))?;
     for r in &manifest.runs {
         let d = manifest.run_dir(out, r);
         std::fs::create_dir_all(&d).with_context(|| format!("{}: cannot create folder", d.display()))?;
@@ -229,11 +240,18 @@ pub enum RunState {
     /// Nothing done yet.
     Pending,
     /// A task holds the run's lock now.
-    Running { epoch: usize },
+    Running {
+        epoch: usize,
+    },
     /// Stopped part way (killed, cancelled, out of time): the next task resumes it from its
     /// last checkpoint (or starts it again if it had none yet). `epoch`: epochs logged.
-    Interrupted { epoch: usize },
-    Failed { error: String, log_tail: Vec<String> },
+    Interrupted {
+        epoch: usize,
+    },
+    Failed {
+        error: String,
+        log_tail: Vec<String>,
+    },
     Done,
 }
 
@@ -264,7 +282,8 @@ fn epochs_logged(dir: &Path) -> usize {
 /// The state of the run in `dir`.
 pub fn run_state(dir: &Path) -> RunState {
     if let Ok(text) = std::fs::read_to_string(dir.join("state.json"))
-        && let Ok(e) = serde_json::from_str::<Ended>(&text) {
+        && let Ok(e) = serde_json::from_str::<Ended>(&text)
+    {
         match e.state.as_str() {
             "done" if dir.join("eval.json").exists() => return RunState::Done,
             "failed" => return RunState::Failed { error: e.error.unwrap_or_default(), log_tail: e.log_tail },
@@ -276,7 +295,10 @@ pub fn run_state(dir: &Path) -> RunState {
         return RunState::Running { epoch };
     }
     // A task has worked on it (its log) or left a checkpoint, and none works on it now.
-    if dir.join("task.log").exists() || dir.join(crate::model::training::LAST_CHECKPOINT).exists() || dir.join(crate::model::training::PREVIOUS_CHECKPOINT).exists() {
+    if dir.join("task.log").exists()
+        || dir.join(crate::model::training::LAST_CHECKPOINT).exists()
+        || dir.join(crate::model::training::PREVIOUS_CHECKPOINT).exists()
+    {
         RunState::Interrupted { epoch }
     } else {
         RunState::Pending
@@ -304,7 +326,13 @@ impl RunLock {
     /// Takes the lock, or says who holds it.
     pub fn acquire(dir: &Path) -> Result<RunLock> {
         let path = dir.join("lock");
-        let mut file = std::fs::OpenOptions::new().create(true).truncate(false).read(true).write(true).open(&path).with_context(|| format!("{}: cannot open", path.display()))?;
+        let mut file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .read(true)
+            .write(true)
+            .open(&path)
+            .with_context(|| format!("{}: cannot open", path.display()))?;
         if !try_flock(&file).with_context(|| format!("{}: cannot lock", path.display()))? {
             let holder = std::fs::read_to_string(&path).unwrap_or_default();
             bail!("{}: another task is running this run ({})", dir.display(), holder.trim());
@@ -355,7 +383,9 @@ pub fn log_tail(dir: &Path, n: usize) -> Vec<String> {
 pub enum TaskOutcome {
     /// The run was already done; nothing was run.
     AlreadyDone,
-    Finished { seconds: f64 },
+    Finished {
+        seconds: f64,
+    },
 }
 
 /// Runs one run of a sweep to its end: takes its lock, trains (resuming what an earlier task
@@ -383,11 +413,15 @@ pub fn task(dir: &Path, index: usize, stop: &std::sync::atomic::AtomicBool) -> R
         }
         Ok(()) => {
             let seconds = started.elapsed().as_secs_f64();
-            log.line(&format!(
-                "done in {seconds:.1} s (training {:.1} s, evaluation {:.1} s)",
-                phases.training, phases.evaluation
-            ));
-            let ended = Ended { state: "done".into(), error: None, log_tail: Vec::new(), seconds, training_seconds: phases.training, evaluation_seconds: phases.evaluation };
+            log.line(&format!("done in {seconds:.1} s (training {:.1} s, evaluation {:.1} s)", phases.training, phases.evaluation));
+            let ended = Ended {
+                state: "done".into(),
+                error: None,
+                log_tail: Vec::new(),
+                seconds,
+                training_seconds: phases.training,
+                evaluation_seconds: phases.evaluation,
+            };
             write_json(&run_dir.join("state.json"), &ended)?;
             Ok(TaskOutcome::Finished { seconds })
         }
@@ -425,7 +459,8 @@ fn train_and_evaluate(
 ) -> Result<()> {
     use crate::model::job::{self, JobEvent, Start, TrainJob};
     use crate::model::training::Progress;
-    let scenarios: Vec<ScenarioId> = spec.scenarios.iter().map(|s| s.parse().map_err(|e: String| anyhow::anyhow!(e))).collect::<Result<_>>()?;
+    let scenarios: Vec<ScenarioId> =
+        spec.scenarios.iter().map(|s| s.parse().map_err(|e: String| anyhow::anyhow!(e))).collect::<Result<_>>()?;
     let mut dataset = Dataset::open(manifest.data.as_deref())?;
     for w in &dataset.skipped {
         log.line(&format!("warning: {w}"));
@@ -466,7 +501,14 @@ fn train_and_evaluate(
     let ck = crate::model::checkpoint::load(&ck_path, &device, None)?;
     // The split is per scenario (by performer), so the run's own scenarios split as in the
     // whole dataset.
-    let req = EvalRequest { dataset: &dataset, split: manifest.eval.split, scenarios, baselines: manifest.eval.baselines.clone(), reach: false, baselines_from: None };
+    let req = EvalRequest {
+        dataset: &dataset,
+        split: manifest.eval.split,
+        scenarios,
+        baselines: manifest.eval.baselines.clone(),
+        reach: false,
+        baselines_from: None,
+    };
     if crate::eval::select(&req).is_empty() {
         bail!("{}: no samples in the {} split to evaluate on", dataset.describe(), manifest.eval.split.name());
     }
@@ -571,7 +613,12 @@ pub fn run_local(dir: &Path, jobs: usize, exe: &Path, mut report: impl FnMut(usi
         .map(|(i, spec)| {
             results[i].take().unwrap_or_else(|| {
                 let rdir = manifest.run_dir(dir, spec);
-                LocalResult { name: spec.name.clone(), state: run_state(&rdir), seconds: 0.0, overall: read_report(&rdir).ok().map(|r| r.overall) }
+                LocalResult {
+                    name: spec.name.clone(),
+                    state: run_state(&rdir),
+                    seconds: 0.0,
+                    overall: read_report(&rdir).ok().map(|r| r.overall),
+                }
             })
         })
         .collect())

@@ -94,7 +94,9 @@ pub fn accounting(dir: &Path) -> BTreeMap<usize, String> {
         return states;
     }
     let ids: Vec<&str> = subs.iter().map(|s| s.job_id.as_str()).collect();
-    let Ok(out) = std::process::Command::new("sacct").args(["-n", "-P", "-X", "-o", "JobID,State", "-j", &ids.join(",")]).output() else { return states };
+    let Ok(out) = std::process::Command::new("sacct").args(["-n", "-P", "-X", "-o", "JobID,State", "-j", &ids.join(",")]).output() else {
+        return states;
+    };
     if !out.status.success() {
         return states;
     }
@@ -151,7 +153,10 @@ pub struct Submitted {
 pub fn submit(dir: &Path, behave: &Path, res: &Resources) -> Result<Submitted> {
     let manifest = Manifest::read(dir)?;
     if !on_path("sbatch") {
-        bail!("sbatch is not on the PATH: `behave sweep submit` needs a Slurm cluster's commands (run the sweep here with `behave sweep run {}`)", dir.display());
+        bail!(
+            "sbatch is not on the PATH: `behave sweep submit` needs a Slurm cluster's commands (run the sweep here with `behave sweep run {}`)",
+            dir.display()
+        );
     }
     let dir = std::fs::canonicalize(dir).with_context(|| format!("{}: cannot resolve", dir.display()))?;
     let behave = std::fs::canonicalize(behave).with_context(|| format!("{}: cannot resolve", behave.display()))?;
@@ -162,7 +167,10 @@ pub fn submit(dir: &Path, behave: &Path, res: &Resources) -> Result<Submitted> {
         if run_state(&manifest.run_dir(&dir, r)) == RunState::Done {
             continue;
         }
-        if queued_now.get(&r.index).is_some_and(|s| matches!(s.as_str(), "PENDING" | "RUNNING" | "CONFIGURING" | "REQUEUED" | "RESIZING" | "SUSPENDED")) {
+        if queued_now
+            .get(&r.index)
+            .is_some_and(|s| matches!(s.as_str(), "PENDING" | "RUNNING" | "CONFIGURING" | "REQUEUED" | "RESIZING" | "SUSPENDED"))
+        {
             queued.push(r.index);
         } else {
             indices.push(r.index);
@@ -211,7 +219,11 @@ pub fn submit(dir: &Path, behave: &Path, res: &Resources) -> Result<Submitted> {
         bail!("sbatch answered `{}`, not a job id", stdout.trim());
     }
     let record = Submission { job_id: job_id.clone(), indices: indices.clone(), script: script.display().to_string() };
-    let mut f = std::fs::OpenOptions::new().create(true).append(true).open(submissions_path(&dir)).with_context(|| format!("{}: cannot write", submissions_path(&dir).display()))?;
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(submissions_path(&dir))
+        .with_context(|| format!("{}: cannot write", submissions_path(&dir).display()))?;
     writeln!(f, "{}", serde_json::to_string(&record)?)?;
     f.sync_data()?;
     Ok(Submitted { job_id: Some(job_id), indices, queued, script })
@@ -229,7 +241,12 @@ mod tests {
         for w in words {
             let mut script = b"printf %s ".to_vec();
             script.extend(shell_quote(w));
-            let out = std::process::Command::new("bash").arg("-c").arg(std::ffi::OsStr::from_bytes(&script)).current_dir(dir.path()).output().unwrap();
+            let out = std::process::Command::new("bash")
+                .arg("-c")
+                .arg(std::ffi::OsStr::from_bytes(&script))
+                .current_dir(dir.path())
+                .output()
+                .unwrap();
             assert_eq!(out.stdout, w, "{:?}", String::from_utf8_lossy(w));
         }
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "nothing was executed");

@@ -243,14 +243,27 @@ fn one_broken_file_skips_its_sample_not_the_folder() {
     assert!(stats["warnings"].as_array().unwrap().iter().any(|w| w.as_str().unwrap().contains("P001A005S001")));
 
     let report = dir.path().join("report.json");
-    let o = run(&["eval", "--data", folder.to_str().unwrap(), "--split", "all", "--quiet", "--no-baselines", "--json", report.to_str().unwrap()]);
+    let o = run(&[
+        "eval",
+        "--data",
+        folder.to_str().unwrap(),
+        "--split",
+        "all",
+        "--quiet",
+        "--no-baselines",
+        "--json",
+        report.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("1 sample(s) of the folder skipped"));
     let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
     assert_eq!(r["samples"].as_array().unwrap().len(), 5);
     assert!(r["warnings"].as_array().unwrap().iter().any(|w| w.as_str().unwrap().contains("P001A005S001")), "{}", r["warnings"]);
 
-    for args in [vec!["--strict", "data", "stats", folder.to_str().unwrap()], vec!["eval", "--strict", "--data", folder.to_str().unwrap(), "--quiet"]] {
+    for args in [
+        vec!["--strict", "data", "stats", folder.to_str().unwrap()],
+        vec!["eval", "--strict", "--data", folder.to_str().unwrap(), "--quiet"],
+    ] {
         let o = run(&args);
         let stderr = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(1), "{args:?}: {stderr}");

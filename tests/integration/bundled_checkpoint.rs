@@ -54,7 +54,11 @@ fn eval_in(home: &std::path::Path) -> std::process::Output {
 /// The one copy of the bundled checkpoint in a cache folder.
 fn cached_copy(home: &std::path::Path) -> std::path::PathBuf {
     let base = home.join("cache/behave");
-    let dirs: Vec<_> = std::fs::read_dir(&base).unwrap().map(|e| e.unwrap().path()).filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("bundled-")).collect();
+    let dirs: Vec<_> = std::fs::read_dir(&base)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("bundled-"))
+        .collect();
     assert_eq!(dirs.len(), 1, "{dirs:?}");
     dirs[0].join("full.ckpt")
 }

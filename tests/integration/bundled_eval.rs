@@ -18,11 +18,17 @@ fn the_bundled_checkpoint_is_far_better_than_an_untrained_network() {
     let device = Device::flex();
     let ck = checkpoint::load(&checkpoint::bundled_path(), &device, None).unwrap();
     let data = Dataset::embedded().unwrap();
-    let test: Vec<&behave::data::extraction::Features> =
-        data.samples.iter().zip(data.splits()).filter(|(_, s)| *s == behave::data::windows::SplitSide::Test).map(|(d, _)| &d.features).collect();
+    let test: Vec<&behave::data::extraction::Features> = data
+        .samples
+        .iter()
+        .zip(data.splits())
+        .filter(|(_, s)| *s == behave::data::windows::SplitSide::Test)
+        .map(|(d, _)| &d.features)
+        .collect();
     let trained = eval::selection_summary(&ck.generator, &ck.header.model, &test, &device);
     device.seed(3);
-    let untrained = eval::selection_summary(&behave::model::network::Generator::new(&ck.header.model, &device), &ck.header.model, &test, &device);
+    let untrained =
+        eval::selection_summary(&behave::model::network::Generator::new(&ck.header.model, &device), &ck.header.model, &test, &device);
     eprintln!("S1+S2+S3: bundled {:.3}, untrained {:.3}", trained.selection(), untrained.selection());
     assert!(trained.selection() < untrained.selection() / 2.0, "bundled {:?} vs untrained {:?}", trained.errors, untrained.errors);
     assert_eq!(trained.samples, 14);

@@ -49,7 +49,18 @@ fn eval_writes_the_table_json_and_csv() {
     assert!(csv.starts_with("name,scenario,performer,setup,split,frames,S1,"));
 
     // The markdown form, one baseline, the training split of one scenario (seen by the checkpoint: asked for).
-    let md = ok(&behave(&["eval", "--quiet", "--markdown", "--baseline", "stand-still", "--split", "train", "--scenarios", "A002", "--allow-seen"]));
+    let md = ok(&behave(&[
+        "eval",
+        "--quiet",
+        "--markdown",
+        "--baseline",
+        "stand-still",
+        "--split",
+        "train",
+        "--scenarios",
+        "A002",
+        "--allow-seen",
+    ]));
     assert!(md.contains("| A002 stare |") && md.contains("stand-still") && !md.contains("nearest-neighbour"), "{md}");
 }
 
@@ -77,7 +88,11 @@ fn generate_writes_json_and_csv_for_a_sample_and_for_a_user_file() {
     // A user file alone (written by `behave synth`), as CSV.
     let data = dir.path().join("data");
     ok(&behave(&["synth", "--out", data.to_str().unwrap(), "--per-scenario", "1", "--scenarios", "A005"]));
-    let user = std::fs::read_dir(&data).unwrap().map(|e| e.unwrap().path()).find(|p| p.file_name().unwrap().to_string_lossy().starts_with("C001")).unwrap();
+    let user = std::fs::read_dir(&data)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.file_name().unwrap().to_string_lossy().starts_with("C001"))
+        .unwrap();
     let csv = dir.path().join("gen.csv");
     ok(&behave(&["generate", "--user", user.to_str().unwrap(), "--out", csv.to_str().unwrap()]));
     let text = std::fs::read_to_string(&csv).unwrap();
@@ -118,15 +133,24 @@ fn bad_input_is_a_one_line_error() {
     fails_with(&["eval", "--scenarios", "A042"], "no samples");
     // One cause, once, and what was expected.
     let r = behave(&["eval", "--checkpoint", dir.path().to_str().unwrap()]);
-    assert_eq!(String::from_utf8_lossy(&r.stderr).trim_end(), format!("error: {}: is a folder; expected a checkpoint file (.ckpt)", dir.path().display()));
+    assert_eq!(
+        String::from_utf8_lossy(&r.stderr).trim_end(),
+        format!("error: {}: is a folder; expected a checkpoint file (.ckpt)", dir.path().display())
+    );
     let missing = dir.path().join("none.ckpt");
     let r = behave(&["eval", "--checkpoint", missing.to_str().unwrap()]);
-    assert_eq!(String::from_utf8_lossy(&r.stderr).trim_end(), format!("error: {}: no such file; expected a checkpoint file (.ckpt)", missing.display()));
+    assert_eq!(
+        String::from_utf8_lossy(&r.stderr).trim_end(),
+        format!("error: {}: no such file; expected a checkpoint file (.ckpt)", missing.display())
+    );
     let missing = dir.path().join("C001P001A005S001.joint");
     fails_with(&["generate", "--user", missing.to_str().unwrap(), "--out", o], "C001P001A005S001.joint");
     let not_report = dir.path().join("r.json");
     std::fs::write(&not_report, "{\"x\": 1}").unwrap();
-    fails_with(&["compare", not_report.to_str().unwrap(), "--out", dir.path().join("c").to_str().unwrap()], "not a `behave eval --json` report");
+    fails_with(
+        &["compare", not_report.to_str().unwrap(), "--out", dir.path().join("c").to_str().unwrap()],
+        "not a `behave eval --json` report",
+    );
     assert!(!out.exists(), "nothing written on error");
 }
 
@@ -167,7 +191,11 @@ fn baselines_never_score_what_they_were_fitted_on_by_accident() {
     let held_out = dir.path().join("held-out.json");
     let o = behave(&["eval", "--data", a.to_str().unwrap(), "--split", "all", "--quiet", "--json", held_out.to_str().unwrap()]);
     ok(&o);
-    assert!(String::from_utf8_lossy(&o.stderr).contains("fitted on what the checkpoint was trained on"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("fitted on what the checkpoint was trained on"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&held_out).unwrap()).unwrap();
     assert_eq!(r["samples"].as_array().unwrap().len(), 4);
     for s in r["samples"].as_array().unwrap() {
@@ -176,14 +204,40 @@ fn baselines_never_score_what_they_were_fitted_on_by_accident() {
         assert!(nn > 1e-4, "{}: nearest-neighbour S1 {nn}", s["name"]);
     }
     // Fitted on the evaluated folder itself, its samples are refused, or marked when allowed.
-    fails_with(&["eval", "--data", a.to_str().unwrap(), "--split", "all", "--quiet", "--baselines-from", a.to_str().unwrap()], "--allow-seen");
+    fails_with(
+        &["eval", "--data", a.to_str().unwrap(), "--split", "all", "--quiet", "--baselines-from", a.to_str().unwrap()],
+        "--allow-seen",
+    );
     let json = dir.path().join("seen.json");
-    ok(&behave(&["eval", "--data", a.to_str().unwrap(), "--split", "all", "--quiet", "--baselines-from", a.to_str().unwrap(), "--allow-seen", "--json", json.to_str().unwrap()]));
+    ok(&behave(&[
+        "eval",
+        "--data",
+        a.to_str().unwrap(),
+        "--split",
+        "all",
+        "--quiet",
+        "--baselines-from",
+        a.to_str().unwrap(),
+        "--allow-seen",
+        "--json",
+        json.to_str().unwrap(),
+    ]));
     let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     assert!(r["samples"].as_array().unwrap().iter().all(|s| s["seen"] == true), "every row seen");
     // Another folder of other recordings: nothing seen.
     let other = dir.path().join("other.json");
-    ok(&behave(&["eval", "--data", a.to_str().unwrap(), "--split", "all", "--quiet", "--baselines-from", b.to_str().unwrap(), "--json", other.to_str().unwrap()]));
+    ok(&behave(&[
+        "eval",
+        "--data",
+        a.to_str().unwrap(),
+        "--split",
+        "all",
+        "--quiet",
+        "--baselines-from",
+        b.to_str().unwrap(),
+        "--json",
+        other.to_str().unwrap(),
+    ]));
     let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&other).unwrap()).unwrap();
     assert!(r["samples"].as_array().unwrap().iter().all(|s| s["seen"] == false));
 }
@@ -205,7 +259,12 @@ fn eval_reports_recognition_by_the_bundled_classifier() {
         }
         let acc = x["accuracy"].as_f64().unwrap();
         assert!((0.0..=1.0).contains(&acc), "{what}: accuracy {acc}");
-        let counted: u64 = x["confusion"].as_object().unwrap().values().flat_map(|row| row.as_object().unwrap().values().map(|v| v.as_u64().unwrap())).sum();
+        let counted: u64 = x["confusion"]
+            .as_object()
+            .unwrap()
+            .values()
+            .flat_map(|row| row.as_object().unwrap().values().map(|v| v.as_u64().unwrap()))
+            .sum();
         assert_eq!(counted, 14, "{what}: every test behaviour in the confusion matrix");
         assert!(x["per_scenario"]["A005"].as_f64().is_some(), "{what}: per scenario");
     };
@@ -239,7 +298,17 @@ fn the_checkpoints_own_training_samples_are_not_scored_by_accident() {
     fails_with(&["eval", "--split", "train", "--no-baselines", "--no-recognition", "--quiet"], "--allow-seen");
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("all.json");
-    ok(&behave(&["eval", "--split", "all", "--no-baselines", "--no-recognition", "--quiet", "--allow-seen", "--json", json.to_str().unwrap()]));
+    ok(&behave(&[
+        "eval",
+        "--split",
+        "all",
+        "--no-baselines",
+        "--no-recognition",
+        "--quiet",
+        "--allow-seen",
+        "--json",
+        json.to_str().unwrap(),
+    ]));
     let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     for s in r["samples"].as_array().unwrap() {
         assert_eq!(s["seen_by_checkpoint"], s["split"] == "train", "{}", s["name"]);
@@ -283,13 +352,37 @@ fn recognition_says_which_scenarios_the_classifier_does_not_know() {
         }
     }
     let d = data.to_str().unwrap();
-    let only_unknown = ok(&behave(&["eval", "--quiet", "--data", d, "--split", "all", "--allow-seen", "--scenarios", "A101", "--baseline", "stand-still"]));
+    let only_unknown = ok(&behave(&[
+        "eval",
+        "--quiet",
+        "--data",
+        d,
+        "--split",
+        "all",
+        "--allow-seen",
+        "--scenarios",
+        "A101",
+        "--baseline",
+        "stand-still",
+    ]));
     assert!(only_unknown.contains("the classifier does not know the behaviours of A101 (no recognition figures)"), "{only_unknown}");
     assert!(only_unknown.contains("behave classifier train --data DIR"), "{only_unknown}");
     assert!(!only_unknown.contains("accuracy %"), "no recognition table: {only_unknown}");
 
     let json = dir.path().join("r.json");
-    let mixed = ok(&behave(&["eval", "--quiet", "--data", d, "--split", "all", "--allow-seen", "--baseline", "stand-still", "--json", json.to_str().unwrap()]));
+    let mixed = ok(&behave(&[
+        "eval",
+        "--quiet",
+        "--data",
+        d,
+        "--split",
+        "all",
+        "--allow-seen",
+        "--baseline",
+        "stand-still",
+        "--json",
+        json.to_str().unwrap(),
+    ]));
     assert!(mixed.contains("A101 (their samples are left out of recognition)"), "{mixed}");
     assert!(mixed.contains("accuracy %"), "{mixed}");
     let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();

@@ -70,7 +70,17 @@ fn bad_export_requests_fail_with_one_line_and_write_nothing() {
     let out = dir.path().join("x.py");
     for args in [
         vec!["export", "--sample", "P099A005S009", "--format", "naoqi", "--out", out.to_str().unwrap()],
-        vec!["export", "--sample", "P003A005S001", "--checkpoint", "/nonexistent.ckpt", "--format", "naoqi", "--out", out.to_str().unwrap()],
+        vec![
+            "export",
+            "--sample",
+            "P003A005S001",
+            "--checkpoint",
+            "/nonexistent.ckpt",
+            "--format",
+            "naoqi",
+            "--out",
+            out.to_str().unwrap(),
+        ],
     ] {
         let o = behave(&args);
         assert!(!o.status.success(), "{args:?}");
@@ -94,7 +104,11 @@ fn names_from_files_never_become_code_in_the_script() {
     let ck = dir.path().join("a\rprint(\"INJECTED\")\r#.ckpt");
     std::fs::copy(behave::model::checkpoint::bundled_path(), &ck).unwrap();
     let data = dir.path().join("d\u{2028}x\nimport os\\ '\"\"\"");
-    let o = Command::new(env!("CARGO_BIN_EXE_behave")).args(["synth", "--per-scenario", "2", "--scenarios", "A005", "--out"]).arg(&data).output().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_behave"))
+        .args(["synth", "--per-scenario", "2", "--scenarios", "A005", "--out"])
+        .arg(&data)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let out = dir.path().join("m.py");
     let o = Command::new(env!("CARGO_BIN_EXE_behave"))
@@ -142,6 +156,16 @@ fn a_handshake_exports_with_reach() {
         let pose = behave::robot::PepperAngles(angles.try_into().unwrap());
         assert!(pose.in_limits());
     }
-    let o = behave(&["export", "--sample", "P010A005S001", "--format", "json", "--reach", "--ground-truth", "--out", dir.path().join("x.json").to_str().unwrap()]);
+    let o = behave(&[
+        "export",
+        "--sample",
+        "P010A005S001",
+        "--format",
+        "json",
+        "--reach",
+        "--ground-truth",
+        "--out",
+        dir.path().join("x.json").to_str().unwrap(),
+    ]);
     assert!(!o.status.success());
 }

@@ -85,7 +85,12 @@ fn training_steps_on_wgpu_equal_the_steps_on_the_cpu() {
         let (a, b) = (on_cpu.batch(&set, &idx), on_gpu.batch(&set, &idx));
         let (a, b) = (on_cpu.step(a), on_gpu.step(b));
         eprintln!("step {step}: cpu {a:?}\n        wgpu {b:?}");
-        for (name, x, y) in [("L_G", a.generator, b.generator), ("L_D", a.discriminator, b.discriminator), ("MSE", a.mse, b.mse), ("adversarial", a.adversarial, b.adversarial)] {
+        for (name, x, y) in [
+            ("L_G", a.generator, b.generator),
+            ("L_D", a.discriminator, b.discriminator),
+            ("MSE", a.mse, b.mse),
+            ("adversarial", a.adversarial, b.adversarial),
+        ] {
             // Measured on lavapipe: identical at step 0, within 2e-7 relative at step 1.
             assert!((x - y).abs() <= 1e-4 * x.abs().max(1e-2), "step {step}: {name} cpu {x} vs wgpu {y}");
         }
@@ -180,7 +185,10 @@ fn a_checkpoint_of_another_variant_or_size_is_refused_with_what_differs() {
     trainer.save_generator(&path, &summary(), None).unwrap();
     let back = checkpoint::load(&path, &Device::flex(), None).unwrap();
     assert_eq!(back.header.model, moving);
-    let recent = Tensor::<3>::from_data(TensorData::new((0..40).map(|i| (i as f32 * 0.37).sin()).collect::<Vec<f32>>(), [1, 4, 10]), &Device::flex());
+    let recent = Tensor::<3>::from_data(
+        TensorData::new((0..40).map(|i| (i as f32 * 0.37).sin()).collect::<Vec<f32>>(), [1, 4, 10]),
+        &Device::flex(),
+    );
     let users = Tensor::<3>::zeros([1, moving.windows.m, moving.user_dim], &Device::flex());
     let (a, b) = (trainer.generator.valid().step(users.clone(), recent.clone()), back.generator.step(users, recent.clone()));
     assert!((a - b).abs().max().into_scalar::<f32>() < 1e-6);
@@ -197,7 +205,10 @@ fn a_checkpoint_of_another_variant_or_size_is_refused_with_what_differs() {
     let mut widened = Trainer::new(moving, TrainConfig::paper(), Device::flex());
     widened.init_from(&dir.path().join("full.ckpt")).unwrap();
     let paper = checkpoint::load(&dir.path().join("full.ckpt"), &Device::flex(), None).unwrap();
-    let users = Tensor::<3>::from_data(TensorData::new((0..15 * 25).map(|i| (i as f32 * 0.11).cos()).collect::<Vec<f32>>(), [1, 15, 25]), &Device::flex());
+    let users = Tensor::<3>::from_data(
+        TensorData::new((0..15 * 25).map(|i| (i as f32 * 0.11).cos()).collect::<Vec<f32>>(), [1, 15, 25]),
+        &Device::flex(),
+    );
     let newest = recent.clone().slice([0..1, 3..4]);
     let want = paper.generator.step(users.clone(), newest);
     let got = widened.generator.valid().step(users, recent);
@@ -235,7 +246,10 @@ fn truncated_or_foreign_files_are_errors_not_panics() {
         let p = dir.path().join(format!("cut{cut}.ckpt"));
         std::fs::write(&p, &bytes[..cut]).unwrap();
         let err = checkpoint::load(&p, &Device::flex(), None).err().unwrap_or_else(|| panic!("cut {cut} loaded"));
-        assert!(matches!(err, CheckpointError::Truncated { .. } | CheckpointError::Foreign { .. } | CheckpointError::Header { .. }), "{err}");
+        assert!(
+            matches!(err, CheckpointError::Truncated { .. } | CheckpointError::Foreign { .. } | CheckpointError::Header { .. }),
+            "{err}"
+        );
     }
     // Damaged inside a section (right length, wrong bytes).
     let mut bad = bytes.clone();

@@ -30,9 +30,8 @@ fn check(bytes: &[u8]) {
     }
 }
 
-const TOKENS: [&[u8]; 14] = [
-    b"null", b"[", b"]", b"{", b"}", b",", b":", b"\"x\"", b"1e999", b"NaN", b"-0", b"\"joints\"", b"true", b"\"\\u0000\"",
-];
+const TOKENS: [&[u8]; 14] =
+    [b"null", b"[", b"]", b"{", b"}", b",", b":", b"\"x\"", b"1e999", b"NaN", b"-0", b"\"joints\"", b"true", b"\"\\u0000\""];
 
 #[test]
 fn random_bytes_never_panic() {

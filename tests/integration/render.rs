@@ -110,7 +110,8 @@ fn draw(r: &mut Renderer, shown: &Shown<'_>, frame: usize, opts: &ViewOptions, f
 fn viewport_snapshots_of_a_fixed_sample_and_frame() {
     let Some(mut r) = renderer() else { return };
     let fx = fixture();
-    let shown = Shown { user: &fx.user, ground_truth: &fx.ground_truth, generated: Some(&fx.generated), key_gt: Some(fx.frame), key_gen: None };
+    let shown =
+        Shown { user: &fx.user, ground_truth: &fx.ground_truth, generated: Some(&fx.generated), key_gt: Some(fx.frame), key_gen: None };
     let cases = [
         ("viewport-overlay-pepper", ViewOptions::default(), false),
         ("viewport-side-by-side-stick", ViewOptions { layout: Layout::SideBySide, style: BodyStyle::Stick, ..Default::default() }, false),
@@ -130,7 +131,8 @@ fn viewport_snapshots_of_a_fixed_sample_and_frame() {
 fn the_snapshot_comparison_catches_a_missing_or_moved_figure() {
     let Some(mut r) = renderer() else { return };
     let fx = fixture();
-    let shown = Shown { user: &fx.user, ground_truth: &fx.ground_truth, generated: Some(&fx.generated), key_gt: Some(fx.frame), key_gen: None };
+    let shown =
+        Shown { user: &fx.user, ground_truth: &fx.ground_truth, generated: Some(&fx.generated), key_gt: Some(fx.frame), key_gen: None };
     let opts = ViewOptions { layout: Layout::SideBySide, style: BodyStyle::Stick, ..Default::default() };
     let reference = draw(&mut r, &shown, fx.frame, &opts, false);
     // Each figure missing in turn.
@@ -179,7 +181,8 @@ fn local_contrast(l: &[f64], [w, h]: [u32; 2]) -> Vec<f64> {
     (0..h)
         .flat_map(|y| (0..w).map(move |x| (x, y)))
         .map(|(x, y)| {
-            let around = (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (x + dx, y + dy))).filter(|(x, y)| (0..w).contains(x) && (0..h).contains(y));
+            let around =
+                (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (x + dx, y + dy))).filter(|(x, y)| (0..w).contains(x) && (0..h).contains(y));
             let values: Vec<f64> = around.map(|(x, y)| l[(y * w + x) as usize]).collect();
             values.iter().cloned().fold(f64::MIN, f64::max) - values.iter().cloned().fold(f64::MAX, f64::min)
         })
@@ -190,12 +193,20 @@ fn local_contrast(l: &[f64], [w, h]: [u32; 2]) -> Vec<f64> {
 fn fxaa_smooths_the_edges_only_and_keeps_the_figures() {
     let Some(mut msaa) = renderer() else { return };
     let (mut off, mut fxaa) = (Renderer::headless_with(Antialiasing::Off).unwrap(), Renderer::headless_with(Antialiasing::Fxaa).unwrap());
-    assert_eq!((off.antialiasing(), fxaa.antialiasing(), msaa.antialiasing()), (Antialiasing::Off, Antialiasing::Fxaa, Antialiasing::Msaa4));
+    assert_eq!(
+        (off.antialiasing(), fxaa.antialiasing(), msaa.antialiasing()),
+        (Antialiasing::Off, Antialiasing::Fxaa, Antialiasing::Msaa4)
+    );
     let fx = fixture();
-    let shown = Shown { user: &fx.user, ground_truth: &fx.ground_truth, generated: Some(&fx.generated), key_gt: Some(fx.frame), key_gen: None };
+    let shown =
+        Shown { user: &fx.user, ground_truth: &fx.ground_truth, generated: Some(&fx.generated), key_gt: Some(fx.frame), key_gen: None };
     let stick = ViewOptions { layout: Layout::SideBySide, style: BodyStyle::Stick, ..Default::default() };
     for (name, opts) in [("pepper", ViewOptions::default()), ("stick", stick)] {
-        let (hard, soft, reference) = (draw(&mut off, &shown, fx.frame, &opts, false), draw(&mut fxaa, &shown, fx.frame, &opts, false), draw(&mut msaa, &shown, fx.frame, &opts, false));
+        let (hard, soft, reference) = (
+            draw(&mut off, &shown, fx.frame, &opts, false),
+            draw(&mut fxaa, &shown, fx.frame, &opts, false),
+            draw(&mut msaa, &shown, fx.frame, &opts, false),
+        );
         let changed = differing(&hard, &soft);
         assert!(changed > 0.002 && changed < 0.08, "{name}: FXAA changed {:.2} % of the pixels", changed * 100.0);
         // Smoother, as multisampling is (the measure's sanity check).
@@ -271,7 +282,10 @@ fn behave_render_writes_a_png_of_the_asked_size_with_the_figures() {
         assert_eq!(err.trim().lines().count(), 1, "{err}");
         assert!(!bad.exists());
     }
-    let o = Command::new(env!("CARGO_BIN_EXE_behave")).args(["render", "--sample", SAMPLE, "--size", "12x12", "--out", bad.to_str().unwrap()]).output().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_behave"))
+        .args(["render", "--sample", SAMPLE, "--size", "12x12", "--out", bad.to_str().unwrap()])
+        .output()
+        .unwrap();
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("16 to 8192"));
     assert!(!bad.exists());
 }

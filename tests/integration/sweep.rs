@@ -79,7 +79,14 @@ fn table(collect_json: &Path) -> Vec<(String, String, serde_json::Value, serde_j
         .as_array()
         .unwrap()
         .iter()
-        .map(|r| (r["name"].as_str().unwrap().to_string(), r["state"].as_str().unwrap().to_string(), r["overall"].clone(), r["per_scenario"].clone()))
+        .map(|r| {
+            (
+                r["name"].as_str().unwrap().to_string(),
+                r["state"].as_str().unwrap().to_string(),
+                r["overall"].clone(),
+                r["per_scenario"].clone(),
+            )
+        })
         .collect()
 }
 
@@ -87,11 +94,22 @@ fn table(collect_json: &Path) -> Vec<(String, String, serde_json::Value, serde_j
 fn the_shipped_sweeps_plan_the_papers_grids() {
     let dir = tempfile::tempdir().unwrap();
     let fig7 = dir.path().join("fig7");
-    let out = ok(behave(&[OsStr::new("sweep"), OsStr::new("plan"), shipped("fig7.toml").as_os_str(), OsStr::new("--out"), fig7.as_os_str(), OsStr::new("--set"), OsStr::new("epochs=1")]));
+    let out = ok(behave(&[
+        OsStr::new("sweep"),
+        OsStr::new("plan"),
+        shipped("fig7.toml").as_os_str(),
+        OsStr::new("--out"),
+        fig7.as_os_str(),
+        OsStr::new("--set"),
+        OsStr::new("epochs=1"),
+    ]));
     assert!(out.contains("planned 5 runs"), "{out}");
     let m = json(&fig7.join("sweep.json"));
     let names: Vec<&str> = m["runs"].as_array().unwrap().iter().map(|r| r["name"].as_str().unwrap()).collect();
-    assert_eq!(names, ["full-all-quick-s1", "original-gan-all-quick-s1", "no-gan-all-quick-s1", "user-3d-all-quick-s1", "robot-3d-all-quick-s1"]);
+    assert_eq!(
+        names,
+        ["full-all-quick-s1", "original-gan-all-quick-s1", "no-gan-all-quick-s1", "user-3d-all-quick-s1", "robot-3d-all-quick-s1"]
+    );
     for r in m["runs"].as_array().unwrap() {
         assert_eq!(r["train"]["epochs"], 1, "--set applies to every run");
         assert_eq!(r["train"]["lr_generator"], 1e-3, "the quick preset's other settings stay");
@@ -127,15 +145,32 @@ fn bad_sweeps_are_one_line_errors() {
         behave(&[OsStr::new("sweep"), OsStr::new("plan"), f.as_os_str(), OsStr::new("--out"), out.as_os_str()])
     };
     one_line_error(plan("[grid]\nvariants = [\"full\", \"ful\"]\n"), "bad.toml: grid.variants: unknown value `ful`");
-    one_line_error(plan("[grid]\nvariants = [\"full\"]\n[set]\nlearning_rate = 1\n"), "bad.toml: set.learning_rate: unknown training setting");
+    one_line_error(
+        plan("[grid]\nvariants = [\"full\"]\n[set]\nlearning_rate = 1\n"),
+        "bad.toml: set.learning_rate: unknown training setting",
+    );
     one_line_error(plan("[grid]\nvariants = [\"full\"]\nscenarios = [\"A042\"]\n"), "bad.toml: grid.scenarios: A042 is not in");
     one_line_error(plan("[grid]\nvariants = [\"full\"]\nvariant = \"x\"\n"), "bad.toml: line 3: unknown field `variant`");
     one_line_error(plan("[grid\n"), "bad.toml: line 1:");
     assert!(!out.exists(), "nothing planned from a bad file");
     let f = tiny_sweep(dir.path(), &["full"], &[1]);
-    one_line_error(behave(&[OsStr::new("sweep"), OsStr::new("plan"), f.as_os_str(), OsStr::new("--out"), out.as_os_str(), OsStr::new("--set"), OsStr::new("epochz=1")]), "--set.epochz: unknown training setting");
+    one_line_error(
+        behave(&[
+            OsStr::new("sweep"),
+            OsStr::new("plan"),
+            f.as_os_str(),
+            OsStr::new("--out"),
+            out.as_os_str(),
+            OsStr::new("--set"),
+            OsStr::new("epochz=1"),
+        ]),
+        "--set.epochz: unknown training setting",
+    );
     ok(behave(&[OsStr::new("sweep"), OsStr::new("plan"), f.as_os_str(), OsStr::new("--out"), out.as_os_str()]));
-    one_line_error(behave(&[OsStr::new("sweep"), OsStr::new("plan"), f.as_os_str(), OsStr::new("--out"), out.as_os_str()]), "a sweep is already planned here");
+    one_line_error(
+        behave(&[OsStr::new("sweep"), OsStr::new("plan"), f.as_os_str(), OsStr::new("--out"), out.as_os_str()]),
+        "a sweep is already planned here",
+    );
     one_line_error(behave(&[OsStr::new("sweep"), OsStr::new("task"), out.as_os_str(), OsStr::new("7")]), "there is no run 7");
     one_line_error(behave(&[OsStr::new("sweep"), OsStr::new("status"), dir.path().as_os_str()]), "not a sweep folder");
     // No Slurm on the PATH: one line, nothing written.
@@ -160,7 +195,11 @@ fn a_killed_run_resumes_past_a_damaged_checkpoint_and_ends_as_if_never_stopped()
     assert!(out.contains("[1/1] full-all-tiny-s3: done") && out.contains("1/1 runs done"), "{out}");
     // The other: killed (SIGKILL, as a lost node) after its second epoch, while a second task
     // for the same run is refused; then its last checkpoint damaged.
-    let mut child = behave_cmd().args([OsStr::new("sweep"), OsStr::new("task"), b.as_os_str(), OsStr::new("0")]).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let mut child = behave_cmd()
+        .args([OsStr::new("sweep"), OsStr::new("task"), b.as_os_str(), OsStr::new("0")])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
     let last = run(&b).join("last.ckpt");
     wait_for(300, "two epochs", || behave::model::checkpoint::read_header(&last).is_ok_and(|h| h.epoch >= 2));
     one_line_error(behave(&[OsStr::new("sweep"), OsStr::new("task"), b.as_os_str(), OsStr::new("0")]), "another task is running this run");
@@ -190,7 +229,11 @@ fn a_failed_run_is_marked_with_its_error_and_log_and_retried() {
     let dir = tempfile::tempdir().unwrap();
     let f = dir.path().join("wild.toml");
     // An absurd learning rate: the losses explode in the first epoch.
-    std::fs::write(&f, "name = \"wild\"\n[grid]\nvariants = [\"no-gan\"]\npresets = [\"tiny\"]\n[set]\nlr_generator = 1e30\n[eval]\nbaselines = []\n").unwrap();
+    std::fs::write(
+        &f,
+        "name = \"wild\"\n[grid]\nvariants = [\"no-gan\"]\npresets = [\"tiny\"]\n[set]\nlr_generator = 1e30\n[eval]\nbaselines = []\n",
+    )
+    .unwrap();
     let d = dir.path().join("s");
     ok(behave(&[OsStr::new("sweep"), OsStr::new("plan"), f.as_os_str(), OsStr::new("--out"), d.as_os_str()]));
     let o = behave(&[OsStr::new("sweep"), OsStr::new("run"), d.as_os_str()]);
@@ -247,12 +290,18 @@ impl Drop for Cluster {
 }
 
 fn slurm_available() -> bool {
-    let root = std::fs::read_to_string("/proc/self/status").is_ok_and(|s| s.lines().any(|l| l.starts_with("Uid:") && l.split_whitespace().nth(1) == Some("0")));
+    let root = std::fs::read_to_string("/proc/self/status")
+        .is_ok_and(|s| s.lines().any(|l| l.starts_with("Uid:") && l.split_whitespace().nth(1) == Some("0")));
     root && ["slurmctld", "slurmd", "munged", "sbatch", "squeue", "scancel"].iter().all(|p| behave::sweep::slurm::on_path(p))
 }
 
 fn submit(cluster: &Cluster, dir: &Path) -> (Option<String>, String) {
-    let o = cluster.cmd(env!("CARGO_BIN_EXE_behave")).env("BURN_DEVICE", "flex").args([OsStr::new("sweep"), OsStr::new("submit"), dir.as_os_str(), OsStr::new("--cpus-per-task"), OsStr::new("1")]).output().unwrap();
+    let o = cluster
+        .cmd(env!("CARGO_BIN_EXE_behave"))
+        .env("BURN_DEVICE", "flex")
+        .args([OsStr::new("sweep"), OsStr::new("submit"), dir.as_os_str(), OsStr::new("--cpus-per-task"), OsStr::new("1")])
+        .output()
+        .unwrap();
     let out = ok(o);
     let id = out.split("submitted job ").nth(1).and_then(|s| s.split(':').next()).map(str::to_string);
     (id, out)
@@ -261,7 +310,10 @@ fn submit(cluster: &Cluster, dir: &Path) -> (Option<String>, String) {
 #[test]
 fn a_sweep_on_slurm_survives_a_cancelled_task_and_collects_the_local_table() {
     if !slurm_available() {
-        crate::support::skip_without("BEHAVE_REQUIRE_SLURM", "no Slurm here (slurmctld, slurmd, munged, sbatch as root: scripts/setup installs them)");
+        crate::support::skip_without(
+            "BEHAVE_REQUIRE_SLURM",
+            "no Slurm here (slurmctld, slurmd, munged, sbatch as root: scripts/setup installs them)",
+        );
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
@@ -280,7 +332,11 @@ fn a_sweep_on_slurm_survives_a_cancelled_task_and_collects_the_local_table() {
     let work = tmp.path().join("work");
     std::fs::create_dir(&work).unwrap();
     let dir = work.join("a b'c\"$(touch pwned)");
-    let plan = behave_cmd().current_dir(&work).args([OsStr::new("sweep"), OsStr::new("plan"), f.as_os_str(), OsStr::new("--out"), dir.as_os_str()]).output().unwrap();
+    let plan = behave_cmd()
+        .current_dir(&work)
+        .args([OsStr::new("sweep"), OsStr::new("plan"), f.as_os_str(), OsStr::new("--out"), dir.as_os_str()])
+        .output()
+        .unwrap();
     ok(plan);
     let (job, out) = submit(&cluster, &dir);
     let job = job.unwrap_or_else(|| panic!("no job id in: {out}"));
@@ -291,7 +347,8 @@ fn a_sweep_on_slurm_survives_a_cancelled_task_and_collects_the_local_table() {
     let o = cluster.cmd("scancel").arg(format!("{job}_0")).output().unwrap();
     assert!(o.status.success(), "scancel: {}", String::from_utf8_lossy(&o.stderr));
     wait_for(900, "the first job to leave the queue", || cluster.queue_is_empty(&job));
-    let status = ok(cluster.cmd(env!("CARGO_BIN_EXE_behave")).args([OsStr::new("sweep"), OsStr::new("status"), dir.as_os_str()]).output().unwrap());
+    let status =
+        ok(cluster.cmd(env!("CARGO_BIN_EXE_behave")).args([OsStr::new("sweep"), OsStr::new("status"), dir.as_os_str()]).output().unwrap());
     assert!(status.contains("full-all-tiny-s1") && status.contains("interrupted") && status.contains("3/4 done"), "{status}");
 
     // Submitted again: only the cancelled run goes; it resumes from its last checkpoint.

@@ -37,7 +37,13 @@ fn at_least_99_percent_of_robot_frames_are_inside_the_limits_before_clamping() {
         for a in &s.features.robot {
             for j in a.violations() {
                 let (lo, hi) = j.limits();
-                let side = if a.get(j) < lo { "low" } else if a.get(j) > hi { "high" } else { "?" };
+                let side = if a.get(j) < lo {
+                    "low"
+                } else if a.get(j) > hi {
+                    "high"
+                } else {
+                    "?"
+                };
                 *by_scenario.entry(format!("{} {} {side}", s.id.scenario, j.name())).or_default() += 1;
             }
         }

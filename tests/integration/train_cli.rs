@@ -38,7 +38,16 @@ fn a_run_writes_its_log_and_checkpoints_resumes_and_survives_divergence() {
     let run: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
     assert!(run["engine"]["backend"].as_str().is_some_and(|b| b.starts_with("flex")), "{run}");
     // What it was trained on is refused by evaluation unless asked for.
-    let ev = behave(&["eval", "--checkpoint", out.join("best.ckpt").to_str().unwrap(), "--split", "train", "--no-baselines", "--no-recognition", "--quiet"]);
+    let ev = behave(&[
+        "eval",
+        "--checkpoint",
+        out.join("best.ckpt").to_str().unwrap(),
+        "--split",
+        "train",
+        "--no-baselines",
+        "--no-recognition",
+        "--quiet",
+    ]);
     assert_eq!(ev.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&ev.stderr).contains("in the checkpoint's training data"), "{}", String::from_utf8_lossy(&ev.stderr));
 
@@ -55,7 +64,13 @@ fn a_run_writes_its_log_and_checkpoints_resumes_and_survives_divergence() {
 
     // An absurd learning rate makes the losses explode: training stops with a clear message and
     // the last good checkpoint (epoch 2) stays loadable.
-    let wild = behave(&[&base[..], &["--epochs", "3", "--resume", "--set", "lr_generator=1e30", "--set", "lr_discriminator=1e30", "--set", "max_batches=6"]].concat());
+    let wild = behave(
+        &[
+            &base[..],
+            &["--epochs", "3", "--resume", "--set", "lr_generator=1e30", "--set", "lr_discriminator=1e30", "--set", "max_batches=6"],
+        ]
+        .concat(),
+    );
     let stderr = String::from_utf8_lossy(&wild.stderr);
     assert_eq!(wild.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("diverged at epoch 3"), "{stderr}");

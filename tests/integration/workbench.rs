@@ -20,9 +20,14 @@ fn harness(answers: Vec<(Pick, Option<PathBuf>)>) -> (Harness<'static, Workbench
     let notes = tempfile::tempdir().unwrap();
     let notes_file = notes.path().join("annotations.json");
     let mut h = Harness::builder().with_size(egui::vec2(1500.0, 950.0)).wgpu().build_eframe(move |cc| {
-        Workbench::new(cc, Startup { dialogs: Some(dialogs), skip_baselines: true, embedded_annotations: Some(notes_file), ..Default::default() })
+        Workbench::new(
+            cc,
+            Startup { dialogs: Some(dialogs), skip_baselines: true, embedded_annotations: Some(notes_file), ..Default::default() },
+        )
     });
-    wait_until(&mut h, "the data, the model and the evaluation", |w| w.is_ready() && w.state.dataset.is_some() && w.state.evaluation.is_some());
+    wait_until(&mut h, "the data, the model and the evaluation", |w| {
+        w.is_ready() && w.state.dataset.is_some() && w.state.evaluation.is_some()
+    });
     (h, notes)
 }
 
@@ -76,7 +81,10 @@ fn the_workbench_opens_plays_steps_and_jumps_to_key_poses() {
     // Key-pose jumps land where the metrics module puts the key poses.
     let (gt, generated) = {
         let c = h.state().state.current.as_ref().unwrap();
-        (behave::metrics::key_pose(&c.ground_truth().positions).unwrap(), behave::metrics::key_pose(&c.generated().unwrap().positions).unwrap())
+        (
+            behave::metrics::key_pose(&c.ground_truth().positions).unwrap(),
+            behave::metrics::key_pose(&c.generated().unwrap().positions).unwrap(),
+        )
     };
     h.get_by_label("Key pose (generated)").click();
     h.run_steps(1);
@@ -230,7 +238,10 @@ fn the_live_handshake_follows_a_preset_up_and_down() {
     assert!(user_high > user_low + 0.2, "the user's hand goes where the preset says: {user_low} → {user_high}");
     let hand_move = then_high - then_low;
     assert!(hand_move > 0.2, "the user's hand at the handshake: {then_low} → {then_high}");
-    assert!(robot_high - robot_low >= 0.8 * hand_move, "with reach the robot's hand follows: {robot_low} → {robot_high} for a hand move of {hand_move}");
+    assert!(
+        robot_high - robot_low >= 0.8 * hand_move,
+        "with reach the robot's hand follows: {robot_low} → {robot_high} for a hand move of {hand_move}"
+    );
     // The learned poses alone (the box off) follow too, less far.
     h.get_by_label("Reach").click();
     h.run_steps(1);
@@ -269,7 +280,10 @@ fn the_viewport_draws_a_recorded_handshake_with_reach() {
 fn a_folder_with_one_broken_file_opens_with_the_rest_and_a_banner() {
     let dir = tempfile::tempdir().unwrap();
     let folder = dir.path().join("data");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_behave")).args(["synth", "--out", folder.to_str().unwrap(), "--per-scenario", "2", "--scenarios", "A001,A005,A006"]).output().unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_behave"))
+        .args(["synth", "--out", folder.to_str().unwrap(), "--per-scenario", "2", "--scenarios", "A001,A005,A006"])
+        .output()
+        .unwrap();
     assert!(o.status.success());
     let broken = folder.join("C002P002A006S001.joint");
     let bytes = std::fs::read(&broken).unwrap();
@@ -289,7 +303,10 @@ fn the_scenario_scores_say_which_bar_is_which() {
     let notes = tempfile::tempdir().unwrap();
     let notes_file = notes.path().join("annotations.json");
     let mut h = Harness::builder().with_size(egui::vec2(1500.0, 950.0)).wgpu().build_eframe(move |cc| {
-        Workbench::new(cc, Startup { dialogs: Some(dialogs), skip_baselines: false, embedded_annotations: Some(notes_file), ..Default::default() })
+        Workbench::new(
+            cc,
+            Startup { dialogs: Some(dialogs), skip_baselines: false, embedded_annotations: Some(notes_file), ..Default::default() },
+        )
     });
     wait_until(&mut h, "the evaluation with the baselines", |w| w.is_ready() && w.state.baselines.is_some());
     h.get_by_label("Scenario scores").click();
@@ -298,7 +315,14 @@ fn the_scenario_scores_say_which_bar_is_which() {
         assert!(h.query_by_label(label).is_some(), "the legend names {label}");
     }
     // Below the charts: recognition per scenario for every method, and the confusion matrix.
-    for label in ["Recognised by the behaviour classifier (%)", "ground truth", "model's behaviours", "stand-still", "nearest-neighbour", "The model's confusion matrix (rows: the sample's class, columns: recognised)"] {
+    for label in [
+        "Recognised by the behaviour classifier (%)",
+        "ground truth",
+        "model's behaviours",
+        "stand-still",
+        "nearest-neighbour",
+        "The model's confusion matrix (rows: the sample's class, columns: recognised)",
+    ] {
         assert!(h.query_by_label(label).is_some(), "the recognition tables show {label}");
     }
     h.snapshot("scenario-scores");
@@ -361,7 +385,10 @@ fn the_misrecognised_filter_lists_the_failure_candidates_and_one_click_tags_one(
 fn the_browser_says_which_samples_the_checkpoint_has_seen() {
     let dir = tempfile::tempdir().unwrap();
     let folder = dir.path().join("other");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_behave")).args(["synth", "--out", folder.to_str().unwrap(), "--per-scenario", "2", "--seed", "9", "--scenarios", "A005,A006"]).output().unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_behave"))
+        .args(["synth", "--out", folder.to_str().unwrap(), "--per-scenario", "2", "--seed", "9", "--scenarios", "A005,A006"])
+        .output()
+        .unwrap();
     assert!(o.status.success());
     let (mut h, _notes) = harness(vec![(Pick::DataFolder, Some(folder.clone()))]);
     {
@@ -372,7 +399,9 @@ fn the_browser_says_which_samples_the_checkpoint_has_seen() {
     }
     assert!(h.query_all_by_label("trained").count() > 0 && h.query_all_by_label("held out").count() > 0);
     h.get_by_label("Open data…").click();
-    wait_until(&mut h, "the other folder, evaluated", |w| w.state.sample_names().len() == 4 && w.state.evaluation.as_ref().is_some_and(|e| e.report.samples.len() == 4));
+    wait_until(&mut h, "the other folder, evaluated", |w| {
+        w.state.sample_names().len() == 4 && w.state.evaluation.as_ref().is_some_and(|e| e.report.samples.len() == 4)
+    });
     assert!(h.state().state.evaluation.as_ref().unwrap().report.samples.iter().all(|s| !s.seen_by_checkpoint));
     assert_eq!(h.query_all_by_label("trained").count(), 0, "nothing of another folder was trained on");
     assert_eq!(h.query_all_by_label("held out").count(), 4);
@@ -491,7 +520,9 @@ fn the_filmstrip_and_the_live_handshake_open_framed_and_give_the_camera_back() {
         (0..data.samples.len()).max_by_key(|&i| data.samples[i].features.len()).unwrap()
     };
     h.state_mut().command(Command::Select(longest));
-    wait_until(&mut h, "the longest sample's user", |w| w.state.current.as_ref().is_some_and(|c| c.selection == Selection::Sample(longest) && c.user.is_some() && c.generated().is_some()));
+    wait_until(&mut h, "the longest sample's user", |w| {
+        w.state.current.as_ref().is_some_and(|c| c.selection == Selection::Sample(longest) && c.user.is_some() && c.generated().is_some())
+    });
     h.run_steps(2);
     let free = h.state().viewport().camera();
 

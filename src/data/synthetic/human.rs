@@ -397,7 +397,8 @@ mod tests {
         // upright person: the generator and the extraction agree on conventions.
         let b = body();
         let pose = standing(&b);
-        let joints = pose.joints(&b).map(|p| crate::data::format::Joint { x: p.x as f32, y: p.y as f32, z: p.z as f32, ..Default::default() });
+        let joints =
+            pose.joints(&b).map(|p| crate::data::format::Joint { x: p.x as f32, y: p.y as f32, z: p.z as f32, ..Default::default() });
         let body = crate::data::format::Body { body_type: None, joints };
         let ub = UpperBody::from_body(&body).unwrap();
         let frame = crate::robot::kinematics::BodyFrame::from_upper_body(&ub);

@@ -190,10 +190,7 @@ fn cameras(rng: &mut Rng, initiator: DVec3) -> [Kinect; 3] {
         DVec3::new(initiator.x - side * rng.uniform(0.35, 0.55), height(rng), gap + rng.uniform(0.15, 0.35)),
         DVec3::new(rng.uniform(-0.1, 0.1), rng.uniform(0.8, 1.0), 0.0),
     );
-    let c003 = Kinect::looking(
-        DVec3::new(side * rng.uniform(2.2, 3.0), height(rng) + 0.15, gap * 0.5),
-        DVec3::new(0.0, 0.9, gap * 0.5),
-    );
+    let c003 = Kinect::looking(DVec3::new(side * rng.uniform(2.2, 3.0), height(rng) + 0.15, gap * 0.5), DVec3::new(0.0, 0.9, gap * 0.5));
     [c001, c002, c003]
 }
 
@@ -287,22 +284,13 @@ fn film_scene(scene: &Scene, id: SampleId, rng: &mut Rng) -> (Sample, [Kinect; 3
         }
     }
     let [c001, c002, c003] = files;
-    let sample = Sample {
-        id,
-        c001,
-        c002,
-        c003: Some(c003),
-        sources: Camera::ALL.map(|c| format!("embedded:{}", c.file_name(id))),
-    };
+    let sample = Sample { id, c001, c002, c003: Some(c003), sources: Camera::ALL.map(|c| format!("embedded:{}", c.file_name(id))) };
     (sample, cams)
 }
 
 /// Generates every sample of `config`, in order, handing each to `sink` as soon as it exists
 /// (so the paper-sized set never sits in memory at once).
-pub fn for_each_sample<E>(
-    config: &SynthConfig,
-    mut sink: impl FnMut(Sample) -> Result<(), E>,
-) -> Result<(), E>
+pub fn for_each_sample<E>(config: &SynthConfig, mut sink: impl FnMut(Sample) -> Result<(), E>) -> Result<(), E>
 where
     E: From<UnsupportedScenario>,
 {

@@ -143,11 +143,7 @@ impl HandshakeTarget {
     /// the two scales with the responder's size.
     pub fn draw(rng: &mut Rng, responder: &Proportions) -> HandshakeTarget {
         let h = responder.height / 1.7;
-        HandshakeTarget {
-            right_m: rng.uniform(-0.15, 0.45),
-            height_m: rng.uniform(0.8, 1.25),
-            forward_m: rng.uniform(0.34, 0.46) * h,
-        }
+        HandshakeTarget { right_m: rng.uniform(-0.15, 0.45), height_m: rng.uniform(0.8, 1.25), forward_m: rng.uniform(0.34, 0.46) * h }
     }
 }
 
@@ -278,7 +274,8 @@ fn leave_and_bow(init: Actor, resp: Actor, duration: f64, rng: &mut Rng) -> Scen
     let away = stand + DVec3::new(rng.uniform(-0.6, 0.6), 0.0, rng.uniform(3.0, 4.0));
     let speed = rng.uniform(0.9, 1.2);
     let t_walk = t_turn + 0.6 * turn_time;
-    let walk = Walk { from: stand, to: away, t0: t_walk, t1: t_walk + (away - stand).length() / speed, stride: 1.3 * init.body.height / 1.7 };
+    let walk =
+        Walk { from: stand, to: away, t0: t_walk, t1: t_walk + (away - stand).length() / speed, stride: 1.3 * init.body.height / 1.7 };
     let bow = Bow::draw(rng, &resp.style, t_walk + resp.style.delay_s).fit(duration - 0.2);
     let duration = duration.max(bow.t0 + bow.total() + 0.2);
     let poses = move |t: f64| {

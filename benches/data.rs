@@ -40,7 +40,7 @@ fn parse_bench(name: &str, files: &[Vec<u8>], dir: &std::path::Path) {
 fn main() {
     // The files: 5 samples per scenario, 3 views each, kept for the Python comparison.
     let dir = std::env::temp_dir().join("behave-bench-joint");
-    let config = SynthConfig { seed: 1, per_scenario: 5, scenarios: PAPER_SCENARIOS.to_vec() };
+    let config = SynthConfig::new(1, 5, PAPER_SCENARIOS.to_vec());
     std::fs::create_dir_all(&dir).expect("temp dir");
     synthetic::for_each_sample(&config, |s| -> Result<(), Box<dyn std::error::Error>> { Ok(synthetic::write_sample(&s, &dir)?) })
         .expect("write bench files");

@@ -36,7 +36,9 @@ mod view;
     long_about = "behave reads human-human interaction recordings in the AIR-Act2Act format (Kinect v2 .joint files), \
 turns them into the user and Pepper robot poses of Ko et al. (2022), and generates synthetic interactions in the same \
 format so that everything works without the (non-redistributable) dataset.\n\n\
-Without a DATA folder, commands use the embedded synthetic set: 20 samples of each of the paper's seven scenarios."
+Without a DATA folder, commands use the embedded synthetic set (`embedded`: 60 samples of each of the paper's seven \
+scenarios) and `behave eval` the benchmark (`embedded:benchmark`: 30 of each, held out from training); \
+`embedded:paper` is the 20-per-scenario set of earlier versions with the paper-sized test split."
 )]
 pub struct Cli {
     /// Refuse a dataset folder with any sample that cannot be read (by default such a sample is
@@ -65,12 +67,19 @@ gives the same files.")]
         /// Folder to write into (created if missing).
         #[arg(long)]
         out: PathBuf,
+        /// Write one of the sets the binary rebuilds, as files: `embedded`, `embedded:paper` or
+        /// `embedded:benchmark` (instead of --per-scenario, --seed, --first-performer, --scenarios).
+        #[arg(long, value_parser = parse_named_set, conflicts_with_all = ["per_scenario", "seed", "first_performer", "scenarios"])]
+        named: Option<synthetic::NamedSet>,
         /// Samples per scenario (the paper has 250; at most 10,000).
         #[arg(long, default_value_t = 20, value_parser = whole_in::<1, 10_000>)]
         per_scenario: usize,
         /// Seed of the generator.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// The first performer's number (sets with different ones share no performer).
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=900))]
+        first_performer: u16,
         /// Scenarios to generate, comma-separated (default: the paper's seven).
         #[arg(long, value_delimiter = ',')]
         scenarios: Vec<ScenarioId>,
@@ -112,13 +121,16 @@ rest pose). --out F.json writes the angles, FK positions and per-frame flags; --
 split in closed loop, compute the key poses and S1 (RMSE of all joints over all frames), S2 (key-pose error of head and \
 wrists) and S3 (final-pose error) on FK positions relative to the torso, and print them per scenario in the layout of \
 the paper's Table 3 with the overall mean (the mean of the scenario rows). The baselines stand-still, mean-behaviour \
-and nearest-neighbour (fitted on the training split) are scored the same way. The split is the one training uses \
-(90/10 by performer x scenario). --json and --csv add the per-sample results. See docs/metrics.md.")]
+and nearest-neighbour (fitted on what the checkpoint was trained on) are scored the same way. Without --data it \
+scores the benchmark (embedded:benchmark, 210 samples held out from training and model selection); --data embedded:paper \
+--split test is the paper-sized test split of 14 samples. Every figure carries a 95 % bootstrap interval over samples. \
+--json and --csv add the per-sample results. See docs/metrics.md.")]
     Eval {
         /// Checkpoint (default: the bundled one).
         #[arg(long)]
         checkpoint: Option<PathBuf>,
-        /// An AIR-Act2Act folder (default: the embedded synthetic set).
+        /// An AIR-Act2Act folder or a named set: embedded, embedded:paper, embedded:benchmark
+        /// (default: embedded:benchmark).
         #[arg(long)]
         data: Option<PathBuf>,
         #[arg(long, value_enum, default_value_t = SplitChoice::Test)]
@@ -285,7 +297,7 @@ from body slot 0 unless --body is given.")]
 /// Options of `behave train`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct TrainArgs {
-    /// An AIR-Act2Act folder (default: the embedded synthetic set).
+    /// An AIR-Act2Act folder or a named set (default: `embedded`, the embedded training set).
     #[arg(long)]
     data: Option<PathBuf>,
     /// Architecture (the paper's §4.3 variants).
@@ -320,6 +332,9 @@ pub struct TrainArgs {
     /// Continue from OUT/last.ckpt (models, optimizer state, epoch).
     #[arg(long)]
     resume: bool,
+    /// Also keep every epoch's generator as OUT/epochs/NNN.ckpt (7 MB each).
+    #[arg(long)]
+    keep_epochs: bool,
     /// Start from the weights of this checkpoint (fresh optimizers, epoch 0): fine-tuning, e.g. a
     /// multi-behaviour model on one scenario.
     #[arg(long, conflicts_with = "resume")]
@@ -427,9 +442,10 @@ pub fn error_line(e: &anyhow::Error) -> String {
 pub fn run(cli: Cli) -> Result<()> {
     let strict = if cli.strict { Strictness::Strict } else { Strictness::Skip };
     match cli.command {
-        Command::Synth { out, per_scenario, seed, scenarios } => {
+        Command::Synth { out, named: Some(set), .. } => synth(&out, set.config()),
+        Command::Synth { out, named: None, per_scenario, seed, first_performer, scenarios } => {
             let scenarios = if scenarios.is_empty() { PAPER_SCENARIOS.to_vec() } else { scenarios };
-            synth(&out, SynthConfig { seed, per_scenario, scenarios })
+            synth(&out, SynthConfig { first_performer, ..SynthConfig::new(seed, per_scenario, scenarios) })
         }
         Command::Data { command: DataCommand::Stats { data, json } } => stats(data.as_deref(), json, strict),
         Command::Classifier { command: ClassifierCommand::Train { data, out, epochs, seed } } => {
@@ -603,15 +619,17 @@ fn stats(data: Option<&Path>, json: bool, strict: Strictness) -> Result<()> {
 
 fn write_stats_table(out: &mut impl Write, s: &DatasetStats) -> std::io::Result<()> {
     writeln!(out, "dataset: {}", s.dataset)?;
-    writeln!(out, "{:<58} {:<6} {:>8} {:>12} {:>12} {:>9}", "scenario", "split", "samples", "frames@30Hz", "frames@10Hz", "windows")?;
+    writeln!(out, "{:<58} {:<10} {:>8} {:>12} {:>12} {:>9}", "scenario", "split", "samples", "frames@30Hz", "frames@10Hz", "windows")?;
     let row = |out: &mut dyn Write, name: &str, split: &str, c: &crate::data::dataset::Counts| {
-        writeln!(out, "{:<58} {:<6} {:>8} {:>12} {:>12} {:>9}", name, split, c.samples, c.frames_30hz, c.frames_10hz, c.windows)
+        writeln!(out, "{:<58} {:<10} {:>8} {:>12} {:>12} {:>9}", name, split, c.samples, c.frames_30hz, c.frames_10hz, c.windows)
     };
     for sc in s.scenarios.values() {
         row(out, &sc.label, "train", &sc.train)?;
+        row(out, "", "validation", &sc.validation)?;
         row(out, "", "test", &sc.test)?;
     }
     row(out, "total", "train", &s.total.train)?;
+    row(out, "", "validation", &s.total.validation)?;
     row(out, "", "test", &s.total.test)?;
     Ok(())
 }
@@ -639,6 +657,13 @@ fn features(user: Option<PathBuf>, robot: Option<PathBuf>, body: Option<usize>) 
     serde_json::to_writer(&mut out, &serde_json::json!({ "frames": frames }))?;
     writeln!(out)?;
     Ok(())
+}
+
+fn parse_named_set(text: &str) -> Result<synthetic::NamedSet, String> {
+    synthetic::NamedSet::parse(text).ok_or_else(|| {
+        let names: Vec<&str> = synthetic::NamedSet::ALL.iter().map(|n| n.name()).collect();
+        format!("{text}: not a named set (one of {})", names.join(", "))
+    })
 }
 
 /// Applies `key=value` overrides (TOML values) to a training configuration.
@@ -715,8 +740,15 @@ fn train(args: TrainArgs, strict: Strictness) -> Result<()> {
     let dataset = open_training_data(args.data.as_deref(), &args.scenarios, strict)?;
     let last = args.out.join(training::LAST_CHECKPOINT);
     let model = crate::model::ModelConfig::paper(args.variant).with_seed_motion(args.seed_motion).with_user_window(args.user_window);
-    let job =
-        TrainJob { dataset: &dataset, model, backend: args.backend, out: args.out.clone(), start, command: std::env::args().collect() };
+    let job = TrainJob {
+        dataset: &dataset,
+        model,
+        backend: args.backend,
+        out: args.out.clone(),
+        start,
+        command: std::env::args().collect(),
+        keep_epochs: args.keep_epochs,
+    };
     let _ = ctrlc::set_handler(|| {
         eprintln!("\nstopping after this step (Ctrl-C again to abort)…");
         if STOP.swap(true, std::sync::atomic::Ordering::SeqCst) {
@@ -756,6 +788,12 @@ pub(crate) fn open_training_data(data: Option<&Path>, scenarios: &[ScenarioId], 
     let mut dataset = Dataset::open_with(data, strict)?;
     for w in &dataset.skipped {
         eprintln!("warning: {w}");
+    }
+    if dataset.named_set() == Some(synthetic::NamedSet::Benchmark) {
+        bail!(
+            "{}: the benchmark is held out from training and model selection (train on `embedded` or a folder; `behave eval` scores on the benchmark)",
+            synthetic::NamedSet::Benchmark.name()
+        );
     }
     if !scenarios.is_empty() {
         dataset.samples.retain(|s| scenarios.contains(&s.id.scenario));
@@ -935,8 +973,8 @@ fn checkpoint_training_data(data: &crate::model::checkpoint::DataSummary, evalua
     if data.dataset == evaluated.describe() {
         return None;
     }
-    let mut ds = if data.dataset == SynthConfig::embedded().describe() {
-        Dataset::embedded().ok()?
+    let mut ds = if let Some(config) = SynthConfig::from_description(&data.dataset) {
+        Dataset::synthetic(&config).ok()?
     } else {
         let p = Path::new(&data.dataset);
         if !p.is_dir() {
@@ -947,7 +985,8 @@ fn checkpoint_training_data(data: &crate::model::checkpoint::DataSummary, evalua
     if data.train_recordings.is_empty() {
         let sides = ds.splits();
         let mut side = sides.into_iter();
-        ds.samples.retain(|_| side.next() == Some(SplitSide::Train));
+        // Before the validation side existed, everything not in test was trained on.
+        ds.samples.retain(|_| side.next() != Some(SplitSide::Test));
     } else {
         let keys: std::collections::HashSet<&str> = data.train_recordings.iter().map(String::as_str).collect();
         ds.samples.retain(|s| keys.contains(s.features.recording_key().as_str()));
@@ -959,7 +998,8 @@ fn eval(a: EvalArgs) -> Result<()> {
     prefer_cpu_default(a.backend);
     let device = a.backend.device().map_err(|e| anyhow::anyhow!(e))?;
     let (ck_path, ck) = load_checkpoint(a.checkpoint.as_deref(), &device)?;
-    let dataset = Dataset::open_with(a.data.as_deref(), a.strict)?;
+    let benchmark = PathBuf::from(synthetic::NamedSet::Benchmark.name());
+    let dataset = Dataset::open_with(Some(a.data.as_deref().unwrap_or(&benchmark)), a.strict)?;
     for w in &dataset.skipped {
         eprintln!("warning: {w}");
     }

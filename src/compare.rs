@@ -130,6 +130,7 @@ pub fn markdown(entries: &[Entry]) -> String {
             md.push_str(&row(&format!("*{name}* (baseline)"), &b.overall));
         }
     }
+    intervals(&mut md, entries);
     let _ = writeln!(md, "\n| | angle RMSE (rad) | outside limits (%) | jerk (m/s³) | key pose within 0.5 s |\n|---|---:|---:|---:|---:|");
     for e in entries {
         let s = &e.report.overall;
@@ -196,6 +197,50 @@ pub fn markdown(entries: &[Entry]) -> String {
         }
     }
     md
+}
+
+/// The overall rows' 95 % intervals, and for every pair of rows (runs, then the reference's
+/// baselines) whether their intervals overlap in S1, S2 and S3: where they do not, the lower
+/// one is named.
+fn intervals(md: &mut String, entries: &[Entry]) {
+    let mut rows: Vec<(String, &Summary)> = entries.iter().map(|e| (e.label.clone(), &e.report.overall)).collect();
+    if let Some(first) = reference(entries) {
+        rows.extend(first.report.baselines.iter().map(|(k, b)| (format!("*{k}*"), &b.overall)));
+    }
+    let with: Vec<(String, crate::interval::ScoreIntervals, &Summary)> =
+        rows.into_iter().filter_map(|(l, s)| s.ci.map(|c| (l, c, s))).collect();
+    if with.is_empty() {
+        return;
+    }
+    let _ = writeln!(md, "\n95 % intervals of the overall rows (bootstrap over samples, docs/metrics.md):\n");
+    let _ = writeln!(md, "| | S1 | S2 | S3 |\n|---|---:|---:|---:|");
+    let cell = |i: crate::interval::Interval| format!("{:.3}–{:.3}", i[0], i[1]);
+    for (l, c, _) in &with {
+        let _ = writeln!(md, "| {l} | {} | {} | {} |", cell(c.s1), cell(c.s2), cell(c.s3));
+    }
+    if with.len() < 2 {
+        return;
+    }
+    let _ = writeln!(md, "\nWhere two rows' intervals overlap (*overlap*: the samples cannot tell them apart at 95 %):\n");
+    let _ = writeln!(md, "| rows | S1 | S2 | S3 |\n|---|---|---|---|");
+    for (i, (la, ca, sa)) in with.iter().enumerate() {
+        for (lb, cb, sb) in with.iter().skip(i + 1) {
+            let say = |a: crate::interval::Interval, b: crate::interval::Interval, va: f64, vb: f64| {
+                if crate::interval::overlap(a, b) {
+                    "overlap".to_string()
+                } else {
+                    format!("apart: {} lower", if va < vb { la } else { lb })
+                }
+            };
+            let _ = writeln!(
+                md,
+                "| {la} vs {lb} | {} | {} | {} |",
+                say(ca.s1, cb.s1, sa.s1, sb.s1),
+                say(ca.s2, cb.s2, sa.s2, sb.s2),
+                say(ca.s3, cb.s3, sa.s3, sb.s3)
+            );
+        }
+    }
 }
 
 /// Writes `compare.md`, `compare.json` (the reports), `metrics.png` and, when any entry has a

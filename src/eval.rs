@@ -27,6 +27,7 @@ use crate::model::{ModelConfig, Variant};
 #[serde(rename_all = "kebab-case")]
 pub enum SplitChoice {
     Test,
+    Validation,
     Train,
     All,
 }
@@ -35,6 +36,7 @@ impl SplitChoice {
     pub fn name(self) -> &'static str {
         match self {
             SplitChoice::Test => "test",
+            SplitChoice::Validation => "validation",
             SplitChoice::Train => "train",
             SplitChoice::All => "all",
         }
@@ -44,6 +46,7 @@ impl SplitChoice {
         match self {
             SplitChoice::All => true,
             SplitChoice::Test => side == SplitSide::Test,
+            SplitChoice::Validation => side == SplitSide::Validation,
             SplitChoice::Train => side == SplitSide::Train,
         }
     }
@@ -78,6 +81,9 @@ pub enum Stage {
     },
 }
 
+/// The bootstrap's seed: an evaluation's intervals are the same each time it is run.
+const INTERVAL_SEED: u64 = 0x0C1;
+
 /// The checkpoint a report is about.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct CheckpointInfo {
@@ -104,9 +110,19 @@ impl MethodReport {
         for (sc, s) in scores {
             by.entry(sc).or_default().push(s);
         }
-        let rows: BTreeMap<ScenarioId, Summary> = by.into_iter().map(|(k, v)| (k, Summary::mean(v))).collect();
-        let overall = Summary::mean_of_rows(rows.values());
-        MethodReport { scenarios: rows.into_iter().map(|(k, v)| (k.to_string(), v)).collect(), overall, recognition: None }
+        let values: BTreeMap<String, Vec<[f64; 3]>> =
+            by.iter().map(|(k, v)| (k.to_string(), v.iter().map(|s| [s.s1, s.s2, s.s3]).collect())).collect();
+        let (per, all) = crate::interval::score_intervals(&values, INTERVAL_SEED);
+        let rows: BTreeMap<String, Summary> = by
+            .into_iter()
+            .map(|(k, v)| {
+                let key = k.to_string();
+                let ci = per.get(&key).copied();
+                (key, Summary { ci, ..Summary::mean(v) })
+            })
+            .collect();
+        let overall = Summary { ci: Some(all), ..Summary::mean_of_rows(rows.values()) };
+        MethodReport { scenarios: rows, overall, recognition: None }
     }
 }
 
@@ -255,7 +271,8 @@ pub fn seen_by_checkpoint(data: &crate::model::checkpoint::DataSummary, req: &Ev
             .collect();
     }
     if data.dataset == req.dataset.describe() {
-        return picked.into_iter().filter(|(_, side)| *side == SplitSide::Train).map(|(i, _)| req.dataset.samples[i].id).collect();
+        // Before the validation side existed, everything not in test was trained on.
+        return picked.into_iter().filter(|(_, side)| *side != SplitSide::Test).map(|(i, _)| req.dataset.samples[i].id).collect();
     }
     Vec::new()
 }
@@ -513,9 +530,14 @@ pub fn recorded_fid(a: &Dataset, b: &Dataset, split: SplitChoice, classifier: &C
     (crate::recognition::fid(&fa, &fb), fa.len(), fb.len())
 }
 
-/// The model-selection measure of the paper (mean of the scenario rows of S1, S2, S3) on a set
-/// of samples: what training uses to keep its best checkpoint.
-pub fn selection_summary(generator: &Generator, model: &ModelConfig, samples: &[&Features], device: &Device) -> Summary {
+/// Closed-loop generation of a set of samples with the paper's model-selection measure (mean
+/// of the scenario rows of S1, S2, S3) and the behaviours it scored: what training selects by.
+pub struct SelectionRun<'a> {
+    pub summary: Summary,
+    pub behaviours: Vec<(&'a Features, Behaviour)>,
+}
+
+pub fn selection_summary<'a>(generator: &Generator, model: &ModelConfig, samples: &[&'a Features], device: &Device) -> SelectionRun<'a> {
     let scorable: Vec<&Features> = samples.iter().copied().filter(|f| f.len() >= 2).collect();
     let generated = generate::generate(generator, model, &scorable, device, |_, _| {});
     let scores: Vec<(ScenarioId, Scores)> = scorable
@@ -523,7 +545,8 @@ pub fn selection_summary(generator: &Generator, model: &ModelConfig, samples: &[
         .zip(&generated)
         .filter_map(|(f, g)| metrics::score(&Behaviour::ground_truth(f).trajectory(), &g.trajectory()).ok().map(|s| (f.id.scenario, s)))
         .collect();
-    MethodReport::from_scores(scores.iter().map(|(k, s)| (*k, s))).overall
+    let summary = MethodReport::from_scores(scores.iter().map(|(k, s)| (*k, s))).overall;
+    SelectionRun { summary, behaviours: scorable.into_iter().zip(generated).collect() }
 }
 
 fn scenario_label(key: &str) -> String {
@@ -570,6 +593,15 @@ fn f3(v: f64) -> String {
     format!("{v:.3}")
 }
 
+/// An interval as a table cell: `0.012–0.019`.
+fn interval_cell(i: crate::interval::Interval) -> String {
+    format!("{:.3}–{:.3}", i[0], i[1])
+}
+
+fn percent_interval(i: crate::interval::Interval) -> String {
+    format!("{:.1}–{:.1}", 100.0 * i[0], 100.0 * i[1])
+}
+
 /// The report as tables: the model in the layout of Table 3, then the model against each
 /// baseline (S1 / S2 / S3 per scenario), then the other measures.
 pub fn write_tables(out: &mut dyn Write, r: &Report, markdown: bool) -> std::io::Result<()> {
@@ -587,10 +619,20 @@ pub fn write_tables(out: &mut dyn Write, r: &Report, markdown: bool) -> std::io:
             r.overall.samples
         ),
     )?;
-    let mut rows: Vec<(String, Vec<String>)> =
-        r.scenarios.iter().map(|(k, s)| (scenario_label(k), table3_values(s).iter().map(|v| f3(*v)).collect())).collect();
-    rows.push(("mean".into(), table3_values(&r.overall).iter().map(|v| f3(*v)).collect()));
-    write_rows(out, &TABLE3, &rows, markdown)?;
+    let with_ci = |s: &Summary| -> Vec<String> {
+        let mut v: Vec<String> = table3_values(s).iter().map(|v| f3(*v)).collect();
+        if let Some(ci) = &s.ci {
+            v.extend([ci.s1, ci.s2, ci.s3].map(interval_cell));
+        }
+        v
+    };
+    let mut rows: Vec<(String, Vec<String>)> = r.scenarios.iter().map(|(k, s)| (scenario_label(k), with_ci(s))).collect();
+    rows.push(("mean".into(), with_ci(&r.overall)));
+    let mut header = TABLE3.to_vec();
+    if r.overall.ci.is_some() {
+        header.extend(["S1 95 % CI", "S2 95 % CI", "S3 95 % CI"]);
+    }
+    write_rows(out, &header, &rows, markdown)?;
     if !r.baselines.is_empty() {
         title(out, "model vs baselines: S1 / S2 / S3")?;
         let mut header: Vec<String> = vec!["model".into()];
@@ -608,6 +650,15 @@ pub fn write_tables(out: &mut dyn Write, r: &Report, markdown: bool) -> std::io:
         let mut mean = vec![cell(&r.overall)];
         mean.extend(r.baselines.values().map(|b| cell(&b.overall)));
         rows.push(("mean".into(), mean));
+        // The overall rows' intervals, one line per figure (per scenario: the JSON).
+        for (k, name) in ["S1", "S2", "S3"].into_iter().enumerate() {
+            let pick = |s: &Summary| s.ci.map(|c| interval_cell([c.s1, c.s2, c.s3][k])).unwrap_or_default();
+            if r.overall.ci.is_some() {
+                let mut v = vec![pick(&r.overall)];
+                v.extend(r.baselines.values().map(|b| pick(&b.overall)));
+                rows.push((format!("mean {name} 95 % CI"), v));
+            }
+        }
         let header: Vec<&str> = header.iter().map(String::as_str).collect();
         let widen = |v: &str| format!("{v:>17}");
         if markdown {
@@ -630,11 +681,30 @@ pub fn write_tables(out: &mut dyn Write, r: &Report, markdown: bool) -> std::io:
         title(out, &format!("recognition: {}", r.classifier.as_deref().unwrap_or("behaviour classifier")))?;
         let row = |label: &str, x: &Recognition| {
             let per_class = x.per_class.iter().map(|(k, v)| format!("{k} {:.0}", 100.0 * v)).collect::<Vec<_>>().join(", ");
-            (label.to_string(), vec![format!("{:.1}", 100.0 * x.accuracy), f3(x.fid), f3(x.diversity), f3(x.multimodality), per_class])
+            let (acc_ci, fid_ci) = match &x.ci {
+                Some(c) => (percent_interval(c.accuracy), interval_cell(c.fid)),
+                None => (String::new(), String::new()),
+            };
+            (
+                label.to_string(),
+                vec![format!("{:.1}", 100.0 * x.accuracy), acc_ci, f3(x.fid), fid_ci, f3(x.diversity), f3(x.multimodality), per_class],
+            )
         };
         let mut rows = vec![row("ground truth", truth), row("model", model)];
         rows.extend(r.baselines.iter().filter_map(|(k, b)| b.recognition.as_ref().map(|x| row(k, x))));
-        write_rows(out, &["accuracy %", "FID", "diversity", "multimodality", "per class %"], &rows, markdown)?;
+        write_rows(out, &["accuracy %", "95 % CI", "FID", "95 % CI", "diversity", "multimodality", "per class %"], &rows, markdown)?;
+        if !model.per_scenario.is_empty() {
+            title(out, "the model's behaviours recognised per scenario (%, 95 % CI)")?;
+            let rows: Vec<(String, Vec<String>)> = model
+                .per_scenario
+                .iter()
+                .map(|(k, v)| {
+                    let ci = model.per_scenario_ci.get(k).map(|i| percent_interval(*i)).unwrap_or_default();
+                    (scenario_label(k), vec![format!("{:.1}", 100.0 * v), ci])
+                })
+                .collect();
+            write_rows(out, &["recognised %", "95 % CI"], &rows, markdown)?;
+        }
         title(out, "the model's confusion matrix (rows: the sample's class, columns: recognised)")?;
         let mut classes: Vec<&String> = model.confusion.keys().chain(model.confusion.values().flat_map(|m| m.keys())).collect();
         classes.sort();
@@ -684,6 +754,7 @@ pub fn write_csv(out: &mut dyn Write, r: &Report) -> std::io::Result<()> {
     for n in &names {
         write!(out, ",{n}_S1,{n}_S2,{n}_S3")?;
     }
+    write!(out, ",S1_lo,S1_hi,S2_lo,S2_hi,S3_lo,S3_hi")?;
     writeln!(out)?;
     let opt = |v: Option<f64>| v.map(|x| format!("{x:.6}")).unwrap_or_default();
     for s in &r.samples {
@@ -719,7 +790,39 @@ pub fn write_csv(out: &mut dyn Write, r: &Report) -> std::io::Result<()> {
                 None => write!(out, ",,,")?,
             }
         }
-        writeln!(out)?;
+        writeln!(out, ",,,,,,")?;
+    }
+    // The rows of the tables: each scenario's mean and the overall row (split `mean`), with the
+    // intervals of their S1–S3 in the last six columns; a baseline's rows are named after it.
+    let mut means: Vec<(String, &str, &Summary)> =
+        r.scenarios.iter().map(|(k, s)| ("model".to_string(), k.as_str(), s)).chain([("model".to_string(), "all", &r.overall)]).collect();
+    for (name, b) in &r.baselines {
+        means.extend(b.scenarios.iter().map(|(k, s)| (name.clone(), k.as_str(), s)));
+        means.push((name.clone(), "all", &b.overall));
+    }
+    for (method, scenario, s) in means {
+        write!(
+            out,
+            "{method},{scenario},,,mean,,{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},,,{:.6},{:.6},{:.6},{:.6}",
+            s.s1,
+            s.s2_head,
+            s.s2_lwrist,
+            s.s2_rwrist,
+            s.s2,
+            s.s3_head,
+            s.s3_lwrist,
+            s.s3_rwrist,
+            s.s3,
+            s.angle_rmse,
+            s.limit_share,
+            s.jerk_gen,
+            s.jerk_gt
+        )?;
+        write!(out, "{}", ",".repeat(3 * names.len()))?;
+        match &s.ci {
+            Some(c) => writeln!(out, ",{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}", c.s1[0], c.s1[1], c.s2[0], c.s2[1], c.s3[0], c.s3[1])?,
+            None => writeln!(out, ",,,,,,")?,
+        }
     }
     Ok(())
 }
@@ -734,7 +837,7 @@ mod tests {
     #[test]
     fn adding_the_baselines_to_an_evaluation_equals_evaluating_with_them() {
         let dev = Device::flex();
-        let data = Dataset::synthetic(&SynthConfig { seed: 4, per_scenario: 6, scenarios: vec![ScenarioId(1), ScenarioId(5)] }).unwrap();
+        let data = Dataset::synthetic(&SynthConfig::new(4, 6, vec![ScenarioId(1), ScenarioId(5)])).unwrap();
         let c = ModelConfig::paper(Variant::Full);
         let g = Generator::new(&c, &dev);
         let with = EvalRequest {
@@ -772,7 +875,7 @@ mod tests {
     #[test]
     fn a_report_has_rows_per_scenario_and_baselines_and_writes_tables() {
         let dev = Device::flex();
-        let data = Dataset::synthetic(&SynthConfig { seed: 9, per_scenario: 10, scenarios: vec![ScenarioId(1), ScenarioId(5)] }).unwrap();
+        let data = Dataset::synthetic(&SynthConfig::new(9, 10, vec![ScenarioId(1), ScenarioId(5)])).unwrap();
         let c = ModelConfig::paper(Variant::Full);
         let g = Generator::new(&c, &dev);
         let req = EvalRequest {

@@ -170,12 +170,7 @@ mod tests {
 
     #[test]
     fn user_frames_follow_the_features_length() {
-        let data = Dataset::synthetic(&crate::data::synthetic::SynthConfig {
-            seed: 2,
-            per_scenario: 1,
-            scenarios: vec![crate::data::ScenarioId(5)],
-        })
-        .unwrap();
+        let data = Dataset::synthetic(&crate::data::synthetic::SynthConfig::new(2, 1, vec![crate::data::ScenarioId(5)])).unwrap();
         let n = data.samples[0].features.len();
         let u = user_frames(&data, 0, n).unwrap();
         assert_eq!(u.len(), n);

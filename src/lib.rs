@@ -9,6 +9,7 @@
 //! - [`model`]: the paper's network on burn, its GAN training and checkpoints;
 //! - [`generate`]: closed-loop generation of whole behaviours, and the baselines;
 //! - [`metrics`]: key poses, S1–S3 and the other measures, as pure functions;
+//! - [`interval`]: 95 % bootstrap intervals of the evaluation's figures over samples;
 //! - [`handshake`]: the handshake sweep (robot wrist vs user hand, the paper's Fig. 6);
 //! - [`eval`]: a checkpoint evaluated on a dataset (the paper's Table 3, with baselines);
 //! - [`annotate`]: failure-case annotations, stored safely beside the dataset;
@@ -32,6 +33,7 @@ pub mod fsutil;
 pub mod generate;
 pub mod handshake;
 pub mod inspect;
+pub mod interval;
 pub mod metrics;
 pub mod model;
 pub mod plot;

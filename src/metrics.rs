@@ -252,6 +252,10 @@ pub struct Summary {
     /// Share of samples whose key pose index is within ±5 frames (0.5 s) of the ground truth's.
     pub key_within_half_second: f64,
     pub samples: usize,
+    /// 95 % bootstrap intervals of S1–S3 over the samples ([`crate::interval`]), where the
+    /// evaluation computed them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ci: Option<crate::interval::ScoreIntervals>,
 }
 
 impl std::ops::Deref for Summary {
@@ -282,6 +286,7 @@ impl Summary {
             jerk_gt: mean_of(all.iter().filter_map(|s| s.jerk_gt)),
             key_within_half_second: mean_of(all.iter().map(|s| if s.key_gt.abs_diff(s.key_gen) <= 5 { 1.0 } else { 0.0 })),
             samples: all.len(),
+            ci: None,
         }
     }
 
@@ -294,6 +299,7 @@ impl Summary {
             jerk_gt: mean_of(all.iter().map(|s| s.jerk_gt)),
             key_within_half_second: mean_of(all.iter().map(|s| s.key_within_half_second)),
             samples: all.iter().map(|s| s.samples).sum(),
+            ci: None,
         }
     }
 }

@@ -21,8 +21,15 @@ pub fn top_bar(ui: &mut egui::Ui, state: &State, settings: &Settings, cmds: &mut
         if ui.button("Open data…").on_hover_text("An AIR-Act2Act folder (or any folder of .joint files in its layout)").clicked() {
             cmds.push(Command::Ask(Pick::DataFolder));
         }
-        if ui.button("Embedded data").on_hover_text("The synthetic interactions built into behave").clicked() {
+        if ui.button("Embedded data").on_hover_text("The synthetic interactions built into behave (the training set)").clicked() {
             cmds.push(Command::OpenData(None));
+        }
+        if ui
+            .button("Benchmark")
+            .on_hover_text("The held-out benchmark (embedded:benchmark): 30 interactions per scenario nothing was trained or selected on")
+            .clicked()
+        {
+            cmds.push(Command::OpenData(Some(PathBuf::from(crate::data::synthetic::NamedSet::Benchmark.name()))));
         }
         ui.menu_button("Recent", |ui| {
             ui.label("Datasets");

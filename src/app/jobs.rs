@@ -145,7 +145,8 @@ impl Workbench {
     /// Loads a dataset folder (or the embedded set) in the background.
     pub(super) fn open_data(&mut self, dir: Option<PathBuf>) {
         self.state.loading.data = true;
-        if let Some(d) = &dir {
+        // A named set has its own button; the recent list is for folders.
+        if let Some(d) = dir.as_ref().filter(|d| crate::data::dataset::named(d).is_none()) {
             Settings::remember(&mut self.settings.recent_data, d);
             self.save_settings();
         }

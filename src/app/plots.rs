@@ -26,6 +26,8 @@ pub enum Tab {
 
 const GT: egui::Color32 = egui::Color32::from_rgb(160, 162, 170);
 const GEN: egui::Color32 = egui::Color32::from_rgb(245, 120, 30);
+/// The intervals' whiskers: dark, so they read over the orange and the greys alike.
+const WHISKER: egui::Color32 = egui::Color32::from_rgb(40, 40, 48);
 
 fn seconds(i: usize) -> f64 {
     i as f64 / MODEL_HZ as f64
@@ -144,7 +146,7 @@ pub fn scenario_bars(ui: &mut egui::Ui, eval: Option<&Evaluation>, baselines: Op
         if baselines.is_none() {
             ui.weak("(baselines are being computed…)");
         }
-        ui.weak("· lower is better · hover a bar for its value");
+        ui.weak("· lower is better · whiskers: 95 % intervals over samples · hover a bar for its value");
     });
     let width = (ui.available_width() / 3.0 - 8.0).max(160.0);
     let height = (ui.available_height() - 40.0).max(SCENARIO_CHART_MIN_HEIGHT);
@@ -175,6 +177,21 @@ pub fn scenario_bars(ui: &mut egui::Ui, eval: Option<&Evaluation>, baselines: Op
                                     })
                                     .collect();
                                 p.bar_chart(BarChart::new(name.as_str(), bars).color(*color).element_formatter(Box::new(formatter)));
+                                // The 95 % interval over samples as a whisker with caps.
+                                for (i, sc) in scenarios.iter().enumerate() {
+                                    let Some(ci) = rows.get(*sc).and_then(|s| s.ci) else { continue };
+                                    let [lo, hi] = [ci.s1, ci.s2, ci.s3][k];
+                                    if !(lo.is_finite() && hi.is_finite()) {
+                                        continue;
+                                    }
+                                    let x = i as f64 * group + m as f64;
+                                    let whisker = vec![[x - 0.2, lo], [x + 0.2, lo], [x, lo], [x, hi], [x - 0.2, hi], [x + 0.2, hi]];
+                                    p.line(
+                                        Line::new(format!("{sc}, {name}: 95 % interval {lo:.3}–{hi:.3} m"), PlotPoints::from(whisker))
+                                            .color(WHISKER)
+                                            .width(1.5),
+                                    );
+                                }
                             }
                             for (i, sc) in scenarios.iter().enumerate() {
                                 p.text(

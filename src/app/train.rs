@@ -221,6 +221,7 @@ impl TrainingRun {
                         out: out.clone(),
                         start: crate::model::job::Start::Fresh { config, init: None },
                         command: vec!["behave view".into(), "(Training tab)".into()],
+                        keep_epochs: false,
                     };
                     crate::model::job::run(job, &stop, |event| {
                         if let crate::model::job::JobEvent::Progress(p) = event {

@@ -9,8 +9,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use super::extraction::{ExtractError, Features};
 use super::format::{FormatError, JointFile};
-use super::synthetic::{self, SynthConfig, UnsupportedScenario};
-use super::windows::{SplitSide, split_by_identity};
+use super::synthetic::{self, NamedSet, SynthConfig, UnsupportedScenario};
+use super::windows::{SplitSide, TEST_SHARE, VALIDATION_SHARE, split_by_identity};
 use super::{Camera, Sample, SampleId};
 
 /// Anything that stops a dataset from loading; each message names the file (and the place).
@@ -206,15 +206,28 @@ impl Dataset {
         Dataset::load_dir_with(dir, Strictness::Skip)
     }
 
-    /// A folder, or the embedded set when `dir` is `None`; unreadable samples skipped.
+    /// A folder, or a set the binary rebuilds when `dir` names one (`embedded`,
+    /// `embedded:paper`, `embedded:benchmark`: [`NamedSet`]), or the embedded set when `dir`
+    /// is `None`; unreadable samples skipped. (A folder called `embedded` is `./embedded`.)
     pub fn open(dir: Option<&Path>) -> Result<Dataset, DataError> {
         Dataset::open_with(dir, Strictness::Skip)
     }
 
     pub fn open_with(dir: Option<&Path>, strict: Strictness) -> Result<Dataset, DataError> {
         match dir {
-            Some(d) => Dataset::load_dir_with(d, strict),
+            Some(d) => match named(d) {
+                Some(set) => Dataset::synthetic(&set.config()),
+                None => Dataset::load_dir_with(d, strict),
+            },
             None => Dataset::embedded(),
+        }
+    }
+
+    /// The named set this dataset is, if it is one.
+    pub fn named_set(&self) -> Option<NamedSet> {
+        match &self.origin {
+            Origin::Synthetic(c) => NamedSet::of(c),
+            Origin::Folder(_) => None,
         }
     }
 
@@ -239,14 +252,23 @@ impl Dataset {
         self.samples.iter().position(|s| s.id == id)
     }
 
-    /// The 90/10 split by performer × scenario, one side per sample.
+    /// The split by performer × scenario ([`split_by_identity`]: 10 % test, 10 % validation,
+    /// in cohorts of 20 performers), one side per sample. The benchmark is test throughout: it
+    /// is held out from everything and evaluated whole.
     pub fn splits(&self) -> Vec<SplitSide> {
+        if self.named_set() == Some(NamedSet::Benchmark) {
+            return vec![SplitSide::Test; self.samples.len()];
+        }
         let ids: Vec<SampleId> = self.samples.iter().map(|s| s.id).collect();
-        split_by_identity(&ids, 0.1)
+        split_by_identity(&ids, TEST_SHARE, VALIDATION_SHARE)
     }
 }
 
-/// Maps `f` over `items` on all cores, keeping the order; the first error (in item order) wins.
+/// The named set a data path stands for (only its exact name: see [`Dataset::open`]).
+pub fn named(path: &Path) -> Option<NamedSet> {
+    path.to_str().and_then(NamedSet::parse)
+}
+
 /// `f` over `items` on every core, each item's result in order.
 fn parallel_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> Result<R, DataError> + Sync) -> Vec<Result<R, DataError>> {
     let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).min(items.len().max(1));
@@ -304,6 +326,7 @@ pub struct DatasetStats {
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct SplitCounts {
     pub train: Counts,
+    pub validation: Counts,
     pub test: Counts,
 }
 
@@ -311,6 +334,7 @@ pub struct SplitCounts {
 pub struct ScenarioStats {
     pub label: String,
     pub train: Counts,
+    pub validation: Counts,
     pub test: Counts,
 }
 
@@ -319,15 +343,18 @@ impl Dataset {
         let sides = self.splits();
         let mut scenarios: BTreeMap<String, ScenarioStats> = BTreeMap::new();
         let mut total = SplitCounts::default();
-        let mut split: BTreeMap<&'static str, Vec<String>> = BTreeMap::from([("train", Vec::new()), ("test", Vec::new())]);
+        let mut split: BTreeMap<&'static str, Vec<String>> =
+            BTreeMap::from([("train", Vec::new()), ("validation", Vec::new()), ("test", Vec::new())]);
         for (s, side) in self.samples.iter().zip(&sides) {
             let entry = scenarios.entry(s.id.scenario.to_string()).or_insert_with(|| ScenarioStats {
                 label: s.id.scenario.label(),
                 train: Counts::default(),
+                validation: Counts::default(),
                 test: Counts::default(),
             });
             let (e, t) = match side {
                 SplitSide::Train => (&mut entry.train, &mut total.train),
+                SplitSide::Validation => (&mut entry.validation, &mut total.validation),
                 SplitSide::Test => (&mut entry.test, &mut total.test),
             };
             e.add(&s.features);

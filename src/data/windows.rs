@@ -147,6 +147,9 @@ pub fn window_count(frames: usize) -> usize {
 #[serde(rename_all = "lowercase")]
 pub enum SplitSide {
     Train,
+    /// Held out from training for choosing the epoch (model selection); never evaluated by
+    /// default, so the test and benchmark figures are not flattered by the choice.
+    Validation,
     Test,
 }
 
@@ -154,34 +157,58 @@ impl SplitSide {
     pub fn name(self) -> &'static str {
         match self {
             SplitSide::Train => "train",
+            SplitSide::Validation => "validation",
             SplitSide::Test => "test",
         }
     }
 }
 
-/// The paper's 90/10 split by sample identity: all samples of one performer × scenario go to
-/// the same side. Within each scenario, round(share × groups) groups go to the test side (at
-/// least one when the scenario has two or more groups), chosen by a fixed hash of the identity,
-/// so the split does not depend on which other samples are present.
-pub fn split_by_identity(ids: &[SampleId], test_share: f64) -> Vec<SplitSide> {
-    let mut groups: BTreeMap<ScenarioId, Vec<u16>> = BTreeMap::new();
+/// Performers per cohort of the split: a set that grows by whole cohorts keeps the sides its
+/// first cohorts had (the embedded set's first 20 performers are the 20-per-scenario set of
+/// earlier versions, with the same 14 test samples).
+pub const SPLIT_COHORT: u16 = 20;
+
+/// The shares of [`split_by_identity`]: the paper's 90/10 test split, and a validation side of
+/// the same size taken from what would otherwise be training.
+pub const TEST_SHARE: f64 = 0.1;
+pub const VALIDATION_SHARE: f64 = 0.1;
+
+/// The split by sample identity: all samples of one performer × scenario go to the same side.
+/// Within each scenario, the performers are taken in cohorts by number (P001–P020, P021–P040,
+/// …); of each cohort's n, round(share × n) go to the test side (at least one when it has two
+/// or more), then as many by the validation share to the validation side, chosen by a fixed
+/// hash of the identity — so a sample's side depends only on its performer, scenario and
+/// cohort, not on which other samples are present.
+pub fn split_by_identity(ids: &[SampleId], test_share: f64, validation_share: f64) -> Vec<SplitSide> {
+    let mut groups: BTreeMap<(ScenarioId, u16), Vec<u16>> = BTreeMap::new();
     for id in ids {
-        let g = groups.entry(id.scenario).or_default();
+        let g = groups.entry((id.scenario, (id.performer.max(1) - 1) / SPLIT_COHORT)).or_default();
         if !g.contains(&id.performer) {
             g.push(id.performer);
         }
     }
-    let mut test: Vec<(ScenarioId, u16)> = Vec::new();
-    for (scenario, mut performers) in groups {
+    let share = |s: f64, n: usize| {
+        let k = (s * n as f64).round() as usize;
+        if k == 0 && n >= 2 && s > 0.0 { 1 } else { k }
+    };
+    let mut sides: BTreeMap<(ScenarioId, u16), SplitSide> = BTreeMap::new();
+    for ((scenario, _), mut performers) in groups {
         performers.sort_by_key(|&p| (identity_hash(scenario, p), p));
         let n = performers.len();
-        let mut k = (test_share * n as f64).round() as usize;
-        if k == 0 && n >= 2 && test_share > 0.0 {
-            k = 1;
+        let test = share(test_share, n).min(n);
+        let validation = share(validation_share, n).min(n - test);
+        for (rank, &p) in performers.iter().enumerate() {
+            let side = if rank < test {
+                SplitSide::Test
+            } else if rank < test + validation && n - test - validation >= 1 {
+                SplitSide::Validation
+            } else {
+                SplitSide::Train
+            };
+            sides.insert((scenario, p), side);
         }
-        test.extend(performers.iter().take(k).map(|&p| (scenario, p)));
     }
-    ids.iter().map(|id| if test.contains(&(id.scenario, id.performer)) { SplitSide::Test } else { SplitSide::Train }).collect()
+    ids.iter().map(|id| sides[&(id.scenario, id.performer)]).collect()
 }
 
 fn identity_hash(scenario: ScenarioId, performer: u16) -> u64 {
@@ -254,17 +281,48 @@ mod tests {
                 }
             }
         }
-        let sides = split_by_identity(&ids, 0.1);
+        let sides = split_by_identity(&ids, 0.1, 0.1);
         let mut seen: BTreeMap<(u16, u16), SplitSide> = BTreeMap::new();
         for (id, side) in ids.iter().zip(&sides) {
             let prev = seen.insert((id.scenario.0, id.performer), *side);
             assert!(prev.is_none() || prev == Some(*side));
         }
-        let test = sides.iter().filter(|s| **s == SplitSide::Test).count();
-        assert_eq!(test, 3 * 2 * 3, "two of twenty performers per scenario, three setups each");
+        let count = |want| sides.iter().filter(|s| **s == want).count();
+        assert_eq!(count(SplitSide::Test), 3 * 2 * 3, "two of twenty performers per scenario, three setups each");
+        assert_eq!(count(SplitSide::Validation), 3 * 2 * 3);
         // Adding other samples does not move these.
         let mut more = ids.clone();
         more.push(SampleId { performer: 99, scenario: ScenarioId(2), setup: 1 });
-        assert_eq!(&split_by_identity(&more, 0.1)[..ids.len()], &sides[..]);
+        assert_eq!(&split_by_identity(&more, 0.1, 0.1)[..ids.len()], &sides[..]);
+    }
+
+    #[test]
+    fn a_set_grown_by_cohorts_keeps_its_test_side_and_without_validation_it_is_the_old_split() {
+        let ids = |performers: u16| -> Vec<SampleId> {
+            [1u16, 2, 5, 6, 8, 10, 11]
+                .into_iter()
+                .flat_map(|s| (1..=performers).map(move |p| SampleId { performer: p, scenario: ScenarioId(s), setup: 1 }))
+                .collect()
+        };
+        let (small, large) = (ids(20), ids(60));
+        let (a, b) = (split_by_identity(&small, 0.1, 0.1), split_by_identity(&large, 0.1, 0.1));
+        let side_of = |ids: &[SampleId], sides: &[SplitSide], id: SampleId| sides[ids.iter().position(|&x| x == id).unwrap()];
+        for (&id, &side) in small.iter().zip(&a) {
+            assert_eq!(side_of(&large, &b, id), side, "{id}");
+        }
+        // The test side of the first cohort is what a split without validation sends to test.
+        let old = split_by_identity(&small, 0.1, 0.0);
+        for ((&id, &new), &was) in small.iter().zip(&a).zip(&old) {
+            assert_eq!(new == SplitSide::Test, was == SplitSide::Test, "{id}");
+            assert_ne!(was, SplitSide::Validation);
+        }
+        // Every scenario of the large set: 2 + 2 + 2 test, as many validation, the rest train.
+        for s in [1u16, 2, 5, 6, 8, 10, 11] {
+            let of = |want| large.iter().zip(&b).filter(|(id, side)| id.scenario.0 == s && **side == want).count();
+            assert_eq!((of(SplitSide::Test), of(SplitSide::Validation), of(SplitSide::Train)), (6, 6, 48), "A{s:03}");
+        }
+        // A scenario of one performer keeps it for training.
+        let one = [SampleId { performer: 3, scenario: ScenarioId(1), setup: 1 }];
+        assert_eq!(split_by_identity(&one, 0.1, 0.1), vec![SplitSide::Train]);
     }
 }

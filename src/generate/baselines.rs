@@ -341,9 +341,7 @@ mod tests {
 
     #[test]
     fn the_batched_search_finds_what_the_exhaustive_one_finds() {
-        let data =
-            Dataset::synthetic(&SynthConfig { seed: 5, per_scenario: 2, scenarios: vec![ScenarioId(1), ScenarioId(5), ScenarioId(6)] })
-                .unwrap();
+        let data = Dataset::synthetic(&SynthConfig::new(5, 2, vec![ScenarioId(1), ScenarioId(5), ScenarioId(6)])).unwrap();
         let train: Vec<&Features> = data.samples.iter().skip(1).map(|s| &s.features).collect();
         let index = NeighbourIndex::new(&train);
         // Queries from a sample the index has not seen, one from a window it holds (its own
@@ -376,7 +374,7 @@ mod tests {
 
     #[test]
     fn baselines_have_the_samples_length_and_stay_in_limits() {
-        let data = Dataset::synthetic(&SynthConfig { seed: 5, per_scenario: 2, scenarios: vec![ScenarioId(5), ScenarioId(6)] }).unwrap();
+        let data = Dataset::synthetic(&SynthConfig::new(5, 2, vec![ScenarioId(5), ScenarioId(6)])).unwrap();
         let features: Vec<&Features> = data.samples.iter().map(|s| &s.features).collect();
         let fitted = Baselines::fit(&features[1..]);
         for which in Baseline::ALL {

@@ -263,7 +263,7 @@ mod tests {
     use crate::model::Variant;
 
     fn small() -> Dataset {
-        Dataset::synthetic(&SynthConfig { seed: 3, per_scenario: 1, scenarios: vec![ScenarioId(5), ScenarioId(6)] }).unwrap()
+        Dataset::synthetic(&SynthConfig::new(3, 1, vec![ScenarioId(5), ScenarioId(6)])).unwrap()
     }
 
     #[test]

@@ -175,7 +175,7 @@ mod tests {
     /// users, targets and futures are those of the unlagged window.
     #[test]
     fn a_lagged_seed_is_an_earlier_pose_of_the_same_window() {
-        let config = SynthConfig { seed: 3, per_scenario: 1, scenarios: vec![ScenarioId(1)] };
+        let config = SynthConfig::new(3, 1, vec![ScenarioId(1)]);
         let ds = Dataset::synthetic(&config).unwrap();
         let model = ModelConfig::paper(Variant::Full);
         let set = WindowSet::new(ds.samples.iter().map(|s| &s.features), &model);
@@ -204,7 +204,7 @@ mod tests {
     /// source as R_t (the first pose repeated before a sample's start; a lag shifts them all).
     #[test]
     fn a_seed_with_motion_holds_the_poses_before_it() {
-        let config = SynthConfig { seed: 3, per_scenario: 1, scenarios: vec![ScenarioId(1)] };
+        let config = SynthConfig::new(3, 1, vec![ScenarioId(1)]);
         let ds = Dataset::synthetic(&config).unwrap();
         let plain = ModelConfig::paper(Variant::Full);
         let model = plain.with_seed_motion(3);
@@ -233,7 +233,7 @@ mod tests {
     /// at a time (an independent forward), and a rollout seed is the rollout's pose at t.
     #[test]
     fn rollouts_are_closed_loop_generation_and_seed_windows() {
-        let config = SynthConfig { seed: 4, per_scenario: 1, scenarios: vec![ScenarioId(1), ScenarioId(5)] };
+        let config = SynthConfig::new(4, 1, vec![ScenarioId(1), ScenarioId(5)]);
         let ds = Dataset::synthetic(&config).unwrap();
         let model = ModelConfig::paper(Variant::Full);
         let device = Device::flex();

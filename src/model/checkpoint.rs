@@ -38,12 +38,22 @@ pub struct DataSummary {
     pub scenarios: Vec<String>,
     pub train_samples: usize,
     pub train_windows: usize,
-    pub test_samples: usize,
-    pub test_windows: usize,
+    /// The held-out side training validated and selected on (`test` in checkpoints written
+    /// before the validation side existed, whose fields had that name).
+    #[serde(alias = "test_samples")]
+    pub validation_samples: usize,
+    #[serde(alias = "test_windows")]
+    pub validation_windows: usize,
+    #[serde(default = "test_side")]
+    pub selected_on: String,
     /// The training samples, as [`crate::data::extraction::Features::recording_key`]s (empty in
     /// checkpoints written before this was recorded): evaluation refuses them unless told.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub train_recordings: Vec<String>,
+}
+
+fn test_side() -> String {
+    "test".to_string()
 }
 
 /// The sizes of the binary sections (bytes; 0 = absent).

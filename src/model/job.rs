@@ -16,24 +16,32 @@ use crate::data::windows::SplitSide;
 use crate::model::batch::WindowSet;
 use crate::model::checkpoint::{self, DataSummary};
 use crate::model::network::Generator;
-use crate::model::training::{self, LAST_CHECKPOINT, PREVIOUS_CHECKPOINT, Progress, Run, TrainConfig, Trainer};
+use crate::model::training::{self, LAST_CHECKPOINT, PREVIOUS_CHECKPOINT, Progress, Run, SelectionScore, TrainConfig, Trainer};
 use crate::model::{Backend, ModelConfig};
 
 pub struct TrainingData<'a> {
     pub train: WindowSet,
-    pub test: WindowSet,
+    /// The held-out windows training validates on: the validation side (the test side for a
+    /// dataset too small to have one).
+    pub validation: WindowSet,
     pub summary: DataSummary,
-    /// The test side's samples (closed-loop S1–S3 for model selection).
-    pub test_features: Vec<&'a Features>,
+    /// The same side's samples (closed-loop S1–S3 and recognition for model selection).
+    pub validation_features: Vec<&'a Features>,
+    /// Which side that is.
+    pub selected_on: SplitSide,
 }
 
 impl<'a> TrainingData<'a> {
-    /// Splits `dataset` 90/10 by identity and cuts its windows for `model`.
+    /// Splits `dataset` by identity (train / validation / test) and cuts its windows for
+    /// `model`. The test side is never read.
     pub fn new(dataset: &'a Dataset, model: &ModelConfig) -> TrainingData<'a> {
         let sides = dataset.splits();
         let pick = |side| dataset.samples.iter().zip(&sides).filter(move |(_, s)| **s == side).map(|(d, _)| &d.features);
+        // A set of two performers a scenario has no validation side: fall back to the test side,
+        // as the paper selects (and say so in the run's first line).
+        let selected_on = if pick(SplitSide::Validation).next().is_some() { SplitSide::Validation } else { SplitSide::Test };
         let train = WindowSet::new(pick(SplitSide::Train), model);
-        let test = WindowSet::new(pick(SplitSide::Test), model);
+        let validation = WindowSet::new(pick(selected_on), model);
         let mut scenarios: Vec<String> = dataset.samples.iter().map(|s| s.id.scenario.to_string()).collect();
         scenarios.sort();
         scenarios.dedup();
@@ -42,18 +50,61 @@ impl<'a> TrainingData<'a> {
             scenarios,
             train_samples: train.samples(),
             train_windows: train.len(),
-            test_samples: test.samples(),
-            test_windows: test.len(),
+            validation_samples: validation.samples(),
+            validation_windows: validation.len(),
+            selected_on: selected_on.name().to_string(),
             train_recordings: pick(SplitSide::Train).map(|f| f.recording_key()).collect(),
         };
-        TrainingData { train, test, summary, test_features: pick(SplitSide::Test).collect() }
+        TrainingData { train, validation, summary, validation_features: pick(selected_on).collect(), selected_on }
+    }
+}
+
+/// Model selection's measures of a generator, prepared once for a run: the validation samples,
+/// the classifier that reads their behaviours, and the users of a small handshake sweep.
+pub struct Selector<'a> {
+    samples: &'a [&'a Features],
+    model: ModelConfig,
+    classifier: Option<crate::recognition::classifier::Classifier>,
+    handshake: Option<(Vec<crate::data::synthetic::scenes::HandshakeTarget>, Vec<crate::handshake::SweepUser>)>,
+    device: burn::tensor::Device,
+}
+
+/// The selection sweep's users: a body no dataset has (performer 999 of the embedded seed), so
+/// the choice of epoch does not flatter `behave handshake-sweep`'s default (performer 1), and
+/// a 4 × 4 grid (16 closed-loop generations an epoch).
+pub const SELECTION_SWEEP_PERFORMER: u16 = 999;
+
+impl<'a> Selector<'a> {
+    pub fn new(data: &'a TrainingData<'a>, model: &ModelConfig, device: &burn::tensor::Device) -> Selector<'a> {
+        let flex = burn::tensor::Device::flex();
+        let classifier = crate::recognition::classifier::Classifier::bundled(&flex).ok();
+        let handshake = data.summary.scenarios.iter().any(|s| s == "A005").then(|| {
+            let targets = crate::handshake::grid(4, 4);
+            crate::handshake::samples(&targets, 1, SELECTION_SWEEP_PERFORMER).ok().map(|users| (targets, users))
+        });
+        Selector { samples: &data.validation_features, model: *model, classifier, handshake: handshake.flatten(), device: device.clone() }
     }
 
-    /// The paper's model selection: S1, S2, S3 (overall rows) of closed-loop generation on the
-    /// test samples, for `training::Run::select`.
-    pub fn selection(&self, generator: &Generator, model: &ModelConfig, device: &burn::tensor::Device) -> [f64; 3] {
-        let s = crate::eval::selection_summary(generator, model, &self.test_features, device);
-        [s.s1, s.s2, s.s3]
+    /// S1–S3, recognition and the handshake's r of `generator` (see [`SelectionScore`]).
+    pub fn score(&self, generator: &Generator) -> SelectionScore {
+        let scored = crate::eval::selection_summary(generator, &self.model, self.samples, &self.device);
+        let s = &scored.summary;
+        let recognised = self.classifier.as_ref().and_then(|c| {
+            let known: Vec<_> =
+                scored.behaviours.iter().filter(|(f, _)| c.header.classes.contains(&crate::recognition::class_of(f.id.scenario))).collect();
+            let right = known
+                .iter()
+                .filter(|(f, b)| c.recognised(&b.angles, f.id.scenario).class == crate::recognition::class_of(f.id.scenario))
+                .count();
+            (!known.is_empty()).then(|| right as f64 / known.len() as f64)
+        });
+        let handshake_r = self.handshake.as_ref().map(|(targets, users)| {
+            let refs: Vec<&Features> = users.iter().map(|u| &u.features).collect();
+            let learned = crate::generate::generate(generator, &self.model, &refs, &self.device, |_, _| {});
+            let r = crate::handshake::report(targets, users, &learned);
+            r.lateral.r.min(r.vertical.r)
+        });
+        SelectionScore { s: [s.s1, s.s2, s.s3], recognised, handshake_r }
     }
 }
 
@@ -81,6 +132,8 @@ pub struct TrainJob<'a> {
     pub start: Start,
     /// The command that asked for it (recorded in `run.json`).
     pub command: Vec<String>,
+    /// Keep every epoch's generator (`out/epochs/NNN.ckpt`).
+    pub keep_epochs: bool,
 }
 
 /// Continues from `out/last.ckpt`, or, when that file cannot be used (damaged, cut short,
@@ -180,26 +233,28 @@ pub fn run(job: TrainJob<'_>, stop: &AtomicBool, mut events: impl FnMut(JobEvent
     })
     .with_context(|| format!("{}: cannot write run.json", out.display()))?;
     events(JobEvent::Note(format!(
-        "training {} on {} ({} train / {} test windows), {} backend, {} epochs{}, out {}",
+        "training {} on {} ({} train / {} {} windows), {} backend, {} epochs{}, out {}",
         model.variant,
         data.dataset,
         data.train_windows,
-        data.test_windows,
+        data.validation_windows,
+        data.selected_on,
         job.backend.name(),
         trainer.config.epochs,
         if resumed { format!(" (resuming after epoch {})", trainer.epoch) } else { String::new() },
         out.display()
     )));
-    // The paper's model selection: S1 + S2 + S3 of closed-loop generation on the test samples.
-    let select_device = trainer.device.clone();
-    let select = |g: &Generator| prepared.selection(g, &model, &select_device);
+    // Model selection on the validation side: S1 + S2 + S3, recognition, the handshake's r.
+    let selector = Selector::new(&prepared, &model, &trainer.device);
+    let select = |g: &Generator| selector.score(g);
     let run = Run {
         train: &prepared.train,
-        test: &prepared.test,
+        validation: &prepared.validation,
         data,
         out,
         stop,
-        select: (!prepared.test_features.is_empty()).then_some(&select as &dyn Fn(&Generator) -> [f64; 3]),
+        select: (!prepared.validation_features.is_empty()).then_some(&select as &dyn Fn(&Generator) -> SelectionScore),
+        keep_epochs: job.keep_epochs,
     };
     training::train(&mut trainer, run, |p| events(JobEvent::Progress(&p)))?;
     Ok(())

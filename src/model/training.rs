@@ -810,13 +810,23 @@ pub struct EpochRecord {
     /// Mean share of real and generated futures D told apart (0.5: chance), with a D.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub discriminator_accuracy: Option<f64>,
-    /// Closed-loop MSE on the test windows (network units).
+    /// Closed-loop MSE on the validation windows (network units).
     pub validation_mse: f64,
-    /// S1, S2, S3 of closed-loop generation on the test samples (overall rows), when measured.
+    /// S1, S2, S3 of closed-loop generation on the validation samples (overall rows), when
+    /// measured.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub validation_s: Option<[f64; 3]>,
-    /// Whether this epoch is the best so far: by S1 + S2 + S3 when measured (the paper's
-    /// selection), else by `validation_mse`.
+    /// Share of the validation behaviours the classifier recognises as their class.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recognised: Option<f64>,
+    /// The smaller r (lateral, vertical) of the learned handshake in the selection's sweep.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub handshake_r: Option<f64>,
+    /// The selection score ([`SelectionScore::value`]), when measured.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub selection: Option<f64>,
+    /// Whether this epoch is the best so far: by the selection score when measured, else by
+    /// `validation_mse`.
     pub best: bool,
     pub seconds: f64,
     pub windows_per_second: f64,
@@ -826,7 +836,7 @@ impl EpochRecord {
     /// The epoch as `behave train` and the sweep tasks print it.
     pub fn line(&self) -> String {
         format!(
-            "epoch {:>3}: L_G {:.4}  L_D {:.4}{}  mse {:.5}  val mse {:.5}{}{}  {:.1} s",
+            "epoch {:>3}: L_G {:.4}  L_D {:.4}{}  mse {:.5}  val mse {:.5}{}{}{}{}{}  {:.1} s",
             self.epoch,
             self.loss_generator,
             self.loss_discriminator,
@@ -834,6 +844,9 @@ impl EpochRecord {
             self.mse,
             self.validation_mse,
             self.validation_s.map(|s| format!("  S1 {:.3} S2 {:.3} S3 {:.3}", s[0], s[1], s[2])).unwrap_or_default(),
+            self.recognised.map(|r| format!("  recognised {:.1} %", 100.0 * r)).unwrap_or_default(),
+            self.handshake_r.map(|r| format!("  handshake r {r:.2}")).unwrap_or_default(),
+            self.selection.map(|v| format!("  score {v:.3}")).unwrap_or_default(),
             if self.best { " (best)" } else { "" },
             self.seconds
         )
@@ -843,18 +856,52 @@ impl EpochRecord {
 /// A training run: data, where to write, and when to stop.
 pub struct Run<'a> {
     pub train: &'a WindowSet,
-    pub test: &'a WindowSet,
+    /// The held-out windows of the validation MSE (the validation side; never the benchmark).
+    pub validation: &'a WindowSet,
     pub data: DataSummary,
     pub out: &'a Path,
     /// Set (by Ctrl-C or a cancel button) to stop after the current step.
     pub stop: &'a AtomicBool,
-    /// Measures S1, S2, S3 of a generator on the test samples (the evaluation's closed-loop
-    /// generation); when given, the best checkpoint is chosen by their sum.
+    /// Scores a generator on the validation samples (the evaluation's closed-loop generation,
+    /// recognition, the handshake sweep); when given, the best checkpoint is the lowest score.
     pub select: Option<Selection<'a>>,
+    /// Also keep every epoch's generator as `out/epochs/NNN.ckpt` (for choosing afterwards by
+    /// another measure, or looking at how a behaviour developed).
+    pub keep_epochs: bool,
 }
 
-/// Measures S1, S2, S3 of a generator (see [`Run::select`]).
-pub type Selection<'a> = &'a dyn Fn(&Generator) -> [f64; 3];
+/// Scores a generator (see [`Run::select`]).
+pub type Selection<'a> = &'a dyn Fn(&Generator) -> SelectionScore;
+
+/// What model selection weighs (docs/model.md, "Model selection"): the paper's S1 + S2 + S3 of
+/// closed-loop generation, and — because the paper's measure alone chose epochs whose bows were
+/// stares and whose handshake did not follow the hand — the share of behaviours not recognised
+/// as their class and how far the learned handshake's r falls short of 1.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SelectionScore {
+    /// S1, S2, S3 (overall rows) on the validation samples.
+    pub s: [f64; 3],
+    /// Share of the validation behaviours recognised as their class (None: not measured).
+    pub recognised: Option<f64>,
+    /// The smaller of the learned handshake's lateral and vertical r (None: not measured).
+    pub handshake_r: Option<f64>,
+}
+
+/// Weight of the share not recognised: one behaviour in 35 misread costs as much as 0.014 m
+/// of S1 + S2 + S3, about the spread between neighbouring good epochs.
+pub const RECOGNITION_WEIGHT: f64 = 0.5;
+/// Weight of the handshake's missing r: 0.1 less r costs 0.025 m.
+pub const HANDSHAKE_WEIGHT: f64 = 0.25;
+
+impl SelectionScore {
+    /// Lower is better.
+    pub fn value(&self) -> f64 {
+        let s: f64 = self.s.iter().sum();
+        let recognition = self.recognised.map_or(0.0, |r| RECOGNITION_WEIGHT * (1.0 - r));
+        let handshake = self.handshake_r.map_or(0.0, |r| HANDSHAKE_WEIGHT * (1.0 - r.clamp(-1.0, 1.0)));
+        s + recognition + handshake
+    }
+}
 
 /// Trains until the configured number of epochs: after each epoch it validates, appends a line
 /// to `out/train.jsonl`, and writes `out/last.ckpt` (training state) and, when validation
@@ -913,10 +960,10 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
         }
         trainer.epoch += 1;
         let k = batches.len().max(1) as f64;
-        let validation_mse = trainer.validate(run.test);
-        let validation_s = run.select.map(|f| f(&trainer.generator.valid()));
-        let validation = match validation_s {
-            Some(s) => s.iter().sum(),
+        let validation_mse = trainer.validate(run.validation);
+        let score = run.select.map(|f| f(&trainer.generator.valid()));
+        let validation = match &score {
+            Some(s) => s.value(),
             None => validation_mse,
         };
         let improved = validation.is_finite() && best.is_none_or(|b| validation < b);
@@ -929,7 +976,10 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
             adversarial: sum.adversarial / k,
             discriminator_accuracy: trainer.discriminator.is_some().then_some(sum.discriminator_accuracy / k),
             validation_mse,
-            validation_s,
+            validation_s: score.map(|s| s.s),
+            recognised: score.and_then(|s| s.recognised),
+            handshake_r: score.and_then(|s| s.handshake_r),
+            selection: score.map(|s| s.value()),
             best: improved,
             seconds,
             windows_per_second: windows as f64 / seconds.max(1e-9),
@@ -940,6 +990,11 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
         if improved {
             best = Some(validation);
             trainer.save_generator(&run.out.join("best.ckpt"), &run.data, Some(validation))?;
+        }
+        if run.keep_epochs {
+            let dir = run.out.join("epochs");
+            std::fs::create_dir_all(&dir).map_err(|source| TrainError::Io { path: dir.clone(), source })?;
+            trainer.save_generator(&dir.join(format!("{:03}.ckpt", trainer.epoch)), &run.data, Some(validation))?;
         }
         keep_previous(run.out)?;
         trainer.save(&run.out.join("last.ckpt"), &run.data, validation.is_finite().then_some(validation))?;
@@ -968,8 +1023,9 @@ fn keep_previous(out: &Path) -> Result<(), TrainError> {
 }
 
 /// Drops the lines of `train.jsonl` after `epoch` (rewriting the file atomically when any are
-/// dropped) and returns the best selection value of the lines kept: S1 + S2 + S3 where an epoch
-/// measured them, else its validation MSE (what `best.ckpt` was chosen by).
+/// dropped) and returns the best selection value of the lines kept: the selection score where an
+/// epoch has one, S1 + S2 + S3 in logs written before it, else the validation MSE (what
+/// `best.ckpt` was chosen by).
 fn keep_log_until(path: &Path, epoch: usize) -> Result<Option<f64>, TrainError> {
     #[derive(Deserialize)]
     struct Line {
@@ -977,6 +1033,8 @@ fn keep_log_until(path: &Path, epoch: usize) -> Result<Option<f64>, TrainError> 
         validation_mse: f64,
         #[serde(default)]
         validation_s: Option<[f64; 3]>,
+        #[serde(default)]
+        selection: Option<f64>,
     }
     let text = match std::fs::read_to_string(path) {
         Ok(t) => t,
@@ -989,7 +1047,7 @@ fn keep_log_until(path: &Path, epoch: usize) -> Result<Option<f64>, TrainError> 
     for line in text.lines().filter(|l| !l.trim().is_empty()) {
         match serde_json::from_str::<Line>(line) {
             Ok(l) if l.epoch <= epoch => {
-                let v = l.validation_s.map(|s| s.iter().sum()).unwrap_or(l.validation_mse);
+                let v = l.selection.or(l.validation_s.map(|s| s.iter().sum())).unwrap_or(l.validation_mse);
                 if v.is_finite() && best.is_none_or(|b| v < b) {
                     best = Some(v);
                 }
@@ -1275,7 +1333,7 @@ mod tests {
         use crate::data::synthetic::SynthConfig;
         use crate::data::{Dataset, ScenarioId};
         let dev = Device::flex();
-        let ds = Dataset::synthetic(&SynthConfig { seed: 2, per_scenario: 2, scenarios: vec![ScenarioId(10)] }).unwrap();
+        let ds = Dataset::synthetic(&SynthConfig::new(2, 2, vec![ScenarioId(10)])).unwrap();
         let model = ModelConfig::paper(crate::model::Variant::Full);
         let set = WindowSet::new(ds.samples.iter().map(|s| &s.features), &model);
         let indices: Vec<usize> = vec![3, 20, 41, set.len() - 1];

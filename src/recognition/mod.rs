@@ -47,6 +47,21 @@ pub struct Recognition {
     pub confusion: BTreeMap<String, BTreeMap<String, usize>>,
     /// The number of behaviours scored.
     pub count: usize,
+    /// 95 % bootstrap intervals of the accuracy and FID ([`crate::interval`]: redrawn within
+    /// each scenario; FID redraws a behaviour together with its ground truth).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ci: Option<RecognitionIntervals>,
+    /// The same for the accuracy of each scenario.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub per_scenario_ci: BTreeMap<String, crate::interval::Interval>,
+}
+
+/// `"ci": {"accuracy": [lo, hi], "FID": [lo, hi]}`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RecognitionIntervals {
+    pub accuracy: crate::interval::Interval,
+    #[serde(rename = "FID")]
+    pub fid: crate::interval::Interval,
 }
 
 /// One scored behaviour: its sample's scenario, its true class, the recognised class and the
@@ -79,7 +94,10 @@ impl Recognition {
         }
         let features: Vec<Vec<f64>> = items.iter().map(|r| r.features.clone()).collect();
         let labels: Vec<&str> = items.iter().map(|r| r.truth.as_str()).collect();
+        let (ci, per_scenario_ci) = intervals(items, &features, reference);
         Recognition {
+            ci,
+            per_scenario_ci,
             accuracy: share(hits, count),
             fid: fid(&features, reference),
             diversity: diversity(&features, DIVERSITY_PAIRS, 1),
@@ -90,6 +108,43 @@ impl Recognition {
             count,
         }
     }
+}
+
+/// The accuracy's and FID's intervals, overall and per scenario: behaviours are redrawn within
+/// their scenario, each with its own ground truth (where `reference` pairs with `items`).
+fn intervals(
+    items: &[Recognised],
+    features: &[Vec<f64>],
+    reference: &[Vec<f64>],
+) -> (Option<RecognitionIntervals>, BTreeMap<String, crate::interval::Interval>) {
+    if items.is_empty() {
+        return (None, BTreeMap::new());
+    }
+    let mut by: BTreeMap<String, Vec<usize>> = BTreeMap::new();
+    for (i, r) in items.iter().enumerate() {
+        by.entry(r.scenario.to_string()).or_default().push(i);
+    }
+    let groups: Vec<&Vec<usize>> = by.values().collect();
+    let sizes: Vec<usize> = groups.iter().map(|g| g.len()).collect();
+    let hit = |i: usize| (items[i].class == items[i].truth) as usize as f64;
+    let paired = reference.len() == items.len();
+    let [accuracy, fid_ci] = crate::interval::stratified::<2>(&sizes, 0xF1D, |picked| {
+        let chosen: Vec<usize> = groups.iter().zip(picked).flat_map(|(g, p)| p.iter().map(|&k| g[k])).collect();
+        let acc = chosen.iter().map(|&i| hit(i)).sum::<f64>() / chosen.len().max(1) as f64;
+        let f: Vec<Vec<f64>> = chosen.iter().map(|&i| features[i].clone()).collect();
+        let r: Vec<Vec<f64>> = if paired { chosen.iter().map(|&i| reference[i].clone()).collect() } else { reference.to_vec() };
+        [acc, fid(&f, &r)]
+    });
+    let per = by
+        .iter()
+        .map(|(k, g)| {
+            let [i] = crate::interval::stratified::<1>(&[g.len()], 0xACC, |p| {
+                [p[0].iter().map(|&k| hit(g[k])).sum::<f64>() / p[0].len().max(1) as f64]
+            });
+            (k.clone(), i)
+        })
+        .collect();
+    (Some(RecognitionIntervals { accuracy, fid: fid_ci }), per)
 }
 
 fn distance(a: &[f64], b: &[f64]) -> f64 {

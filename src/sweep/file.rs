@@ -55,7 +55,8 @@ pub struct SweepFile {
     pub path: PathBuf,
     pub name: String,
     pub description: String,
-    /// The dataset folder (relative paths are taken from the sweep file's folder); the embedded
+    /// The dataset folder (relative paths are taken from the sweep file's folder) or a named set
+    /// (`embedded:paper`); the embedded
     /// synthetic set when absent.
     pub data: Option<PathBuf>,
     pub backend: Backend,
@@ -238,8 +239,17 @@ impl SweepFile {
         }
         let split = match raw.eval.split.as_deref() {
             None => SplitChoice::Test,
-            Some(s) => one_of("eval.split", s, &[("test", SplitChoice::Test), ("train", SplitChoice::Train), ("all", SplitChoice::All)])
-                .map_err(err)?,
+            Some(s) => one_of(
+                "eval.split",
+                s,
+                &[
+                    ("test", SplitChoice::Test),
+                    ("validation", SplitChoice::Validation),
+                    ("train", SplitChoice::Train),
+                    ("all", SplitChoice::All),
+                ],
+            )
+            .map_err(err)?,
         };
         let baselines_known: Vec<(&str, Baseline)> = Baseline::ALL.iter().map(|b| (b.name(), *b)).collect();
         let baselines = match raw.eval.baselines {
@@ -250,7 +260,9 @@ impl SweepFile {
             None => CheckpointChoice::Best,
             Some(c) => one_of("eval.checkpoint", c, &[("best", CheckpointChoice::Best), ("last", CheckpointChoice::Last)]).map_err(err)?,
         };
-        let data = raw.data.map(|d| if d.is_relative() { path.parent().unwrap_or(Path::new(".")).join(d) } else { d });
+        let data = raw.data.map(|d| {
+            if d.is_relative() && crate::data::dataset::named(&d).is_none() { path.parent().unwrap_or(Path::new(".")).join(d) } else { d }
+        });
         Ok(SweepFile {
             path: path.to_path_buf(),
             name,

@@ -179,6 +179,8 @@ pub fn plan(path: &Path, extra_sets: &[String], out: &Path) -> Result<Manifest> 
         bail!("{}: a sweep is already planned here (run it with `behave sweep run`, or plan into another --out)", manifest_path.display());
     }
     let data = match &file.data {
+        // A named set (`embedded:paper`) is a name, not a path.
+        Some(d) if crate::data::dataset::named(d).is_some() => Some(d.clone()),
         Some(d) => Some(std::fs::canonicalize(d).with_context(|| format!("{}: data: {}", path.display(), d.display()))?),
         None => None,
     };
@@ -478,6 +480,7 @@ fn train_and_evaluate(
         out: run_dir.to_path_buf(),
         start: Start::Continue { config: spec.train.clone() },
         command: std::env::args().collect(),
+        keep_epochs: false,
     };
     let mut training_started = None;
     job::run(job, stop, |event| match event {

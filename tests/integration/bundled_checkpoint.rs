@@ -1,5 +1,5 @@
 //! The bundled checkpoint is a working model: it loads on the CPU, says what it is, fits the
-//! size budget, and generates better than an untrained network on the embedded test split.
+//! size budget, and generates better than an untrained network on the samples it was validated on.
 
 use behave::data::Dataset;
 use behave::data::windows::SplitSide;
@@ -22,22 +22,31 @@ fn the_bundled_checkpoint_loads_and_beats_an_untrained_network() {
     assert!(ck.header.data.dataset.starts_with("embedded synthetic set"), "{}", ck.header.data.dataset);
     assert!(ck.header.epoch >= 1);
 
-    let ds = Dataset::embedded().unwrap();
+    // The set and side it was validated and selected on, as its header names them.
+    let config = behave::data::synthetic::SynthConfig::from_description(&ck.header.data.dataset).expect("a named embedded set");
+    let ds = Dataset::synthetic(&config).unwrap();
     let sides = ds.splits();
-    let test = WindowSet::new(ds.samples.iter().zip(&sides).filter(|(_, s)| **s == SplitSide::Test).map(|(d, _)| &d.features), &model);
-    assert_eq!(test.len(), ck.header.data.test_windows, "the same test split it was validated on");
-    let trained = validation_mse(&ck.generator, &model, &test, &device);
+    let side = if ck.header.data.selected_on == "test" { SplitSide::Test } else { SplitSide::Validation };
+    let held_out: Vec<&behave::data::extraction::Features> =
+        ds.samples.iter().zip(&sides).filter(|(_, s)| **s == side).map(|(d, _)| &d.features).collect();
+    let set = WindowSet::new(held_out.iter().copied(), &model);
+    assert_eq!(set.len(), ck.header.data.validation_windows, "the same held-out side it was validated on");
+    let trained = validation_mse(&ck.generator, &model, &set, &device);
     device.seed(3);
-    let untrained = validation_mse(&Generator::new(&model, &device), &model, &test, &device);
+    let untrained = validation_mse(&Generator::new(&model, &device), &model, &set, &device);
     eprintln!("closed-loop validation MSE: bundled {trained:.5}, untrained {untrained:.5}");
     assert!(trained < untrained / 5.0, "bundled {trained} vs untrained {untrained}");
-    // The run selected it by S1 + S2 + S3 of closed-loop generation on the test samples (the
-    // paper's selection) and recorded that sum: generation is deterministic, so it re-measures.
-    let samples: Vec<&behave::data::extraction::Features> =
-        ds.samples.iter().zip(&sides).filter(|(_, s)| **s == SplitSide::Test).map(|(d, _)| &d.features).collect();
-    let selection = behave::eval::selection_summary(&ck.generator, &model, &samples, &device).selection();
+    // The run recorded the selection score of the epoch it kept; generation is deterministic,
+    // so it re-measures: S1 + S2 + S3 on the test side for checkpoints selected the paper's
+    // way, the whole selection score (recognition, the handshake sweep) on the validation side.
     let recorded = ck.header.validation.expect("the bundled checkpoint records its validation");
-    assert!((recorded - selection).abs() < 1e-4, "recorded S1+S2+S3 {recorded}, measured {selection}");
+    let measured = if side == SplitSide::Test {
+        behave::eval::selection_summary(&ck.generator, &model, &held_out, &device).summary.selection()
+    } else {
+        let data = behave::model::job::TrainingData::new(&ds, &model);
+        behave::model::job::Selector::new(&data, &model, &device).score(&ck.generator).value()
+    };
+    assert!((recorded - measured).abs() < 1e-4, "recorded selection score {recorded}, measured {measured}");
 }
 
 /// `behave eval` with its caches in `home` (only the bundled checkpoint's copy is written there).

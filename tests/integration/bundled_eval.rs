@@ -17,7 +17,8 @@ use burn::tensor::Device;
 fn the_bundled_checkpoint_is_far_better_than_an_untrained_network() {
     let device = Device::flex();
     let ck = checkpoint::load(&checkpoint::bundled_path(), &device, None).unwrap();
-    let data = Dataset::embedded().unwrap();
+    // The paper-sized test split (14 samples), held out from the bundled model's training.
+    let data = Dataset::synthetic(&behave::data::synthetic::NamedSet::Paper.config()).unwrap();
     let test: Vec<&behave::data::extraction::Features> = data
         .samples
         .iter()
@@ -25,10 +26,11 @@ fn the_bundled_checkpoint_is_far_better_than_an_untrained_network() {
         .filter(|(_, s)| *s == behave::data::windows::SplitSide::Test)
         .map(|(d, _)| &d.features)
         .collect();
-    let trained = eval::selection_summary(&ck.generator, &ck.header.model, &test, &device);
+    let trained = eval::selection_summary(&ck.generator, &ck.header.model, &test, &device).summary;
     device.seed(3);
     let untrained =
-        eval::selection_summary(&behave::model::network::Generator::new(&ck.header.model, &device), &ck.header.model, &test, &device);
+        eval::selection_summary(&behave::model::network::Generator::new(&ck.header.model, &device), &ck.header.model, &test, &device)
+            .summary;
     eprintln!("S1+S2+S3: bundled {:.3}, untrained {:.3}", trained.selection(), untrained.selection());
     assert!(trained.selection() < untrained.selection() / 2.0, "bundled {:?} vs untrained {:?}", trained.errors, untrained.errors);
     assert_eq!(trained.samples, 14);

@@ -3,8 +3,57 @@
 
 use std::process::{Command, Output};
 
+/// Runs `behave`; an `eval` that names no data evaluates the paper-sized test split
+/// (`--data embedded:paper`: 14 samples, a second) — the default, the benchmark of 210, has a
+/// test of its own ([`eval_scores_the_benchmark_by_default_with_intervals`]).
 fn behave(args: &[&str]) -> Output {
+    let mut args: Vec<&str> = args.to_vec();
+    if args.first() == Some(&"eval") && !args.contains(&"--data") {
+        args.splice(1..1, ["--data", "embedded:paper"]);
+    }
+    behave_as_given(&args)
+}
+
+fn behave_as_given(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_behave")).args(args).env("BURN_DEVICE", "flex").output().unwrap()
+}
+
+/// Without --data, `behave eval` scores the benchmark (held out: its own seed and performers
+/// P101–P130, every sample test), and every figure carries a 95 % interval that holds it.
+#[test]
+fn eval_scores_the_benchmark_by_default_with_intervals() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("report.json");
+    let o =
+        behave_as_given(&["eval", "--quiet", "--scenarios", "A005,A011", "--baseline", "stand-still", "--json", json.to_str().unwrap()]);
+    let out = ok(&o);
+    assert!(out.contains("embedded benchmark") && out.contains("S1 95 % CI"), "{out}");
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert!(r["dataset"].as_str().unwrap().starts_with("embedded benchmark"), "{}", r["dataset"]);
+    let samples = r["samples"].as_array().unwrap();
+    assert_eq!(samples.len(), 60, "30 of each scenario");
+    assert!(samples.iter().all(|s| s["performer"].as_u64().unwrap() >= 101), "no performer of the training set");
+    let inside = |row: &serde_json::Value, k: &str, what: &str| {
+        let v = row[k].as_f64().unwrap();
+        let ci = row["ci"][k].as_array().unwrap_or_else(|| panic!("{what}: no interval for {k} in {row}"));
+        let (lo, hi) = (ci[0].as_f64().unwrap(), ci[1].as_f64().unwrap());
+        assert!(lo <= v && v <= hi && lo < hi, "{what} {k}: {v} outside [{lo}, {hi}]");
+    };
+    for k in ["S1", "S2", "S3"] {
+        inside(&r["overall"], k, "model overall");
+        inside(&r["scenarios"]["A005"], k, "model A005");
+        inside(&r["baselines"]["stand-still"]["overall"], k, "stand-still overall");
+    }
+    let rec = &r["recognition"];
+    let acc_ci = rec["ci"]["accuracy"].as_array().unwrap();
+    let acc = rec["accuracy"].as_f64().unwrap();
+    assert!(acc_ci[0].as_f64().unwrap() <= acc && acc <= acc_ci[1].as_f64().unwrap(), "{rec}");
+    assert!(rec["ci"]["FID"][1].as_f64().unwrap() >= rec["ci"]["FID"][0].as_f64().unwrap());
+    assert!(rec["per_scenario_ci"]["A005"].is_array(), "{rec}");
+    // The benchmark is never trained on.
+    let o = behave_as_given(&["train", "--data", "embedded:benchmark", "--out", dir.path().join("run").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("held out from training"), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 fn ok(o: &Output) -> String {
@@ -26,7 +75,7 @@ fn eval_writes_the_table_json_and_csv() {
     let json = dir.path().join("report.json");
     let csv = dir.path().join("samples.csv");
     let out = ok(&behave(&["eval", "--quiet", "--json", json.to_str().unwrap(), "--csv", csv.to_str().unwrap()]));
-    for want in ["S1", "L wrist", "A005 handshake", "mean", "stand-still", "nearest-neighbour", "14 samples evaluated"] {
+    for want in ["S1", "L wrist", "A005 handshake", "mean", "stand-still", "nearest-neighbour", "14 samples evaluated", "mean S2 95 % CI"] {
         assert!(out.contains(want), "missing {want:?}:\n{out}");
     }
     let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
@@ -44,9 +93,22 @@ fn eval_writes_the_table_json_and_csv() {
     let samples = r["samples"].as_array().unwrap();
     assert_eq!(samples.len(), 14);
     assert!(samples.iter().all(|s| s["name"].is_string() && s["S1"].is_number() && s["key_gt"].is_u64()));
+    for k in ["S1", "S2", "S3"] {
+        let ci = r["overall"]["ci"][k].as_array().unwrap();
+        assert!(ci[0].as_f64().unwrap() <= r["overall"][k].as_f64().unwrap(), "{k}");
+        assert!(r["baselines"]["mean-behaviour"]["scenarios"]["A001"]["ci"][k].is_array(), "{k}");
+    }
     let csv = std::fs::read_to_string(&csv).unwrap();
-    assert_eq!(csv.lines().count(), 15);
+    // A header, 14 samples, then each method's 7 scenario rows and overall row with intervals.
+    assert_eq!(csv.lines().count(), 1 + 14 + 4 * 8);
     assert!(csv.starts_with("name,scenario,performer,setup,split,frames,S1,"));
+    let columns = csv.lines().next().unwrap().split(',').count();
+    assert!(csv.lines().all(|l| l.split(',').count() == columns), "every row has every column");
+    let overall = csv.lines().find(|l| l.starts_with("model,all,")).expect("the model's overall row");
+    let cells: Vec<&str> = overall.split(',').collect();
+    let (s1, lo, hi): (f64, f64, f64) =
+        (cells[6].parse().unwrap(), cells[columns - 6].parse().unwrap(), cells[columns - 5].parse().unwrap());
+    assert!(lo <= s1 && s1 <= hi, "{overall}");
 
     // The markdown form, one baseline, the training split of one scenario (seen by the checkpoint: asked for).
     let md = ok(&behave(&[

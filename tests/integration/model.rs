@@ -25,7 +25,7 @@ fn wgpu() -> Option<Device> {
 }
 
 fn small_dataset() -> Dataset {
-    let config = SynthConfig { seed: 5, per_scenario: 3, scenarios: vec![ScenarioId(5), ScenarioId(8)] };
+    let config = SynthConfig::new(5, 3, vec![ScenarioId(5), ScenarioId(8)]);
     Dataset::synthetic(&config).unwrap()
 }
 
@@ -289,7 +289,7 @@ fn resume_continues_from_the_saved_epoch_with_the_same_optimizer_state() {
     let config = TrainConfig { teacher_forcing: 1.0, epochs: 2, max_batches: 2, ..quick(1e-3) };
     let mut original = Trainer::new(model, config.clone(), Device::flex());
     let stop = AtomicBool::new(false);
-    let run = Run { train: &set, test: &set, data: summary(), out: dir.path(), stop: &stop, select: None };
+    let run = Run { train: &set, validation: &set, data: summary(), out: dir.path(), stop: &stop, select: None, keep_epochs: false };
     let mut epochs = Vec::new();
     training::train(&mut original, run, |p| {
         if let Progress::Epoch(r) = p {
@@ -324,7 +324,7 @@ fn resume_continues_from_the_saved_epoch_with_the_same_optimizer_state() {
     // Extending the run continues at epoch 3.
     let more = TrainConfig { epochs: 3, ..resumed.config.clone() };
     let mut cont = Trainer::resume(&last, more, Device::flex(), &model).unwrap();
-    let run = Run { train: &set, test: &set, data: summary(), out: dir.path(), stop: &stop, select: None };
+    let run = Run { train: &set, validation: &set, data: summary(), out: dir.path(), stop: &stop, select: None, keep_epochs: false };
     let mut seen = Vec::new();
     training::train(&mut cont, run, |p| {
         if let Progress::Epoch(r) = p {

@@ -55,7 +55,7 @@ fn at_least_99_percent_of_robot_frames_are_inside_the_limits_before_clamping() {
 
 #[test]
 fn handshake_responder_wrist_meets_the_initiators_hand() {
-    let config = SynthConfig { seed: 1, per_scenario: 20, scenarios: vec![ScenarioId(5)] };
+    let config = SynthConfig::new(1, 20, vec![ScenarioId(5)]);
     let mut worst: f64 = 0.0;
     for id in config.ids() {
         let s = synthetic::generate(config.seed, id).unwrap();
@@ -115,7 +115,7 @@ fn bows_lean_forward_and_blocks_raise_the_forearms() {
 #[test]
 fn synth_files_load_back_to_the_same_poses() {
     let dir = tempfile::tempdir().unwrap();
-    let config = SynthConfig { seed: 9, per_scenario: 2, scenarios: behave::data::scenario::PAPER_SCENARIOS.to_vec() };
+    let config = SynthConfig::new(9, 2, behave::data::scenario::PAPER_SCENARIOS.to_vec());
     synthetic::for_each_sample(&config, |s| -> Result<(), Box<dyn std::error::Error>> {
         synthetic::write_sample(&s, dir.path())?;
         Ok(())

@@ -31,19 +31,74 @@ pub struct SynthConfig {
     pub seed: u64,
     pub per_scenario: usize,
     pub scenarios: Vec<ScenarioId>,
+    /// The first performer's number: sets with different ones have no performer in common (a
+    /// performer's body and style come from the seed and the number).
+    pub first_performer: u16,
+}
+
+/// The sets the binary rebuilds, by the name a data option takes (`--data embedded:benchmark`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum NamedSet {
+    /// `embedded`: the training set (60 per scenario, seed 1), the default wherever a dataset
+    /// is read except `behave eval`.
+    Embedded,
+    /// `embedded:paper`: its first 20 performers, the 20-per-scenario set of earlier versions,
+    /// whose test split is the paper-sized one of 14 samples (2 a scenario).
+    Paper,
+    /// `embedded:benchmark`: held out from everything (its own seed and performers P101–P130),
+    /// 30 per scenario, evaluated whole; `behave eval`'s default.
+    Benchmark,
+}
+
+impl NamedSet {
+    pub const ALL: [NamedSet; 3] = [NamedSet::Embedded, NamedSet::Paper, NamedSet::Benchmark];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            NamedSet::Embedded => "embedded",
+            NamedSet::Paper => "embedded:paper",
+            NamedSet::Benchmark => "embedded:benchmark",
+        }
+    }
+
+    /// The set a data option names, if it names one (`embedded`, `embedded:paper`,
+    /// `embedded:benchmark`); anything else is a folder.
+    pub fn parse(text: &str) -> Option<NamedSet> {
+        NamedSet::ALL.into_iter().find(|n| n.name() == text)
+    }
+
+    pub fn config(self) -> SynthConfig {
+        let paper = PAPER_SCENARIOS.to_vec();
+        match self {
+            NamedSet::Embedded => SynthConfig { seed: 1, per_scenario: 60, scenarios: paper, first_performer: 1 },
+            NamedSet::Paper => SynthConfig { seed: 1, per_scenario: 20, scenarios: paper, first_performer: 1 },
+            NamedSet::Benchmark => SynthConfig { seed: 2027, per_scenario: 30, scenarios: paper, first_performer: 101 },
+        }
+    }
+
+    /// Which named set `config` is, if any.
+    pub fn of(config: &SynthConfig) -> Option<NamedSet> {
+        NamedSet::ALL.into_iter().find(|n| n.config() == *config)
+    }
 }
 
 impl SynthConfig {
-    /// The embedded default dataset: 20 samples of each of the paper's seven scenarios.
+    /// The embedded default dataset ([`NamedSet::Embedded`]).
     pub fn embedded() -> SynthConfig {
-        SynthConfig { seed: 1, per_scenario: 20, scenarios: PAPER_SCENARIOS.to_vec() }
+        NamedSet::Embedded.config()
+    }
+
+    /// `per_scenario` samples of each of `scenarios`, from performer 1.
+    pub fn new(seed: u64, per_scenario: usize, scenarios: Vec<ScenarioId>) -> SynthConfig {
+        SynthConfig { seed, per_scenario, scenarios, first_performer: 1 }
     }
 
     pub fn ids(&self) -> Vec<SampleId> {
         let mut ids = Vec::with_capacity(self.per_scenario * self.scenarios.len());
         for &scenario in &self.scenarios {
             for k in 0..self.per_scenario {
-                ids.push(SampleId { performer: (k % PERFORMERS + 1) as u16, scenario, setup: (k / PERFORMERS + 1) as u16 });
+                let performer = (k % PERFORMERS) as u16 + self.first_performer.max(1);
+                ids.push(SampleId { performer, scenario, setup: (k / PERFORMERS + 1) as u16 });
             }
         }
         ids.sort();
@@ -51,8 +106,20 @@ impl SynthConfig {
         ids
     }
 
+    /// A description that is also the set's identity (checkpoints record it, and
+    /// [`SynthConfig::from_description`] reads it back).
     pub fn describe(&self) -> String {
-        format!("embedded synthetic set (seed {}, {} per scenario, {} scenarios)", self.seed, self.per_scenario, self.scenarios.len())
+        let performers = if self.first_performer <= 1 { String::new() } else { format!(", performers from P{:03}", self.first_performer) };
+        let name = match NamedSet::of(self) {
+            Some(NamedSet::Benchmark) => "embedded benchmark",
+            _ => "embedded synthetic set",
+        };
+        format!("{name} (seed {}{performers}, {} per scenario, {} scenarios)", self.seed, self.per_scenario, self.scenarios.len())
+    }
+
+    /// The named set whose description this is (what a checkpoint's header records).
+    pub fn from_description(text: &str) -> Option<SynthConfig> {
+        NamedSet::ALL.into_iter().map(NamedSet::config).find(|c| c.describe() == text)
     }
 }
 

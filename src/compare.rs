@@ -358,6 +358,27 @@ mod tests {
     }
 
     #[test]
+    fn markdown_says_where_two_rows_intervals_overlap() {
+        let with_ci = |label: &str, s1: f64, [lo, hi]: [f64; 2]| {
+            let mut e = entry(label, &["A001"], s1);
+            let ci = crate::interval::ScoreIntervals { s1: [lo, hi], s2: [2.0 * lo, 2.0 * hi], s3: [0.0, 1.0] };
+            e.report.overall.ci = Some(ci);
+            e
+        };
+        let md = markdown(&[with_ci("a", 0.010, [0.008, 0.012]), with_ci("b", 0.020, [0.018, 0.022]), with_ci("c", 0.011, [0.009, 0.019])]);
+        for want in [
+            "| a | 0.008–0.012 | 0.016–0.024 | 0.000–1.000 |",
+            "| a vs b | apart: a lower | apart: a lower | overlap |",
+            "| a vs c | overlap |",
+            "| b vs c | overlap |",
+        ] {
+            assert!(md.contains(want), "missing {want:?} in\n{md}");
+        }
+        // Without intervals (reports of earlier versions) there is no such section.
+        assert!(!markdown(&[entry("a", &["A001"], 0.01), entry("b", &["A001"], 0.02)]).contains("intervals overlap"));
+    }
+
+    #[test]
     fn markdown_has_every_entry_and_the_table3_blocks() {
         let entries = [entry("all", &["A001", "A005"], 0.02), entry("A001-only", &["A001"], 0.01), entry("A005-only", &["A005"], 0.03)];
         let md = markdown(&entries);

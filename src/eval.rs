@@ -573,15 +573,21 @@ fn write_rows(out: &mut dyn Write, header: &[&str], rows: &[(String, Vec<String>
         }
     } else {
         let w = rows.iter().map(|r| r.0.chars().count()).max().unwrap_or(8).max(8);
+        // Each column as wide as its widest cell (at least 9).
+        let width = |k: usize| {
+            let cells = rows.iter().filter_map(|r| r.1.get(k)).map(|v| v.chars().count());
+            cells.chain(header.get(k).map(|h| h.chars().count())).max().unwrap_or(0).max(9)
+        };
+        let widths: Vec<usize> = (0..header.len().max(rows.iter().map(|r| r.1.len()).max().unwrap_or(0))).map(width).collect();
         write!(out, "{:<w$}", "")?;
-        for h in header {
-            write!(out, " {h:>9}")?;
+        for (h, c) in header.iter().zip(&widths) {
+            write!(out, " {h:>c$}")?;
         }
         writeln!(out)?;
         for (label, values) in rows {
             write!(out, "{label:<w$}")?;
-            for v in values {
-                write!(out, " {v:>9}")?;
+            for (v, c) in values.iter().zip(&widths) {
+                write!(out, " {v:>c$}")?;
             }
             writeln!(out)?;
         }
@@ -660,14 +666,7 @@ pub fn write_tables(out: &mut dyn Write, r: &Report, markdown: bool) -> std::io:
             }
         }
         let header: Vec<&str> = header.iter().map(String::as_str).collect();
-        let widen = |v: &str| format!("{v:>17}");
-        if markdown {
-            write_rows(out, &header, &rows, true)?;
-        } else {
-            let rows: Vec<(String, Vec<String>)> = rows.into_iter().map(|(l, v)| (l, v.iter().map(|x| widen(x)).collect())).collect();
-            let header: Vec<String> = header.iter().map(|h| widen(h)).collect();
-            write_rows(out, &header.iter().map(String::as_str).collect::<Vec<_>>(), &rows, false)?;
-        }
+        write_rows(out, &header, &rows, markdown)?;
     }
     if !r.unrecognisable_scenarios.is_empty() {
         let left_out = r.unrecognisable_scenarios.join(", ");
@@ -915,8 +914,19 @@ mod tests {
         let mut csv = Vec::new();
         write_csv(&mut csv, r).unwrap();
         let csv = String::from_utf8(csv).unwrap();
-        assert_eq!(csv.lines().count(), r.samples.len() + 1);
+        // The header, the samples, then a mean row per method × (scenario, all) with intervals.
+        assert_eq!(csv.lines().count(), 1 + r.samples.len() + 4 * 3);
         let cols = csv.lines().next().unwrap().split(',').count();
         assert!(csv.lines().all(|l| l.split(',').count() == cols));
+        // Every row's intervals hold its figure: the model's, each baseline's, per scenario.
+        for m in std::iter::once((&r.scenarios, &r.overall)).chain(r.baselines.values().map(|b| (&b.scenarios, &b.overall))) {
+            for s in m.0.values().chain([m.1]) {
+                let ci = s.ci.expect("an interval");
+                for ([lo, hi], v) in [(ci.s1, s.s1), (ci.s2, s.s2), (ci.s3, s.s3)] {
+                    assert!(lo <= v + 1e-12 && v <= hi + 1e-12, "{v} outside [{lo}, {hi}]");
+                }
+            }
+        }
+        assert!(text.contains("S1 95 % CI") && text.contains("mean S3 95 % CI"), "{text}");
     }
 }

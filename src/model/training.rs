@@ -1092,6 +1092,21 @@ mod tests {
     }
 
     #[test]
+    fn the_selection_score_adds_what_recognition_and_the_handshake_miss() {
+        let s = SelectionScore { s: [0.02, 0.15, 0.08], recognised: None, handshake_r: None };
+        assert!((s.value() - 0.25).abs() < 1e-12, "S1 + S2 + S3 alone without the others");
+        let perfect = SelectionScore { recognised: Some(1.0), handshake_r: Some(1.0), ..s };
+        assert!((perfect.value() - 0.25).abs() < 1e-12);
+        let one_missed = SelectionScore { recognised: Some(34.0 / 35.0), ..perfect };
+        assert!((one_missed.value() - perfect.value() - RECOGNITION_WEIGHT / 35.0).abs() < 1e-12);
+        // Worse recognition or a handshake that follows less always costs; r below −1 is −1.
+        let weak = SelectionScore { handshake_r: Some(0.8), ..perfect };
+        assert!(weak.value() > perfect.value() && one_missed.value() > perfect.value());
+        let anti = SelectionScore { handshake_r: Some(-3.0), ..perfect };
+        assert!((anti.value() - perfect.value() - 2.0 * HANDSHAKE_WEIGHT).abs() < 1e-12);
+    }
+
+    #[test]
     fn every_preset_is_valid_and_nonsense_is_named() {
         for p in [Preset::Paper, Preset::Quick, Preset::Tiny] {
             TrainConfig::preset(p).validate().unwrap();

@@ -352,8 +352,8 @@ fn eval_reports_recognition_by_the_bundled_classifier() {
 }
 
 /// Samples the checkpoint was trained on are refused unless `--allow-seen`, which marks those
-/// rows `seen_by_checkpoint`: the bundled checkpoint (from before checkpoints listed their
-/// training recordings) names the embedded set, so its training split is what it has seen.
+/// rows `seen_by_checkpoint`: the recordings the bundled checkpoint lists (or, for a checkpoint
+/// from before they were listed, the training side of the set it names).
 #[test]
 fn the_checkpoints_own_training_samples_are_not_scored_by_accident() {
     fails_with(&["eval", "--split", "all", "--no-baselines", "--no-recognition", "--quiet"], "in the checkpoint's training data");
@@ -372,8 +372,14 @@ fn the_checkpoints_own_training_samples_are_not_scored_by_accident() {
         json.to_str().unwrap(),
     ]));
     let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    // Its training side is seen, its test side never; a checkpoint from before the validation
+    // side existed was trained on that side too.
     for s in r["samples"].as_array().unwrap() {
-        assert_eq!(s["seen_by_checkpoint"], s["split"] == "train", "{}", s["name"]);
+        match s["split"].as_str().unwrap() {
+            "train" => assert_eq!(s["seen_by_checkpoint"], true, "{}", s["name"]),
+            "test" => assert_eq!(s["seen_by_checkpoint"], false, "{}", s["name"]),
+            _ => {}
+        }
     }
 }
 
@@ -383,7 +389,7 @@ fn the_checkpoints_own_training_samples_are_not_scored_by_accident() {
 #[test]
 fn the_fid_of_two_recorded_sets() {
     let out = ok(&behave(&["classifier", "fid"]));
-    assert!(out.starts_with("FID 0.000 between") && out.contains("(140) and") && out.contains("all split"), "{out}");
+    assert!(out.starts_with("FID 0.000 between") && out.contains("(420) and") && out.contains("all split"), "{out}");
     let dir = tempfile::tempdir().unwrap();
     let other = dir.path().join("other");
     ok(&behave(&["synth", "--out", other.to_str().unwrap(), "--per-scenario", "3", "--seed", "2"]));
@@ -393,7 +399,7 @@ fn the_fid_of_two_recorded_sets() {
     assert!(out.contains("(21), all split"), "{out}");
     let one = dir.path().join("one");
     ok(&behave(&["synth", "--out", one.to_str().unwrap(), "--per-scenario", "1", "--scenarios", "A005"]));
-    fails_with(&["classifier", "fid", "--other", one.to_str().unwrap()], "too few recorded behaviours for FID (140 and 1");
+    fails_with(&["classifier", "fid", "--other", one.to_str().unwrap()], "too few recorded behaviours for FID (420 and 1");
 }
 
 /// A folder whose scenarios the classifier was never trained on (here A101, as a new dataset

@@ -91,7 +91,8 @@ fn reach_stays_out_of_bows_hugs_and_blocked_faces() {
     use behave::generate::reach;
     let device = burn::tensor::Device::flex();
     let ck = behave::model::checkpoint::load(&behave::model::checkpoint::bundled_path(), &device, None).unwrap();
-    let ds = Dataset::embedded().unwrap();
+    // The paper-sized test split: two samples a scenario.
+    let ds = Dataset::synthetic(&behave::data::synthetic::NamedSet::Paper.config()).unwrap();
     let sides = ds.splits();
     let picked: Vec<usize> =
         (0..ds.samples.len()).filter(|&i| sides[i] == SplitSide::Test && [1, 10, 6, 8].contains(&ds.samples[i].id.scenario.0)).collect();

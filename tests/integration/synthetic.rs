@@ -105,8 +105,9 @@ fn bows_lean_forward_and_blocks_raise_the_forearms() {
             1 | 10 => assert!(min_hip < -0.25, "{}: a bow leans forward ({min_hip})", s.id),
             2 | 11 => assert!(min_hip > -0.2, "{}: a stare does not bow ({min_hip})", s.id),
             8 => assert!(min_pitch < 0.6, "{}: blocking lifts the arm ({min_pitch})", s.id),
-            // Hands offered low (0.8 m) to a tall responder bring its hand forward least.
-            5 => assert!(reach > 0.06, "{}: a handshake brings the right hand forward ({reach} m)", s.id),
+            // Hands offered low (0.8 m) to a tall responder bring its hand forward least (the
+            // least of the embedded set's 60: 4.1 cm, P029).
+            5 => assert!(reach > 0.035, "{}: a handshake brings the right hand forward ({reach} m)", s.id),
             _ => {}
         }
     }
@@ -178,4 +179,34 @@ fn a_handshake_target_shows_in_the_direction_of_the_users_arm() {
     println!("arm directions change by {sideways:.3} (sideways) and {upwards:.3} (upwards)");
     assert!(sideways > 0.8, "the arm turns with a target further right ({sideways})");
     assert!(upwards > 0.2, "the arm turns with a higher target ({upwards})");
+}
+
+/// The named sets' sides: the embedded set keeps the paper set's test samples on its test side
+/// (so a model trained on it has not seen them), every scenario has a validation side, and the
+/// benchmark is test throughout; `behave data stats` reads a set by its name.
+#[test]
+fn the_named_sets_keep_their_sides() {
+    use behave::data::synthetic::NamedSet;
+    use behave::data::windows::SplitSide;
+    let side_of = |set: NamedSet| -> BTreeMap<SampleId, SplitSide> {
+        let ds = Dataset::synthetic(&set.config()).unwrap();
+        ds.samples.iter().map(|s| s.id).zip(ds.splits()).collect()
+    };
+    let (embedded, paper, benchmark) = (side_of(NamedSet::Embedded), side_of(NamedSet::Paper), side_of(NamedSet::Benchmark));
+    for (id, side) in &paper {
+        assert_eq!(embedded[id], *side, "{id}: the same side in both sets");
+    }
+    assert_eq!(paper.values().filter(|s| **s == SplitSide::Test).count(), 14, "the paper-sized split");
+    for scenario in behave::data::scenario::PAPER_SCENARIOS {
+        let count = |want| embedded.iter().filter(|(id, s)| id.scenario == scenario && **s == want).count();
+        assert!(count(SplitSide::Validation) >= 5 && count(SplitSide::Test) >= 5 && count(SplitSide::Train) >= 45, "{scenario}");
+    }
+    assert!(benchmark.values().all(|s| *s == SplitSide::Test));
+    let out =
+        std::process::Command::new(env!("CARGO_BIN_EXE_behave")).args(["data", "stats", "embedded:benchmark", "--json"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stats: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(stats["total"]["test"]["samples"], 210);
+    assert_eq!(stats["total"]["train"]["samples"], 0);
+    assert!(stats["dataset"].as_str().unwrap().starts_with("embedded benchmark"));
 }

@@ -29,7 +29,12 @@ fn a_run_writes_its_log_and_checkpoints_resumes_and_survives_divergence() {
     assert!((0.0..=1.0).contains(&d_right), "{d_right}");
     let best = checkpoint::read_header(&out.join("best.ckpt")).unwrap();
     assert_eq!(best.epoch, 1);
-    assert_eq!(best.data.train_windows, 7843, "trained on the embedded set's training split");
+    assert_eq!(best.data.train_windows, 21321, "trained on the embedded set's training split");
+    assert_eq!((best.data.selected_on.as_str(), best.data.validation_windows), ("validation", 2653), "selected on its validation side");
+    // The epoch's line carries the selection score and its parts.
+    for k in ["validation_s", "recognised", "handshake_r", "selection"] {
+        assert!(!line[k].is_null(), "{k} in {line}");
+    }
     assert_eq!(best.sections.discriminator, 0, "best.ckpt is the generator alone");
     assert_eq!(best.data.train_recordings.len(), best.data.train_samples, "the training recordings are listed");
     assert!(best.data.train_recordings.iter().all(|k| k.contains(':')), "name:checksum");
@@ -42,6 +47,8 @@ fn a_run_writes_its_log_and_checkpoints_resumes_and_survives_divergence() {
         "eval",
         "--checkpoint",
         out.join("best.ckpt").to_str().unwrap(),
+        "--data",
+        "embedded",
         "--split",
         "train",
         "--no-baselines",

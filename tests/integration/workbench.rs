@@ -46,7 +46,7 @@ fn the_workbench_opens_plays_steps_and_jumps_to_key_poses() {
     let (mut h, _notes) = harness(Vec::new());
     {
         let w = h.state();
-        assert_eq!(w.state.sample_names().len(), 140, "the embedded set");
+        assert_eq!(w.state.sample_names().len(), 420, "the embedded set");
         assert!(w.state.model.is_some(), "the bundled checkpoint: {:?}", w.state.messages);
         assert!(w.state.current.is_some(), "a sample is shown from the start");
     }

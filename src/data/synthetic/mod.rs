@@ -382,6 +382,33 @@ mod tests {
     use super::*;
 
     #[test]
+    fn named_sets_parse_describe_and_read_back_and_the_benchmark_shares_no_performer() {
+        for set in NamedSet::ALL {
+            assert_eq!(NamedSet::parse(set.name()), Some(set));
+            let c = set.config();
+            assert_eq!(NamedSet::of(&c), Some(set));
+            assert_eq!(SynthConfig::from_description(&c.describe()), Some(c.clone()), "{}", c.describe());
+            assert_eq!(c.ids().len(), c.per_scenario * 7);
+        }
+        for other in ["embedded:", "Embedded", "embedded:bench", "./embedded", ""] {
+            assert_eq!(NamedSet::parse(other), None, "{other:?}");
+        }
+        // The description of the set earlier checkpoints were trained on is unchanged.
+        assert_eq!(NamedSet::Paper.config().describe(), "embedded synthetic set (seed 1, 20 per scenario, 7 scenarios)");
+        // The paper set is the embedded set's first 20 performers; the benchmark shares none.
+        let embedded = NamedSet::Embedded.config().ids();
+        let paper = NamedSet::Paper.config().ids();
+        assert!(paper.iter().all(|id| embedded.contains(id)));
+        let training: std::collections::BTreeSet<u16> = embedded.iter().map(|id| id.performer).collect();
+        let benchmark = NamedSet::Benchmark.config();
+        assert_ne!(benchmark.seed, NamedSet::Embedded.config().seed);
+        assert!(benchmark.ids().iter().all(|id| !training.contains(&id.performer) && id.performer >= 101));
+        // A sample depends on the seed and its name only: the same in both sets.
+        let id = paper[3];
+        assert_eq!(generate(1, id).unwrap(), generate(NamedSet::Embedded.config().seed, id).unwrap());
+    }
+
+    #[test]
     fn same_seed_same_sample_other_seed_other_sample() {
         let id = SampleId { performer: 3, scenario: ScenarioId(5), setup: 1 };
         let a = generate(1, id).unwrap();

@@ -1003,17 +1003,24 @@ fn eval(a: EvalArgs) -> Result<()> {
     for w in &dataset.skipped {
         eprintln!("warning: {w}");
     }
+    // Everything that can refuse the command comes before any note: an error is one line.
+    let classifier = match (a.no_recognition, &a.classifier) {
+        (true, _) => None,
+        (false, Some(p)) => Some(crate::recognition::classifier::Classifier::load(p, &burn::tensor::Device::flex())?),
+        (false, None) => Some(crate::recognition::classifier::Classifier::bundled(&burn::tensor::Device::flex())?),
+    };
+    let mut baselines_note = None;
     let baseline_data = match &a.baselines_from {
         Some(dir) => Some(Dataset::open_with(Some(dir), a.strict)?),
         None if a.baselines.iter().any(|b| *b != Baseline::StandStill) => {
             let found = checkpoint_training_data(&ck.header.data, &dataset);
-            if let Some(d) = &found {
-                eprintln!(
+            baselines_note = found.as_ref().map(|d| {
+                format!(
                     "note: the baselines are fitted on what the checkpoint was trained on: {} samples of {}",
                     d.samples.len(),
                     d.describe()
-                );
-            }
+                )
+            });
             found
         }
         None => None,
@@ -1072,6 +1079,9 @@ fn eval(a: EvalArgs) -> Result<()> {
             unseen.into_iter().collect::<Vec<_>>().join(", ")
         );
     }
+    if let Some(note) = baselines_note {
+        eprintln!("{note}");
+    }
     let bar = if a.quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(0) };
     bar.set_style(
         indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} samples | ETA {eta}")
@@ -1091,14 +1101,8 @@ fn eval(a: EvalArgs) -> Result<()> {
     for s in &mut evaluation.report.samples {
         s.seen_by_checkpoint = trained_on.iter().any(|id| id.to_string() == s.name);
     }
-    if !a.no_recognition {
-        use crate::recognition::classifier::Classifier;
-        let cpu = burn::tensor::Device::flex();
-        let classifier = match &a.classifier {
-            Some(p) => Classifier::load(p, &cpu)?,
-            None => Classifier::bundled(&cpu)?,
-        };
-        crate::eval::add_recognition(&mut evaluation, &dataset, &classifier);
+    if let Some(classifier) = &classifier {
+        crate::eval::add_recognition(&mut evaluation, &dataset, classifier);
     }
     // The report names what loading skipped, as well as what could not be scored.
     let mut report = evaluation.report;

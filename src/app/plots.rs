@@ -26,8 +26,8 @@ pub enum Tab {
 
 const GT: egui::Color32 = egui::Color32::from_rgb(160, 162, 170);
 const GEN: egui::Color32 = egui::Color32::from_rgb(245, 120, 30);
-/// The intervals' whiskers: dark, so they read over the orange and the greys alike.
-const WHISKER: egui::Color32 = egui::Color32::from_rgb(40, 40, 48);
+/// The intervals' whiskers: near white, so they read on the dark plot over the orange and the greys.
+const WHISKER: egui::Color32 = egui::Color32::from_rgb(235, 235, 240);
 
 fn seconds(i: usize) -> f64 {
     i as f64 / MODEL_HZ as f64

@@ -229,7 +229,12 @@ fn one_broken_file_skips_its_sample_not_the_folder() {
     let dir = tempfile::tempdir().unwrap();
     let run = |args: &[&str]| Command::new(env!("CARGO_BIN_EXE_behave")).args(args).env("BURN_DEVICE", "flex").output().unwrap();
     let folder = dir.path().join("data");
-    assert!(run(&["synth", "--out", folder.to_str().unwrap(), "--per-scenario", "2", "--scenarios", "A001,A005,A006"]).status.success());
+    // Seed 5: recordings the bundled checkpoint was not trained on (it refuses those under --split all).
+    assert!(
+        run(&["synth", "--out", folder.to_str().unwrap(), "--per-scenario", "2", "--seed", "5", "--scenarios", "A001,A005,A006"])
+            .status
+            .success()
+    );
     let broken = folder.join("C001P001A005S001.joint");
     let bytes = std::fs::read(&broken).unwrap();
     std::fs::write(&broken, &bytes[..bytes.len() / 3]).unwrap();

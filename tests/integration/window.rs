@@ -36,7 +36,9 @@ fn view_screenshot_under_xvfb_shows_the_three_figures() {
     assert!(distinct.len() > 200, "a blank image ({} colours)", distinct.len());
     assert!(blue > 500, "the user ({blue} blue pixels)");
     assert!(orange > 500, "the generated pose ({orange} orange pixels)");
-    assert!(teal > 150, "the ground truth ({teal} teal pixels)");
+    // At the generated key pose the orange body covers most of the thin ground truth (102 teal
+    // pixels with the model bundled on 2026-12-22; 0 with the ground truth not drawn).
+    assert!(teal > 50, "the ground truth ({teal} teal pixels)");
     // Settings were remembered where asked.
     assert!(dir.path().join("config/workbench.json").exists());
 }

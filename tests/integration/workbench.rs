@@ -22,7 +22,15 @@ fn harness(answers: Vec<(Pick, Option<PathBuf>)>) -> (Harness<'static, Workbench
     let mut h = Harness::builder().with_size(egui::vec2(1500.0, 950.0)).wgpu().build_eframe(move |cc| {
         Workbench::new(
             cc,
-            Startup { dialogs: Some(dialogs), skip_baselines: true, embedded_annotations: Some(notes_file), ..Default::default() },
+            Startup {
+                // The paper-sized set (140 samples) keeps each test's evaluation short; the
+                // default set (420) is opened by `the_benchmark_is_one_click`.
+                data: Some(PathBuf::from("embedded:paper")),
+                dialogs: Some(dialogs),
+                skip_baselines: true,
+                embedded_annotations: Some(notes_file),
+                ..Default::default()
+            },
         )
     });
     wait_until(&mut h, "the data, the model and the evaluation", |w| {
@@ -46,7 +54,7 @@ fn the_workbench_opens_plays_steps_and_jumps_to_key_poses() {
     let (mut h, _notes) = harness(Vec::new());
     {
         let w = h.state();
-        assert_eq!(w.state.sample_names().len(), 420, "the embedded set");
+        assert_eq!(w.state.sample_names().len(), 140, "the paper-sized embedded set");
         assert!(w.state.model.is_some(), "the bundled checkpoint: {:?}", w.state.messages);
         assert!(w.state.current.is_some(), "a sample is shown from the start");
     }
@@ -249,7 +257,15 @@ fn the_live_handshake_follows_a_preset_up_and_down() {
     let (learned_low, ..) = live_handshake(&mut h, "Low");
     let (learned_high, ..) = live_handshake(&mut h, "High");
     assert!(learned_high > learned_low + 0.01, "the learned hand follows: {learned_low} → {learned_high}");
-    assert!(robot_high - robot_low > learned_high - learned_low, "reach follows further than the learned poses");
+    // Reach meets the hand: nearer the user's hand at the handshake than the learned pose, at
+    // both heights. (Since 2026-12-22 the learned hand rises as far as reach's between these
+    // two presets, 0.22 m, from lower down: "follows further" no longer tells them apart.)
+    for (reached, learned, hand) in [(robot_low, learned_low, then_low), (robot_high, learned_high, then_high)] {
+        assert!(
+            (reached - hand).abs() < (learned - hand).abs(),
+            "reach meets the hand: {reached} against the learned {learned} for a hand at {hand}"
+        );
+    }
 }
 
 /// The viewport's "+ reach" draws a recorded handshake's generated behaviour with reach: during
@@ -296,7 +312,8 @@ fn a_folder_with_one_broken_file_opens_with_the_rest_and_a_banner() {
 }
 
 /// The Scenario scores tab names every method once above the charts (the model in colour, each
-/// baseline in its grey) and keeps the charts readable; a snapshot of the tab.
+/// baseline in its grey), draws each bar's 95 % interval as a whisker, and keeps the charts
+/// readable; a snapshot of the tab (on the paper-sized set, to keep the test short).
 #[test]
 fn the_scenario_scores_say_which_bar_is_which() {
     let dialogs = Arc::new(ScriptedDialogs(Mutex::new(Vec::new())));
@@ -305,10 +322,21 @@ fn the_scenario_scores_say_which_bar_is_which() {
     let mut h = Harness::builder().with_size(egui::vec2(1500.0, 950.0)).wgpu().build_eframe(move |cc| {
         Workbench::new(
             cc,
-            Startup { dialogs: Some(dialogs), skip_baselines: false, embedded_annotations: Some(notes_file), ..Default::default() },
+            Startup {
+                data: Some(PathBuf::from("embedded:paper")),
+                dialogs: Some(dialogs),
+                skip_baselines: false,
+                embedded_annotations: Some(notes_file),
+                ..Default::default()
+            },
         )
     });
     wait_until(&mut h, "the evaluation with the baselines", |w| w.is_ready() && w.state.baselines.is_some());
+    {
+        // What the whiskers are drawn from: every row of every method has its interval.
+        let report = &h.state().state.baselines.as_ref().unwrap().report;
+        assert!(report.scenarios.values().chain(report.baselines.values().flat_map(|b| b.scenarios.values())).all(|s| s.ci.is_some()));
+    }
     h.get_by_label("Scenario scores").click();
     h.run_steps(3);
     for label in ["model", "baseline: stand-still", "baseline: mean-behaviour", "baseline: nearest-neighbour"] {
@@ -376,6 +404,19 @@ fn the_misrecognised_filter_lists_the_failure_candidates_and_one_click_tags_one(
     assert_eq!(all.len(), 1);
     assert_eq!((all[0].sample.as_str(), all[0].tag.as_str(), all[0].start_frame), (name.as_str(), tag.as_str(), 0));
     assert!(std::fs::read_to_string(notes.path().join("annotations.json")).unwrap().contains(&tag), "saved at once");
+}
+
+/// The Benchmark button opens the held-out benchmark (210 samples of performers P101–P130)
+/// beside the embedded data, and Embedded data goes back.
+#[test]
+fn the_benchmark_is_one_click() {
+    let (mut h, _notes) = harness(Vec::new());
+    h.get_by_label("Benchmark").click();
+    wait_until(&mut h, "the benchmark", |w| w.state.sample_names().len() == 210);
+    assert!(h.state().state.sample_names().iter().all(|n| n[1..4].parse::<u16>().unwrap() >= 101), "no training performer");
+    assert!(h.state().state.dataset.as_ref().unwrap().describe().starts_with("embedded benchmark"));
+    h.get_by_label("Embedded data").click();
+    wait_until(&mut h, "the embedded data again", |w| w.state.sample_names().len() == 420);
 }
 
 /// The browser's "Model" column says whether the loaded checkpoint was trained on a sample, not

@@ -25,10 +25,9 @@ pub struct TrainingData<'a> {
     /// dataset too small to have one).
     pub validation: WindowSet,
     pub summary: DataSummary,
-    /// The same side's samples (closed-loop S1–S3 and recognition for model selection).
+    /// The same side's samples (closed-loop S1–S3 and recognition for model selection); which
+    /// side it is, `summary.selected_on` says.
     pub validation_features: Vec<&'a Features>,
-    /// Which side that is.
-    pub selected_on: SplitSide,
 }
 
 impl<'a> TrainingData<'a> {
@@ -55,7 +54,7 @@ impl<'a> TrainingData<'a> {
             selected_on: selected_on.name().to_string(),
             train_recordings: pick(SplitSide::Train).map(|f| f.recording_key()).collect(),
         };
-        TrainingData { train, validation, summary, validation_features: pick(selected_on).collect(), selected_on }
+        TrainingData { train, validation, summary, validation_features: pick(selected_on).collect() }
     }
 }
 
@@ -90,13 +89,15 @@ impl<'a> Selector<'a> {
         let scored = crate::eval::selection_summary(generator, &self.model, self.samples, &self.device);
         let s = &scored.summary;
         let recognised = self.classifier.as_ref().and_then(|c| {
-            let known: Vec<_> =
-                scored.behaviours.iter().filter(|(f, _)| c.header.classes.contains(&crate::recognition::class_of(f.id.scenario))).collect();
-            let right = known
+            // Only the classes the classifier knows, as `eval::add_recognition` counts them.
+            let verdicts: Vec<bool> = scored
+                .behaviours
                 .iter()
-                .filter(|(f, b)| c.recognised(&b.angles, f.id.scenario).class == crate::recognition::class_of(f.id.scenario))
-                .count();
-            (!known.is_empty()).then(|| right as f64 / known.len() as f64)
+                .map(|(f, b)| (crate::recognition::class_of(f.id.scenario), f, b))
+                .filter(|(class, ..)| c.header.classes.contains(class))
+                .map(|(class, f, b)| c.recognised(&b.angles, f.id.scenario).class == class)
+                .collect();
+            (!verdicts.is_empty()).then(|| verdicts.iter().filter(|&&v| v).count() as f64 / verdicts.len() as f64)
         });
         let handshake_r = self.handshake.as_ref().map(|(targets, users)| {
             let refs: Vec<&Features> = users.iter().map(|u| &u.features).collect();

@@ -14,25 +14,28 @@ use eframe::egui;
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 
+/// What the tests start the app with: the paper-sized set (140 samples keep each test's
+/// evaluation short; the default set of 420 is opened by `the_benchmark_is_one_click`),
+/// scripted dialogs, annotations in `notes_file`.
+fn startup(dialogs: Arc<ScriptedDialogs>, notes_file: PathBuf, skip_baselines: bool) -> Startup {
+    Startup {
+        data: Some(PathBuf::from("embedded:paper")),
+        dialogs: Some(dialogs),
+        skip_baselines,
+        embedded_annotations: Some(notes_file),
+        ..Default::default()
+    }
+}
+
 /// The app with scripted dialogs, its annotations in a temporary folder (returned: keep it).
 fn harness(answers: Vec<(Pick, Option<PathBuf>)>) -> (Harness<'static, Workbench>, tempfile::TempDir) {
     let dialogs = Arc::new(ScriptedDialogs(Mutex::new(answers)));
     let notes = tempfile::tempdir().unwrap();
     let notes_file = notes.path().join("annotations.json");
-    let mut h = Harness::builder().with_size(egui::vec2(1500.0, 950.0)).wgpu().build_eframe(move |cc| {
-        Workbench::new(
-            cc,
-            Startup {
-                // The paper-sized set (140 samples) keeps each test's evaluation short; the
-                // default set (420) is opened by `the_benchmark_is_one_click`.
-                data: Some(PathBuf::from("embedded:paper")),
-                dialogs: Some(dialogs),
-                skip_baselines: true,
-                embedded_annotations: Some(notes_file),
-                ..Default::default()
-            },
-        )
-    });
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1500.0, 950.0))
+        .wgpu()
+        .build_eframe(move |cc| Workbench::new(cc, startup(dialogs, notes_file, true)));
     wait_until(&mut h, "the data, the model and the evaluation", |w| {
         w.is_ready() && w.state.dataset.is_some() && w.state.evaluation.is_some()
     });
@@ -319,18 +322,10 @@ fn the_scenario_scores_say_which_bar_is_which() {
     let dialogs = Arc::new(ScriptedDialogs(Mutex::new(Vec::new())));
     let notes = tempfile::tempdir().unwrap();
     let notes_file = notes.path().join("annotations.json");
-    let mut h = Harness::builder().with_size(egui::vec2(1500.0, 950.0)).wgpu().build_eframe(move |cc| {
-        Workbench::new(
-            cc,
-            Startup {
-                data: Some(PathBuf::from("embedded:paper")),
-                dialogs: Some(dialogs),
-                skip_baselines: false,
-                embedded_annotations: Some(notes_file),
-                ..Default::default()
-            },
-        )
-    });
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1500.0, 950.0))
+        .wgpu()
+        .build_eframe(move |cc| Workbench::new(cc, startup(dialogs, notes_file, false)));
     wait_until(&mut h, "the evaluation with the baselines", |w| w.is_ready() && w.state.baselines.is_some());
     {
         // What the whiskers are drawn from: every row of every method has its interval.

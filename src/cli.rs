@@ -25,6 +25,7 @@ use crate::model::{Backend, Variant};
 mod annotations;
 mod export;
 mod handshake;
+mod live;
 mod sweep;
 mod view;
 
@@ -221,6 +222,10 @@ in grey) and, when training logs exist (the train.jsonl beside each checkpoint, 
         /// Time the 3D viewport's offscreen render instead (1280×720, all three figures).
         #[arg(long)]
         render: bool,
+        /// Time the live loop instead: packet in → angles out over loopback TCP at 30 Hz, with
+        /// and without reach (ITERS steps each, at least 100: ITERS / 10 seconds).
+        #[arg(long, conflicts_with = "render")]
+        live: bool,
     },
     /// Open the workbench window: samples, 3D viewport, timeline, plots, training.
     #[command(long_about = "Open the workbench window on a dataset folder (default: the embedded synthetic set) with a \
@@ -245,6 +250,18 @@ vs user hand for the lateral and the vertical axis and the mean and max distance
 for the recorded responders (what the data teaches). --json keeps {lateral:{slope,r}, vertical:{slope,r}, gap_mean_m, \
 gap_max_m, points:[...]}.")]
     HandshakeSweep(handshake::SweepArgs),
+    /// Run the model live: a skeleton stream in (TCP/UDP JSON lines), Pepper's answer at 10 Hz out over NAOqi, the session recorded.
+    #[command(long_about = "Run the checkpoint's generator live, as on the robot (docs/workflows.md, \"Live\"): frames of a \
+skeleton stream come in on --from tcp://HOST:PORT or udp://HOST:PORT (one JSON object a line or datagram: {\"t\": seconds, \
+\"bodies\": [six body slots in the AIR-Act2Act schema]}, the user in slot 1); every 100 ms of the sender's clock the \
+generator answers in closed loop, as `behave generate` does; the command (clamped into Pepper's limits, velocity-limited, \
+with --reach retargeted to the user's hand) goes to --to naoqi://IP[:PORT] through a libqi bridge (python3 -m pip install \
+qi). Silence: the robot holds after --hold-after s and returns to rest after --rest-after s. --record DIR saves the session \
+as a sample of a dataset folder. Bad lines are counted, logged and skipped; Ctrl-C returns the robot to rest and finishes \
+the recording.")]
+    Live(live::LiveArgs),
+    /// Send a .joint recording as a live skeleton stream at its own 30 Hz (for demos and tests).
+    Stream(live::StreamArgs),
     /// The paper's experiments as sweeps: plan a grid of trainings and evaluations from a TOML
     /// file, run it here or on Slurm, and collect the tables.
     #[command(long_about = "The paper's experiments as sweeps (docs/sweeps.md). `plan FILE.toml --out DIR` makes one run \
@@ -456,6 +473,7 @@ pub fn run(cli: Cli) -> Result<()> {
         }
         Command::Features { user, robot, body } => features(user, robot, body),
         Command::Train(args) => train(args, strict),
+        Command::Bench { live: true, iters, json, .. } => live::bench(iters.max(100), json),
         Command::Bench { render: true, iters, json, .. } => view::bench_render(iters.max(10), [1280, 720], json),
         Command::Bench { backend, iters, json, .. } => bench(backend, iters, json),
         Command::Generate { checkpoint, sample, data, user, out, backend } => generate(checkpoint, sample, data, user, &out, backend),
@@ -513,6 +531,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Annotations { command } => annotations::run(command),
         Command::HandshakeSweep(a) => handshake::sweep(a),
         Command::Sweep { command } => sweep::run(command),
+        Command::Live(a) => live::live(a),
+        Command::Stream(a) => live::stream(a),
     }
 }
 

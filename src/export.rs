@@ -179,26 +179,26 @@ pub fn python_str(text: &str) -> String {
     out
 }
 
-/// The Python script (Python 2.7 for NAOqi's SDK, and valid Python 3): connects to the robot,
-/// wakes it, plays the motion, rests. `header` lines say what produced it; they reach the script
+/// The Python 3 script: connects to the robot over NAOqi's own protocol (libqi's `qi` package,
+/// the library the live loop's bridge uses), wakes it, plays the motion, rests. `header` lines say what produced it; they reach the script
 /// only as the string literals of its `source` list ([`python_str`]), never in a comment.
 pub fn python_script(m: &NaoqiMotion, header: &[String]) -> String {
     let mut s = String::new();
-    s.push_str("#!/usr/bin/env python\n# -*- coding: utf-8 -*-\n");
+    s.push_str("#!/usr/bin/env python3\n# -*- coding: utf-8 -*-\n");
     s.push_str("# A behaviour for Pepper, written by behave. What it was made from is in `source` below\n# (and in the JSON file beside this one).\n");
     s.push_str(&format!(
         "#\n# Angles are clamped to Pepper's joint limits ({} frame(s) needed it). Key times start at 10 Hz;\n\
          # {} step(s) were slowed so that no joint exceeds {:.0} % of its URDF velocity limit\n\
          # (HipPitch 2.93 rad/s, HeadPitch 9.23, ShoulderPitch and ElbowYaw 7.34, ShoulderRoll and ElbowRoll 9.23).\n\
          # The behaviour lasts {:.1} s at 10 Hz and {:.1} s as exported, with the moves from and back to the rest pose.\n\
-         #\n# Usage: python {{this file}} [ROBOT_IP] [PORT]   (NAOqi Python SDK; default 127.0.0.1 9559)\n\n",
+         #\n# Usage: python3 {{this file}} [ROBOT_IP] [PORT]   (libqi: python3 -m pip install qi; default 127.0.0.1 9559)\n\n",
         m.clamped_frames,
         m.slowed_steps.len(),
         VELOCITY_SHARE * 100.0,
         m.duration_10hz_s,
         m.duration_s
     ));
-    s.push_str("from __future__ import print_function\n\nimport sys\n\n");
+    s.push_str("import sys\n\n");
     s.push_str("source = [\n");
     for line in header {
         s.push_str(&format!("    {},\n", python_str(line)));
@@ -217,8 +217,10 @@ pub fn python_script(m: &NaoqiMotion, header: &[String]) -> String {
     let Some(base) = &m.base else {
         s.push_str(
             "\ndef main(ip=\"127.0.0.1\", port=9559):\n\
-             \x20   from naoqi import ALProxy\n\
-             \x20   motion = ALProxy(\"ALMotion\", ip, port)\n\
+             \x20   import qi\n\
+             \x20   session = qi.Session()\n\
+             \x20   session.connect(\"tcp://%s:%d\" % (ip, port))\n\
+             \x20   motion = session.service(\"ALMotion\")\n\
              \x20   motion.wakeUp()\n\
              \x20   print(\"playing %d joints, %.1f s\" % (len(names), timeLists[0][-1]))\n\
              \x20   motion.angleInterpolation(names, angleLists, timeLists, isAbsolute)\n\
@@ -247,16 +249,18 @@ pub fn python_script(m: &NaoqiMotion, header: &[String]) -> String {
          \n\n\
          def main(ip=\"127.0.0.1\", port=9559):\n\
          \x20   import time\n\
-         \x20   from naoqi import ALProxy\n\
-         \x20   motion = ALProxy(\"ALMotion\", ip, port)\n\
+         \x20   import qi\n\
+         \x20   session = qi.Session()\n\
+         \x20   session.connect(\"tcp://%s:%d\" % (ip, port))\n\
+         \x20   motion = session.service(\"ALMotion\")\n\
          \x20   motion.wakeUp()\n\
          \x20   print(\"playing %d joints and the base, %.1f s\" % (len(names), timeLists[0][-1]))\n\
-         \x20   task = motion.post.angleInterpolation(names, angleLists, timeLists, isAbsolute)\n\
+         \x20   task = motion.angleInterpolation(names, angleLists, timeLists, isAbsolute, _async=True)\n\
          \x20   try:\n\
          \x20       drive(motion, time.time())\n\
          \x20   finally:\n\
          \x20       motion.stopMove()\n\
-         \x20   motion.wait(task, 0)\n\
+         \x20   task.wait()\n\
          \x20   motion.rest()\n\
          \n\n\
          if __name__ == \"__main__\":\n\
@@ -501,8 +505,7 @@ mod tests {
 }
 
 /// What a script's top level is, in order (kind and name), as the tests of its structure expect.
-pub const EXPECTED_STATEMENTS: [&str; 9] = [
-    "ImportFrom __future__",
+pub const EXPECTED_STATEMENTS: [&str; 8] = [
     "Import sys",
     "Assign source",
     "Assign names",

@@ -14,6 +14,8 @@
 //! - [`eval`]: a checkpoint evaluated on a dataset (the paper's Table 3, with baselines);
 //! - [`annotate`]: failure-case annotations, stored safely beside the dataset;
 //! - [`export`]: a behaviour as a NAOqi `angleInterpolation` script for a real Pepper;
+//! - [`live`]: the loop on a robot: a skeleton stream in, the generator at 10 Hz, Pepper over
+//!   NAOqi out, the session recorded as a sample;
 //! - [`compare`] and [`plot`]: comparisons of several checkpoints, as markdown and PNG charts;
 //! - [`sweep`]: the paper's experiments as grids of trainings and evaluations, run here or on
 //!   Slurm, resumable, collected into its tables;
@@ -34,6 +36,7 @@ pub mod generate;
 pub mod handshake;
 pub mod inspect;
 pub mod interval;
+pub mod live;
 pub mod metrics;
 pub mod model;
 pub mod plot;

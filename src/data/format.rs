@@ -298,7 +298,8 @@ impl JointFile {
     }
 }
 
-fn write_frame(buf: &mut String, frame: &Frame) {
+/// One frame as the file writes it (a JSON array of six slots), appended to `buf`.
+pub fn write_frame(buf: &mut String, frame: &Frame) {
     buf.push('[');
     for (s, slot) in frame.bodies.iter().enumerate() {
         if s > 0 {

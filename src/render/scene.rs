@@ -137,7 +137,7 @@ pub type UserSkeleton = [Option<Vec3>; JOINTS];
 /// the skeleton is then lifted so that its lowest tracked foot stands on the floor. A file
 /// from elsewhere is placed by the same rule: what a camera at the robot would see.
 pub fn user_track(file: &JointFile, slot: usize) -> Vec<Option<UserSkeleton>> {
-    let bodies = placed_track(file, slot, |p| Vec3::new(-p.x as f32, p.y as f32, -p.z as f32));
+    let bodies = placed_track(file, slot, c001_to_scene);
     // The floor under the user: the lowest foot over the recording (a foot of a person who
     // sits or jumps is still near it most of the time).
     let feet = bodies.iter().flatten().flat_map(|s| [s[KinectJoint::FootLeft.index()], s[KinectJoint::FootRight.index()]]).flatten();
@@ -146,21 +146,32 @@ pub fn user_track(file: &JointFile, slot: usize) -> Vec<Option<UserSkeleton>> {
     bodies.into_iter().map(|b| b.map(|s| s.map(|p| p.map(|p| p + Vec3::Y * lift)))).collect()
 }
 
+/// A point of C001's camera space in the scene (half a turn about y; see [`user_track`]).
+fn c001_to_scene(p: DVec3) -> Vec3 {
+    Vec3::new(-p.x as f32, p.y as f32, -p.z as f32)
+}
+
+/// One body C001 sees, in the scene's frame, not yet stood on the floor (a live frame: the
+/// loop lifts it by the lowest foot seen so far).
+pub fn scene_skeleton(body: &crate::data::format::Body) -> UserSkeleton {
+    placed_body(body, c001_to_scene)
+}
+
+fn placed_body(b: &crate::data::format::Body, to_scene: impl Fn(DVec3) -> Vec3) -> UserSkeleton {
+    let mut s: UserSkeleton = [None; JOINTS];
+    for j in KinectJoint::ALL {
+        let joint = b.joint(j);
+        s[j.index()] = joint.is_tracked().then(|| to_scene(joint.position()));
+    }
+    s
+}
+
 /// A body slot of a file with every tracked joint placed in the scene by `to_scene` (camera
 /// space → scene), at every 30 Hz frame.
 pub fn placed_track(file: &JointFile, slot: usize, to_scene: impl Fn(DVec3) -> Vec3) -> Vec<Option<UserSkeleton>> {
     file.frames
         .iter()
-        .map(|f| {
-            f.body(slot).map(|b| {
-                let mut s: UserSkeleton = [None; JOINTS];
-                for j in KinectJoint::ALL {
-                    let joint = b.joint(j);
-                    s[j.index()] = joint.is_tracked().then(|| to_scene(joint.position()));
-                }
-                s
-            })
-        })
+        .map(|f| f.body(slot).map(|b| placed_body(b, &to_scene)))
         .collect()
 }
 

@@ -128,9 +128,10 @@ fn names_from_files_never_become_code_in_the_script() {
     assert_eq!(statements, behave::export::EXPECTED_STATEMENTS);
     assert!(source.iter().any(|l| l.as_bytes().ends_with(ck.as_os_str().as_bytes())), "{source:?}");
     assert!(source.iter().any(|l| l.as_bytes().ends_with(data.as_os_str().as_bytes())), "{source:?}");
-    // Python runs it as far as the import of the robot's SDK, and prints nothing before.
-    let run = Command::new("python3").arg(&out).output().unwrap();
-    assert!(String::from_utf8_lossy(&run.stderr).contains("naoqi"), "{}", String::from_utf8_lossy(&run.stderr));
+    // Python runs it as far as connecting to a robot (none listens on port 1), and prints
+    // nothing before: no name ran as code.
+    let run = Command::new("python3").arg(&out).args(["127.0.0.1", "1"]).output().unwrap();
+    assert!(!run.status.success());
     assert!(run.stdout.is_empty(), "printed: {}", String::from_utf8_lossy(&run.stdout));
 }
 

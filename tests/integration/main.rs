@@ -20,6 +20,7 @@ mod eval_cli;
 mod export_cli;
 mod handshake;
 mod installed;
+mod live;
 mod model;
 mod parser_fuzz;
 mod render;

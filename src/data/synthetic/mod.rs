@@ -196,14 +196,14 @@ pub struct FrontCamera(Kinect);
 impl FrontCamera {
     /// A point C001 measured (its camera space) in the world.
     pub fn to_world(&self, camera: DVec3) -> DVec3 {
-        self.0.rotation.transpose() * camera + self.0.position
+        self.0.to_world(camera)
     }
 }
 
 /// A Kinect v2 camera: position and axes in the world (rows: x = the sensor's left, y = up,
 /// z = away from the sensor).
 #[derive(Clone, Copy, Debug)]
-struct Kinect {
+pub(crate) struct Kinect {
     position: DVec3,
     rotation: DMat3,
 }
@@ -213,7 +213,8 @@ const DEPTH: (f64, f64, f64) = (365.5, 256.0, 212.0);
 const COLOR: (f64, f64, f64) = (1081.4, 960.0, 540.0);
 
 impl Kinect {
-    fn looking(position: DVec3, target: DVec3) -> Kinect {
+    /// A camera at `position` looking at `target` (the world's y up).
+    pub(crate) fn looking(position: DVec3, target: DVec3) -> Kinect {
         let f = (target - position).normalize();
         let x = DVec3::Y.cross(f).normalize();
         let y = f.cross(x);
@@ -224,6 +225,11 @@ impl Kinect {
         self.rotation * (p - self.position)
     }
 
+    /// A point of this camera's space in the world.
+    pub(crate) fn to_world(self, camera: DVec3) -> DVec3 {
+        self.rotation.transpose() * camera + self.position
+    }
+
     /// Whether a body whose torso is at `p` (world) is tracked: inside the 70° × 60° field of
     /// view and the 0.5–4.5 m range.
     fn sees(&self, p: DVec3) -> bool {
@@ -231,7 +237,8 @@ impl Kinect {
         (0.5..=4.5).contains(&c.z) && c.x.abs() < c.z * 0.66 && c.y.abs() < c.z * 0.55
     }
 
-    fn joint(&self, p: DVec3) -> Joint {
+    /// What the camera records of a world point (camera space and both images' pixels).
+    pub(crate) fn joint(&self, p: DVec3) -> Joint {
         let c = self.to_camera(p);
         let z = c.z.max(0.05);
         // Kinect images are mirrored: the sensor's left (+x) is the image's right.

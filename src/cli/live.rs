@@ -1,0 +1,238 @@
+//! `behave live` (a skeleton stream in, the generator at 10 Hz, Pepper over NAOqi out, the
+//! session recorded) and `behave stream` (a recording sent as such a stream).
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+
+use anyhow::{Result, bail};
+
+use crate::data::format::JointFile;
+use crate::data::scenario::ScenarioId;
+use crate::live::record::SessionFiles;
+use crate::live::session::{LiveConfig, LiveLoop};
+use crate::live::{Endpoint, LiveHandle, LiveOptions, RobotTarget};
+
+#[derive(clap::Args, Debug)]
+pub struct LiveArgs {
+    /// Where the skeleton stream comes in: tcp://HOST:PORT (one JSON frame a line) or
+    /// udp://HOST:PORT (one a datagram); port 0 picks a free one (printed). Not needed with --finish.
+    #[arg(long, required_unless_present = "finish")]
+    pub from: Option<String>,
+    /// Where the commands go: naoqi://IP[:PORT] (ALMotion.setAngles over libqi; port 9559 by
+    /// default). Without it the loop runs, shows and records only.
+    #[arg(long)]
+    pub to: Option<String>,
+    /// A checkpoint (default: the bundled one).
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Retarget the handshake so the robot's hand meets the user's (docs/handshake.md).
+    #[arg(long)]
+    pub reach: bool,
+    /// Record the session into this dataset folder as a sample (P900A000S001, …): the .joint
+    /// triplet, the generated behaviour and the link log.
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// The recording's scenario label, e.g. A005 (default A000: not labelled).
+    #[arg(long, default_value = "A000")]
+    pub scenario: ScenarioId,
+    /// The link log (JSON lines: events and health every second); with --record it goes beside
+    /// the recording.
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+    /// The user's body slot in the stream (the recordings' C001: 1).
+    #[arg(long, default_value_t = crate::data::USER_SLOT, value_parser = super::whole_in::<0, 5>)]
+    pub user_slot: usize,
+    /// Share of each joint's velocity limit a command may use (and setAngles' speed).
+    #[arg(long, default_value_t = crate::export::VELOCITY_SHARE)]
+    pub speed_fraction: f64,
+    /// Seconds without a frame before the robot holds.
+    #[arg(long, default_value_t = 0.5)]
+    pub hold_after: f64,
+    /// Seconds without a frame before the robot returns to rest.
+    #[arg(long, default_value_t = 3.0)]
+    pub rest_after: f64,
+    /// Stop when the first TCP sender disconnects.
+    #[arg(long)]
+    pub exit_on_disconnect: bool,
+    /// Stop after this many seconds.
+    #[arg(long)]
+    pub seconds: Option<f64>,
+    /// Finish the sessions in this folder that were killed before they wrote their views, and exit.
+    #[arg(long, conflicts_with_all = ["from", "to", "record"])]
+    pub finish: Option<PathBuf>,
+    /// No status line every second.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct StreamArgs {
+    /// A .joint file (C001: the user in slot 1).
+    pub file: PathBuf,
+    /// tcp://HOST:PORT or udp://HOST:PORT.
+    #[arg(long)]
+    pub to: String,
+    /// Faster (2) or slower (0.5) than the recording's 30 Hz.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Send the recording this many times over, its clock running on.
+    #[arg(long, default_value_t = 1, value_parser = super::whole_in::<1, 100_000>)]
+    pub repeat: usize,
+}
+
+pub fn stream(a: StreamArgs) -> Result<()> {
+    if !(a.speed.is_finite() && a.speed > 0.0 && a.speed <= 1000.0) {
+        bail!("--speed {}: must be above 0 and at most 1000", a.speed);
+    }
+    let file = JointFile::read(&a.file)?;
+    let to = Endpoint::parse(&a.to)?;
+    let sent = crate::live::stream(&file, &to, a.speed, a.repeat)?;
+    eprintln!("sent {sent} frames of {} to {}", a.file.display(), to.url());
+    Ok(())
+}
+
+fn finish_all(dir: &std::path::Path) -> Result<()> {
+    let pending = SessionFiles::unfinished(dir);
+    for s in &pending {
+        let done = crate::live::record::finish(s)?;
+        eprintln!(
+            "finished {}: {} frames, {} steps{}",
+            s.id,
+            done.frames,
+            done.steps,
+            if done.torn_line { " (a torn last line was left out)" } else { "" }
+        );
+    }
+    if pending.is_empty() {
+        eprintln!("{}: no unfinished session", dir.display());
+    }
+    Ok(())
+}
+
+pub fn live(a: LiveArgs) -> Result<()> {
+    if let Some(dir) = &a.finish {
+        return finish_all(dir);
+    }
+    for (name, v) in [("--hold-after", a.hold_after), ("--rest-after", a.rest_after)] {
+        if !(v.is_finite() && v > 0.0) {
+            bail!("{name} {v}: must be a positive number of seconds");
+        }
+    }
+    if !(a.speed_fraction.is_finite() && a.speed_fraction > 0.0 && a.speed_fraction <= 1.0) {
+        bail!("--speed-fraction {}: must be above 0 and at most 1", a.speed_fraction);
+    }
+    let from = Endpoint::parse(a.from.as_deref().unwrap_or_default())?;
+    let to = match &a.to {
+        Some(url) => RobotTarget::parse(url)?,
+        None => RobotTarget::None,
+    };
+    if let RobotTarget::Naoqi(url) = &to {
+        crate::live::naoqi::check(url)?;
+    }
+    let device = burn::tensor::Device::flex();
+    let path = a.checkpoint.clone().unwrap_or_else(crate::model::checkpoint::bundled_path);
+    let model = crate::inspect::LoadedModel::load(&path, &device)?;
+    let record = match &a.record {
+        Some(dir) => {
+            std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", dir.display()))?;
+            // A session killed earlier is finished first, so nothing of it is lost.
+            finish_all_quiet(dir);
+            Some(SessionFiles::next_free(dir, 900, a.scenario))
+        }
+        None => None,
+    };
+    let link_log = record.as_ref().map(SessionFiles::link_log).or(a.log.clone());
+    let opts = LiveOptions {
+        from,
+        to,
+        session: LiveConfig {
+            user_slot: a.user_slot,
+            reach: a.reach,
+            speed_fraction: a.speed_fraction,
+            hold_s: a.hold_after,
+            rest_after_s: a.rest_after.max(a.hold_after),
+        },
+        record,
+        link_log,
+        exit_on_disconnect: a.exit_on_disconnect,
+        max_seconds: a.seconds,
+    };
+    let ck = &model.checkpoint;
+    let live = LiveLoop::new(ck.header.model, crate::model::host::HostGenerator::new(&ck.generator), opts.session);
+    let handle = LiveHandle::default();
+    let stop = handle.stop.clone();
+    // Ctrl-C (and SIGTERM) end the loop cleanly: back to rest, the recording finished.
+    let _ = ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed));
+    let quiet = a.quiet;
+    let mut announced = false;
+    let finished = crate::live::run(live, &opts, &handle, |s| {
+        if !announced {
+            announced = true;
+            eprintln!("listening on {}", s.listening);
+            return;
+        }
+        if !quiet {
+            eprintln!("{}", crate::live::status_line(s));
+        }
+    })?;
+    let s = handle.snapshot();
+    eprintln!("stopped: {}", crate::live::status_line(&s));
+    if let Some(f) = finished {
+        eprintln!(
+            "recorded {} in {}: {} frames, {} steps, {} episode(s) (open it with `behave view --data {}`)",
+            f.files.id,
+            f.files.dir.display(),
+            f.frames,
+            f.steps,
+            f.episodes,
+            f.files.dir.display()
+        );
+    }
+    Ok(())
+}
+
+fn finish_all_quiet(dir: &std::path::Path) {
+    for s in SessionFiles::unfinished(dir) {
+        match crate::live::record::finish(&s) {
+            Ok(done) => eprintln!("finished the earlier session {} ({} frames)", s.id, done.frames),
+            Err(e) => eprintln!("warning: {e}"),
+        }
+    }
+}
+
+/// `behave bench --live`: packet in → angles out, without and with reach.
+pub fn bench(steps: usize, json: bool) -> Result<()> {
+    let device = burn::tensor::Device::flex();
+    let model = crate::inspect::LoadedModel::load(&crate::model::checkpoint::bundled_path(), &device)?;
+    let data = crate::data::Dataset::embedded()?;
+    let Some(i) = data.samples.iter().position(|s| s.id.scenario == ScenarioId(5)) else { bail!("the embedded set has no handshake") };
+    let Some(raw) = data.raw_sample(i) else { bail!("the embedded set has no sample {i}") };
+    let raw = raw?;
+    let ck = &model.checkpoint;
+    let mut reports = Vec::new();
+    for reach in [false, true] {
+        let host = crate::model::host::HostGenerator::new(&ck.generator);
+        reports.push(crate::live::bench::latency(ck.header.model, host, &raw.c001, reach, steps)?);
+    }
+    let mut out = std::io::stdout().lock();
+    if json {
+        serde_json::to_writer(&mut out, &reports)?;
+        writeln!(out)?;
+    } else {
+        for r in &reports {
+            writeln!(
+                out,
+                "live loop{}: packet in -> angles out p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms over {} steps (loopback TCP, 30 Hz in; the loop's own work p50 {:.2} ms), {}",
+                if r.reach { " with reach" } else { "" },
+                r.p50_ms,
+                r.p99_ms,
+                r.max_ms,
+                r.steps,
+                r.step_p50_ms,
+                raw.id
+            )?;
+        }
+    }
+    Ok(())
+}

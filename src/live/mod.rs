@@ -1,0 +1,530 @@
+//! Live: a person in front of the robot. A skeleton stream comes in over TCP or UDP (one JSON
+//! frame a line or datagram, [`wire`]), the checkpoint's generator answers at 10 Hz in closed
+//! loop ([`session`]), the commands go to Pepper's `ALMotion` over NAOqi's own protocol through a
+//! small libqi bridge ([`naoqi`]), and the whole session is recorded as a dataset sample
+//! ([`record`]). `behave stream` sends a recording the same way, for demos and tests.
+
+pub mod bench;
+pub mod naoqi;
+pub mod record;
+pub mod session;
+pub mod wire;
+
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream, ToSocketAddrs, UdpSocket};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{RecvTimeoutError, Sender};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use crate::robot::PepperAngles;
+use session::{Counters, LiveLoop, Notice, Phase};
+
+/// Why the live loop or the stream could not start or went wrong (one line each).
+#[derive(Debug, thiserror::Error)]
+pub enum LiveError {
+    #[error("{url}: {why}")]
+    Url { url: String, why: String },
+    #[error("{url}: cannot listen: {source}")]
+    Listen { url: String, source: std::io::Error },
+    #[error("{url}: cannot send: {source}")]
+    Send { url: String, source: std::io::Error },
+    #[error(transparent)]
+    Record(#[from] record::RecordError),
+    #[error(transparent)]
+    Robot(#[from] naoqi::BridgeError),
+}
+
+/// Where a stream comes from or goes to.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Endpoint {
+    Tcp(SocketAddr),
+    Udp(SocketAddr),
+}
+
+impl Endpoint {
+    /// `tcp://HOST:PORT` or `udp://HOST:PORT`.
+    pub fn parse(url: &str) -> Result<Endpoint, LiveError> {
+        let bad = |why: &str| LiveError::Url { url: url.to_string(), why: why.to_string() };
+        let (scheme, rest) = url.split_once("://").ok_or_else(|| bad("expected tcp://HOST:PORT or udp://HOST:PORT"))?;
+        let addr = rest
+            .to_socket_addrs()
+            .map_err(|e| bad(&format!("not HOST:PORT ({e})")))?
+            .next()
+            .ok_or_else(|| bad("the host has no address"))?;
+        match scheme {
+            "tcp" => Ok(Endpoint::Tcp(addr)),
+            "udp" => Ok(Endpoint::Udp(addr)),
+            _ => Err(bad("the scheme is tcp or udp")),
+        }
+    }
+
+    pub fn url(&self) -> String {
+        match self {
+            Endpoint::Tcp(a) => format!("tcp://{a}"),
+            Endpoint::Udp(a) => format!("udp://{a}"),
+        }
+    }
+}
+
+/// What the reader threads hand the loop.
+#[derive(Debug)]
+pub enum Incoming {
+    Line(Vec<u8>, Instant),
+    TooLong(usize),
+    Connected(String),
+    Disconnected(String),
+}
+
+/// Binds `ep` and reads it on a thread of its own; returns the address bound (port 0 gives a
+/// free one).
+pub fn listen(ep: &Endpoint, tx: Sender<Incoming>) -> Result<SocketAddr, LiveError> {
+    let err = |source| LiveError::Listen { url: ep.url(), source };
+    match ep {
+        Endpoint::Tcp(addr) => {
+            let listener = TcpListener::bind(addr).map_err(err)?;
+            let bound = listener.local_addr().map_err(err)?;
+            std::thread::Builder::new()
+                .name("live-tcp".into())
+                .spawn(move || {
+                    // One sender at a time; a sender that goes away may come back.
+                    for conn in listener.incoming() {
+                        let Ok(conn) = conn else { continue };
+                        let peer = conn.peer_addr().map(|a| a.to_string()).unwrap_or_default();
+                        if tx.send(Incoming::Connected(peer.clone())).is_err() {
+                            return;
+                        }
+                        read_lines(conn, &tx);
+                        if tx.send(Incoming::Disconnected(peer)).is_err() {
+                            return;
+                        }
+                    }
+                })
+                .map_err(err)?;
+            Ok(bound)
+        }
+        Endpoint::Udp(addr) => {
+            let socket = UdpSocket::bind(addr).map_err(err)?;
+            let bound = socket.local_addr().map_err(err)?;
+            std::thread::Builder::new()
+                .name("live-udp".into())
+                .spawn(move || {
+                    let mut buf = vec![0u8; 65536];
+                    loop {
+                        let Ok((n, _)) = socket.recv_from(&mut buf) else { continue };
+                        let at = Instant::now();
+                        let msg = if n > wire::MAX_LINE { Incoming::TooLong(n) } else { Incoming::Line(trim(&buf[..n]).to_vec(), at) };
+                        if tx.send(msg).is_err() {
+                            return;
+                        }
+                    }
+                })
+                .map_err(err)?;
+            Ok(bound)
+        }
+    }
+}
+
+fn trim(b: &[u8]) -> &[u8] {
+    let end = b.iter().rposition(|c| !c.is_ascii_whitespace()).map_or(0, |i| i + 1);
+    &b[..end]
+}
+
+/// Splits a TCP stream into lines, never holding more than [`wire::MAX_LINE`] of one: a longer
+/// line is skipped to its end and reported once.
+fn read_lines(mut conn: TcpStream, tx: &Sender<Incoming>) {
+    let mut line: Vec<u8> = Vec::with_capacity(16 * 1024);
+    let mut skipping: Option<usize> = None;
+    let mut buf = vec![0u8; 64 * 1024];
+    loop {
+        let n = match conn.read(&mut buf) {
+            Ok(0) | Err(_) => break,
+            Ok(n) => n,
+        };
+        let at = Instant::now();
+        let mut rest = &buf[..n];
+        while !rest.is_empty() {
+            let (chunk, ended) = match rest.iter().position(|&b| b == b'\n') {
+                Some(i) => (&rest[..i], true),
+                None => (rest, false),
+            };
+            rest = if ended { &rest[chunk.len() + 1..] } else { &[] };
+            if let Some(skipped) = &mut skipping {
+                *skipped += chunk.len();
+            } else if line.len() + chunk.len() > wire::MAX_LINE {
+                skipping = Some(line.len() + chunk.len());
+                line.clear();
+            } else {
+                line.extend_from_slice(chunk);
+            }
+            if ended {
+                let msg = match skipping.take() {
+                    Some(n) => Incoming::TooLong(n),
+                    None => Incoming::Line(trim(&line).to_vec(), at),
+                };
+                line.clear();
+                if tx.send(msg).is_err() {
+                    return;
+                }
+            }
+        }
+    }
+    if !line.is_empty() && skipping.is_none() {
+        let _ = tx.send(Incoming::Line(trim(&line).to_vec(), Instant::now()));
+    }
+}
+
+/// Where the commands go.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum RobotTarget {
+    /// Nowhere (the loop still runs, shows and records).
+    None,
+    /// `naoqi://IP[:PORT]`: a robot's (or a simulated one's) NAOqi, port 9559 by default.
+    Naoqi(String),
+}
+
+impl RobotTarget {
+    pub fn parse(url: &str) -> Result<RobotTarget, LiveError> {
+        let bad = |why: &str| LiveError::Url { url: url.to_string(), why: why.to_string() };
+        let rest = url.strip_prefix("naoqi://").ok_or_else(|| bad("expected naoqi://IP[:PORT]"))?;
+        let (host, port) = match rest.rsplit_once(':') {
+            Some((h, p)) => (h, p.parse::<u16>().map_err(|_| bad("the port is a number"))?),
+            None => (rest, 9559),
+        };
+        if host.is_empty() || !host.chars().all(|c| c.is_ascii_alphanumeric() || ".-_[]:".contains(c)) {
+            return Err(bad("the host is a name or an IP address"));
+        }
+        Ok(RobotTarget::Naoqi(format!("tcp://{host}:{port}")))
+    }
+}
+
+/// Everything `behave live` is told.
+#[derive(Clone, Debug)]
+pub struct LiveOptions {
+    pub from: Endpoint,
+    pub to: RobotTarget,
+    pub session: session::LiveConfig,
+    /// Record into this folder (a dataset folder: the session becomes a sample).
+    pub record: Option<record::SessionFiles>,
+    /// Write the link log here (beside the recording when recording).
+    pub link_log: Option<std::path::PathBuf>,
+    /// Stop when the first sender disconnects (TCP), for scripts and tests.
+    pub exit_on_disconnect: bool,
+    /// Stop after this many seconds.
+    pub max_seconds: Option<f64>,
+}
+
+/// What the loop shows while it runs (the window's Live source reads it).
+#[derive(Clone, Debug, Default)]
+pub struct LiveStatus {
+    pub listening: String,
+    pub phase: Option<Phase>,
+    pub counters: Counters,
+    /// Frames and steps a second over the last second.
+    pub frame_hz: f64,
+    pub step_hz: f64,
+    /// Packet in → command out over the last second (ms): median and largest.
+    pub lag_ms_p50: f64,
+    pub lag_ms_max: f64,
+    pub sender: Option<String>,
+    /// The robot link: `none`, `connecting`, `ready`, or why it is down.
+    pub robot: String,
+    pub robot_commands: u64,
+    pub robot_errors: u64,
+    /// The newest user frame and command, for the view.
+    pub user: Option<crate::render::scene::UserSkeleton>,
+    pub commanded: Option<PepperAngles>,
+    pub finished: Option<Result<String, String>>,
+}
+
+/// A running loop's handle: its status, and a flag that stops it.
+#[derive(Clone, Default)]
+pub struct LiveHandle {
+    pub status: Arc<Mutex<LiveStatus>>,
+    pub stop: Arc<AtomicBool>,
+}
+
+impl LiveHandle {
+    pub fn snapshot(&self) -> LiveStatus {
+        self.status.lock().map(|s| s.clone()).unwrap_or_default()
+    }
+}
+
+/// The one-line summary of a status (the command line prints it every second).
+pub fn status_line(s: &LiveStatus) -> String {
+    format!(
+        "{:?}: {:.1} frames/s, {:.1} steps/s, lag {:.1} ms (max {:.1}), frames {}, bad {}, out of order {}, no user {}, robot {} ({} sent)",
+        s.phase.unwrap_or(Phase::Waiting),
+        s.frame_hz,
+        s.step_hz,
+        s.lag_ms_p50,
+        s.lag_ms_max,
+        s.counters.frames,
+        s.counters.bad_total(),
+        s.counters.out_of_order,
+        s.counters.no_user,
+        s.robot,
+        s.robot_commands
+    )
+}
+
+/// Runs the loop until stopped; returns the finished recording's summary, if recording.
+pub fn run(
+    mut live: LiveLoop,
+    opts: &LiveOptions,
+    handle: &LiveHandle,
+    mut on_status: impl FnMut(&LiveStatus),
+) -> Result<Option<record::Finished>, LiveError> {
+    let started = Instant::now();
+    let wall = |at: Instant| at.duration_since(started).as_secs_f64();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let bound = listen(&opts.from, tx)?;
+    let listening = match opts.from {
+        Endpoint::Tcp(_) => format!("tcp://{bound}"),
+        Endpoint::Udp(_) => format!("udp://{bound}"),
+    };
+    let mut recorder = opts.record.clone().map(record::Recorder::create).transpose()?;
+    let mut log = opts.link_log.as_deref().map(record::LineLog::create).transpose()?;
+    let mut robot = match &opts.to {
+        RobotTarget::None => None,
+        RobotTarget::Naoqi(url) => Some(naoqi::Bridge::new(url.clone(), live.config().speed_fraction)),
+    };
+    let mut event = |log: &mut Option<record::LineLog>, at: Instant, what: &str, detail: serde_json::Value| {
+        if let Some(l) = log {
+            let _ = l.line(&serde_json::json!({ "wall": (wall(at) * 1e4).round() / 1e4, "event": what, "detail": detail }).to_string());
+        }
+    };
+    event(&mut log, started, "listening", serde_json::json!(listening));
+    let mut status = LiveStatus { listening, robot: "none".into(), ..LiveStatus::default() };
+    if let Ok(mut s) = handle.status.lock() {
+        *s = status.clone();
+    }
+    on_status(&status);
+    let mut second = Window::default();
+    let mut next_report = started + Duration::from_secs(1);
+    let mut first_sender_gone = false;
+    loop {
+        let now = Instant::now();
+        if handle.stop.load(Ordering::Relaxed)
+            || first_sender_gone
+            || opts.max_seconds.is_some_and(|s| wall(now) >= s)
+        {
+            break;
+        }
+        if let Some(r) = &mut robot {
+            r.poll(now);
+        }
+        match rx.recv_timeout(Duration::from_millis(20)) {
+            Ok(Incoming::Line(bytes, at)) => {
+                let out = live.on_line(&bytes, at);
+                second.frames += u64::from(out.accepted.is_some());
+                if let (Some(rec), Some(f)) = (&mut recorder, &out.accepted) {
+                    rec.frame(wall(at), f)?;
+                }
+                if let Some(f) = &out.accepted
+                    && let Some(b) = f.frame.body(live.config().user_slot)
+                {
+                    status.user = Some(crate::render::scene::scene_skeleton(b));
+                }
+                for s in &out.steps {
+                    if let Some(r) = &mut robot {
+                        r.send(&s.commanded);
+                    }
+                    let done = Instant::now();
+                    second.lags.push(done.duration_since(at).as_secs_f64() * 1e3);
+                    second.steps += 1;
+                    if let Some(rec) = &mut recorder {
+                        rec.step(wall(done), s)?;
+                    }
+                    status.commanded = Some(s.commanded);
+                }
+                for n in &out.notices {
+                    note(&mut event, &mut log, at, n);
+                }
+            }
+            Ok(Incoming::TooLong(n)) => {
+                let out = live.on_bad(wire::BadLine::TooLong(n));
+                for n in &out.notices {
+                    note(&mut event, &mut log, now, n);
+                }
+            }
+            Ok(Incoming::Connected(peer)) => {
+                live.sender_connected();
+                event(&mut log, now, "connected", serde_json::json!(peer));
+                status.sender = Some(peer);
+            }
+            Ok(Incoming::Disconnected(peer)) => {
+                event(&mut log, now, "disconnected", serde_json::json!(peer));
+                status.sender = None;
+                first_sender_gone = opts.exit_on_disconnect;
+            }
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => break,
+        }
+        let now = Instant::now();
+        let (commands, notices) = live.on_idle(now);
+        for c in &commands {
+            if let Some(r) = &mut robot {
+                r.send(c);
+            }
+            if let Some(rec) = &mut recorder {
+                rec.command(wall(now), c)?;
+            }
+            status.commanded = Some(*c);
+        }
+        for n in &notices {
+            note(&mut event, &mut log, now, n);
+        }
+        if now >= next_report {
+            next_report += Duration::from_secs(1);
+            second.report(&mut status);
+            status.phase = Some(live.phase());
+            status.counters = live.counters.clone();
+            if let Some(r) = &robot {
+                status.robot = r.state();
+                status.robot_commands = r.sent;
+                status.robot_errors = r.errors;
+            }
+            if let Some(l) = &mut log {
+                let _ = l.line(&health_json(wall(now), &status).to_string());
+            }
+            if let Ok(mut s) = handle.status.lock() {
+                *s = status.clone();
+            }
+            on_status(&status);
+        }
+    }
+    // Back to rest before the link closes, at the same limits and 10 Hz.
+    let rest = live.to_rest();
+    if let Some(r) = &mut robot {
+        for c in &rest {
+            r.send(c);
+            std::thread::sleep(Duration::from_secs_f64(session::STEP_S));
+        }
+    }
+    if let Some(rec) = &mut recorder {
+        for c in &rest {
+            rec.command(wall(Instant::now()), c)?;
+        }
+    }
+    status.counters = live.counters.clone();
+    status.phase = Some(live.phase());
+    if let Some(r) = &robot {
+        status.robot = r.state();
+        status.robot_commands = r.sent;
+        status.robot_errors = r.errors;
+    }
+    if let Some(l) = &mut log {
+        let _ = l.line(&health_json(wall(Instant::now()), &status).to_string());
+    }
+    event(&mut log, Instant::now(), "stopped", serde_json::Value::Null);
+    drop(robot);
+    let finished = recorder.map(record::Recorder::finish).transpose()?;
+    if let Ok(mut s) = handle.status.lock() {
+        *s = status;
+    }
+    Ok(finished)
+}
+
+fn note(
+    event: &mut impl FnMut(&mut Option<record::LineLog>, Instant, &str, serde_json::Value),
+    log: &mut Option<record::LineLog>,
+    at: Instant,
+    n: &Notice,
+) {
+    let (what, detail) = match n {
+        Notice::EpisodeStarted { episode, t } => ("episode", serde_json::json!({ "episode": episode, "t": t })),
+        Notice::BadLine(e) => ("bad_line", serde_json::json!({ "kind": e.kind(), "why": e.to_string() })),
+        Notice::OutOfOrder { t, last } => ("out_of_order", serde_json::json!({ "t": t, "last": last })),
+        Notice::ClockReset { t, last } => ("clock_reset", serde_json::json!({ "t": t, "last": last })),
+        Notice::Reanchored { t, missed } => ("reanchored", serde_json::json!({ "t": t, "missed_steps": missed })),
+        Notice::Silent => ("silent", serde_json::Value::Null),
+        Notice::Resumed { after_s } => ("resumed", serde_json::json!({ "after_s": after_s })),
+        Notice::Resting => ("resting", serde_json::Value::Null),
+        Notice::AtRest => ("at_rest", serde_json::Value::Null),
+    };
+    event(log, at, what, detail);
+}
+
+fn health_json(wall_s: f64, s: &LiveStatus) -> serde_json::Value {
+    serde_json::json!({
+        "wall": (wall_s * 1e4).round() / 1e4,
+        "health": {
+            "phase": format!("{:?}", s.phase.unwrap_or(Phase::Waiting)),
+            "frame_hz": s.frame_hz, "step_hz": s.step_hz,
+            "lag_ms_p50": s.lag_ms_p50, "lag_ms_max": s.lag_ms_max,
+            "counters": s.counters,
+            "robot": s.robot, "robot_commands": s.robot_commands, "robot_errors": s.robot_errors,
+        }
+    })
+}
+
+/// What happened over the last second.
+#[derive(Default)]
+struct Window {
+    frames: u64,
+    steps: u64,
+    lags: Vec<f64>,
+}
+
+impl Window {
+    fn report(&mut self, s: &mut LiveStatus) {
+        s.frame_hz = self.frames as f64;
+        s.step_hz = self.steps as f64;
+        self.lags.sort_by(f64::total_cmp);
+        s.lag_ms_p50 = self.lags.get(self.lags.len() / 2).copied().unwrap_or(0.0);
+        s.lag_ms_max = self.lags.last().copied().unwrap_or(0.0);
+        *self = Window::default();
+    }
+}
+
+/// Sends `file` to `to` at its own 30 Hz (× `speed`), `repeat` times over (the sender's clock
+/// running on), each frame one line or datagram stamped with its time. A TCP listener not up
+/// yet is waited for (5 s).
+pub fn stream(file: &crate::data::format::JointFile, to: &Endpoint, speed: f64, repeat: usize) -> Result<usize, LiveError> {
+    let send_err = |source| LiveError::Send { url: to.url(), source };
+    enum Out {
+        Tcp(TcpStream),
+        Udp(UdpSocket, SocketAddr),
+    }
+    let mut out = match to {
+        Endpoint::Tcp(addr) => {
+            let deadline = Instant::now() + Duration::from_secs(5);
+            let conn = loop {
+                match TcpStream::connect(addr) {
+                    Ok(c) => break c,
+                    Err(e) if Instant::now() >= deadline => return Err(send_err(e)),
+                    Err(_) => std::thread::sleep(Duration::from_millis(50)),
+                }
+            };
+            conn.set_nodelay(true).map_err(send_err)?;
+            Out::Tcp(conn)
+        }
+        Endpoint::Udp(addr) => {
+            let bind: SocketAddr = if addr.is_ipv4() { "0.0.0.0:0".parse().expect("v4") } else { "[::]:0".parse().expect("v6") };
+            Out::Udp(UdpSocket::bind(bind).map_err(send_err)?, *addr)
+        }
+    };
+    let started = Instant::now();
+    let period = 1.0 / crate::data::extraction::SOURCE_HZ as f64;
+    let mut sent = 0;
+    for (i, frame) in file.frames.iter().cycle().take(file.frames.len() * repeat).enumerate() {
+        let t = i as f64 * period;
+        let due = started + Duration::from_secs_f64(t / speed);
+        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        let mut line = wire::write_line(t, frame);
+        match &mut out {
+            Out::Tcp(c) => {
+                line.push('\n');
+                c.write_all(line.as_bytes()).map_err(send_err)?;
+            }
+            Out::Udp(s, addr) => {
+                s.send_to(line.as_bytes(), *addr).map_err(send_err)?;
+            }
+        }
+        sent += 1;
+    }
+    Ok(sent)
+}

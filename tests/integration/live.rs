@@ -1,0 +1,413 @@
+//! `behave stream` → `behave live` over loopback: the same angles as `behave generate`, a fake
+//! `ALMotion` served over a real libqi session receiving the loop's commands (and the offline
+//! export's call), fuzzed input counted without a stop, silence and reconnection, a kill −9
+//! that loses nothing recorded.
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use behave::data::format::JointFile;
+use behave::robot::kinematics::UpperBody;
+use behave::robot::PepperJoint;
+
+fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_behave"));
+    c.env("BURN_DEVICE", "flex");
+    c
+}
+
+/// A synthetic C001 file whose first frame's user is tracked, copied alone into `dir` (so
+/// `behave generate --user` starts the robot at rest, as the live loop does).
+fn a_user_file(dir: &Path, scenario: &str) -> PathBuf {
+    let data = dir.join("data");
+    let o = bin().args(["synth", "--per-scenario", "3", "--seed", "11", "--scenarios", scenario, "--out"]).arg(&data).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut names: Vec<PathBuf> = std::fs::read_dir(&data)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.file_name().unwrap().to_str().unwrap().starts_with("C001"))
+        .collect();
+    names.sort();
+    for p in names {
+        let f = JointFile::read(&p).unwrap();
+        if f.frames[0].body(1).and_then(UpperBody::from_body).is_some() {
+            let out = dir.join(p.file_name().unwrap());
+            std::fs::copy(&p, &out).unwrap();
+            return out;
+        }
+    }
+    panic!("no sample with a tracked first frame");
+}
+
+/// A running `behave live` and the address it listens on.
+struct Live {
+    child: Child,
+    url: String,
+    stderr: std::sync::mpsc::Receiver<String>,
+}
+
+impl Live {
+    fn start(args: &[&str]) -> Live {
+        let mut child = bin().arg("live").args(args).stderr(Stdio::piped()).stdout(Stdio::null()).spawn().unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        let err = child.stderr.take().unwrap();
+        std::thread::spawn(move || {
+            for line in BufReader::new(err).lines().map_while(Result::ok) {
+                let _ = tx.send(line);
+            }
+        });
+        let deadline = Instant::now() + Duration::from_secs(60);
+        loop {
+            let line = rx.recv_timeout(deadline.saturating_duration_since(Instant::now())).expect("`behave live` said where it listens");
+            if let Some(url) = line.strip_prefix("listening on ") {
+                return Live { child, url: url.to_string(), stderr: rx };
+            }
+        }
+    }
+
+    fn wait(mut self) -> Vec<String> {
+        let status = self.child.wait().unwrap();
+        let lines: Vec<String> = self.stderr.iter().collect();
+        assert!(status.success(), "behave live: {status}\n{}", lines.join("\n"));
+        lines
+    }
+}
+
+fn stream(file: &Path, url: &str, extra: &[&str]) {
+    let o = bin().arg("stream").arg(file).args(["--to", url]).args(extra).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+fn generated_angles(behaviour: &serde_json::Value, episode: usize, key: &str) -> Vec<Vec<f64>> {
+    behaviour["episodes"][episode][key]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["angles"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect())
+        .collect()
+}
+
+fn link_log(path: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+}
+
+fn last_health(log: &[serde_json::Value]) -> &serde_json::Value {
+    &log.iter().rev().find(|l| l.get("health").is_some()).expect("a health line")["health"]
+}
+
+#[test]
+fn a_streamed_recording_gives_the_angles_generate_gives_and_is_recorded_as_a_sample() {
+    let dir = tempfile::tempdir().unwrap();
+    let user = a_user_file(dir.path(), "A005");
+    let gen_path = dir.path().join("gen.json");
+    let o = bin().args(["generate", "--user"]).arg(&user).arg("--out").arg(&gen_path).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let generated: serde_json::Value = serde_json::from_slice(&std::fs::read(&gen_path).unwrap()).unwrap();
+    let want: Vec<Vec<f64>> =
+        generated["frames"].as_array().unwrap().iter().map(|f| f["angles"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect()).collect();
+
+    for scheme in ["tcp", "udp"] {
+        let rec = dir.path().join(format!("rec-{scheme}"));
+        let rec_s = rec.to_str().unwrap().to_string();
+        let from = format!("{scheme}://127.0.0.1:0");
+        let mut args = vec!["--from", from.as_str(), "--record", rec_s.as_str(), "--quiet"];
+        // UDP has no disconnect: the loop stops once it has rested after the stream.
+        if scheme == "tcp" {
+            args.push("--exit-on-disconnect");
+        } else {
+            args.extend(["--seconds", "6"]);
+        }
+        let live = Live::start(&args);
+        stream(&user, &live.url, &["--speed", "4"]);
+        live.wait();
+        let behaviour: serde_json::Value = serde_json::from_slice(&std::fs::read(rec.join("P900A000S001.behaviour.json")).unwrap()).unwrap();
+        let got = generated_angles(&behaviour, 0, "generated");
+        assert!(got.len() >= want.len(), "{scheme}: {} of {} frames", got.len(), want.len());
+        for (k, (a, b)) in got.iter().zip(&want).enumerate() {
+            for (x, y) in a.iter().zip(b) {
+                assert!((x - y).abs() < 1e-3, "{scheme}, frame {k}: live {x} vs generate {y}");
+            }
+        }
+        // The recording opens as a dataset: its user is the file streamed.
+        let o = bin().args(["data", "stats", "--json"]).arg(&rec).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let stats: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(stats["samples"].as_array().map(Vec::len), Some(1), "{stats}");
+        let views: Vec<String> = std::fs::read_dir(&rec).unwrap().flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect();
+        for v in ["C001P900A000S001.joint", "C002P900A000S001.joint", "C003P900A000S001.joint", "P900A000S001.link.jsonl"] {
+            assert!(views.iter().any(|n| n == v), "{v} in {views:?}");
+        }
+        let log = link_log(&rec.join("P900A000S001.link.jsonl"));
+        let h = last_health(&log);
+        assert_eq!(h["counters"]["frames"].as_u64(), Some(JointFile::read(&user).unwrap().frames.len() as u64), "{scheme}: {h}");
+        assert_eq!(h["counters"]["steps"].as_u64(), Some(want.len() as u64), "{scheme}: {h}");
+    }
+}
+
+/// Lines that are bad by construction (none can parse as a frame).
+fn fuzzed(valid: &str, rng: &mut behave::rng::Rng, tcp: bool) -> Vec<u8> {
+    let truncated = valid.as_bytes()[..rng.below(valid.len())].to_vec();
+    // A frame without a body has no joint to spoil: truncated instead.
+    let spoil = |from: &str, to: &str| if valid.contains(from) { valid.replacen(from, to, 1).into_bytes() } else { truncated.clone() };
+    let mut line: Vec<u8> = match rng.below(7) {
+        0 => truncated.clone(),
+        1 => valid.replacen("\"t\":", "\"t\":\"", 1).into_bytes(),
+        2 => spoil("\"x\":", "\"x\":NaN,\"q\":"),
+        3 => spoil("\"y\":", "\"y\":1e999,\"q\":"),
+        4 => (0..rng.below(2000) + 1).map(|_| (rng.below(255) as u8).max(1)).chain([0xff]).collect(),
+        5 => {
+            // Far beyond a line's limit (TCP), or a datagram's worth of JSON that never closes.
+            let n = if tcp { 70_000 + rng.below(30_000) } else { 60_000 };
+            std::iter::once(b'[').chain(std::iter::repeat_n(b'1', n)).collect()
+        }
+        _ => spoil("{\"x\"", "{\"y\":[],\"x\":{}, \"z\""),
+    };
+    line.retain(|&b| b != b'\n');
+    line
+}
+
+#[test]
+fn ten_thousand_fuzzed_lines_are_counted_and_the_steps_keep_their_rate() {
+    let dir = tempfile::tempdir().unwrap();
+    let user = a_user_file(dir.path(), "A006");
+    let file = JointFile::read(&user).unwrap();
+    let frames = 150.min(file.frames.len());
+    for scheme in ["tcp", "udp"] {
+        let log_path = dir.path().join(format!("{scheme}.link.jsonl"));
+        let from = format!("{scheme}://127.0.0.1:0");
+        let log_s = log_path.to_str().unwrap().to_string();
+        let mut args = vec!["--from", from.as_str(), "--log", log_s.as_str(), "--quiet", "--exit-on-disconnect"];
+        if scheme == "udp" {
+            args.extend(["--seconds", "9"]);
+        }
+        let live = Live::start(&args);
+        let addr: std::net::SocketAddr = live.url.split_once("://").unwrap().1.parse().unwrap();
+        let mut rng = behave::rng::Rng::new(7);
+        let mut tcp = (scheme == "tcp").then(|| std::net::TcpStream::connect(addr).unwrap());
+        let udp = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let mut send = |bytes: &[u8]| match &mut tcp {
+            Some(c) => {
+                c.write_all(bytes).unwrap();
+                c.write_all(b"\n").unwrap();
+            }
+            None => {
+                udp.send_to(bytes, addr).unwrap();
+            }
+        };
+        let started = Instant::now();
+        let mut bad = 0;
+        for i in 0..frames {
+            let due = started + Duration::from_secs_f64(i as f64 / 30.0);
+            std::thread::sleep(due.saturating_duration_since(Instant::now()));
+            let valid = behave::live::wire::write_line(i as f64 / 30.0, &file.frames[i]);
+            send(valid.as_bytes());
+            // 10,000 bad lines spread over the frames.
+            let n = (10_000 * (i + 1)) / frames - (10_000 * i) / frames;
+            for _ in 0..n {
+                send(&fuzzed(&valid, &mut rng, scheme == "tcp"));
+                bad += 1;
+            }
+        }
+        assert_eq!(bad, 10_000);
+        drop(tcp);
+        live.wait();
+        let log = link_log(&log_path);
+        let h = last_health(&log);
+        let c = &h["counters"];
+        let counted: u64 = c["bad"].as_object().unwrap().values().map(|v| v.as_u64().unwrap()).sum();
+        let steps = c["steps"].as_u64().unwrap();
+        let expected_steps = frames.div_ceil(3) as u64;
+        if scheme == "tcp" {
+            assert_eq!(counted, 10_000, "every bad line counted: {h}");
+            assert_eq!(c["frames"].as_u64(), Some(frames as u64), "{h}");
+            assert_eq!(steps, expected_steps, "{h}");
+        } else {
+            // Loopback UDP may drop datagrams under a flood; whatever arrived is counted, and
+            // nearly every step ran.
+            assert!(c["lines"].as_u64().unwrap() == counted + c["frames"].as_u64().unwrap() + c["out_of_order"].as_u64().unwrap(), "{h}");
+            assert!(steps * 10 >= expected_steps * 9, "{steps} of {expected_steps} steps: {h}");
+        }
+        // The steps ran at the sender's 10 Hz while the flood came in: one health line a second.
+        let rates: Vec<f64> = log.iter().filter_map(|l| l.get("health")).filter_map(|h| h["step_hz"].as_f64()).collect();
+        assert!(rates.iter().any(|r| (8.0..=12.0).contains(r)), "{scheme}: step rates {rates:?}");
+    }
+}
+
+#[test]
+fn silence_rests_the_robot_and_a_sender_that_comes_back_starts_a_new_episode() {
+    let dir = tempfile::tempdir().unwrap();
+    let user = a_user_file(dir.path(), "A008");
+    let rec = dir.path().join("rec");
+    let live = Live::start(&[
+        "--from",
+        "tcp://127.0.0.1:0",
+        "--record",
+        rec.to_str().unwrap(),
+        "--hold-after",
+        "0.2",
+        "--rest-after",
+        "0.6",
+        "--seconds",
+        "12",
+        "--quiet",
+    ]);
+    stream(&user, &live.url, &["--speed", "4"]);
+    std::thread::sleep(Duration::from_secs(3));
+    stream(&user, &live.url, &["--speed", "4"]);
+    live.wait();
+    let log = link_log(&rec.join("P900A000S001.link.jsonl"));
+    let events: Vec<&str> = log.iter().filter_map(|l| l["event"].as_str()).collect();
+    for e in ["connected", "disconnected", "silent", "resting", "at_rest", "episode"] {
+        assert!(events.contains(&e), "{e} in {events:?}");
+    }
+    assert_eq!(events.iter().filter(|e| **e == "connected").count(), 2, "{events:?}");
+    let behaviour: serde_json::Value = serde_json::from_slice(&std::fs::read(rec.join("P900A000S001.behaviour.json")).unwrap()).unwrap();
+    assert_eq!(behaviour["episodes"].as_array().unwrap().len(), 2);
+    // The second episode starts where the first left the robot: at rest.
+    let second = generated_angles(&behaviour, 1, "commanded");
+    let rest = behave::robot::PepperAngles::REST.0;
+    for (a, b) in second[0].iter().zip(rest) {
+        assert!((a - b).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn a_killed_session_loses_nothing_it_recorded() {
+    let dir = tempfile::tempdir().unwrap();
+    let user = a_user_file(dir.path(), "A006");
+    let rec = dir.path().join("rec");
+    let mut live = Live::start(&["--from", "tcp://127.0.0.1:0", "--record", rec.to_str().unwrap(), "--quiet"]);
+    stream(&user, &live.url, &["--speed", "4"]);
+    std::thread::sleep(Duration::from_millis(300));
+    live.child.kill().unwrap(); // SIGKILL: no chance to finish
+    live.child.wait().unwrap();
+    assert!(!rec.join("C001P900A000S001.joint").exists());
+    let o = bin().args(["live", "--finish"]).arg(&rec).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let c001 = JointFile::read(&rec.join("C001P900A000S001.joint")).unwrap();
+    assert_eq!(c001.frames.len(), JointFile::read(&user).unwrap().frames.len(), "every frame received was kept");
+    let o = bin().args(["data", "stats", "--json"]).arg(&rec).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// The fake ALMotion, serving until dropped.
+struct FakeRobot {
+    child: Child,
+    url: String,
+    calls: PathBuf,
+}
+
+impl FakeRobot {
+    fn start(dir: &Path) -> Option<FakeRobot> {
+        let have_qi = Command::new("python3").args(["-c", "import qi"]).output().is_ok_and(|o| o.status.success());
+        if !have_qi {
+            crate::support::skip_without("BEHAVE_REQUIRE_PYTHON", "no python3 with libqi (python3 -m pip install qi)");
+            return None;
+        }
+        let calls = dir.join("calls.jsonl");
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/naoqi/fake_almotion.py");
+        let mut child =
+            Command::new("python3").arg(script).arg(&calls).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
+        // libqi logs to standard output too: the endpoint is the line that is one.
+        let mut lines = BufReader::new(child.stdout.take().unwrap()).lines().map_while(Result::ok);
+        let line = lines.find(|l| l.starts_with("tcp://")).expect("the fake's endpoint");
+        // Whatever it logs later is read (a closed pipe would end it).
+        std::thread::spawn(move || lines.for_each(drop));
+        let url = line.trim().strip_prefix("tcp://").expect("an endpoint").to_string();
+        Some(FakeRobot { child, url, calls })
+    }
+
+    fn calls(&self, method: &str) -> Vec<serde_json::Value> {
+        let text = std::fs::read_to_string(&self.calls).unwrap_or_default();
+        text.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()).filter(|c| c["method"] == method).collect()
+    }
+}
+
+impl Drop for FakeRobot {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+#[test]
+fn a_fake_almotion_over_libqi_receives_the_live_commands_at_10_hz_and_the_exports_call() {
+    let dir = tempfile::tempdir().unwrap();
+    let Some(robot) = FakeRobot::start(dir.path()) else { return };
+    let to = format!("naoqi://{}", robot.url);
+
+    // The offline export plays through the same library.
+    let script = dir.path().join("m.py");
+    let o = bin().args(["export", "--sample", "P003A005S001", "--format", "naoqi", "--out"]).arg(&script).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (host, port) = robot.url.rsplit_once(':').unwrap();
+    let o = Command::new("python3").arg(&script).args([host, port]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let calls = robot.calls("angleInterpolation");
+    assert_eq!(calls.len(), 1);
+    let twin: serde_json::Value = serde_json::from_slice(&std::fs::read(script.with_extension("json")).unwrap()).unwrap();
+    assert_eq!(calls[0]["names"], twin["motion"]["names"]);
+    assert_eq!(calls[0]["angleLists"].as_array().unwrap().len(), 10);
+    assert_eq!(calls[0]["timeLists"][0].as_array().unwrap().len(), twin["motion"]["timeLists"][0].as_array().unwrap().len());
+
+    // The live loop: 62 s of a recording at its own speed.
+    let user = a_user_file(dir.path(), "A010");
+    let file = JointFile::read(&user).unwrap();
+    let repeat = (62.0 * 30.0 / file.frames.len() as f64).ceil() as usize;
+    let live = Live::start(&["--from", "tcp://127.0.0.1:0", "--to", &to, "--exit-on-disconnect", "--quiet"]);
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while robot.calls("wakeUp").len() < 2 {
+        assert!(Instant::now() < deadline, "the bridge never woke the fake robot");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    stream(&user, &live.url, &["--repeat", &repeat.to_string()]);
+    live.wait();
+    let calls = robot.calls("setAngles");
+    let names: Vec<&str> = PepperJoint::ALL.iter().map(|j| j.name()).collect();
+    let mut last: Option<Vec<f64>> = None;
+    let times: Vec<f64> = calls.iter().map(|c| c["t"].as_f64().unwrap()).collect();
+    assert!(times.windows(2).all(|w| w[1] >= w[0]), "in order");
+    for c in &calls {
+        assert_eq!(c["names"].as_array().unwrap().iter().map(|n| n.as_str().unwrap()).collect::<Vec<_>>(), names);
+        assert!((c["speed"].as_f64().unwrap() - 0.8).abs() < 1e-9);
+        let a: Vec<f64> = c["angles"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        for (j, v) in PepperJoint::ALL.iter().zip(&a) {
+            let (lo, hi) = j.limits();
+            assert!(*v >= lo - 1e-9 && *v <= hi + 1e-9, "{j:?} {v}");
+            if let Some(l) = &last {
+                let d = (v - l[j.index()]).abs();
+                assert!(d <= j.max_velocity() * 0.8 * 0.1 + 1e-9, "{j:?} moved {d} rad in one step");
+            }
+        }
+        last = Some(a);
+    }
+    // 10 Hz ± 10 % over the 60 s the stream lasted (the way back to rest at the end excluded).
+    let t0 = times[0];
+    let in_minute = times.iter().filter(|t| **t - t0 < 60.0).count();
+    assert!((540..=660).contains(&in_minute), "{in_minute} commands in the first 60 s");
+    let gaps: Vec<f64> = times.windows(2).take(in_minute - 1).map(|w| w[1] - w[0]).collect();
+    let mean = gaps.iter().sum::<f64>() / gaps.len() as f64;
+    assert!((0.09..=0.11).contains(&mean), "mean interval {mean:.4} s");
+}
+
+#[test]
+fn a_robot_that_is_not_there_is_shown_and_the_loop_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    if FakeRobot::start(dir.path()).is_none() {
+        return;
+    }
+    let user = a_user_file(dir.path(), "A005");
+    let log = dir.path().join("link.jsonl");
+    // Nothing listens on port 1.
+    let live = Live::start(&["--from", "tcp://127.0.0.1:0", "--to", "naoqi://127.0.0.1:1", "--log", log.to_str().unwrap(), "--exit-on-disconnect", "--quiet"]);
+    stream(&user, &live.url, &["--speed", "2"]);
+    live.wait();
+    let log = link_log(&log);
+    let h = last_health(&log);
+    assert!(h["robot"].as_str().unwrap().starts_with("down") || h["robot"] == "connecting", "{h}");
+    assert!(h["robot_errors"].as_u64().unwrap() >= 1, "{h}");
+    assert!(h["counters"]["steps"].as_u64().unwrap() > 10, "{h}");
+}

@@ -156,6 +156,7 @@ pub fn tabs(ui: &mut egui::Ui, state: &State, cmds: &mut Vec<Command>) {
             (Tab::Scenarios, "Scenario scores"),
             (Tab::Annotations, "Annotations"),
             (Tab::Handshake, "Handshake"),
+            (Tab::Live, "Live"),
             (Tab::Training, "Training"),
         ] {
             if ui.selectable_label(state.tab == tab, label).clicked() {

@@ -88,6 +88,14 @@ pub enum Command {
     SetHandTarget(HandshakeTarget),
     SetHandshakeReach(bool),
     LeaveHandshake,
+    /// The Live tab's form.
+    SetLiveForm { from: String, to: String, reach: bool, record: String },
+    /// Starts the live loop with the form's settings and shows it.
+    StartLive,
+    /// Stops it: the robot back to rest, the recording finished.
+    StopLive,
+    /// Shows the running loop again (after another sample was selected).
+    ShowLive,
     StartTraining(TrainRequest),
     CancelTraining,
     SetTrainingFolder(PathBuf),
@@ -216,6 +224,21 @@ impl Workbench {
                 s.current = None;
                 self.select(back_to.unwrap_or(0));
             }
+            Command::SetLiveForm { from, to, reach, record } => {
+                let l = &mut s.live;
+                (l.from, l.to, l.reach, l.record) = (from, to, reach, record);
+            }
+            Command::StartLive => {
+                if let Some(m) = s.model.clone() {
+                    s.handshake.leave();
+                    match s.live.start(&m) {
+                        Ok(()) => s.show_live_stream(),
+                        Err(e) => s.messages.push(Notice::error(e)),
+                    }
+                }
+            }
+            Command::StopLive => s.live.stop(),
+            Command::ShowLive => s.show_live_stream(),
             Command::StartTraining(req) => {
                 if let Some(d) = s.dataset.clone() {
                     let send = self.jobs.sender(super::jobs::Msg::Train);

@@ -12,6 +12,7 @@ pub mod dialogs;
 pub mod handshake;
 mod hooks;
 mod jobs;
+pub mod live;
 mod plots;
 pub mod settings;
 pub mod state;
@@ -152,7 +153,14 @@ impl Workbench {
     fn advance(&mut self, ui: &egui::Ui) {
         let dt = ui.input(|i| i.stable_dt).min(0.25) as f64;
         let s = &mut self.state;
-        if s.handshake.live.is_some() {
+        if s.live.running() {
+            // The view follows the loop while it shows it (another sample may be selected meanwhile).
+            if s.live.poll() && matches!(s.current.as_ref().map(|c| c.selection), Some(Selection::LiveStream { .. })) {
+                s.show_live_stream();
+            }
+            // The loop runs on its own thread: look again soon.
+            ui.ctx().request_repaint_after(std::time::Duration::from_millis(50));
+        } else if s.handshake.live.is_some() {
             if s.handshake.advance(dt, s.playback.speed, s.model.as_deref()) {
                 s.show_live_handshake();
             }
@@ -193,6 +201,7 @@ impl Workbench {
                 self.panels.annotations.ui(ui, s.annotations.as_ref(), on, cmds);
             }
             Tab::Handshake => handshake::ui(ui, &s.handshake, s.model.is_some(), cmds),
+            Tab::Live => live::ui(ui, &s.live, s.model.is_some(), cmds),
             Tab::Training => {
                 let log =
                     (!s.model_log.is_empty()).then(|| (s.model.as_ref().map(|m| m.describe()).unwrap_or_default(), s.model_log.as_slice()));

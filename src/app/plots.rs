@@ -21,6 +21,7 @@ pub enum Tab {
     Scenarios,
     Annotations,
     Handshake,
+    Live,
     Training,
 }
 

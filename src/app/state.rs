@@ -24,6 +24,8 @@ pub enum Selection {
     Sample(usize),
     /// The live handshake; leaving it shows `back_to` again.
     LiveHandshake { back_to: Option<usize> },
+    /// The live loop (`behave live` in the window): the incoming user and the robot's commands.
+    LiveStream { back_to: Option<usize> },
 }
 
 /// Where the shown behaviours live: borrowed from the evaluation when it has the sample.
@@ -70,11 +72,22 @@ impl Current {
         }
     }
 
-    /// The dataset sample shown (None for the live handshake).
+    /// The live loop's steps so far: the user and the commands (no ground truth: a live
+    /// person has no recorded responder; the view draws the commands alone).
+    pub fn live_stream(back_to: Option<usize>, commanded: Behaviour, user: Vec<Option<UserSkeleton>>) -> Current {
+        Current {
+            selection: Selection::LiveStream { back_to },
+            name: "live".into(),
+            behaviours: Behaviours::Live { ground_truth: commanded.clone(), generated: commanded },
+            user: Some(user),
+        }
+    }
+
+    /// The dataset sample shown (None for the live handshake and the live loop).
     pub fn index(&self) -> Option<usize> {
         match self.selection {
             Selection::Sample(i) => Some(i),
-            Selection::LiveHandshake { .. } => None,
+            Selection::LiveHandshake { .. } | Selection::LiveStream { .. } => None,
         }
     }
 
@@ -174,6 +187,8 @@ pub struct State {
     /// The dataset's annotations (None: not loaded, or its file was refused).
     pub annotations: Option<crate::annotate::Store>,
     pub handshake: Session,
+    /// The live loop (the Live tab).
+    pub live: super::live::LiveSource,
     pub training: TrainingRun,
     /// The status bar's lines (newest last).
     pub messages: Vec<Notice>,
@@ -195,6 +210,7 @@ impl State {
             tab,
             annotations: None,
             handshake: Session::default(),
+            live: super::live::LiveSource::default(),
             training: TrainingRun::default(),
             messages: Vec::new(),
         }
@@ -212,7 +228,7 @@ impl State {
     pub fn selected_sample(&self) -> Option<usize> {
         match self.current.as_ref()?.selection {
             Selection::Sample(i) => Some(i),
-            Selection::LiveHandshake { back_to } => back_to,
+            Selection::LiveHandshake { back_to } | Selection::LiveStream { back_to } => back_to,
         }
     }
 
@@ -267,6 +283,17 @@ impl State {
 
     /// The live handshake as the current "sample": the user reaching for the target, the
     /// recorded responder of that motion as ground truth, and what the robot did so far.
+    /// Shows the live loop's steps, the newest on screen.
+    pub fn show_live_stream(&mut self) {
+        let back_to = self.selected_sample();
+        let commanded = Behaviour::from_raw_angles(self.live.commanded.iter().copied());
+        let now = commanded.len().saturating_sub(1);
+        self.current = Some(Current::live_stream(back_to, commanded, self.live.user.clone()));
+        self.playback.frames = now + 1;
+        self.playback.playing = false;
+        self.playback.seek(now);
+    }
+
     pub fn show_live_handshake(&mut self) {
         let Some(live) = &self.handshake.live else { return };
         let back_to = self.selected_sample();

@@ -248,7 +248,11 @@ impl Viewport {
             );
             return;
         };
-        let View { options, filmstrip, .. } = state.view;
+        let View { mut options, filmstrip, .. } = state.view;
+        // A live person has no recorded responder: the robot's commands alone.
+        if matches!(current.selection, Selection::LiveStream { .. }) {
+            options.show_ground_truth = false;
+        }
         let user = current.user.as_deref().unwrap_or(&[]);
         // Reach on a recorded sample (the live handshake has its own switch).
         let reach = state.view.reach && current.index().is_some();
@@ -269,7 +273,7 @@ impl Viewport {
             scene.ball(super::handshake::handle_position(t), 0.045, [1.0, 0.85, 0.1, 1.0]);
         }
         let framing = match current.selection {
-            Selection::LiveHandshake { .. } => Framing::Handshake,
+            Selection::LiveHandshake { .. } | Selection::LiveStream { .. } => Framing::Handshake,
             selection if filmstrip => Framing::Filmstrip(selection),
             Selection::Sample(_) => Framing::Free,
         };

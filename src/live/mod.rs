@@ -341,6 +341,15 @@ pub fn run(
                 for n in &out.notices {
                     note(&mut event, &mut log, at, n);
                 }
+                // The view follows every step (the rest of the status once a second).
+                if !out.steps.is_empty()
+                    && let Ok(mut shared) = handle.status.lock()
+                {
+                    shared.user = status.user;
+                    shared.commanded = status.commanded;
+                    shared.counters = live.counters.clone();
+                    shared.phase = Some(live.phase());
+                }
             }
             Ok(Incoming::TooLong(n)) => {
                 let out = live.on_bad(wire::BadLine::TooLong(n));

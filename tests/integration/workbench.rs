@@ -594,3 +594,44 @@ fn the_filmstrip_and_the_live_handshake_open_framed_and_give_the_camera_back() {
     assert_eq!(h.state().viewport().framing(), Framing::Free);
     assert_eq!(h.state().viewport().camera(), free, "leaving the live handshake gives the sample's camera back");
 }
+
+/// The Live tab runs `behave live` in the window: a stream sent to it shows the user and the
+/// robot's commands in the view, the link's health in the tab, and Stop finishes the recording.
+/// With `BEHAVE_DOCS_SCREENSHOT=1` it also writes docs/live.png.
+#[test]
+fn the_live_source_shows_a_streamed_user_and_the_robots_answer() {
+    use behave::app::Tab;
+    let (mut h, _notes) = harness(Vec::new());
+    let rec = tempfile::tempdir().unwrap();
+    h.state_mut().command(Command::SetTab(Tab::Live));
+    h.state_mut().command(Command::SetLiveForm {
+        from: "tcp://127.0.0.1:0".into(),
+        to: String::new(),
+        reach: true,
+        record: rec.path().display().to_string(),
+    });
+    h.run_steps(2);
+    h.get_by_label("Start live").click();
+    wait_until(&mut h, "the loop listening", |w| !w.state.live.status.listening.is_empty());
+    let url = behave::live::Endpoint::parse(&h.state().state.live.status.listening).unwrap();
+    let data = behave::data::Dataset::synthetic(&behave::data::synthetic::SynthConfig::new(3, 1, vec![behave::data::ScenarioId(5)])).unwrap();
+    let file = data.raw_sample(0).unwrap().unwrap().c001;
+    let sender = std::thread::spawn(move || behave::live::stream(&file, &url, 1.0, 1));
+    wait_until(&mut h, "30 live steps", |w| w.state.live.commanded.len() >= 30);
+    let current = h.state().state.current.as_ref().unwrap();
+    assert!(matches!(current.selection, behave::app::Selection::LiveStream { .. }));
+    assert!(current.user.as_ref().unwrap().iter().flatten().count() > 20, "the user is shown");
+    h.run_steps(2);
+    assert!(h.state().viewport().last_scene().is_some_and(|s| !s.is_empty()));
+    assert!(h.query_by_label("Stop live").is_some());
+    if std::env::var("BEHAVE_DOCS_SCREENSHOT").as_deref() == Ok("1") {
+        let image = h.render().expect("a render");
+        image.save(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/live.png")).unwrap();
+    }
+    sender.join().unwrap().unwrap();
+    h.get_by_label("Stop live").click();
+    wait_until(&mut h, "the loop to stop", |w| !w.state.live.running());
+    let outcome = h.state().state.live.outcome.clone().unwrap();
+    assert!(outcome.as_ref().is_ok_and(|o| o.starts_with("recorded P900A000S001")), "{outcome:?}");
+    assert!(rec.path().join("C002P900A000S001.joint").exists());
+}

@@ -78,7 +78,7 @@ struct Fixture {
 /// The sample's user and ground truth, and as "generated" a fixed, known behaviour (the ground
 /// truth with the right arm raised), so snapshots do not depend on the network's numbers.
 fn fixture() -> Fixture {
-    let data = Dataset::embedded().unwrap();
+    let data = Dataset::open(Some(std::path::Path::new("embedded:paper"))).unwrap();
     let i = data.find(SAMPLE.parse().unwrap()).unwrap();
     let f = &data.samples[i].features;
     let ground_truth = Behaviour::ground_truth(f);
@@ -295,7 +295,7 @@ fn behave_render_writes_a_png_of_the_asked_size_with_the_figures() {
 /// and a snapshot of it.
 #[test]
 fn a_long_filmstrip_fits_the_view_with_the_users_above_the_robots() {
-    let data = Dataset::embedded().unwrap();
+    let data = Dataset::open(Some(std::path::Path::new("embedded:paper"))).unwrap();
     let i = data.find("P001A001S001".parse().unwrap()).unwrap();
     let f = &data.samples[i].features;
     let ground_truth = Behaviour::ground_truth(f);

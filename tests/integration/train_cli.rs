@@ -1,5 +1,6 @@
-//! `behave train` end to end on the embedded synthetic set (a few batches): the files of a run,
-//! refusing to overwrite, resuming, and stopping with the last good checkpoint on divergence.
+//! `behave train` end to end on the paper-sized embedded set (a few batches; the default, three
+//! times larger set only costs time here): the files of a run, refusing to overwrite, resuming,
+//! and stopping with the last good checkpoint on divergence.
 
 use std::process::Command;
 
@@ -14,7 +15,7 @@ fn a_run_writes_its_log_and_checkpoints_resumes_and_survives_divergence() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
     let out_s = out.to_str().unwrap();
-    let base = ["train", "--out", out_s, "--quiet", "--set", "max_batches=2", "--set", "batch_size=32"];
+    let base = ["train", "--data", "embedded:paper", "--out", out_s, "--quiet", "--set", "max_batches=2", "--set", "batch_size=32"];
 
     let first = behave(&[&base[..], &["--epochs", "1"]].concat());
     assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
@@ -29,8 +30,8 @@ fn a_run_writes_its_log_and_checkpoints_resumes_and_survives_divergence() {
     assert!((0.0..=1.0).contains(&d_right), "{d_right}");
     let best = checkpoint::read_header(&out.join("best.ckpt")).unwrap();
     assert_eq!(best.epoch, 1);
-    assert_eq!(best.data.train_windows, 21321, "trained on the embedded set's training split");
-    assert_eq!((best.data.selected_on.as_str(), best.data.validation_windows), ("validation", 2653), "selected on its validation side");
+    assert_eq!(best.data.train_windows, 6966, "trained on the set's training split");
+    assert_eq!((best.data.selected_on.as_str(), best.data.validation_windows), ("validation", 877), "selected on its validation side");
     // The epoch's line carries the selection score and its parts.
     for k in ["validation_s", "recognised", "handshake_r", "selection"] {
         assert!(!line[k].is_null(), "{k} in {line}");
@@ -48,7 +49,7 @@ fn a_run_writes_its_log_and_checkpoints_resumes_and_survives_divergence() {
         "--checkpoint",
         out.join("best.ckpt").to_str().unwrap(),
         "--data",
-        "embedded",
+        "embedded:paper",
         "--split",
         "train",
         "--no-baselines",

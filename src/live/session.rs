@@ -538,6 +538,19 @@ mod tests {
         let restarted = super::super::wire::write_line(0.0, &file.frames[61]);
         assert_eq!(l.on_line(restarted.as_bytes(), now).steps.len(), 1);
         assert_eq!(l.counters.clock_resets, 1);
+        // A second person beside the user: counted; the user is still slot 1.
+        let with_user = (62..file.frames.len()).find(|&i| file.frames[i].body(1).is_some()).expect("a frame with the user");
+        let mut two = file.frames[with_user].clone();
+        two.bodies[0] = two.bodies[1].clone();
+        let before = l.counters.no_user;
+        l.on_line(super::super::wire::write_line(0.2, &two).as_bytes(), now);
+        assert_eq!((l.counters.extra_bodies, l.counters.no_user), (1, before));
+        // Only another person (slot 1 empty): no user, the robot holds the last one's step.
+        let mut other = file.frames[with_user].clone();
+        other.bodies.swap(0, 1);
+        let out = l.on_line(super::super::wire::write_line(0.3, &other).as_bytes(), now);
+        assert_eq!(l.counters.no_user, before + 1);
+        assert!(out.steps.iter().all(|s| !s.user_tracked), "a step without its user holds the last one");
     }
 
     #[test]

@@ -130,9 +130,11 @@ fn names_from_files_never_become_code_in_the_script() {
     assert!(source.iter().any(|l| l.as_bytes().ends_with(data.as_os_str().as_bytes())), "{source:?}");
     // Python runs it as far as connecting to a robot (none listens on port 1), and prints
     // nothing before: no name ran as code.
+    // (libqi's own log lines, `[W] …`, are all it may print.)
     let run = Command::new("python3").arg(&out).args(["127.0.0.1", "1"]).output().unwrap();
     assert!(!run.status.success());
-    assert!(run.stdout.is_empty(), "printed: {}", String::from_utf8_lossy(&run.stdout));
+    let printed = String::from_utf8_lossy(&run.stdout);
+    assert!(printed.lines().all(|l| l.starts_with('[')) && !printed.contains("INJECTED"), "printed: {printed}");
 }
 
 /// `--reach` exports the generated handshake with its hand retargeted: another motion than the

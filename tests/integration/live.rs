@@ -301,16 +301,17 @@ struct FakeRobot {
 }
 
 impl FakeRobot {
-    fn start(dir: &Path) -> Option<FakeRobot> {
+    /// A fake named `name` (its calls in `name.jsonl`) on `port` (0: a free one).
+    fn start(dir: &Path, name: &str, port: u16) -> Option<FakeRobot> {
         let have_qi = Command::new("python3").args(["-c", "import qi"]).output().is_ok_and(|o| o.status.success());
         if !have_qi {
             crate::support::skip_without("BEHAVE_REQUIRE_PYTHON", "no python3 with libqi (python3 -m pip install qi)");
             return None;
         }
-        let calls = dir.join("calls.jsonl");
+        let calls = dir.join(format!("{name}.jsonl"));
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/naoqi/fake_almotion.py");
         let mut child =
-            Command::new("python3").arg(script).arg(&calls).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
+            Command::new("python3").arg(script).arg(&calls).arg(port.to_string()).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
         // libqi logs to standard output too: the endpoint is the line that is one.
         let mut lines = BufReader::new(child.stdout.take().unwrap()).lines().map_while(Result::ok);
         let line = lines.find(|l| l.starts_with("tcp://")).expect("the fake's endpoint");
@@ -336,7 +337,7 @@ impl Drop for FakeRobot {
 #[test]
 fn a_fake_almotion_over_libqi_receives_the_live_commands_at_10_hz_and_the_exports_call() {
     let dir = tempfile::tempdir().unwrap();
-    let Some(robot) = FakeRobot::start(dir.path()) else { return };
+    let Some(robot) = FakeRobot::start(dir.path(), "robot", 0) else { return };
     let to = format!("naoqi://{}", robot.url);
 
     // The offline export plays through the same library.
@@ -393,21 +394,42 @@ fn a_fake_almotion_over_libqi_receives_the_live_commands_at_10_hz_and_the_export
     assert!((0.09..=0.11).contains(&mean), "mean interval {mean:.4} s");
 }
 
+/// The robot goes away mid-session and comes back on the same address: the loop goes on
+/// stepping, shows the link down, counts it, and the bridge reconnects to the new robot.
 #[test]
-fn a_robot_that_is_not_there_is_shown_and_the_loop_goes_on() {
+fn a_robot_that_goes_away_and_comes_back_is_shown_and_the_loop_goes_on() {
     let dir = tempfile::tempdir().unwrap();
-    if FakeRobot::start(dir.path()).is_none() {
-        return;
-    }
+    let Some(first) = FakeRobot::start(dir.path(), "first", 0) else { return };
+    let port: u16 = first.url.rsplit_once(':').unwrap().1.parse().unwrap();
     let user = a_user_file(dir.path(), "A005");
+    let file = JointFile::read(&user).unwrap();
+    let repeat = (14.0 * 30.0 / file.frames.len() as f64).ceil() as usize;
     let log = dir.path().join("link.jsonl");
-    // Nothing listens on port 1.
-    let live = Live::start(&["--from", "tcp://127.0.0.1:0", "--to", "naoqi://127.0.0.1:1", "--log", log.to_str().unwrap(), "--exit-on-disconnect", "--quiet"]);
-    stream(&user, &live.url, &["--speed", "2"]);
+    let to = format!("naoqi://127.0.0.1:{port}");
+    let live = Live::start(&["--from", "tcp://127.0.0.1:0", "--to", &to, "--log", log.to_str().unwrap(), "--exit-on-disconnect", "--quiet"]);
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while first.calls("wakeUp").is_empty() {
+        assert!(Instant::now() < deadline, "the bridge never woke the fake robot");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let url = live.url.clone();
+    let user_path = user.clone();
+    let sender = std::thread::spawn(move || stream(&user_path, &url, &["--repeat", &repeat.to_string()]));
+    std::thread::sleep(Duration::from_secs(3));
+    let before = first.calls("setAngles").len();
+    assert!(before >= 20, "{before} commands before the robot went away");
+    drop(first);
+    std::thread::sleep(Duration::from_secs(3));
+    let second = FakeRobot::start(dir.path(), "second", port).expect("libqi is here");
+    sender.join().unwrap();
     live.wait();
+    let after = second.calls("setAngles").len();
+    assert!(after >= 20, "{after} commands to the robot that came back");
     let log = link_log(&log);
     let h = last_health(&log);
-    assert!(h["robot"].as_str().unwrap().starts_with("down") || h["robot"] == "connecting", "{h}");
     assert!(h["robot_errors"].as_u64().unwrap() >= 1, "{h}");
-    assert!(h["counters"]["steps"].as_u64().unwrap() > 10, "{h}");
+    let down: Vec<&str> = log.iter().filter_map(|l| l.get("health")).filter_map(|h| h["robot"].as_str()).filter(|r| r.starts_with("down")).collect();
+    assert!(!down.is_empty(), "the link log shows the robot down");
+    let steps = h["counters"]["steps"].as_u64().unwrap() as usize;
+    assert_eq!(steps, (file.frames.len() * repeat).div_ceil(3), "every step ran while the robot was away: {h}");
 }

@@ -488,7 +488,7 @@ mod tests {
         assert!((b.x[11] - 0.2).abs() < 1e-9 && (b.y[11] + 0.1).abs() < 1e-9, "frame 10: forward 0.2, right 0.1: {} {}", b.x[11], b.y[11]);
         assert!(naoqi_motion(&frames, &[]).unwrap().base.is_none());
         let script = python_script(&m, &["made by a test".into()]);
-        assert!(script.contains("motion.post.angleInterpolation(names, angleLists, timeLists, isAbsolute)"));
+        assert!(script.contains("motion.angleInterpolation(names, angleLists, timeLists, isAbsolute, _async=True)"));
         assert!(script.contains(&format!("baseX = {}", py_list(&b.x))));
         let json = serde_json::to_value(&m).unwrap();
         assert_eq!(json["base"]["times"].as_array().unwrap().len(), b.times.len());
@@ -497,7 +497,7 @@ mod tests {
             let path = dir.path().join("m.py");
             std::fs::write(&path, &script).unwrap();
             let (statements, _) = parse_script(&path);
-            let mut expected: Vec<&str> = EXPECTED_STATEMENTS[..7].to_vec();
+            let mut expected: Vec<&str> = EXPECTED_STATEMENTS[..6].to_vec();
             expected.extend(["Assign baseTimes", "Assign baseX", "Assign baseY", "FunctionDef drive", "FunctionDef main", "If"]);
             assert_eq!(statements, expected, "{script}");
         }

@@ -353,6 +353,17 @@ fn a_fake_almotion_over_libqi_receives_the_live_commands_at_10_hz_and_the_export
     assert_eq!(calls[0]["names"], twin["motion"]["names"]);
     assert_eq!(calls[0]["angleLists"].as_array().unwrap().len(), 10);
     assert_eq!(calls[0]["timeLists"][0].as_array().unwrap().len(), twin["motion"]["timeLists"][0].as_array().unwrap().len());
+    // With reach the base steps toward the hand: `move` key by key beside the angles, then stop.
+    let reach = dir.path().join("reach.py");
+    let o = bin().args(["export", "--sample", "P003A005S001", "--reach", "--format", "naoqi", "--out"]).arg(&reach).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = Command::new("python3").arg(&reach).args([host, port]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let twin: serde_json::Value = serde_json::from_slice(&std::fs::read(reach.with_extension("json")).unwrap()).unwrap();
+    let keys = twin["motion"]["base"]["times"].as_array().expect("the base moves").len();
+    assert_eq!(robot.calls("angleInterpolation").len(), 2);
+    assert_eq!(robot.calls("move").len(), keys - 1, "one velocity per key");
+    assert!(!robot.calls("stopMove").is_empty());
 
     // The live loop: 62 s of a recording at its own speed.
     let user = a_user_file(dir.path(), "A010");
@@ -360,7 +371,7 @@ fn a_fake_almotion_over_libqi_receives_the_live_commands_at_10_hz_and_the_export
     let repeat = (62.0 * 30.0 / file.frames.len() as f64).ceil() as usize;
     let live = Live::start(&["--from", "tcp://127.0.0.1:0", "--to", &to, "--exit-on-disconnect", "--quiet"]);
     let deadline = Instant::now() + Duration::from_secs(30);
-    while robot.calls("wakeUp").len() < 2 {
+    while robot.calls("wakeUp").len() < 3 {
         assert!(Instant::now() < deadline, "the bridge never woke the fake robot");
         std::thread::sleep(Duration::from_millis(50));
     }

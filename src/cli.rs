@@ -52,9 +52,9 @@ pub struct Cli {
 
 /// A whole number in `LO..=HI` for a command-line option (clap's ranged parsers stop at u64;
 /// a typo's 10¹¹ should be refused at once, not run out of memory later).
-fn whole_in<const LO: usize, const HI: usize>(s: &str) -> Result<usize, String> {
-    let v: usize = s.trim().parse().map_err(|e| format!("{s}: {e}"))?;
-    if (LO..=HI).contains(&v) { Ok(v) } else { Err(format!("{v}: must be {LO} to {HI}")) }
+fn whole_in<const LO: usize, const HI: usize>(s: &str) -> Result<usize> {
+    let v: usize = s.trim().parse().map_err(|e| anyhow::anyhow!("{s}: {e}"))?;
+    if (LO..=HI).contains(&v) { Ok(v) } else { bail!("{v}: must be {LO} to {HI}") }
 }
 
 #[derive(Subcommand, Debug)]
@@ -679,10 +679,10 @@ fn features(user: Option<PathBuf>, robot: Option<PathBuf>, body: Option<usize>) 
     Ok(())
 }
 
-fn parse_named_set(text: &str) -> Result<synthetic::NamedSet, String> {
+fn parse_named_set(text: &str) -> Result<synthetic::NamedSet> {
     synthetic::NamedSet::parse(text).ok_or_else(|| {
         let names: Vec<&str> = synthetic::NamedSet::ALL.iter().map(|n| n.name()).collect();
-        format!("{text}: not a named set (one of {})", names.join(", "))
+        anyhow::anyhow!("{text}: not a named set (one of {})", names.join(", "))
     })
 }
 
@@ -1214,7 +1214,7 @@ fn compare(a: CompareArgs) -> Result<()> {
             e.label = format!("{} ({})", e.label, n);
         }
     }
-    let files = crate::compare::write(&a.out, &entries).map_err(|e| anyhow::anyhow!(e))?;
+    let files = crate::compare::write(&a.out, &entries)?;
     print!("{}", crate::compare::markdown(&entries));
     for f in files {
         eprintln!("wrote {}", f.display());

@@ -43,6 +43,17 @@ pub enum LogError {
     Record { path: PathBuf, line: usize, source: serde_json::Error },
 }
 
+/// Why a comparison could not be written (each names the file).
+#[derive(Debug, thiserror::Error)]
+pub enum WriteError {
+    #[error("{}: cannot create folder: {source}", path.display())]
+    Folder { path: PathBuf, source: std::io::Error },
+    #[error("{}: {source}", path.display())]
+    File { path: PathBuf, source: std::io::Error },
+    #[error(transparent)]
+    Chart(#[from] crate::plot::PlotError),
+}
+
 /// Reads a `train.jsonl`; a line that is not a log record is an error naming the line.
 pub fn read_log(path: &Path) -> Result<Vec<LogPoint>, LogError> {
     let text = std::fs::read_to_string(path).map_err(|source| LogError::Read { path: path.to_path_buf(), source })?;
@@ -245,14 +256,14 @@ fn intervals(md: &mut String, entries: &[Entry]) {
 
 /// Writes `compare.md`, `compare.json` (the reports), `metrics.png` and, when any entry has a
 /// training log, `training.png` into `out`. Returns the files written.
-pub fn write(out: &Path, entries: &[Entry]) -> Result<Vec<PathBuf>, String> {
+pub fn write(out: &Path, entries: &[Entry]) -> Result<Vec<PathBuf>, WriteError> {
     write_with_notes(out, entries, "")
 }
 
 /// [`write`], with `notes` (markdown) under the title of `compare.md` (e.g. a sweep's
 /// unfinished runs).
-pub fn write_with_notes(out: &Path, entries: &[Entry], notes: &str) -> Result<Vec<PathBuf>, String> {
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: cannot create folder: {e}", out.display()))?;
+pub fn write_with_notes(out: &Path, entries: &[Entry], notes: &str) -> Result<Vec<PathBuf>, WriteError> {
+    std::fs::create_dir_all(out).map_err(|source| WriteError::Folder { path: out.to_path_buf(), source })?;
     let mut written = Vec::new();
     let md_path = out.join("compare.md");
     let mut md = markdown(entries);
@@ -265,12 +276,12 @@ pub fn write_with_notes(out: &Path, entries: &[Entry], notes: &str) -> Result<Ve
         md.push_str("\n![validation per epoch](training.png)\n");
     }
     crate::fsutil::write_atomically(&md_path, |w| std::io::Write::write_all(w, md.as_bytes()))
-        .map_err(|e| format!("{}: {e}", md_path.display()))?;
+        .map_err(|source| WriteError::File { path: md_path.clone(), source })?;
     written.push(md_path);
     let json_path = out.join("compare.json");
     let reports: BTreeMap<&str, &Report> = entries.iter().map(|e| (e.label.as_str(), &e.report)).collect();
     crate::fsutil::write_atomically(&json_path, |w| serde_json::to_writer_pretty(&mut *w, &reports).map_err(std::io::Error::other))
-        .map_err(|e| format!("{}: {e}", json_path.display()))?;
+        .map_err(|source| WriteError::File { path: json_path.clone(), source })?;
     written.push(json_path);
 
     let bars = |title: &str, f: fn(&Summary) -> f64| {
@@ -351,7 +362,7 @@ mod tests {
                 epoch: 1,
                 validation_mse: 0.1,
                 validation_s: Some([s1, 2.0 * s1, 3.0 * s1]),
-                loss_discriminator: Some(0.6931),
+                loss_discriminator: Some(0.6925),
                 discriminator_accuracy: Some(0.5),
             }],
         }
@@ -388,7 +399,7 @@ mod tests {
         // The single-behaviour mean row is the mean of the two single runs' own rows.
         assert!(md.contains("| mean | 0.020 |"), "{md}");
         // Each run's discriminator at its last logged epoch; a run without D says so.
-        assert!(md.contains("| all | 1 | 0.6931 | 50 % |"), "{md}");
+        assert!(md.contains("| all | 1 | 0.6925 | 50 % |"), "{md}");
         let mut no_d = entry("no-gan", &["A001"], 0.02);
         no_d.log[0].loss_discriminator = Some(0.0);
         no_d.log[0].discriminator_accuracy = None;

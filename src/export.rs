@@ -330,6 +330,45 @@ pub fn write_behaviour(behaviour: &Behaviour, format: Format, out: &Path, source
     }
 }
 
+/// What a script's top level is, in order (kind and name), as the tests of its structure expect.
+pub const EXPECTED_STATEMENTS: [&str; 8] =
+    ["Import sys", "Assign source", "Assign names", "Assign angleLists", "Assign timeLists", "Assign isAbsolute", "FunctionDef main", "If"];
+
+/// Whether a `python3` with `ast` is here (for the tests that parse scripts).
+pub fn python_here() -> bool {
+    std::process::Command::new("python3").arg("-c").arg("import ast").output().is_ok_and(|o| o.status.success())
+}
+
+/// The top-level statements of a Python file (kind and name) and its `source` list, as Python 3's
+/// `ast` reads them (for tests: panics when Python cannot parse the file).
+pub fn parse_script(path: &Path) -> (Vec<String>, Vec<String>) {
+    let prog = r#"
+import ast, json, sys
+tree = ast.parse(open(sys.argv[1], encoding="utf-8").read())
+out, source = [], None
+for n in tree.body:
+    if isinstance(n, ast.Assign):
+        name = n.targets[0].id
+        out.append("Assign " + name)
+        if name == "source":
+            source = ast.literal_eval(n.value)
+    elif isinstance(n, ast.ImportFrom):
+        out.append("ImportFrom " + n.module)
+    elif isinstance(n, ast.Import):
+        out.append("Import " + ",".join(a.name for a in n.names))
+    elif isinstance(n, ast.FunctionDef):
+        out.append("FunctionDef " + n.name)
+    else:
+        out.append(type(n).__name__)
+print(json.dumps({"statements": out, "source": source}))
+"#;
+    let o = std::process::Command::new("python3").arg("-c").arg(prog).arg(path).output().expect("python3");
+    assert!(o.status.success(), "python3 could not parse {}: {}", path.display(), String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let list = |k: &str| v[k].as_array().map(|a| a.iter().filter_map(|x| x.as_str().map(str::to_string)).collect()).unwrap_or_default();
+    (list("statements"), list("source"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -502,51 +541,4 @@ mod tests {
             assert_eq!(statements, expected, "{script}");
         }
     }
-}
-
-/// What a script's top level is, in order (kind and name), as the tests of its structure expect.
-pub const EXPECTED_STATEMENTS: [&str; 8] = [
-    "Import sys",
-    "Assign source",
-    "Assign names",
-    "Assign angleLists",
-    "Assign timeLists",
-    "Assign isAbsolute",
-    "FunctionDef main",
-    "If",
-];
-
-/// Whether a `python3` with `ast` is here (for the tests that parse scripts).
-pub fn python_here() -> bool {
-    std::process::Command::new("python3").arg("-c").arg("import ast").output().is_ok_and(|o| o.status.success())
-}
-
-/// The top-level statements of a Python file (kind and name) and its `source` list, as Python 3's
-/// `ast` reads them (for tests: panics when Python cannot parse the file).
-pub fn parse_script(path: &Path) -> (Vec<String>, Vec<String>) {
-    let prog = r#"
-import ast, json, sys
-tree = ast.parse(open(sys.argv[1], encoding="utf-8").read())
-out, source = [], None
-for n in tree.body:
-    if isinstance(n, ast.Assign):
-        name = n.targets[0].id
-        out.append("Assign " + name)
-        if name == "source":
-            source = ast.literal_eval(n.value)
-    elif isinstance(n, ast.ImportFrom):
-        out.append("ImportFrom " + n.module)
-    elif isinstance(n, ast.Import):
-        out.append("Import " + ",".join(a.name for a in n.names))
-    elif isinstance(n, ast.FunctionDef):
-        out.append("FunctionDef " + n.name)
-    else:
-        out.append(type(n).__name__)
-print(json.dumps({"statements": out, "source": source}))
-"#;
-    let o = std::process::Command::new("python3").arg("-c").arg(prog).arg(path).output().expect("python3");
-    assert!(o.status.success(), "python3 could not parse {}: {}", path.display(), String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
-    let list = |k: &str| v[k].as_array().map(|a| a.iter().filter_map(|x| x.as_str().map(str::to_string)).collect()).unwrap_or_default();
-    (list("statements"), list("source"))
 }

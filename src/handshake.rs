@@ -268,7 +268,7 @@ pub fn ground_truth(users: &[SweepUser], targets: &[HandshakeTarget]) -> SweepRe
 
 /// The sweep's chart: each row's reached hand positions joined to their targets, lateral ×
 /// height, and where the user's own hand was at that moment.
-pub fn plot(path: &std::path::Path, rows: &SweepRows, title: &str) -> Result<(), String> {
+pub fn plot(path: &std::path::Path, rows: &SweepRows, title: &str) -> Result<(), crate::plot::PlotError> {
     let mut series: Vec<crate::plot::PairSeries> =
         [("recorded responders", &rows.recorded), ("learned", &rows.learned), ("learned + reach", &rows.reach)]
             .into_iter()

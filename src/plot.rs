@@ -44,27 +44,45 @@ fn ensure_font() {
     });
 }
 
-fn draw_err<E: std::fmt::Display>(e: E) -> String {
-    format!("cannot draw the chart: {e}")
+/// Why a chart could not be made (each names the file).
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    #[error("{}: cannot draw the chart: {message}", path.display())]
+    Draw { path: std::path::PathBuf, message: String },
+    #[error("{}: cannot write: {source}", path.display())]
+    Write { path: std::path::PathBuf, source: std::io::Error },
+}
+
+/// What plotters said while drawing (the file is named by [`render`]).
+struct DrawFailed(String);
+
+fn draw_err<E: std::fmt::Display>(e: E) -> DrawFailed {
+    DrawFailed(e.to_string())
 }
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 
 /// `panels` areas side by side, `panel_size` each, filled by `draw`, written to `path` as PNG.
-fn render(path: &Path, panels: usize, panel_size: (u32, u32), draw: impl FnOnce(&[Area<'_>]) -> Result<(), String>) -> Result<(), String> {
+fn render(
+    path: &Path,
+    panels: usize,
+    panel_size: (u32, u32),
+    draw: impl FnOnce(&[Area<'_>]) -> Result<(), DrawFailed>,
+) -> Result<(), PlotError> {
     ensure_font();
     let (w, h) = (panel_size.0 * panels.max(1) as u32, panel_size.1);
     let mut buf = vec![255u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        draw(&root.split_evenly((1, panels.max(1))))?;
-        root.present().map_err(draw_err)?;
+        let at = |DrawFailed(message)| PlotError::Draw { path: path.to_path_buf(), message };
+        draw(&root.split_evenly((1, panels.max(1)))).map_err(at)?;
+        root.present().map_err(draw_err).map_err(at)?;
     }
     write_png(path, &buf, w, h)
 }
 
 /// Panels side by side, `panel_size` each, written to `path` as PNG.
-pub fn bar_panels(path: &Path, panels: &[BarPanel], panel_size: (u32, u32)) -> Result<(), String> {
+pub fn bar_panels(path: &Path, panels: &[BarPanel], panel_size: (u32, u32)) -> Result<(), PlotError> {
     render(path, panels.len(), panel_size, |areas| {
         for (panel, area) in panels.iter().zip(areas) {
             // Horizontal bars, the first label on top: long labels fit on the left.
@@ -113,7 +131,7 @@ pub fn bar_panels(path: &Path, panels: &[BarPanel], panel_size: (u32, u32)) -> R
 }
 
 /// Panels side by side, `panel_size` each, written to `path` as PNG.
-pub fn line_panels(path: &Path, panels: &[LinePanel], panel_size: (u32, u32)) -> Result<(), String> {
+pub fn line_panels(path: &Path, panels: &[LinePanel], panel_size: (u32, u32)) -> Result<(), PlotError> {
     render(path, panels.len(), panel_size, |areas| {
         for (panel, area) in panels.iter().zip(areas) {
             let points = panel.lines.iter().flat_map(|l| l.1.iter());
@@ -176,7 +194,14 @@ pub struct PairSeries {
 
 /// One chart of targets (grey rings) and reached points (filled, a colour per series), each
 /// pair joined by a thin line.
-pub fn pair_chart(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[PairSeries], size: (u32, u32)) -> Result<(), String> {
+pub fn pair_chart(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[PairSeries],
+    size: (u32, u32),
+) -> Result<(), PlotError> {
     render(path, 1, size, |areas| {
         let all = series.iter().flat_map(|s| s.pairs.iter().flat_map(|(a, b)| [*a, *b]));
         let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
@@ -236,7 +261,7 @@ pub fn pair_chart(path: &Path, title: &str, x_label: &str, y_label: &str, series
 }
 
 /// Encodes an RGB buffer as PNG, atomically.
-pub fn write_png(path: &Path, rgb: &[u8], w: u32, h: u32) -> Result<(), String> {
+pub fn write_png(path: &Path, rgb: &[u8], w: u32, h: u32) -> Result<(), PlotError> {
     crate::fsutil::write_atomically(path, |out| {
         let mut enc = png::Encoder::new(out, w, h);
         enc.set_color(png::ColorType::Rgb);
@@ -245,7 +270,7 @@ pub fn write_png(path: &Path, rgb: &[u8], w: u32, h: u32) -> Result<(), String> 
         writer.write_image_data(rgb).map_err(std::io::Error::other)?;
         writer.finish().map_err(std::io::Error::other)
     })
-    .map_err(|e| format!("{}: cannot write: {e}", path.display()))
+    .map_err(|source| PlotError::Write { path: path.to_path_buf(), source })
 }
 
 #[cfg(test)]

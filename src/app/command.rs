@@ -89,7 +89,12 @@ pub enum Command {
     SetHandshakeReach(bool),
     LeaveHandshake,
     /// The Live tab's form.
-    SetLiveForm { from: String, to: String, reach: bool, record: String },
+    SetLiveForm {
+        from: String,
+        to: String,
+        reach: bool,
+        record: String,
+    },
     /// Starts the live loop with the form's settings and shows it.
     StartLive,
     /// Stops it: the robot back to rest, the recording finished.
@@ -233,7 +238,7 @@ impl Workbench {
                     s.handshake.leave();
                     match s.live.start(&m) {
                         Ok(()) => s.show_live_stream(),
-                        Err(e) => s.messages.push(Notice::error(e)),
+                        Err(e) => s.messages.push(Notice::error(format!("{e:#}"))),
                     }
                 }
             }

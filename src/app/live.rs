@@ -20,6 +20,15 @@ use super::command::Command;
 /// The most steps the view keeps (10 minutes at 10 Hz); older ones scroll out.
 pub const KEPT_STEPS: usize = 6000;
 
+/// How the last run ended.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Outcome {
+    /// Stopped; what was recorded, if anything (one line).
+    Stopped(String),
+    /// The loop failed (why, one line).
+    Failed(String),
+}
+
 /// What the Live tab asks for (the form) and what the running loop has shown so far.
 pub struct LiveSource {
     pub from: String,
@@ -27,7 +36,7 @@ pub struct LiveSource {
     pub reach: bool,
     pub record: String,
     handle: Option<LiveHandle>,
-    thread: Option<std::thread::JoinHandle<Result<Option<Finished>, String>>>,
+    thread: Option<std::thread::JoinHandle<Result<Option<Finished>, crate::live::LiveError>>>,
     /// The latest status read from the loop.
     pub status: LiveStatus,
     /// Per step shown: the user and the command.
@@ -35,7 +44,7 @@ pub struct LiveSource {
     pub commanded: Vec<PepperAngles>,
     seen_steps: u64,
     /// The last run's end: where it was recorded, or why it stopped.
-    pub outcome: Option<Result<String, String>>,
+    pub outcome: Option<Outcome>,
 }
 
 impl Default for LiveSource {
@@ -62,20 +71,20 @@ impl LiveSource {
     }
 
     /// Starts the loop with the form's settings and `model` (an error says which field is wrong).
-    pub fn start(&mut self, model: &LoadedModel) -> Result<(), String> {
+    pub fn start(&mut self, model: &LoadedModel) -> anyhow::Result<()> {
         if self.running() {
             return Ok(());
         }
-        let from = Endpoint::parse(self.from.trim()).map_err(|e| e.to_string())?;
-        let to = if self.to.trim().is_empty() { RobotTarget::None } else { RobotTarget::parse(self.to.trim()).map_err(|e| e.to_string())? };
+        let from = Endpoint::parse(self.from.trim())?;
+        let to = if self.to.trim().is_empty() { RobotTarget::None } else { RobotTarget::parse(self.to.trim())? };
         if let RobotTarget::Naoqi(url) = &to {
-            crate::live::naoqi::check(url).map_err(|e| e.to_string())?;
+            crate::live::naoqi::check(url)?;
         }
         let record = match self.record.trim() {
             "" => None,
             dir => {
                 let dir = PathBuf::from(dir);
-                std::fs::create_dir_all(&dir).map_err(|e| format!("{}: cannot create: {e}", dir.display()))?;
+                std::fs::create_dir_all(&dir).map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", dir.display()))?;
                 Some(SessionFiles::next_free(&dir, 900, crate::data::scenario::ScenarioId(0)))
             }
         };
@@ -88,8 +97,8 @@ impl LiveSource {
         let h = handle.clone();
         let thread = std::thread::Builder::new()
             .name("live".into())
-            .spawn(move || crate::live::run(live, &opts, &h, |_| {}).map_err(|e| e.to_string()))
-            .map_err(|e| format!("cannot start the live loop: {e}"))?;
+            .spawn(move || crate::live::run(live, &opts, &h, |_| {}))
+            .map_err(|e| anyhow::anyhow!("cannot start the live loop: {e}"))?;
         self.handle = Some(handle);
         self.thread = Some(thread);
         self.user.clear();
@@ -126,10 +135,16 @@ impl LiveSource {
         }
         if self.thread.as_ref().is_some_and(|t| t.is_finished()) {
             let outcome = match self.thread.take().map(|t| t.join()) {
-                Some(Ok(Ok(Some(f)))) => Ok(format!("recorded {} in {} ({} frames, {} steps)", f.files.id, f.files.dir.display(), f.frames, f.steps)),
-                Some(Ok(Ok(None))) => Ok("stopped".to_string()),
-                Some(Ok(Err(e))) => Err(e),
-                Some(Err(_)) | None => Err("the live loop stopped unexpectedly".to_string()),
+                Some(Ok(Ok(Some(f)))) => Outcome::Stopped(format!(
+                    "recorded {} in {} ({} frames, {} steps)",
+                    f.files.id,
+                    f.files.dir.display(),
+                    f.frames,
+                    f.steps
+                )),
+                Some(Ok(Ok(None))) => Outcome::Stopped("stopped".to_string()),
+                Some(Ok(Err(e))) => Outcome::Failed(e.to_string()),
+                Some(Err(_)) | None => Outcome::Failed("the live loop stopped unexpectedly".to_string()),
             };
             self.outcome = Some(outcome);
             self.handle = None;
@@ -161,17 +176,26 @@ pub fn ui(ui: &mut egui::Ui, live: &LiveSource, has_model: bool, cmds: &mut Vec<
         ui.end_row();
         ui.label("Robot");
         changed |= ui
-            .add_enabled(!running, egui::TextEdit::singleline(&mut form.1).hint_text("naoqi://IP[:PORT] (empty: none)").desired_width(260.0))
+            .add_enabled(
+                !running,
+                egui::TextEdit::singleline(&mut form.1).hint_text("naoqi://IP[:PORT] (empty: none)").desired_width(260.0),
+            )
             .changed();
         ui.end_row();
         ui.label("Record into");
         changed |= ui
-            .add_enabled(!running, egui::TextEdit::singleline(&mut form.3).hint_text("a dataset folder (empty: not recorded)").desired_width(260.0))
+            .add_enabled(
+                !running,
+                egui::TextEdit::singleline(&mut form.3).hint_text("a dataset folder (empty: not recorded)").desired_width(260.0),
+            )
             .changed();
         ui.end_row();
     });
     ui.horizontal(|ui| {
-        changed |= ui.add_enabled(!running, egui::Checkbox::new(&mut form.2, "Reach")).on_hover_text("Retarget the handshake to the user's hand").changed();
+        changed |= ui
+            .add_enabled(!running, egui::Checkbox::new(&mut form.2, "Reach"))
+            .on_hover_text("Retarget the handshake to the user's hand")
+            .changed();
         if running {
             if ui.button("Stop live").clicked() {
                 cmds.push(Command::StopLive);
@@ -186,11 +210,14 @@ pub fn ui(ui: &mut egui::Ui, live: &LiveSource, has_model: bool, cmds: &mut Vec<
     if changed {
         cmds.push(Command::SetLiveForm { from: form.0, to: form.1, reach: form.2, record: form.3 });
     }
-    if let Some(o) = &live.outcome {
-        match o {
-            Ok(text) => ui.label(text),
-            Err(e) => ui.colored_label(ui.visuals().warn_fg_color, e),
-        };
+    match &live.outcome {
+        Some(Outcome::Stopped(text)) => {
+            ui.label(text);
+        }
+        Some(Outcome::Failed(why)) => {
+            ui.colored_label(ui.visuals().warn_fg_color, why);
+        }
+        None => {}
     }
     if !running {
         ui.weak("Start: the loop listens for a skeleton stream (`behave stream FILE.joint --to URL` sends a recording), answers at 10 Hz and drives the robot if one is given.");

@@ -17,7 +17,7 @@ use super::command::{Command, TrainRequest};
 
 pub enum TrainMsg {
     Progress(Progress),
-    Finished(Result<PathBuf, String>),
+    Finished(anyhow::Result<PathBuf>),
 }
 
 /// The Training tab's form (the panel's own state).
@@ -185,7 +185,7 @@ impl TrainingRun {
                     }
                     Ok(_) => None,
                     Err(e) => {
-                        self.status = e;
+                        self.status = format!("{e:#}");
                         None
                     }
                 }
@@ -212,7 +212,7 @@ impl TrainingRun {
             // starts threads, so the training pool and a software GPU's compute threads
             // (lavapipe starts them with burn's wgpu device) inherit it.
             let result = training_pool(background).and_then(|pool| {
-                pool.install(|| -> Result<PathBuf, String> {
+                pool.install(|| -> anyhow::Result<PathBuf> {
                     // The same job `behave train` runs: run.json, checkpoints, selection.
                     let job = crate::model::job::TrainJob {
                         dataset: &dataset,
@@ -227,8 +227,7 @@ impl TrainingRun {
                         if let crate::model::job::JobEvent::Progress(p) = event {
                             send(TrainMsg::Progress(p.clone()));
                         }
-                    })
-                    .map_err(|e| format!("{e:#}"))?;
+                    })?;
                     Ok(out.join("best.ckpt"))
                 })
             });
@@ -283,7 +282,7 @@ fn default_out(variant: Variant) -> PathBuf {
 /// (the host engine's shards, burn's CPU kernels) goes to, with as many threads as cores; its
 /// threads inherit the priority. The default pool is shared with the window's own background
 /// work and was started at normal priority.
-fn training_pool(background: bool) -> Result<rayon::ThreadPool, String> {
+fn training_pool(background: bool) -> anyhow::Result<rayon::ThreadPool> {
     if background {
         lower_this_threads_priority();
     }
@@ -291,7 +290,7 @@ fn training_pool(background: bool) -> Result<rayon::ThreadPool, String> {
         .num_threads(std::thread::available_parallelism().map_or(2, |n| n.get()))
         .thread_name(|i| format!("behave-train-{i}"))
         .build()
-        .map_err(|e| format!("cannot start the training threads: {e}"))
+        .map_err(|e| anyhow::anyhow!("cannot start the training threads: {e}"))
 }
 
 /// Gives the calling thread the lowest scheduling priority (nice 19); threads it starts later

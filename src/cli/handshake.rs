@@ -28,12 +28,12 @@ pub struct SweepArgs {
     pub plot: Option<PathBuf>,
 }
 
-fn parse_grid(s: &str) -> Result<(usize, usize), String> {
-    let (a, b) = s.split_once(['x', 'X']).ok_or_else(|| format!("{s}: expected COLSxROWS, e.g. 5x5"))?;
+fn parse_grid(s: &str) -> Result<(usize, usize)> {
+    let (a, b) = s.split_once(['x', 'X']).ok_or_else(|| anyhow::anyhow!("{s}: expected COLSxROWS, e.g. 5x5"))?;
     let n = |v: &str| v.trim().parse::<usize>().ok().filter(|n| (2..=50).contains(n));
     match (n(a), n(b)) {
         (Some(a), Some(b)) => Ok((a, b)),
-        _ => Err(format!("{s}: each side of the grid is 2 to 50")),
+        _ => anyhow::bail!("{s}: each side of the grid is 2 to 50"),
     }
 }
 
@@ -93,8 +93,7 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
         .with_context(|| format!("{}: cannot write", p.display()))?;
     }
     if let Some(p) = &a.plot {
-        handshake::plot(p, &rows, &format!("Handshake sweep: {}", model.describe()))
-            .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+        handshake::plot(p, &rows, &format!("Handshake sweep: {}", model.describe()))?;
     }
     Ok(())
 }

@@ -152,7 +152,7 @@ pub fn run(cmd: SweepCommand) -> Result<()> {
             }
             eprintln!("{}", notes.replace("**", ""));
             if !c.entries.is_empty() {
-                let files = crate::compare::write_with_notes(&out, &c.entries, &notes).map_err(|e| anyhow::anyhow!(e))?;
+                let files = crate::compare::write_with_notes(&out, &c.entries, &notes)?;
                 print!("{}", crate::compare::markdown(&c.entries));
                 for f in files {
                     eprintln!("wrote {}", f.display());

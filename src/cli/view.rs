@@ -96,12 +96,12 @@ pub struct RenderArgs {
     pub out: PathBuf,
 }
 
-fn parse_size(s: &str) -> Result<[u32; 2], String> {
-    let (w, h) = s.split_once(['x', 'X', '×']).ok_or_else(|| format!("{s}: expected WIDTHxHEIGHT, e.g. 1280x720"))?;
+fn parse_size(s: &str) -> Result<[u32; 2]> {
+    let (w, h) = s.split_once(['x', 'X', '×']).ok_or_else(|| anyhow::anyhow!("{s}: expected WIDTHxHEIGHT, e.g. 1280x720"))?;
     let n = |v: &str| v.trim().parse::<u32>().ok().filter(|n| (16..=8192).contains(n));
     match (n(w), n(h)) {
         (Some(w), Some(h)) => Ok([w, h]),
-        _ => Err(format!("{s}: width and height must be whole numbers from 16 to 8192")),
+        _ => anyhow::bail!("{s}: width and height must be whole numbers from 16 to 8192"),
     }
 }
 
@@ -244,9 +244,9 @@ mod tests {
 
     #[test]
     fn sizes_parse_and_bad_ones_say_why() {
-        assert_eq!(parse_size("1280x720"), Ok([1280, 720]));
-        assert_eq!(parse_size("64X48"), Ok([64, 48]));
-        assert!(parse_size("1280").unwrap_err().contains("WIDTHxHEIGHT"));
-        assert!(parse_size("0x10").unwrap_err().contains("16 to 8192"));
+        assert_eq!(parse_size("1280x720").unwrap(), [1280, 720]);
+        assert_eq!(parse_size("64X48").unwrap(), [64, 48]);
+        assert!(parse_size("1280").unwrap_err().to_string().contains("WIDTHxHEIGHT"));
+        assert!(parse_size("0x10").unwrap_err().to_string().contains("16 to 8192"));
     }
 }

@@ -246,6 +246,14 @@ pub enum FormatError {
     Invalid { path: PathBuf, place: Place, message: String },
 }
 
+/// Bytes that are not a `.joint` file: where (frame, body, joint, field) and why.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{}{message}", place_prefix(.place))]
+pub struct Malformed {
+    pub place: Place,
+    pub message: String,
+}
+
 fn place_prefix(place: &Place) -> String {
     let p = place.to_string();
     if p.is_empty() { p } else { format!("{p}: ") }
@@ -264,13 +272,13 @@ impl JointFile {
     /// Reads and parses a `.joint` file.
     pub fn read(path: &Path) -> Result<JointFile, FormatError> {
         let bytes = std::fs::read(path).map_err(|source| FormatError::Io { path: path.to_path_buf(), source })?;
-        Self::parse(&bytes).map_err(|(place, message)| FormatError::Invalid { path: path.to_path_buf(), place, message })
+        Self::parse(&bytes).map_err(|Malformed { place, message }| FormatError::Invalid { path: path.to_path_buf(), place, message })
     }
 
     /// Parses the bytes of a `.joint` file. The error names the place and the cause.
-    pub fn parse(bytes: &[u8]) -> Result<JointFile, (Place, String)> {
+    pub fn parse(bytes: &[u8]) -> Result<JointFile, Malformed> {
         if bytes.iter().all(|b| b.is_ascii_whitespace()) {
-            return Err((Place::default(), "file is empty".into()));
+            return Err(Malformed { place: Place::default(), message: "file is empty".into() });
         }
         let mut parser = Parser::new(bytes);
         parser.file().map_err(|message| parser.located(message))
@@ -397,19 +405,23 @@ struct Parser<'a> {
 /// Nesting beyond this inside an ignored field is refused (no stack overflow on hostile input).
 const MAX_DEPTH: usize = 128;
 
-type Parse<T> = Result<T, String>;
+/// What is wrong at the parser's position (the place is added by [`Parser::located`]).
+#[derive(Debug)]
+struct Why(String);
+
+type Parse<T> = Result<T, Why>;
 
 impl<'a> Parser<'a> {
     fn new(bytes: &'a [u8]) -> Parser<'a> {
         Parser { bytes, pos: 0, place: Place::default() }
     }
 
-    /// The error with the position appended, as (place, message).
-    fn located(&self, message: String) -> (Place, String) {
+    /// The error with the place and the position.
+    fn located(&self, Why(message): Why) -> Malformed {
         let upto = &self.bytes[..self.pos.min(self.bytes.len())];
         let line = upto.iter().filter(|&&b| b == b'\n').count() + 1;
         let column = upto.iter().rev().take_while(|&&b| b != b'\n').count() + 1;
-        (self.place, format!("{message} (line {line}, column {column})"))
+        Malformed { place: self.place, message: format!("{message} (line {line}, column {column})") }
     }
 
     fn ws(&mut self) {
@@ -450,8 +462,8 @@ impl<'a> Parser<'a> {
                 self.pos += 1;
                 Ok(())
             }
-            None => Err(Self::eof(what)),
-            Some(_) => Err(format!("expected `{}` in {what}, found {}", byte as char, self.found())),
+            None => Err(Why(Self::eof(what))),
+            Some(_) => Err(Why(format!("expected `{}` in {what}, found {}", byte as char, self.found()))),
         }
     }
 
@@ -466,8 +478,8 @@ impl<'a> Parser<'a> {
                 self.pos += 1;
                 Ok(false)
             }
-            None => Err(Self::eof(what)),
-            Some(_) => Err(format!("expected `,` or `{}` in {what}, found {}", close as char, self.found())),
+            None => Err(Why(Self::eof(what))),
+            Some(_) => Err(Why(format!("expected `,` or `{}` in {what}, found {}", close as char, self.found()))),
         }
     }
 
@@ -489,7 +501,7 @@ impl<'a> Parser<'a> {
             let rest = &self.bytes[self.pos.min(self.bytes.len())..];
             let Some(i) = rest.iter().position(|&b| b == b'"' || b == b'\\' || b < 0x20) else {
                 self.pos = self.bytes.len();
-                return Err(Self::eof("a string"));
+                return Err(Why(Self::eof("a string")));
             };
             self.pos += i;
             match self.bytes[self.pos] {
@@ -501,7 +513,7 @@ impl<'a> Parser<'a> {
                     escaped = true;
                     self.pos += 2;
                 }
-                _ => return Err("control character inside a string".into()),
+                _ => return Err(Why("control character inside a string".into())),
             }
         }
     }
@@ -511,9 +523,9 @@ impl<'a> Parser<'a> {
         let (raw, escaped) = self.raw_string()?;
         if escaped {
             // Rare: let serde_json apply the escapes exactly.
-            return serde_json::from_slice(&self.bytes[start..self.pos]).map_err(|e| format!("invalid string: {e}"));
+            return serde_json::from_slice(&self.bytes[start..self.pos]).map_err(|e| Why(format!("invalid string: {e}")));
         }
-        std::str::from_utf8(raw).map(str::to_owned).map_err(|_| "string is not UTF-8".into())
+        std::str::from_utf8(raw).map(str::to_owned).map_err(|_| Why("string is not UTF-8".into()))
     }
 
     /// A JSON number as f32 (correctly rounded); NaN, infinities and overflow are refused.
@@ -530,14 +542,14 @@ impl<'a> Parser<'a> {
         let (mantissa, n_int) = digits(&b[p..], 0);
         p += n_int;
         if n_int == 0 {
-            return Err(match b.get(start) {
+            return Err(Why(match b.get(start) {
                 Some(b'N' | b'I' | b'-') => {
                     let word: String =
                         b[start..].iter().take(9).take_while(|c| c.is_ascii_alphanumeric() || **c == b'-').map(|&c| c as char).collect();
                     format!("invalid number `{word}`: a coordinate must be a finite number")
                 }
                 _ => format!("invalid type: expected a number, found {}", self.found()),
-            });
+            }));
         }
         let (mut mantissa, mut n_digits, mut exp10) = (mantissa, n_int, 0i32);
         if b.get(p) == Some(&b'.') {
@@ -545,7 +557,7 @@ impl<'a> Parser<'a> {
             let (m, n_frac) = digits(&b[p..], mantissa);
             if n_frac == 0 {
                 self.pos = p;
-                return Err("invalid number: digits expected after `.`".into());
+                return Err(Why("invalid number: digits expected after `.`".into()));
             }
             p += n_frac;
             mantissa = m;
@@ -561,7 +573,7 @@ impl<'a> Parser<'a> {
             let (e, n_exp) = digits(&b[p..], 0);
             if n_exp == 0 {
                 self.pos = p;
-                return Err("invalid number: digits expected in the exponent".into());
+                return Err(Why("invalid number: digits expected in the exponent".into()));
             }
             p += n_exp;
             // Beyond 4 exponent digits the value is 0 or out of range anyway: leave it to std.
@@ -575,12 +587,12 @@ impl<'a> Parser<'a> {
             None => {
                 // The scanned bytes are ASCII digits, signs, `.` and `e`: always UTF-8.
                 let text = std::str::from_utf8(&b[start..p]).unwrap_or("");
-                text.parse().map_err(|_| format!("invalid number `{text}`"))?
+                text.parse().map_err(|_| Why(format!("invalid number `{text}`")))?
             }
         };
         if !v.is_finite() {
             let text = String::from_utf8_lossy(&b[start..p]);
-            return Err(format!("{text} is not a finite coordinate (out of range)"));
+            return Err(Why(format!("{text} is not a finite coordinate (out of range)")));
         }
         self.pos = p;
         Ok(v)
@@ -589,10 +601,10 @@ impl<'a> Parser<'a> {
     /// Skips any JSON value.
     fn skip_value(&mut self, depth: usize) -> Parse<()> {
         if depth > MAX_DEPTH {
-            return Err(format!("nested more than {MAX_DEPTH} levels deep"));
+            return Err(Why(format!("nested more than {MAX_DEPTH} levels deep")));
         }
         match self.peek() {
-            None => Err(Self::eof("a value")),
+            None => Err(Why(Self::eof("a value"))),
             Some(b'{') => {
                 self.pos += 1;
                 if self.peek() == Some(b'}') {
@@ -627,7 +639,7 @@ impl<'a> Parser<'a> {
                 if self.literal(b"true") || self.literal(b"false") || self.literal(b"null") {
                     Ok(())
                 } else {
-                    Err(format!("expected a value, found {}", self.found()))
+                    Err(Why(format!("expected a value, found {}", self.found())))
                 }
             }
         }
@@ -635,7 +647,7 @@ impl<'a> Parser<'a> {
 
     fn file(&mut self) -> Parse<JointFile> {
         if self.peek() != Some(b'[') {
-            return Err(format!("expected a JSON array of frames, found {}", self.found()));
+            return Err(Why(format!("expected a JSON array of frames, found {}", self.found())));
         }
         self.pos += 1;
         let mut frames = Vec::with_capacity(256);
@@ -652,14 +664,14 @@ impl<'a> Parser<'a> {
             }
         }
         if self.peek().is_some() {
-            return Err(format!("unexpected {} after the array of frames", self.found()));
+            return Err(Why(format!("unexpected {} after the array of frames", self.found())));
         }
         Ok(JointFile { frames })
     }
 
     fn frame(&mut self) -> Parse<Frame> {
         if self.peek() != Some(b'[') {
-            return Err(format!("invalid type: expected an array of {SLOTS} body slots, found {}", self.found()));
+            return Err(Why(format!("invalid type: expected an array of {SLOTS} body slots, found {}", self.found())));
         }
         self.pos += 1;
         let mut frame = Frame::default();
@@ -681,7 +693,7 @@ impl<'a> Parser<'a> {
             self.pos += 1;
         }
         if n != SLOTS {
-            return Err(format!("has {n} body slots, expected {SLOTS}"));
+            return Err(Why(format!("has {n} body slots, expected {SLOTS}")));
         }
         Ok(frame)
     }
@@ -690,8 +702,8 @@ impl<'a> Parser<'a> {
         match self.peek() {
             Some(b'n') if self.literal(b"null") => Ok(None),
             Some(b'{') => self.body().map(|b| Some(Box::new(b))),
-            None => Err(Self::eof("a frame")),
-            Some(_) => Err(format!("invalid type: expected null or a body object, found {}", self.found())),
+            None => Err(Why(Self::eof("a frame"))),
+            Some(_) => Err(Why(format!("invalid type: expected null or a body object, found {}", self.found()))),
         }
     }
 
@@ -733,7 +745,7 @@ impl<'a> Parser<'a> {
             }
         }
         let Some(joints) = joints else {
-            return Err("body has no `joints`".into());
+            return Err(Why("body has no `joints`".into()));
         };
         Ok(Body { body_type, joints })
     }
@@ -742,14 +754,14 @@ impl<'a> Parser<'a> {
     fn key(&mut self) -> Parse<&'a [u8]> {
         match self.peek() {
             Some(b'"') => self.raw_string().map(|(k, _)| k),
-            None => Err(Self::eof("an object")),
-            Some(_) => Err(format!("expected a field name, found {}", self.found())),
+            None => Err(Why(Self::eof("an object"))),
+            Some(_) => Err(Why(format!("expected a field name, found {}", self.found()))),
         }
     }
 
     fn joints(&mut self) -> Parse<[Joint; JOINTS]> {
         if self.peek() != Some(b'[') {
-            return Err(format!("invalid type: expected an array of {JOINTS} joints, found {}", self.found()));
+            return Err(Why(format!("invalid type: expected an array of {JOINTS} joints, found {}", self.found())));
         }
         self.pos += 1;
         let mut joints = [Joint::default(); JOINTS];
@@ -771,7 +783,7 @@ impl<'a> Parser<'a> {
         }
         self.place.joint = None;
         if n != JOINTS {
-            return Err(format!("body has {n} joints, expected {JOINTS}"));
+            return Err(Why(format!("body has {n} joints, expected {JOINTS}")));
         }
         Ok(joints)
     }
@@ -814,7 +826,7 @@ impl<'a> Parser<'a> {
 
     fn joint(&mut self) -> Parse<Joint> {
         if self.peek() != Some(b'{') {
-            return Err(format!("invalid type: expected a joint object with x, y, z, found {}", self.found()));
+            return Err(Why(format!("invalid type: expected a joint object with x, y, z, found {}", self.found())));
         }
         if let Some(j) = self.canonical_joint() {
             return Ok(j);
@@ -860,7 +872,7 @@ impl<'a> Parser<'a> {
         for (ok, name) in seen.iter().zip(["x", "y", "z"]) {
             if !ok {
                 self.place.field = Some(name);
-                return Err(format!("missing field `{name}`"));
+                return Err(Why(format!("missing field `{name}`")));
             }
         }
         Ok(j)
@@ -916,7 +928,7 @@ mod tests {
     #[test]
     fn five_slots_name_the_frame() {
         let text = format!("[{},[null,null,null,null,null]]", frame_json(true));
-        let (place, msg) = JointFile::parse(text.as_bytes()).unwrap_err();
+        let Malformed { place, message: msg } = JointFile::parse(text.as_bytes()).unwrap_err();
         assert_eq!(place.frame, Some(1));
         assert!(msg.contains("5 body slots"), "{msg}");
     }
@@ -925,7 +937,7 @@ mod tests {
     fn wrong_type_names_frame_body_joint_and_field() {
         let bad = frame_json(true).replacen("\"y\":0.5", "\"y\":\"high\"", 4);
         let text = format!("[{},{bad}]", frame_json(true));
-        let (place, msg) = JointFile::parse(text.as_bytes()).unwrap_err();
+        let Malformed { place, message: msg } = JointFile::parse(text.as_bytes()).unwrap_err();
         assert_eq!((place.frame, place.body, place.joint, place.field), (Some(1), Some(1), Some(0), Some("y")));
         assert!(msg.contains("invalid type"), "{msg}");
     }

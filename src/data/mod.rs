@@ -45,11 +45,16 @@ impl fmt::Display for SampleId {
     }
 }
 
+/// Text that is not a sample name.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("`{0}` is not a sample name (expected e.g. P001A005S001)")]
+pub struct NotASampleId(pub String);
+
 impl std::str::FromStr for SampleId {
-    type Err = String;
+    type Err = NotASampleId;
     /// Parses `PpppAaaaSsss` (three digits each, as AIR-Act2Act names its samples).
-    fn from_str(s: &str) -> Result<SampleId, String> {
-        parse_sample_id(s).ok_or_else(|| format!("`{s}` is not a sample name (expected e.g. P001A005S001)"))
+    fn from_str(s: &str) -> Result<SampleId, NotASampleId> {
+        parse_sample_id(s).ok_or_else(|| NotASampleId(s.to_string()))
     }
 }
 

@@ -13,11 +13,16 @@ impl fmt::Display for ScenarioId {
     }
 }
 
+/// Text that is not a scenario ID.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("`{0}` is not a scenario ID (expected e.g. A005)")]
+pub struct NotAScenarioId(pub String);
+
 impl std::str::FromStr for ScenarioId {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = NotAScenarioId;
+    fn from_str(s: &str) -> Result<Self, NotAScenarioId> {
         let digits = s.strip_prefix('A').or_else(|| s.strip_prefix('a')).unwrap_or(s);
-        digits.parse::<u16>().map(ScenarioId).map_err(|_| format!("`{s}` is not a scenario ID (expected e.g. A005)"))
+        digits.parse::<u16>().map(ScenarioId).map_err(|_| NotAScenarioId(s.to_string()))
     }
 }
 

@@ -76,7 +76,9 @@ pub fn latency(
             Err(RecvTimeoutError::Timeout | RecvTimeoutError::Disconnected) => break,
         }
     }
-    let sent = sender.join().map_err(|_| LiveError::Send { url: format!("tcp://{addr}"), source: std::io::Error::other("the sender panicked") })?;
+    let sent = sender
+        .join()
+        .map_err(|_| LiveError::Send { url: format!("tcp://{addr}"), source: std::io::Error::other("the sender panicked") })?;
     let sent = sent.map_err(|source| LiveError::Send { url: format!("tcp://{addr}"), source })?;
     let mut lat: Vec<f64> = done
         .iter()

@@ -234,7 +234,6 @@ pub struct LiveStatus {
     /// The newest user frame and command, for the view.
     pub user: Option<crate::render::scene::UserSkeleton>,
     pub commanded: Option<PepperAngles>,
-    pub finished: Option<Result<String, String>>,
 }
 
 /// A running loop's handle: its status, and a flag that stops it.
@@ -305,10 +304,7 @@ pub fn run(
     let mut first_sender_gone = false;
     loop {
         let now = Instant::now();
-        if handle.stop.load(Ordering::Relaxed)
-            || first_sender_gone
-            || opts.max_seconds.is_some_and(|s| wall(now) >= s)
-        {
+        if handle.stop.load(Ordering::Relaxed) || first_sender_gone || opts.max_seconds.is_some_and(|s| wall(now) >= s) {
             break;
         }
         if let Some(r) = &mut robot {

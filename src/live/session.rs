@@ -27,8 +27,8 @@ use glam::DVec3;
 
 use super::wire::{BadLine, LiveFrame};
 use crate::data::windows::RobotEncoding;
-use crate::generate::reach::{Reach, UserHand};
 use crate::generate::Stepper;
+use crate::generate::reach::{Reach, UserHand};
 use crate::model::ModelConfig;
 use crate::model::host::HostGenerator;
 use crate::render::scene::{FLOOR_Y, UserSkeleton, scene_skeleton};
@@ -391,8 +391,7 @@ impl LiveLoop {
         let mut reach = Reach::new();
         // The reach filter's first command is where the robot is.
         reach.step(&start, None);
-        self.episode =
-            Some(Episode { stepper: Stepper::new(&self.model, &seed), reach, anchor_t: t, anchor_step: 0, next: 0, user, hand });
+        self.episode = Some(Episode { stepper: Stepper::new(&self.model, &seed), reach, anchor_t: t, anchor_step: 0, next: 0, user, hand });
         self.episodes += 1;
         self.counters.episodes += 1;
         self.phase = Phase::Running;
@@ -413,16 +412,7 @@ impl LiveLoop {
         e.next += 1;
         self.commanded = self.limited(&self.commanded, &wanted);
         self.counters.steps += 1;
-        Step {
-            episode: self.episodes - 1,
-            index,
-            t,
-            user_tracked,
-            generated,
-            commanded: self.commanded,
-            reach_weight,
-            base,
-        }
+        Step { episode: self.episodes - 1, index, t, user_tracked, generated, commanded: self.commanded, reach_weight, base }
     }
 
     /// `wanted` (clamped), moved from `last` by at most the speed fraction of each joint's limit.
@@ -484,7 +474,14 @@ mod tests {
     fn a_recording_fed_at_30_hz_gives_what_generate_gives() {
         let (c, g) = model();
         let file = recording();
-        let features = Features::user_only(&file, "test", crate::data::USER_SLOT, crate::data::SampleId { performer: 0, scenario: crate::data::scenario::ScenarioId(0), setup: 0 }, PepperAngles::REST).unwrap();
+        let features = Features::user_only(
+            &file,
+            "test",
+            crate::data::USER_SLOT,
+            crate::data::SampleId { performer: 0, scenario: crate::data::scenario::ScenarioId(0), setup: 0 },
+            PepperAngles::REST,
+        )
+        .unwrap();
         assert!(features.user_tracked[0], "the test wants a recording whose first frame is tracked");
         let batch = &crate::generate::generate(&g, &c, &[&features], &burn::tensor::Device::flex(), |_, _| {})[0];
         let mut l = LiveLoop::new(c, HostGenerator::new(&g), LiveConfig::default());

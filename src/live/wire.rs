@@ -189,7 +189,7 @@ mod tests {
             ("{\"t\":\"now\",\"bodies\":[]}".into(), "json"),
             ("{\"t\":NaN,\"bodies\":[]}".into(), "json"),
             ("{\"t\":1e999,\"bodies\":[]}".into(), "json"),
-            (format!("{{\"t\":1,\"bodies\":[{}]}}", vec!["null"; 7].join(",")), "slots"),
+            (format!("{{\"t\":1,\"bodies\":[{}]}}", ["null"; 7].join(",")), "slots"),
             (format!("{{\"t\":1,\"bodies\":[null,{}]}}", body(24, "0.1")), "joints"),
             (format!("{{\"t\":1,\"bodies\":[null,{}]}}", body(25, "1e300")), "not_finite"),
             (format!("{{\"t\":1,\"bodies\":[null,{}]}}", body(25, "true")), "json"),

@@ -246,7 +246,7 @@ pub fn load(path: &Path, device: &Device, expect: Option<&ModelConfig>) -> Resul
     let (header, body) = parse(path, &bytes)?;
     let code = ModelConfig::paper(header.model.variant).with_seed_motion(header.model.seed_motion).with_user_window(header.model.windows.m);
     let mut differences = header.model.differences(&code);
-    differences.extend(header.model.validate().err());
+    differences.extend(header.model.validate().err().map(|e| e.to_string()));
     if let Some(want) = expect {
         differences =
             want.differences(&header.model).into_iter().map(|d| format!("requested {d} (checkpoint)")).chain(differences).collect();

@@ -494,21 +494,28 @@ fn fed_poses(seed: &[f32], shape: &DecodeShape) -> Vec<f32> {
     fed
 }
 
+/// What one window of the decoder reads (see [`decode_forward`]).
+#[derive(Clone, Copy)]
+pub(super) struct DecodeInputs<'a> {
+    pub gz: &'a [f32],
+    pub hc0: &'a [f32],
+    pub seed: &'a [f32],
+    pub teacher: &'a [f32],
+}
+
 /// One window of the decoder's closed loop: `steps` poses from the state hc0 [B, 2H], each
 /// step's gates gz [B, 4H] (z's part and the bias) + p·W_in + h·W_hh with p the pose input from
 /// the last D poses fed, the pose y = h·W_out + b_out, fed back — or, where `force` has bit s
 /// set, the teacher's pose s [B, T, R] instead. `seed` [B, D, R], oldest first. Returns y
 /// [B, T, R]; the tape is filled when given.
 pub(super) fn decode_forward(
-    gz: &[f32],
-    hc0: &[f32],
-    seed: &[f32],
-    teacher: &[f32],
+    inputs: DecodeInputs<'_>,
     force: u64,
     w: &DecodeWeights,
     shape: DecodeShape,
     mut tape: Option<&mut DecodeTape>,
 ) -> Vec<f32> {
+    let DecodeInputs { gz, hc0, seed, teacher } = inputs;
     let DecodeShape { steps, rows: b, hidden, robot: r, depth: d } = shape;
     let (g4, pin, v) = (4 * hidden, shape.pose_input(), shape.velocity_scale());
     assert!(
@@ -669,7 +676,7 @@ pub(super) fn decode_backward(w: &DecodeWeights, tape: DecodeTapeRef, force: u64
     }
     let depth = steps * b;
     let mut w_in = vec![0.0; pin * g4];
-    matmul(&mut w_in, &tape.p, &dgates, (pin, depth, g4), true, false, false);
+    matmul(&mut w_in, tape.p, &dgates, (pin, depth, g4), true, false, false);
     let w_hh = weight_gradient(&tape.h[..depth * hidden], &dgates, depth, hidden, g4);
     let mut w_out = vec![0.0; hidden * r];
     matmul(&mut w_out, &tape.h[block..], &dyt, (hidden, depth, r), true, false, false);

@@ -169,6 +169,8 @@ pub trait LstmOps: Backend {
     /// the gates after σ / tanh [T, B, 4H], h_t and c_t for t = 0..T [T + 1, B, H]).
     #[fusion(default)]
     #[allow(clippy::too_many_arguments)]
+    // The extension macro reads the tuple as written (a type alias is not an `ExtensionType`).
+    #[allow(clippy::type_complexity)]
     fn lstm_decode_taped(
         gz: FloatTensor<Self>,
         hc0: FloatTensor<Self>,
@@ -663,16 +665,9 @@ impl LstmOps for Flex {
         let shape = decode_shape(&seed, &teacher, &w_hh);
         let (w_in, w_out, b_out) = (flex_values(&w_in), flex_values(&w_out), flex_values(&b_out));
         let weights = kernels::DecodeWeights { w_in: &w_in, w_hh: &step_weight(&w_hh, shape.hidden), w_out: &w_out, b_out: &b_out };
-        let y = kernels::decode_forward(
-            &flex_values(&gz),
-            &flex_values(&hc0),
-            &flex_values(&seed),
-            &flex_values(&teacher),
-            force,
-            &weights,
-            shape,
-            None,
-        );
+        let (gz, hc0, seed, teacher) = (flex_values(&gz), flex_values(&hc0), flex_values(&seed), flex_values(&teacher));
+        let inputs = kernels::DecodeInputs { gz: &gz, hc0: &hc0, seed: &seed, teacher: &teacher };
+        let y = kernels::decode_forward(inputs, force, &weights, shape, None);
         flex_tensor(y, &[shape.rows, shape.steps, shape.robot])
     }
 
@@ -691,16 +686,9 @@ impl LstmOps for Flex {
         let (w_in, w_out, b_out) = (flex_values(&w_in), flex_values(&w_out), flex_values(&b_out));
         let weights = kernels::DecodeWeights { w_in: &w_in, w_hh: &step_weight(&w_hh, shape.hidden), w_out: &w_out, b_out: &b_out };
         let mut tape = kernels::DecodeTape::new(shape);
-        let y = kernels::decode_forward(
-            &flex_values(&gz),
-            &flex_values(&hc0),
-            &flex_values(&seed),
-            &flex_values(&teacher),
-            force,
-            &weights,
-            shape,
-            Some(&mut tape),
-        );
+        let (gz, hc0, seed, teacher) = (flex_values(&gz), flex_values(&hc0), flex_values(&seed), flex_values(&teacher));
+        let inputs = kernels::DecodeInputs { gz: &gz, hc0: &hc0, seed: &seed, teacher: &teacher };
+        let y = kernels::decode_forward(inputs, force, &weights, shape, Some(&mut tape));
         let (t, b, h) = (shape.steps, shape.rows, shape.hidden);
         (
             flex_tensor(y, &[b, t, shape.robot]),

@@ -128,6 +128,15 @@ pub struct ModelConfig {
 /// The most user poses one window may hold (10 s at 10 Hz).
 pub const MAX_USER_WINDOW: usize = 100;
 
+/// Network sizes that cannot be built.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum InvalidModel {
+    #[error("user window of {0} poses: must be 1 to {MAX_USER_WINDOW} (10 s at 10 Hz)")]
+    UserWindow(usize),
+    #[error("seed motion over {k} steps: must be less than n = {n} (the poses of one window)")]
+    SeedMotion { k: usize, n: usize },
+}
+
 impl ModelConfig {
     /// The paper's sizes for a variant.
     pub fn paper(variant: Variant) -> ModelConfig {
@@ -167,15 +176,12 @@ impl ModelConfig {
 
     /// Why these sizes cannot be built, if they cannot: the seed's motion must come from
     /// within one window of n poses (a closed-loop window seeds the next with its last poses).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidModel> {
         if !(1..=MAX_USER_WINDOW).contains(&self.windows.m) {
-            return Err(format!("user window of {} poses: must be 1 to {MAX_USER_WINDOW} (10 s at 10 Hz)", self.windows.m));
+            return Err(InvalidModel::UserWindow(self.windows.m));
         }
         if self.seed_motion >= self.windows.n {
-            return Err(format!(
-                "seed motion over {} steps: must be less than n = {} (the poses of one window)",
-                self.seed_motion, self.windows.n
-            ));
+            return Err(InvalidModel::SeedMotion { k: self.seed_motion, n: self.windows.n });
         }
         Ok(())
     }
@@ -267,6 +273,11 @@ pub enum Backend {
     Wgpu,
 }
 
+/// No GPU adapter for the wgpu backend (the cause as wgpu gives it).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("no wgpu device: {0} (install a Vulkan driver, e.g. mesa-vulkan-drivers, or use --backend cpu)")]
+pub struct NoDevice(pub String);
+
 impl Backend {
     pub fn name(self) -> &'static str {
         match self {
@@ -277,18 +288,13 @@ impl Backend {
 
     /// The device, or why there is none (no GPU adapter). `CUBECL_WGPU_DEFAULT_DEVICE=Cpu`
     /// picks a software Vulkan device such as Mesa's lavapipe.
-    pub fn device(self) -> Result<burn::tensor::Device, String> {
+    pub fn device(self) -> Result<burn::tensor::Device, NoDevice> {
         match self {
             Backend::Cpu => Ok(burn::tensor::Device::flex()),
             // burn registers its wgpu runtime once per process: keep the first answer.
             Backend::Wgpu => {
-                static WGPU: std::sync::OnceLock<Result<burn::tensor::Device, String>> = std::sync::OnceLock::new();
-                WGPU.get_or_init(|| {
-                    burn::tensor::Device::wgpu_options().init().map_err(|e| {
-                        format!("no wgpu device: {e} (install a Vulkan driver, e.g. mesa-vulkan-drivers, or use --backend cpu)")
-                    })
-                })
-                .clone()
+                static WGPU: std::sync::OnceLock<Result<burn::tensor::Device, NoDevice>> = std::sync::OnceLock::new();
+                WGPU.get_or_init(|| burn::tensor::Device::wgpu_options().init().map_err(|e| NoDevice(e.to_string()))).clone()
             }
         }
     }

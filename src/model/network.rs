@@ -352,9 +352,9 @@ mod tests {
             assert_eq!(all.dims(), [steps, s, c.robot_dim]);
             let mut recent: Vec<Tensor<2>> = vec![seed; c.seed_depth()];
             for t in 0..steps {
-                let window = users.clone().slice([t * s..(t + 1) * s]);
+                let window = users.clone().narrow(0, t * s, s);
                 let y = g.step(window, Tensor::stack(recent.clone(), 1));
-                let from_loop = all.clone().slice([t..t + 1]).reshape([s, c.robot_dim]);
+                let from_loop = all.clone().narrow(0, t, 1).reshape([s, c.robot_dim]);
                 let diff = (y.clone() - from_loop).abs().max().into_scalar::<f32>();
                 assert!(diff < 1e-5, "k {k} step {t}: {diff}");
                 recent.remove(0);

@@ -110,6 +110,12 @@ impl Default for TrainConfig {
     }
 }
 
+/// A training setting out of its range: the message names it and says what it must be
+/// (`batch_size = 0: must be at least 1`).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct InvalidSetting(pub String);
+
 /// The largest `epochs` accepted: the paper trains 300; a typo's 10⁹ would run for years.
 pub const MAX_EPOCHS: usize = 100_000;
 /// The largest `batch_size` accepted: about 12 GB of activations and gradients at the paper's
@@ -177,27 +183,27 @@ impl TrainConfig {
     /// Checks that every setting is in its valid range; the error names the first that is not
     /// (`batch_size = 0: must be at least 1`). Training refuses a configuration that fails this
     /// before any work starts, wherever it came from (preset, file, `--set`, a sweep).
-    pub fn validate(&self) -> Result<(), String> {
-        let finite_in = |name: &str, v: f64, lo: f64, hi: f64, what: &str| -> Result<(), String> {
-            if v.is_finite() && v >= lo && v <= hi { Ok(()) } else { Err(format!("{name} = {v}: must be {what}")) }
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        let finite_in = |name: &str, v: f64, lo: f64, hi: f64, what: &str| -> Result<(), InvalidSetting> {
+            if v.is_finite() && v >= lo && v <= hi { Ok(()) } else { Err(InvalidSetting(format!("{name} = {v}: must be {what}"))) }
         };
-        let positive = |name: &str, v: f64| -> Result<(), String> {
-            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("{name} = {v}: must be a positive number")) }
+        let positive = |name: &str, v: f64| -> Result<(), InvalidSetting> {
+            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(InvalidSetting(format!("{name} = {v}: must be a positive number"))) }
         };
         if self.epochs == 0 {
-            return Err("epochs = 0: must be at least 1".into());
+            return Err(InvalidSetting("epochs = 0: must be at least 1".into()));
         }
         if self.epochs > MAX_EPOCHS {
-            return Err(format!("epochs = {}: must be at most {MAX_EPOCHS}", self.epochs));
+            return Err(InvalidSetting(format!("epochs = {}: must be at most {MAX_EPOCHS}", self.epochs)));
         }
         if self.batch_size == 0 {
-            return Err("batch_size = 0: must be at least 1".into());
+            return Err(InvalidSetting("batch_size = 0: must be at least 1".into()));
         }
         if self.batch_size > MAX_BATCH_SIZE {
-            return Err(format!(
+            return Err(InvalidSetting(format!(
                 "batch_size = {}: must be at most {MAX_BATCH_SIZE} (a training batch holds about 3 MB a window at the paper's sizes)",
                 self.batch_size
-            ));
+            )));
         }
         // No upper bound on the rates: a huge one is how a divergence is provoked on purpose
         // (the tests of the divergence guard), and training stops at the first non-finite loss.
@@ -222,10 +228,10 @@ impl TrainConfig {
             finite_in(name, v, 0.0, f64::MAX, "zero or positive")?;
         }
         if self.mse_weight == 0.0 && self.adversarial_weight == 0.0 {
-            return Err("mse_weight = 0 and adversarial_weight = 0: the generator would learn nothing".into());
+            return Err(InvalidSetting("mse_weight = 0 and adversarial_weight = 0: the generator would learn nothing".into()));
         }
         if self.seed_lag > 14 {
-            return Err(format!("seed_lag = {}: must be at most 14 (the user window's 15 poses)", self.seed_lag));
+            return Err(InvalidSetting(format!("seed_lag = {}: must be at most 14 (the user window's 15 poses)", self.seed_lag)));
         }
         Ok(())
     }
@@ -1129,7 +1135,7 @@ mod tests {
             (TrainConfig { mse_weight: 0.0, adversarial_weight: 0.0, ..q.clone() }, "would learn nothing"),
             (TrainConfig { seed_lag: 15, ..q.clone() }, "seed_lag = 15"),
         ] {
-            let e = c.validate().unwrap_err();
+            let e = c.validate().unwrap_err().to_string();
             assert!(e.contains(want), "{e}");
         }
     }

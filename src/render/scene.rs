@@ -169,10 +169,7 @@ fn placed_body(b: &crate::data::format::Body, to_scene: impl Fn(DVec3) -> Vec3) 
 /// A body slot of a file with every tracked joint placed in the scene by `to_scene` (camera
 /// space → scene), at every 30 Hz frame.
 pub fn placed_track(file: &JointFile, slot: usize, to_scene: impl Fn(DVec3) -> Vec3) -> Vec<Option<UserSkeleton>> {
-    file.frames
-        .iter()
-        .map(|f| f.body(slot).map(|b| placed_body(b, &to_scene)))
-        .collect()
+    file.frames.iter().map(|f| f.body(slot).map(|b| placed_body(b, &to_scene))).collect()
 }
 
 /// One moment of a sample: what each figure does then.

@@ -113,12 +113,16 @@ pub fn is_plain_name(s: &str) -> bool {
     !s.is_empty() && s.len() <= 64 && s.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.')) && !s.starts_with('.')
 }
 
-fn one_of<T: Copy>(key: &str, value: &str, known: &[(&str, T)]) -> Result<T, String> {
-    known
-        .iter()
-        .find(|(n, _)| *n == value)
-        .map(|(_, v)| *v)
-        .ok_or_else(|| format!("{key}: unknown value `{value}` (known: {})", known.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")))
+/// A training setting, an override or a named value that is not what it should be (the message
+/// names the key).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct SettingError(pub String);
+
+fn one_of<T: Copy>(key: &str, value: &str, known: &[(&str, T)]) -> Result<T, SettingError> {
+    known.iter().find(|(n, _)| *n == value).map(|(_, v)| *v).ok_or_else(|| {
+        SettingError(format!("{key}: unknown value `{value}` (known: {})", known.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")))
+    })
 }
 
 /// The 1-based line of a byte offset.
@@ -127,38 +131,38 @@ fn line_of(text: &str, offset: usize) -> usize {
 }
 
 /// Checks that every key of `table` is a training setting and that its value fits.
-pub fn check_settings(key: &str, table: &toml::Table) -> Result<(), String> {
-    let base = toml::Table::try_from(TrainConfig::default()).map_err(|e| e.to_string())?;
+pub fn check_settings(key: &str, table: &toml::Table) -> Result<(), SettingError> {
+    let base = toml::Table::try_from(TrainConfig::default()).map_err(|e| SettingError(e.to_string()))?;
     for (k, v) in table {
         if !base.contains_key(k) {
             let known: Vec<&str> = base.keys().map(String::as_str).collect();
-            return Err(format!("{key}.{k}: unknown training setting (known: {})", known.join(", ")));
+            return Err(SettingError(format!("{key}.{k}: unknown training setting (known: {})", known.join(", "))));
         }
         let mut one = base.clone();
         one.insert(k.clone(), v.clone());
-        let c = toml::Value::Table(one).try_into::<TrainConfig>().map_err(|e| format!("{key}.{k}: {}", e.message()))?;
-        c.validate().map_err(|e| format!("{key}.{k}: {e}"))?;
+        let c = toml::Value::Table(one).try_into::<TrainConfig>().map_err(|e| SettingError(format!("{key}.{k}: {}", e.message())))?;
+        c.validate().map_err(|e| SettingError(format!("{key}.{k}: {e}")))?;
     }
     Ok(())
 }
 
 /// `base` with the settings of `table` replaced (already checked by [`check_settings`]).
-pub fn apply_settings(base: &TrainConfig, table: &toml::Table) -> Result<TrainConfig, String> {
-    let mut t = toml::Table::try_from(base).map_err(|e| e.to_string())?;
+pub fn apply_settings(base: &TrainConfig, table: &toml::Table) -> Result<TrainConfig, SettingError> {
+    let mut t = toml::Table::try_from(base).map_err(|e| SettingError(e.to_string()))?;
     for (k, v) in table {
         t.insert(k.clone(), v.clone());
     }
-    toml::Value::Table(t).try_into::<TrainConfig>().map_err(|e| e.message().to_string())
+    toml::Value::Table(t).try_into::<TrainConfig>().map_err(|e| SettingError(e.message().to_string()))
 }
 
 /// Parses `KEY=VALUE` overrides (TOML values) into a table, as `behave train --set` takes them.
-pub fn parse_sets(sets: &[String]) -> Result<toml::Table, String> {
+pub fn parse_sets(sets: &[String]) -> Result<toml::Table, SettingError> {
     let mut table = toml::Table::new();
     for s in sets {
-        let Some((key, value)) = s.split_once('=') else { return Err(format!("--set {s}: expected KEY=VALUE")) };
-        let parsed: toml::Table =
-            toml::from_str(&format!("v = {}", value.trim())).map_err(|_| format!("--set {s}: `{}` is not a TOML value", value.trim()))?;
-        let v = parsed.get("v").cloned().ok_or_else(|| format!("--set {s}: missing value"))?;
+        let Some((key, value)) = s.split_once('=') else { return Err(SettingError(format!("--set {s}: expected KEY=VALUE"))) };
+        let parsed: toml::Table = toml::from_str(&format!("v = {}", value.trim()))
+            .map_err(|_| SettingError(format!("--set {s}: `{}` is not a TOML value", value.trim())))?;
+        let v = parsed.get("v").cloned().ok_or_else(|| SettingError(format!("--set {s}: missing value")))?;
         table.insert(key.trim().to_string(), v);
     }
     check_settings("--set", &table)?;
@@ -169,6 +173,7 @@ impl SweepFile {
     pub fn read(path: &Path) -> Result<SweepFile, SweepFileError> {
         let file = path.display().to_string();
         let err = |message: String| SweepFileError { file: file.clone(), message };
+        let bad = |e: SettingError| err(e.0);
         let text = std::fs::read_to_string(path).map_err(|e| err(format!("cannot read: {e}")))?;
         let raw: Raw = toml::from_str(&text).map_err(|e| {
             let line = e.span().map(|s| format!("line {}: ", line_of(&text, s.start))).unwrap_or_default();
@@ -181,12 +186,12 @@ impl SweepFile {
         }
         let backend = match raw.backend.as_deref() {
             None => Backend::Cpu,
-            Some(b) => one_of("backend", b, &[("cpu", Backend::Cpu), ("wgpu", Backend::Wgpu)]).map_err(err)?,
+            Some(b) => one_of("backend", b, &[("cpu", Backend::Cpu), ("wgpu", Backend::Wgpu)]).map_err(bad)?,
         };
         let variants_known: Vec<(&str, Variant)> = Variant::ALL.iter().map(|v| (v.name(), *v)).collect();
         let mut variants = Vec::new();
         for v in &raw.grid.variants {
-            variants.push(one_of("grid.variants", v, &variants_known).map_err(err)?);
+            variants.push(one_of("grid.variants", v, &variants_known).map_err(bad)?);
         }
         if variants.is_empty() {
             return Err(err("grid.variants: give at least one variant".into()));
@@ -199,8 +204,10 @@ impl SweepFile {
                 codes => {
                     let mut ids = Vec::new();
                     for c in codes.split('+') {
-                        let id: crate::data::scenario::ScenarioId =
-                            c.trim().parse().map_err(|e: String| err(format!("grid.scenarios: {e}, `all` or `each`")))?;
+                        let id: crate::data::scenario::ScenarioId = c
+                            .trim()
+                            .parse()
+                            .map_err(|e: crate::data::scenario::NotAScenarioId| err(format!("grid.scenarios: {e}, `all` or `each`")))?;
                         ids.push(id);
                     }
                     ids.sort();
@@ -212,7 +219,7 @@ impl SweepFile {
         let presets_known = [("paper", Preset::Paper), ("quick", Preset::Quick), ("tiny", Preset::Tiny)];
         let mut presets = Vec::new();
         for p in raw.grid.presets.unwrap_or_else(|| vec!["quick".into()]) {
-            presets.push(one_of("grid.presets", &p, &presets_known).map_err(err)?);
+            presets.push(one_of("grid.presets", &p, &presets_known).map_err(bad)?);
         }
         let seeds = raw.grid.seeds.unwrap_or_else(|| vec![1]);
         for (axis, empty) in
@@ -228,12 +235,12 @@ impl SweepFile {
                     "grid.settings.{k}: a setting set's name must be letters, digits, `-`, `_` or `.` (it names the runs)"
                 )));
             }
-            check_settings(&format!("grid.settings.{k}"), table).map_err(err)?;
+            check_settings(&format!("grid.settings.{k}"), table).map_err(bad)?;
             if table.contains_key("seed") {
                 return Err(err(format!("grid.settings.{k}.seed: give seeds in grid.seeds")));
             }
         }
-        check_settings("set", &raw.set).map_err(err)?;
+        check_settings("set", &raw.set).map_err(bad)?;
         if raw.set.contains_key("seed") {
             return Err(err("set.seed: give seeds in grid.seeds".into()));
         }
@@ -249,16 +256,16 @@ impl SweepFile {
                     ("all", SplitChoice::All),
                 ],
             )
-            .map_err(err)?,
+            .map_err(bad)?,
         };
         let baselines_known: Vec<(&str, Baseline)> = Baseline::ALL.iter().map(|b| (b.name(), *b)).collect();
         let baselines = match raw.eval.baselines {
             None => Baseline::ALL.to_vec(),
-            Some(list) => list.iter().map(|b| one_of("eval.baselines", b, &baselines_known)).collect::<Result<_, _>>().map_err(err)?,
+            Some(list) => list.iter().map(|b| one_of("eval.baselines", b, &baselines_known)).collect::<Result<_, _>>().map_err(bad)?,
         };
         let checkpoint = match raw.eval.checkpoint.as_deref() {
             None => CheckpointChoice::Best,
-            Some(c) => one_of("eval.checkpoint", c, &[("best", CheckpointChoice::Best), ("last", CheckpointChoice::Last)]).map_err(err)?,
+            Some(c) => one_of("eval.checkpoint", c, &[("best", CheckpointChoice::Best), ("last", CheckpointChoice::Last)]).map_err(bad)?,
         };
         let data = raw.data.map(|d| {
             if d.is_relative() && crate::data::dataset::named(&d).is_none() { path.parent().unwrap_or(Path::new(".")).join(d) } else { d }
@@ -284,11 +291,11 @@ impl SweepFile {
 mod tests {
     use super::*;
 
-    fn read(text: &str) -> Result<SweepFile, String> {
+    fn read(text: &str) -> Result<SweepFile, SweepFileError> {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("s.toml");
         std::fs::write(&p, text).unwrap();
-        SweepFile::read(&p).map_err(|e| e.to_string())
+        SweepFile::read(&p)
     }
 
     #[test]
@@ -328,7 +335,7 @@ mod tests {
                 "grid.settings.x.teacher_forcing: teacher_forcing = 2: must be a probability",
             ),
         ] {
-            let e = read(text).unwrap_err();
+            let e = read(text).unwrap_err().to_string();
             assert!(e.contains("s.toml: ") && e.contains(key), "{text:?}: {e}");
             assert_eq!(e.lines().count(), 1, "{e}");
         }
@@ -339,8 +346,8 @@ mod tests {
         let t = parse_sets(&["epochs=1".into(), "lr_generator = 0.5".into()]).unwrap();
         let c = apply_settings(&TrainConfig::quick(), &t).unwrap();
         assert_eq!((c.epochs, c.lr_generator), (1, 0.5));
-        assert!(parse_sets(&["epochz=1".into()]).unwrap_err().contains("--set.epochz: unknown training setting"));
-        assert!(parse_sets(&["epochs".into()]).unwrap_err().contains("KEY=VALUE"));
+        assert!(parse_sets(&["epochz=1".into()]).unwrap_err().0.contains("--set.epochz: unknown training setting"));
+        assert!(parse_sets(&["epochs".into()]).unwrap_err().0.contains("KEY=VALUE"));
         assert!(is_plain_name("full-A005-quick-s1") && !is_plain_name("a b") && !is_plain_name("..") && !is_plain_name("$(x)"));
     }
 }

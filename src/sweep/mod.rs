@@ -462,7 +462,7 @@ fn train_and_evaluate(
     use crate::model::job::{self, JobEvent, Start, TrainJob};
     use crate::model::training::Progress;
     let scenarios: Vec<ScenarioId> =
-        spec.scenarios.iter().map(|s| s.parse().map_err(|e: String| anyhow::anyhow!(e))).collect::<Result<_>>()?;
+        spec.scenarios.iter().map(|s| s.parse::<ScenarioId>().map_err(anyhow::Error::from)).collect::<Result<_>>()?;
     let mut dataset = Dataset::open(manifest.data.as_deref())?;
     for w in &dataset.skipped {
         log.line(&format!("warning: {w}"));

@@ -14,7 +14,7 @@ fn no_flipped_byte_loads_silently() {
     // The header ends where the first section starts: a quarter of the flips land in the magic
     // line, the length and the JSON header (where a changed digit would be valid JSON).
     let header_end = 24 + u32::from_le_bytes(bytes[20..24].try_into().unwrap()) as usize;
-    let mut rng = behave::rng::Rng::new(2026_12_15);
+    let mut rng = behave::rng::Rng::new(20_261_215);
     let mut kinds = std::collections::BTreeMap::<&str, usize>::new();
     for k in 0..240 {
         let pos = if k % 4 == 0 { rng.below(header_end) } else { rng.below(bytes.len()) };

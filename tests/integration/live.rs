@@ -9,8 +9,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use behave::data::format::JointFile;
-use behave::robot::kinematics::UpperBody;
 use behave::robot::PepperJoint;
+use behave::robot::kinematics::UpperBody;
 
 fn bin() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_behave"));
@@ -60,12 +60,17 @@ impl Live {
             }
         });
         let deadline = Instant::now() + Duration::from_secs(60);
-        loop {
-            let line = rx.recv_timeout(deadline.saturating_duration_since(Instant::now())).expect("`behave live` said where it listens");
+        let url = loop {
+            let Ok(line) = rx.recv_timeout(deadline.saturating_duration_since(Instant::now())) else {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("`behave live` never said where it listens");
+            };
             if let Some(url) = line.strip_prefix("listening on ") {
-                return Live { child, url: url.to_string(), stderr: rx };
+                break url.to_string();
             }
-        }
+        };
+        Live { child, url, stderr: rx }
     }
 
     fn wait(mut self) -> Vec<String> {
@@ -106,8 +111,12 @@ fn a_streamed_recording_gives_the_angles_generate_gives_and_is_recorded_as_a_sam
     let o = bin().args(["generate", "--user"]).arg(&user).arg("--out").arg(&gen_path).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let generated: serde_json::Value = serde_json::from_slice(&std::fs::read(&gen_path).unwrap()).unwrap();
-    let want: Vec<Vec<f64>> =
-        generated["frames"].as_array().unwrap().iter().map(|f| f["angles"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect()).collect();
+    let want: Vec<Vec<f64>> = generated["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["angles"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect())
+        .collect();
 
     for scheme in ["tcp", "udp"] {
         let rec = dir.path().join(format!("rec-{scheme}"));
@@ -123,7 +132,8 @@ fn a_streamed_recording_gives_the_angles_generate_gives_and_is_recorded_as_a_sam
         let live = Live::start(&args);
         stream(&user, &live.url, &["--speed", "4"]);
         live.wait();
-        let behaviour: serde_json::Value = serde_json::from_slice(&std::fs::read(rec.join("P900A000S001.behaviour.json")).unwrap()).unwrap();
+        let behaviour: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(rec.join("P900A000S001.behaviour.json")).unwrap()).unwrap();
         let got = generated_angles(&behaviour, 0, "generated");
         assert!(got.len() >= want.len(), "{scheme}: {} of {} frames", got.len(), want.len());
         for (k, (a, b)) in got.iter().zip(&want).enumerate() {
@@ -310,8 +320,15 @@ impl FakeRobot {
         }
         let calls = dir.join(format!("{name}.jsonl"));
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/naoqi/fake_almotion.py");
-        let mut child =
-            Command::new("python3").arg(script).arg(&calls).arg(port.to_string()).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
+        let mut child = Command::new("python3")
+            .arg(script)
+            .arg(&calls)
+            .arg(port.to_string())
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
         // libqi logs to standard output too: the endpoint is the line that is one.
         let mut lines = BufReader::new(child.stdout.take().unwrap()).lines().map_while(Result::ok);
         let line = lines.find(|l| l.starts_with("tcp://")).expect("the fake's endpoint");
@@ -417,7 +434,8 @@ fn a_robot_that_goes_away_and_comes_back_is_shown_and_the_loop_goes_on() {
     let repeat = (14.0 * 30.0 / file.frames.len() as f64).ceil() as usize;
     let log = dir.path().join("link.jsonl");
     let to = format!("naoqi://127.0.0.1:{port}");
-    let live = Live::start(&["--from", "tcp://127.0.0.1:0", "--to", &to, "--log", log.to_str().unwrap(), "--exit-on-disconnect", "--quiet"]);
+    let live =
+        Live::start(&["--from", "tcp://127.0.0.1:0", "--to", &to, "--log", log.to_str().unwrap(), "--exit-on-disconnect", "--quiet"]);
     let deadline = Instant::now() + Duration::from_secs(30);
     while first.calls("wakeUp").is_empty() {
         assert!(Instant::now() < deadline, "the bridge never woke the fake robot");
@@ -439,7 +457,8 @@ fn a_robot_that_goes_away_and_comes_back_is_shown_and_the_loop_goes_on() {
     let log = link_log(&log);
     let h = last_health(&log);
     assert!(h["robot_errors"].as_u64().unwrap() >= 1, "{h}");
-    let down: Vec<&str> = log.iter().filter_map(|l| l.get("health")).filter_map(|h| h["robot"].as_str()).filter(|r| r.starts_with("down")).collect();
+    let down: Vec<&str> =
+        log.iter().filter_map(|l| l.get("health")).filter_map(|h| h["robot"].as_str()).filter(|r| r.starts_with("down")).collect();
     assert!(!down.is_empty(), "the link log shows the robot down");
     let steps = h["counters"]["steps"].as_u64().unwrap() as usize;
     assert_eq!(steps, (file.frames.len() * repeat).div_ceil(3), "every step ran while the robot was away: {h}");

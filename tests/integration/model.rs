@@ -18,7 +18,7 @@ fn wgpu() -> Option<Device> {
     match Backend::Wgpu.device() {
         Ok(d) => Some(d),
         Err(e) => {
-            crate::support::skip_without("BEHAVE_REQUIRE_GPU", &e);
+            crate::support::skip_without("BEHAVE_REQUIRE_GPU", &e.to_string());
             None
         }
     }
@@ -225,7 +225,7 @@ fn a_checkpoint_of_another_variant_or_size_is_refused_with_what_differs() {
     let msg = checkpoint::load(&path, &Device::flex(), Some(&model)).err().unwrap().to_string();
     assert!(msg.contains("windows (m, n, l)") && msg.contains("m: 15") && msg.contains("m: 30"), "{msg}");
     for m in [0, 101] {
-        let e = ModelConfig::paper(Variant::Full).with_user_window(m).validate().unwrap_err();
+        let e = ModelConfig::paper(Variant::Full).with_user_window(m).validate().unwrap_err().to_string();
         assert!(e.contains(&format!("user window of {m} poses")), "{e}");
     }
     let mut longer = Trainer::new(long, TrainConfig::paper(), Device::flex());

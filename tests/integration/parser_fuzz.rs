@@ -26,7 +26,7 @@ fn check(bytes: &[u8]) {
                 }
             }
         }
-        Err((_, message)) => assert!(!message.is_empty()),
+        Err(e) => assert!(!e.message.is_empty()),
     }
 }
 

@@ -240,8 +240,7 @@ fn depth_hides_what_is_behind() {
     let centre = &rgba[(32 * 64 + 32) * 4..(32 * 64 + 32) * 4 + 4];
     assert!(centre[0] > centre[2], "the nearer (orange) ball covers the farther: {centre:?}");
     // Drawn the other way round, the same.
-    let mut swapped = behave::render::Scene::default();
-    swapped.ellipsoids = scene.ellipsoids.iter().rev().copied().collect();
+    let swapped = behave::render::Scene { ellipsoids: scene.ellipsoids.iter().rev().copied().collect(), ..Default::default() };
     r.render(&swapped, &cam, [64, 64]);
     let (rgba2, _) = r.read_rgba().unwrap();
     assert_eq!(&rgba2[(32 * 64 + 32) * 4..(32 * 64 + 32) * 4 + 4], centre);

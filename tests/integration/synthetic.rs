@@ -9,8 +9,10 @@ use behave::data::{Dataset, SampleId, ScenarioId};
 use behave::robot::PepperJoint;
 use behave::robot::kinematics::PaperJoint;
 
-fn embedded() -> Dataset {
-    Dataset::embedded().expect("the embedded set generates")
+/// The embedded set, generated once for the tests of this file (they share one process).
+fn embedded() -> &'static Dataset {
+    static SET: std::sync::OnceLock<Dataset> = std::sync::OnceLock::new();
+    SET.get_or_init(|| Dataset::embedded().expect("the embedded set generates"))
 }
 
 #[test]

@@ -614,7 +614,8 @@ fn the_live_source_shows_a_streamed_user_and_the_robots_answer() {
     h.get_by_label("Start live").click();
     wait_until(&mut h, "the loop listening", |w| !w.state.live.status.listening.is_empty());
     let url = behave::live::Endpoint::parse(&h.state().state.live.status.listening).unwrap();
-    let data = behave::data::Dataset::synthetic(&behave::data::synthetic::SynthConfig::new(3, 1, vec![behave::data::ScenarioId(5)])).unwrap();
+    let data =
+        behave::data::Dataset::synthetic(&behave::data::synthetic::SynthConfig::new(3, 1, vec![behave::data::ScenarioId(5)])).unwrap();
     let file = data.raw_sample(0).unwrap().unwrap().c001;
     let sender = std::thread::spawn(move || behave::live::stream(&file, &url, 1.0, 1));
     wait_until(&mut h, "30 live steps", |w| w.state.live.commanded.len() >= 30);
@@ -632,6 +633,6 @@ fn the_live_source_shows_a_streamed_user_and_the_robots_answer() {
     h.get_by_label("Stop live").click();
     wait_until(&mut h, "the loop to stop", |w| !w.state.live.running());
     let outcome = h.state().state.live.outcome.clone().unwrap();
-    assert!(outcome.as_ref().is_ok_and(|o| o.starts_with("recorded P900A000S001")), "{outcome:?}");
+    assert!(matches!(&outcome, behave::app::live::Outcome::Stopped(o) if o.starts_with("recorded P900A000S001")), "{outcome:?}");
     assert!(rec.path().join("C002P900A000S001.joint").exists());
 }

@@ -753,7 +753,7 @@ fn train(args: TrainArgs, strict: Strictness) -> Result<()> {
     let start = if args.resume {
         // The checkpoint's own settings, with this command's overrides on top.
         let overrides = TrainArgs { data: None, scenarios: Vec::new(), out: PathBuf::new(), init: None, ..args.clone() };
-        Start::Resume { configure: Box::new(move |base| train_config(&overrides, base)) }
+        Start::Resume { configure: Box::new(move |base| train_config(&overrides, base).map_err(|e| format!("{e:#}"))) }
     } else {
         Start::Fresh { config: train_config(&args, TrainConfig::preset(args.preset))?, init: args.init.clone() }
     };
@@ -799,7 +799,7 @@ fn train(args: TrainArgs, strict: Strictness) -> Result<()> {
         },
     });
     bar.finish_and_clear();
-    result
+    Ok(result?)
 }
 
 /// A dataset for training, cut to `scenarios` when any are given (the paper's

@@ -8,8 +8,6 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
-use anyhow::Context;
-
 use crate::data::Dataset;
 use crate::data::extraction::Features;
 use crate::data::windows::SplitSide;
@@ -17,7 +15,38 @@ use crate::model::batch::WindowSet;
 use crate::model::checkpoint::{self, DataSummary};
 use crate::model::network::Generator;
 use crate::model::training::{self, LAST_CHECKPOINT, PREVIOUS_CHECKPOINT, Progress, Run, SelectionScore, TrainConfig, Trainer};
-use crate::model::{Backend, ModelConfig};
+use crate::model::training::{InvalidSetting, TrainError};
+use crate::model::{Backend, InvalidModel, ModelConfig, NoDevice};
+
+/// Why a training run could not start or stopped with an error (one line each).
+#[derive(Debug, thiserror::Error)]
+pub enum JobError {
+    #[error("model: {0}")]
+    Model(#[from] InvalidModel),
+    #[error(transparent)]
+    Device(#[from] NoDevice),
+    #[error("training setting {0}")]
+    Setting(#[from] InvalidSetting),
+    /// The settings of a resumed run could not be made (the caller's own error, as one line).
+    #[error("{0}")]
+    Configure(String),
+    #[error("{}: a run is already here (pass --resume to continue it, or choose another --out)", path.display())]
+    AlreadyRun { path: PathBuf },
+    #[error("{first}; and the previous checkpoint: {previous}")]
+    NoCheckpointToResume { first: String, previous: String },
+    #[error("{}: cannot create folder: {source}", path.display())]
+    Folder { path: PathBuf, source: std::io::Error },
+    #[error("{}: cannot write run.json: {source}", path.display())]
+    RunInfo { path: PathBuf, source: std::io::Error },
+    #[error(transparent)]
+    Checkpoint(#[from] checkpoint::CheckpointError),
+    #[error(transparent)]
+    Train(#[from] TrainError),
+}
+
+/// Turns a resumed checkpoint's settings into the run's (e.g. with more epochs); its error is
+/// shown as it is.
+pub type Configure = Box<dyn Fn(TrainConfig) -> Result<TrainConfig, String>>;
 
 pub struct TrainingData<'a> {
     pub train: WindowSet,
@@ -116,7 +145,7 @@ pub enum Start {
     Fresh { config: TrainConfig, init: Option<PathBuf> },
     /// Continues the run in `out`; `configure` turns the checkpoint's settings into the run's
     /// (e.g. more epochs).
-    Resume { configure: Box<dyn Fn(TrainConfig) -> anyhow::Result<TrainConfig>> },
+    Resume { configure: Configure },
     /// Continues the run in `out` when there is one, else starts it with `config` (a sweep's
     /// run, which may have been interrupted).
     Continue { config: TrainConfig },
@@ -142,13 +171,13 @@ pub struct TrainJob<'a> {
 /// the note says what happened.
 fn resume(
     out: &Path,
-    configure: &dyn Fn(TrainConfig) -> anyhow::Result<TrainConfig>,
+    configure: &dyn Fn(TrainConfig) -> Result<TrainConfig, String>,
     device: &burn::tensor::Device,
     model: &ModelConfig,
-) -> anyhow::Result<(Trainer, Option<String>)> {
-    let attempt = |path: &Path| -> anyhow::Result<Trainer> {
+) -> Result<(Trainer, Option<String>), JobError> {
+    let attempt = |path: &Path| -> Result<Trainer, JobError> {
         let header = checkpoint::read_header(path)?;
-        let config = configure(header.train.clone())?;
+        let config = configure(header.train.clone()).map_err(JobError::Configure)?;
         Ok(Trainer::resume(path, config, device.clone(), model)?)
     };
     let last = out.join(LAST_CHECKPOINT);
@@ -156,13 +185,13 @@ fn resume(
     match attempt(&last) {
         Ok(t) => Ok((t, None)),
         Err(e) if prev.exists() => {
-            let first = format!("{e:#}");
+            let first = e.to_string();
             match attempt(&prev) {
                 Ok(t) => {
                     let note = format!("{first}; resuming from {} (epoch {}) instead", prev.display(), t.epoch);
                     Ok((t, Some(note)))
                 }
-                Err(e2) => anyhow::bail!("{first}; and the previous checkpoint: {e2:#}"),
+                Err(e2) => Err(JobError::NoCheckpointToResume { first, previous: e2.to_string() }),
             }
         }
         Err(e) => Err(e),
@@ -178,10 +207,10 @@ pub enum JobEvent<'a> {
 
 /// Runs a training job to its end (or to `stop`): prepares the windows, starts or resumes the
 /// trainer, writes `out/run.json`, and trains with the paper's model selection.
-pub fn run(job: TrainJob<'_>, stop: &AtomicBool, mut events: impl FnMut(JobEvent<'_>)) -> anyhow::Result<()> {
+pub fn run(job: TrainJob<'_>, stop: &AtomicBool, mut events: impl FnMut(JobEvent<'_>)) -> Result<(), JobError> {
     let model = job.model;
-    model.validate().map_err(|e| anyhow::anyhow!("model: {e}"))?;
-    let device = job.backend.device().map_err(|e| anyhow::anyhow!(e))?;
+    model.validate()?;
+    let device = job.backend.device()?;
     let prepared = TrainingData::new(job.dataset, &model);
     let out = &job.out;
     let has_run = out.join(LAST_CHECKPOINT).exists() || out.join(PREVIOUS_CHECKPOINT).exists();
@@ -200,12 +229,7 @@ pub fn run(job: TrainJob<'_>, stop: &AtomicBool, mut events: impl FnMut(JobEvent
             }
             (t, true, None)
         }
-        Start::Fresh { .. } if has_run => {
-            anyhow::bail!(
-                "{}: a run is already here (pass --resume to continue it, or choose another --out)",
-                out.join(LAST_CHECKPOINT).display()
-            )
-        }
+        Start::Fresh { .. } if has_run => return Err(JobError::AlreadyRun { path: out.join(LAST_CHECKPOINT) }),
         Start::Fresh { config, init } => {
             let mut t = Trainer::new(model, config, device.clone());
             if let Some(p) = &init {
@@ -215,8 +239,8 @@ pub fn run(job: TrainJob<'_>, stop: &AtomicBool, mut events: impl FnMut(JobEvent
         }
         Start::Continue { config } => (Trainer::new(model, config, device.clone()), false, None),
     };
-    trainer.config.validate().map_err(|e| anyhow::anyhow!("training setting {e}"))?;
-    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create folder", out.display()))?;
+    trainer.config.validate()?;
+    std::fs::create_dir_all(out).map_err(|source| JobError::Folder { path: out.clone(), source })?;
     let data = prepared.summary.clone();
     let run_info = serde_json::json!({
         "command": job.command,
@@ -232,7 +256,7 @@ pub fn run(job: TrainJob<'_>, stop: &AtomicBool, mut events: impl FnMut(JobEvent
         serde_json::to_writer_pretty(&mut *w, &run_info).map_err(std::io::Error::other)?;
         writeln!(w)
     })
-    .with_context(|| format!("{}: cannot write run.json", out.display()))?;
+    .map_err(|source| JobError::RunInfo { path: out.clone(), source })?;
     events(JobEvent::Note(format!(
         "training {} on {} ({} train / {} {} windows), {} backend, {} epochs{}, out {}",
         model.variant,

@@ -14,11 +14,46 @@
 pub mod file;
 pub mod slurm;
 
+/// Why a sweep could not be planned, run, submitted or collected (one line, naming the file).
+#[derive(Debug, thiserror::Error)]
+pub enum SweepError {
+    /// The sweep's own rules (a duplicate run, a locked run, nothing to evaluate, …).
+    #[error("{0}")]
+    Invalid(String),
+    #[error("{}: {what}: {source}", path.display())]
+    Io { path: PathBuf, what: &'static str, source: std::io::Error },
+    #[error(transparent)]
+    File(#[from] file::SweepFileError),
+    #[error(transparent)]
+    Data(#[from] crate::data::dataset::DataError),
+    #[error(transparent)]
+    Job(#[from] crate::model::job::JobError),
+    #[error(transparent)]
+    Log(#[from] crate::compare::LogError),
+    #[error(transparent)]
+    Checkpoint(#[from] crate::model::checkpoint::CheckpointError),
+    #[error(transparent)]
+    Compare(#[from] crate::compare::WriteError),
+}
+
+impl SweepError {
+    fn io(path: impl AsRef<Path>, what: &'static str, source: std::io::Error) -> SweepError {
+        SweepError::Io { path: path.as_ref().to_path_buf(), what, source }
+    }
+}
+
+pub type Result<T> = std::result::Result<T, SweepError>;
+
+/// A [`SweepError::Invalid`] from a format string.
+macro_rules! invalid {
+    ($($arg:tt)*) => { $crate::sweep::SweepError::Invalid(format!($($arg)*)) };
+}
+pub(crate) use invalid;
+
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
 use crate::data::Dataset;
@@ -69,15 +104,12 @@ impl Manifest {
         let path = dir.join(MANIFEST);
         let text = std::fs::read_to_string(&path).map_err(|e| {
             if e.kind() == std::io::ErrorKind::NotFound {
-                anyhow::anyhow!(
-                    "{}: not a sweep folder (no {MANIFEST}; make one with `behave sweep plan FILE.toml --out DIR`)",
-                    dir.display()
-                )
+                invalid!("{}: not a sweep folder (no {MANIFEST}; make one with `behave sweep plan FILE.toml --out DIR`)", dir.display())
             } else {
-                anyhow::anyhow!("{}: {e}", path.display())
+                invalid!("{}: {e}", path.display())
             }
         })?;
-        serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: not a sweep manifest: {e}", path.display()))
+        serde_json::from_str(&text).map_err(|e| invalid!("{}: not a sweep manifest: {e}", path.display()))
     }
 
     pub fn run_dir(&self, dir: &Path, run: &RunSpec) -> PathBuf {
@@ -86,7 +118,7 @@ impl Manifest {
 
     pub fn run(&self, index: usize) -> Result<&RunSpec> {
         self.runs.get(index).ok_or_else(|| {
-            anyhow::anyhow!(
+            invalid!(
                 "sweep {} has {} runs (indices 0 to {}); there is no run {index}",
                 self.name,
                 self.runs.len(),
@@ -118,11 +150,11 @@ pub fn expand(file: &SweepFile, dataset: &Dataset, extra: &toml::Table) -> Resul
             ScenarioSet::Each => sets.extend(present.iter().map(|p| (p.to_string(), vec![*p]))),
             ScenarioSet::Only(ids) => {
                 if let Some(missing) = ids.iter().find(|i| !present.contains(i)) {
-                    bail!(
+                    return Err(invalid!(
                         "{fname}: grid.scenarios: {missing} is not in {} (it has {})",
                         dataset.describe(),
                         present.iter().map(|p| p.to_string()).collect::<Vec<_>>().join(", ")
-                    );
+                    ));
                 }
                 sets.push((scenario_label(ids), ids.clone()));
             }
@@ -138,7 +170,7 @@ pub fn expand(file: &SweepFile, dataset: &Dataset, extra: &toml::Table) -> Resul
                     for (sname, stable) in &settings {
                         let mut config = TrainConfig::preset(preset);
                         for table in stable.iter().copied().chain([&file.set, extra]) {
-                            config = file::apply_settings(&config, table).map_err(|e| anyhow::anyhow!("{fname}: {e}"))?;
+                            config = file::apply_settings(&config, table).map_err(|e| invalid!("{fname}: {e}"))?;
                         }
                         config.seed = seed;
                         let mut name = format!("{}-{label}-{}-s{seed}", variant.name(), preset.name());
@@ -146,7 +178,7 @@ pub fn expand(file: &SweepFile, dataset: &Dataset, extra: &toml::Table) -> Resul
                             name.push('-');
                             name.push_str(s);
                         }
-                        config.validate().map_err(|e| anyhow::anyhow!("{fname}: run {name}: {e}"))?;
+                        config.validate().map_err(|e| invalid!("{fname}: run {name}: {e}"))?;
                         runs.push(RunSpec {
                             index: runs.len(),
                             name,
@@ -165,7 +197,7 @@ pub fn expand(file: &SweepFile, dataset: &Dataset, extra: &toml::Table) -> Resul
     let mut names: Vec<&str> = runs.iter().map(|r| r.name.as_str()).collect();
     names.sort();
     if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
-        bail!("{fname}: two runs would be named {} (a value appears twice in the grid)", w[0]);
+        return Err(invalid!("{fname}: two runs would be named {} (a value appears twice in the grid)", w[0]));
     }
     Ok(runs)
 }
@@ -173,15 +205,18 @@ pub fn expand(file: &SweepFile, dataset: &Dataset, extra: &toml::Table) -> Resul
 /// Plans a sweep into `out`: `sweep.json`, a copy of the file, and one folder per run.
 pub fn plan(path: &Path, extra_sets: &[String], out: &Path) -> Result<Manifest> {
     let file = SweepFile::read(path)?;
-    let extra = file::parse_sets(extra_sets).map_err(|e| anyhow::anyhow!(e))?;
+    let extra = file::parse_sets(extra_sets).map_err(|e| invalid!("{e}"))?;
     let manifest_path = out.join(MANIFEST);
     if manifest_path.exists() {
-        bail!("{}: a sweep is already planned here (run it with `behave sweep run`, or plan into another --out)", manifest_path.display());
+        return Err(invalid!(
+            "{}: a sweep is already planned here (run it with `behave sweep run`, or plan into another --out)",
+            manifest_path.display()
+        ));
     }
     let data = match &file.data {
         // A named set (`embedded:paper`) is a name, not a path.
         Some(d) if crate::data::dataset::named(d).is_some() => Some(d.clone()),
-        Some(d) => Some(std::fs::canonicalize(d).with_context(|| format!("{}: data: {}", path.display(), d.display()))?),
+        Some(d) => Some(std::fs::canonicalize(d).map_err(|e| invalid!("{}: data: {}: {e}", path.display(), d.display()))?),
         None => None,
     };
     let dataset = Dataset::open(data.as_deref())?;
@@ -196,13 +231,13 @@ pub fn plan(path: &Path, extra_sets: &[String], out: &Path) -> Result<Manifest> 
         eval: file.eval.clone(),
         runs,
     };
-    std::fs::create_dir_all(out.join("runs")).with_context(|| format!("{}: cannot create folder", out.display()))?;
-    let text = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    std::fs::create_dir_all(out.join("runs")).map_err(|source| SweepError::io(out, "cannot create folder", source))?;
+    let text = std::fs::read(path).map_err(|source| SweepError::io(path, "cannot read", source))?;
     crate::fsutil::write_atomically(&out.join("sweep.toml"), |w| w.write_all(&text))
-        .with_context(|| format!("{}: cannot write", out.display()))?;
+        .map_err(|source| SweepError::io(out, "cannot write", source))?;
     for r in &manifest.runs {
         let d = manifest.run_dir(out, r);
-        std::fs::create_dir_all(&d).with_context(|| format!("{}: cannot create folder", d.display()))?;
+        std::fs::create_dir_all(&d).map_err(|source| SweepError::io(&d, "cannot create folder", source))?;
     }
     // The manifest last: a folder with one is complete.
     write_json(&manifest_path, &manifest)?;
@@ -214,7 +249,7 @@ fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
         serde_json::to_writer_pretty(&mut *w, value).map_err(std::io::Error::other)?;
         writeln!(w)
     })
-    .with_context(|| format!("{}: cannot write", path.display()))
+    .map_err(|source| SweepError::io(path, "cannot write", source))
 }
 
 /// `state.json` of a run that ended.
@@ -334,10 +369,10 @@ impl RunLock {
             .read(true)
             .write(true)
             .open(&path)
-            .with_context(|| format!("{}: cannot open", path.display()))?;
-        if !try_flock(&file).with_context(|| format!("{}: cannot lock", path.display()))? {
+            .map_err(|source| SweepError::io(&path, "cannot open", source))?;
+        if !try_flock(&file).map_err(|source| SweepError::io(&path, "cannot lock", source))? {
             let holder = std::fs::read_to_string(&path).unwrap_or_default();
-            bail!("{}: another task is running this run ({})", dir.display(), holder.trim());
+            return Err(invalid!("{}: another task is running this run ({})", dir.display(), holder.trim()));
         }
         let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default();
         let _ = file.set_len(0);
@@ -397,7 +432,7 @@ pub fn task(dir: &Path, index: usize, stop: &std::sync::atomic::AtomicBool) -> R
     let manifest = Manifest::read(dir)?;
     let spec = manifest.run(index)?.clone();
     let run_dir = manifest.run_dir(dir, &spec);
-    std::fs::create_dir_all(&run_dir).with_context(|| format!("{}: cannot create folder", run_dir.display()))?;
+    std::fs::create_dir_all(&run_dir).map_err(|source| SweepError::io(&run_dir, "cannot create folder", source))?;
     let _lock = RunLock::acquire(&run_dir)?;
     if run_state(&run_dir).is_done() {
         eprintln!("{}: already done", spec.name);
@@ -439,7 +474,7 @@ pub fn task(dir: &Path, index: usize, stop: &std::sync::atomic::AtomicBool) -> R
                 evaluation_seconds: phases.evaluation,
             };
             write_json(&run_dir.join("state.json"), &ended)?;
-            bail!("{}: {error}", spec.name)
+            Err(invalid!("{}: {error}", spec.name))
         }
     }
 }
@@ -462,7 +497,7 @@ fn train_and_evaluate(
     use crate::model::job::{self, JobEvent, Start, TrainJob};
     use crate::model::training::Progress;
     let scenarios: Vec<ScenarioId> =
-        spec.scenarios.iter().map(|s| s.parse::<ScenarioId>().map_err(anyhow::Error::from)).collect::<Result<_>>()?;
+        spec.scenarios.iter().map(|s| s.parse::<ScenarioId>().map_err(|e| invalid!("{e}"))).collect::<Result<_>>()?;
     let mut dataset = Dataset::open(manifest.data.as_deref())?;
     for w in &dataset.skipped {
         log.line(&format!("warning: {w}"));
@@ -470,7 +505,7 @@ fn train_and_evaluate(
     if !scenarios.is_empty() {
         dataset.samples.retain(|s| scenarios.contains(&s.id.scenario));
         if dataset.samples.is_empty() {
-            bail!("{}: no samples of {}", dataset.describe(), spec.scenarios.join(", "));
+            return Err(invalid!("{}: no samples of {}", dataset.describe(), spec.scenarios.join(", ")));
         }
     }
     let job = TrainJob {
@@ -500,7 +535,7 @@ fn train_and_evaluate(
         CheckpointChoice::Last => "last.ckpt",
     };
     let ck_path = run_dir.join(file);
-    let device = manifest.backend.device().map_err(|e| anyhow::anyhow!(e))?;
+    let device = manifest.backend.device().map_err(|e| invalid!("{e}"))?;
     let ck = crate::model::checkpoint::load(&ck_path, &device, None)?;
     // The split is per scenario (by performer), so the run's own scenarios split as in the
     // whole dataset.
@@ -513,7 +548,7 @@ fn train_and_evaluate(
         baselines_from: None,
     };
     if crate::eval::select(&req).is_empty() {
-        bail!("{}: no samples in the {} split to evaluate on", dataset.describe(), manifest.eval.split.name());
+        return Err(invalid!("{}: no samples in the {} split to evaluate on", dataset.describe(), manifest.eval.split.name()));
     }
     log.line(&format!("evaluating {file} on the {} split", manifest.eval.split.name()));
     let info = CheckpointInfo {
@@ -561,7 +596,7 @@ pub fn run_local(dir: &Path, jobs: usize, exe: &Path, mut report: impl FnMut(usi
                 .stdout(std::process::Stdio::null())
                 .stderr(std::process::Stdio::null())
                 .spawn()
-                .with_context(|| format!("{}: cannot start", exe.display()))?;
+                .map_err(|source| SweepError::io(exe, "cannot start", source))?;
             running.push((i, child, Instant::now()));
         }
         if running.is_empty() {
@@ -570,7 +605,7 @@ pub fn run_local(dir: &Path, jobs: usize, exe: &Path, mut report: impl FnMut(usi
         std::thread::sleep(std::time::Duration::from_millis(50));
         let mut k = 0;
         while k < running.len() {
-            let done = running[k].1.try_wait().with_context(|| format!("{}: cannot wait for a task", exe.display()))?;
+            let done = running[k].1.try_wait().map_err(|source| SweepError::io(exe, "cannot wait for a task", source))?;
             let Some(status) = done else {
                 k += 1;
                 continue;
@@ -629,8 +664,8 @@ pub fn run_local(dir: &Path, jobs: usize, exe: &Path, mut report: impl FnMut(usi
 
 fn read_report(run_dir: &Path) -> Result<Report> {
     let path = run_dir.join("eval.json");
-    let text = std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read", path.display()))?;
-    serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: not an evaluation report: {e}", path.display()))
+    let text = std::fs::read_to_string(&path).map_err(|source| SweepError::io(&path, "cannot read", source))?;
+    serde_json::from_str(&text).map_err(|e| invalid!("{}: not an evaluation report: {e}", path.display()))
 }
 
 /// One run in `behave sweep collect --json`.
@@ -680,7 +715,7 @@ pub fn collect(dir: &Path) -> Result<Collected> {
         let report = if state.is_done() { Some(read_report(&rdir)?) } else { None };
         if let Some(r) = &report {
             let log_path = rdir.join("train.jsonl");
-            let log = if log_path.exists() { crate::compare::read_log(&log_path).map_err(anyhow::Error::msg)? } else { Vec::new() };
+            let log = if log_path.exists() { crate::compare::read_log(&log_path)? } else { Vec::new() };
             entries.push(crate::compare::Entry { label: spec.name.clone(), report: r.clone(), log });
         }
         runs.push(CollectedRun {

@@ -9,7 +9,7 @@ use std::io::Write;
 use std::os::unix::ffi::OsStrExt;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use super::{Result, SweepError, invalid};
 use serde::{Deserialize, Serialize};
 
 use super::{Manifest, RunState, run_state};
@@ -153,13 +153,13 @@ pub struct Submitted {
 pub fn submit(dir: &Path, behave: &Path, res: &Resources) -> Result<Submitted> {
     let manifest = Manifest::read(dir)?;
     if !on_path("sbatch") {
-        bail!(
+        return Err(invalid!(
             "sbatch is not on the PATH: `behave sweep submit` needs a Slurm cluster's commands (run the sweep here with `behave sweep run {}`)",
             dir.display()
-        );
+        ));
     }
-    let dir = std::fs::canonicalize(dir).with_context(|| format!("{}: cannot resolve", dir.display()))?;
-    let behave = std::fs::canonicalize(behave).with_context(|| format!("{}: cannot resolve", behave.display()))?;
+    let dir = std::fs::canonicalize(dir).map_err(|source| SweepError::io(dir, "cannot resolve", source))?;
+    let behave = std::fs::canonicalize(behave).map_err(|source| SweepError::io(behave, "cannot resolve", source))?;
     let queued_now = queue(&dir).unwrap_or_default();
     let mut indices = Vec::new();
     let mut queued = Vec::new();
@@ -177,14 +177,14 @@ pub fn submit(dir: &Path, behave: &Path, res: &Resources) -> Result<Submitted> {
         }
     }
     let slurm_dir = dir.join("slurm");
-    std::fs::create_dir_all(&slurm_dir).with_context(|| format!("{}: cannot create folder", slurm_dir.display()))?;
+    std::fs::create_dir_all(&slurm_dir).map_err(|source| SweepError::io(&slurm_dir, "cannot create folder", source))?;
     let n = submissions(&dir).len() + 1;
     let script = slurm_dir.join(format!("job-{n}.sh"));
     if indices.is_empty() {
         return Ok(Submitted { job_id: None, indices, queued, script });
     }
     let text = job_script(&dir, &behave);
-    crate::fsutil::write_atomically(&script, |w| w.write_all(&text)).with_context(|| format!("{}: cannot write", script.display()))?;
+    crate::fsutil::write_atomically(&script, |w| w.write_all(&text)).map_err(|source| SweepError::io(&script, "cannot write", source))?;
     let list = indices.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(",");
     let mut cmd = std::process::Command::new("sbatch");
     cmd.arg("--parsable")
@@ -208,24 +208,26 @@ pub fn submit(dir: &Path, behave: &Path, res: &Resources) -> Result<Submitted> {
         cmd.arg(format!("--gpus-per-task={g}"));
     }
     cmd.arg(&script).stdin(std::process::Stdio::null());
-    let out = cmd.output().context("cannot run sbatch")?;
+    let out = cmd.output().map_err(|source| SweepError::io(Path::new("sbatch"), "cannot run", source))?;
     if !out.status.success() {
         let err = String::from_utf8_lossy(&out.stderr);
-        bail!("sbatch refused the job: {}", err.trim().replace('\n', " "));
+        return Err(invalid!("sbatch refused the job: {}", err.trim().replace('\n', " ")));
     }
     let stdout = String::from_utf8_lossy(&out.stdout);
     let job_id = stdout.trim().split(';').next().unwrap_or("").trim().to_string();
     if job_id.is_empty() || !job_id.chars().all(|c| c.is_ascii_digit()) {
-        bail!("sbatch answered `{}`, not a job id", stdout.trim());
+        return Err(invalid!("sbatch answered `{}`, not a job id", stdout.trim()));
     }
     let record = Submission { job_id: job_id.clone(), indices: indices.clone(), script: script.display().to_string() };
     let mut f = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
         .open(submissions_path(&dir))
-        .with_context(|| format!("{}: cannot write", submissions_path(&dir).display()))?;
-    writeln!(f, "{}", serde_json::to_string(&record)?)?;
-    f.sync_data()?;
+        .map_err(|source| SweepError::io(submissions_path(&dir), "cannot write", source))?;
+    let line = serde_json::to_string(&record).map_err(std::io::Error::other);
+    line.and_then(|l| writeln!(f, "{l}"))
+        .and_then(|()| f.sync_data())
+        .map_err(|source| SweepError::io(submissions_path(&dir), "cannot write", source))?;
     Ok(Submitted { job_id: Some(job_id), indices, queued, script })
 }
 

@@ -1,0 +1,202 @@
+//! `behave train`: the settings (preset, file, `--set`), the data, and the run with its progress.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+
+use crate::data::Dataset;
+use crate::data::dataset::Strictness;
+use crate::data::scenario::ScenarioId;
+use crate::data::synthetic::{self};
+use crate::model::training::{self, Preset, Progress, TrainConfig};
+use crate::model::{Backend, Variant};
+
+use super::common::prefer_cpu_default;
+
+/// Options of `behave train`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct TrainArgs {
+    /// An AIR-Act2Act folder or a named set (default: `embedded`, the embedded training set).
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Architecture (the paper's §4.3 variants).
+    #[arg(long, value_enum, default_value_t = Variant::Full)]
+    variant: Variant,
+    /// Beyond the paper: the decoder also reads its seed's motion over this many 10 Hz steps
+    /// (its velocity; 0: the paper's one-pose seed; at most n − 1 = 4).
+    #[arg(long, default_value_t = 0)]
+    seed_motion: usize,
+    /// Beyond the paper: user poses per window, the encoder's view of the past at 10 Hz (the
+    /// paper's m = 15, 1.5 s; at most 100).
+    #[arg(long, default_value_t = 15, value_name = "M")]
+    user_window: usize,
+    /// Training settings to start from: the paper's, or a quick run for a CPU.
+    #[arg(long, value_enum, default_value_t = Preset::Quick)]
+    preset: Preset,
+    /// A TOML file overriding any training setting (e.g. `epochs = 50`).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override one training setting, e.g. `--set lr_generator=1e-4` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Where to train.
+    #[arg(long, value_enum, default_value_t = Backend::Cpu)]
+    backend: Backend,
+    /// Train on these scenarios only, comma-separated (the paper's single-behaviour runs).
+    #[arg(long, value_delimiter = ',')]
+    scenarios: Vec<ScenarioId>,
+    /// Output folder: last.ckpt, best.ckpt, train.jsonl, run.json.
+    #[arg(long, default_value = "runs/train")]
+    out: PathBuf,
+    /// Continue from OUT/last.ckpt (models, optimizer state, epoch).
+    #[arg(long)]
+    resume: bool,
+    /// Also keep every epoch's generator as OUT/epochs/NNN.ckpt (7 MB each).
+    #[arg(long)]
+    keep_epochs: bool,
+    /// Start from the weights of this checkpoint (fresh optimizers, epoch 0): fine-tuning, e.g. a
+    /// multi-behaviour model on one scenario.
+    #[arg(long, conflicts_with = "resume")]
+    init: Option<PathBuf>,
+    /// Number of epochs (overrides the preset).
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// Seed (overrides the preset).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// No progress bar (log lines only).
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// Applies `key=value` overrides (TOML values) to a training configuration.
+pub(super) fn apply_overrides(config: TrainConfig, sets: &[String]) -> Result<TrainConfig> {
+    if sets.is_empty() {
+        return Ok(config);
+    }
+    let mut table = toml::Table::try_from(&config).context("cannot represent the training settings")?;
+    for s in sets {
+        let Some((key, value)) = s.split_once('=') else { bail!("--set {s}: expected KEY=VALUE") };
+        let key = key.trim();
+        if !table.contains_key(key) {
+            let known: Vec<&str> = table.keys().map(String::as_str).collect();
+            bail!("--set {s}: unknown setting `{key}` (known: {})", known.join(", "));
+        }
+        let parsed: toml::Table =
+            toml::from_str(&format!("v = {}", value.trim())).with_context(|| format!("--set {s}: not a TOML value"))?;
+        let v = parsed.get("v").cloned().context("--set: missing value")?;
+        table.insert(key.to_string(), v);
+    }
+    toml::Value::Table(table).try_into::<TrainConfig>().map_err(|e| anyhow::anyhow!("--set: {}", e.message()))
+}
+
+pub(super) fn train_config(args: &TrainArgs, base: TrainConfig) -> Result<TrainConfig> {
+    let mut config = base;
+    if let Some(path) = &args.config {
+        let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+        // Values in the file replace those of the preset; the rest stay.
+        let mut table = toml::Table::try_from(&config).context("cannot represent the training settings")?;
+        let file: toml::Table = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e.message()))?;
+        for (k, v) in file {
+            if !table.contains_key(&k) {
+                bail!("{}: unknown setting `{k}`", path.display());
+            }
+            table.insert(k, v);
+        }
+        config =
+            toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| anyhow::anyhow!("{}: {}", path.display(), e.message()))?;
+    }
+    config = apply_overrides(config, &args.set)?;
+    if let Some(e) = args.epochs {
+        config.epochs = e;
+    }
+    if let Some(s) = args.seed {
+        config.seed = s;
+    }
+    config.validate().map_err(|e| anyhow::anyhow!("training setting {e}"))?;
+    Ok(config)
+}
+
+pub(super) static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+pub(super) fn train(args: TrainArgs, strict: Strictness) -> Result<()> {
+    use crate::model::job::{self, JobEvent, Start, TrainJob};
+    prefer_cpu_default(args.backend);
+    // The settings first: nonsense is refused before the data is loaded.
+    let start = if args.resume {
+        // The checkpoint's own settings, with this command's overrides on top.
+        let overrides = TrainArgs { data: None, scenarios: Vec::new(), out: PathBuf::new(), init: None, ..args.clone() };
+        Start::Resume { configure: Box::new(move |base| train_config(&overrides, base).map_err(|e| format!("{e:#}"))) }
+    } else {
+        Start::Fresh { config: train_config(&args, TrainConfig::preset(args.preset))?, init: args.init.clone() }
+    };
+    let dataset = open_training_data(args.data.as_deref(), &args.scenarios, strict)?;
+    let last = args.out.join(training::LAST_CHECKPOINT);
+    let model = crate::model::ModelConfig::paper(args.variant).with_seed_motion(args.seed_motion).with_user_window(args.user_window);
+    let job = TrainJob {
+        dataset: &dataset,
+        model,
+        backend: args.backend,
+        out: args.out.clone(),
+        start,
+        command: std::env::args().collect(),
+        keep_epochs: args.keep_epochs,
+    };
+    let _ = ctrlc::set_handler(|| {
+        eprintln!("\nstopping after this step (Ctrl-C again to abort)…");
+        if STOP.swap(true, std::sync::atomic::Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+    });
+    let bar = if args.quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(0) };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} batches {msg} | {per_sec} | ETA {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let result = job::run(job, &STOP, |event| match event {
+        JobEvent::Note(line) => bar.suspend(|| eprintln!("{line}")),
+        JobEvent::Progress(p) => match p {
+            Progress::Start { epoch, epochs, batches } => {
+                bar.set_length(((epochs - epoch.min(epochs)) * batches) as u64);
+            }
+            Progress::Batch { epoch, losses, .. } => {
+                bar.set_prefix(format!("epoch {epoch}"));
+                bar.set_message(format!("L_G {:.3} L_D {:.3} mse {:.4}", losses.generator, losses.discriminator, losses.mse));
+                bar.inc(1);
+            }
+            // Printed through the bar (which hides itself when stderr is not a terminal).
+            Progress::Epoch(r) => bar.suspend(|| eprintln!("{}", r.line())),
+            Progress::Stopped { epoch } => bar.suspend(|| {
+                eprintln!("stopped; saved {} at {epoch} complete epochs (resume with --resume)", last.display());
+            }),
+        },
+    });
+    bar.finish_and_clear();
+    Ok(result?)
+}
+
+/// A dataset for training, cut to `scenarios` when any are given (the paper's
+/// single-behaviour runs); its loading warnings are printed.
+pub(crate) fn open_training_data(data: Option<&Path>, scenarios: &[ScenarioId], strict: Strictness) -> Result<Dataset> {
+    let mut dataset = Dataset::open_with(data, strict)?;
+    for w in &dataset.skipped {
+        eprintln!("warning: {w}");
+    }
+    if dataset.named_set() == Some(synthetic::NamedSet::Benchmark) {
+        bail!(
+            "{}: the benchmark is held out from training and model selection (train on `embedded` or a folder; `behave eval` scores on the benchmark)",
+            synthetic::NamedSet::Benchmark.name()
+        );
+    }
+    if !scenarios.is_empty() {
+        dataset.samples.retain(|s| scenarios.contains(&s.id.scenario));
+        if dataset.samples.is_empty() {
+            bail!(
+                "{}: no samples of scenario(s) {}",
+                dataset.describe(),
+                scenarios.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")
+            );
+        }
+    }
+    Ok(dataset)
+}

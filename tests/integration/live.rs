@@ -1,7 +1,7 @@
 //! `behave stream` → `behave live` over loopback: the same angles as `behave generate`, a fake
 //! `ALMotion` served over a real libqi session receiving the loop's commands (and the offline
 //! export's call), fuzzed input counted without a stop, silence and reconnection, a kill −9
-//! that loses nothing recorded.
+//! that loses nothing recorded, and Ctrl-C that finishes the recording.
 
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
@@ -301,6 +301,18 @@ fn a_killed_session_loses_nothing_it_recorded() {
     assert_eq!(c001.frames.len(), JointFile::read(&user).unwrap().frames.len(), "every frame received was kept");
     let o = bin().args(["data", "stats", "--json"]).arg(&rec).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    // Ctrl-C (SIGINT): the loop stops cleanly, exits 0 and writes the views itself.
+    let rec2 = dir.path().join("rec2");
+    let live = Live::start(&["--from", "tcp://127.0.0.1:0", "--record", rec2.to_str().unwrap(), "--quiet"]);
+    stream(&user, &live.url, &["--speed", "4"]);
+    std::thread::sleep(Duration::from_millis(300));
+    // SAFETY: a signal to the child this test started and still owns.
+    assert_eq!(unsafe { libc::kill(live.child.id() as i32, libc::SIGINT) }, 0);
+    live.wait();
+    let c001 = JointFile::read(&rec2.join("C001P900A000S001.joint")).unwrap();
+    assert_eq!(c001.frames.len(), JointFile::read(&user).unwrap().frames.len());
+    assert!(rec2.join("P900A000S001.behaviour.json").exists());
 }
 
 /// The fake ALMotion, serving until dropped.

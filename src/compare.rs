@@ -29,7 +29,7 @@ pub struct LogPoint {
     /// L_D (0 for a run without D; absent in very old logs).
     #[serde(default)]
     pub loss_discriminator: Option<f64>,
-    /// Share of futures D told apart (logs since 2026-12-15; absent without D).
+    /// Share of futures D told apart (absent without D, and in logs of earlier versions).
     #[serde(default)]
     pub discriminator_accuracy: Option<f64>,
 }

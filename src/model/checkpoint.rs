@@ -8,7 +8,7 @@
 //! (little endian) CRC-32 of every byte before it. Files are written atomically (a temporary
 //! file, then a rename); a truncated, corrupted (checksum) or foreign file is an error, so a byte flipped
 //! by a bad disk or a partial copy is never loaded as changed weights. Format 1 (the same
-//! without the checksum, written before 2026-12-15) is still read.
+//! without the checksum, what earlier versions wrote) is still read.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -1,8 +1,8 @@
 //! The generator for one sequence at a time, on the host: what a robot runs every 100 ms.
 //!
 //! At batch 1 every layer is a vector–matrix product, and a tensor library spends most of such
-//! a step on dispatch and allocation (burn's CPU backend needed ~0.9 ms per step, PyTorch
-//! ~0.75 ms, for ~6 M multiply–adds). This copies a [`Generator`]'s weights once and runs the
+//! a step on dispatch and allocation rather than on its few million multiply–adds (burn's CPU
+//! backend and PyTorch alike; docs/PERFORMANCE.md has the figures). This copies a [`Generator`]'s weights once and runs the
 //! same arithmetic in plain loops: each product keeps a block of outputs in registers while it
 //! walks the input, vectorised with AVX-512 or AVX2 + FMA when the CPU has them (checked at
 //! run time). Results agree with the burn forward pass to rounding (the summation order

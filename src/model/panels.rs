@@ -7,7 +7,7 @@
 //! step, and it ran the backward product (100×2048 by 2048×522) at half its usual rate.
 //!
 //! (The weight gradients over all steps at once, thousands of rows deep, stay on `gemm`: this
-//! kernel with a packed slice of dy was slower there, 450 vs 410 ms an iteration.)
+//! kernel with a packed slice of dy was slower there; docs/PERFORMANCE.md has the figures.)
 //!
 //! Without AVX-512 or AVX2 + FMA, [`Panels::pack`] gives `None`; callers then use the general
 //! product.
@@ -32,8 +32,8 @@ const PARALLEL_WORK: usize = 1 << 18;
 /// zeros, starting on a cache line (vector loads of a panel never straddle two lines).
 ///
 /// The values live in a plain `Vec<f32>` with the aligned start found inside it, not in an
-/// allocation with 64-byte alignment: glibc's aligned allocations of these ~4 MB blocks, made
-/// and freed every iteration, were not reused and the heap grew 11 MB an iteration.
+/// allocation with 64-byte alignment: glibc's aligned allocations of these multi-megabyte
+/// blocks, made and freed every iteration, were not reused and the heap grew every iteration.
 pub(super) struct Panels {
     k: usize,
     n: usize,

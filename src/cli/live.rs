@@ -92,19 +92,27 @@ pub fn stream(a: StreamArgs) -> Result<()> {
     Ok(())
 }
 
-fn finish_all(dir: &std::path::Path) -> Result<()> {
-    let pending = SessionFiles::unfinished(dir);
-    for s in &pending {
-        let done = crate::live::record::finish(s)?;
-        eprintln!(
-            "finished {}: {} frames, {} steps{}",
-            s.id,
-            done.frames,
-            done.steps,
-            if done.torn_line { " (a torn last line was left out)" } else { "" }
-        );
+/// Writes the views of the sessions in `dir` that were killed before they could; a session
+/// that cannot be finished is an error (`--finish`) or a warning (before a new recording).
+/// Returns how many were finished.
+fn finish_unfinished(dir: &std::path::Path, fail: bool) -> Result<usize> {
+    let mut finished = 0;
+    for s in SessionFiles::unfinished(dir) {
+        match crate::live::record::finish(&s) {
+            Ok(done) => {
+                finished += 1;
+                let torn = if done.torn_line { " (a torn last line was left out)" } else { "" };
+                eprintln!("finished {}: {} frames, {} steps{torn}", s.id, done.frames, done.steps);
+            }
+            Err(e) if fail => return Err(e.into()),
+            Err(e) => eprintln!("warning: {e}"),
+        }
     }
-    if pending.is_empty() {
+    Ok(finished)
+}
+
+fn finish_all(dir: &std::path::Path) -> Result<()> {
+    if finish_unfinished(dir, true)? == 0 {
         eprintln!("{}: no unfinished session", dir.display());
     }
     Ok(())
@@ -137,7 +145,7 @@ pub fn live(a: LiveArgs) -> Result<()> {
         Some(dir) => {
             std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", dir.display()))?;
             // A session killed earlier is finished first, so nothing of it is lost.
-            finish_all_quiet(dir);
+            finish_unfinished(dir, false)?;
             Some(SessionFiles::next_free(dir, 900, a.scenario))
         }
         None => None,
@@ -190,15 +198,6 @@ pub fn live(a: LiveArgs) -> Result<()> {
         );
     }
     Ok(())
-}
-
-fn finish_all_quiet(dir: &std::path::Path) {
-    for s in SessionFiles::unfinished(dir) {
-        match crate::live::record::finish(&s) {
-            Ok(done) => eprintln!("finished the earlier session {} ({} frames)", s.id, done.frames),
-            Err(e) => eprintln!("warning: {e}"),
-        }
-    }
 }
 
 /// `behave bench --live`: packet in → angles out, without and with reach.

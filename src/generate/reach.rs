@@ -236,9 +236,14 @@ impl Reach {
 /// `wanted`, moved from `last` by no more than each joint's velocity limit allows in one step.
 /// Both are inside the limits, so every point between them is.
 pub fn rate_limited(last: &PepperAngles, wanted: &PepperAngles) -> PepperAngles {
+    rate_limited_by(last, wanted, 1.0)
+}
+
+/// [`rate_limited`] at `share` of each joint's velocity limit (the live loop's commands).
+pub fn rate_limited_by(last: &PepperAngles, wanted: &PepperAngles, share: f64) -> PepperAngles {
     let mut out = *wanted;
     for j in PepperJoint::ALL {
-        let max = j.max_velocity() * STEP_S;
+        let max = j.max_velocity() * share * STEP_S;
         out.set(j, last.get(j) + (wanted.get(j) - last.get(j)).clamp(-max, max));
     }
     out

@@ -279,9 +279,10 @@ pub fn run(
     let (tx, rx) = std::sync::mpsc::channel();
     let bound = listen(&opts.from, tx)?;
     let listening = match opts.from {
-        Endpoint::Tcp(_) => format!("tcp://{bound}"),
-        Endpoint::Udp(_) => format!("udp://{bound}"),
-    };
+        Endpoint::Tcp(_) => Endpoint::Tcp(bound),
+        Endpoint::Udp(_) => Endpoint::Udp(bound),
+    }
+    .url();
     let mut recorder = opts.record.clone().map(record::Recorder::create).transpose()?;
     let mut log = opts.link_log.as_deref().map(record::LineLog::create).transpose()?;
     let mut robot = match &opts.to {
@@ -383,13 +384,7 @@ pub fn run(
         if now >= next_report {
             next_report += Duration::from_secs(1);
             second.report(&mut status);
-            status.phase = Some(live.phase());
-            status.counters = live.counters.clone();
-            if let Some(r) = &robot {
-                status.robot = r.state();
-                status.robot_commands = r.sent;
-                status.robot_errors = r.errors;
-            }
+            refresh(&mut status, &live, robot.as_ref());
             if let Some(l) = &mut log {
                 let _ = l.line(&health_json(wall(now), &status).to_string());
             }
@@ -412,13 +407,7 @@ pub fn run(
             rec.command(wall(Instant::now()), c)?;
         }
     }
-    status.counters = live.counters.clone();
-    status.phase = Some(live.phase());
-    if let Some(r) = &robot {
-        status.robot = r.state();
-        status.robot_commands = r.sent;
-        status.robot_errors = r.errors;
-    }
+    refresh(&mut status, &live, robot.as_ref());
     if let Some(l) = &mut log {
         let _ = l.line(&health_json(wall(Instant::now()), &status).to_string());
     }
@@ -429,6 +418,17 @@ pub fn run(
         *s = status;
     }
     Ok(finished)
+}
+
+/// The loop's and the robot link's state into the status (once a second, and at the end).
+fn refresh(status: &mut LiveStatus, live: &LiveLoop, robot: Option<&naoqi::Bridge>) {
+    status.phase = Some(live.phase());
+    status.counters = live.counters.clone();
+    if let Some(r) = robot {
+        status.robot = r.state();
+        status.robot_commands = r.sent;
+        status.robot_errors = r.errors;
+    }
 }
 
 fn note(

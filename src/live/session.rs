@@ -32,8 +32,8 @@ use crate::generate::reach::{Reach, UserHand};
 use crate::model::ModelConfig;
 use crate::model::host::HostGenerator;
 use crate::render::scene::{FLOOR_Y, UserSkeleton, scene_skeleton};
+use crate::robot::PepperAngles;
 use crate::robot::kinematics::{BodyFrame, UpperBody, robot_vectors};
-use crate::robot::{PepperAngles, PepperJoint};
 
 /// Seconds per step (10 Hz).
 pub const STEP_S: f64 = 0.1;
@@ -173,7 +173,6 @@ pub struct LiveLoop {
     model: ModelConfig,
     generator: HostGenerator,
     episode: Option<Episode>,
-    episodes: usize,
     phase: Phase,
     /// The last command (the robot starts at rest).
     commanded: PepperAngles,
@@ -192,7 +191,6 @@ impl LiveLoop {
             model,
             generator,
             episode: None,
-            episodes: 0,
             phase: Phase::Waiting,
             commanded: PepperAngles::REST,
             last_t: None,
@@ -279,7 +277,8 @@ impl LiveLoop {
         if upper.is_none() {
             self.counters.no_user += 1;
         }
-        let skeleton = user_body.map(scene_skeleton);
+        // The user's hand in the robot's frame is only needed by reach.
+        let skeleton = user_body.filter(|_| self.config.reach).map(scene_skeleton);
         if let Some(s) = &skeleton {
             use crate::data::format::KinectJoint;
             for j in [KinectJoint::FootLeft, KinectJoint::FootRight] {
@@ -392,11 +391,10 @@ impl LiveLoop {
         // The reach filter's first command is where the robot is.
         reach.step(&start, None);
         self.episode = Some(Episode { stepper: Stepper::new(&self.model, &seed), reach, anchor_t: t, anchor_step: 0, next: 0, user, hand });
-        self.episodes += 1;
         self.counters.episodes += 1;
         self.phase = Phase::Running;
         self.next_rest_step = None;
-        out.notices.push(Notice::EpisodeStarted { episode: self.episodes - 1, t });
+        out.notices.push(Notice::EpisodeStarted { episode: self.episode_index(), t });
     }
 
     fn step(&mut self, t: f64, user_tracked: bool) -> Step {
@@ -412,18 +410,17 @@ impl LiveLoop {
         e.next += 1;
         self.commanded = self.limited(&self.commanded, &wanted);
         self.counters.steps += 1;
-        Step { episode: self.episodes - 1, index, t, user_tracked, generated, commanded: self.commanded, reach_weight, base }
+        Step { episode: self.episode_index(), index, t, user_tracked, generated, commanded: self.commanded, reach_weight, base }
     }
 
     /// `wanted` (clamped), moved from `last` by at most the speed fraction of each joint's limit.
     fn limited(&self, last: &PepperAngles, wanted: &PepperAngles) -> PepperAngles {
-        let wanted = wanted.clamped();
-        let mut out = wanted;
-        for j in PepperJoint::ALL {
-            let max = j.max_velocity() * self.config.speed_fraction * STEP_S;
-            out.set(j, last.get(j) + (wanted.get(j) - last.get(j)).clamp(-max, max));
-        }
-        out.clamped()
+        crate::generate::reach::rate_limited_by(last, &wanted.clamped(), self.config.speed_fraction).clamped()
+    }
+
+    /// The running episode's number (0-based).
+    fn episode_index(&self) -> usize {
+        self.counters.episodes.saturating_sub(1) as usize
     }
 
     fn encode_user(&self, ub: &UpperBody) -> Vec<f32> {
@@ -450,6 +447,7 @@ mod tests {
     use crate::data::synthetic::SynthConfig;
     use crate::model::Variant;
     use crate::model::network::Generator;
+    use crate::robot::PepperJoint;
 
     fn model() -> (ModelConfig, Generator) {
         let c = ModelConfig::paper(Variant::Full);

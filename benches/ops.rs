@@ -7,7 +7,7 @@
 
 use std::time::Instant;
 
-use behave::model::lstm_op::{decode_window, recurrence};
+use behave::model::lstm_op::{DecodeArgs, decode_window, recurrence};
 use behave::model::network::Generator;
 use behave::model::{ModelConfig, Variant};
 use burn::tensor::{Device, Distribution, Tensor};
@@ -74,17 +74,17 @@ fn main() {
     time("decode window fwd+bwd 5x100x512 x7", || {
         for _ in 0..7 {
             let (w_in, w_hh, w_out) = (ws[0].clone(), ws[1].clone(), ws[2].clone());
-            let y = decode_window(
-                gz.clone().require_grad(),
-                hc0.clone().require_grad(),
-                seed.clone().require_grad(),
-                teacher.clone(),
+            let args = DecodeArgs {
+                gz: gz.clone().require_grad(),
+                hc0: hc0.clone().require_grad(),
+                seed: seed.clone().require_grad(),
+                teacher: teacher.clone(),
                 w_in,
                 w_hh,
                 w_out,
-                b_out.clone(),
-                0b1010,
-            );
+                b_out: b_out.clone(),
+            };
+            let y = decode_window(args, 0b1010);
             let g = y.sum().backward();
             let _ = ws[1].grad(&g).unwrap().into_data();
         }

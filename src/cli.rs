@@ -5,7 +5,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Result, bail};
+use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 use crate::data::SampleId;
@@ -56,13 +56,6 @@ pub struct Cli {
     pub command: Command,
 }
 
-/// A whole number in `LO..=HI` for a command-line option (clap's ranged parsers stop at u64;
-/// a typo's 10¹¹ should be refused at once, not run out of memory later).
-fn whole_in<const LO: usize, const HI: usize>(s: &str) -> Result<usize> {
-    let v: usize = s.trim().parse().map_err(|e| anyhow::anyhow!("{s}: {e}"))?;
-    if (LO..=HI).contains(&v) { Ok(v) } else { bail!("{v}: must be {LO} to {HI}") }
-}
-
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Write synthetic interactions as AIR-Act2Act .joint files (three views per sample).
@@ -79,7 +72,7 @@ gives the same files.")]
         #[arg(long, value_parser = parse_named_set, conflicts_with_all = ["per_scenario", "seed", "first_performer", "scenarios"])]
         named: Option<synthetic::NamedSet>,
         /// Samples per scenario (the paper has 250; at most 10,000).
-        #[arg(long, default_value_t = 20, value_parser = whole_in::<1, 10_000>)]
+        #[arg(long, default_value_t = 20, value_parser = common::whole_in::<1, 10_000>)]
         per_scenario: usize,
         /// Seed of the generator.
         #[arg(long, default_value_t = 1)]
@@ -220,7 +213,7 @@ in grey) and, when training logs exist (the train.jsonl beside each checkpoint, 
         #[arg(long, value_enum, default_value_t = Backend::Cpu)]
         backend: Backend,
         /// Timed training iterations (after one warm-up; at most 10,000).
-        #[arg(long, default_value_t = 5, value_parser = whole_in::<1, 10_000>)]
+        #[arg(long, default_value_t = 5, value_parser = common::whole_in::<1, 10_000>)]
         iters: usize,
         /// Print JSON.
         #[arg(long)]
@@ -329,7 +322,7 @@ pub enum ClassifierCommand {
         /// Where to write it.
         #[arg(long, default_value = "classifier.bin")]
         out: PathBuf,
-        #[arg(long, default_value_t = 120, value_parser = whole_in::<1, 100_000>)]
+        #[arg(long, default_value_t = 120, value_parser = common::whole_in::<1, 100_000>)]
         epochs: usize,
         #[arg(long, default_value_t = 1)]
         seed: u64,

@@ -4,16 +4,13 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::data::dataset::DataError;
-use crate::data::extraction::DOWNSAMPLE;
 use crate::data::format::KinectJoint;
-use crate::data::{Dataset, USER_SLOT};
 use crate::eval::CheckpointInfo;
 use crate::generate::Behaviour;
 use crate::metrics::KEY_JOINTS;
 use crate::model::checkpoint::{self, Checkpoint, CheckpointError};
 use crate::model::host::HostGenerator;
-use crate::render::scene::{self, FilmFrame, Moment, Scene, UserSkeleton, ViewOptions, user_track};
+use crate::render::scene::{self, FilmFrame, Moment, Scene, UserSkeleton, ViewOptions};
 
 /// A checkpoint loaded for the workbench.
 pub struct LoadedModel {
@@ -53,22 +50,6 @@ impl LoadedModel {
         let name = self.path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         format!("{name} ({}, epoch {})", h.model.variant, h.epoch)
     }
-}
-
-/// The user of sample `index` at the model's 10 Hz (every third Kinect frame, as the poses are
-/// extracted), `frames` long; an untracked frame shows the last tracked skeleton.
-pub fn user_frames(dataset: &Dataset, index: usize, frames: usize) -> Result<Vec<Option<UserSkeleton>>, DataError> {
-    let raw = dataset.raw_sample(index).ok_or_else(|| DataError::Empty { path: PathBuf::from(dataset.describe()) })??;
-    let track = user_track(&raw.c001, USER_SLOT);
-    let mut last = None;
-    let mut out = Vec::with_capacity(frames);
-    for i in 0..frames {
-        if let Some(Some(s)) = track.get(i * DOWNSAMPLE) {
-            last = Some(*s);
-        }
-        out.push(last);
-    }
-    Ok(out)
 }
 
 /// Per-frame distance (metres) between B_gt and B_gen for each key joint (head, L wrist,
@@ -166,14 +147,5 @@ mod tests {
         assert!(e[0].iter().all(|&x| x < 1e-9), "the head did not move");
         assert!(e[1].iter().all(|&x| x < 1e-9), "the left wrist did not move");
         assert!(e[2].iter().all(|&x| x > 0.05), "the right wrist did");
-    }
-
-    #[test]
-    fn user_frames_follow_the_features_length() {
-        let data = Dataset::synthetic(&crate::data::synthetic::SynthConfig::new(2, 1, vec![crate::data::ScenarioId(5)])).unwrap();
-        let n = data.samples[0].features.len();
-        let u = user_frames(&data, 0, n).unwrap();
-        assert_eq!(u.len(), n);
-        assert!(u.iter().filter(|s| s.is_some()).count() > n / 2);
     }
 }

@@ -8,8 +8,8 @@ use eframe::egui;
 
 use super::command::{Command, KeyPose};
 use super::dialogs::Pick;
-use super::plots::Tab;
 use super::settings::Settings;
+use super::state::Tab;
 use super::state::{Level, Notice, State};
 use super::timeline;
 use crate::eval::Stage;

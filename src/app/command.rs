@@ -10,7 +10,7 @@ use crate::model::{Backend, Variant};
 
 use super::Workbench;
 use super::dialogs::Pick;
-use super::plots::Tab;
+use super::state::Tab;
 use super::state::{Current, Notice, Selection, State, View};
 
 /// Which key pose to jump to.
@@ -246,7 +246,7 @@ impl Workbench {
             Command::ShowLive => s.show_live_stream(),
             Command::StartTraining(req) => {
                 if let Some(d) = s.dataset.clone() {
-                    let send = self.jobs.sender(super::jobs::Msg::Train);
+                    let send = self.jobs.training_sender();
                     s.training.start(&req, d, send);
                 }
             }

@@ -8,8 +8,8 @@ use eframe::egui;
 
 use super::Workbench;
 use super::command::Command;
-use super::plots::Tab;
 use super::state::State;
+use super::state::Tab;
 use crate::data::synthetic::scenes::HandshakeTarget;
 
 /// Set when `--screenshot` could not write its file (the process then exits non-zero).

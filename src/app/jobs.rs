@@ -12,9 +12,9 @@ use eframe::egui;
 use crate::data::Dataset;
 use crate::data::dataset::DataError;
 use crate::eval::{Evaluation, Stage};
-use crate::inspect::{self, LoadedModel};
+use crate::inspect::LoadedModel;
 use crate::model::checkpoint::CheckpointError;
-use crate::render::scene::UserSkeleton;
+use crate::render::scene::{self, UserSkeleton};
 
 use super::Workbench;
 use super::command::Command;
@@ -67,6 +67,11 @@ impl Jobs {
     }
 
     /// A function that reports `wrap(message)` from any thread and wakes the window.
+    /// Where a training run sends its progress.
+    pub fn training_sender(&self) -> impl Fn(TrainMsg) + Send + Sync + 'static {
+        self.sender(Msg::Train)
+    }
+
     pub fn sender<T: 'static>(&self, wrap: fn(T) -> Msg) -> impl Fn(T) + Send + Sync + 'static {
         let (tx, ctx) = (std::sync::Mutex::new(self.tx.clone()), self.ctx.clone());
         move |m| {
@@ -88,7 +93,7 @@ impl Jobs {
     pub fn user_frames(&self, data: Arc<Dataset>, index: usize, frames: usize) {
         let generation = self.generation;
         self.spawn(move |tx| {
-            let u = inspect::user_frames(&data, index, frames);
+            let u = scene::user_frames(&data, index, frames);
             let _ = tx.send(Msg::User(generation, index, u));
         });
     }

@@ -12,19 +12,6 @@ use crate::eval::Evaluation;
 use crate::inspect::key_joint_errors;
 use crate::robot::PepperJoint;
 
-/// The tabs under the timeline.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Tab {
-    #[default]
-    Sample,
-    Scenarios,
-    Annotations,
-    Handshake,
-    Live,
-    Training,
-}
-
 const GT: egui::Color32 = egui::Color32::from_rgb(160, 162, 170);
 const GEN: egui::Color32 = egui::Color32::from_rgb(245, 120, 30);
 /// The intervals' whiskers: near white, so they read on the dark plot over the orange and the greys.

@@ -13,9 +13,21 @@ use crate::metrics::Scores;
 use crate::render::scene::{UserSkeleton, ViewOptions};
 
 use super::handshake::Session;
-use super::plots::Tab;
 use super::timeline::Playback;
 use super::train::TrainingRun;
+
+/// The tabs under the timeline.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Tab {
+    #[default]
+    Sample,
+    Scenarios,
+    Annotations,
+    Handshake,
+    Live,
+    Training,
+}
 
 /// What the window shows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

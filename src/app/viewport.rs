@@ -70,7 +70,7 @@ pub struct Viewport {
     renderer: Option<Renderer>,
     /// egui's device and queue, which the viewport shares.
     gpu: Option<(wgpu::Device, wgpu::Queue)>,
-    /// 4× MSAA on a GPU; FXAA on a software (CPU) adapter, where MSAA costs 3–4× the frame.
+    /// 4× MSAA on a GPU; FXAA on a software (CPU) adapter, where MSAA is too slow for the window.
     pub antialiasing: Antialiasing,
     egui_renderer: Option<std::sync::Arc<egui::mutex::RwLock<egui_wgpu::Renderer>>>,
     texture: Option<(egui::TextureId, [u32; 2])>,

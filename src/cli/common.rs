@@ -48,3 +48,10 @@ pub(super) fn output_kind(path: &Path) -> Result<&'static str> {
         _ => bail!("{}: the output format is chosen by the extension: .json or .csv", path.display()),
     }
 }
+
+/// A whole number in `LO..=HI` for a command-line option (clap's ranged parsers stop at u64;
+/// a typo's 10¹¹ should be refused at once, not run out of memory later).
+pub(super) fn whole_in<const LO: usize, const HI: usize>(s: &str) -> Result<usize> {
+    let v: usize = s.trim().parse().map_err(|e| anyhow::anyhow!("{s}: {e}"))?;
+    if (LO..=HI).contains(&v) { Ok(v) } else { bail!("{v}: must be {LO} to {HI}") }
+}

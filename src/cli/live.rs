@@ -41,7 +41,7 @@ pub struct LiveArgs {
     #[arg(long)]
     pub log: Option<PathBuf>,
     /// The user's body slot in the stream (the recordings' C001: 1).
-    #[arg(long, default_value_t = crate::data::USER_SLOT, value_parser = super::whole_in::<0, 5>)]
+    #[arg(long, default_value_t = crate::data::USER_SLOT, value_parser = super::common::whole_in::<0, 5>)]
     pub user_slot: usize,
     /// Share of each joint's velocity limit a command may use (and setAngles' speed).
     #[arg(long, default_value_t = crate::export::VELOCITY_SHARE)]
@@ -77,7 +77,7 @@ pub struct StreamArgs {
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
     /// Send the recording this many times over, its clock running on.
-    #[arg(long, default_value_t = 1, value_parser = super::whole_in::<1, 100_000>)]
+    #[arg(long, default_value_t = 1, value_parser = super::common::whole_in::<1, 100_000>)]
     pub repeat: usize,
 }
 

@@ -126,7 +126,7 @@ pub(super) fn train(args: TrainArgs, strict: Strictness) -> Result<()> {
     let start = if args.resume {
         // The checkpoint's own settings, with this command's overrides on top.
         let overrides = TrainArgs { data: None, scenarios: Vec::new(), out: PathBuf::new(), init: None, ..args.clone() };
-        Start::Resume { configure: Box::new(move |base| train_config(&overrides, base).map_err(|e| format!("{e:#}"))) }
+        Start::Resume { configure: Box::new(move |base| train_config(&overrides, base).map_err(|e| format!("{e:#}").into())) }
     } else {
         Start::Fresh { config: train_config(&args, TrainConfig::preset(args.preset))?, init: args.init.clone() }
     };

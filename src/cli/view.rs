@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use crate::data::{Dataset, SampleId};
 use crate::generate::{self, Behaviour};
 use crate::inspect::{self, Shown};
-use crate::render::scene::{BodyStyle, Layout, ViewOptions};
+use crate::render::scene::{self, BodyStyle, Layout, ViewOptions};
 use crate::render::{Antialiasing, OrbitCamera, Renderer};
 
 /// Options of `behave view`.
@@ -155,7 +155,7 @@ pub fn prepare(data: Option<&Path>, checkpoint: Option<&Path>, no_model: bool, s
     };
     let key_gt = crate::metrics::key_pose(&ground_truth.positions).ok();
     let key_gen = generated.as_ref().and_then(|g| crate::metrics::key_pose(&g.positions).ok());
-    let user = inspect::user_frames(&dataset, index, ground_truth.len())?;
+    let user = scene::user_frames(&dataset, index, ground_truth.len())?;
     Ok(Prepared { name: id.to_string(), user, ground_truth, generated, key_gt, key_gen })
 }
 

@@ -15,7 +15,6 @@ use std::path::{Path, PathBuf};
 use glam::DVec3;
 
 mod parse;
-use parse::Parser;
 
 /// Body slots per frame, as the Kinect v2 SDK reports them.
 pub const SLOTS: usize = 6;
@@ -272,21 +271,6 @@ impl FormatError {
 }
 
 impl JointFile {
-    /// Reads and parses a `.joint` file.
-    pub fn read(path: &Path) -> Result<JointFile, FormatError> {
-        let bytes = std::fs::read(path).map_err(|source| FormatError::Io { path: path.to_path_buf(), source })?;
-        Self::parse(&bytes).map_err(|Malformed { place, message }| FormatError::Invalid { path: path.to_path_buf(), place, message })
-    }
-
-    /// Parses the bytes of a `.joint` file. The error names the place and the cause.
-    pub fn parse(bytes: &[u8]) -> Result<JointFile, Malformed> {
-        if bytes.iter().all(|b| b.is_ascii_whitespace()) {
-            return Err(Malformed { place: Place::default(), message: "file is empty".into() });
-        }
-        let mut parser = Parser::new(bytes);
-        parser.file().map_err(|message| parser.located(message))
-    }
-
     /// Writes the file in the AIR-Act2Act layout, compact, with shortest round-trip numbers.
     pub fn write_to(&self, out: &mut impl Write) -> std::io::Result<()> {
         let mut buf = String::with_capacity(4096);
@@ -358,6 +342,7 @@ fn finite(v: f32) -> f32 {
 
 #[cfg(test)]
 mod tests {
+    use super::parse::Parser;
     use super::*;
 
     fn joint_json(x: f32, y: f32, z: f32) -> String {

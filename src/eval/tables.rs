@@ -3,7 +3,7 @@
 
 use std::io::Write;
 
-use super::Report;
+use super::report::Report;
 use crate::data::scenario::ScenarioId;
 use crate::metrics::Summary;
 use crate::recognition::Recognition;

@@ -17,7 +17,7 @@ use super::training::{EngineInfo, TrainConfig, Trainer};
 use super::{ModelConfig, Variant};
 
 /// The recurrent products on our panel kernels against `gemm` (`cargo bench --bench ops`).
-pub use super::panels::{ProductTiming, time_products};
+pub use super::kernels::panels::{ProductTiming, time_products};
 
 /// What `behave bench` prints.
 #[derive(Clone, Debug, Serialize)]

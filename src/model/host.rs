@@ -5,12 +5,16 @@
 //! backend and PyTorch alike; docs/PERFORMANCE.md has the figures). This copies a [`Generator`]'s weights once and runs the
 //! same arithmetic in plain loops: each product keeps a block of outputs in registers while it
 //! walks the input, vectorised with AVX-512 or AVX2 + FMA when the CPU has them (checked at
-//! run time). Results agree with the burn forward pass to rounding (the summation order
+//! run time); the cell's step is the CPU kernel training runs ([`super::kernels::cell`]).
+//! Results agree with the burn forward pass to rounding (the summation order
 //! differs); `tests` checks it on every variant.
 
 use burn::nn::Linear;
 use burn::tensor::Tensor;
 
+use super::kernels::cell::{cell_forward, tanh_into};
+use super::kernels::decode;
+use super::kernels::simd::with_simd;
 use super::lstm::FusedLstm;
 use super::network::Generator;
 
@@ -104,107 +108,10 @@ fn add_xw_blocked<const FMA: bool>(w: &[f32], x: &[f32], y: &mut [f32]) {
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx2,fma")]
-fn add_xw_avx512(w: &[f32], x: &[f32], y: &mut [f32]) {
-    add_xw_blocked::<true>(w, x, y)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn add_xw_avx2(w: &[f32], x: &[f32], y: &mut [f32]) {
-    add_xw_blocked::<true>(w, x, y)
-}
-
-fn add_xw(w: &[f32], x: &[f32], y: &mut [f32]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU has the features the function is compiled for (checked above).
-            return unsafe { add_xw_avx512(w, x, y) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-            // SAFETY: as above.
-            return unsafe { add_xw_avx2(w, x, y) };
-        }
+with_simd! {
+    fn add_xw(w: &[f32], x: &[f32], y: &mut [f32]) {
+        add_xw_blocked::<FMA>(w, x, y)
     }
-    add_xw_blocked::<false>(w, x, y)
-}
-
-/// e^x to within 2e-7 relative for |x| ≤ 87 (clamped beyond), branch-free so that a loop of it
-/// vectorises: x = k ln 2 + r with |r| ≤ ln 2 / 2, e^r by its Taylor series to r⁶ (error
-/// r⁷/7! ≤ 1.3e-7), 2^k by the exponent bits. k is rounded by adding 1.5·2²³ (the integer
-/// lands in the low mantissa bits), not by a float → int cast, whose saturation rules kept the
-/// loops scalar. libm's expf is a call per value, and the gates' σ and tanh were a fifth of a
-/// generation step.
-#[inline(always)]
-pub(super) fn exp(x: f32) -> f32 {
-    const LN2_HI: f32 = 0.693_359_4;
-    const LN2_LO: f32 = -2.121_944_4e-4;
-    const SHIFT: f32 = 12_582_912.0;
-    // max/min as before, not clamp (which would propagate a NaN where this returns a bound):
-    // the kernels' numbers stay bit for bit what the tests and the golden file recorded.
-    #[allow(clippy::manual_clamp)]
-    let x = x.max(-87.0).min(87.0);
-    let t = x * std::f32::consts::LOG2_E + SHIFT;
-    let k = t - SHIFT;
-    let r = x - k * LN2_HI - k * LN2_LO;
-    let p = 1.0 + r * (1.0 + r * (0.5 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
-    // k + 127 in the exponent field: 2^k.
-    let two_k = t.to_bits().wrapping_sub(SHIFT.to_bits()).wrapping_add(127) << 23;
-    f32::from_bits(two_k) * p
-}
-
-#[inline(always)]
-pub(super) fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + exp(-x))
-}
-
-/// tanh x = 1 − 2 / (e^{2x} + 1): within 3e-7 absolute (the metrics' scale is metres).
-#[inline(always)]
-pub(super) fn tanh(x: f32) -> f32 {
-    1.0 - 2.0 / (exp(2.0 * x) + 1.0)
-}
-
-/// The LSTM cell's update from its gates (i, f, g, o blocks of n).
-#[inline(always)]
-fn lstm_update(gates: &[f32], h: &mut [f32], c: &mut [f32]) {
-    let n = h.len();
-    let (i, rest) = gates.split_at(n);
-    let (f, rest) = rest.split_at(n);
-    let (g, o) = rest.split_at(n);
-    for k in 0..n {
-        let ck = sigmoid(f[k]) * c[k] + sigmoid(i[k]) * tanh(g[k]);
-        c[k] = ck;
-        h[k] = sigmoid(o[k]) * tanh(ck);
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx2,fma")]
-fn lstm_update_avx512(gates: &[f32], h: &mut [f32], c: &mut [f32]) {
-    lstm_update(gates, h, c)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn lstm_update_avx2(gates: &[f32], h: &mut [f32], c: &mut [f32]) {
-    lstm_update(gates, h, c)
-}
-
-fn lstm_update_dispatch(gates: &[f32], h: &mut [f32], c: &mut [f32]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU has the features the function is compiled for (checked above).
-            return unsafe { lstm_update_avx512(gates, h, c) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-            // SAFETY: as above.
-            return unsafe { lstm_update_avx2(gates, h, c) };
-        }
-    }
-    lstm_update(gates, h, c)
 }
 
 /// A [`FusedLstm`] on the host: gates in PyTorch's order (input, forget, cell, output).
@@ -215,15 +122,32 @@ struct HostLstm {
     size: usize,
 }
 
+/// One sequence's LSTM state, and the step's scratch (the cell writes c_t beside c_{t−1}).
+struct HostState {
+    h: Vec<f32>,
+    c: Vec<f32>,
+    c_next: Vec<f32>,
+    tanh_c: Vec<f32>,
+}
+
+impl HostState {
+    fn new(h: Vec<f32>, c: Vec<f32>) -> HostState {
+        let n = h.len();
+        HostState { h, c, c_next: vec![0.0; n], tanh_c: vec![0.0; n] }
+    }
+}
+
 impl HostLstm {
     fn new(l: &FusedLstm) -> HostLstm {
         HostLstm { input: HostLinear::new(&l.input), hidden: HostLinear::new(&l.hidden), size: l.hidden_size() }
     }
 
-    /// One step: `gates` [4H] holds the input's part (with the bias); h and c are updated.
-    fn cell(&self, gates: &mut [f32], h: &mut [f32], c: &mut [f32]) {
-        self.hidden.accumulate(h, gates);
-        lstm_update_dispatch(gates, h, c);
+    /// One step: `gates` [4H] holds the input's part (with the bias); the state is updated by
+    /// the CPU's cell kernel, the one training runs.
+    fn cell(&self, gates: &mut [f32], s: &mut HostState) {
+        self.hidden.accumulate(&s.h, gates);
+        cell_forward(gates, &s.c, &mut s.c_next, &mut s.tanh_c, &mut s.h, self.size);
+        std::mem::swap(&mut s.c, &mut s.c_next);
     }
 }
 
@@ -283,32 +207,32 @@ impl HostGenerator {
             recent.len()
         );
         let newest = &recent[recent.len() - r..];
-        let pose_input: Vec<f32> = if self.reads_seed_motion() {
-            let k = recent.len() / r - 1;
-            assert!(k > 0, "host generator: this decoder reads its seed's motion and needs the poses before the previous one");
-            let scale = super::network::STEPS_PER_SECOND / k as f32;
-            newest.iter().copied().chain(newest.iter().zip(&recent[..r]).map(|(a, b)| (a - b) * scale)).collect()
-        } else {
-            newest.to_vec()
-        };
+        let depth = recent.len() / r;
+        let mut pose_input = vec![0.0; self.decoder.input.d_in];
+        if self.reads_seed_motion() {
+            assert!(depth > 1, "host generator: this decoder reads its seed's motion and needs the poses before the previous one");
+        }
+        decode::pose_input(newest, &recent[..r], decode::velocity_scale(depth), &mut pose_input);
         let (eh, dh) = (self.encoder.size, self.decoder.size);
-        let (mut h, mut c, mut gates) = (vec![0.0; eh], vec![0.0; eh], vec![0.0; 4 * eh]);
+        let mut state = HostState::new(vec![0.0; eh], vec![0.0; eh]);
+        let mut gates = vec![0.0; 4 * eh];
         for x in users.chunks_exact(u) {
             self.encoder.input.apply(x, &mut gates);
-            self.encoder.cell(&mut gates, &mut h, &mut c);
+            self.encoder.cell(&mut gates, &mut state);
         }
         let mut z = vec![0.0; self.to_z.d_out];
-        self.to_z.apply(&h, &mut z);
+        self.to_z.apply(&state.h, &mut z);
+        let mut pre = vec![0.0; 2 * dh];
+        self.init.apply(&z, &mut pre);
         let mut hc = vec![0.0; 2 * dh];
-        self.init.apply(&z, &mut hc);
-        hc.iter_mut().for_each(|v| *v = tanh(*v));
-        let (mut h, mut c) = (hc[..dh].to_vec(), hc[dh..].to_vec());
+        tanh_into(&pre, &mut hc);
+        let mut state = HostState::new(hc[..dh].to_vec(), hc[dh..].to_vec());
         let mut gates = vec![0.0; 4 * dh];
         self.decoder.input.apply(&pose_input, &mut gates);
         self.from_z.accumulate(&z, &mut gates);
-        self.decoder.cell(&mut gates, &mut h, &mut c);
+        self.decoder.cell(&mut gates, &mut state);
         let mut y = vec![0.0; self.robot_dim()];
-        self.out.apply(&h, &mut y);
+        self.out.apply(&state.h, &mut y);
         y
     }
 }
@@ -339,22 +263,6 @@ mod tests {
             for (a, b) in host_y.iter().zip(&burn_y) {
                 assert!((a - b).abs() <= 1e-5 + 1e-4 * scale, "{v}: host {a} vs burn {b}");
             }
-        }
-    }
-
-    #[test]
-    fn exp_sigmoid_and_tanh_are_accurate_everywhere() {
-        let mut x = -100.0f32;
-        while x <= 100.0 {
-            let e = (x as f64).exp();
-            if x.abs() <= 87.0 {
-                assert!(((exp(x) as f64) - e).abs() <= 3e-7 * e, "exp({x}) = {} vs {e}", exp(x));
-            }
-            let s = 1.0 / (1.0 + (-x as f64).exp());
-            assert!((sigmoid(x) as f64 - s).abs() < 3e-7, "sigmoid({x})");
-            assert!((tanh(x) as f64 - (x as f64).tanh()).abs() < 5e-7, "tanh({x})");
-            assert!(sigmoid(x).is_finite() && tanh(x).abs() <= 1.0);
-            x += 0.0137;
         }
     }
 

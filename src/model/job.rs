@@ -29,7 +29,7 @@ pub enum JobError {
     Setting(#[from] InvalidSetting),
     /// The settings of a resumed run could not be made (the caller's own error, as one line).
     #[error("{0}")]
-    Configure(String),
+    Configure(ConfigureError),
     #[error("{}: a run is already here (pass --resume to continue it, or choose another --out)", path.display())]
     AlreadyRun { path: PathBuf },
     #[error("{first}; and the previous checkpoint: {previous}")]
@@ -46,7 +46,9 @@ pub enum JobError {
 
 /// Turns a resumed checkpoint's settings into the run's (e.g. with more epochs); its error is
 /// shown as it is.
-pub type Configure = Box<dyn Fn(TrainConfig) -> Result<TrainConfig, String>>;
+pub type Configure = Box<dyn Fn(TrainConfig) -> Result<TrainConfig, ConfigureError>>;
+/// Why the caller could not make a resumed run's settings (its own error, whatever its type).
+pub type ConfigureError = Box<dyn std::error::Error + Send + Sync>;
 
 pub struct TrainingData<'a> {
     pub train: WindowSet,
@@ -171,7 +173,7 @@ pub struct TrainJob<'a> {
 /// the note says what happened.
 fn resume(
     out: &Path,
-    configure: &dyn Fn(TrainConfig) -> Result<TrainConfig, String>,
+    configure: &dyn Fn(TrainConfig) -> Result<TrainConfig, ConfigureError>,
     device: &burn::tensor::Device,
     model: &ModelConfig,
 ) -> Result<(Trainer, Option<String>), JobError> {

@@ -33,14 +33,10 @@ use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, AutodiffBackend, Backend, Dispatch, backend_extension};
-use burn::tensor::{Tensor, TensorData};
+use burn::tensor::Tensor;
 
-use super::kernels;
-
-/// What [`LstmOps::lstm_recurrence_taped`] returns: the last state and what the backward needs.
-pub type Taped<B> = (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, FloatTensor<B>);
-/// What [`LstmOps::lstm_recurrence_backward`] returns: the gradients on gx, hc0 and w.
-pub type RecurrenceGrads<B> = (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>);
+mod types;
+pub use types::{DecodeStart, DecodeTape, DecoderMaps, RecurrenceGrads, RecurrenceTape};
 
 #[backend_extension(Flex, Cube, Fusion, Autodiff)]
 pub trait LstmOps: Backend {
@@ -70,30 +66,27 @@ pub trait LstmOps: Backend {
     /// and w [H, 4H].
     #[fusion(default)]
     fn lstm_recurrence(gx: FloatTensor<Self>, hc0: FloatTensor<Self>, w: FloatTensor<Self>) -> FloatTensor<Self> {
-        composed::last_state::<Self>(gx, hc0, w)
+        composed::last_state::<Self>(cell_of::<Self>(), gx, hc0, w)
     }
 
-    /// [`LstmOps::lstm_recurrence`] with what its backward needs: (hc_T [B, 2H], the gates
-    /// after σ / tanh [T, B, 4H], h_{t−1} [T, B, H], c_t for t = 0..T [T + 1, B, H]).
+    /// [`LstmOps::lstm_recurrence`] with what its backward needs: (hc_T [B, 2H], the tape).
     #[fusion(default)]
     fn lstm_recurrence_taped(
         gx: FloatTensor<Self>,
         hc0: FloatTensor<Self>,
         w: FloatTensor<Self>,
-    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
-        composed::forward::<Self>(gx, hc0, w)
+    ) -> (FloatTensor<Self>, RecurrenceTape<Self>) {
+        composed::forward::<Self>(cell_of::<Self>(), gx, hc0, w)
     }
 
     /// The gradients (on gx, hc0, w) of a loss whose gradient on hc_T is `dhc` [B, 2H].
     #[fusion(default)]
     fn lstm_recurrence_backward(
         w: FloatTensor<Self>,
-        act: FloatTensor<Self>,
-        h_prev: FloatTensor<Self>,
-        c: FloatTensor<Self>,
+        #[extension_type] tape: RecurrenceTape<Self>,
         dhc: FloatTensor<Self>,
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
-        composed::backward::<Self>(w, act, h_prev, c, dhc)
+        composed::backward::<Self>(cell_of::<Self>(), w, tape, dhc)
     }
 
     /// A whole sequence: the input x [T, B, D] projected by w_in [D, 4H] with the gates' bias
@@ -119,25 +112,22 @@ pub trait LstmOps: Backend {
         b_in: FloatTensor<Self>,
         hc0: FloatTensor<Self>,
         w_hh: FloatTensor<Self>,
-    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+    ) -> (FloatTensor<Self>, RecurrenceTape<Self>) {
         Self::lstm_recurrence_taped(composed::project::<Self>(x, w_in, b_in), hc0, w_hh)
     }
 
     /// The gradients on x (zeros unless `need_dx`), w_in, b_in, hc0 and w_hh, in that order, of
     /// a loss whose gradient on hc_T is `dhc`.
     #[fusion(default)]
-    #[allow(clippy::too_many_arguments)]
     fn lstm_sequence_backward(
         x: FloatTensor<Self>,
         w_in: FloatTensor<Self>,
         w_hh: FloatTensor<Self>,
-        act: FloatTensor<Self>,
-        h_prev: FloatTensor<Self>,
-        c: FloatTensor<Self>,
+        #[extension_type] tape: RecurrenceTape<Self>,
         dhc: FloatTensor<Self>,
         need_dx: bool,
     ) -> Vec<FloatTensor<Self>> {
-        let (dgx, dhc0, dw_hh) = Self::lstm_recurrence_backward(w_hh, act, h_prev, c, dhc);
+        let (dgx, dhc0, dw_hh) = Self::lstm_recurrence_backward(w_hh, tape, dhc);
         let (dx, dw_in, db_in) = composed::projection_backward::<Self>(x, w_in, dgx, need_dx);
         vec![dx, dw_in, db_in, dhc0, dw_hh]
     }
@@ -145,65 +135,42 @@ pub trait LstmOps: Backend {
     /// One window of the decoder's closed loop, `T` poses [B, T, R]: from the state hc0
     /// [B, 2H], each step's gates are gz [B, 4H] (z's part and the bias) + p·w_in + h·w_hh,
     /// p the pose input from the last D poses fed (the newest, and its velocity where D > 1;
-    /// `seed` [B, D, R] is the first D), the pose y = h·w_out + b_out, fed back to the next step,
-    /// or the teacher's pose s ([B, T, R]) where `force` has bit s set. See
-    /// `kernels::decode_forward`.
+    /// the seed [B, D, R] is the first D), the pose y = h·w_out + b_out, fed back to the next
+    /// step, or the teacher's pose s ([B, T, R]) where `force` has bit s set. See
+    /// `kernels::decode::decode_forward`.
     #[fusion(default)]
-    #[allow(clippy::too_many_arguments)]
-    fn lstm_decode(
-        gz: FloatTensor<Self>,
-        hc0: FloatTensor<Self>,
-        seed: FloatTensor<Self>,
-        teacher: FloatTensor<Self>,
-        w_in: FloatTensor<Self>,
-        w_hh: FloatTensor<Self>,
-        w_out: FloatTensor<Self>,
-        b_out: FloatTensor<Self>,
-        force: u64,
-    ) -> FloatTensor<Self> {
-        composed::decode::<Self>(gz, hc0, seed, teacher, [w_in, w_hh, w_out, b_out], force).0
+    fn lstm_decode(#[extension_type] start: DecodeStart<Self>, #[extension_type] maps: DecoderMaps<Self>, force: u64) -> FloatTensor<Self> {
+        composed::decode::<Self>(cell_of::<Self>(), start, maps, force).0
     }
 
-    /// [`LstmOps::lstm_decode`] with what its backward needs: (y, the pose inputs [T, B, P],
-    /// the gates after σ / tanh [T, B, 4H], h_t and c_t for t = 0..T [T + 1, B, H]).
+    /// [`LstmOps::lstm_decode`] with what its backward needs: (y, the tape).
     #[fusion(default)]
-    #[allow(clippy::too_many_arguments)]
-    // The extension macro reads the tuple as written (a type alias is not an `ExtensionType`).
-    #[allow(clippy::type_complexity)]
     fn lstm_decode_taped(
-        gz: FloatTensor<Self>,
-        hc0: FloatTensor<Self>,
-        seed: FloatTensor<Self>,
-        teacher: FloatTensor<Self>,
-        w_in: FloatTensor<Self>,
-        w_hh: FloatTensor<Self>,
-        w_out: FloatTensor<Self>,
-        b_out: FloatTensor<Self>,
+        #[extension_type] start: DecodeStart<Self>,
+        #[extension_type] maps: DecoderMaps<Self>,
         force: u64,
-    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
-        let (y, [p, act, h, c]) = composed::decode::<Self>(gz, hc0, seed, teacher, [w_in, w_hh, w_out, b_out], force);
-        (y, p, act, h, c)
+    ) -> (FloatTensor<Self>, DecodeTape<Self>) {
+        composed::decode::<Self>(cell_of::<Self>(), start, maps, force)
     }
 
     /// The gradients (on gz, hc0, the seed, w_in, w_hh, w_out, b_out) of a loss whose gradient
     /// on y is `dy` [B, T, R], in that order; `tape` is what [`LstmOps::lstm_decode_taped`]
-    /// returned after y (p, act, h, c), `depth` the seed's D.
+    /// returned beside y, `depth` the seed's D.
     #[fusion(default)]
-    #[allow(clippy::too_many_arguments)]
     fn lstm_decode_backward(
-        w_in: FloatTensor<Self>,
-        w_hh: FloatTensor<Self>,
-        w_out: FloatTensor<Self>,
-        p: FloatTensor<Self>,
-        act: FloatTensor<Self>,
-        h: FloatTensor<Self>,
-        c: FloatTensor<Self>,
+        #[extension_type] maps: DecoderMaps<Self>,
+        #[extension_type] tape: DecodeTape<Self>,
         dy: FloatTensor<Self>,
         force: u64,
         depth: usize,
     ) -> Vec<FloatTensor<Self>> {
-        composed::decode_backward::<Self>([w_in, w_hh, w_out], [p, act, h, c], dy, force, depth)
+        composed::decode_backward::<Self>(cell_of::<Self>(), maps, tape, dy, force, depth)
     }
+}
+
+/// This backend's cell step and its backward, for the composed default bodies to step through.
+fn cell_of<B: LstmOps>() -> composed::Cell<B> {
+    composed::Cell { forward: B::lstm_cell, backward: B::lstm_cell_backward }
 }
 
 /// The recurrence from `Tensor` code: see the module.
@@ -237,32 +204,32 @@ pub fn sequence(x: Tensor<3>, w_in: Tensor<2>, b_in: Tensor<1>, hc0: Tensor<2>, 
     ))
 }
 
+/// One window of the decoder, as `Tensor`s (see [`decode_window`] and [`LstmOps::lstm_decode`]).
+#[derive(Clone, Debug)]
+pub struct DecodeArgs {
+    /// z's part of the gates and the bias [B, 4H].
+    pub gz: Tensor<2>,
+    /// The first state [h, c] [B, 2H].
+    pub hc0: Tensor<2>,
+    /// The last D poses [B, D, R], oldest first.
+    pub seed: Tensor<3>,
+    /// The teacher's poses [B, T, R] (data: no gradient flows into them).
+    pub teacher: Tensor<3>,
+    pub w_in: Tensor<2>,
+    pub w_hh: Tensor<2>,
+    pub w_out: Tensor<2>,
+    pub b_out: Tensor<1>,
+}
+
 /// One window of the decoder's closed loop from `Tensor` code (see [`LstmOps::lstm_decode`]):
-/// y [B, T, R]. `teacher` [B, T, R] is data (no gradient flows into it).
-#[allow(clippy::too_many_arguments)]
-pub fn decode_window(
-    gz: Tensor<2>,
-    hc0: Tensor<2>,
-    seed: Tensor<3>,
-    teacher: Tensor<3>,
-    w_in: Tensor<2>,
-    w_hh: Tensor<2>,
-    w_out: Tensor<2>,
-    b_out: Tensor<1>,
-    force: u64,
-) -> Tensor<3> {
-    let d = |t: Tensor<2>| t.into_dispatch();
-    Tensor::from_dispatch(<Dispatch as LstmOps>::lstm_decode(
-        d(gz),
-        d(hc0),
-        seed.into_dispatch(),
-        teacher.into_dispatch(),
-        d(w_in),
-        d(w_hh),
-        d(w_out),
-        b_out.into_dispatch(),
-        force,
-    ))
+/// y [B, T, R].
+pub fn decode_window(args: DecodeArgs, force: u64) -> Tensor<3> {
+    let DecodeArgs { gz, hc0, seed, teacher, w_in, w_hh, w_out, b_out } = args;
+    let start =
+        DecodeStart { gz: gz.into_dispatch(), hc0: hc0.into_dispatch(), seed: seed.into_dispatch(), teacher: teacher.into_dispatch() };
+    let maps =
+        DecoderMaps { w_in: w_in.into_dispatch(), w_hh: w_hh.into_dispatch(), w_out: w_out.into_dispatch(), b_out: b_out.into_dispatch() };
+    Tensor::from_dispatch(<Dispatch as LstmOps>::lstm_decode(start, maps, force))
 }
 
 impl<B: LstmOps, C: CheckpointStrategy> LstmOps for Autodiff<B, C> {
@@ -271,14 +238,14 @@ impl<B: LstmOps, C: CheckpointStrategy> LstmOps for Autodiff<B, C> {
         struct RecurrenceBackward;
 
         impl<B: LstmOps> Backward<B, 3> for RecurrenceBackward {
-            /// w, gate activations, h_{t−1}, c_t: what the forward computed.
-            type State = (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, FloatTensor<B>);
+            /// w and the tape: what the forward computed.
+            type State = (FloatTensor<B>, RecurrenceTape<B>);
 
             fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _checkpointer: &mut Checkpointer) {
                 let [node_gx, node_hc0, node_w] = ops.parents;
                 let dhc = grads.consume::<B>(&ops.node);
-                let (w, act, h_prev, c) = ops.state;
-                let (dgx, dhc0, dw) = B::lstm_recurrence_backward(w, act, h_prev, c, dhc);
+                let (w, tape) = ops.state;
+                let (dgx, dhc0, dw) = B::lstm_recurrence_backward(w, tape, dhc);
                 for (node, grad) in [(node_gx, dgx), (node_hc0, dhc0), (node_w, dw)] {
                     if let Some(node) = node {
                         grads.register::<B>(node.id, grad);
@@ -292,8 +259,8 @@ impl<B: LstmOps, C: CheckpointStrategy> LstmOps for Autodiff<B, C> {
         let (w, w_node) = w.into_parts();
         match RecurrenceBackward.prepare::<C>([gx_node, hc0_node, w_node]).compute_bound().stateful() {
             OpsKind::Tracked(prep) => {
-                let (hc, act, h_prev, c) = B::lstm_recurrence_taped(gx, hc0, w.clone());
-                prep.finish((w, act, h_prev, c), hc)
+                let (hc, tape) = B::lstm_recurrence_taped(gx, hc0, w.clone());
+                prep.finish((w, tape), hc)
             }
             OpsKind::UnTracked(prep) => prep.finish(B::lstm_recurrence(gx, hc0, w)),
         }
@@ -304,20 +271,17 @@ impl<B: LstmOps, C: CheckpointStrategy> LstmOps for Autodiff<B, C> {
         gx: FloatTensor<Self>,
         hc0: FloatTensor<Self>,
         w: FloatTensor<Self>,
-    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
-        let (hc, act, h_prev, c) = B::lstm_recurrence_taped(Self::inner(gx), Self::inner(hc0), Self::inner(w));
-        (Self::from_inner(hc), Self::from_inner(act), Self::from_inner(h_prev), Self::from_inner(c))
+    ) -> (FloatTensor<Self>, RecurrenceTape<Self>) {
+        let (hc, tape) = B::lstm_recurrence_taped(Self::inner(gx), Self::inner(hc0), Self::inner(w));
+        (Self::from_inner(hc), recurrence_tape_from_inner::<B, C>(tape))
     }
 
     fn lstm_recurrence_backward(
         w: FloatTensor<Self>,
-        act: FloatTensor<Self>,
-        h_prev: FloatTensor<Self>,
-        c: FloatTensor<Self>,
+        tape: RecurrenceTape<Self>,
         dhc: FloatTensor<Self>,
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
-        let (dgx, dhc0, dw) =
-            B::lstm_recurrence_backward(Self::inner(w), Self::inner(act), Self::inner(h_prev), Self::inner(c), Self::inner(dhc));
+        let (dgx, dhc0, dw) = B::lstm_recurrence_backward(Self::inner(w), recurrence_tape_inner::<B, C>(tape), Self::inner(dhc));
         (Self::from_inner(dgx), Self::from_inner(dhc0), Self::from_inner(dw))
     }
 
@@ -333,13 +297,13 @@ impl<B: LstmOps, C: CheckpointStrategy> LstmOps for Autodiff<B, C> {
 
         impl<B: LstmOps> Backward<B, 5> for SequenceBackward {
             /// x, w_in, w_hh and the recurrence's tape.
-            type State = (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, FloatTensor<B>);
+            type State = (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, RecurrenceTape<B>);
 
             fn backward(self, ops: Ops<Self::State, 5>, grads: &mut Gradients, _checkpointer: &mut Checkpointer) {
                 let dhc = grads.consume::<B>(&ops.node);
-                let (x, w_in, w_hh, act, h_prev, c) = ops.state;
+                let (x, w_in, w_hh, tape) = ops.state;
                 let need_dx = ops.parents[0].is_some();
-                let each = B::lstm_sequence_backward(x, w_in, w_hh, act, h_prev, c, dhc, need_dx);
+                let each = B::lstm_sequence_backward(x, w_in, w_hh, tape, dhc, need_dx);
                 for (node, grad) in ops.parents.into_iter().zip(each) {
                     if let Some(node) = node {
                         grads.register::<B>(node.id, grad);
@@ -355,8 +319,8 @@ impl<B: LstmOps, C: CheckpointStrategy> LstmOps for Autodiff<B, C> {
         let (w_hh, w_hh_node) = w_hh.into_parts();
         match SequenceBackward.prepare::<C>([x_node, w_in_node, b_in_node, hc0_node, w_hh_node]).compute_bound().stateful() {
             OpsKind::Tracked(prep) => {
-                let (hc, act, h_prev, c) = B::lstm_sequence_taped(x.clone(), w_in.clone(), b_in, hc0, w_hh.clone());
-                prep.finish((x, w_in, w_hh, act, h_prev, c), hc)
+                let (hc, tape) = B::lstm_sequence_taped(x.clone(), w_in.clone(), b_in, hc0, w_hh.clone());
+                prep.finish((x, w_in, w_hh, tape), hc)
             }
             OpsKind::UnTracked(prep) => prep.finish(B::lstm_sequence(x, w_in, b_in, hc0, w_hh)),
         }
@@ -368,138 +332,121 @@ impl<B: LstmOps, C: CheckpointStrategy> LstmOps for Autodiff<B, C> {
         b_in: FloatTensor<Self>,
         hc0: FloatTensor<Self>,
         w_hh: FloatTensor<Self>,
-    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+    ) -> (FloatTensor<Self>, RecurrenceTape<Self>) {
         let i = Self::inner;
-        let (hc, act, h_prev, c) = B::lstm_sequence_taped(i(x), i(w_in), i(b_in), i(hc0), i(w_hh));
-        (Self::from_inner(hc), Self::from_inner(act), Self::from_inner(h_prev), Self::from_inner(c))
+        let (hc, tape) = B::lstm_sequence_taped(i(x), i(w_in), i(b_in), i(hc0), i(w_hh));
+        (Self::from_inner(hc), recurrence_tape_from_inner::<B, C>(tape))
     }
 
     fn lstm_sequence_backward(
         x: FloatTensor<Self>,
         w_in: FloatTensor<Self>,
         w_hh: FloatTensor<Self>,
-        act: FloatTensor<Self>,
-        h_prev: FloatTensor<Self>,
-        c: FloatTensor<Self>,
+        tape: RecurrenceTape<Self>,
         dhc: FloatTensor<Self>,
         need_dx: bool,
     ) -> Vec<FloatTensor<Self>> {
         let i = Self::inner;
-        B::lstm_sequence_backward(i(x), i(w_in), i(w_hh), i(act), i(h_prev), i(c), i(dhc), need_dx)
+        B::lstm_sequence_backward(i(x), i(w_in), i(w_hh), recurrence_tape_inner::<B, C>(tape), i(dhc), need_dx)
             .into_iter()
             .map(Self::from_inner)
             .collect()
     }
 
-    fn lstm_decode(
-        gz: FloatTensor<Self>,
-        hc0: FloatTensor<Self>,
-        seed: FloatTensor<Self>,
-        teacher: FloatTensor<Self>,
-        w_in: FloatTensor<Self>,
-        w_hh: FloatTensor<Self>,
-        w_out: FloatTensor<Self>,
-        b_out: FloatTensor<Self>,
-        force: u64,
-    ) -> FloatTensor<Self> {
-        decode_node::<B, C>(gz, hc0, seed, teacher, w_in, w_hh, w_out, b_out, force)
+    fn lstm_decode(start: DecodeStart<Self>, maps: DecoderMaps<Self>, force: u64) -> FloatTensor<Self> {
+        decode_node::<B, C>(start, maps, force)
     }
 
-    fn lstm_decode_taped(
-        gz: FloatTensor<Self>,
-        hc0: FloatTensor<Self>,
-        seed: FloatTensor<Self>,
-        teacher: FloatTensor<Self>,
-        w_in: FloatTensor<Self>,
-        w_hh: FloatTensor<Self>,
-        w_out: FloatTensor<Self>,
-        b_out: FloatTensor<Self>,
-        force: u64,
-    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+    fn lstm_decode_taped(start: DecodeStart<Self>, maps: DecoderMaps<Self>, force: u64) -> (FloatTensor<Self>, DecodeTape<Self>) {
         let i = Self::inner;
-        let (y, p, act, h, c) = B::lstm_decode_taped(i(gz), i(hc0), i(seed), i(teacher), i(w_in), i(w_hh), i(w_out), i(b_out), force);
-        (Self::from_inner(y), Self::from_inner(p), Self::from_inner(act), Self::from_inner(h), Self::from_inner(c))
+        let start = DecodeStart { gz: i(start.gz), hc0: i(start.hc0), seed: i(start.seed), teacher: i(start.teacher) };
+        let (y, t) = B::lstm_decode_taped(start, maps_inner::<B, C>(maps), force);
+        let o = Self::from_inner;
+        (o(y), DecodeTape { p: o(t.p), act: o(t.act), h: o(t.h), c: o(t.c) })
     }
 
     fn lstm_decode_backward(
-        w_in: FloatTensor<Self>,
-        w_hh: FloatTensor<Self>,
-        w_out: FloatTensor<Self>,
-        p: FloatTensor<Self>,
-        act: FloatTensor<Self>,
-        h: FloatTensor<Self>,
-        c: FloatTensor<Self>,
+        maps: DecoderMaps<Self>,
+        tape: DecodeTape<Self>,
         dy: FloatTensor<Self>,
         force: u64,
         depth: usize,
     ) -> Vec<FloatTensor<Self>> {
         let i = Self::inner;
-        B::lstm_decode_backward(i(w_in), i(w_hh), i(w_out), i(p), i(act), i(h), i(c), i(dy), force, depth)
-            .into_iter()
-            .map(Self::from_inner)
-            .collect()
+        let tape = DecodeTape { p: i(tape.p), act: i(tape.act), h: i(tape.h), c: i(tape.c) };
+        B::lstm_decode_backward(maps_inner::<B, C>(maps), tape, i(dy), force, depth).into_iter().map(Self::from_inner).collect()
     }
 }
 
+/// A tape of the inner backend's, as constants of the autodiff one.
+fn recurrence_tape_from_inner<B: LstmOps, C: CheckpointStrategy>(t: RecurrenceTape<B>) -> RecurrenceTape<Autodiff<B, C>> {
+    let o = <Autodiff<B, C> as AutodiffBackend>::from_inner;
+    RecurrenceTape { act: o(t.act), h_prev: o(t.h_prev), c: o(t.c) }
+}
+
+/// An autodiff tape's values on the inner backend.
+fn recurrence_tape_inner<B: LstmOps, C: CheckpointStrategy>(t: RecurrenceTape<Autodiff<B, C>>) -> RecurrenceTape<B> {
+    let i = <Autodiff<B, C> as AutodiffBackend>::inner;
+    RecurrenceTape { act: i(t.act), h_prev: i(t.h_prev), c: i(t.c) }
+}
+
+/// The decoder's maps' values on the inner backend.
+fn maps_inner<B: LstmOps, C: CheckpointStrategy>(m: DecoderMaps<Autodiff<B, C>>) -> DecoderMaps<B> {
+    let i = <Autodiff<B, C> as AutodiffBackend>::inner;
+    DecoderMaps { w_in: i(m.w_in), w_hh: i(m.w_hh), w_out: i(m.w_out), b_out: i(m.b_out) }
+}
+
 /// The decoder window under autodiff: one graph node for all its steps.
-#[allow(clippy::too_many_arguments)]
 fn decode_node<B: LstmOps, C: CheckpointStrategy>(
-    gz: FloatTensor<Autodiff<B, C>>,
-    hc0: FloatTensor<Autodiff<B, C>>,
-    seed: FloatTensor<Autodiff<B, C>>,
-    teacher: FloatTensor<Autodiff<B, C>>,
-    w_in: FloatTensor<Autodiff<B, C>>,
-    w_hh: FloatTensor<Autodiff<B, C>>,
-    w_out: FloatTensor<Autodiff<B, C>>,
-    b_out: FloatTensor<Autodiff<B, C>>,
+    start: DecodeStart<Autodiff<B, C>>,
+    maps: DecoderMaps<Autodiff<B, C>>,
     force: u64,
 ) -> FloatTensor<Autodiff<B, C>> {
-    {
-        #[derive(Debug)]
-        struct DecodeBackward;
+    #[derive(Debug)]
+    struct DecodeBackward;
 
-        impl<B: LstmOps> Backward<B, 7> for DecodeBackward {
-            /// w_in, w_hh, w_out, the tape, the teacher's steps and the seed's depth.
-            type State = (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, [FloatTensor<B>; 4], u64, usize);
+    impl<B: LstmOps> Backward<B, 7> for DecodeBackward {
+        /// The maps, the tape, the teacher's steps and the seed's depth.
+        type State = (DecoderMaps<B>, DecodeTape<B>, u64, usize);
 
-            fn backward(self, ops: Ops<Self::State, 7>, grads: &mut Gradients, _checkpointer: &mut Checkpointer) {
-                let dy = grads.consume::<B>(&ops.node);
-                let (w_in, w_hh, w_out, [p, act, h, c], force, depth) = ops.state;
-                let each = B::lstm_decode_backward(w_in, w_hh, w_out, p, act, h, c, dy, force, depth);
-                for (node, grad) in ops.parents.into_iter().zip(each) {
-                    if let Some(node) = node {
-                        grads.register::<B>(node.id, grad);
-                    }
+        fn backward(self, ops: Ops<Self::State, 7>, grads: &mut Gradients, _checkpointer: &mut Checkpointer) {
+            let dy = grads.consume::<B>(&ops.node);
+            let (maps, tape, force, depth) = ops.state;
+            let each = B::lstm_decode_backward(maps, tape, dy, force, depth);
+            for (node, grad) in ops.parents.into_iter().zip(each) {
+                if let Some(node) = node {
+                    grads.register::<B>(node.id, grad);
                 }
             }
         }
+    }
 
-        let depth = dims::<3>(&seed)[1];
-        let (gz, gz_node) = gz.into_parts();
-        let (hc0, hc0_node) = hc0.into_parts();
-        let (seed, seed_node) = seed.into_parts();
-        let (teacher, _) = teacher.into_parts();
-        let (w_in, w_in_node) = w_in.into_parts();
-        let (w_hh, w_hh_node) = w_hh.into_parts();
-        let (w_out, w_out_node) = w_out.into_parts();
-        let (b_out, b_out_node) = b_out.into_parts();
-        let nodes = [gz_node, hc0_node, seed_node, w_in_node, w_hh_node, w_out_node, b_out_node];
-        match DecodeBackward.prepare::<C>(nodes).compute_bound().stateful() {
-            OpsKind::Tracked(prep) => {
-                let (y, p, act, h, c) =
-                    B::lstm_decode_taped(gz, hc0, seed, teacher, w_in.clone(), w_hh.clone(), w_out.clone(), b_out, force);
-                prep.finish((w_in, w_hh, w_out, [p, act, h, c], force, depth), y)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(B::lstm_decode(gz, hc0, seed, teacher, w_in, w_hh, w_out, b_out, force)),
+    let depth = dims::<3>(&start.seed)[1];
+    let (gz, gz_node) = start.gz.into_parts();
+    let (hc0, hc0_node) = start.hc0.into_parts();
+    let (seed, seed_node) = start.seed.into_parts();
+    let (teacher, _) = start.teacher.into_parts();
+    let (w_in, w_in_node) = maps.w_in.into_parts();
+    let (w_hh, w_hh_node) = maps.w_hh.into_parts();
+    let (w_out, w_out_node) = maps.w_out.into_parts();
+    let (b_out, b_out_node) = maps.b_out.into_parts();
+    let (start, maps) = (DecodeStart { gz, hc0, seed, teacher }, DecoderMaps { w_in, w_hh, w_out, b_out });
+    let nodes = [gz_node, hc0_node, seed_node, w_in_node, w_hh_node, w_out_node, b_out_node];
+    match DecodeBackward.prepare::<C>(nodes).compute_bound().stateful() {
+        OpsKind::Tracked(prep) => {
+            let (y, tape) = B::lstm_decode_taped(start, maps.clone(), force);
+            prep.finish((maps, tape, force, depth), y)
         }
+        OpsKind::UnTracked(prep) => prep.finish(B::lstm_decode(start, maps, force)),
     }
 }
 
 mod composed;
 mod flex;
-mod oracle;
-use flex::dims;
-pub use oracle::*;
+
+fn dims<const D: usize>(t: &impl burn::backend::TensorMetadata) -> [usize; D] {
+    t.shape().dims::<D>()
+}
 
 #[cfg(test)]
 mod tests;

@@ -23,7 +23,6 @@ pub(crate) mod kernels;
 pub mod lstm;
 pub mod lstm_op;
 pub mod network;
-mod panels;
 pub mod training;
 
 use std::fmt;

@@ -24,7 +24,7 @@ use crate::data::windows::{RobotEncoding, Series};
 
 use super::ModelConfig;
 use super::lstm::{FusedLstm, FusedLstmConfig};
-use super::lstm_op::decode_window;
+use super::lstm_op::{DecodeArgs, decode_window};
 
 #[derive(Module, Debug)]
 pub struct Encoder {
@@ -106,14 +106,34 @@ impl Generator {
     /// whose backward takes each weight's gradient over all steps in one product, instead of a
     /// dozen nodes a step. Teacher forcing is defined for the first 64 steps.
     pub fn decode(&self, z: Tensor<2>, seed: Tensor<3>, steps: usize, teacher: Option<(&Tensor<3>, &[bool])>) -> Tensor<3> {
+        self.decode_from(self.z_gates(z.clone()), self.initial_state(&z), seed, steps, teacher)
+    }
+
+    /// The decoder's gates from z [B, 4H]: z's block of the input map and the input's bias,
+    /// the same at every step of a window.
+    fn z_gates(&self, z: Tensor<2>) -> Tensor<2> {
         let d = &self.decoder;
-        let mut gz = d.from_z.forward(z.clone());
-        if let Some(bias) = &d.lstm.input.bias {
-            gz = gz + bias.val().unsqueeze_dim(0);
+        let gz = d.from_z.forward(z);
+        match &d.lstm.input.bias {
+            Some(bias) => gz + bias.val().unsqueeze_dim(0),
+            None => gz,
         }
-        let [b, _] = z.dims();
+    }
+
+    /// [`Generator::decode`] from z's gates `gz` ([`Generator::z_gates`]) and the first state
+    /// `hc0` [B, 2H].
+    fn decode_from(
+        &self,
+        gz: Tensor<2>,
+        hc0: Tensor<2>,
+        seed: Tensor<3>,
+        steps: usize,
+        teacher: Option<(&Tensor<3>, &[bool])>,
+    ) -> Tensor<3> {
+        let d = &self.decoder;
+        let [b, _] = gz.dims();
         let [_, _, r] = seed.dims();
-        let device = z.device();
+        let device = gz.device();
         let (teacher, force) = match teacher {
             Some((target, force)) => {
                 let [_, have, _] = target.dims();
@@ -129,17 +149,17 @@ impl Generator {
             Some(bias) => bias.val(),
             None => Tensor::zeros([r], &device),
         };
-        decode_window(
+        let args = DecodeArgs {
             gz,
-            self.initial_state(&z),
+            hc0,
             seed,
             teacher,
-            d.lstm.input.weight.val(),
-            d.lstm.hidden.weight.val(),
-            d.out.weight.val(),
-            out_bias,
-            force,
-        )
+            w_in: d.lstm.input.weight.val(),
+            w_hh: d.lstm.hidden.weight.val(),
+            w_out: d.out.weight.val(),
+            b_out: out_bias,
+        };
+        decode_window(args, force)
     }
 
     /// One training rollout (paper §3.5, SPEC §4): the current window R̄_t (teacher forced
@@ -211,36 +231,22 @@ impl Generator {
             .collect();
         let z = Tensor::cat(chunks, 0);
         let h = self.decoder.lstm.hidden_size();
-        let zx = self.decoder.from_z.forward(z.clone());
-        let hc = tanh(self.decoder.init.forward(z));
+        let gz = self.z_gates(z.clone());
+        let hc = self.initial_state(&z);
         let mut recent: VecDeque<Tensor<2>> = std::iter::repeat_n(seed, depth.max(1)).collect();
         let mut outs = Vec::with_capacity(steps);
         for t in 0..steps {
             let rows = t * s..(t + 1) * s;
             let state = hc.clone().slice([rows.clone(), 0..2 * h]);
-            let gates = self.decoder.lstm.input.forward(pose_input(&recent)) + zx.clone().slice([rows, 0..4 * h]);
-            let y = self.decoder.out.forward(self.decoder.lstm.cell(gates, state).slice([0..s, 0..h]));
+            // One step of the decoder's window op: the pose input (and its velocity) and the cell
+            // as training runs them.
+            let fed = Tensor::stack(recent.iter().cloned().collect(), 1);
+            let y = self.decode_from(gz.clone().slice([rows, 0..4 * h]), state, fed, 1, None).reshape([s, r]);
             recent.pop_front();
             recent.push_back(feedback(y.clone()));
             outs.push(y);
         }
         Tensor::stack(outs, 0)
-    }
-}
-
-/// Velocity units: the poses are 10 Hz steps, the velocity is per second.
-pub(crate) const STEPS_PER_SECOND: f32 = 10.0;
-
-/// The decoder's pose input from the last poses fed (oldest first): the newest pose alone, or
-/// with its velocity over the poses held ([`ModelConfig::seed_motion`]).
-fn pose_input(recent: &VecDeque<Tensor<2>>) -> Tensor<2> {
-    let newest = recent.back().expect("a seed pose").clone();
-    match recent.front() {
-        Some(oldest) if recent.len() > 1 => {
-            let velocity = (newest.clone() - oldest.clone()).mul_scalar(STEPS_PER_SECOND / (recent.len() - 1) as f32);
-            Tensor::cat(vec![newest, velocity], 1)
-        }
-        _ => newest,
     }
 }
 

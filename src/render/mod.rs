@@ -25,7 +25,7 @@ pub enum Antialiasing {
     /// Hard edges.
     Off,
     /// A full-screen pass after the scene (`shaders/fxaa.wgsl`): one cheap pass, where 4× MSAA
-    /// costs 3–4× the frame on a software GPU.
+    /// costs several frames' worth on a software GPU (docs/PERFORMANCE.md).
     Fxaa,
     /// 4× multisampling, resolved: the best edges (PNG export's default).
     #[default]

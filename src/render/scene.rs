@@ -5,7 +5,12 @@
 
 use glam::{DVec3, Vec3};
 
+use std::path::PathBuf;
+
+use crate::data::dataset::DataError;
+use crate::data::extraction::DOWNSAMPLE;
 use crate::data::format::{JOINTS, JointFile, KinectJoint};
+use crate::data::{Dataset, USER_SLOT};
 use crate::robot::PepperAngles;
 use crate::robot::kinematics::{Links, PaperJoint, UpperBody};
 
@@ -410,6 +415,22 @@ pub fn placed_joints(angles: &PepperAngles, at: Vec3) -> [Vec3; 9] {
     ub.0.map(|p| v(p) + at)
 }
 
+/// The user of sample `index` at the model's 10 Hz (every third Kinect frame, as the poses are
+/// extracted), `frames` long; an untracked frame shows the last tracked skeleton.
+pub fn user_frames(dataset: &Dataset, index: usize, frames: usize) -> Result<Vec<Option<UserSkeleton>>, DataError> {
+    let raw = dataset.raw_sample(index).ok_or_else(|| DataError::Empty { path: PathBuf::from(dataset.describe()) })??;
+    let track = user_track(&raw.c001, USER_SLOT);
+    let mut last = None;
+    let mut out = Vec::with_capacity(frames);
+    for i in 0..frames {
+        if let Some(Some(s)) = track.get(i * DOWNSAMPLE) {
+            last = Some(*s);
+        }
+        out.push(last);
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -493,5 +514,14 @@ mod tests {
         assert!(high(&raised) > high(&PepperAngles::REST) + 0.1);
         let j = placed_joints(&raised, Vec3::ZERO);
         assert!(j[PaperJoint::RWrist as usize].y > j[PaperJoint::RShoulder as usize].y);
+    }
+
+    #[test]
+    fn user_frames_follow_the_features_length() {
+        let data = Dataset::synthetic(&crate::data::synthetic::SynthConfig::new(2, 1, vec![crate::data::ScenarioId(5)])).unwrap();
+        let n = data.samples[0].features.len();
+        let u = user_frames(&data, 0, n).unwrap();
+        assert_eq!(u.len(), n);
+        assert!(u.iter().filter(|s| s.is_some()).count() > n / 2);
     }
 }

@@ -100,7 +100,7 @@ fn reach_stays_out_of_bows_hugs_and_blocked_faces() {
     let features: Vec<&behave::data::extraction::Features> = picked.iter().map(|&i| &ds.samples[i].features).collect();
     let generated = behave::generate::generate(&ck.generator, &ck.header.model, &features, &device, |_, _| {});
     for (k, &i) in picked.iter().enumerate() {
-        let user = behave::inspect::user_frames(&ds, i, features[k].len()).unwrap();
+        let user = behave::render::scene::user_frames(&ds, i, features[k].len()).unwrap();
         let (with, weights) = reach::apply(&generated[k], &reach::user_hands(&user));
         assert!(weights.iter().all(|&w| w == 0.0), "{}: weights {weights:?}", ds.samples[i].id);
         assert_eq!(with.angles, generated[k].angles, "{}", ds.samples[i].id);

@@ -21,6 +21,7 @@ mod export_cli;
 mod handshake;
 mod installed;
 mod live;
+mod lstm_op;
 mod model;
 mod parser_fuzz;
 mod render;

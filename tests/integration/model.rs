@@ -10,19 +10,11 @@ use behave::data::{Dataset, ScenarioId};
 use behave::model::batch::WindowSet;
 use behave::model::checkpoint::{self, CheckpointError, DataSummary};
 use behave::model::training::{self, Progress, Run, TrainConfig, Trainer};
-use behave::model::{Backend, ModelConfig, Variant};
+use behave::model::{ModelConfig, Variant};
 use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
 
-fn wgpu() -> Option<Device> {
-    match Backend::Wgpu.device() {
-        Ok(d) => Some(d),
-        Err(e) => {
-            crate::support::skip_without("BEHAVE_REQUIRE_GPU", &e.to_string());
-            None
-        }
-    }
-}
+use crate::support::wgpu;
 
 fn small_dataset() -> Dataset {
     let config = SynthConfig::new(5, 3, vec![ScenarioId(5), ScenarioId(8)]);
@@ -334,56 +326,4 @@ fn resume_continues_from_the_saved_epoch_with_the_same_optimizer_state() {
     .unwrap();
     assert_eq!(seen, [3]);
     assert_eq!(checkpoint::read_header(Path::new(&last)).unwrap().epoch, 3);
-}
-
-/// The fused LSTM op on wgpu (Cube, through burn's fusion) equals the same recurrence in plain
-/// burn ops, in values and in every input's gradient, at odd sizes and the paper's decoder step
-/// (1 step of 100 windows, 512 units). The paper's encoder (15, 100, 256) and discriminator
-/// (5, 100, 512) shapes are checked where the same code runs in a second — Cube's default bodies
-/// on Flex (`lstm_op::tests`) — and Cube's own kernels at every paper width on wgpu
-/// (`the_cell_kernels_on_wgpu_equal_plain_burn_ops`); here they took 3 of CI's minutes.
-#[test]
-fn the_fused_lstm_op_on_wgpu_equals_plain_burn_ops() {
-    let Some(device) = wgpu() else { return };
-    for (i, size) in [(1, 1, 1), (3, 5, 7), (1, 100, 512)].into_iter().enumerate() {
-        let a = behave::model::lstm_op::agreement(&device, size, 21 + i as u64);
-        assert!(a.worst() < 1e-4, "{size:?}: {a:?}");
-    }
-}
-
-/// The fused decoder window on wgpu (Cube: the trait's default bodies in burn's ops) equals the
-/// step-by-step composition in plain burn ops, in its output and every input's gradient, at odd
-/// sizes and with the seed's motion. (The paper's window is checked on Flex, where the same
-/// comparison takes a second; on lavapipe it took minutes, and the recurrence test above
-/// already runs the paper's decoder shapes through Cube's code.)
-#[test]
-fn the_fused_decoder_window_on_wgpu_equals_plain_burn_ops() {
-    use behave::model::lstm_op::{DECODE_SIZES, decode_agreement};
-    let Some(device) = wgpu() else { return };
-    for (i, size) in [DECODE_SIZES[1], DECODE_SIZES[2], DECODE_SIZES[3]].into_iter().enumerate() {
-        let worst = decode_agreement(&device, size, 0b0101, 41 + i as u64);
-        assert!(worst < 1e-4, "{size:?}: {worst}");
-    }
-}
-
-/// Cube's own cell kernels (one launch for a step's gates forward, one back) on wgpu equal the
-/// step in plain burn ops, at odd sizes and the paper's (100 rows of 256, 512, 1,024 units).
-#[test]
-fn the_cell_kernels_on_wgpu_equal_plain_burn_ops() {
-    use behave::model::lstm_op::{CELL_SIZES, cell_agreement};
-    let Some(device) = wgpu() else { return };
-    for (i, size) in CELL_SIZES.into_iter().enumerate() {
-        let worst = cell_agreement(&device, size, 81 + i as u64);
-        assert!(worst < 1e-4, "{size:?}: {worst}");
-    }
-}
-
-/// The whole-sequence op (input map inside) on wgpu equals the composition in plain burn ops.
-#[test]
-fn the_fused_sequence_on_wgpu_equals_plain_burn_ops() {
-    let Some(device) = wgpu() else { return };
-    for (i, size) in [(3, 5, 7, 2), (4, 3, 33, 10)].into_iter().enumerate() {
-        let worst = behave::model::lstm_op::sequence_agreement(&device, size, 61 + i as u64);
-        assert!(worst < 1e-4, "{size:?}: {worst}");
-    }
 }

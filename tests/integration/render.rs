@@ -11,8 +11,8 @@ use std::process::Command;
 
 use behave::data::Dataset;
 use behave::generate::Behaviour;
-use behave::inspect::{self, Shown};
-use behave::render::scene::{BodyStyle, Layout, ViewOptions};
+use behave::inspect::Shown;
+use behave::render::scene::{self, BodyStyle, Layout, ViewOptions};
 use behave::render::{Antialiasing, OrbitCamera, Renderer};
 use behave::robot::PepperAngles;
 
@@ -88,7 +88,7 @@ fn fixture() -> Fixture {
         a
     }));
     let frame = behave::metrics::key_pose(&ground_truth.positions).unwrap();
-    Fixture { user: inspect::user_frames(&data, i, ground_truth.len()).unwrap(), ground_truth, generated, frame }
+    Fixture { user: scene::user_frames(&data, i, ground_truth.len()).unwrap(), ground_truth, generated, frame }
 }
 
 fn draw(r: &mut Renderer, shown: &Shown<'_>, frame: usize, opts: &ViewOptions, filmstrip: bool) -> Vec<u8> {
@@ -298,7 +298,7 @@ fn a_long_filmstrip_fits_the_view_with_the_users_above_the_robots() {
     let i = data.find("P001A001S001".parse().unwrap()).unwrap();
     let f = &data.samples[i].features;
     let ground_truth = Behaviour::ground_truth(f);
-    let user = inspect::user_frames(&data, i, ground_truth.len()).unwrap();
+    let user = scene::user_frames(&data, i, ground_truth.len()).unwrap();
     let key = behave::metrics::key_pose(&ground_truth.positions).ok();
     let shown = Shown { user: &user, ground_truth: &ground_truth, generated: Some(&ground_truth), key_gt: key, key_gen: key };
     assert!(shown.filmstrip_frames().len() >= 25);

@@ -38,3 +38,15 @@ pub fn skip_without(var: &str, why: &str) -> bool {
     eprintln!("skipping: {why} (set {var}=1 to make this a failure)");
     false
 }
+
+/// The wgpu device, or `None` (a skip, or a failure where `BEHAVE_REQUIRE_GPU` says the GPU is
+/// required) where it cannot be made.
+pub fn wgpu() -> Option<burn::tensor::Device> {
+    match behave::model::Backend::Wgpu.device() {
+        Ok(d) => Some(d),
+        Err(e) => {
+            skip_without("BEHAVE_REQUIRE_GPU", &e.to_string());
+            None
+        }
+    }
+}

@@ -528,3 +528,20 @@ impl<'a> Parser<'a> {
         Ok(j)
     }
 }
+
+impl JointFile {
+    /// Reads and parses a `.joint` file.
+    pub fn read(path: &Path) -> Result<JointFile, FormatError> {
+        let bytes = std::fs::read(path).map_err(|source| FormatError::Io { path: path.to_path_buf(), source })?;
+        Self::parse(&bytes).map_err(|Malformed { place, message }| FormatError::Invalid { path: path.to_path_buf(), place, message })
+    }
+
+    /// Parses the bytes of a `.joint` file. The error names the place and the cause.
+    pub fn parse(bytes: &[u8]) -> Result<JointFile, Malformed> {
+        if bytes.iter().all(|b| b.is_ascii_whitespace()) {
+            return Err(Malformed { place: Place::default(), message: "file is empty".into() });
+        }
+        let mut parser = Parser::new(bytes);
+        parser.file().map_err(|message| parser.located(message))
+    }
+}

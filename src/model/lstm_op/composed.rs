@@ -4,7 +4,29 @@
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Backend, Slice, TensorMetadata};
 
-use super::LstmOps;
+use super::types::{DecodeStart, DecodeTape, DecoderMaps, RecurrenceGrads, RecurrenceTape};
+
+/// A cell step forward: (activations [B, 4H], h_t, c_t) from the pre-activation gates and c_{t−1}.
+type CellForward<B> = fn(FloatTensor<B>, FloatTensor<B>) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>);
+/// A cell step back: (the gradient on the gates, on c_{t−1}) from the activations, c_{t−1}, c_t, dh and dc.
+type CellBackward<B> =
+    fn(FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) -> (FloatTensor<B>, FloatTensor<B>);
+
+/// The backend's own cell step and its backward (`LstmOps::lstm_cell` and
+/// `lstm_cell_backward`: Cube's kernels on wgpu, [`gates`] elsewhere), which the compositions
+/// here step through.
+pub struct Cell<B: Backend> {
+    pub forward: CellForward<B>,
+    pub backward: CellBackward<B>,
+}
+
+impl<B: Backend> Clone for Cell<B> {
+    fn clone(&self) -> Cell<B> {
+        *self
+    }
+}
+
+impl<B: Backend> Copy for Cell<B> {}
 
 fn cols<B: Backend>(t: FloatTensor<B>, from: usize, to: usize) -> FloatTensor<B> {
     let [rows, _] = t.shape().dims::<2>();
@@ -62,7 +84,7 @@ fn one_minus<B: Backend>(x: FloatTensor<B>) -> FloatTensor<B> {
     B::float_add_scalar(B::float_neg(x), 1.0f32.into())
 }
 
-/// The gate arithmetic of one step in burn's ops (the default [`LstmOps::lstm_cell`]):
+/// The gate arithmetic of one step in burn's ops (the default `LstmOps::lstm_cell`):
 /// σ on the input, forget and output gates, tanh on the cell gate.
 pub fn gates<B: Backend>(pre: FloatTensor<B>, c_prev: FloatTensor<B>) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
     let h = pre.shape().dims::<2>()[1] / 4;
@@ -73,7 +95,7 @@ pub fn gates<B: Backend>(pre: FloatTensor<B>, c_prev: FloatTensor<B>) -> (FloatT
     (B::float_cat(vec![i, f, g, o], 1), hs, c)
 }
 
-/// The backward of [`gates`] in burn's ops (the default [`LstmOps::lstm_cell_backward`]).
+/// The backward of [`gates`] in burn's ops (the default `LstmOps::lstm_cell_backward`).
 pub fn gates_backward<B: Backend>(
     a: FloatTensor<B>,
     c_prev: FloatTensor<B>,
@@ -96,46 +118,54 @@ pub fn gates_backward<B: Backend>(
 }
 
 /// One step: (activations [B, 4H], h, c).
-fn cell<B: LstmOps>(
+fn cell<B: Backend>(
+    ops: Cell<B>,
     gx: FloatTensor<B>,
     hs: FloatTensor<B>,
     c: FloatTensor<B>,
     w: FloatTensor<B>,
 ) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
-    B::lstm_cell(B::float_add(gx, B::float_matmul(hs, w)), c)
+    (ops.forward)(B::float_add(gx, B::float_matmul(hs, w)), c)
 }
 
-pub fn forward<B: LstmOps>(gx: FloatTensor<B>, hc0: FloatTensor<B>, w: FloatTensor<B>) -> super::Taped<B> {
+/// T steps with the tape their backward needs: (hc_T, the tape).
+pub fn forward<B: Backend>(
+    ops: Cell<B>,
+    gx: FloatTensor<B>,
+    hc0: FloatTensor<B>,
+    w: FloatTensor<B>,
+) -> (FloatTensor<B>, RecurrenceTape<B>) {
     let [t, _, g4] = gx.shape().dims::<3>();
     let h = g4 / 4;
     let mut hs = cols::<B>(hc0.clone(), 0, h);
     let mut c = cols::<B>(hc0, h, 2 * h);
     let (mut acts, mut h_prev, mut cs) = (Vec::with_capacity(t), Vec::with_capacity(t), vec![c.clone()]);
     for s in 0..t {
-        let (a, next_h, next_c) = cell::<B>(step::<B>(gx.clone(), s), hs.clone(), c, w.clone());
+        let (a, next_h, next_c) = cell::<B>(ops, step::<B>(gx.clone(), s), hs.clone(), c, w.clone());
         h_prev.push(hs);
         acts.push(a);
         (hs, c) = (next_h, next_c);
         cs.push(c.clone());
     }
-    (B::float_cat(vec![hs, c], 1), stack::<B>(acts), stack::<B>(h_prev), stack::<B>(cs))
+    (B::float_cat(vec![hs, c], 1), RecurrenceTape { act: stack::<B>(acts), h_prev: stack::<B>(h_prev), c: stack::<B>(cs) })
 }
 
 /// The last state alone (inference: nothing kept for a backward).
-pub fn last_state<B: LstmOps>(gx: FloatTensor<B>, hc0: FloatTensor<B>, w: FloatTensor<B>) -> FloatTensor<B> {
+pub fn last_state<B: Backend>(ops: Cell<B>, gx: FloatTensor<B>, hc0: FloatTensor<B>, w: FloatTensor<B>) -> FloatTensor<B> {
     let [t, _, g4] = gx.shape().dims::<3>();
     let h = g4 / 4;
     let mut hs = cols::<B>(hc0.clone(), 0, h);
     let mut c = cols::<B>(hc0, h, 2 * h);
     for s in 0..t {
-        (_, hs, c) = cell::<B>(step::<B>(gx.clone(), s), hs, c, w.clone());
+        (_, hs, c) = cell::<B>(ops, step::<B>(gx.clone(), s), hs, c, w.clone());
     }
     B::float_cat(vec![hs, c], 1)
 }
 
 /// One step back: from dh on h_t and dc on c_t, the gradient on the step's
 /// pre-activation gates, on h_{t−1} (through wᵀ, given as `w_t`) and on c_{t−1}.
-fn cell_backward<B: LstmOps>(
+fn cell_backward<B: Backend>(
+    ops: Cell<B>,
     a: FloatTensor<B>,
     c_prev: FloatTensor<B>,
     c_t: FloatTensor<B>,
@@ -143,18 +173,14 @@ fn cell_backward<B: LstmOps>(
     dc: FloatTensor<B>,
     w_t: &FloatTensor<B>,
 ) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
-    let (d, dc) = B::lstm_cell_backward(a, c_prev, c_t, dh, dc);
+    let (d, dc) = (ops.backward)(a, c_prev, c_t, dh, dc);
     let dh = B::float_matmul(d.clone(), w_t.clone());
     (d, dh, dc)
 }
 
-pub fn backward<B: LstmOps>(
-    w: FloatTensor<B>,
-    act: FloatTensor<B>,
-    h_prev: FloatTensor<B>,
-    c: FloatTensor<B>,
-    dhc: FloatTensor<B>,
-) -> super::RecurrenceGrads<B> {
+/// Backpropagation through [`forward`] from the gradient `dhc` on hc_T.
+pub fn backward<B: Backend>(ops: Cell<B>, w: FloatTensor<B>, tape: RecurrenceTape<B>, dhc: FloatTensor<B>) -> RecurrenceGrads<B> {
+    let RecurrenceTape { act, h_prev, c } = tape;
     let [t, b, g4] = act.shape().dims::<3>();
     let h = g4 / 4;
     let mut dh = cols::<B>(dhc.clone(), 0, h);
@@ -163,7 +189,8 @@ pub fn backward<B: LstmOps>(
     let mut dgates = vec![None; t];
     for s in (0..t).rev() {
         let d;
-        (d, dh, dc) = cell_backward::<B>(step::<B>(act.clone(), s), step::<B>(c.clone(), s), step::<B>(c.clone(), s + 1), dh, dc, &w_t);
+        (d, dh, dc) =
+            cell_backward::<B>(ops, step::<B>(act.clone(), s), step::<B>(c.clone(), s), step::<B>(c.clone(), s + 1), dh, dc, &w_t);
         dgates[s] = Some(d);
     }
     let dgx = stack::<B>(dgates.into_iter().map(|d| d.expect("every step's gradient")).collect());
@@ -190,34 +217,25 @@ fn poses<B: Backend>(each: Vec<FloatTensor<B>>) -> FloatTensor<B> {
     B::float_cat(each, 1)
 }
 
-fn velocity_scale(depth: usize) -> f32 {
-    crate::model::network::STEPS_PER_SECOND / depth.saturating_sub(1).max(1) as f32
-}
-
 /// The decoder's pose input of step s from the poses fed so far (the seed's D first).
 fn pose_input<B: Backend>(fed: &[FloatTensor<B>], s: usize, depth: usize) -> FloatTensor<B> {
     let newest = fed[s + depth - 1].clone();
     if depth == 1 {
         return newest;
     }
-    let velocity = B::float_mul_scalar(B::float_sub(newest.clone(), fed[s].clone()), velocity_scale(depth).into());
+    let velocity =
+        B::float_mul_scalar(B::float_sub(newest.clone(), fed[s].clone()), crate::model::kernels::decode::velocity_scale(depth).into());
     B::float_cat(vec![newest, velocity], 1)
 }
 
-/// The decoder window (see `LstmOps::lstm_decode`) in burn's ops: y and the tape
-/// [p, act, h, c].
-pub fn decode<B: LstmOps>(
-    gz: FloatTensor<B>,
-    hc0: FloatTensor<B>,
-    seed: FloatTensor<B>,
-    teacher: FloatTensor<B>,
-    [w_in, w_hh, w_out, b_out]: [FloatTensor<B>; 4],
-    force: u64,
-) -> (FloatTensor<B>, [FloatTensor<B>; 4]) {
+/// The decoder window (see `LstmOps::lstm_decode`) in burn's ops: y and the tape.
+pub fn decode<B: Backend>(ops: Cell<B>, start: DecodeStart<B>, maps: DecoderMaps<B>, force: u64) -> (FloatTensor<B>, DecodeTape<B>) {
+    let DecodeStart { gz, hc0, seed, teacher } = start;
+    let DecoderMaps { w_in, w_hh, w_out, b_out } = maps;
     let [b, depth, r] = seed.shape().dims::<3>();
     let steps = teacher.shape().dims::<3>()[1];
     let h = w_hh.shape().dims::<2>()[0];
-    let shape = super::kernels::DecodeShape { steps, rows: b, hidden: h, robot: r, depth };
+    let shape = crate::model::kernels::DecodeShape { steps, rows: b, hidden: h, robot: r, depth };
     let b_out = B::float_expand(B::float_reshape(b_out, [1, r].into()), [b, r].into());
     let mut fed: Vec<FloatTensor<B>> = (0..depth).map(|i| pose::<B>(seed.clone(), i)).collect();
     let mut hs = cols::<B>(hc0.clone(), 0, h);
@@ -227,7 +245,7 @@ pub fn decode<B: LstmOps>(
         let p = pose_input::<B>(&fed, s, depth);
         let gx = B::float_add(gz.clone(), B::float_matmul(p.clone(), w_in.clone()));
         let a;
-        (a, hs, c) = cell::<B>(gx, hs, c, w_hh.clone());
+        (a, hs, c) = cell::<B>(ops, gx, hs, c, w_hh.clone());
         let y = B::float_add(B::float_matmul(hs.clone(), w_out.clone()), b_out.clone());
         fed.push(if shape.forced(force, s) { pose::<B>(teacher.clone(), s) } else { y.clone() });
         ys.push(y);
@@ -236,27 +254,30 @@ pub fn decode<B: LstmOps>(
         h_all.push(hs.clone());
         c_all.push(c.clone());
     }
-    (poses::<B>(ys), [stack::<B>(ps), stack::<B>(acts), stack::<B>(h_all), stack::<B>(c_all)])
+    (poses::<B>(ys), DecodeTape { p: stack::<B>(ps), act: stack::<B>(acts), h: stack::<B>(h_all), c: stack::<B>(c_all) })
 }
 
 /// The backward of [`decode`] in burn's ops: the gradients on gz, hc0, the seed, w_in,
 /// w_hh, w_out and b_out.
-pub fn decode_backward<B: LstmOps>(
-    [w_in, w_hh, w_out]: [FloatTensor<B>; 3],
-    [p, act, h_all, c]: [FloatTensor<B>; 4],
+pub fn decode_backward<B: Backend>(
+    ops: Cell<B>,
+    maps: DecoderMaps<B>,
+    tape: DecodeTape<B>,
     dy: FloatTensor<B>,
     force: u64,
     depth: usize,
 ) -> Vec<FloatTensor<B>> {
+    let DecoderMaps { w_in, w_hh, w_out, .. } = maps;
+    let DecodeTape { p, act, h: h_all, c } = tape;
     let [steps, b, pin] = p.shape().dims::<3>();
     let h = w_hh.shape().dims::<2>()[0];
     let r = w_out.shape().dims::<2>()[1];
     let g4 = 4 * h;
-    let shape = super::kernels::DecodeShape { steps, rows: b, hidden: h, robot: r, depth };
+    let shape = crate::model::kernels::DecodeShape { steps, rows: b, hidden: h, robot: r, depth };
     let device = dy.device();
     let zeros = |dims: [usize; 2]| B::float_zeros(dims.into(), &device, burn::tensor::FloatDType::F32);
     let (w_in_t, w_hh_t, w_out_t) = (B::float_transpose(w_in), B::float_transpose(w_hh), B::float_transpose(w_out));
-    let v = velocity_scale(depth);
+    let v = crate::model::kernels::decode::velocity_scale(depth);
     let mut dfed: Vec<Option<FloatTensor<B>>> = vec![None; depth + steps];
     let add_to = |slot: &mut Option<FloatTensor<B>>, g: FloatTensor<B>| {
         *slot = Some(match slot.take() {
@@ -276,7 +297,7 @@ pub fn decode_backward<B: LstmOps>(
         let dh = B::float_add(dh_next, B::float_matmul(dys.clone(), w_out_t.clone()));
         let d;
         (d, dh_next, dc) =
-            cell_backward::<B>(step::<B>(act.clone(), s), step::<B>(c.clone(), s), step::<B>(c.clone(), s + 1), dh, dc, &w_hh_t);
+            cell_backward::<B>(ops, step::<B>(act.clone(), s), step::<B>(c.clone(), s), step::<B>(c.clone(), s + 1), dh, dc, &w_hh_t);
         let dp = B::float_matmul(d.clone(), w_in_t.clone());
         if depth > 1 {
             let dv = cols::<B>(dp.clone(), r, pin);

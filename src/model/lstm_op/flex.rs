@@ -1,9 +1,11 @@
 //! The op on Flex (the CPU): our own kernels ([`super::kernels`]) on the tensors' raw values.
 
+use burn::backend::Flex;
 use burn::backend::flex::FlexTensor;
-use burn::backend::{Flex, TensorMetadata};
 
-use super::*;
+use super::{DecodeStart, DecodeTape, DecoderMaps, LstmOps, RecurrenceTape, dims};
+use crate::model::kernels;
+use burn::tensor::TensorData;
 
 /// The values of a Flex tensor, row-major.
 pub(super) fn flex_values(t: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
@@ -15,10 +17,6 @@ pub(super) fn flex_values(t: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
 
 pub(super) fn flex_tensor(values: Vec<f32>, shape: &[usize]) -> FlexTensor {
     FlexTensor::from_data(TensorData::new(values, shape.to_vec()))
-}
-
-pub(super) fn dims<const D: usize>(t: &impl TensorMetadata) -> [usize; D] {
-    t.shape().dims::<D>()
 }
 
 /// The packed forms of the hidden maps in use, newest first, each with the storage it was
@@ -63,11 +61,7 @@ impl LstmOps for Flex {
         flex_tensor(hc, &[b, g4 / 2])
     }
 
-    fn lstm_recurrence_taped(
-        gx: FlexTensor,
-        hc0: FlexTensor,
-        w: FlexTensor,
-    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+    fn lstm_recurrence_taped(gx: FlexTensor, hc0: FlexTensor, w: FlexTensor) -> (FlexTensor, RecurrenceTape<Self>) {
         let [t, b, g4] = dims::<3>(&gx);
         let h = g4 / 4;
         let mut tape = kernels::Tape::new(t, b, h);
@@ -78,28 +72,17 @@ impl LstmOps for Flex {
             (t, b, h),
             Some(&mut tape),
         );
-        (
-            flex_tensor(hc, &[b, 2 * h]),
-            flex_tensor(tape.act, &[t, b, g4]),
-            flex_tensor(tape.h_prev, &[t, b, h]),
-            flex_tensor(tape.c, &[t + 1, b, h]),
-        )
+        (flex_tensor(hc, &[b, 2 * h]), recurrence_tape(tape, (t, b, h)))
     }
 
-    fn lstm_recurrence_backward(
-        w: FlexTensor,
-        act: FlexTensor,
-        h_prev: FlexTensor,
-        c: FlexTensor,
-        dhc: FlexTensor,
-    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
-        let [t, b, g4] = dims::<3>(&act);
+    fn lstm_recurrence_backward(w: FlexTensor, tape: RecurrenceTape<Self>, dhc: FlexTensor) -> (FlexTensor, FlexTensor, FlexTensor) {
+        let [t, b, g4] = dims::<3>(&tape.act);
         let h = g4 / 4;
         let (dgx, dhc0, dw) = kernels::recurrence_backward(
             &step_weight(&w, h),
-            &flex_values(&act),
-            &flex_values(&h_prev),
-            &flex_values(&c),
+            &flex_values(&tape.act),
+            &flex_values(&tape.h_prev),
+            &flex_values(&tape.c),
             &flex_values(&dhc),
             (t, b, h),
         );
@@ -120,38 +103,30 @@ impl LstmOps for Flex {
         b_in: FlexTensor,
         hc0: FlexTensor,
         w_hh: FlexTensor,
-    ) -> (FlexTensor, FlexTensor, FlexTensor, FlexTensor) {
+    ) -> (FlexTensor, RecurrenceTape<Self>) {
         let ([t, b, d], h) = (dims::<3>(&x), dims::<2>(&w_hh)[0]);
         let (x, w_in, b_in) = (flex_values(&x), flex_values(&w_in), flex_values(&b_in));
         let input = kernels::GateInput::Project { x: &x, w_in: &w_in, b_in: &b_in, d };
         let mut tape = kernels::Tape::new(t, b, h);
         let hc = kernels::recurrence_forward(input, &flex_values(&hc0), &step_weight(&w_hh, h), (t, b, h), Some(&mut tape));
-        (
-            flex_tensor(hc, &[b, 2 * h]),
-            flex_tensor(tape.act, &[t, b, 4 * h]),
-            flex_tensor(tape.h_prev, &[t, b, h]),
-            flex_tensor(tape.c, &[t + 1, b, h]),
-        )
+        (flex_tensor(hc, &[b, 2 * h]), recurrence_tape(tape, (t, b, h)))
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn lstm_sequence_backward(
         x: FlexTensor,
         w_in: FlexTensor,
         w_hh: FlexTensor,
-        act: FlexTensor,
-        h_prev: FlexTensor,
-        c: FlexTensor,
+        tape: RecurrenceTape<Self>,
         dhc: FlexTensor,
         need_dx: bool,
     ) -> Vec<FlexTensor> {
-        let [t, b, g4] = dims::<3>(&act);
+        let [t, b, g4] = dims::<3>(&tape.act);
         let (h, d) = (g4 / 4, dims::<3>(&x)[2]);
         let (dgx, dhc0, dw_hh) = kernels::recurrence_backward(
             &step_weight(&w_hh, h),
-            &flex_values(&act),
-            &flex_values(&h_prev),
-            &flex_values(&c),
+            &flex_values(&tape.act),
+            &flex_values(&tape.h_prev),
+            &flex_values(&tape.c),
             &flex_values(&dhc),
             (t, b, h),
         );
@@ -160,73 +135,22 @@ impl LstmOps for Flex {
         vec![dx, flex_tensor(dw_in, &[d, g4]), flex_tensor(db_in, &[g4]), flex_tensor(dhc0, &[b, 2 * h]), flex_tensor(dw_hh, &[h, g4])]
     }
 
-    fn lstm_decode(
-        gz: FlexTensor,
-        hc0: FlexTensor,
-        seed: FlexTensor,
-        teacher: FlexTensor,
-        w_in: FlexTensor,
-        w_hh: FlexTensor,
-        w_out: FlexTensor,
-        b_out: FlexTensor,
-        force: u64,
-    ) -> FlexTensor {
-        let shape = decode_shape(&seed, &teacher, &w_hh);
-        let (w_in, w_out, b_out) = (flex_values(&w_in), flex_values(&w_out), flex_values(&b_out));
-        let weights = kernels::DecodeWeights { w_in: &w_in, w_hh: &step_weight(&w_hh, shape.hidden), w_out: &w_out, b_out: &b_out };
-        let (gz, hc0, seed, teacher) = (flex_values(&gz), flex_values(&hc0), flex_values(&seed), flex_values(&teacher));
-        let inputs = kernels::DecodeInputs { gz: &gz, hc0: &hc0, seed: &seed, teacher: &teacher };
-        let y = kernels::decode_forward(inputs, force, &weights, shape, None);
-        flex_tensor(y, &[shape.rows, shape.steps, shape.robot])
+    fn lstm_decode(start: DecodeStart<Self>, maps: DecoderMaps<Self>, force: u64) -> FlexTensor {
+        decode(start, maps, force, false).0
     }
 
-    fn lstm_decode_taped(
-        gz: FlexTensor,
-        hc0: FlexTensor,
-        seed: FlexTensor,
-        teacher: FlexTensor,
-        w_in: FlexTensor,
-        w_hh: FlexTensor,
-        w_out: FlexTensor,
-        b_out: FlexTensor,
-        force: u64,
-    ) -> (FlexTensor, FlexTensor, FlexTensor, FlexTensor, FlexTensor) {
-        let shape = decode_shape(&seed, &teacher, &w_hh);
-        let (w_in, w_out, b_out) = (flex_values(&w_in), flex_values(&w_out), flex_values(&b_out));
-        let weights = kernels::DecodeWeights { w_in: &w_in, w_hh: &step_weight(&w_hh, shape.hidden), w_out: &w_out, b_out: &b_out };
-        let mut tape = kernels::DecodeTape::new(shape);
-        let (gz, hc0, seed, teacher) = (flex_values(&gz), flex_values(&hc0), flex_values(&seed), flex_values(&teacher));
-        let inputs = kernels::DecodeInputs { gz: &gz, hc0: &hc0, seed: &seed, teacher: &teacher };
-        let y = kernels::decode_forward(inputs, force, &weights, shape, Some(&mut tape));
-        let (t, b, h) = (shape.steps, shape.rows, shape.hidden);
-        (
-            flex_tensor(y, &[b, t, shape.robot]),
-            flex_tensor(tape.p, &[t, b, shape.pose_input()]),
-            flex_tensor(tape.act, &[t, b, 4 * h]),
-            flex_tensor(tape.h, &[t + 1, b, h]),
-            flex_tensor(tape.c, &[t + 1, b, h]),
-        )
+    fn lstm_decode_taped(start: DecodeStart<Self>, maps: DecoderMaps<Self>, force: u64) -> (FlexTensor, DecodeTape<Self>) {
+        let (y, tape) = decode(start, maps, force, true);
+        (y, tape.expect("a tape"))
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn lstm_decode_backward(
-        w_in: FlexTensor,
-        w_hh: FlexTensor,
-        w_out: FlexTensor,
-        p: FlexTensor,
-        act: FlexTensor,
-        h: FlexTensor,
-        c: FlexTensor,
-        dy: FlexTensor,
-        force: u64,
-        depth: usize,
-    ) -> Vec<FlexTensor> {
-        let [steps, rows, _] = dims::<3>(&p);
-        let [hidden, robot] = dims::<2>(&w_out);
+    fn lstm_decode_backward(maps: DecoderMaps<Self>, tape: DecodeTape<Self>, dy: FlexTensor, force: u64, depth: usize) -> Vec<FlexTensor> {
+        let [steps, rows, _] = dims::<3>(&tape.p);
+        let [hidden, robot] = dims::<2>(&maps.w_out);
         let shape = kernels::DecodeShape { steps, rows, hidden, robot, depth };
-        let (w_in_v, w_out_v) = (flex_values(&w_in), flex_values(&w_out));
-        let weights = kernels::DecodeWeights { w_in: &w_in_v, w_hh: &step_weight(&w_hh, hidden), w_out: &w_out_v, b_out: &[] };
-        let (p, act, h, c) = (flex_values(&p), flex_values(&act), flex_values(&h), flex_values(&c));
+        let (w_in, w_out) = (flex_values(&maps.w_in), flex_values(&maps.w_out));
+        let weights = kernels::DecodeWeights { w_in: &w_in, w_hh: &step_weight(&maps.w_hh, hidden), w_out: &w_out, b_out: &[] };
+        let (p, act, h, c) = (flex_values(&tape.p), flex_values(&tape.act), flex_values(&tape.h), flex_values(&tape.c));
         let g =
             kernels::decode_backward(&weights, kernels::DecodeTapeRef { p: &p, act: &act, h: &h, c: &c }, force, &flex_values(&dy), shape);
         let pin = shape.pose_input();
@@ -240,6 +164,34 @@ impl LstmOps for Flex {
             flex_tensor(g.b_out, &[robot]),
         ]
     }
+}
+
+/// A recurrence's tape of T steps, B rows and H units as tensors.
+fn recurrence_tape(tape: kernels::Tape, (t, b, h): (usize, usize, usize)) -> RecurrenceTape<Flex> {
+    RecurrenceTape {
+        act: flex_tensor(tape.act, &[t, b, 4 * h]),
+        h_prev: flex_tensor(tape.h_prev, &[t, b, h]),
+        c: flex_tensor(tape.c, &[t + 1, b, h]),
+    }
+}
+
+/// One decoder window on the CPU kernels: y [B, T, R], and the tape when `taped`.
+fn decode(start: DecodeStart<Flex>, maps: DecoderMaps<Flex>, force: u64, taped: bool) -> (FlexTensor, Option<DecodeTape<Flex>>) {
+    let shape = decode_shape(&start.seed, &start.teacher, &maps.w_hh);
+    let (w_in, w_out, b_out) = (flex_values(&maps.w_in), flex_values(&maps.w_out), flex_values(&maps.b_out));
+    let weights = kernels::DecodeWeights { w_in: &w_in, w_hh: &step_weight(&maps.w_hh, shape.hidden), w_out: &w_out, b_out: &b_out };
+    let (gz, hc0, seed, teacher) = (flex_values(&start.gz), flex_values(&start.hc0), flex_values(&start.seed), flex_values(&start.teacher));
+    let inputs = kernels::DecodeInputs { gz: &gz, hc0: &hc0, seed: &seed, teacher: &teacher };
+    let mut tape = taped.then(|| kernels::DecodeTape::new(shape));
+    let y = kernels::decode_forward(inputs, force, &weights, shape, tape.as_mut());
+    let (t, b, h) = (shape.steps, shape.rows, shape.hidden);
+    let tape = tape.map(|tape| DecodeTape {
+        p: flex_tensor(tape.p, &[t, b, shape.pose_input()]),
+        act: flex_tensor(tape.act, &[t, b, 4 * h]),
+        h: flex_tensor(tape.h, &[t + 1, b, h]),
+        c: flex_tensor(tape.c, &[t + 1, b, h]),
+    });
+    (flex_tensor(y, &[b, t, shape.robot]), tape)
 }
 
 /// The sizes of a decoder window from its seed [B, D, R], teacher [B, T, R] and w_hh [H, 4H].

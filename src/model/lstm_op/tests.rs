@@ -2,63 +2,19 @@
 
 use super::flex::flex_values;
 use super::*;
+use crate::model::kernels;
 use burn::backend::Flex;
 use burn::backend::flex::FlexTensor;
 use burn::tensor::Device;
-
-/// Sizes: a single unit and step, odd ones, and the paper's encoder (15 steps of 100
-/// windows, 256 units), decoder step (1 step, 512) and discriminator (5 steps, 512).
-const SIZES: [(usize, usize, usize); 6] = [(1, 1, 1), (3, 5, 7), (4, 3, 33), (15, 100, 256), (1, 100, 512), (5, 100, 512)];
-
-#[test]
-fn the_flex_recurrence_equals_plain_burn_ops_in_values_and_gradients() {
-    for (i, size) in SIZES.into_iter().enumerate() {
-        let a = agreement(&Device::flex(), size, 11 + i as u64);
-        assert!(a.worst() < 1e-4, "{size:?}: {a:?}");
-    }
-}
-
-/// A whole sequence with its input map on the CPU equals the composition in plain burn ops
-/// (values and the gradients on x, w_in, b_in, hc0, w_hh), at odd sizes and the paper's
-/// encoder (15 steps of 100 windows, 25 → 256) and discriminator (5 steps, 10 → 512).
-#[test]
-fn the_flex_sequence_equals_plain_burn_ops_in_values_and_gradients() {
-    for (i, size) in [(1, 1, 1, 1), (3, 5, 7, 2), (4, 3, 33, 10), (15, 100, 256, 25), (5, 100, 512, 10)].into_iter().enumerate() {
-        let worst = sequence_agreement(&Device::flex(), size, 51 + i as u64);
-        assert!(worst < 1e-4, "{size:?}: {worst}");
-    }
-}
-
-/// The default gate arithmetic (burn's ops; what every backend without its own cell
-/// runs) equals the step in plain burn ops under autodiff, at odd sizes and the paper's
-/// (100 rows of 256, 512 and 1,024 units).
-#[test]
-fn the_default_cell_equals_plain_burn_ops_in_values_and_gradients() {
-    for (i, size) in CELL_SIZES.into_iter().enumerate() {
-        let worst = cell_agreement(&Device::flex(), size, 71 + i as u64);
-        assert!(worst < 1e-5, "{size:?}: {worst}");
-    }
-}
-
-/// The decoder window on the CPU equals the step-by-step composition in plain burn ops,
-/// in its output and every input's gradient, with and without teacher forcing.
-#[test]
-fn the_flex_decoder_window_equals_plain_burn_ops_in_values_and_gradients() {
-    for (i, size) in DECODE_SIZES.into_iter().enumerate() {
-        for force in [0, 0b0101, u64::MAX] {
-            let worst = decode_agreement(&Device::flex(), size, force, 31 + i as u64);
-            assert!(worst < 1e-4, "{size:?} force {force:b}: {worst}");
-        }
-    }
-}
 
 /// Cube's decoder window (the trait's default bodies) on Flex equals the CPU kernels.
 #[test]
 fn the_composed_decoder_window_equals_the_cpu_kernels() {
     use burn::tensor::Distribution;
     let dev = Device::flex();
-    for size in [DECODE_SIZES[1], DECODE_SIZES[2], DECODE_SIZES[3]] {
-        let DecodeSize { steps, rows: b, hidden: h, robot: r, depth } = size;
+    // (T steps, B rows, H units, R pose values, a seed of D poses): odd sizes, with the seed's motion.
+    for size in [(5, 3, 7, 4, 1), (4, 5, 9, 3, 3), (3, 2, 33, 5, 4)] {
+        let (steps, b, h, r, depth) = size;
         let pin = if depth > 1 { 2 * r } else { r };
         let f2 = |dims: [usize; 2]| flex_of(Tensor::<2>::random(dims, Distribution::Uniform(-0.5, 0.5), &dev).into_dispatch());
         let f3 = |dims: [usize; 3]| flex_of(Tensor::<3>::random(dims, Distribution::Uniform(-0.5, 0.5), &dev).into_dispatch());
@@ -67,18 +23,10 @@ fn the_composed_decoder_window_equals_the_cpu_kernels() {
         let b_out = flex_of(Tensor::<1>::random([r], Distribution::Uniform(-0.5, 0.5), &dev).into_dispatch());
         let dy = f3([b, steps, r]);
         let force = 0b10;
-        let fast = <Flex as LstmOps>::lstm_decode_taped(
-            gz.clone(),
-            hc0.clone(),
-            seed.clone(),
-            teacher.clone(),
-            w_in.clone(),
-            w_hh.clone(),
-            w_out.clone(),
-            b_out.clone(),
-            force,
-        );
-        let (y, tape) = composed::decode::<Flex>(gz, hc0, seed, teacher, [w_in.clone(), w_hh.clone(), w_out.clone(), b_out], force);
+        let start = DecodeStart { gz, hc0, seed, teacher };
+        let maps = DecoderMaps { w_in, w_hh, w_out, b_out };
+        let (fast_y, fast_tape) = <Flex as LstmOps>::lstm_decode_taped(start.clone(), maps.clone(), force);
+        let (y, tape) = composed::decode::<Flex>(cell_of::<Flex>(), start, maps.clone(), force);
         let close = |a: &FlexTensor, b: &FlexTensor, what: &str| {
             let (a, b) = (flex_values(a), flex_values(b));
             assert_eq!(a.len(), b.len(), "{what}");
@@ -86,23 +34,14 @@ fn the_composed_decoder_window_equals_the_cpu_kernels() {
             let diff = a.iter().zip(b.iter()).fold(0f32, |m, (x, y)| m.max((x - y).abs()));
             assert!(diff / scale < 1e-5, "{what} {size:?}: {}", diff / scale);
         };
-        close(&fast.0, &y, "y");
-        for (what, (a, b)) in ["p", "act", "h", "c"].into_iter().zip([&fast.1, &fast.2, &fast.3, &fast.4].into_iter().zip(&tape)) {
+        close(&fast_y, &y, "y");
+        for (what, a, b) in
+            [("p", &fast_tape.p, &tape.p), ("act", &fast_tape.act, &tape.act), ("h", &fast_tape.h, &tape.h), ("c", &fast_tape.c, &tape.c)]
+        {
             close(a, b, what);
         }
-        let fast = <Flex as LstmOps>::lstm_decode_backward(
-            w_in.clone(),
-            w_hh.clone(),
-            w_out.clone(),
-            fast.1,
-            fast.2,
-            fast.3,
-            fast.4,
-            dy.clone(),
-            force,
-            depth,
-        );
-        let slow = composed::decode_backward::<Flex>([w_in, w_hh, w_out], tape, dy, force, depth);
+        let fast = <Flex as LstmOps>::lstm_decode_backward(maps.clone(), fast_tape, dy.clone(), force, depth);
+        let slow = composed::decode_backward::<Flex>(cell_of::<Flex>(), maps, tape, dy, force, depth);
         for (what, (a, b)) in ["gz", "hc0", "seed", "w_in", "w_hh", "w_out", "b_out"].into_iter().zip(fast.iter().zip(&slow)) {
             close(a, b, what);
         }
@@ -140,7 +79,7 @@ fn the_composed_implementation_equals_the_cpu_kernels() {
         let w = prim2(Tensor::random([h, 4 * h], Distribution::Uniform(-0.3, 0.3), &dev));
         let dhc = prim2(Tensor::random([b, 2 * h], Distribution::Uniform(-1.0, 1.0), &dev));
         let fast = <Flex as LstmOps>::lstm_recurrence_taped(gx.clone(), hc0.clone(), w.clone());
-        let slow = composed::forward::<Flex>(gx, hc0, w.clone());
+        let slow = composed::forward::<Flex>(cell_of::<Flex>(), gx, hc0, w.clone());
         let close = |a: &FlexTensor, b: &FlexTensor, what: &str| {
             let (a, b) = (flex_values(a), flex_values(b));
             assert_eq!(a.len(), b.len(), "{what}");
@@ -149,11 +88,11 @@ fn the_composed_implementation_equals_the_cpu_kernels() {
             assert!(diff / scale < 1e-5, "{what} ({t}, {b:?}, {h}): {}", diff / scale);
         };
         close(&fast.0, &slow.0, "hc");
-        close(&fast.1, &slow.1, "act");
-        close(&fast.2, &slow.2, "h_prev");
-        close(&fast.3, &slow.3, "c");
-        let fast = <Flex as LstmOps>::lstm_recurrence_backward(w.clone(), fast.1, fast.2, fast.3, dhc.clone());
-        let slow = composed::backward::<Flex>(w, slow.1, slow.2, slow.3, dhc);
+        close(&fast.1.act, &slow.1.act, "act");
+        close(&fast.1.h_prev, &slow.1.h_prev, "h_prev");
+        close(&fast.1.c, &slow.1.c, "c");
+        let fast = <Flex as LstmOps>::lstm_recurrence_backward(w.clone(), fast.1, dhc.clone());
+        let slow = composed::backward::<Flex>(cell_of::<Flex>(), w, slow.1, dhc);
         close(&fast.0, &slow.0, "dgx");
         close(&fast.1, &slow.1, "dhc0");
         close(&fast.2, &slow.2, "dw");

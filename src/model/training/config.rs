@@ -231,3 +231,17 @@ pub(super) fn half_cosine(position: f64, to: f64) -> f64 {
     let p = position.clamp(0.0, 1.0);
     to + (1.0 - to) * 0.5 * (1.0 + (std::f64::consts::PI * p).cos())
 }
+
+/// What computed a run's gradients, as `run.json` and each checkpoint record it.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EngineInfo {
+    /// "burn autodiff, fused LSTM op".
+    pub engine: String,
+    /// The backend's name ("flex" or "wgpu") and, on the CPU, the vector code of its kernels.
+    pub backend: String,
+    /// Worker threads of the CPU pool, and the shards a batch is cut into.
+    pub threads: usize,
+    pub shards: usize,
+    /// The float type of parameters and activations.
+    pub precision: String,
+}

@@ -5,31 +5,13 @@ use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
-use super::*;
-
-/// Closed-loop validation error: the mean squared error of R̄_t generated without teacher
-/// forcing, in the network's units, over every window of `set` (NaN for an empty set).
-pub fn validation_mse(g: &Generator, model: &ModelConfig, set: &WindowSet, device: &Device) -> f64 {
-    if set.is_empty() {
-        return f64::NAN;
-    }
-    let (mut sum, mut count) = (0.0, 0usize);
-    let indices: Vec<usize> = (0..set.len()).collect();
-    for chunk in indices.chunks(400) {
-        let b = set.batch(chunk, device);
-        let m = model.windows.m;
-        let [bs, frames, u] = b.users.dims();
-        // The current window's users are the first m of the rollout's frames.
-        let users = b.users.slice([0..bs, 0..m.min(frames), 0..u]);
-        let out = g.decode(g.encode(users), b.seed, model.windows.n, None);
-        sum += mse(out, b.target).into_scalar::<f32>() as f64 * chunk.len() as f64;
-        count += chunk.len();
-    }
-    sum / count as f64
-}
+use super::trainer::*;
+use crate::model::batch::WindowSet;
+use crate::model::checkpoint::DataSummary;
+use crate::model::network::Generator;
+use burn::module::Module;
 
 /// What the training loop reports as it goes.
 #[derive(Clone, Debug)]
@@ -261,10 +243,6 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
 pub const LAST_CHECKPOINT: &str = "last.ckpt";
 /// `last.ckpt` of the epoch before: what a resume falls back to when `last.ckpt` is damaged.
 pub const PREVIOUS_CHECKPOINT: &str = "last.prev.ckpt";
-
-pub(super) fn epoch_rng(seed: u64, epoch: usize) -> Rng {
-    Rng::derive(seed, &[0x7EAC, epoch as u64])
-}
 
 /// Moves `last.ckpt` aside to `last.prev.ckpt` before a new one is written.
 pub(super) fn keep_previous(out: &Path) -> Result<(), TrainError> {

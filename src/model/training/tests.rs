@@ -1,6 +1,12 @@
 //! The trainer's and the run loop's tests.
 
+use super::trainer::*;
 use super::*;
+use crate::model::ModelConfig;
+use crate::model::batch::{Batch, Seed, WindowSet};
+use crate::model::network::Discriminator;
+use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
+use burn::tensor::{Device, Tensor};
 
 #[test]
 fn bce_matches_its_definition() {

@@ -4,7 +4,7 @@
 //! recurrent maps that are multiplied at every step of a sequence (35 decoder steps, 15 encoder
 //! steps, 5 discriminator steps per pass). The general product (the `gemm` crate) repacks its
 //! right operand on every call: for the decoder's [522, 2048] map at 100 rows that is 4 MB a
-//! step, and it ran the backward product (100×2048 by 2048×522) at half its usual rate.
+//! step, and ran the backward product (100×2048 by 2048×522) well below its usual rate.
 //!
 //! (The weight gradients over all steps at once, thousands of rows deep, stay on `gemm`: this
 //! kernel with a packed slice of dy was slower there; docs/PERFORMANCE.md has the figures.)
@@ -13,6 +13,8 @@
 //! product.
 
 use rayon::join;
+
+use super::simd::Isa;
 
 /// Columns per panel: four 16-lane vectors.
 const NR: usize = 64;
@@ -50,19 +52,14 @@ pub(super) enum Kernel {
     Avx2,
 }
 
-/// The kernels this CPU can run, fastest first (empty where it has neither).
+/// The kernels this CPU can run, fastest first (empty where it has neither): an AVX-512 CPU runs
+/// the AVX2 kernel too.
 pub(super) fn kernels() -> Vec<Kernel> {
-    let mut found = Vec::new();
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            found.push(Kernel::Avx512);
-        }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-            found.push(Kernel::Avx2);
-        }
+    match Isa::detect() {
+        Isa::Avx512 => vec![Kernel::Avx512, Kernel::Avx2],
+        Isa::Avx2 => vec![Kernel::Avx2],
+        Isa::Portable => Vec::new(),
     }
-    found
 }
 
 /// Copies columns c0..c0 + 64 of `rows` rows of `src` (row stride `n`) into `dst` (64 floats
@@ -182,6 +179,17 @@ impl std::fmt::Debug for Panels {
 
 /// The output, shared by the two halves of a parallel product (they write disjoint columns).
 struct Target(*mut f32);
+
+/// Where a register block's results go: R rows of the first `cols` values from `c`, `ldc`
+/// apart, written or (`add`) added to what is there.
+#[derive(Clone, Copy)]
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+struct OutBlock {
+    c: *mut f32,
+    ldc: usize,
+    cols: usize,
+    add: bool,
+}
 // SAFETY: see the products: concurrent users write disjoint elements.
 unsafe impl Sync for Target {}
 
@@ -194,7 +202,7 @@ impl Target {
 
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
-    use super::{KC, MC, MR, NR, Panels};
+    use super::{KC, MC, MR, NR, OutBlock, Panels};
     use std::arch::x86_64::*;
 
     /// Calls `block` for `rows` (≤ 6) rows and the vectors `cols` (≤ 64) needs.
@@ -242,7 +250,7 @@ mod avx512 {
                         let add = accumulate || k0 > 0;
                         for r0 in (m0..m0 + mc).step_by(MR) {
                             let (a, c) = (a.as_ptr().add(r0 * k + k0), out.add(r0 * n + c0));
-                            dispatch!(MR.min(m - r0), cols, (kc, a, k, b, c, n, cols, add));
+                            dispatch!(MR.min(m - r0), cols, (kc, a, k, b, OutBlock { c, ldc: n, cols, add }));
                         }
                     }
                 }
@@ -255,17 +263,8 @@ mod avx512 {
     /// written or (`add`) added.
     #[target_feature(enable = "avx512f")]
     #[inline]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn block<const R: usize, const V: usize>(
-        kc: usize,
-        a: *const f32,
-        stride: usize,
-        b: *const f32,
-        c: *mut f32,
-        ldc: usize,
-        cols: usize,
-        add: bool,
-    ) {
+    unsafe fn block<const R: usize, const V: usize>(kc: usize, a: *const f32, stride: usize, b: *const f32, out: OutBlock) {
+        let OutBlock { c, ldc, cols, add } = out;
         // SAFETY (for the block): the caller passes R rows of kc values at `a`, kc·64 at `b`
         // (64-byte aligned) and R rows of at least `cols` values at `c`.
         unsafe {
@@ -307,7 +306,7 @@ mod avx512 {
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{KC, MC, MR, NR, Panels};
+    use super::{KC, MC, MR, NR, OutBlock, Panels};
     use std::arch::x86_64::*;
 
     /// Columns of a panel one block covers: two 8-lane vectors, so that 6 rows of them (12
@@ -355,7 +354,7 @@ mod avx2 {
                             let b = base.add((panel * k + k0) * NR + s0);
                             for r0 in (m0..m0 + mc).step_by(MR) {
                                 let (a, c) = (a.as_ptr().add(r0 * k + k0), out.add(r0 * n + c0 + s0));
-                                dispatch!(MR.min(m - r0), width, (kc, a, k, b, c, n, width, add));
+                                dispatch!(MR.min(m - r0), width, (kc, a, k, b, OutBlock { c, ldc: n, cols: width, add }));
                             }
                         }
                     }
@@ -369,17 +368,8 @@ mod avx2 {
     /// columns of R rows of `c` (stride `ldc`), written or (`add`) added.
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn block<const R: usize, const V: usize>(
-        kc: usize,
-        a: *const f32,
-        stride: usize,
-        b: *const f32,
-        c: *mut f32,
-        ldc: usize,
-        cols: usize,
-        add: bool,
-    ) {
+    unsafe fn block<const R: usize, const V: usize>(kc: usize, a: *const f32, stride: usize, b: *const f32, out: OutBlock) {
+        let OutBlock { c, ldc, cols, add } = out;
         // SAFETY (for the block): the caller passes R rows of kc values at `a`, kc rows of at
         // least 8·V values 64 apart at `b` and R rows of at least `cols` values at `c`.
         unsafe {

@@ -1,14 +1,114 @@
-//! Reference implementations the tests hold the op to: the recurrence, the sequence and the
-//! decoder window in plain burn `Tensor` ops under burn's own autodiff, and how far the op's
-//! outputs and gradients are from them.
+//! The LSTM op (`behave::model::lstm_op`) against references written here in plain burn `Tensor`
+//! ops under burn's own autodiff — the recurrence, the whole sequence, one cell step and the
+//! decoder's window — in values and every input's gradient: on the CPU (Flex, our kernels) at
+//! odd sizes and the paper's, and on wgpu (Cube's kernels and default bodies, through fusion).
+//! The references live in the tests, not in the library: nothing else runs them.
 
-use burn::tensor::{Tensor, TensorData};
+use behave::model::lstm_op::{DecodeArgs, cell, cell_backward, decode_window, recurrence, sequence};
+use behave::rng::Rng;
+use burn::tensor::{Device, Tensor, TensorData};
 
-use super::*;
+use crate::support;
+
+/// Sizes: a single unit and step, odd ones, and the paper's encoder (15 steps of 100
+/// windows, 256 units), decoder step (1 step, 512) and discriminator (5 steps, 512).
+const SIZES: [(usize, usize, usize); 6] = [(1, 1, 1), (3, 5, 7), (4, 3, 33), (15, 100, 256), (1, 100, 512), (5, 100, 512)];
+
+#[test]
+fn the_flex_recurrence_equals_plain_burn_ops_in_values_and_gradients() {
+    for (i, size) in SIZES.into_iter().enumerate() {
+        let a = agreement(&Device::flex(), size, 11 + i as u64);
+        assert!(a.worst() < 1e-4, "{size:?}: {a:?}");
+    }
+}
+
+/// A whole sequence with its input map on the CPU equals the composition in plain burn ops
+/// (values and the gradients on x, w_in, b_in, hc0, w_hh), at odd sizes and the paper's
+/// encoder (15 steps of 100 windows, 25 → 256) and discriminator (5 steps, 10 → 512).
+#[test]
+fn the_flex_sequence_equals_plain_burn_ops_in_values_and_gradients() {
+    for (i, size) in [(1, 1, 1, 1), (3, 5, 7, 2), (4, 3, 33, 10), (15, 100, 256, 25), (5, 100, 512, 10)].into_iter().enumerate() {
+        let worst = sequence_agreement(&Device::flex(), size, 51 + i as u64);
+        assert!(worst < 1e-4, "{size:?}: {worst}");
+    }
+}
+
+/// The default gate arithmetic (burn's ops; what every backend without its own cell
+/// runs) equals the step in plain burn ops under autodiff, at odd sizes and the paper's
+/// (100 rows of 256, 512 and 1,024 units).
+#[test]
+fn the_default_cell_equals_plain_burn_ops_in_values_and_gradients() {
+    for (i, size) in CELL_SIZES.into_iter().enumerate() {
+        let worst = cell_agreement(&Device::flex(), size, 71 + i as u64);
+        assert!(worst < 1e-5, "{size:?}: {worst}");
+    }
+}
+
+/// The decoder window on the CPU equals the step-by-step composition in plain burn ops,
+/// in its output and every input's gradient, with and without teacher forcing.
+#[test]
+fn the_flex_decoder_window_equals_plain_burn_ops_in_values_and_gradients() {
+    for (i, size) in DECODE_SIZES.into_iter().enumerate() {
+        for force in [0, 0b0101, u64::MAX] {
+            let worst = decode_agreement(&Device::flex(), size, force, 31 + i as u64);
+            assert!(worst < 1e-4, "{size:?} force {force:b}: {worst}");
+        }
+    }
+}
+
+/// The fused LSTM op on wgpu (Cube, through burn's fusion) equals the same recurrence in plain
+/// burn ops, in values and in every input's gradient, at odd sizes and the paper's decoder step
+/// (1 step of 100 windows, 512 units). The paper's encoder (15, 100, 256) and discriminator
+/// (5, 100, 512) shapes are checked where the same code runs in a second — Cube's default bodies
+/// on Flex (`lstm_op::tests`) — and Cube's own kernels at every paper width on wgpu
+/// (`the_cell_kernels_on_wgpu_equal_plain_burn_ops`); here they took 3 of CI's minutes.
+#[test]
+fn the_fused_lstm_op_on_wgpu_equals_plain_burn_ops() {
+    let Some(device) = support::wgpu() else { return };
+    for (i, size) in [(1, 1, 1), (3, 5, 7), (1, 100, 512)].into_iter().enumerate() {
+        let a = agreement(&device, size, 21 + i as u64);
+        assert!(a.worst() < 1e-4, "{size:?}: {a:?}");
+    }
+}
+
+/// The fused decoder window on wgpu (Cube: the trait's default bodies in burn's ops) equals the
+/// step-by-step composition in plain burn ops, in its output and every input's gradient, at odd
+/// sizes and with the seed's motion. (The paper's window is checked on Flex, where the same
+/// comparison takes a second; on lavapipe it took minutes, and the recurrence test above
+/// already runs the paper's decoder shapes through Cube's code.)
+#[test]
+fn the_fused_decoder_window_on_wgpu_equals_plain_burn_ops() {
+    let Some(device) = support::wgpu() else { return };
+    for (i, size) in [DECODE_SIZES[1], DECODE_SIZES[2], DECODE_SIZES[3]].into_iter().enumerate() {
+        let worst = decode_agreement(&device, size, 0b0101, 41 + i as u64);
+        assert!(worst < 1e-4, "{size:?}: {worst}");
+    }
+}
+
+/// Cube's own cell kernels (one launch for a step's gates forward, one back) on wgpu equal the
+/// step in plain burn ops, at odd sizes and the paper's (100 rows of 256, 512, 1,024 units).
+#[test]
+fn the_cell_kernels_on_wgpu_equal_plain_burn_ops() {
+    let Some(device) = support::wgpu() else { return };
+    for (i, size) in CELL_SIZES.into_iter().enumerate() {
+        let worst = cell_agreement(&device, size, 81 + i as u64);
+        assert!(worst < 1e-4, "{size:?}: {worst}");
+    }
+}
+
+/// The whole-sequence op (input map inside) on wgpu equals the composition in plain burn ops.
+#[test]
+fn the_fused_sequence_on_wgpu_equals_plain_burn_ops() {
+    let Some(device) = support::wgpu() else { return };
+    for (i, size) in [(3, 5, 7, 2), (4, 3, 33, 10)].into_iter().enumerate() {
+        let worst = sequence_agreement(&device, size, 61 + i as u64);
+        assert!(worst < 1e-4, "{size:?}: {worst}");
+    }
+}
 
 /// The recurrence in plain burn `Tensor` ops (slices, matmul, σ, tanh) under burn's own
 /// autodiff: what [`recurrence`] must equal.
-pub fn plain_recurrence(gx: Tensor<3>, hc0: Tensor<2>, w: Tensor<2>) -> Tensor<2> {
+fn plain_recurrence(gx: Tensor<3>, hc0: Tensor<2>, w: Tensor<2>) -> Tensor<2> {
     use burn::tensor::activation::{sigmoid, tanh};
     let [t, b, g4] = gx.dims();
     let h = g4 / 4;
@@ -28,7 +128,7 @@ pub fn plain_recurrence(gx: Tensor<3>, hc0: Tensor<2>, w: Tensor<2>) -> Tensor<2
 
 /// A whole sequence in plain burn `Tensor` ops (the input map for all steps, then
 /// [`plain_recurrence`]): what [`sequence`] must equal.
-pub fn plain_sequence(x: Tensor<3>, w_in: Tensor<2>, b_in: Tensor<1>, hc0: Tensor<2>, w_hh: Tensor<2>) -> Tensor<2> {
+fn plain_sequence(x: Tensor<3>, w_in: Tensor<2>, b_in: Tensor<1>, hc0: Tensor<2>, w_hh: Tensor<2>) -> Tensor<2> {
     let gx = x.matmul(w_in.unsqueeze_dim(0)) + b_in.unsqueeze_dim::<2>(0).unsqueeze_dim(0);
     plain_recurrence(gx, hc0, w_hh)
 }
@@ -36,9 +136,9 @@ pub fn plain_sequence(x: Tensor<3>, w_in: Tensor<2>, b_in: Tensor<1>, hc0: Tenso
 /// How far [`sequence`] is from [`plain_sequence`] for T steps of B rows, H units and D input
 /// values: the largest relative error over the last state and the gradients of Σ r ⊙ hc_T on
 /// x, w_in, b_in, hc0 and w_hh.
-pub fn sequence_agreement(device: &burn::tensor::Device, (t, b, h, d): (usize, usize, usize, usize), seed: u64) -> f64 {
+fn sequence_agreement(device: &burn::tensor::Device, (t, b, h, d): (usize, usize, usize, usize), seed: u64) -> f64 {
     let ad = device.clone().autodiff();
-    let mut rng = crate::rng::Rng::new(seed);
+    let mut rng = Rng::new(seed);
     let k = 1.0 / (h as f64).sqrt();
     let x = uniform::<3>(&mut rng, [t, b, d], (-1.0, 1.0), &ad);
     let w_in = uniform::<2>(&mut rng, [d, 4 * h], (-0.5, 0.5), &ad);
@@ -76,21 +176,11 @@ fn relative_error_data(a: &burn::tensor::TensorData, b: &burn::tensor::TensorDat
 
 /// The decoder window in plain burn `Tensor` ops, a step at a time (each step's cell
 /// through [`plain_recurrence`]) under burn's own autodiff: what [`decode_window`] must equal.
-#[allow(clippy::too_many_arguments)]
-pub fn plain_decode(
-    gz: Tensor<2>,
-    hc0: Tensor<2>,
-    seed: Tensor<3>,
-    teacher: Tensor<3>,
-    w_in: Tensor<2>,
-    w_hh: Tensor<2>,
-    w_out: Tensor<2>,
-    b_out: Tensor<1>,
-    force: u64,
-) -> Tensor<3> {
+fn plain_decode(args: DecodeArgs, force: u64) -> Tensor<3> {
+    let DecodeArgs { gz, hc0, seed, teacher, w_in, w_hh, w_out, b_out } = args;
     let [b, depth, r] = seed.dims();
     let [_, steps, _] = teacher.dims();
-    let shape = kernels::DecodeShape { steps, rows: b, hidden: w_hh.dims()[0], robot: r, depth };
+    let h = w_hh.dims()[0];
     let pose = |t: &Tensor<3>, s: usize| t.clone().slice([0..b, s..s + 1, 0..r]).reshape([b, r]);
     let mut fed: Vec<Tensor<2>> = (0..depth).map(|i| pose(&seed, i)).collect();
     let mut state = hc0;
@@ -98,16 +188,15 @@ pub fn plain_decode(
     for s in 0..steps {
         let newest = fed[s + depth - 1].clone();
         let p = if depth > 1 {
-            let velocity = (newest.clone() - fed[s].clone()).mul_scalar(crate::model::network::STEPS_PER_SECOND / (depth - 1) as f32);
+            let velocity = (newest.clone() - fed[s].clone()).mul_scalar(10.0 / (depth - 1) as f32);
             Tensor::cat(vec![newest, velocity], 1)
         } else {
             newest
         };
         let gx = gz.clone() + p.matmul(w_in.clone());
         state = plain_recurrence(gx.unsqueeze_dim(0), state, w_hh.clone());
-        let h = shape.hidden;
         let y = state.clone().slice([0..b, 0..h]).matmul(w_out.clone()) + b_out.clone().unsqueeze_dim(0);
-        fed.push(if shape.forced(force, s) { pose(&teacher, s) } else { y.clone() });
+        fed.push(if s + 1 < steps && s < 64 && force >> s & 1 == 1 { pose(&teacher, s) } else { y.clone() });
         ys.push(y);
     }
     Tensor::stack(ys, 1)
@@ -116,21 +205,21 @@ pub fn plain_decode(
 /// The sizes of a decoder window to compare: T steps, B rows, H units, R pose values, a seed
 /// of D poses.
 #[derive(Clone, Copy, Debug)]
-pub struct DecodeSize {
-    pub steps: usize,
-    pub rows: usize,
-    pub hidden: usize,
-    pub robot: usize,
-    pub depth: usize,
+struct DecodeSize {
+    steps: usize,
+    rows: usize,
+    hidden: usize,
+    robot: usize,
+    depth: usize,
 }
 
 /// How far [`decode_window`] is from [`plain_decode`] on random inputs of one size with the
 /// teacher forcing `force`: the largest relative error over the output and the gradients of
 /// Σ r ⊙ y on gz, hc0, the seed and the four weights.
-pub fn decode_agreement(device: &burn::tensor::Device, size: DecodeSize, force: u64, seed: u64) -> f64 {
+fn decode_agreement(device: &burn::tensor::Device, size: DecodeSize, force: u64, seed: u64) -> f64 {
     let DecodeSize { steps, rows: b, hidden: h, robot: r, depth } = size;
     let ad = device.clone().autodiff();
-    let mut rng = crate::rng::Rng::new(seed);
+    let mut rng = Rng::new(seed);
     let k = 1.0 / (h as f64).sqrt();
     let pin = if depth > 1 { 2 * r } else { r };
     let gz = uniform::<2>(&mut rng, [b, 4 * h], (-1.0, 1.0), &ad);
@@ -143,27 +232,32 @@ pub fn decode_agreement(device: &burn::tensor::Device, size: DecodeSize, force: 
     let w_out = uniform::<2>(&mut rng, [h, r], (-k, k), &ad);
     let b_out = uniform::<1>(&mut rng, [r], (-0.5, 0.5), &ad);
     let weight = uniform::<3>(&mut rng, [b, steps, r], (-1.0, 1.0), &ad);
-    type Decode = fn(Tensor<2>, Tensor<2>, Tensor<3>, Tensor<3>, Tensor<2>, Tensor<2>, Tensor<2>, Tensor<1>, u64) -> Tensor<3>;
-    let run = |f: Decode| {
+    let run = |f: fn(DecodeArgs, u64) -> Tensor<3>| {
         let leaf2 = |t: &Tensor<2>| t.clone().detach().require_grad();
-        let (gz, hc0, w_in, w_hh, w_out) = (leaf2(&gz), leaf2(&hc0), leaf2(&w_in), leaf2(&w_hh), leaf2(&w_out));
-        let pose_seed = pose_seed.clone().detach().require_grad();
-        let b_out = b_out.clone().detach().require_grad();
-        let y =
-            f(gz.clone(), hc0.clone(), pose_seed.clone(), teacher.clone(), w_in.clone(), w_hh.clone(), w_out.clone(), b_out.clone(), force);
+        let args = DecodeArgs {
+            gz: leaf2(&gz),
+            hc0: leaf2(&hc0),
+            seed: pose_seed.clone().detach().require_grad(),
+            teacher: teacher.clone(),
+            w_in: leaf2(&w_in),
+            w_hh: leaf2(&w_hh),
+            w_out: leaf2(&w_out),
+            b_out: b_out.clone().detach().require_grad(),
+        };
+        let y = f(args.clone(), force);
         let grads = (y.clone() * weight.clone()).sum().backward();
         let g2 = |t: &Tensor<2>| t.grad(&grads).expect("a gradient").into_data();
         (
             vec![
                 y.inner().into_data(),
-                g2(&gz),
-                g2(&hc0),
-                pose_seed.grad(&grads).expect("a gradient on the seed").into_data(),
-                g2(&w_in),
-                g2(&w_hh),
-                g2(&w_out),
+                g2(&args.gz),
+                g2(&args.hc0),
+                args.seed.grad(&grads).expect("a gradient on the seed").into_data(),
+                g2(&args.w_in),
+                g2(&args.w_hh),
+                g2(&args.w_out),
             ],
-            b_out.grad(&grads).expect("a gradient on b_out").into_data(),
+            args.b_out.grad(&grads).expect("a gradient on b_out").into_data(),
         )
     };
     let (fused, fused_b) = run(decode_window);
@@ -173,7 +267,7 @@ pub fn decode_agreement(device: &burn::tensor::Device, size: DecodeSize, force: 
 
 /// Sizes of decoder windows: a single unit and step, odd ones, a seed with its motion, and the
 /// paper's window (5 steps of 100 rows, 512 units, 10 pose values) with and without it.
-pub const DECODE_SIZES: [DecodeSize; 6] = [
+const DECODE_SIZES: [DecodeSize; 6] = [
     DecodeSize { steps: 1, rows: 1, hidden: 1, robot: 1, depth: 1 },
     DecodeSize { steps: 5, rows: 3, hidden: 7, robot: 4, depth: 1 },
     DecodeSize { steps: 4, rows: 5, hidden: 9, robot: 3, depth: 3 },
@@ -185,15 +279,15 @@ pub const DECODE_SIZES: [DecodeSize; 6] = [
 /// How far [`recurrence`] is from [`plain_recurrence`] on random inputs of one size, as the
 /// largest error relative to the largest magnitude of each compared quantity.
 #[derive(Clone, Copy, Debug)]
-pub struct Agreement {
-    pub value: f64,
-    pub grad_gx: f64,
-    pub grad_hc0: f64,
-    pub grad_w: f64,
+struct Agreement {
+    value: f64,
+    grad_gx: f64,
+    grad_hc0: f64,
+    grad_w: f64,
 }
 
 impl Agreement {
-    pub fn worst(&self) -> f64 {
+    fn worst(&self) -> f64 {
         self.value.max(self.grad_gx).max(self.grad_hc0).max(self.grad_w)
     }
 }
@@ -207,23 +301,23 @@ fn relative_error<const D: usize>(a: Tensor<D>, b: Tensor<D>) -> f64 {
 /// Values uniform in [lo, hi) from our own seeded stream: the comparisons below do not reseed
 /// the device's generator, which tests running beside them (on other threads of the same
 /// process) draw their models' weights from.
-fn uniform<const D: usize>(rng: &mut crate::rng::Rng, dims: [usize; D], (lo, hi): (f64, f64), device: &burn::tensor::Device) -> Tensor<D> {
+fn uniform<const D: usize>(rng: &mut Rng, dims: [usize; D], (lo, hi): (f64, f64), device: &burn::tensor::Device) -> Tensor<D> {
     let values: Vec<f32> = (0..dims.iter().product::<usize>()).map(|_| rng.uniform(lo, hi) as f32).collect();
     Tensor::from_data(TensorData::new(values, dims), device)
 }
 
 /// (B, H) of the cell checks: odd sizes, and the paper's 100 rows of the encoder's 256, the
 /// discriminator's 512 and the decoder's 1,024 units.
-pub const CELL_SIZES: [(usize, usize); 5] = [(1, 1), (3, 7), (100, 256), (100, 512), (100, 1024)];
+const CELL_SIZES: [(usize, usize); 5] = [(1, 1), (3, 7), (100, 256), (100, 512), (100, 1024)];
 
 /// How far one step of [`cell`] and [`cell_backward`] on `device` (no autodiff: the
 /// backend's own implementation, Cube's kernels on wgpu) is from the same step in plain burn
 /// ops under burn's autodiff, for B rows and H units: the largest relative error over the
 /// activations, h_t, c_t and the gradients of Σ (r_h ⊙ h_t + r_c ⊙ c_t) on the pre-activation
 /// gates and on c_{t−1}.
-pub fn cell_agreement(device: &burn::tensor::Device, (b, h): (usize, usize), seed: u64) -> f64 {
+fn cell_agreement(device: &burn::tensor::Device, (b, h): (usize, usize), seed: u64) -> f64 {
     use burn::tensor::activation::{sigmoid, tanh};
-    let mut rng = crate::rng::Rng::new(seed);
+    let mut rng = Rng::new(seed);
     // Wide enough that σ and tanh saturate for some units.
     let pre = uniform::<2>(&mut rng, [b, 4 * h], (-6.0, 6.0), device);
     let c_prev = uniform::<2>(&mut rng, [b, h], (-2.0, 2.0), device);
@@ -252,9 +346,9 @@ pub fn cell_agreement(device: &burn::tensor::Device, (b, h): (usize, usize), see
 
 /// Runs both on `device` (the plain one under autodiff) for T steps of B rows, H hidden units,
 /// and compares the last state and the gradients of Σ r ⊙ hc_T on gx, hc0 and w.
-pub fn agreement(device: &burn::tensor::Device, (t, b, h): (usize, usize, usize), seed: u64) -> Agreement {
+fn agreement(device: &burn::tensor::Device, (t, b, h): (usize, usize, usize), seed: u64) -> Agreement {
     let ad = device.clone().autodiff();
-    let mut rng = crate::rng::Rng::new(seed);
+    let mut rng = Rng::new(seed);
     let k = 1.0 / (h as f64).sqrt();
     let gx = uniform::<3>(&mut rng, [t, b, 4 * h], (-1.5, 1.5), &ad);
     let hc0 = uniform::<2>(&mut rng, [b, 2 * h], (-1.0, 1.0), &ad);

@@ -160,12 +160,52 @@ impl Browser {
             }
         });
         let sides = std::mem::take(&mut self.sides);
+        self.refresh_rows(data, eval, result_of, &sides);
+        let rows = self.rows.clone().unwrap_or_default();
+        ui.label(format!("{} of {} samples", rows.len(), data.samples.len()));
+        // Only the rows in view are laid out (the real dataset has 5,250 samples): one row
+        // height for all, the header as row 0.
+        let spacing = [10.0, ui.spacing().item_spacing.y];
+        let row_height = ui.spacing().interact_size.y;
+        let mut area = egui::ScrollArea::both().auto_shrink([false, false]);
+        if let Some(k) = selected.filter(|_| self.scroll_to_selection).and_then(|i| rows.iter().position(|&r| r == i)) {
+            self.scroll_to_selection = false;
+            let y = (k + 1) as f32 * (row_height + spacing[1]) - ui.available_height() / 2.0;
+            area = area.vertical_scroll_offset(y.max(0.0));
+        }
+        area.show_rows(ui, row_height, rows.len() + 1, |ui, range| {
+            egui::Grid::new("samples").striped(true).num_columns(11).spacing(spacing).min_row_height(row_height).show(ui, |ui| {
+                if range.start == 0 {
+                    self.columns(ui);
+                }
+                for &i in &rows[range.start.saturating_sub(1)..range.end.saturating_sub(1)] {
+                    let r = row(data, eval, result_of, &sides, i);
+                    if ui.selectable_label(selected == Some(i), r.name.as_str()).on_hover_text(r.scenario.label()).clicked() {
+                        cmds.push(Command::Select(i));
+                    }
+                    row_cells(ui, &r, annotations);
+                    ui.end_row();
+                }
+            });
+        });
+        self.sides = sides;
+    }
+
+    /// Rebuilds the shown rows' order when the data, the filter, the scenario, the sort or the
+    /// "misrecognised" switch changed.
+    fn refresh_rows(
+        &mut self,
+        data: &Dataset,
+        eval: Option<&Evaluation>,
+        result_of: &[Option<usize>],
+        sides: &[crate::data::windows::SplitSide],
+    ) {
         let key = (self.filter.clone(), self.scenario, self.sort, self.ascending, self.misrecognised_only);
         if self.rows.is_none() || key != self.key {
             self.key = key;
             let needle = self.filter.to_ascii_lowercase();
             let mut rows: Vec<(usize, Row)> = (0..data.samples.len())
-                .map(|i| (i, row(data, eval, result_of, &sides, i)))
+                .map(|i| (i, row(data, eval, result_of, sides, i)))
                 .filter(|(_, r)| self.scenario.is_none_or(|s| s == r.scenario))
                 .filter(|(_, r)| !self.misrecognised_only || r.recognised.as_ref().is_some_and(|x| x.2))
                 .filter(|(_, r)| {
@@ -192,78 +232,6 @@ impl Browser {
             });
             self.rows = Some(rows.into_iter().map(|(i, _)| i).collect());
         }
-        let rows = self.rows.clone().unwrap_or_default();
-        ui.label(format!("{} of {} samples", rows.len(), data.samples.len()));
-        // Only the rows in view are laid out (the real dataset has 5,250 samples): one row
-        // height for all, the header as row 0.
-        let spacing = [10.0, ui.spacing().item_spacing.y];
-        let row_height = ui.spacing().interact_size.y;
-        let mut area = egui::ScrollArea::both().auto_shrink([false, false]);
-        if let Some(k) = selected.filter(|_| self.scroll_to_selection).and_then(|i| rows.iter().position(|&r| r == i)) {
-            self.scroll_to_selection = false;
-            let y = (k + 1) as f32 * (row_height + spacing[1]) - ui.available_height() / 2.0;
-            area = area.vertical_scroll_offset(y.max(0.0));
-        }
-        area.show_rows(ui, row_height, rows.len() + 1, |ui, range| {
-            egui::Grid::new("samples").striped(true).num_columns(11).spacing(spacing).min_row_height(row_height).show(ui, |ui| {
-                if range.start == 0 {
-                    self.columns(ui);
-                }
-                for &i in &rows[range.start.saturating_sub(1)..range.end.saturating_sub(1)] {
-                    let r = row(data, eval, result_of, &sides, i);
-                    if ui.selectable_label(selected == Some(i), r.name.as_str()).on_hover_text(r.scenario.label()).clicked() {
-                        cmds.push(Command::Select(i));
-                    }
-                    ui.label(r.scenario.to_string());
-                    match r.s {
-                        Some(s) => {
-                            for v in s {
-                                ui.monospace(format!("{v:.3}"));
-                            }
-                        }
-                        None => {
-                            for _ in 0..3 {
-                                ui.weak("–");
-                            }
-                        }
-                    }
-                    match &r.recognised {
-                        Some((class, p, wrong)) => {
-                            let text = format!("{class} {:.0}%", 100.0 * p);
-                            let hover = format!(
-                                "recognised as {class} (p = {p:.2}); the sample's class: {}",
-                                crate::recognition::class_of(r.scenario)
-                            );
-                            if *wrong {
-                                ui.colored_label(ui.visuals().warn_fg_color, text).on_hover_text(hover);
-                            } else {
-                                ui.label(text).on_hover_text(hover);
-                            }
-                        }
-                        None => {
-                            ui.weak("–");
-                        }
-                    }
-                    let split = format!("the folder's own split: {}", r.split);
-                    match r.seen {
-                        Some(true) => ui.label("trained").on_hover_text(split),
-                        Some(false) => ui.label("held out").on_hover_text(split),
-                        None => ui.weak(r.split).on_hover_text(split),
-                    };
-                    ui.label(format!("{:.1}", r.seconds));
-                    ui.label(format!("{}", r.performer));
-                    ui.label(format!("{}", r.setup));
-                    let notes = annotations.map_or(0, |a| a.for_sample(&r.name).count());
-                    if notes > 0 {
-                        ui.label(notes.to_string());
-                    } else {
-                        ui.label("");
-                    }
-                    ui.end_row();
-                }
-            });
-        });
-        self.sides = sides;
     }
 
     /// The header row: the scores next to the name, so that they are in view at the default
@@ -297,5 +265,52 @@ impl Browser {
                 self.ascending = true;
             }
         }
+    }
+}
+
+/// A sample's cells after its name: scenario, S1–S3, what it was recognised as, its split,
+/// length, performer, setup and annotations.
+fn row_cells(ui: &mut egui::Ui, r: &Row, annotations: Option<&crate::annotate::Store>) {
+    ui.label(r.scenario.to_string());
+    match r.s {
+        Some(s) => {
+            for v in s {
+                ui.monospace(format!("{v:.3}"));
+            }
+        }
+        None => {
+            for _ in 0..3 {
+                ui.weak("–");
+            }
+        }
+    }
+    match &r.recognised {
+        Some((class, p, wrong)) => {
+            let text = format!("{class} {:.0}%", 100.0 * p);
+            let hover = format!("recognised as {class} (p = {p:.2}); the sample's class: {}", crate::recognition::class_of(r.scenario));
+            if *wrong {
+                ui.colored_label(ui.visuals().warn_fg_color, text).on_hover_text(hover);
+            } else {
+                ui.label(text).on_hover_text(hover);
+            }
+        }
+        None => {
+            ui.weak("–");
+        }
+    }
+    let split = format!("the folder's own split: {}", r.split);
+    match r.seen {
+        Some(true) => ui.label("trained").on_hover_text(split),
+        Some(false) => ui.label("held out").on_hover_text(split),
+        None => ui.weak(r.split).on_hover_text(split),
+    };
+    ui.label(format!("{:.1}", r.seconds));
+    ui.label(format!("{}", r.performer));
+    ui.label(format!("{}", r.setup));
+    let notes = annotations.map_or(0, |a| a.for_sample(&r.name).count());
+    if notes > 0 {
+        ui.label(notes.to_string());
+    } else {
+        ui.label("");
     }
 }

@@ -5,19 +5,24 @@
 //! that report back through one channel ([`jobs`]).
 
 mod annotations;
+mod apply;
+mod background;
 mod bars;
 mod browser;
 pub mod command;
 pub mod dialogs;
+mod frame_hooks;
 pub mod handshake;
 mod hooks;
 mod jobs;
 pub mod live;
 mod plots;
 pub mod settings;
+mod startup;
 pub mod state;
 pub mod timeline;
 mod train;
+mod view;
 mod viewport;
 
 use std::path::PathBuf;
@@ -26,43 +31,14 @@ use std::sync::Arc;
 use eframe::egui;
 
 pub use command::{Command, Edit, KeyPose};
-use dialogs::{Dialogs, NativeDialogs};
+use dialogs::NativeDialogs;
 pub use hooks::SCREENSHOT_FAILED;
 use settings::Settings;
+pub use startup::Startup;
 pub use state::Tab;
 pub use state::{Current, Level, Notice, Selection, State, View};
 use timeline::Playback;
 pub use viewport::Framing;
-
-/// How the window starts.
-#[derive(Default)]
-pub struct Startup {
-    /// A dataset folder; `None`: the embedded synthetic set.
-    pub data: Option<PathBuf>,
-    /// A checkpoint; `None`: the bundled one.
-    pub checkpoint: Option<PathBuf>,
-    /// Select this sample once loaded (its name, e.g. `P001A005S001`).
-    pub sample: Option<String>,
-    /// Then go to this frame (10 Hz); `None`: the generated key pose.
-    pub frame: Option<usize>,
-    /// Save a screenshot of the window here once everything is loaded and drawn, then close.
-    pub screenshot: Option<PathBuf>,
-    /// Where settings live; `None`: not remembered (tests).
-    pub settings_path: Option<PathBuf>,
-    /// File dialogs; `None`: the system's.
-    pub dialogs: Option<Arc<dyn Dialogs>>,
-    /// Do not compute the baselines after the evaluation (tests: they only cost time there).
-    pub skip_baselines: bool,
-    /// Start the live handshake toward this preset (left, right, high, low, middle) once the
-    /// checkpoint is loaded.
-    pub handshake: Option<String>,
-    /// Where the embedded set's annotations are kept; `None`: the user's data folder.
-    pub embedded_annotations: Option<PathBuf>,
-    /// Once loaded, play for this many frames, print the frame times, and close.
-    pub measure_frames: Option<usize>,
-    /// ... while a training run goes on in the background (wgpu backend).
-    pub measure_while_training: bool,
-}
 
 /// Each panel's own state (what the user is typing, sorting, the camera and the GPU side of
 /// the view), none of it the domain's.

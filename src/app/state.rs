@@ -10,24 +10,12 @@ use crate::eval::{Evaluation, Stage};
 use crate::generate::Behaviour;
 use crate::inspect::LoadedModel;
 use crate::metrics::Scores;
-use crate::render::scene::{UserSkeleton, ViewOptions};
+use crate::render::scene::UserSkeleton;
 
 use super::handshake::Session;
 use super::timeline::Playback;
 use super::train::TrainingRun;
-
-/// The tabs under the timeline.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Tab {
-    #[default]
-    Sample,
-    Scenarios,
-    Annotations,
-    Handshake,
-    Live,
-    Training,
-}
+pub use super::view::{Level, Notice, Tab, View};
 
 /// What the window shows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -132,17 +120,6 @@ impl Current {
     }
 }
 
-/// How the 3D view draws (the camera and the GPU side are the viewport's own).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct View {
-    pub options: ViewOptions,
-    /// Poses every 0.5 s side by side (the paper's Fig. 5).
-    pub filmstrip: bool,
-    /// Draw a recorded sample's generated behaviour with reach (its hand retargeted to the
-    /// user's with Pepper's arm). The live handshake has its own switch.
-    pub reach: bool,
-}
-
 /// What is still loading.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Loading {
@@ -150,35 +127,6 @@ pub struct Loading {
     pub model: bool,
     /// The evaluation's progress while it runs.
     pub evaluation: Option<Stage>,
-}
-
-/// How serious a status-bar line is.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Level {
-    Info,
-    Warning,
-    Error,
-}
-
-/// One line of the status bar, made from a typed error or result where it reaches the window.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Notice {
-    pub level: Level,
-    pub text: String,
-}
-
-impl Notice {
-    pub fn error(e: impl std::fmt::Display) -> Notice {
-        Notice { level: Level::Error, text: e.to_string() }
-    }
-
-    pub fn warning(w: impl std::fmt::Display) -> Notice {
-        Notice { level: Level::Warning, text: w.to_string() }
-    }
-
-    pub fn info(text: impl Into<String>) -> Notice {
-        Notice { level: Level::Info, text: text.into() }
-    }
 }
 
 pub struct State {

@@ -148,13 +148,9 @@ impl Viewport {
         crate::render::write_png(path, &rgba, size)
     }
 
-    /// The toolbar and the view of the shown sample at the playback's time; view changes,
-    /// the handshake handle and "Save PNG…" are asked for as commands.
-    pub fn ui(&mut self, ui: &mut egui::Ui, state: &State, cmds: &mut Vec<Command>) {
-        let (current, playback) = (state.current.as_ref(), &state.playback);
-        let (key_gt, key_gen) = state.key_poses();
-        let live = state.handshake.live.is_some();
-        let handle = live.then_some(state.handshake.target);
+    /// The view's toolbar: layout, figures, anti-aliasing, camera reset (the return value) and
+    /// "Save PNG…"; view changes are pushed as one command.
+    fn toolbar(&mut self, ui: &mut egui::Ui, state: &State, cmds: &mut Vec<Command>) -> bool {
         let mut view = state.view;
         let mut reframe = false;
         ui.horizontal_wrapped(|ui| {
@@ -200,11 +196,23 @@ impl Viewport {
         if view != state.view {
             cmds.push(Command::SetView(view));
         }
-        let size = ui.available_size().max(egui::vec2(64.0, 64.0));
-        let (rect, response) = ui.allocate_exact_size(size, egui::Sense::click_and_drag());
+        reframe
+    }
+
+    /// Drags, scrolls and double clicks on the view: a drag that starts on the handshake handle
+    /// moves the handle (a command), other drags orbit or pan the camera, scrolling zooms; a
+    /// double click asks to reframe (the return value).
+    fn navigate(
+        &mut self,
+        ui: &mut egui::Ui,
+        rect: egui::Rect,
+        response: &egui::Response,
+        handle: Option<&HandshakeTarget>,
+        cmds: &mut Vec<Command>,
+    ) -> bool {
         // A drag that starts on the handshake handle moves the handle, not the camera.
         let handle_id = response.id.with("handle drag");
-        if let (Some(t), Some(pos)) = (handle.as_ref(), response.interact_pointer_pos())
+        if let (Some(t), Some(pos)) = (handle, response.interact_pointer_pos())
             && response.drag_started_by(egui::PointerButton::Primary)
         {
             let at = self.rig.camera.project(super::handshake::handle_position(t), rect.width(), rect.height());
@@ -214,7 +222,7 @@ impl Viewport {
         let dragging_handle =
             response.dragged_by(egui::PointerButton::Primary) && ui.data(|d| d.get_temp::<bool>(handle_id)).unwrap_or(false);
         if dragging_handle {
-            if let (Some(t), Some(pos)) = (handle.as_ref(), response.interact_pointer_pos()) {
+            if let (Some(t), Some(pos)) = (handle, response.interact_pointer_pos()) {
                 let local = pos - rect.min;
                 let (o, d) = self.rig.camera.ray(local.x, local.y, rect.width(), rect.height());
                 if let Some(new) = super::handshake::target_on_ray(t, o, d).filter(|n| n != t) {
@@ -236,8 +244,71 @@ impl Viewport {
             }
         }
         if response.double_clicked() {
-            reframe = true;
+            return true;
         }
+        false
+    }
+
+    /// The captions drawn over the figures: each filmstrip pose's time (the key poses named),
+    /// or which side is which.
+    fn figure_labels(&self, ui: &egui::Ui, rect: egui::Rect, shown: &Shown<'_>, layout: Layout, filmstrip: bool) {
+        let (key_gt, key_gen) = (shown.key_gt, shown.key_gen);
+        if filmstrip {
+            // Each pose's time under it; the key poses say so.
+            let frames = shown.filmstrip_frames();
+            for (i, &f) in frames.iter().enumerate() {
+                let x = crate::render::scene::filmstrip_x(i, frames.len());
+                let Some([u, v]) =
+                    self.rig.camera.project(glam::Vec3::new(x, crate::render::scene::FLOOR_Y, 0.0), rect.width(), rect.height())
+                else {
+                    continue;
+                };
+                let mut text = format!("{:.1} s", f as f64 / 10.0);
+                let (mut color, mut size) = (egui::Color32::from_gray(200), 12.0);
+                if key_gen == Some(f) {
+                    text += "\nkey (generated)";
+                    (color, size) = (figure_color(colors::GENERATED_KEY), 13.0);
+                }
+                if key_gt == Some(f) {
+                    text += "\nkey (ground truth)";
+                    (color, size) = (figure_color(colors::GROUND_TRUTH), 13.0);
+                }
+                ui.painter().text(
+                    rect.min + egui::vec2(u, v + 4.0),
+                    egui::Align2::CENTER_TOP,
+                    text,
+                    egui::FontId::proportional(size),
+                    color,
+                );
+            }
+        }
+        if layout == Layout::SideBySide && !filmstrip {
+            for (x, text) in [(-crate::render::scene::SIDE_BY_SIDE_M, "generated"), (crate::render::scene::SIDE_BY_SIDE_M, "ground truth")]
+            {
+                if let Some([u, v]) = self.rig.camera.project(glam::Vec3::new(x, 0.75, 0.0), rect.width(), rect.height()) {
+                    ui.painter().text(
+                        rect.min + egui::vec2(u, v),
+                        egui::Align2::CENTER_BOTTOM,
+                        text,
+                        egui::FontId::proportional(14.0),
+                        egui::Color32::from_gray(220),
+                    );
+                }
+            }
+        }
+    }
+
+    /// The toolbar and the view of the shown sample at the playback's time; view changes,
+    /// the handshake handle and "Save PNG…" are asked for as commands.
+    pub fn ui(&mut self, ui: &mut egui::Ui, state: &State, cmds: &mut Vec<Command>) {
+        let (current, playback) = (state.current.as_ref(), &state.playback);
+        let (key_gt, key_gen) = state.key_poses();
+        let live = state.handshake.live.is_some();
+        let handle = live.then_some(state.handshake.target);
+        let mut reframe = self.toolbar(ui, state, cmds);
+        let size = ui.available_size().max(egui::vec2(64.0, 64.0));
+        let (rect, response) = ui.allocate_exact_size(size, egui::Sense::click_and_drag());
+        reframe |= self.navigate(ui, rect, &response, handle.as_ref(), cmds);
         let Some(current) = current else {
             ui.painter().text(
                 rect.center(),
@@ -342,59 +413,8 @@ impl Viewport {
                 colors::GROUND_TRUTH,
             ));
         }
-        let mut y = 8.0;
-        for (text, c) in entries {
-            let color = figure_color(c);
-            let at = egui::pos2(rect.right() - 12.0, rect.top() + y);
-            let galley = ui.painter().layout_no_wrap(text.to_string(), egui::FontId::proportional(14.0), egui::Color32::from_gray(225));
-            let w = galley.size().x;
-            ui.painter().galley(at - egui::vec2(w, 0.0), galley, egui::Color32::from_gray(225));
-            ui.painter().rect_filled(egui::Rect::from_min_size(at - egui::vec2(w + 16.0, -3.0), egui::vec2(10.0, 10.0)), 2.0, color);
-            y += 18.0;
-        }
-        if filmstrip {
-            // Each pose's time under it; the key poses say so.
-            let frames = shown.filmstrip_frames();
-            for (i, &f) in frames.iter().enumerate() {
-                let x = crate::render::scene::filmstrip_x(i, frames.len());
-                let Some([u, v]) =
-                    self.rig.camera.project(glam::Vec3::new(x, crate::render::scene::FLOOR_Y, 0.0), rect.width(), rect.height())
-                else {
-                    continue;
-                };
-                let mut text = format!("{:.1} s", f as f64 / 10.0);
-                let (mut color, mut size) = (egui::Color32::from_gray(200), 12.0);
-                if key_gen == Some(f) {
-                    text += "\nkey (generated)";
-                    (color, size) = (figure_color(colors::GENERATED_KEY), 13.0);
-                }
-                if key_gt == Some(f) {
-                    text += "\nkey (ground truth)";
-                    (color, size) = (figure_color(colors::GROUND_TRUTH), 13.0);
-                }
-                ui.painter().text(
-                    rect.min + egui::vec2(u, v + 4.0),
-                    egui::Align2::CENTER_TOP,
-                    text,
-                    egui::FontId::proportional(size),
-                    color,
-                );
-            }
-        }
-        if options.layout == Layout::SideBySide && !filmstrip {
-            for (x, text) in [(-crate::render::scene::SIDE_BY_SIDE_M, "generated"), (crate::render::scene::SIDE_BY_SIDE_M, "ground truth")]
-            {
-                if let Some([u, v]) = self.rig.camera.project(glam::Vec3::new(x, 0.75, 0.0), rect.width(), rect.height()) {
-                    ui.painter().text(
-                        rect.min + egui::vec2(u, v),
-                        egui::Align2::CENTER_BOTTOM,
-                        text,
-                        egui::FontId::proportional(14.0),
-                        egui::Color32::from_gray(220),
-                    );
-                }
-            }
-        }
+        figure_legend(ui, rect, &entries);
+        self.figure_labels(ui, rect, &shown, options.layout, filmstrip);
         self.last = Some((scene, px));
     }
 }
@@ -403,4 +423,18 @@ impl Viewport {
 fn figure_color(c: [f32; 4]) -> egui::Color32 {
     let byte = |v: f32| (v * 255.0).round().clamp(0.0, 255.0) as u8;
     egui::Color32::from_rgb(byte(c[0]), byte(c[1]), byte(c[2]))
+}
+
+/// Which figure is which, in the figures' own colours, down the view's top right corner.
+fn figure_legend(ui: &egui::Ui, rect: egui::Rect, entries: &[(&str, [f32; 4])]) {
+    let mut y = 8.0;
+    for &(text, c) in entries {
+        let color = figure_color(c);
+        let at = egui::pos2(rect.right() - 12.0, rect.top() + y);
+        let galley = ui.painter().layout_no_wrap(text.to_string(), egui::FontId::proportional(14.0), egui::Color32::from_gray(225));
+        let w = galley.size().x;
+        ui.painter().galley(at - egui::vec2(w, 0.0), galley, egui::Color32::from_gray(225));
+        ui.painter().rect_filled(egui::Rect::from_min_size(at - egui::vec2(w + 16.0, -3.0), egui::vec2(10.0, 10.0)), 2.0, color);
+        y += 18.0;
+    }
 }

@@ -66,6 +66,47 @@ pub(super) fn checkpoint_training_data(data: &crate::model::checkpoint::DataSumm
     (!ds.samples.is_empty()).then_some(ds)
 }
 
+/// Refuses an evaluation of samples the baselines were fitted on or the checkpoint was trained
+/// on (their scores are no held-out measure), unless `--allow-seen` marks those rows; returns
+/// the samples the checkpoint was trained on.
+fn refuse_seen(
+    a: &EvalArgs,
+    req: &EvalRequest<'_>,
+    data: &crate::model::checkpoint::DataSummary,
+    baseline_data: Option<&Dataset>,
+) -> Result<Vec<crate::data::SampleId>> {
+    let seen = crate::eval::seen_by_baselines(req);
+    if !seen.is_empty() && a.allow_seen {
+        eprintln!("note: {} evaluated sample(s) are in the baselines' training data; their rows are marked `seen`", seen.len());
+    }
+    if !seen.is_empty() && !a.allow_seen {
+        let fitted = baseline_data.map_or_else(|| format!("the training side of {}", req.dataset.describe()), |d| d.describe());
+        bail!(
+            "{} of the evaluated samples ({}{}) are in the data the baselines are fitted on ({fitted}): evaluate the test split, fit them elsewhere with --baselines-from DIR, or pass --allow-seen to mark those rows `seen`",
+            seen.len(),
+            seen.iter().take(3).map(|s| s.to_string()).collect::<Vec<_>>().join(", "),
+            if seen.len() > 3 { ", …" } else { "" }
+        );
+    }
+    let trained_on = crate::eval::seen_by_checkpoint(data, req);
+    if !trained_on.is_empty() && a.allow_seen {
+        eprintln!(
+            "note: the checkpoint was trained on {} evaluated sample(s); their rows are marked `seen_by_checkpoint`",
+            trained_on.len()
+        );
+    }
+    if !trained_on.is_empty() && !a.allow_seen {
+        bail!(
+            "{} of the evaluated samples ({}{}) are in the checkpoint's training data ({}): evaluate the test split or other recordings, or pass --allow-seen to mark those rows `seen_by_checkpoint`",
+            trained_on.len(),
+            trained_on.iter().take(3).map(|s| s.to_string()).collect::<Vec<_>>().join(", "),
+            if trained_on.len() > 3 { ", …" } else { "" },
+            data.dataset
+        );
+    }
+    Ok(trained_on)
+}
+
 pub(super) fn eval(a: EvalArgs) -> Result<()> {
     prefer_cpu_default(a.backend);
     let device = a.backend.device().map_err(|e| anyhow::anyhow!(e))?;
@@ -113,35 +154,7 @@ pub(super) fn eval(a: EvalArgs) -> Result<()> {
             if a.scenarios.is_empty() { String::new() } else { " of the chosen scenarios".into() }
         );
     }
-    let seen = crate::eval::seen_by_baselines(&req);
-    if !seen.is_empty() && a.allow_seen {
-        eprintln!("note: {} evaluated sample(s) are in the baselines' training data; their rows are marked `seen`", seen.len());
-    }
-    if !seen.is_empty() && !a.allow_seen {
-        let fitted = baseline_data.as_ref().map_or_else(|| format!("the training side of {}", dataset.describe()), |d| d.describe());
-        bail!(
-            "{} of the evaluated samples ({}{}) are in the data the baselines are fitted on ({fitted}): evaluate the test split, fit them elsewhere with --baselines-from DIR, or pass --allow-seen to mark those rows `seen`",
-            seen.len(),
-            seen.iter().take(3).map(|s| s.to_string()).collect::<Vec<_>>().join(", "),
-            if seen.len() > 3 { ", …" } else { "" }
-        );
-    }
-    let trained_on = crate::eval::seen_by_checkpoint(&ck.header.data, &req);
-    if !trained_on.is_empty() && a.allow_seen {
-        eprintln!(
-            "note: the checkpoint was trained on {} evaluated sample(s); their rows are marked `seen_by_checkpoint`",
-            trained_on.len()
-        );
-    }
-    if !trained_on.is_empty() && !a.allow_seen {
-        bail!(
-            "{} of the evaluated samples ({}{}) are in the checkpoint's training data ({}): evaluate the test split or other recordings, or pass --allow-seen to mark those rows `seen_by_checkpoint`",
-            trained_on.len(),
-            trained_on.iter().take(3).map(|s| s.to_string()).collect::<Vec<_>>().join(", "),
-            if trained_on.len() > 3 { ", …" } else { "" },
-            ck.header.data.dataset
-        );
-    }
+    let trained_on = refuse_seen(&a, &req, &ck.header.data, baseline_data.as_ref())?;
     let trained: Vec<String> = ck.header.data.scenarios.clone();
     let unseen: std::collections::BTreeSet<String> =
         dataset.samples.iter().map(|s| s.id.scenario.to_string()).filter(|s| !trained.is_empty() && !trained.contains(s)).collect();

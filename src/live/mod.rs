@@ -267,6 +267,102 @@ pub fn status_line(s: &LiveStatus) -> String {
     )
 }
 
+/// Where a run's frames, steps, commands and events go: the recording, the link log, the robot.
+struct Outputs {
+    started: Instant,
+    recorder: Option<record::Recorder>,
+    log: Option<record::LineLog>,
+    robot: Option<naoqi::Bridge>,
+}
+
+impl Outputs {
+    /// Seconds since the run started.
+    fn wall(&self, at: Instant) -> f64 {
+        at.duration_since(self.started).as_secs_f64()
+    }
+
+    fn event(&mut self, at: Instant, what: &str, detail: serde_json::Value) {
+        let wall = self.wall(at);
+        if let Some(l) = &mut self.log {
+            let _ = l.line(&serde_json::json!({ "wall": (wall * 1e4).round() / 1e4, "event": what, "detail": detail }).to_string());
+        }
+    }
+
+    fn health(&mut self, at: Instant, status: &LiveStatus) {
+        let wall = self.wall(at);
+        if let Some(l) = &mut self.log {
+            let _ = l.line(&health_json(wall, status).to_string());
+        }
+    }
+
+    /// A command outside a step (holding, going to rest) to the robot and the recording.
+    fn command(&mut self, at: Instant, c: &crate::robot::PepperAngles) -> Result<(), LiveError> {
+        if let Some(r) = &mut self.robot {
+            r.send(c);
+        }
+        let wall = self.wall(at);
+        if let Some(rec) = &mut self.recorder {
+            rec.command(wall, c)?;
+        }
+        Ok(())
+    }
+}
+
+/// The run's status and what happened over the last second.
+struct Tally {
+    status: LiveStatus,
+    second: Window,
+}
+
+/// One line from the sender through the loop: its frame recorded, its steps to the robot and the
+/// recording, the view's status updated.
+fn take_line(
+    live: &mut LiveLoop,
+    out: &mut Outputs,
+    tally: &mut Tally,
+    handle: &LiveHandle,
+    bytes: &[u8],
+    at: Instant,
+) -> Result<(), LiveError> {
+    let step = live.on_line(bytes, at);
+    tally.second.frames += u64::from(step.accepted.is_some());
+    let wall = out.wall(at);
+    if let (Some(rec), Some(f)) = (&mut out.recorder, &step.accepted) {
+        rec.frame(wall, f)?;
+    }
+    if let Some(f) = &step.accepted
+        && let Some(b) = f.frame.body(live.config().user_slot)
+    {
+        tally.status.user = Some(crate::render::scene::scene_skeleton(b));
+    }
+    for s in &step.steps {
+        if let Some(r) = &mut out.robot {
+            r.send(&s.commanded);
+        }
+        let done = Instant::now();
+        tally.second.lags.push(done.duration_since(at).as_secs_f64() * 1e3);
+        tally.second.steps += 1;
+        let wall = out.wall(done);
+        if let Some(rec) = &mut out.recorder {
+            rec.step(wall, s)?;
+        }
+        tally.status.commanded = Some(s.commanded);
+    }
+    for n in &step.notices {
+        note(out, at, n);
+    }
+    // The view follows every step (the rest of the status once a second).
+    if !step.steps.is_empty()
+        && let Ok(mut shared) = handle.status.lock()
+    {
+        shared.user = tally.status.user;
+        shared.commanded = tally.status.commanded;
+        shared.counters = live.counters.clone();
+        shared.phase = Some(live.phase());
+    }
+    Ok(())
+}
+
 /// Runs the loop until stopped; returns the finished recording's summary, if recording.
 pub fn run(
     mut live: LiveLoop,
@@ -275,7 +371,6 @@ pub fn run(
     mut on_status: impl FnMut(&LiveStatus),
 ) -> Result<Option<record::Finished>, LiveError> {
     let started = Instant::now();
-    let wall = |at: Instant| at.duration_since(started).as_secs_f64();
     let (tx, rx) = std::sync::mpsc::channel();
     let bound = listen(&opts.from, tx)?;
     let listening = match opts.from {
@@ -283,85 +378,46 @@ pub fn run(
         Endpoint::Udp(_) => Endpoint::Udp(bound),
     }
     .url();
-    let mut recorder = opts.record.clone().map(record::Recorder::create).transpose()?;
-    let mut log = opts.link_log.as_deref().map(record::LineLog::create).transpose()?;
-    let mut robot = match &opts.to {
-        RobotTarget::None => None,
-        RobotTarget::Naoqi(url) => Some(naoqi::Bridge::new(url.clone(), live.config().speed_fraction)),
+    let mut out = Outputs {
+        started,
+        recorder: opts.record.clone().map(record::Recorder::create).transpose()?,
+        log: opts.link_log.as_deref().map(record::LineLog::create).transpose()?,
+        robot: match &opts.to {
+            RobotTarget::None => None,
+            RobotTarget::Naoqi(url) => Some(naoqi::Bridge::new(url.clone(), live.config().speed_fraction)),
+        },
     };
-    let mut event = |log: &mut Option<record::LineLog>, at: Instant, what: &str, detail: serde_json::Value| {
-        if let Some(l) = log {
-            let _ = l.line(&serde_json::json!({ "wall": (wall(at) * 1e4).round() / 1e4, "event": what, "detail": detail }).to_string());
-        }
-    };
-    event(&mut log, started, "listening", serde_json::json!(listening));
-    let mut status = LiveStatus { listening, robot: "none".into(), ..LiveStatus::default() };
+    out.event(started, "listening", serde_json::json!(listening));
+    let mut tally = Tally { status: LiveStatus { listening, robot: "none".into(), ..LiveStatus::default() }, second: Window::default() };
     if let Ok(mut s) = handle.status.lock() {
-        *s = status.clone();
+        *s = tally.status.clone();
     }
-    on_status(&status);
-    let mut second = Window::default();
+    on_status(&tally.status);
     let mut next_report = started + Duration::from_secs(1);
     let mut first_sender_gone = false;
     loop {
         let now = Instant::now();
-        if handle.stop.load(Ordering::Relaxed) || first_sender_gone || opts.max_seconds.is_some_and(|s| wall(now) >= s) {
+        if handle.stop.load(Ordering::Relaxed) || first_sender_gone || opts.max_seconds.is_some_and(|s| out.wall(now) >= s) {
             break;
         }
-        if let Some(r) = &mut robot {
+        if let Some(r) = &mut out.robot {
             r.poll(now);
         }
         match rx.recv_timeout(Duration::from_millis(20)) {
-            Ok(Incoming::Line(bytes, at)) => {
-                let out = live.on_line(&bytes, at);
-                second.frames += u64::from(out.accepted.is_some());
-                if let (Some(rec), Some(f)) = (&mut recorder, &out.accepted) {
-                    rec.frame(wall(at), f)?;
-                }
-                if let Some(f) = &out.accepted
-                    && let Some(b) = f.frame.body(live.config().user_slot)
-                {
-                    status.user = Some(crate::render::scene::scene_skeleton(b));
-                }
-                for s in &out.steps {
-                    if let Some(r) = &mut robot {
-                        r.send(&s.commanded);
-                    }
-                    let done = Instant::now();
-                    second.lags.push(done.duration_since(at).as_secs_f64() * 1e3);
-                    second.steps += 1;
-                    if let Some(rec) = &mut recorder {
-                        rec.step(wall(done), s)?;
-                    }
-                    status.commanded = Some(s.commanded);
-                }
-                for n in &out.notices {
-                    note(&mut event, &mut log, at, n);
-                }
-                // The view follows every step (the rest of the status once a second).
-                if !out.steps.is_empty()
-                    && let Ok(mut shared) = handle.status.lock()
-                {
-                    shared.user = status.user;
-                    shared.commanded = status.commanded;
-                    shared.counters = live.counters.clone();
-                    shared.phase = Some(live.phase());
-                }
-            }
+            Ok(Incoming::Line(bytes, at)) => take_line(&mut live, &mut out, &mut tally, handle, &bytes, at)?,
             Ok(Incoming::TooLong(n)) => {
-                let out = live.on_bad(wire::BadLine::TooLong(n));
-                for n in &out.notices {
-                    note(&mut event, &mut log, now, n);
+                for n in &live.on_bad(wire::BadLine::TooLong(n)).notices {
+                    note(&mut out, now, n);
                 }
             }
             Ok(Incoming::Connected(peer)) => {
                 live.sender_connected();
-                event(&mut log, now, "connected", serde_json::json!(peer));
-                status.sender = Some(peer);
+                out.event(now, "connected", serde_json::json!(peer));
+                tally.status.sender = Some(peer);
             }
             Ok(Incoming::Disconnected(peer)) => {
-                event(&mut log, now, "disconnected", serde_json::json!(peer));
-                status.sender = None;
+                out.event(now, "disconnected", serde_json::json!(peer));
+                tally.status.sender = None;
                 first_sender_gone = opts.exit_on_disconnect;
             }
             Err(RecvTimeoutError::Timeout) => {}
@@ -370,50 +426,36 @@ pub fn run(
         let now = Instant::now();
         let (commands, notices) = live.on_idle(now);
         for c in &commands {
-            if let Some(r) = &mut robot {
-                r.send(c);
-            }
-            if let Some(rec) = &mut recorder {
-                rec.command(wall(now), c)?;
-            }
-            status.commanded = Some(*c);
+            out.command(now, c)?;
+            tally.status.commanded = Some(*c);
         }
         for n in &notices {
-            note(&mut event, &mut log, now, n);
+            note(&mut out, now, n);
         }
         if now >= next_report {
             next_report += Duration::from_secs(1);
-            second.report(&mut status);
-            refresh(&mut status, &live, robot.as_ref());
-            if let Some(l) = &mut log {
-                let _ = l.line(&health_json(wall(now), &status).to_string());
-            }
+            tally.second.report(&mut tally.status);
+            refresh(&mut tally.status, &live, out.robot.as_ref());
+            out.health(now, &tally.status);
             if let Ok(mut s) = handle.status.lock() {
-                *s = status.clone();
+                *s = tally.status.clone();
             }
-            on_status(&status);
+            on_status(&tally.status);
         }
     }
     // Back to rest before the link closes, at the same limits and 10 Hz.
-    let rest = live.to_rest();
-    if let Some(r) = &mut robot {
-        for c in &rest {
-            r.send(c);
+    for c in &live.to_rest() {
+        out.command(Instant::now(), c)?;
+        if out.robot.is_some() {
             std::thread::sleep(Duration::from_secs_f64(session::STEP_S));
         }
     }
-    if let Some(rec) = &mut recorder {
-        for c in &rest {
-            rec.command(wall(Instant::now()), c)?;
-        }
-    }
-    refresh(&mut status, &live, robot.as_ref());
-    if let Some(l) = &mut log {
-        let _ = l.line(&health_json(wall(Instant::now()), &status).to_string());
-    }
-    event(&mut log, Instant::now(), "stopped", serde_json::Value::Null);
-    drop(robot);
-    let finished = recorder.map(record::Recorder::finish).transpose()?;
+    let mut status = tally.status;
+    refresh(&mut status, &live, out.robot.as_ref());
+    out.health(Instant::now(), &status);
+    out.event(Instant::now(), "stopped", serde_json::Value::Null);
+    drop(out.robot.take());
+    let finished = out.recorder.take().map(record::Recorder::finish).transpose()?;
     if let Ok(mut s) = handle.status.lock() {
         *s = status;
     }
@@ -431,12 +473,8 @@ fn refresh(status: &mut LiveStatus, live: &LiveLoop, robot: Option<&naoqi::Bridg
     }
 }
 
-fn note(
-    event: &mut impl FnMut(&mut Option<record::LineLog>, Instant, &str, serde_json::Value),
-    log: &mut Option<record::LineLog>,
-    at: Instant,
-    n: &Notice,
-) {
+/// A notice of the loop as an event of the link log.
+fn note(out: &mut Outputs, at: Instant, n: &Notice) {
     let (what, detail) = match n {
         Notice::EpisodeStarted { episode, t } => ("episode", serde_json::json!({ "episode": episode, "t": t })),
         Notice::BadLine(e) => ("bad_line", serde_json::json!({ "kind": e.kind(), "why": e.to_string() })),
@@ -448,7 +486,7 @@ fn note(
         Notice::Resting => ("resting", serde_json::Value::Null),
         Notice::AtRest => ("at_rest", serde_json::Value::Null),
     };
-    event(log, at, what, detail);
+    out.event(at, what, detail);
 }
 
 fn health_json(wall_s: f64, s: &LiveStatus) -> serde_json::Value {

@@ -1,14 +1,13 @@
 //! An LSTM layer: one linear map x → 4H for the input and the recurrence, a whole sequence
-//! as one fused op ([`super::lstm_op::sequence`]; a single step from given gates through
-//! [`super::lstm_op::recurrence`]), gates in PyTorch's order
-//! (input, forget, cell, output). Its state is [h, c] in one [B, 2H] tensor, as the op takes
+//! as one fused op ([`super::lstm_op::sequence`]; the decoder steps through its window op,
+//! [`super::lstm_op::decode_window`]), gates in PyTorch's order (input, forget, cell, output). Its state is [h, c] in one [B, 2H] tensor, as the op takes
 //! and returns it.
 
 use burn::module::Module;
 use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::tensor::{Device, Tensor};
 
-use super::lstm_op::{recurrence, sequence};
+use super::lstm_op::sequence;
 
 #[derive(Module, Debug)]
 pub struct FusedLstm {
@@ -40,13 +39,6 @@ impl FusedLstmConfig {
 impl FusedLstm {
     pub fn hidden_size(&self) -> usize {
         self.hidden.weight.dims()[0]
-    }
-
-    /// One step from the already projected input gates [B, 4H] and the state [h, c] [B, 2H]:
-    /// the next state.
-    pub fn cell(&self, gates_x: Tensor<2>, state: Tensor<2>) -> Tensor<2> {
-        let [b, g4] = gates_x.dims();
-        recurrence(gates_x.reshape([1, b, g4]), state, self.hidden.weight.val())
     }
 
     /// The last hidden state of a sequence [B, T, D], from zeros.

@@ -5,11 +5,11 @@
 //! map of a whole sequence is one product before the recurrence), and the hidden map
 //! w [H, 4H]; it returns the last state [h_T, c_T] ([B, 2H]). Gates in PyTorch's order
 //! (input, forget, cell, output). The encoder and the discriminator call it once per sequence,
-//! generation in operation once per closed-loop step (T = 1).
+//! and the tests a single step (T = 1).
 //!
 //! `lstm_decode` is the decoder's whole window of closed-loop steps (input map, recurrence,
 //! output layer, each pose fed back to the next step) as one op, for training's rollouts and
-//! `Generator::step`: its backward takes each weight's gradient over all the window's steps
+//! generation (`Generator::step`, `Generator::closed_loop`): its backward takes each weight's gradient over all the window's steps
 //! in one product.
 //!
 //! Under autodiff the whole recurrence is one graph node: its forward keeps the gate

@@ -47,11 +47,6 @@ impl DecodeShape {
         if self.depth > 1 { 2 * self.robot } else { self.robot }
     }
 
-    /// The velocity's scale (see [`velocity_scale`]).
-    fn velocity_scale(&self) -> f32 {
-        velocity_scale(self.depth)
-    }
-
     /// Whether step s + 1 is fed the teacher's pose s instead of the generated one.
     pub fn forced(&self, force: u64, s: usize) -> bool {
         s + 1 < self.steps && s < 64 && force >> s & 1 == 1
@@ -135,7 +130,7 @@ pub(crate) fn decode_forward(
 ) -> Vec<f32> {
     let DecodeInputs { gz, hc0, seed, teacher } = inputs;
     let DecodeShape { steps, rows: b, hidden, robot: r, depth: d } = shape;
-    let (g4, pin, v) = (4 * hidden, shape.pose_input(), shape.velocity_scale());
+    let (g4, pin, v) = (4 * hidden, shape.pose_input(), velocity_scale(shape.depth));
     assert!(
         gz.len() == b * g4
             && hc0.len() == 2 * b * hidden
@@ -212,7 +207,7 @@ pub(crate) struct DecodeGrads {
 /// The weight gradients are one product each over all steps.
 pub(crate) fn decode_backward(w: &DecodeWeights, tape: DecodeTapeRef, force: u64, dy: &[f32], shape: DecodeShape) -> DecodeGrads {
     let DecodeShape { steps, rows: b, hidden, robot: r, depth: d } = shape;
-    let (g4, pin, v) = (4 * hidden, shape.pose_input(), shape.velocity_scale());
+    let (g4, pin, v) = (4 * hidden, shape.pose_input(), velocity_scale(shape.depth));
     let block = b * hidden;
     assert!(
         dy.len() == b * steps * r

@@ -1,15 +1,13 @@
-//! Products x·W for host training with W packed once into column panels ([`Panels`]), on
-//! kernels of our own — AVX-512 (panels of 64 columns, 6 rows × 64 columns of accumulators in
-//! registers) or AVX2 + FMA (panels of 16 columns, 6 rows × 16: 12 of its 16 vector registers,
-//! the left operand's rows packed six by six so that the broadcasts read one stream) — for the
+//! Products x·W for host training with W packed once into panels of 64 columns ([`Panels`]),
+//! on kernels of our own — AVX-512 (6 rows × 64 columns of accumulators in registers) or AVX2 +
+//! FMA (6 rows × 16 columns, four strips per panel: 12 of its 16 vector registers) — for the
 //! recurrent maps that are multiplied at every step of a sequence (35 decoder steps, 15 encoder
 //! steps, 5 discriminator steps per pass). The general product (the `gemm` crate) repacks its
 //! right operand on every call: for the decoder's [522, 2048] map at 100 rows that is 4 MB a
 //! step, and ran the backward product (100×2048 by 2048×522) well below its usual rate.
 //!
-//! (On AVX-512 the weight gradients over all steps at once, thousands of rows deep, stay on
-//! `gemm`: this kernel with a packed slice of dy was slower there; docs/PERFORMANCE.md has the
-//! figures.)
+//! (The weight gradients over all steps at once, thousands of rows deep, stay on `gemm`: this
+//! kernel with a packed slice of dy was slower there; docs/PERFORMANCE.md has the figures.)
 //!
 //! Without AVX-512 or AVX2 + FMA, [`Panels::pack`] gives `None`; callers then use the general
 //! product.
@@ -18,17 +16,13 @@ use rayon::join;
 
 use super::simd::Isa;
 
-/// Columns of an AVX-512 panel: four 16-lane vectors.
+/// Columns per panel: four 16-lane vectors.
 const NR: usize = 64;
-/// Columns of an AVX2 panel: two 8-lane vectors, so that 6 rows of them (12 accumulators) plus
-/// the two panel vectors and a broadcast fit AVX2's 16 registers; a row of the panel is one
-/// cache line, so a block walks its panel slice line after line.
-const NR_AVX2: usize = 16;
-/// Rows per register block: 6 × 4 accumulators + 4 panel vectors + a broadcast of AVX-512's 32
-/// vector registers (6 × 2 + 2 + 1 of AVX2's 16).
+/// Rows per register block: 6 × 4 accumulators + 4 panel vectors + a broadcast of the 32
+/// vector registers.
 const MR: usize = 6;
-/// Depth of one pass over a panel: a [128, 64] slice of it (32 KB; [128, 16], 8 KB, on AVX2)
-/// stays in L1 while the row blocks of the left operand go by.
+/// Depth of one pass over a panel: a [128, 64] slice of it (32 KB) stays in L1 while the row
+/// blocks of the left operand go by.
 const KC: usize = 128;
 /// Rows of the left operand per pass over the panels: a depth slice of 120 rows (61 KB) stays
 /// near the core while the panels go by (the encoder's 700 rows at once did not).
@@ -36,9 +30,8 @@ const MC: usize = 120;
 /// Products smaller than this many multiply–adds run on one thread.
 const PARALLEL_WORK: usize = 1 << 18;
 
-/// W [k, n] as ⌈n / w⌉ panels of [k, w] (w = 64 for the AVX-512 kernel, 16 for AVX2),
-/// row-major within a panel, the last one padded with zeros, starting on a cache line (vector
-/// loads of a panel never straddle two lines).
+/// W [k, n] as ⌈n / 64⌉ panels of [k, 64], row-major within a panel, the last one padded with
+/// zeros, starting on a cache line (vector loads of a panel never straddle two lines).
 ///
 /// The values live in a plain `Vec<f32>` with the aligned start found inside it, not in an
 /// allocation with 64-byte alignment: glibc's aligned allocations of these multi-megabyte
@@ -59,16 +52,6 @@ pub(super) enum Kernel {
     Avx2,
 }
 
-impl Kernel {
-    /// Columns of one of its panels.
-    fn width(self) -> usize {
-        match self {
-            Kernel::Avx512 => NR,
-            Kernel::Avx2 => NR_AVX2,
-        }
-    }
-}
-
 /// The kernels this CPU can run, fastest first (empty where it has neither): an AVX-512 CPU runs
 /// the AVX2 kernel too.
 pub(super) fn kernels() -> Vec<Kernel> {
@@ -79,20 +62,13 @@ pub(super) fn kernels() -> Vec<Kernel> {
     }
 }
 
-/// Copies columns c0..c0 + P of `rows` rows of `src` (row stride `n`) into `dst` (P floats a
-/// row), zeros past column n. (P a constant: a whole row is then a few vector moves, where a
-/// copy of a length known only at run time was a library call for every 64 bytes.)
-fn pack_slice<const P: usize>(dst: &mut [f32], src: &[f32], n: usize, c0: usize, rows: std::ops::Range<usize>) {
-    let width = P.min(n - c0);
-    for (row, to) in rows.zip(dst.chunks_exact_mut(P)) {
-        let from = &src[row * n + c0..row * n + c0 + width];
-        if width == P {
-            let to: &mut [f32; P] = to.try_into().expect("a panel row holds P values");
-            *to = from.try_into().expect("P columns are left");
-        } else {
-            to[..width].copy_from_slice(from);
-            to[width..].fill(0.0);
-        }
+/// Copies columns c0..c0 + 64 of `rows` rows of `src` (row stride `n`) into `dst` (64 floats
+/// a row), zeros past column n.
+fn pack_slice(dst: &mut [f32], src: &[f32], n: usize, c0: usize, rows: std::ops::Range<usize>) {
+    let width = NR.min(n - c0);
+    for (row, to) in rows.zip(dst.chunks_exact_mut(NR)) {
+        to[..width].copy_from_slice(&src[row * n + c0..row * n + c0 + width]);
+        to[width..].fill(0.0);
     }
 }
 
@@ -106,8 +82,7 @@ impl Panels {
     }
 
     fn len(&self) -> usize {
-        let width = self.kernel.width();
-        self.n.div_ceil(width) * self.k * width
+        self.n.div_ceil(NR) * self.k * NR
     }
 
     fn data(&self) -> &[f32] {
@@ -124,36 +99,24 @@ impl Panels {
     pub(super) fn pack_for(w: &[f32], k: usize, n: usize, kernel: Kernel) -> Panels {
         assert_eq!(w.len(), k * n, "panels: a [{k}, {n}] matrix holds {} values, not {}", k * n, w.len());
         assert!(kernels().contains(&kernel), "panels: this CPU does not run the {kernel:?} kernel");
-        let width = kernel.width();
-        let count = n.div_ceil(width);
-        let mut p = Panels::zeroed(k, n, kernel, count * k * width);
+        let count = n.div_ceil(NR);
+        let mut p = Panels::zeroed(k, n, kernel, count * k * NR);
         let (start, len) = (p.start, p.len());
-        for (i, panel) in p.buf[start..start + len].chunks_exact_mut((k * width).max(1)).enumerate().take(count) {
-            match kernel {
-                Kernel::Avx512 => pack_slice::<NR>(panel, w, n, i * width, 0..k),
-                Kernel::Avx2 => pack_slice::<NR_AVX2>(panel, w, n, i * width, 0..k),
-            }
+        for (i, panel) in p.buf[start..start + len].chunks_exact_mut((k * NR).max(1)).enumerate().take(count) {
+            pack_slice(panel, w, n, i * NR, 0..k);
         }
         p
     }
 
     /// out [m, n] = a [m, k] · W, or += with `accumulate`.
     pub(super) fn product(&self, a: &[f32], m: usize, out: &mut [f32], accumulate: bool) {
-        self.product_of(Left::Rows(a), m, out, accumulate);
-    }
-
-    /// out [m, n] = aᵀ · W for `a_t` stored [k, m] (a weight gradient's hᵀ · dgates, without
-    /// a transposed copy of h), or += with `accumulate`.
-    pub(super) fn product_transposed(&self, a_t: &[f32], m: usize, out: &mut [f32], accumulate: bool) {
-        self.product_of(Left::Columns(a_t), m, out, accumulate);
-    }
-
-    fn product_of(&self, left: Left, m: usize, out: &mut [f32], accumulate: bool) {
         let (k, n) = (self.k, self.n);
-        let len = match left {
-            Left::Rows(a) | Left::Columns(a) => a.len(),
-        };
-        assert!(len == m * k && out.len() == m * n, "panels: a {m}x{k} by {k}x{n} product does not fit the buffers ({len}, {})", out.len());
+        assert!(
+            a.len() == m * k && out.len() == m * n,
+            "panels: a {m}x{k} by {k}x{n} product does not fit the buffers ({}, {})",
+            a.len(),
+            out.len()
+        );
         if m == 0 || n == 0 {
             return;
         }
@@ -163,59 +126,32 @@ impl Panels {
             }
             return;
         }
-        let count = n.div_ceil(self.kernel.width());
-        let split = m * n * k >= PARALLEL_WORK && count >= 2;
+        let count = n.div_ceil(NR);
         let target = Target(out.as_mut_ptr());
-        #[cfg(target_arch = "x86_64")]
-        match self.kernel {
-            Kernel::Avx512 => {
-                let transposed;
-                let a = match left {
-                    Left::Rows(a) => a,
-                    Left::Columns(a_t) => {
-                        transposed = super::matmul::transpose(a_t, k, m);
-                        &transposed
-                    }
-                };
-                // SAFETY: `pack_for` made these panels only where the CPU has AVX-512; `a`
-                // holds m·k values and `out` m·n (asserted above); the kernel writes columns
-                // 64p..min(64p + 64, n) of the m rows for its panels p, disjoint between the
-                // halves of a `join`.
-                let run = |range| unsafe { avx512::product(self, a, m, target.get(), accumulate, range) };
-                in_halves(split, count, run);
+        let run = |range: std::ops::Range<usize>| {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `pack_for` made panels only for a kernel whose instructions the CPU has;
+            // `a` holds m·k values and `out` m·n (asserted above); the kernel reads panel p's
+            // k·64 values and writes columns 64p..min(64p + 64, n) of the m rows, disjoint
+            // between the ranges of a `join`.
+            unsafe {
+                match self.kernel {
+                    Kernel::Avx512 => avx512::product(self, a, m, target.get(), accumulate, range),
+                    Kernel::Avx2 => avx2::product(self, a, m, target.get(), accumulate, range),
+                }
             }
-            Kernel::Avx2 => {
-                // SAFETY: as above, for AVX2 + FMA and 16-column panels.
-                let run = |range| unsafe { avx2::product(self, left, m, target.get(), accumulate, range) };
-                in_halves(split, count, run);
+            #[cfg(not(target_arch = "x86_64"))]
+            {
+                let _ = (&target, range);
+                unreachable!("panels are only packed on x86_64")
             }
+        };
+        if m * n * k >= PARALLEL_WORK && count >= 2 {
+            // Each half writes its own columns of every row.
+            join(|| run(0..count / 2), || run(count / 2..count));
+        } else {
+            run(0..count);
         }
-        #[cfg(not(target_arch = "x86_64"))]
-        {
-            let _ = (&target, split, left);
-            unreachable!("panels are only packed on x86_64")
-        }
-    }
-}
-
-/// The left operand of a product: its rows, or (a weight gradient's) its transpose's.
-#[derive(Clone, Copy)]
-#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-enum Left<'a> {
-    /// a [m, k].
-    Rows(&'a [f32]),
-    /// a stored [k, m].
-    Columns(&'a [f32]),
-}
-
-/// Runs `run` over panels 0..count, as two halves on two threads when `split` (each half writes
-/// its own columns of every row).
-#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-fn in_halves(split: bool, count: usize, run: impl Fn(std::ops::Range<usize>) + Sync) {
-    if split {
-        join(|| run(0..count / 2), || run(count / 2..count));
-    } else {
-        run(0..count);
     }
 }
 
@@ -370,17 +306,12 @@ mod avx512 {
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{KC, Left, MC, MR, OutBlock, Panels};
+    use super::{KC, MC, MR, NR, OutBlock, Panels};
     use std::arch::x86_64::*;
-    use std::cell::RefCell;
 
-    const WIDTH: usize = super::NR_AVX2;
-
-    thread_local! {
-        /// The left operand packed for the blocks, reused from product to product (a fresh
-        /// buffer every product was a fresh mapping and its page faults).
-        static PACKED: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
-    }
+    /// Columns of a panel one block covers: two 8-lane vectors, so that 6 rows of them (12
+    /// accumulators) plus the two panel vectors and a broadcast fit AVX2's 16 registers.
+    const STRIP: usize = 16;
 
     /// Calls `block` for `rows` (≤ 6) rows and the vectors `cols` (≤ 16) needs.
     macro_rules! dispatch {
@@ -401,110 +332,59 @@ mod avx2 {
         }};
     }
 
-    /// `rows` of `left` ([m, k]) packed into `dst` as blocks of 6 rows, each [k, 6] (the rows'
-    /// q-th values side by side, zeros for the rows a last block lacks): a block's broadcasts
-    /// then read one stream, 24 bytes a step, instead of six rows far apart.
-    fn pack_rows(dst: &mut Vec<f32>, left: Left, (m, k): (usize, usize), rows: std::ops::Range<usize>) {
-        // Every value is written below (zeros for the rows a last block lacks), so the buffer
-        // is only grown, never cleared.
-        let len = rows.len().div_ceil(MR) * k * MR;
-        if dst.len() < len {
-            dst.resize(len, 0.0);
-        }
-        for (block, r0) in dst[..len].chunks_exact_mut(k * MR).zip(rows.clone().step_by(MR)) {
-            let present = MR.min(rows.end - r0);
-            match left {
-                Left::Rows(a) => {
-                    // Row by row, each read in order.
-                    for i in present..MR {
-                        for to in block.chunks_exact_mut(MR) {
-                            to[i] = 0.0;
-                        }
-                    }
-                    for i in 0..present {
-                        for (q, &v) in a[(r0 + i) * k..(r0 + i + 1) * k].iter().enumerate() {
-                            block[q * MR + i] = v;
-                        }
-                    }
-                }
-                Left::Columns(a_t) => {
-                    for (q, to) in block.chunks_exact_mut(MR).enumerate() {
-                        let from = &a_t[q * m + r0..q * m + r0 + present];
-                        if present == MR {
-                            // Six values of a known length: moves, not a library call.
-                            let to: &mut [f32; MR] = to.try_into().expect("a packed step holds 6 values");
-                            *to = from.try_into().expect("6 rows are left");
-                        } else {
-                            to[..present].copy_from_slice(from);
-                            to[present..].fill(0.0);
-                        }
-                    }
-                }
-            }
-        }
-    }
-
-    /// Panels `range` of `p` times the m rows of `left` [m, k], into `out` [m, n]: the same
-    /// blocking as the AVX-512 kernel, on panels 16 columns wide, with each 120 rows of the
-    /// left operand packed once for all the panels of the range (each half of a split product
-    /// packs its own copy, beside its own panels: packing once before the split, the other
-    /// thread waiting, was slower on the deep products).
+    /// Panels `range` of `p` times the m rows of `a` [m, k], into `out` [m, n]: the same
+    /// blocking as the AVX-512 kernel, each panel's 64 columns as four strips of 16.
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn product(p: &Panels, left: Left, m: usize, out: *mut f32, accumulate: bool, range: std::ops::Range<usize>) {
+    pub(super) unsafe fn product(p: &Panels, a: &[f32], m: usize, out: *mut f32, accumulate: bool, range: std::ops::Range<usize>) {
         let (k, n) = (p.k, p.n);
         let base = p.data().as_ptr();
-        PACKED.with(|cell| {
-            // A thread never runs two products at once (nothing in here calls out), but a
-            // buffer of its own keeps that from mattering.
-            let mut own = Vec::new();
-            let mut guard = cell.try_borrow_mut();
-            let packed = match guard.as_deref_mut() {
-                Ok(v) => v,
-                Err(_) => &mut own,
-            };
+        // SAFETY (for the block): the caller's contract (see `Panels::product`); every pointer
+        // formed stays inside the panels, `a` or `out`.
+        unsafe {
             for m0 in (0..m).step_by(MC) {
-                let rows = m0..MC.min(m - m0) + m0;
-                pack_rows(packed, left, (m, k), rows.clone());
-                // SAFETY (for the block): the caller's contract (see `Panels::product`);
-                // every pointer formed stays inside the panels, `packed` or `out`.
-                unsafe {
-                    for panel in range.clone() {
-                        let c0 = panel * WIDTH;
-                        let cols = WIDTH.min(n - c0);
-                        for k0 in (0..k).step_by(KC) {
-                            let kc = KC.min(k - k0);
-                            let add = accumulate || k0 > 0;
-                            let b = base.add((panel * k + k0) * WIDTH);
-                            for (j, r0) in rows.clone().step_by(MR).enumerate() {
-                                let (ap, c) = (packed.as_ptr().add((j * k + k0) * MR), out.add(r0 * n + c0));
-                                dispatch!(MR.min(m - r0), cols, (kc, ap, b, OutBlock { c, ldc: n, cols, add }));
+                let mc = MC.min(m - m0);
+                for panel in range.clone() {
+                    let c0 = panel * NR;
+                    let cols = NR.min(n - c0);
+                    for k0 in (0..k).step_by(KC) {
+                        let kc = KC.min(k - k0);
+                        let add = accumulate || k0 > 0;
+                        for s0 in (0..cols).step_by(STRIP) {
+                            let width = STRIP.min(cols - s0);
+                            let b = base.add((panel * k + k0) * NR + s0);
+                            for r0 in (m0..m0 + mc).step_by(MR) {
+                                let (a, c) = (a.as_ptr().add(r0 * k + k0), out.add(r0 * n + c0 + s0));
+                                dispatch!(MR.min(m - r0), width, (kc, a, k, b, OutBlock { c, ldc: n, cols: width, add }));
                             }
                         }
                     }
                 }
             }
-        })
+        }
     }
 
-    /// R rows × V vectors of 8: the packed rows `ap` ([kc, 6], R of each 6 used) times the
-    /// panel slice `b` ([kc, 16], 64-byte aligned) into the first `cols` columns of R rows of
-    /// `c` (stride `ldc`), written or (`add`) added.
+    /// R rows × V vectors of 8: R rows of `a` (kc values each, `stride` apart) times the
+    /// strip `b` (kc rows of a panel, 64 values apart, 32-byte aligned) into the first `cols`
+    /// columns of R rows of `c` (stride `ldc`), written or (`add`) added.
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    unsafe fn block<const R: usize, const V: usize>(kc: usize, ap: *const f32, b: *const f32, out: OutBlock) {
+    unsafe fn block<const R: usize, const V: usize>(kc: usize, a: *const f32, stride: usize, b: *const f32, out: OutBlock) {
         let OutBlock { c, ldc, cols, add } = out;
-        // SAFETY (for the block): the caller passes kc·6 packed values at `ap`, kc·16 at `b`
-        // and R rows of at least `cols` values at `c`.
+        // SAFETY (for the block): the caller passes R rows of kc values at `a`, kc rows of at
+        // least 8·V values 64 apart at `b` and R rows of at least `cols` values at `c`.
         unsafe {
+            let mut rows = [a; R];
+            for (i, r) in rows.iter_mut().enumerate() {
+                *r = a.add(i * stride);
+            }
             let mut acc = [[_mm256_setzero_ps(); V]; R];
             for q in 0..kc {
-                let (aq, bq) = (ap.add(q * MR), b.add(q * WIDTH));
                 let mut bv = [_mm256_setzero_ps(); V];
                 for (v, bv) in bv.iter_mut().enumerate() {
-                    *bv = _mm256_load_ps(bq.add(8 * v));
+                    *bv = _mm256_load_ps(b.add(q * NR + 8 * v));
                 }
-                for (i, acc) in acc.iter_mut().enumerate() {
-                    let av = _mm256_broadcast_ss(&*aq.add(i));
+                for (row, acc) in rows.iter().zip(acc.iter_mut()) {
+                    let av = _mm256_broadcast_ss(&*row.add(q));
                     for (acc, bv) in acc.iter_mut().zip(&bv) {
                         *acc = _mm256_fmadd_ps(av, *bv, *acc);
                     }
@@ -604,11 +484,6 @@ mod tests {
                     p.product(&a, m, &mut out, accumulate);
                     let want: Vec<f32> = want.iter().zip(&base).map(|(w, b)| if accumulate { w + b } else { *w }).collect();
                     assert_close(&format!("{kernel:?} {m}x{k}x{n} accumulate {accumulate}"), &out, &want, k, n);
-                    // The same product from a stored transposed ([k, m]).
-                    let a_t: Vec<f32> = (0..k * m).map(|i| a[(i % m) * k + i / m]).collect();
-                    let mut out_t = base.clone();
-                    p.product_transposed(&a_t, m, &mut out_t, accumulate);
-                    assert_close(&format!("{kernel:?} {m}x{k}x{n} transposed, accumulate {accumulate}"), &out_t, &want, k, n);
                 }
             }
         }
@@ -634,8 +509,8 @@ mod tests {
     #[test]
     fn a_product_writes_only_its_output() {
         for kernel in each_kernel() {
-            // The masked stores of a last, partial panel must stay inside each row: rows of 67
-            // (a 64-column panel and 3) and 21 columns (a 16-column panel and 5), checked by a sentinel
+            // The masked stores of a last, partial panel or strip must stay inside each row:
+            // rows of 67 (a panel and 3) and 21 columns (a strip and 5), checked by a sentinel
             // after the matrix.
             for n in [67, 21, 3] {
                 let (m, k) = (3, 4);

@@ -163,11 +163,11 @@ pub(crate) fn weight_gradient(h: &[f32], dgates: &[f32], depth: usize, hidden: u
     match super::panels::kernels().first() {
         // On AVX2 machines `gemm` built in the dev/test profile is far slower than the panel
         // kernel on these shapes (in release the two are even; docs/PERFORMANCE.md has the
-        // rates): packing dgates for this one product pays for itself there and costs nothing
-        // in release. On AVX-512 `gemm` is faster.
+        // rates): packing dgates and transposing h for this one product pays for itself there
+        // and costs nothing in release. On AVX-512 `gemm` is faster.
         Some(&kernel @ super::panels::Kernel::Avx2) => {
             let packed = Panels::pack_for(dgates, depth, g4, kernel);
-            packed.product_transposed(h, hidden, &mut dw, false);
+            packed.product(&transpose(h, depth, hidden), hidden, &mut dw, false);
         }
         _ => matmul(&mut dw, h, dgates, (hidden, depth, g4), true, false, false),
     }

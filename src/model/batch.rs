@@ -89,6 +89,17 @@ impl WindowSet {
         self.series.len()
     }
 
+    /// The windows of an epoch before shuffling: every window once, those of a scenario in
+    /// `repeats` (`A005` → 2) that many times, in order.
+    pub fn epoch_windows(&self, repeats: &std::collections::BTreeMap<String, usize>) -> Vec<usize> {
+        let times: Vec<usize> = self.series.iter().map(|s| repeats.get(&s.id.scenario.to_string()).copied().unwrap_or(1)).collect();
+        let mut out = Vec::with_capacity(self.windows.len());
+        for (i, &(series, _)) in self.windows.iter().enumerate() {
+            out.extend(std::iter::repeat_n(i, times[series as usize]));
+        }
+        out
+    }
+
     /// The windows at `indices` (positions in this set) as tensors on `device`.
     pub fn batch(&self, indices: &[usize], device: &Device) -> Batch {
         self.batch_with_seeds(indices, &[], None, device)
@@ -170,6 +181,29 @@ mod tests {
     use crate::data::synthetic::SynthConfig;
     use crate::data::{Dataset, ScenarioId};
     use crate::model::Variant;
+
+    /// An epoch holds every window once and a repeated scenario's windows that many times,
+    /// whatever the order of the samples.
+    #[test]
+    fn an_epoch_repeats_the_windows_of_the_scenarios_asked() {
+        let config = SynthConfig::new(2, 1, vec![ScenarioId(1), ScenarioId(5)]);
+        let ds = Dataset::synthetic(&config).unwrap();
+        let set = WindowSet::new(ds.samples.iter().map(|s| &s.features), &ModelConfig::paper(Variant::Full));
+        let handshakes: usize = ds.samples.iter().filter(|s| s.id.scenario == ScenarioId(5)).map(|s| s.features.len() - 1).sum();
+        assert!(handshakes > 0 && handshakes < set.len());
+        let once = set.epoch_windows(&Default::default());
+        assert_eq!(once, (0..set.len()).collect::<Vec<_>>());
+        for times in [1, 3] {
+            let epoch = set.epoch_windows(&[("A005".to_string(), times), ("A099".to_string(), 4)].into());
+            assert_eq!(epoch.len(), set.len() + (times - 1) * handshakes);
+            let mut count = vec![0; set.len()];
+            for &w in &epoch {
+                count[w] += 1;
+            }
+            assert!(count.iter().all(|&c| c == 1 || c == times));
+            assert_eq!(count.iter().filter(|&&c| c == times).count(), if times == 1 { set.len() } else { handshakes });
+        }
+    }
 
     /// A lagged seed is the pose that many steps earlier (the first pose before the start);
     /// users, targets and futures are those of the unlagged window.

@@ -1,6 +1,8 @@
 //! Every training setting: the paper's values as defaults, the presets, the checks that refuse
 //! a setting out of its range, and the schedules they define (learning rate, seed noise).
 
+use std::collections::BTreeMap;
+
 use burn::optim::{AdamConfig, ModuleOptimizer};
 use serde::{Deserialize, Serialize};
 
@@ -64,6 +66,10 @@ pub struct TrainConfig {
     pub adversarial_weight: f64,
     /// β1 = β2, the weights of L_D's two terms (paper: 0.5).
     pub discriminator_weight: f64,
+    /// How many times each window of a scenario appears in an epoch (beyond the paper, which
+    /// has each once): `{A005 = 2}` gives the handshakes twice the weight; scenarios not named
+    /// appear once. Weights what the MSE term asks of a behaviour without adding samples.
+    pub scenario_repeats: BTreeMap<String, usize>,
     /// Seed of parameter initialisation, shuffling and teacher forcing.
     pub seed: u64,
     /// Stop an epoch after this many batches (0 = all): for short runs and tests.
@@ -87,6 +93,9 @@ pub const MAX_EPOCHS: usize = 100_000;
 /// The largest `batch_size` accepted: about 12 GB of activations and gradients at the paper's
 /// sizes (the embedded set has about 7,800 training windows in all).
 pub const MAX_BATCH_SIZE: usize = 4096;
+
+/// The most times a scenario's windows may appear in an epoch.
+pub const MAX_REPEATS: usize = 10;
 
 /// Named sets of training settings.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
@@ -132,6 +141,7 @@ impl TrainConfig {
             mse_weight: 100.0,
             adversarial_weight: 10.0,
             discriminator_weight: 0.5,
+            scenario_repeats: BTreeMap::new(),
             seed: 1,
             max_batches: 0,
         }
@@ -195,6 +205,14 @@ impl TrainConfig {
         }
         if self.mse_weight == 0.0 && self.adversarial_weight == 0.0 {
             return Err(InvalidSetting("mse_weight = 0 and adversarial_weight = 0: the generator would learn nothing".into()));
+        }
+        for (scenario, &times) in &self.scenario_repeats {
+            if scenario.parse::<crate::data::scenario::ScenarioId>().is_err() {
+                return Err(InvalidSetting(format!("scenario_repeats: `{scenario}` is not a scenario ID (expected e.g. A005)")));
+            }
+            if !(1..=MAX_REPEATS).contains(&times) {
+                return Err(InvalidSetting(format!("scenario_repeats.{scenario} = {times}: must be 1 to {MAX_REPEATS}")));
+            }
         }
         if self.seed_lag > 14 {
             return Err(InvalidSetting(format!("seed_lag = {}: must be at most 14 (the user window's 15 poses)", self.seed_lag)));

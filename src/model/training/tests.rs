@@ -58,6 +58,8 @@ fn every_preset_is_valid_and_nonsense_is_named() {
         (TrainConfig { seed_noise_to: 1.5, ..q.clone() }, "seed_noise_to = 1.5: must be in [0, 1]"),
         (TrainConfig { mse_weight: 0.0, adversarial_weight: 0.0, ..q.clone() }, "would learn nothing"),
         (TrainConfig { seed_lag: 15, ..q.clone() }, "seed_lag = 15"),
+        (TrainConfig { scenario_repeats: [("B5".into(), 2)].into(), ..q.clone() }, "scenario_repeats: `B5` is not a scenario ID"),
+        (TrainConfig { scenario_repeats: [("A005".into(), 0)].into(), ..q.clone() }, "scenario_repeats.A005 = 0: must be 1 to 10"),
     ] {
         let e = c.validate().unwrap_err().to_string();
         assert!(e.contains(want), "{e}");

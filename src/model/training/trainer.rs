@@ -485,8 +485,10 @@ impl Trainer {
     }
 
     /// Shuffled batches of one epoch.
-    pub(super) fn epoch_batches(&mut self, windows: usize) -> Vec<Vec<usize>> {
-        let mut order: Vec<usize> = (0..windows).collect();
+    /// The epoch's batches: `windows` (positions in the training set, repeated as
+    /// [`TrainConfig::scenario_repeats`] asks) shuffled and cut into batches.
+    pub(super) fn epoch_batches(&mut self, windows: Vec<usize>) -> Vec<Vec<usize>> {
+        let mut order = windows;
         for i in (1..order.len()).rev() {
             order.swap(i, self.rng.below(i + 1));
         }

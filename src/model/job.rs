@@ -259,11 +259,15 @@ pub fn run(job: TrainJob<'_>, stop: &AtomicBool, mut events: impl FnMut(JobEvent
         writeln!(w)
     })
     .map_err(|source| JobError::RunInfo { path: out.clone(), source })?;
+    // Repeated scenarios make an epoch longer than the training windows: say by how much.
+    let per_epoch = prepared.train.epoch_windows(&trainer.config.scenario_repeats).len();
+    let repeats = trainer.config.scenario_repeats.iter().map(|(s, n)| format!("{s} ×{n}")).collect::<Vec<_>>();
     events(JobEvent::Note(format!(
-        "training {} on {} ({} train / {} {} windows), {} backend, {} epochs{}, out {}",
+        "training {} on {} ({} train{} / {} {} windows), {} backend, {} epochs{}, out {}",
         model.variant,
         data.dataset,
         data.train_windows,
+        if repeats.is_empty() { String::new() } else { format!(", {per_epoch} an epoch with {}", repeats.join(", ")) },
         data.validation_windows,
         data.selected_on,
         job.backend.name(),

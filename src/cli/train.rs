@@ -86,6 +86,8 @@ pub(super) fn apply_overrides(config: TrainConfig, sets: &[String]) -> Result<Tr
             toml::from_str(&format!("v = {}", value.trim())).with_context(|| format!("--set {s}: not a TOML value"))?;
         let v = parsed.get("v").cloned().context("--set: missing value")?;
         table.insert(key.to_string(), v);
+        // Converted after each one, so that a value of the wrong type is named by its --set.
+        toml::Value::Table(table.clone()).try_into::<TrainConfig>().map_err(|e| anyhow::anyhow!("--set {s}: {}", e.message()))?;
     }
     toml::Value::Table(table).try_into::<TrainConfig>().map_err(|e| anyhow::anyhow!("--set: {}", e.message()))
 }

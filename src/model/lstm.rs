@@ -1,7 +1,7 @@
 //! An LSTM layer: one linear map x → 4H for the input and the recurrence, a whole sequence
 //! as one fused op ([`super::lstm_op::sequence`]; the decoder steps through its window op,
-//! [`super::lstm_op::decode_window`]), gates in PyTorch's order (input, forget, cell, output). Its state is [h, c] in one [B, 2H] tensor, as the op takes
-//! and returns it.
+//! [`super::lstm_op::decode_window`]), gates in PyTorch's order (input, forget, cell, output).
+//! Its state is [h, c] in one [B, 2H] tensor, as the op takes and returns it.
 
 use burn::module::Module;
 use burn::nn::{Initializer, Linear, LinearConfig};

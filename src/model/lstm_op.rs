@@ -9,8 +9,8 @@
 //!
 //! `lstm_decode` is the decoder's whole window of closed-loop steps (input map, recurrence,
 //! output layer, each pose fed back to the next step) as one op, for training's rollouts and
-//! generation (`Generator::step`, `Generator::closed_loop`): its backward takes each weight's gradient over all the window's steps
-//! in one product.
+//! generation (`Generator::step`, `Generator::closed_loop`): its backward takes each weight's
+//! gradient over all the window's steps in one product.
 //!
 //! Under autodiff the whole recurrence is one graph node: its forward keeps the gate
 //! activations and the states as the backward's state, and the backward is backpropagation

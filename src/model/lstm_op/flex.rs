@@ -21,8 +21,8 @@ pub(super) fn flex_tensor(values: Vec<f32>, shape: &[usize]) -> FlexTensor {
 
 /// The packed forms of the hidden maps in use, newest first, each with the storage it was
 /// packed from. A decoder runs the op once a step with the same weight: packing it once per
-/// weight, not per step, is what made the products fast (see [`crate::model::kernels::panels`]). Holding the
-/// storage keeps its address from being reused for other values while cached, and Flex
+/// weight, not per step, is what made the products fast (see [`crate::model::kernels::panels`]).
+/// Holding the storage keeps its address from being reused for other values while cached, and Flex
 /// never writes into shared storage (copy on write), so a hit is always the same values.
 /// Four: an iteration uses the encoder's, the decoder's and the discriminator's map before
 /// and after its update.

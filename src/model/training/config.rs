@@ -207,8 +207,8 @@ impl TrainConfig {
             return Err(InvalidSetting("mse_weight = 0 and adversarial_weight = 0: the generator would learn nothing".into()));
         }
         for (scenario, &times) in &self.scenario_repeats {
-            if scenario.parse::<crate::data::scenario::ScenarioId>().is_err() {
-                return Err(InvalidSetting(format!("scenario_repeats: `{scenario}` is not a scenario ID (expected e.g. A005)")));
+            if let Err(e) = scenario.parse::<crate::data::scenario::ScenarioId>() {
+                return Err(InvalidSetting(format!("scenario_repeats: {e}")));
             }
             if !(1..=MAX_REPEATS).contains(&times) {
                 return Err(InvalidSetting(format!("scenario_repeats.{scenario} = {times}: must be 1 to {MAX_REPEATS}")));

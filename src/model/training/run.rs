@@ -153,8 +153,10 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
     // checkpoint, or killed between its log line and its checkpoint, repeats the later ones),
     // and the best so far is the best of those.
     let mut best = keep_log_until(&log_path, trainer.epoch)?;
+    // The same windows every epoch (the settings do not change within a run); only their order does.
+    let epoch_windows = run.train.epoch_windows(&trainer.config.scenario_repeats);
     let batches_per_epoch = {
-        let n = run.train.epoch_windows(&trainer.config.scenario_repeats).len().div_ceil(trainer.config.batch_size.max(1));
+        let n = epoch_windows.len().div_ceil(trainer.config.batch_size.max(1));
         if trainer.config.max_batches > 0 { n.min(trainer.config.max_batches) } else { n }
     };
     progress(Progress::Start { epoch: trainer.epoch, epochs: trainer.config.epochs, batches: batches_per_epoch });
@@ -163,7 +165,7 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
         // One stream per epoch: a run resumed at an epoch's start draws what an uninterrupted
         // run draws there, so a resumed run ends with the same weights.
         trainer.rng = epoch_rng(trainer.config.seed, trainer.epoch);
-        let batches = trainer.epoch_batches(run.train.epoch_windows(&trainer.config.scenario_repeats));
+        let batches = trainer.epoch_batches(epoch_windows.clone());
         trainer.refresh_rollouts(run.train);
         let mut sum = Losses::default();
         let mut windows = 0usize;

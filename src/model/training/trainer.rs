@@ -484,7 +484,6 @@ impl Trainer {
         Ok(checkpoint::save(path, self.header(data, validation), parts)?)
     }
 
-    /// Shuffled batches of one epoch.
     /// The epoch's batches: `windows` (positions in the training set, repeated as
     /// [`TrainConfig::scenario_repeats`] asks) shuffled and cut into batches.
     pub(super) fn epoch_batches(&mut self, windows: Vec<usize>) -> Vec<Vec<usize>> {

@@ -10,7 +10,7 @@ use std::sync::atomic::AtomicBool;
 
 use crate::data::Dataset;
 use crate::data::extraction::Features;
-use crate::data::windows::SplitSide;
+use crate::data::windows::{RobotEncoding, SplitSide};
 use crate::model::batch::WindowSet;
 use crate::model::checkpoint::{self, DataSummary};
 use crate::model::network::Generator;
@@ -242,6 +242,13 @@ pub fn run(job: TrainJob<'_>, stop: &AtomicBool, mut events: impl FnMut(JobEvent
         Start::Continue { config } => (Trainer::new(model, config, device.clone()), false, None),
     };
     trainer.config.validate()?;
+    if trainer.config.position_weight > 0.0 && model.variant.robot_encoding() != RobotEncoding::Angles {
+        return Err(InvalidSetting(format!(
+            "position_weight = {}: the {} variant's robot pose is bone vectors, not angles; the position term needs angles",
+            trainer.config.position_weight, model.variant
+        ))
+        .into());
+    }
     std::fs::create_dir_all(out).map_err(|source| JobError::Folder { path: out.clone(), source })?;
     let data = prepared.summary.clone();
     let run_info = serde_json::json!({

@@ -5,7 +5,9 @@
 //! 1. roll G out on a batch of windows: the current window R̄_t with teacher forcing
 //!    (p = 0.5 per step, from a seeded host RNG), then closed-loop windows up to R̄_{t+l};
 //! 2. D step: L_D = 0.5·BCE(D(R̄_{t+l} gt), 1) + 0.5·BCE(D(R̄_{t+l} gen, detached), 0);
-//! 3. G step: L_G = 100·MSE(R̄_t gt, R̄_t gen) + 10·BCE(D(R̄_{t+l} gen), 1), with the updated D.
+//! 3. G step: L_G = 100·MSE(R̄_t gt, R̄_t gen) + 10·BCE(D(R̄_{t+l} gen), 1), with the updated D
+//!    (and, beyond the paper, [`TrainConfig::position_weight`] times the joints' squared
+//!    distance, `position.rs`).
 //!
 //! Each model's gradient is clipped to a global norm of 1.0 over all its parameters together
 //! (like PyTorch's `clip_grad_norm_`; burn's built-in clipping works per tensor). `no-gan` has no
@@ -24,6 +26,7 @@
 //! elementwise ops on one thread: one graph keeps only the matmuls parallel.
 
 mod config;
+mod position;
 mod run;
 mod trainer;
 pub use config::*;

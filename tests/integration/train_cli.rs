@@ -103,6 +103,8 @@ fn bad_training_options_are_one_line_errors() {
         (vec!["train", "--out", o, "--set", "teacher_forcing=1.5"], "teacher_forcing = 1.5: must be a probability in [0, 1]"),
         (vec!["train", "--out", o, "--set", "lr_generator=-1e-3"], "lr_generator = -0.001: must be a positive number"),
         (vec!["train", "--out", o, "--set", "scenario_repeats={A005 = 0}"], "scenario_repeats.A005 = 0: must be 1 to 10"),
+        (vec!["train", "--out", o, "--set", "position_weight=-1"], "position_weight = -1: must be zero or positive"),
+        (vec!["train", "--out", o, "--variant", "robot-3d", "--set", "position_weight=10"], "the position term needs angles"),
         (vec!["train", "--out", o, "--user-window", "0"], "model: user window of 0 poses: must be 1 to 100"),
         (vec!["train", "--out", o, "--seed-motion", "5"], "must be less than n = 5"),
     ] {

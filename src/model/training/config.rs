@@ -66,6 +66,11 @@ pub struct TrainConfig {
     pub adversarial_weight: f64,
     /// β1 = β2, the weights of L_D's two terms (paper: 0.5).
     pub discriminator_weight: f64,
+    /// Weight of a term of L_G beyond the paper's (paper: 0): the mean squared distance (m² per
+    /// coordinate) between the joint positions of R̄_t generated and recorded, by Pepper's
+    /// forward kinematics with the paper's link lengths — what S1–S3 score, where the MSE term
+    /// weighs every scaled angle alike. Needs a variant whose robot pose is angles.
+    pub position_weight: f64,
     /// How many times each window of a scenario appears in an epoch (beyond the paper, which
     /// has each once): `{A005 = 2}` gives the handshakes twice the weight; scenarios not named
     /// appear once. Weights what the MSE term asks of a behaviour without adding samples.
@@ -141,6 +146,7 @@ impl TrainConfig {
             mse_weight: 100.0,
             adversarial_weight: 10.0,
             discriminator_weight: 0.5,
+            position_weight: 0.0,
             scenario_repeats: BTreeMap::new(),
             seed: 1,
             max_batches: 0,
@@ -200,11 +206,14 @@ impl TrainConfig {
             ("mse_weight", self.mse_weight),
             ("adversarial_weight", self.adversarial_weight),
             ("discriminator_weight", self.discriminator_weight),
+            ("position_weight", self.position_weight),
         ] {
             finite_in(name, v, 0.0, f64::MAX, "zero or positive")?;
         }
-        if self.mse_weight == 0.0 && self.adversarial_weight == 0.0 {
-            return Err(InvalidSetting("mse_weight = 0 and adversarial_weight = 0: the generator would learn nothing".into()));
+        if self.mse_weight == 0.0 && self.adversarial_weight == 0.0 && self.position_weight == 0.0 {
+            return Err(InvalidSetting(
+                "mse_weight = 0, adversarial_weight = 0 and position_weight = 0: the generator would learn nothing".into(),
+            ));
         }
         for (scenario, &times) in &self.scenario_repeats {
             if let Err(e) = scenario.parse::<crate::data::scenario::ScenarioId>() {

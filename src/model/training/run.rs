@@ -43,6 +43,9 @@ pub struct EpochRecord {
     pub loss_discriminator: f64,
     pub mse: f64,
     pub adversarial: f64,
+    /// The position term of L_G (m² per coordinate), when it is weighted.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub position: Option<f64>,
     /// Mean share of real and generated futures D told apart (0.5: chance), with a D.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub discriminator_accuracy: Option<f64>,
@@ -72,12 +75,13 @@ impl EpochRecord {
     /// The epoch as `behave train` and the sweep tasks print it.
     pub fn line(&self) -> String {
         format!(
-            "epoch {:>3}: L_G {:.4}  L_D {:.4}{}  mse {:.5}  val mse {:.5}{}{}{}{}{}  {:.1} s",
+            "epoch {:>3}: L_G {:.4}  L_D {:.4}{}  mse {:.5}{}  val mse {:.5}{}{}{}{}{}  {:.1} s",
             self.epoch,
             self.loss_generator,
             self.loss_discriminator,
             self.discriminator_accuracy.map(|a| format!(" (D right {:.0} %)", 100.0 * a)).unwrap_or_default(),
             self.mse,
+            self.position.map(|p| format!("  position {p:.5}")).unwrap_or_default(),
             self.validation_mse,
             self.validation_s.map(|s| format!("  S1 {:.3} S2 {:.3} S3 {:.3}", s[0], s[1], s[2])).unwrap_or_default(),
             self.recognised.map(|r| format!("  recognised {:.1} %", 100.0 * r)).unwrap_or_default(),
@@ -175,7 +179,7 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
             trainer.position = (trainer.epoch as f64 + i as f64 / batches.len().max(1) as f64) / epochs as f64;
             let losses = trainer.step(batch);
             if !losses.finite() {
-                let value = [losses.generator, losses.discriminator, losses.mse, losses.adversarial]
+                let value = [losses.generator, losses.discriminator, losses.mse, losses.adversarial, losses.position]
                     .into_iter()
                     .find(|v| !v.is_finite())
                     .unwrap_or(f64::NAN);
@@ -185,6 +189,7 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
             sum.discriminator += losses.discriminator;
             sum.mse += losses.mse;
             sum.adversarial += losses.adversarial;
+            sum.position += losses.position;
             sum.discriminator_accuracy += losses.discriminator_accuracy;
             windows += idx.len();
             progress(Progress::Batch { epoch: trainer.epoch + 1, batch: i + 1, batches: batches.len(), losses });
@@ -212,6 +217,7 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
             loss_discriminator: sum.discriminator / k,
             mse: sum.mse / k,
             adversarial: sum.adversarial / k,
+            position: (trainer.config.position_weight > 0.0).then_some(sum.position / k),
             discriminator_accuracy: trainer.discriminator.is_some().then_some(sum.discriminator_accuracy / k),
             validation_mse,
             validation_s: score.map(|s| s.s),

@@ -57,6 +57,7 @@ fn every_preset_is_valid_and_nonsense_is_named() {
         (TrainConfig { lr_decay_to: 0.0, ..q.clone() }, "lr_decay_to = 0"),
         (TrainConfig { seed_noise_to: 1.5, ..q.clone() }, "seed_noise_to = 1.5: must be in [0, 1]"),
         (TrainConfig { mse_weight: 0.0, adversarial_weight: 0.0, ..q.clone() }, "would learn nothing"),
+        (TrainConfig { position_weight: -1.0, ..q.clone() }, "position_weight = -1: must be zero or positive"),
         (TrainConfig { seed_lag: 15, ..q.clone() }, "seed_lag = 15"),
         (TrainConfig { scenario_repeats: [("B5".into(), 2)].into(), ..q.clone() }, "scenario_repeats: `B5` is not a scenario ID"),
         (TrainConfig { scenario_repeats: [("A005".into(), 0)].into(), ..q.clone() }, "scenario_repeats.A005 = 0: must be 1 to 10"),
@@ -176,6 +177,37 @@ fn a_step_in_shards_equals_a_step_on_the_whole_batch() {
         let diff = ya.iter().zip(&y).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
         assert!(diff < 1e-4, "{what}: outputs after the step differ by {diff}");
     }
+}
+
+/// With the MSE and adversarial terms off, the position term alone moves the generated poses'
+/// joints toward the recorded ones: its gradient reaches the generator through the forward
+/// kinematics.
+#[test]
+fn the_position_term_alone_teaches_the_joint_positions() {
+    let dev = Device::flex();
+    let model = ModelConfig::paper(crate::model::Variant::NoGan);
+    let c = TrainConfig { mse_weight: 0.0, adversarial_weight: 0.0, position_weight: 1000.0, teacher_forcing: 0.0, ..TrainConfig::quick() };
+    let mut t = Trainer::new(model, c, dev.clone());
+    let ad = dev.autodiff();
+    let u = burn::tensor::Distribution::Uniform(-0.6, 0.6);
+    let (b, m, n, l) = (32, model.windows.m, model.windows.n, model.windows.l);
+    let batch = Batch {
+        users: Tensor::random([b, m + l, model.user_dim], u, &ad),
+        seed: Tensor::random([b, 1, model.robot_dim], u, &ad),
+        // One pose for every window and step: something a few steps can learn.
+        target: Tensor::<3>::random([1, 1, model.robot_dim], u, &ad).repeat_dim(0, b).repeat_dim(1, n),
+        future: Tensor::random([b, n, model.robot_dim], u, &ad),
+    };
+    let first = t.step(batch.clone());
+    let mut last = first;
+    for _ in 0..8 {
+        last = t.step(batch.clone());
+    }
+    assert!(first.position > 0.0 && last.position.is_finite());
+    assert!(last.position < 0.5 * first.position, "position error {} → {}", first.position, last.position);
+    assert!((first.generator - 1000.0 * first.position).abs() < 1e-3 * first.generator, "{first:?}");
+    let mut paper = Trainer::new(model, TrainConfig::quick(), Device::flex());
+    assert_eq!(paper.step(batch).position, 0.0, "not computed when its weight is 0");
 }
 
 /// Every parameter of `module` set to a fixed pattern (no random stream involved), as

@@ -27,6 +27,8 @@ pub struct Losses {
     pub mse: f64,
     /// The adversarial BCE term of L_G (before weighting).
     pub adversarial: f64,
+    /// The position term of L_G (m² per coordinate, before weighting; 0 when its weight is 0).
+    pub position: f64,
     /// Share of the batch's real and generated futures that D tells apart (logit > 0 for the
     /// ground truth, < 0 for the generated), before its update; 0 without a discriminator.
     /// 0.5 is chance: a D that stays there gives G no signal.
@@ -35,7 +37,7 @@ pub struct Losses {
 
 impl Losses {
     pub(super) fn finite(&self) -> bool {
-        [self.generator, self.discriminator, self.mse, self.adversarial].iter().all(|v| v.is_finite())
+        [self.generator, self.discriminator, self.mse, self.adversarial, self.position].iter().all(|v| v.is_finite())
     }
 }
 
@@ -381,12 +383,18 @@ impl Trainer {
         }
 
         // G's loss on each shard, through the updated D.
-        let (mse_w, adv_w) = (c.mse_weight, c.adversarial_weight);
-        let parts: Vec<(GradientsParams, [f64; 3])> =
+        let (mse_w, adv_w, pos_w) = (c.mse_weight, c.adversarial_weight, c.position_weight);
+        let parts: Vec<(GradientsParams, [f64; 4])> =
             on_threads(rollouts.into_iter().map(|r| (r, self.discriminator.as_ref().map(leaf_copy))), |(r, d)| {
+                let mut values = [0.0; 4];
+                let position = (pos_w > 0.0).then(|| super::position::position_mse(r.first.clone(), r.target.clone()));
                 let mse_term = mse(r.first, r.target);
-                let mut values = [mse_term.clone().into_scalar::<f32>() as f64, 0.0, 0.0];
+                values[0] = mse_term.clone().into_scalar::<f32>() as f64;
                 let mut loss_g = mse_term.mul_scalar(mse_w);
+                if let Some(position) = position {
+                    values[3] = position.clone().into_scalar::<f32>() as f64;
+                    loss_g = loss_g + position.mul_scalar(pos_w);
+                }
                 if let Some(d) = d {
                     let adv = bce_with_logits(d.forward(r.future), true);
                     values[1] = adv.clone().into_scalar::<f32>() as f64;
@@ -396,10 +404,11 @@ impl Trainer {
                 (GradientsParams::from_grads(loss_g.backward(), &r.generator), values)
             });
         let mut shards = Vec::new();
-        for ((grads, [m, a, g]), w) in parts.into_iter().zip(&weights) {
+        for ((grads, [m, a, g, p]), w) in parts.into_iter().zip(&weights) {
             losses.mse += w * m;
             losses.adversarial += w * a;
             losses.generator += w * g;
+            losses.position += w * p;
             shards.push((grads, *w));
         }
         let g = self.generator.clone();

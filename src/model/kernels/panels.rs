@@ -62,16 +62,6 @@ pub(super) fn kernels() -> Vec<Kernel> {
     }
 }
 
-/// Copies columns c0..c0 + 64 of `rows` rows of `src` (row stride `n`) into `dst` (64 floats
-/// a row), zeros past column n.
-fn pack_slice(dst: &mut [f32], src: &[f32], n: usize, c0: usize, rows: std::ops::Range<usize>) {
-    let width = NR.min(n - c0);
-    for (row, to) in rows.zip(dst.chunks_exact_mut(NR)) {
-        to[..width].copy_from_slice(&src[row * n + c0..row * n + c0 + width]);
-        to[width..].fill(0.0);
-    }
-}
-
 impl Panels {
     /// Zeroed storage for `len` values starting on a cache line.
     fn zeroed(k: usize, n: usize, kernel: Kernel, len: usize) -> Panels {
@@ -99,13 +89,40 @@ impl Panels {
     pub(super) fn pack_for(w: &[f32], k: usize, n: usize, kernel: Kernel) -> Panels {
         assert_eq!(w.len(), k * n, "panels: a [{k}, {n}] matrix holds {} values, not {}", k * n, w.len());
         assert!(kernels().contains(&kernel), "panels: this CPU does not run the {kernel:?} kernel");
+        // Written once, in order (a zeroed buffer first would write the megabytes twice: the
+        // dgates of every weight gradient are packed here).
         let count = n.div_ceil(NR);
-        let mut p = Panels::zeroed(k, n, kernel, count * k * NR);
-        let (start, len) = (p.start, p.len());
-        for (i, panel) in p.buf[start..start + len].chunks_exact_mut((k * NR).max(1)).enumerate().take(count) {
-            pack_slice(panel, w, n, i * NR, 0..k);
+        let len = count * k * NR;
+        let mut buf: Vec<f32> = Vec::with_capacity(len + 16);
+        let start = buf.as_ptr().align_offset(64);
+        assert!(start < 16, "an f32 buffer reaches a 64-byte boundary within 16 values");
+        buf.resize(start, 0.0);
+        for i in 0..count {
+            let (c0, width) = (i * NR, NR.min(n - i * NR));
+            for row in 0..k {
+                buf.extend_from_slice(&w[row * n + c0..row * n + c0 + width]);
+                buf.resize(buf.len() + NR - width, 0.0);
+            }
         }
-        p
+        debug_assert_eq!(buf.len(), start + len);
+        Panels { k, n, kernel, buf, start }
+    }
+
+    /// Packs Wᵀ [n, k] of W [k, n] (row-major) for the fastest kernel this CPU runs, straight
+    /// from W: a panel of Wᵀ's columns is a block of W's rows, transposed into place (no
+    /// transposed copy of W first).
+    pub(super) fn pack_transposed(w: &[f32], k: usize, n: usize) -> Option<Panels> {
+        let &kernel = kernels().first()?;
+        assert_eq!(w.len(), k * n, "panels: a [{k}, {n}] matrix holds {} values, not {}", k * n, w.len());
+        // Wᵀ is [n, k]: its panels hold k columns in ⌈k / 64⌉ panels of n rows.
+        let count = k.div_ceil(NR);
+        let mut p = Panels::zeroed(n, k, kernel, count * n * NR);
+        let (start, len) = (p.start, p.len());
+        for (i, panel) in p.buf[start..start + len].chunks_exact_mut((n * NR).max(1)).enumerate().take(count) {
+            let (r0, width) = (i * NR, NR.min(k - i * NR));
+            super::matmul::transpose_into(panel, NR, &w[r0 * n..], n, width, n);
+        }
+        Some(p)
     }
 
     /// out [m, n] = a [m, k] · W, or += with `accumulate`.
@@ -486,6 +503,21 @@ mod tests {
                     assert_close(&format!("{kernel:?} {m}x{k}x{n} accumulate {accumulate}"), &out, &want, k, n);
                 }
             }
+        }
+    }
+
+    #[test]
+    fn panels_packed_transposed_are_the_panels_of_the_transpose() {
+        let mut rng = Rng::new(8);
+        for &(_, k, n) in &SIZES {
+            let w = random(&mut rng, k * n);
+            let (Some(direct), Some(copied)) =
+                (Panels::pack_transposed(&w, k, n), Panels::pack(&super::super::matmul::transpose(&w, k, n), n, k))
+            else {
+                return; // no kernel on this CPU: nothing is packed (tested below)
+            };
+            assert_eq!(direct, copied, "[{k}, {n}]");
+            assert_eq!(direct.data().as_ptr() as usize % 64, 0, "panels start on a cache line");
         }
     }
 

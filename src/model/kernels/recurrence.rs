@@ -189,7 +189,7 @@ impl StepWeight {
         let g4 = 4 * hidden;
         assert_eq!(w.len(), hidden * g4, "lstm: the hidden map holds {} values, not {hidden}·{g4}", w.len());
         let panels = Panels::pack(w, hidden, g4);
-        let panels_t = panels.as_ref().and_then(|_| Panels::pack(&transpose(w, hidden, g4), g4, hidden));
+        let panels_t = panels.as_ref().and_then(|_| Panels::pack_transposed(w, hidden, g4));
         StepWeight { w: w.to_vec(), hidden, panels, panels_t }
     }
 

@@ -47,7 +47,8 @@ pub fn vector_isa() -> &'static str {
 /// const `FMA` says whether the multiply–add instruction exists: `mul_add` without it is a
 /// slow library call.
 macro_rules! with_simd {
-    ($vis:vis fn $name:ident($($arg:ident : $ty:ty),* $(,)?) $body:block) => {
+    ($(#[$meta:meta])* $vis:vis fn $name:ident($($arg:ident : $ty:ty),* $(,)?) $body:block) => {
+        $(#[$meta])*
         $vis fn $name($($arg: $ty),*) {
             #[inline(always)]
             #[allow(non_snake_case)]

@@ -86,10 +86,10 @@ with_simd! {
                                 let at = (i + r) * src_stride + j;
                                 row.copy_from_slice(&src[at..at + B]);
                             }
-                            for c in 0..B {
+                            let columns: [[f32; B]; B] = std::array::from_fn(|c| std::array::from_fn(|r| block[r][c]));
+                            for (c, column) in columns.iter().enumerate() {
                                 let at = (j + c) * dst_stride + i;
-                                let out: [f32; B] = std::array::from_fn(|r| block[r][c]);
-                                dst[at..at + B].copy_from_slice(&out);
+                                dst[at..at + B].copy_from_slice(column);
                             }
                         } else {
                             for r in i..(i + B).min(i_end) {

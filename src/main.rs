@@ -8,9 +8,9 @@ fn main() -> std::process::ExitCode {
 /// Training allocates and frees the same multi-megabyte buffers (tapes, packed weights,
 /// gradients) every iteration. glibc's defaults serve each of them with a fresh `mmap` or give
 /// the heap's top back to the kernel, so every iteration faults the pages in and zeroes them
-/// again; served from a heap that keeps what was freed, they are reused (docs/PERFORMANCE.md,
-/// "The allocator": training 0.94× the time, peak memory about 60 MB more). A process-wide
-/// choice, so the binary makes it, not the library.
+/// again; served from a heap that keeps what was freed, they are reused, for a little more peak
+/// memory (docs/PERFORMANCE.md, "What was around the kernel"). A process-wide choice, so the
+/// binary makes it, not the library.
 fn keep_freed_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: mallopt only changes the allocator's parameters; called before any thread starts.

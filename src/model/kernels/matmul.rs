@@ -62,7 +62,7 @@ with_simd! {
     /// block of `src` written transposed into `dst`. In 32 × 32 tiles that stay in cache (a
     /// column walk over a large matrix touches a new cache line per value), each cut into
     /// 8 × 8 blocks held in registers, which the vector code turns into eight loads, shuffles
-    /// and eight stores (the scalar loop it replaces was 2.6 % of a training iteration).
+    /// and eight stores.
     pub(crate) fn transpose_into(dst: &mut [f32], dst_stride: usize, src: &[f32], src_stride: usize, rows: usize, cols: usize) {
         const TILE: usize = 32;
         const B: usize = 8;

@@ -51,8 +51,7 @@ pub(crate) fn matmul(out: &mut [f32], a: &[f32], b: &[f32], (m, k, n): (usize, u
 /// w [rows, cols] → wᵀ [cols, rows].
 pub(crate) fn transpose(w: &[f32], rows: usize, cols: usize) -> Vec<f32> {
     assert_eq!(w.len(), rows * cols, "transpose: a [{rows}, {cols}] matrix holds {} values", w.len());
-    let mut t = Vec::with_capacity(w.len());
-    t.resize(w.len(), 0.0);
+    let mut t = vec![0.0; w.len()];
     transpose_into(&mut t, rows, w, cols, rows, cols);
     t
 }

@@ -74,15 +74,10 @@ fn arm_directions(pitch: Tensor<3>, roll: Tensor<3>, yaw: Tensor<3>, bend: Tenso
             sp.clone().neg() * cr.clone() * x + sp.clone() * sr.clone() * y + cp.clone() * z,
         ]
     };
-    let one = pitch_like(&sp, 1.0);
-    let nil = pitch_like(&sp, 0.0);
-    let upper = rotate(one, nil.clone(), nil);
+    // R·X, written out: no rotation of a constant vector.
+    let upper = [cp.clone() * cr.clone(), sr.clone(), sp.clone().neg() * cr.clone()];
     let fore = rotate(lx, ly, lz);
     (to_body(upper), to_body(fore))
-}
-
-fn pitch_like(t: &Tensor<3>, v: f64) -> Tensor<3> {
-    t.zeros_like().add_scalar(v)
 }
 
 /// NAOqi axes (X forward, Y left, Z up) → the body frame (x right, y up, z back).

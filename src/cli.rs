@@ -33,7 +33,7 @@ use bench::bench;
 use data::{features, recorded_fid, stats, synth, train_classifier};
 use eval::{CompareArgs, EvalArgs, compare, eval};
 use generate::generate;
-use train::{TrainArgs, train};
+use train::{TrainArgs, average, train};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -90,6 +90,28 @@ in alternation, with two Adam optimizers and global gradient-norm clipping. Afte
 split (closed-loop MSE of the next 5 poses), appends a line to OUT/train.jsonl and writes OUT/last.ckpt (to resume) \
 and OUT/best.ckpt (the best generator so far), atomically. Ctrl-C finishes the current step, saves and exits 0.")]
     Train(TrainArgs),
+    /// Average the weights of several checkpoints of one run into one (stochastic weight averaging).
+    #[command(long_about = "Average the weights of several checkpoints into one: each parameter of the generator (and of \
+the discriminator where every file has one) becomes its mean over the files. Meant for neighbouring epochs of one run \
+(`behave train --keep-epochs` writes OUT/epochs/NNN.ckpt), e.g. `behave average runs/r/epochs/00{8,9}.ckpt \
+runs/r/epochs/01{0,1,2}.ckpt --out averaged.ckpt`: the average sits between the epoch-to-epoch swings of the generated \
+behaviour (docs/model.md, \"Averaging epochs\"). Checkpoints of different variants or sizes are refused. The average is \
+scored on the validation side of --data with training's selection score (S1 + S2 + S3, recognition, the selection \
+sweep's handshake r), printed beside each file's own, and recorded as its validation score: choose which epochs to \
+average by that, never by the benchmark. The result has no optimizer state (it evaluates, generates and exports; it \
+does not resume) and lists its files in its header.")]
+    Average {
+        /// The checkpoints, at least two, of one variant and size.
+        #[arg(required = true, num_args = 2..)]
+        checkpoints: Vec<PathBuf>,
+        /// Where to write the averaged checkpoint.
+        #[arg(long)]
+        out: PathBuf,
+        /// The dataset whose validation side scores the average, as training selects epochs (default:
+        /// `embedded`, what the bundled recipe trains on); cut to the checkpoints' scenarios.
+        #[arg(long)]
+        data: Option<PathBuf>,
+    },
     /// Generate the robot's behaviour for one interaction in closed loop (10 Hz, as on the robot).
     #[command(long_about = "Generate the robot's behaviour for one interaction in closed loop, as on the robot: at \
 every 10 Hz step the encoder reads the user's last 15 poses, the decoder is seeded with the previously generated pose \
@@ -416,6 +438,7 @@ pub fn run(cli: Cli) -> Result<()> {
         }
         Command::Features { user, robot, body } => features(user, robot, body),
         Command::Train(args) => train(args, strict),
+        Command::Average { checkpoints, out, data } => average(&checkpoints, &out, data.as_deref(), strict),
         Command::Bench { live: true, iters, json, .. } => live::bench(iters.max(100), json),
         Command::Bench { render: true, iters, json, .. } => view::bench_render(iters.max(10), [1280, 720], json),
         Command::Bench { backend, iters, json, .. } => bench(backend, iters, json),

@@ -1,4 +1,5 @@
-//! `behave train`: the settings (preset, file, `--set`), the data, and the run with its progress.
+//! `behave train`: the settings (preset, file, `--set`), the data, and the run with its progress;
+//! `behave average`: several of a run's checkpoints made one.
 
 use std::path::{Path, PathBuf};
 
@@ -201,4 +202,36 @@ pub(crate) fn open_training_data(data: Option<&Path>, scenarios: &[ScenarioId], 
         }
     }
     Ok(dataset)
+}
+
+/// `behave average`: the mean of the checkpoints' weights, scored on the validation side of
+/// `data` as training selects epochs, written atomically to `out`.
+pub fn average(checkpoints: &[PathBuf], out: &Path, data: Option<&Path>, strict: Strictness) -> Result<()> {
+    use crate::model::checkpoint;
+    use crate::model::job::{Selector, TrainingData};
+    let device = burn::tensor::Device::flex();
+    let mut averaged = checkpoint::average(checkpoints, &device)?;
+    let scenarios: Vec<ScenarioId> = averaged.header.data.scenarios.iter().filter_map(|s| s.parse().ok()).collect();
+    let dataset = open_training_data(data, &scenarios, strict)?;
+    let model = averaged.header.model;
+    let training_data = TrainingData::new(&dataset, &model);
+    let score = Selector::new(&training_data, &model, &device).score(&averaged.generator);
+    averaged.header.validation = Some(score.value());
+    checkpoint::save_models(out, &averaged)?;
+    let score_text = |v: Option<f64>| v.map_or("not recorded".to_string(), |v| format!("{v:.3}"));
+    for from in &averaged.header.averaged_from {
+        println!("{}: epoch {}, validation score {}", from.file, from.epoch, score_text(from.validation));
+    }
+    let [s1, s2, s3] = score.s;
+    println!(
+        "{}: the mean of {} checkpoints' weights, validation score {:.3} (S1 {s1:.3}, S2 {s2:.3}, S3 {s3:.3}, recognised {}, handshake r {}; {} of {})",
+        out.display(),
+        averaged.header.averaged_from.len(),
+        score.value(),
+        score.recognised.map_or("-".into(), |r| format!("{:.1} %", 100.0 * r)),
+        score.handshake_r.map_or("-".into(), |r| format!("{r:.3}")),
+        training_data.summary.selected_on,
+        dataset.describe(),
+    );
+    Ok(())
 }

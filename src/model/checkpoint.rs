@@ -13,10 +13,10 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use burn::module::Module;
+use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 use burn::optim::ModuleOptimizer;
 use burn::store::ModuleRecord;
-use burn::tensor::{Bytes, Device};
+use burn::tensor::{Bytes, Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 
 use super::ModelConfig;
@@ -87,6 +87,9 @@ pub struct CheckpointHeader {
     /// What trained it (absent in checkpoints written before this was recorded).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub engine: Option<super::training::EngineInfo>,
+    /// The checkpoints whose weights this one averages ([`average`]; empty for a trained one).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub averaged_from: Vec<AveragedFrom>,
     pub sections: Sections,
 }
 
@@ -281,6 +284,104 @@ pub fn load(path: &Path, device: &Device, expect: Option<&ModelConfig>) -> Resul
     Ok(Checkpoint { header, generator, discriminator, optimizer_bytes: [keep(og), keep(od)] })
 }
 
+/// One of the checkpoints an averaged checkpoint was made of.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AveragedFrom {
+    /// The file's name as given.
+    pub file: String,
+    pub epoch: usize,
+    pub validation: Option<f64>,
+}
+
+/// Every float parameter of a module, in the order [`Module::visit`] meets them.
+fn parameters<M: Module>(module: &M) -> Vec<TensorData> {
+    struct Collect(Vec<TensorData>);
+    impl ModuleVisitor for Collect {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            self.0.push(param.val().into_data());
+        }
+    }
+    let mut c = Collect(Vec::new());
+    module.visit(&mut c);
+    c.0
+}
+
+/// `module` with its float parameters replaced, in visiting order, by the mean of each
+/// parameter over `others` and itself (all of one structure: the caller checked their
+/// configurations).
+fn mean_of<M: Module>(module: M, others: &[Vec<TensorData>], device: &Device) -> M {
+    struct Mean<'a> {
+        index: usize,
+        others: &'a [Vec<TensorData>],
+        device: &'a Device,
+    }
+    impl ModuleMapper for Mean<'_> {
+        fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+            let (index, others, device) = (self.index, self.others, self.device.clone());
+            self.index += 1;
+            param.map(|t| {
+                let shape = t.shape();
+                // Sums in f64: the mean of many near-equal f32 values keeps their digits.
+                let mut sum: Vec<f64> = t.into_data().iter::<f32>().map(f64::from).collect();
+                for other in others {
+                    for (s, v) in sum.iter_mut().zip(other[index].iter::<f32>()) {
+                        *s += f64::from(v);
+                    }
+                }
+                let n = (others.len() + 1) as f64;
+                let mean: Vec<f32> = sum.into_iter().map(|s| (s / n) as f32).collect();
+                Tensor::<D>::from_data(TensorData::new(mean, shape), &device)
+            })
+        }
+    }
+    module.map(&mut Mean { index: 0, others, device })
+}
+
+/// The uniform average of several checkpoints' weights: each parameter of the generator (and of
+/// the discriminator, where every file has one) is the mean of that parameter over the files.
+/// Meant for the epochs of one run (`--keep-epochs`) near the selected one, whose weights lie
+/// close together (stochastic weight averaging): the average sits between the epoch-to-epoch
+/// swings of the closed-loop behaviour. Files of different variants or sizes are refused with
+/// what differs. The result carries the first file's header, the latest epoch, no validation
+/// score (the average was never validated as such), no optimizer state (it does not resume),
+/// every file's training recordings (evaluation refuses what any of them saw) and the list of
+/// files in `averaged_from`.
+pub fn average(paths: &[PathBuf], device: &Device) -> Result<Checkpoint, CheckpointError> {
+    let Some((first_path, rest)) = paths.split_first() else {
+        return Err(CheckpointError::Mismatch { path: PathBuf::new(), differences: vec!["no checkpoints to average".into()] });
+    };
+    let first = load(first_path, device, None)?;
+    let mut header = first.header.clone();
+    let mut from = vec![AveragedFrom { file: first_path.display().to_string(), epoch: header.epoch, validation: header.validation }];
+    let (mut generators, mut discriminators) = (Vec::new(), Vec::new());
+    for path in rest {
+        let ck = load(path, device, Some(&first.header.model))?;
+        from.push(AveragedFrom { file: path.display().to_string(), epoch: ck.header.epoch, validation: ck.header.validation });
+        header.epoch = header.epoch.max(ck.header.epoch);
+        for key in &ck.header.data.train_recordings {
+            if !header.data.train_recordings.contains(key) {
+                header.data.train_recordings.push(key.clone());
+            }
+        }
+        generators.push(parameters(&ck.generator));
+        discriminators.push(ck.discriminator.as_ref().map(parameters));
+    }
+    let generator = mean_of(first.generator, &generators, device);
+    let discriminator = match (first.discriminator, discriminators.into_iter().collect::<Option<Vec<_>>>()) {
+        (Some(d), Some(others)) => Some(mean_of(d, &others, device)),
+        _ => None,
+    };
+    header.validation = None;
+    header.averaged_from = from;
+    Ok(Checkpoint { header, generator, discriminator, optimizer_bytes: [None, None] })
+}
+
+/// Writes `checkpoint` (its models, no optimizer state) atomically.
+pub fn save_models(path: &Path, checkpoint: &Checkpoint) -> Result<(), CheckpointError> {
+    let parts = Parts { generator: &checkpoint.generator, discriminator: checkpoint.discriminator.as_ref(), optimizers: None };
+    save(path, checkpoint.header.clone(), parts)
+}
+
 impl Checkpoint {
     /// Whether the file carries optimizer state (a training checkpoint, not a bundled model).
     pub fn can_resume(&self) -> bool {
@@ -407,5 +508,82 @@ mod private {
     pub fn holds(path: &Path, bytes: &[u8]) -> bool {
         let plain = std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_file() && m.len() == bytes.len() as u64);
         plain && std::fs::read(path).is_ok_and(|b| b == bytes)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::training::{TrainConfig, Trainer};
+    use crate::model::{ModelConfig, Variant};
+
+    /// A training checkpoint of freshly initialised models (different weights for each seed).
+    fn saved(dir: &Path, name: &str, variant: Variant, seed: u64, epoch: usize, recordings: &[&str]) -> PathBuf {
+        let mut trainer = Trainer::new(ModelConfig::paper(variant), TrainConfig { seed, ..TrainConfig::quick() }, Device::flex());
+        trainer.epoch = epoch;
+        let data = DataSummary { train_recordings: recordings.iter().map(|r| r.to_string()).collect(), ..DataSummary::default() };
+        let path = dir.join(name);
+        trainer.save(&path, &data, Some(0.1 * seed as f64)).unwrap();
+        path
+    }
+
+    fn values(parameters: &[TensorData]) -> Vec<Vec<f32>> {
+        parameters.iter().map(|p| p.iter::<f32>().collect()).collect()
+    }
+
+    #[test]
+    fn every_parameter_of_an_average_is_the_mean_of_the_files_and_survives_a_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let device = Device::flex();
+        let paths: Vec<PathBuf> = [(1, 4, ["a:1"].as_slice()), (2, 6, &["a:1", "b:2"]), (3, 5, &["c:3"])]
+            .into_iter()
+            .map(|(seed, epoch, recordings)| saved(dir.path(), &format!("{seed}.ckpt"), Variant::Full, seed, epoch, recordings))
+            .collect();
+        let inputs: Vec<Checkpoint> = paths.iter().map(|p| load(p, &device, None).unwrap()).collect();
+        let averaged = average(&paths, &device).unwrap();
+        let generators: Vec<_> = inputs.iter().map(|c| values(&parameters(&c.generator))).collect();
+        let discriminators: Vec<_> = inputs.iter().map(|c| values(&parameters(c.discriminator.as_ref().unwrap()))).collect();
+        for (part, inputs, mean) in [
+            ("generator", generators, values(&parameters(&averaged.generator))),
+            ("discriminator", discriminators, values(&parameters(averaged.discriminator.as_ref().unwrap()))),
+        ] {
+            assert_eq!(mean.len(), inputs[0].len(), "{part}: every parameter");
+            assert_ne!(inputs[0], inputs[1], "{part}: the files differ");
+            for (k, m) in mean.iter().enumerate() {
+                for (i, v) in m.iter().enumerate() {
+                    let expected = inputs.iter().map(|p| f64::from(p[k][i])).sum::<f64>() / 3.0;
+                    assert!((f64::from(*v) - expected).abs() < 1e-6, "{part} parameter {k}[{i}]: {v} vs {expected}");
+                }
+            }
+        }
+        let h = &averaged.header;
+        assert_eq!((h.epoch, h.validation), (6, None), "the latest epoch; never validated as such");
+        assert_eq!(h.averaged_from.iter().map(|f| f.epoch).collect::<Vec<_>>(), [4, 6, 5]);
+        assert_eq!(h.averaged_from[1], AveragedFrom { file: paths[1].display().to_string(), epoch: 6, validation: Some(0.2) });
+        assert_eq!(h.data.train_recordings, ["a:1", "b:2", "c:3"], "whatever any of them was trained on, once");
+        assert!(!averaged.can_resume(), "no optimizer state");
+        // Written and read back: the same weights, the same header.
+        let out = dir.path().join("averaged.ckpt");
+        save_models(&out, &averaged).unwrap();
+        let back = load(&out, &device, None).unwrap();
+        assert_eq!(values(&parameters(&back.generator)), values(&parameters(&averaged.generator)));
+        assert_eq!(back.header.averaged_from, averaged.header.averaged_from);
+        assert!(!back.can_resume());
+        // One file averaged with itself is itself.
+        let same = average(&[paths[0].clone(), paths[0].clone()], &device).unwrap();
+        assert_eq!(values(&parameters(&same.generator)), values(&parameters(&inputs[0].generator)));
+    }
+
+    #[test]
+    fn checkpoints_of_another_variant_are_refused_naming_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let full = saved(dir.path(), "full.ckpt", Variant::Full, 1, 1, &[]);
+        let other = saved(dir.path(), "nogan.ckpt", Variant::NoGan, 1, 1, &[]);
+        let e = average(&[full, other.clone()], &Device::flex()).err().expect("refused").to_string();
+        assert!(e.starts_with(&other.display().to_string()) && e.contains("variant") && e.lines().count() == 1, "{e}");
+        let missing = dir.path().join("missing.ckpt");
+        let e = average(&[missing.clone()], &Device::flex()).err().expect("refused").to_string();
+        assert!(e.starts_with(&missing.display().to_string()), "{e}");
+        assert!(average(&[], &Device::flex()).is_err());
     }
 }

@@ -1,6 +1,6 @@
 //! `behave train` end to end on the paper-sized embedded set (a few batches; the default, three
 //! times larger set only costs time here): the files of a run, refusing to overwrite, resuming,
-//! and stopping with the last good checkpoint on divergence.
+//! averaging epochs (`behave average`), and stopping with the last good checkpoint on divergence.
 
 use std::process::Command;
 
@@ -69,6 +69,33 @@ fn a_run_writes_its_log_and_checkpoints_resumes_and_survives_divergence() {
     assert!(resumed.status.success(), "{}", String::from_utf8_lossy(&resumed.stderr));
     assert_eq!(std::fs::read_to_string(out.join("train.jsonl")).unwrap().lines().count(), 2);
     assert_eq!(checkpoint::read_header(&out.join("last.ckpt")).unwrap().epoch, 2);
+
+    // The two epochs averaged: scored on the validation side, listed, not resumable; one file
+    // alone, or a file that is no checkpoint, refused (variants that differ: checkpoint.rs).
+    let averaged = dir.path().join("averaged.ckpt");
+    let (prev, last) = (out.join("last.prev.ckpt"), out.join("last.ckpt"));
+    let avg = behave(&[
+        "average",
+        prev.to_str().unwrap(),
+        last.to_str().unwrap(),
+        "--data",
+        "embedded:paper",
+        "--out",
+        averaged.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&avg.stdout);
+    assert!(avg.status.success(), "{}", String::from_utf8_lossy(&avg.stderr));
+    assert!(stdout.contains("the mean of 2 checkpoints' weights, validation score"), "{stdout}");
+    let h = checkpoint::load(&averaged, &burn::tensor::Device::flex(), None).unwrap();
+    assert_eq!(h.header.averaged_from.iter().map(|f| f.epoch).collect::<Vec<_>>(), [1, 2]);
+    assert!(h.header.validation.is_some_and(f64::is_finite) && !h.can_resume(), "{:?}", h.header.validation);
+    let alone = behave(&["average", last.to_str().unwrap(), "--out", averaged.to_str().unwrap()]);
+    assert_eq!(alone.status.code(), Some(2), "at least two files");
+    let foreign = behave(&["average", last.to_str().unwrap(), "Cargo.toml", "--out", averaged.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&foreign.stderr);
+    assert_eq!(foreign.status.code(), Some(1), "{stderr}");
+    assert_eq!(stderr.trim_end(), "error: Cargo.toml: not a behave checkpoint");
+    assert_eq!(checkpoint::read_header(&averaged).unwrap().averaged_from.len(), 2, "the earlier average is untouched");
 
     // An absurd learning rate makes the losses explode: training stops with a clear message and
     // the last good checkpoint (epoch 2) stays loadable.

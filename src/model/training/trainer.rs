@@ -473,6 +473,7 @@ impl Trainer {
             robot_scaling: ROBOT_SCALING.into(),
             created_by: format!("behave {}", env!("CARGO_PKG_VERSION")),
             engine: Some(self.engine()),
+            averaged_from: Vec::new(),
             sections: Default::default(),
         }
     }

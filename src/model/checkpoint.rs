@@ -582,7 +582,7 @@ mod tests {
         let e = average(&[full, other.clone()], &Device::flex()).err().expect("refused").to_string();
         assert!(e.starts_with(&other.display().to_string()) && e.contains("variant") && e.lines().count() == 1, "{e}");
         let missing = dir.path().join("missing.ckpt");
-        let e = average(&[missing.clone()], &Device::flex()).err().expect("refused").to_string();
+        let e = average(std::slice::from_ref(&missing), &Device::flex()).err().expect("refused").to_string();
         assert!(e.starts_with(&missing.display().to_string()), "{e}");
         assert!(average(&[], &Device::flex()).is_err());
     }

@@ -114,6 +114,8 @@ pub enum CheckpointError {
     Section { path: PathBuf, section: &'static str, message: String },
     #[error("{path}: cannot write the {section}: {message}")]
     Encode { path: PathBuf, section: &'static str, message: String },
+    #[error("no checkpoints to average")]
+    NothingToAverage,
 }
 
 /// A loaded checkpoint.
@@ -347,9 +349,7 @@ fn mean_of<M: Module>(module: M, others: &[Vec<TensorData>], device: &Device) ->
 /// every file's training recordings (evaluation refuses what any of them saw) and the list of
 /// files in `averaged_from`.
 pub fn average(paths: &[PathBuf], device: &Device) -> Result<Checkpoint, CheckpointError> {
-    let Some((first_path, rest)) = paths.split_first() else {
-        return Err(CheckpointError::Mismatch { path: PathBuf::new(), differences: vec!["no checkpoints to average".into()] });
-    };
+    let Some((first_path, rest)) = paths.split_first() else { return Err(CheckpointError::NothingToAverage) };
     let first = load(first_path, device, None)?;
     let mut header = first.header.clone();
     let mut from = vec![AveragedFrom { file: first_path.display().to_string(), epoch: header.epoch, validation: header.validation }];
@@ -584,6 +584,6 @@ mod tests {
         let missing = dir.path().join("missing.ckpt");
         let e = average(std::slice::from_ref(&missing), &Device::flex()).err().expect("refused").to_string();
         assert!(e.starts_with(&missing.display().to_string()), "{e}");
-        assert!(average(&[], &Device::flex()).is_err());
+        assert_eq!(average(&[], &Device::flex()).err().expect("refused").to_string(), "no checkpoints to average");
     }
 }

@@ -4,6 +4,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 
 use super::ModelConfig;
 use crate::data::extraction::Features;
+use crate::data::scenario::ScenarioId;
 use crate::data::windows::Series;
 use crate::model::network::Generator;
 
@@ -18,6 +19,8 @@ pub struct Batch {
     pub target: Tensor<3>,
     /// R̄_{t+l} = t+l+1 … t+l+n: [B, n, R] (the discriminator's real window).
     pub future: Tensor<3>,
+    /// The scenario of each window's sample (what a term limited to some scenarios asks).
+    pub scenarios: Vec<ScenarioId>,
 }
 
 /// Every window of a set of samples, in one encoding.
@@ -53,8 +56,13 @@ impl Batch {
                     let [_, a, b] = t.dims();
                     t.clone().slice([start..end, 0..a, 0..b])
                 };
-                let part =
-                    Batch { users: cut3(&self.users), seed: cut3(&self.seed), target: cut3(&self.target), future: cut3(&self.future) };
+                let part = Batch {
+                    users: cut3(&self.users),
+                    seed: cut3(&self.seed),
+                    target: cut3(&self.target),
+                    future: cut3(&self.future),
+                    scenarios: self.scenarios[start..end].to_vec(),
+                };
                 (end - start, part)
             })
             .collect()
@@ -121,10 +129,12 @@ impl WindowSet {
         let mut seed = Vec::with_capacity(b * depth * c.robot_dim);
         let mut target = Vec::with_capacity(b * n * c.robot_dim);
         let mut future = Vec::with_capacity(b * n * c.robot_dim);
+        let mut scenarios = Vec::with_capacity(b);
         let r = c.robot_dim;
         for (k, &i) in indices.iter().enumerate() {
             let (si, t) = self.windows[i % self.windows.len()];
             let (s, t) = (&self.series[si as usize], t as usize);
+            scenarios.push(s.id.scenario);
             s.push_user_window(t + l, frames, &mut users);
             for back in (0..depth as isize).rev() {
                 let at = t as isize - back;
@@ -145,6 +155,7 @@ impl WindowSet {
             seed: Tensor::from_data(TensorData::new(seed, [b, depth, c.robot_dim]), device),
             target: Tensor::from_data(TensorData::new(target, [b, n, c.robot_dim]), device),
             future: Tensor::from_data(TensorData::new(future, [b, n, c.robot_dim]), device),
+            scenarios,
         }
     }
 

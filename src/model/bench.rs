@@ -59,6 +59,7 @@ pub fn run(device: Device, backend: &str, iterations: usize) -> BenchReport {
         seed: Tensor::random([b, 1, model.robot_dim], uniform, &ad),
         target: Tensor::random([b, n, model.robot_dim], uniform, &ad),
         future: Tensor::random([b, n, model.robot_dim], uniform, &ad),
+        scenarios: vec![crate::data::scenario::ScenarioId(5); b],
     };
     let warm_up = Instant::now();
     trainer.step(batch());

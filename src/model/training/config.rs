@@ -6,6 +6,8 @@ use std::collections::BTreeMap;
 use burn::optim::{AdamConfig, ModuleOptimizer};
 use serde::{Deserialize, Serialize};
 
+use crate::robot::kinematics::PaperJoint;
+
 /// Every training setting, with the paper's values as defaults. A TOML file or the command
 /// line may override any of them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -71,6 +73,17 @@ pub struct TrainConfig {
     /// forward kinematics with the paper's link lengths — what S1–S3 score, where the MSE term
     /// weighs every scaled angle alike. Needs a variant whose robot pose is angles.
     pub position_weight: f64,
+    /// The scenarios whose windows the position term scores (beyond the paper; empty: every
+    /// window), e.g. `["A005"]`: the handshakes alone. The term stays a mean over the whole
+    /// batch, the other windows counting zero, so its weight on a handshake window does not
+    /// depend on how many share its batch.
+    pub position_scenarios: Vec<String>,
+    /// The joints the position term scores (empty: the eight that move), by
+    /// [`crate::robot::kinematics::PaperJoint`]'s names without the torso (`"RWrist"`,
+    /// `"RElbow"`, …), e.g. `["RWrist"]`: where the hand is, however the arm's redundant
+    /// angles put it there — what the handshake sweep measures, and what an angle MSE over
+    /// recorded arms that reach one place several ways averages away (docs/handshake.md).
+    pub position_joints: Vec<String>,
     /// How many times each window of a scenario appears in an epoch (beyond the paper, which
     /// has each once): `{A005 = 2}` gives the handshakes twice the weight; scenarios not named
     /// appear once. Weights what the MSE term asks of a behaviour without adding samples.
@@ -147,6 +160,8 @@ impl TrainConfig {
             adversarial_weight: 10.0,
             discriminator_weight: 0.5,
             position_weight: 0.0,
+            position_scenarios: Vec::new(),
+            position_joints: Vec::new(),
             scenario_repeats: BTreeMap::new(),
             seed: 1,
             max_batches: 0,
@@ -215,6 +230,17 @@ impl TrainConfig {
                 "mse_weight = 0, adversarial_weight = 0 and position_weight = 0: the generator would learn nothing".into(),
             ));
         }
+        for scenario in &self.position_scenarios {
+            if let Err(e) = scenario.parse::<crate::data::scenario::ScenarioId>() {
+                return Err(InvalidSetting(format!("position_scenarios: {e}")));
+            }
+        }
+        for joint in &self.position_joints {
+            if position_joint(joint).is_none() {
+                let names: Vec<String> = MOVING_JOINTS.iter().map(|j| format!("{j:?}")).collect();
+                return Err(InvalidSetting(format!("position_joints: `{joint}` is not one of {}", names.join(", "))));
+            }
+        }
         for (scenario, &times) in &self.scenario_repeats {
             if let Err(e) = scenario.parse::<crate::data::scenario::ScenarioId>() {
                 return Err(InvalidSetting(format!("scenario_repeats: {e}")));
@@ -247,9 +273,38 @@ impl TrainConfig {
         }
     }
 
+    /// The joints the position term scores, as positions in [`MOVING_JOINTS`] (all eight when
+    /// [`TrainConfig::position_joints`] is empty; an unknown name was refused by `validate`).
+    pub fn position_joint_indices(&self) -> Vec<usize> {
+        if self.position_joints.is_empty() {
+            return (0..MOVING_JOINTS.len()).collect();
+        }
+        let mut out: Vec<usize> = self.position_joints.iter().filter_map(|j| position_joint(j)).collect();
+        out.sort_unstable();
+        out.dedup();
+        out
+    }
+
+    /// Whether the position term scores the windows of `scenario`.
+    pub fn position_scores(&self, scenario: crate::data::scenario::ScenarioId) -> bool {
+        self.position_scenarios.is_empty() || self.position_scenarios.iter().any(|s| s.parse().ok() == Some(scenario))
+    }
+
     pub(super) fn adam(&self) -> ModuleOptimizer {
         AdamConfig::new().with_beta_1(self.adam_beta1).with_beta_2(self.adam_beta2).with_epsilon(self.adam_epsilon).init()
     }
+}
+
+/// The joints the position term can score: the paper's nine without the torso (the origin of
+/// the chain, which never moves), in the chain's order.
+pub const MOVING_JOINTS: [PaperJoint; 8] = {
+    use PaperJoint::*;
+    [SpineShoulder, Head, LShoulder, LElbow, LWrist, RShoulder, RElbow, RWrist]
+};
+
+/// A moving joint's position in [`MOVING_JOINTS`] by its name (`"RWrist"`).
+fn position_joint(name: &str) -> Option<usize> {
+    MOVING_JOINTS.iter().position(|j| format!("{j:?}") == name)
 }
 
 /// From 1 at the run's start to `to` at its end along a half cosine (exactly 1 throughout when

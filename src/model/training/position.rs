@@ -86,22 +86,30 @@ fn to_body([x, y, z]: [Tensor<3>; 3]) -> [Tensor<3>; 3] {
 }
 
 /// The mean squared distance per coordinate (m²) between the joint positions of two sets of
-/// poses in the scaled angles, [B, n, 10] each, over the eight joints that move.
-pub(super) fn position_mse(generated: Tensor<3>, target: Tensor<3>) -> Tensor<1> {
+/// poses in the scaled angles, [B, n, 10] each, over the joints at `joints` (positions in
+/// [`super::MOVING_JOINTS`]). With `windows`, a [B, 1, 1] weight per window (1 scored, 0 not),
+/// the mean is still over all B windows: a window that is not scored adds zero.
+pub(super) fn position_mse(generated: Tensor<3>, target: Tensor<3>, joints: &[usize], windows: Option<Tensor<3>>) -> Tensor<1> {
+    assert!(!joints.is_empty(), "the position term scores at least one joint");
     let (a, b) = (forward_kinematics(generated), forward_kinematics(target));
-    let mut sum: Option<Tensor<1>> = None;
-    let mut terms = 0usize;
-    for (p, q) in a.joints.into_iter().zip(b.joints) {
+    let mut sum: Option<Tensor<3>> = None;
+    for (j, (p, q)) in a.joints.into_iter().zip(b.joints).enumerate() {
+        if !joints.contains(&j) {
+            continue;
+        }
         for (x, y) in p.into_iter().zip(q) {
-            let e = (x - y).square().mean();
+            let e = (x - y).square();
             sum = Some(match sum.take() {
                 Some(s) => s + e,
                 None => e,
             });
-            terms += 1;
         }
     }
-    sum.expect("eight joints").div_scalar(terms as f64)
+    let mut sum = sum.expect("a joint").div_scalar((3 * joints.len()) as f64);
+    if let Some(w) = windows {
+        sum = sum * w;
+    }
+    sum.mean()
 }
 
 #[cfg(test)]
@@ -159,11 +167,38 @@ mod tests {
         raised[PepperJoint::RShoulderPitch.index()] -= 0.2;
         let mut wrist_turned = rest;
         wrist_turned[PepperJoint::RElbowYaw.index()] -= 0.2;
-        let e = |a: [f32; ANGLES], b: [f32; ANGLES]| position_mse(tensor(&[a]), tensor(&[b])).into_scalar::<f32>();
+        let all: Vec<usize> = (0..8).collect();
+        let e = |a: [f32; ANGLES], b: [f32; ANGLES]| position_mse(tensor(&[a]), tensor(&[b]), &all, None).into_scalar::<f32>();
         assert!(e(rest, rest).abs() < 1e-12);
         // The same step in the scaled units moves the hand further at the shoulder than at the
         // elbow's yaw: what the angle MSE cannot tell.
         assert!(e(rest, raised) > 2.0 * e(rest, wrist_turned), "{} vs {}", e(rest, raised), e(rest, wrist_turned));
         assert!(e(rest, raised) > 0.0);
+    }
+
+    #[test]
+    fn the_term_splits_over_joints_and_windows() {
+        // Over joints it is the mean of each joint's own term; over windows, the terms of two
+        // complementary masks add up to the unmasked term (a masked window counts zero, and
+        // the mean stays over the whole batch).
+        let mut rng = Rng::new(9);
+        let mut random = |b: usize| {
+            let v: Vec<f32> = (0..b * 5 * ANGLES).map(|_| rng.uniform(-1.0, 1.0) as f32).collect();
+            Tensor::<3>::from_data(TensorData::new(v, [b, 5, ANGLES]), &Device::flex())
+        };
+        let (g, t) = (random(4), random(4));
+        let value = |joints: &[usize], w: Option<[f32; 4]>| {
+            let w = w.map(|w| Tensor::<3>::from_data(TensorData::new(w.to_vec(), [4, 1, 1]), &Device::flex()));
+            position_mse(g.clone(), t.clone(), joints, w).into_scalar::<f32>() as f64
+        };
+        let all: Vec<usize> = (0..8).collect();
+        let whole = value(&all, None);
+        let by_joint: f64 = (0..8).map(|j| value(&[j], None)).sum::<f64>() / 8.0;
+        assert!((whole - by_joint).abs() < 1e-6 * whole, "{whole} vs {by_joint}");
+        let wrist = value(&[7], None);
+        let halves = value(&[7], Some([1.0, 0.0, 1.0, 0.0])) + value(&[7], Some([0.0, 1.0, 0.0, 1.0]));
+        assert!((wrist - halves).abs() < 1e-6 * wrist, "{wrist} vs {halves}");
+        assert_eq!(value(&[7], Some([0.0; 4])), 0.0);
+        assert!(value(&[7], Some([1.0, 0.0, 0.0, 0.0])) < wrist);
     }
 }

@@ -58,6 +58,11 @@ fn every_preset_is_valid_and_nonsense_is_named() {
         (TrainConfig { seed_noise_to: 1.5, ..q.clone() }, "seed_noise_to = 1.5: must be in [0, 1]"),
         (TrainConfig { mse_weight: 0.0, adversarial_weight: 0.0, ..q.clone() }, "would learn nothing"),
         (TrainConfig { position_weight: -1.0, ..q.clone() }, "position_weight = -1: must be zero or positive"),
+        (TrainConfig { position_scenarios: vec!["handshake".into()], ..q.clone() }, "position_scenarios: `handshake` is not a scenario ID"),
+        (
+            TrainConfig { position_joints: vec!["Torso".into()], ..q.clone() },
+            "position_joints: `Torso` is not one of SpineShoulder, Head, LShoulder, LElbow, LWrist, RShoulder, RElbow, RWrist",
+        ),
         (TrainConfig { seed_lag: 15, ..q.clone() }, "seed_lag = 15"),
         (TrainConfig { scenario_repeats: [("B5".into(), 2)].into(), ..q.clone() }, "scenario_repeats: `B5` is not a scenario ID"),
         (TrainConfig { scenario_repeats: [("A005".into(), 0)].into(), ..q.clone() }, "scenario_repeats.A005 = 0: must be 1 to 10"),
@@ -158,6 +163,7 @@ fn a_step_in_shards_equals_a_step_on_the_whole_batch() {
         seed: Tensor::random([b, 1, model.robot_dim], u, &ad),
         target: Tensor::random([b, n, model.robot_dim], u, &ad),
         future: Tensor::random([b, n, model.robot_dim], u, &ad),
+        scenarios: vec![crate::data::scenario::ScenarioId(5); b],
     };
     assert_eq!(batch.clone().shards(2).iter().map(|(r, _)| *r).collect::<Vec<_>>(), vec![25, 25]);
     let probe = (Tensor::<3>::random([4, m, model.user_dim], u, &dev), Tensor::<3>::random([4, 1, model.robot_dim], u, &dev));
@@ -187,8 +193,8 @@ fn the_position_term_alone_teaches_the_joint_positions() {
     let dev = Device::flex();
     let model = ModelConfig::paper(crate::model::Variant::NoGan);
     let c = TrainConfig { mse_weight: 0.0, adversarial_weight: 0.0, position_weight: 1000.0, teacher_forcing: 0.0, ..TrainConfig::quick() };
-    let mut t = Trainer::new(model, c, dev.clone());
-    let ad = dev.autodiff();
+    let mut t = Trainer::new(model, c.clone(), dev.clone());
+    let ad = dev.clone().autodiff();
     let u = burn::tensor::Distribution::Uniform(-0.6, 0.6);
     let (b, m, n, l) = (32, model.windows.m, model.windows.n, model.windows.l);
     let batch = Batch {
@@ -197,6 +203,7 @@ fn the_position_term_alone_teaches_the_joint_positions() {
         // One pose for every window and step: something a few steps can learn.
         target: Tensor::<3>::random([1, 1, model.robot_dim], u, &ad).repeat_dim(0, b).repeat_dim(1, n),
         future: Tensor::random([b, n, model.robot_dim], u, &ad),
+        scenarios: vec![crate::data::scenario::ScenarioId(5); b],
     };
     let first = t.step(batch.clone());
     let mut last = first;
@@ -207,7 +214,15 @@ fn the_position_term_alone_teaches_the_joint_positions() {
     assert!(last.position < 0.5 * first.position, "position error {} → {}", first.position, last.position);
     assert!((first.generator - 1000.0 * first.position).abs() < 1e-3 * first.generator, "{first:?}");
     let mut paper = Trainer::new(model, TrainConfig::quick(), Device::flex());
-    assert_eq!(paper.step(batch).position, 0.0, "not computed when its weight is 0");
+    assert_eq!(paper.step(batch.clone()).position, 0.0, "not computed when its weight is 0");
+    // Limited to the handshakes' right wrists: the batch's A005 windows are scored, and
+    // the same windows labelled A001 are not.
+    let limited = TrainConfig { position_scenarios: vec!["A005".into()], position_joints: vec!["RWrist".into()], ..c };
+    let mut on_handshakes = Trainer::new(model, limited.clone(), dev.clone());
+    assert!(on_handshakes.step(batch.clone()).position > 0.0);
+    let bows = Batch { scenarios: vec![crate::data::scenario::ScenarioId(1); b], ..batch };
+    let mut elsewhere = Trainer::new(model, limited, dev);
+    assert_eq!(elsewhere.step(bows).position, 0.0, "no window of the scenarios asked: nothing scored");
 }
 
 /// Every parameter of `module` set to a fixed pattern (no random stream involved), as
@@ -271,6 +286,7 @@ fn one_training_step_reproduces_the_golden_file() {
         seed: pattern([b, 1, model.robot_dim], 0.2),
         target: pattern([b, n, model.robot_dim], 0.3),
         future: pattern([b, n, model.robot_dim], 0.4),
+        scenarios: vec![crate::data::scenario::ScenarioId(5); b],
     };
     let losses = t.step(batch);
     let now = serde_json::json!({
@@ -344,6 +360,7 @@ fn offset_noise_shifts_seed_targets_and_future_alike() {
         seed: Tensor::random([b, 1, r], u, &dev),
         target: Tensor::random([b, n, r], u, &dev),
         future: Tensor::random([b, n, r], u, &dev),
+        scenarios: vec![crate::data::scenario::ScenarioId(5); b],
     };
     let values3 = |t: Tensor<3>| t.into_data().iter::<f32>().collect::<Vec<f32>>();
     let mut t = Trainer::new(model, TrainConfig { offset_noise: 0.2, ..TrainConfig::paper() }, dev.clone());
@@ -385,6 +402,7 @@ fn seed_noise_perturbs_the_seed_repeatably() {
         seed: Tensor::random([b, 1, model.robot_dim], u, &ad),
         target: Tensor::random([b, n, model.robot_dim], u, &ad),
         future: Tensor::random([b, n, model.robot_dim], u, &ad),
+        scenarios: vec![crate::data::scenario::ScenarioId(5); b],
     };
     let seed_before: Vec<f32> = batch.seed.clone().into_data().iter::<f32>().collect();
     // One set of initial models for every run: a trainer draws its weights from the device's

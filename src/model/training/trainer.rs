@@ -142,8 +142,22 @@ pub(super) struct Rollout {
     first: Tensor<3>,
     future: Tensor<3>,
     target: Tensor<3>,
+    /// Which windows the position term scores, [B, 1, 1] (None: all of them).
+    position_windows: Option<Tensor<3>>,
     /// D's gradient on this shard, L_D's value and D's accuracy (with a D).
     d_part: Option<(GradientsParams, f64, f64)>,
+}
+
+/// The [B, 1, 1] weights of a batch's windows in the position term: 1 for a window of one of
+/// [`TrainConfig::position_scenarios`], 0 for the others; None when it scores every window.
+fn position_windows(c: &TrainConfig, b: &Batch) -> Option<Tensor<3>> {
+    if c.position_weight <= 0.0 || c.position_scenarios.is_empty() {
+        return None;
+    }
+    let rows = b.len();
+    assert_eq!(b.scenarios.len(), rows, "a scenario for every window of the batch");
+    let w: Vec<f32> = b.scenarios.iter().map(|&s| if c.position_scores(s) { 1.0 } else { 0.0 }).collect();
+    Some(Tensor::from_data(burn::tensor::TensorData::new(w, [rows, 1, 1]), &b.target.device()))
 }
 
 /// A copy of `module` whose parameters are new autodiff leaves (same values, same ids): its
@@ -360,12 +374,13 @@ impl Trainer {
         let rollouts: Vec<Rollout> = on_threads(
             parts.into_iter().map(|(_, b)| (b, leaf_copy(&self.generator), self.discriminator.as_ref().map(leaf_copy))),
             |(b, g, d)| {
+                let position_windows = position_windows(&c, &b);
                 let (first, future) = g.rollout(&model, b.users, b.seed, &b.target, &force);
                 let d_part = d.map(|d| {
                     let (loss, value, right) = discriminator_loss(&d, b.future, future.clone().detach(), c.discriminator_weight);
                     (GradientsParams::from_grads(loss.backward(), &d), value, right)
                 });
-                Rollout { generator: g, first, future, target: b.target, d_part }
+                Rollout { generator: g, first, future, target: b.target, position_windows, d_part }
             },
         );
         let mut rollouts = rollouts;
@@ -384,10 +399,12 @@ impl Trainer {
 
         // G's loss on each shard, through the updated D.
         let (mse_w, adv_w, pos_w) = (c.mse_weight, c.adversarial_weight, c.position_weight);
+        let joints = c.position_joint_indices();
         let parts: Vec<(GradientsParams, [f64; 4])> =
             on_threads(rollouts.into_iter().map(|r| (r, self.discriminator.as_ref().map(leaf_copy))), |(r, d)| {
                 let mut values = [0.0; 4];
-                let position = (pos_w > 0.0).then(|| super::position::position_mse(r.first.clone(), r.target.clone()));
+                let position = (pos_w > 0.0)
+                    .then(|| super::position::position_mse(r.first.clone(), r.target.clone(), &joints, r.position_windows.clone()));
                 let mse_term = mse(r.first, r.target);
                 values[0] = mse_term.clone().into_scalar::<f32>() as f64;
                 let mut loss_g = mse_term.mul_scalar(mse_w);

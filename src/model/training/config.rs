@@ -285,9 +285,10 @@ impl TrainConfig {
         out
     }
 
-    /// Whether the position term scores the windows of `scenario`.
-    pub fn position_scores(&self, scenario: crate::data::scenario::ScenarioId) -> bool {
-        self.position_scenarios.is_empty() || self.position_scenarios.iter().any(|s| s.parse().ok() == Some(scenario))
+    /// The scenarios the position term scores, parsed (empty: every scenario; an unparsable
+    /// name was refused by `validate`).
+    pub fn position_scenario_ids(&self) -> Vec<crate::data::scenario::ScenarioId> {
+        self.position_scenarios.iter().filter_map(|s| s.parse().ok()).collect()
     }
 
     pub(super) fn adam(&self) -> ModuleOptimizer {

@@ -117,7 +117,6 @@ mod tests {
     use super::*;
     use crate::rng::Rng;
     use crate::robot::PepperAngles;
-    use crate::robot::kinematics::PaperJoint;
     use burn::tensor::{Device, TensorData};
 
     fn tensor(rows: &[[f32; ANGLES]]) -> Tensor<3> {
@@ -136,16 +135,7 @@ mod tests {
         let mut rng = Rng::new(5);
         let rows: Vec<[f32; ANGLES]> = (0..64).map(|_| std::array::from_fn(|_| rng.uniform(-1.0, 1.0) as f32)).collect();
         let fk = forward_kinematics(tensor(&rows));
-        let moving = [
-            PaperJoint::SpineShoulder,
-            PaperJoint::Head,
-            PaperJoint::LShoulder,
-            PaperJoint::LElbow,
-            PaperJoint::LWrist,
-            PaperJoint::RShoulder,
-            PaperJoint::RElbow,
-            PaperJoint::RWrist,
-        ];
+        let moving = super::super::MOVING_JOINTS;
         assert_eq!(fk.joints.len(), moving.len());
         let got: Vec<[Vec<f32>; 3]> = fk.joints.iter().map(|j| std::array::from_fn(|k| values(&j[k]))).collect();
         for (t, row) in rows.iter().enumerate() {

@@ -156,7 +156,9 @@ fn position_windows(c: &TrainConfig, b: &Batch) -> Option<Tensor<3>> {
     }
     let rows = b.len();
     assert_eq!(b.scenarios.len(), rows, "a scenario for every window of the batch");
-    let w: Vec<f32> = b.scenarios.iter().map(|&s| if c.position_scores(s) { 1.0 } else { 0.0 }).collect();
+    // Parsed once a batch, not once a window.
+    let scored = c.position_scenario_ids();
+    let w: Vec<f32> = b.scenarios.iter().map(|s| if scored.contains(s) { 1.0 } else { 0.0 }).collect();
     Some(Tensor::from_data(burn::tensor::TensorData::new(w, [rows, 1, 1]), &b.target.device()))
 }
 

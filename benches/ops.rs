@@ -97,11 +97,11 @@ fn main() {
     let seed = Tensor::<3>::random([100, 1, c.robot_dim], Distribution::Uniform(0.0, 1.0), &ad);
     let target = Tensor::<3>::random([100, 5, c.robot_dim], Distribution::Uniform(0.0, 1.0), &ad);
     time("rollout fwd", || {
-        let (a, b) = g.rollout(&c, users.clone(), seed.clone(), &target, &[true, false, true, false]);
+        let (a, b) = g.rollout(&c, users.clone(), seed.clone(), &target, &[true, false, true, false], None);
         let _ = (a.sum() + b.sum()).into_data();
     });
     time("rollout fwd+bwd", || {
-        let (a, b) = g.rollout(&c, users.clone(), seed.clone(), &target, &[true, false, true, false]);
+        let (a, b) = g.rollout(&c, users.clone(), seed.clone(), &target, &[true, false, true, false], None);
         let grads = (a.sum() + b.sum()).backward();
         let _ = g.decoder.out.weight.grad(&grads).unwrap().into_data();
     });

@@ -14,7 +14,8 @@ fn main() {
     let targets = behave::handshake::grid(5, 5);
     let users = behave::handshake::samples(&targets, 1, 1).unwrap();
     let features: Vec<_> = users.iter().map(|u| &u.features).collect();
-    let generated = behave::generate::generate(&ck.generator, &ck.header.model, &features, &device, |_, _| {});
+    let generated =
+        behave::generate::generate(&ck.generator, &ck.header.model, &features, behave::generate::Draw::default(), &device, |_, _| {});
     let steps: usize = generated.iter().map(|b| b.len()).sum();
     let mut per_step = Vec::new();
     let mut reaching = 0;

@@ -90,6 +90,13 @@ in alternation, with two Adam optimizers and global gradient-norm clipping. Afte
 split (closed-loop MSE of the next 5 poses), appends a line to OUT/train.jsonl and writes OUT/last.ckpt (to resume) \
 and OUT/best.ckpt (the best generator so far), atomically. Ctrl-C finishes the current step, saves and exits 0.")]
     Train(TrainArgs),
+    /// Can a discriminator tell the generator's windows from the recordings at all? (G frozen, D alone)
+    #[command(long_about = "The diagnosis of a discriminator at chance: the checkpoint's generator frozen, a fresh D (the \
+paper's LSTM, its size) trained alone on the recorded future windows against the ones the generator's training rollouts \
+reach, its accuracy printed per epoch on the validation side's windows (never trained on). --velocities, --user, \
+--instance-noise and --lr measure the usual remedies: what D can see with velocities as inputs, conditioned on the \
+user, with noise on both windows, at another learning rate (docs/model.md, \"Is D learning?\").")]
+    DiscriminatorCheck(train::DiscriminatorArgs),
     /// Average the weights of several checkpoints of one run into one (stochastic weight averaging).
     #[command(long_about = "Average the weights of several checkpoints into one: each parameter of the generator (and of \
 the discriminator where every file has one) becomes its mean over the files. Meant for neighbouring epochs of one run \
@@ -137,6 +144,13 @@ rest pose). --out F.json writes the angles, FK positions and per-frame flags; --
         out: PathBuf,
         #[arg(long, value_enum, default_value_t = Backend::Cpu)]
         backend: Backend,
+        /// Seed of a sampling checkpoint's draws (draw k is named by the seed, k and the sample).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Draws to generate (a checkpoint that samples; the JSON lists each, the CSV numbers
+        /// them in a `draw` column).
+        #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=64))]
+        samples: u16,
     },
     /// Evaluate a checkpoint the way the paper does: S1-S3 per scenario (Table 3), with baselines.
     #[command(long_about = "Evaluate a checkpoint the way the paper does (section 4): generate every sample of the \
@@ -201,6 +215,14 @@ scores the benchmark (embedded:benchmark, 210 samples held out from training and
         /// Leave recognition out.
         #[arg(long, conflicts_with = "classifier")]
         no_recognition: bool,
+        /// Draws per sample of a generator that samples (default 8; 1 for a deterministic one),
+        /// and of the mean-plus-noise control: with more than one the report adds the energy
+        /// score, the spread, S1–S3 per draw and of the draws' mean, recognition over every draw.
+        #[arg(long, value_name = "K", value_parser = clap::value_parser!(u16).range(1..=64))]
+        samples: Option<u16>,
+        /// Seed of the draws (draw k of a sample is named by seed, k and the sample).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
     },
     /// Compare checkpoints: the paper's variant comparison (Fig. 7) and single- vs multi-behaviour
     /// training (Table 3), as markdown tables and PNG charts.
@@ -439,10 +461,13 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Features { user, robot, body } => features(user, robot, body),
         Command::Train(args) => train(args, strict),
         Command::Average { checkpoints, out, data } => average(&checkpoints, &out, data.as_deref(), strict),
+        Command::DiscriminatorCheck(a) => train::discriminator_check(a, strict),
         Command::Bench { live: true, iters, json, .. } => live::bench(iters.max(100), json),
         Command::Bench { render: true, iters, json, .. } => view::bench_render(iters.max(10), [1280, 720], json),
         Command::Bench { backend, iters, json, .. } => bench(backend, iters, json),
-        Command::Generate { checkpoint, sample, data, user, out, backend } => generate(checkpoint, sample, data, user, &out, backend),
+        Command::Generate { checkpoint, sample, data, user, out, backend, seed, samples } => {
+            generate(generate::GenerateArgs { checkpoint, sample, data, user, out, backend, seed, samples: usize::from(samples) })
+        }
         Command::Eval {
             checkpoint,
             data,
@@ -460,6 +485,8 @@ pub fn run(cli: Cli) -> Result<()> {
             allow_seen,
             classifier,
             no_recognition,
+            samples,
+            seed,
         } => {
             let baselines = if no_baselines {
                 Vec::new()
@@ -485,6 +512,8 @@ pub fn run(cli: Cli) -> Result<()> {
                 allow_seen,
                 classifier,
                 no_recognition,
+                samples: samples.map(usize::from),
+                seed,
             };
             eval(opts)
         }

@@ -20,8 +20,10 @@ use crate::model::ModelConfig;
 use crate::model::network::Generator;
 
 mod report;
+pub mod sampling;
 mod tables;
-pub use report::{CheckpointInfo, MethodReport, Report, SampleReport};
+pub use report::{CheckpointInfo, MethodReport, Report, SampleReport, SamplingReport};
+pub use sampling::DrawPlan;
 pub use tables::{write_csv, write_tables};
 
 /// Which samples to evaluate.
@@ -67,6 +69,9 @@ pub struct EvalRequest<'a> {
     /// Fit the baselines on every sample of this dataset instead of the evaluated one's
     /// training side (`behave eval --baselines-from DIR`).
     pub baselines_from: Option<&'a Dataset>,
+    /// Which draws of a generator that samples (and of the mean-plus-noise control) are made:
+    /// with more than one, the report has its [`SamplingReport`].
+    pub draws: DrawPlan,
 }
 
 /// Where an evaluation is.
@@ -89,9 +94,15 @@ pub struct SampleResult {
     pub index: usize,
     pub side: SplitSide,
     pub ground_truth: Behaviour,
+    /// The first draw (a deterministic generator's one behaviour): what the main table scores.
     pub generated: Behaviour,
+    /// Every draw of a generator that samples, the first being `generated` (empty for one draw).
+    pub draws: Vec<Behaviour>,
     pub scores: Scores,
     pub baselines: Vec<(Baseline, Behaviour, Scores)>,
+    /// Every draw of each baseline that samples (the mean-plus-noise control), where more than
+    /// one is asked for.
+    pub baseline_draws: Vec<(Baseline, Vec<Behaviour>)>,
 }
 
 /// A finished evaluation: the report and every sample's behaviours.
@@ -191,18 +202,42 @@ pub fn evaluate(
         .collect();
     let features: Vec<&Features> = scorable.iter().map(|&(i, _)| &req.dataset.samples[i].features).collect();
     let total = features.len();
-    let mut generated = generate::generate(generator, model, &features, device, |done, total| progress(Stage::Generating { done, total }));
+    // Draw-major: every sample's draw 0, then every sample's draw 1, …
+    let k = req.draws.for_method(model.samples());
+    let mut by_draw: Vec<Vec<Behaviour>> = (0..k as u64)
+        .map(|index| {
+            let draw = generate::Draw { seed: req.draws.seed, index };
+            generate::generate(generator, model, &features, draw, device, |done, all| {
+                progress(Stage::Generating { done: done + index as usize * all, total: all * k })
+            })
+        })
+        .collect();
     if req.reach {
-        for ((&(index, _), f), b) in scorable.iter().zip(&features).zip(generated.iter_mut()) {
+        for ((&(index, _), f), s) in scorable.iter().zip(&features).zip(0..) {
             match crate::render::scene::user_frames(req.dataset, index, f.len()) {
-                Ok(user) => *b = generate::reach::apply(b, &generate::reach::user_hands(&user)).0,
+                Ok(user) => {
+                    let hands = generate::reach::user_hands(&user);
+                    for draw in by_draw.iter_mut() {
+                        draw[s] = generate::reach::apply(&draw[s], &hands).0;
+                    }
+                }
                 Err(e) => warnings.push(format!("{}: scored without reach: its user cannot be read: {e}", f.id)),
             }
         }
     }
+    let mut per_sample: Vec<Vec<Behaviour>> = vec![Vec::with_capacity(k); total];
+    for draw in by_draw {
+        for (s, b) in draw.into_iter().enumerate() {
+            per_sample[s].push(b);
+        }
+    }
     let mut fitted = FittedBaselines::new(req, &features);
     let mut results = Vec::with_capacity(total);
-    for (k, ((&(index, side), f), generated)) in scorable.iter().zip(&features).zip(generated).enumerate() {
+    for (k, ((&(index, side), f), mut draws)) in scorable.iter().zip(&features).zip(per_sample).enumerate() {
+        let generated = draws[0].clone();
+        if draws.len() < 2 {
+            draws.clear();
+        }
         let ground_truth = Behaviour::ground_truth(f);
         let scores = match metrics::score(&ground_truth.trajectory(), &generated.trajectory()) {
             Ok(s) => s,
@@ -212,11 +247,15 @@ pub fn evaluate(
             }
         };
         let baselines = fitted.for_sample(k, f, &ground_truth);
-        results.push(SampleResult { index, side, ground_truth, generated, scores, baselines });
+        let baseline_draws = fitted.draws(f);
+        results.push(SampleResult { index, side, ground_truth, generated, draws, scores, baselines, baseline_draws });
         progress(Stage::Scoring { done: k + 1, total });
     }
     let seen = seen_by_baselines(req);
     let mut report = build_report(checkpoint, req, &results, warnings, started.elapsed().as_secs_f64());
+    if req.draws.samples > 1 {
+        report.sampling = Some(sampling_report(req, &results, k));
+    }
     for s in &mut report.samples {
         s.seen = seen.iter().any(|id| id.to_string() == s.name);
     }
@@ -230,6 +269,7 @@ struct FittedBaselines {
     which: Vec<Baseline>,
     fitted: Option<Baselines>,
     neighbours: Vec<Option<Behaviour>>,
+    draws: DrawPlan,
 }
 
 impl FittedBaselines {
@@ -241,7 +281,15 @@ impl FittedBaselines {
             }
             _ => Vec::new(),
         };
-        FittedBaselines { which: req.baselines.clone(), fitted, neighbours }
+        FittedBaselines { which: req.baselines.clone(), fitted, neighbours, draws: req.draws }
+    }
+
+    /// Every draw of the sampling baselines for a sample, where the plan asks for several.
+    fn draws(&self, f: &Features) -> Vec<(Baseline, Vec<Behaviour>)> {
+        match &self.fitted {
+            Some(fitted) => sampling::baseline_draws(fitted, &self.which, f, self.draws),
+            None => Vec::new(),
+        }
     }
 
     /// The baselines' behaviours and scores for sample `k` of the features given to `new`
@@ -253,6 +301,7 @@ impl FittedBaselines {
         for &b in &self.which {
             let behaviour = match b {
                 Baseline::NearestNeighbour => self.neighbours.get_mut(k).and_then(Option::take).unwrap_or_else(|| fitted.behaviour(b, f)),
+                Baseline::MeanPlusNoise => fitted.mean_plus_noise(f, self.draws.seed, 0),
                 _ => fitted.behaviour(b, f),
             };
             if let Ok(s) = metrics::score(&truth, &behaviour.trajectory()) {
@@ -282,18 +331,51 @@ pub fn add_baselines(first: &Evaluation, checkpoint: CheckpointInfo, req: &EvalR
                 side: r.side,
                 ground_truth: r.ground_truth.clone(),
                 generated: r.generated.clone(),
+                draws: r.draws.clone(),
                 scores: r.scores,
                 baselines,
+                baseline_draws: fitted.draws(f),
             }
         })
         .collect();
     let seen = seen_by_baselines(req);
     let seconds = first.report.seconds + started.elapsed().as_secs_f64();
     let mut report = build_report(checkpoint, req, &results, first.report.warnings.clone(), seconds);
+    report.sampling = first.report.sampling.as_ref().map(|s| sampling_report(req, &results, s.model.samples));
     for s in &mut report.samples {
         s.seen = seen.iter().any(|id| id.to_string() == s.name);
     }
     Evaluation { report, results }
+}
+
+/// The model's draws of a result: all of them where it sampled, else its one behaviour.
+fn model_draws(r: &SampleResult) -> Vec<&Behaviour> {
+    if r.draws.is_empty() { vec![&r.generated] } else { r.draws.iter().collect() }
+}
+
+/// The sampling figures of `results` ([`sampling::report`]), every baseline's draws where it
+/// made several, else its one behaviour.
+fn sampling_report(req: &EvalRequest<'_>, results: &[SampleResult], model_samples: usize) -> SamplingReport {
+    let rows: Vec<sampling::Drawn<'_>> = results
+        .iter()
+        .map(|r| sampling::Drawn {
+            scenario: req.dataset.samples[r.index].id.scenario,
+            truth: &r.ground_truth,
+            model: model_draws(r),
+            baselines: r
+                .baselines
+                .iter()
+                .map(|(b, one, _)| {
+                    let draws: Vec<&Behaviour> = match r.baseline_draws.iter().find(|(x, _)| x == b) {
+                        Some((_, d)) if !d.is_empty() => d.iter().collect(),
+                        _ => vec![one],
+                    };
+                    (*b, draws)
+                })
+                .collect(),
+        })
+        .collect();
+    sampling::report(&rows, req.draws, model_samples, &req.baselines)
 }
 
 fn build_report(
@@ -331,6 +413,7 @@ fn build_report(
                 recognised: None,
                 recognised_confidence: None,
                 ground_truth_recognised: None,
+                draws: sampling::sample_draws(&r.ground_truth, &model_draws(r)),
             }
         })
         .collect();
@@ -349,6 +432,7 @@ fn build_report(
         ground_truth_recognition: None,
         classifier: None,
         unrecognisable_scenarios: Vec::new(),
+        sampling: None,
     }
 }
 
@@ -398,6 +482,25 @@ pub fn add_recognition(ev: &mut Evaluation, dataset: &Dataset, classifier: &Clas
         method.recognition = Some(Recognition::of(&items, &reference));
     }
     ev.report.recognition = Some(Recognition::of(&model, &reference));
+    // Over every draw (the model's, the sampling baselines'), against each draw's own ground
+    // truth's features.
+    if let Some(s) = ev.report.sampling.as_mut() {
+        let over = |draws: &dyn Fn(&SampleResult) -> Vec<&Behaviour>| {
+            let (mut items, mut paired) = (Vec::new(), Vec::new());
+            for (r, t) in results.iter().zip(&truth) {
+                for b in draws(r) {
+                    items.push(classifier.recognised(&b.angles, scenario(r)));
+                    paired.push(t.features.clone());
+                }
+            }
+            Recognition::of(&items, &paired)
+        };
+        s.model.recognition = Some(over(&|r| model_draws(r)));
+        for (name, method) in s.baselines.iter_mut() {
+            let Some(b) = Baseline::ALL.into_iter().find(|b| b.name() == name && b.samples()) else { continue };
+            method.recognition = Some(over(&|r| r.baseline_draws.iter().filter(|(x, _)| *x == b).flat_map(|(_, d)| d.iter()).collect()));
+        }
+    }
     ev.report.ground_truth_recognition = Some(Recognition::of(&truth, &reference));
 }
 
@@ -427,7 +530,7 @@ pub struct SelectionRun<'a> {
 
 pub fn selection_summary<'a>(generator: &Generator, model: &ModelConfig, samples: &[&'a Features], device: &Device) -> SelectionRun<'a> {
     let scorable: Vec<&Features> = samples.iter().copied().filter(|f| f.len() >= 2).collect();
-    let generated = generate::generate(generator, model, &scorable, device, |_, _| {});
+    let generated = generate::generate(generator, model, &scorable, generate::Draw::default(), device, |_, _| {});
     let scores: Vec<(ScenarioId, Scores)> = scorable
         .iter()
         .zip(&generated)
@@ -458,6 +561,7 @@ mod tests {
             baselines: Baseline::ALL.to_vec(),
             reach: false,
             baselines_from: None,
+            draws: crate::eval::DrawPlan::default(),
         };
         let without = EvalRequest {
             dataset: &data,
@@ -466,6 +570,7 @@ mod tests {
             baselines: Vec::new(),
             reach: false,
             baselines_from: None,
+            draws: crate::eval::DrawPlan::default(),
         };
         let whole = evaluate(&g, &c, CheckpointInfo::default(), &with, &dev, |_| {});
         let first = evaluate(&g, &c, CheckpointInfo::default(), &without, &dev, |_| {});
@@ -496,15 +601,16 @@ mod tests {
             baselines: Baseline::ALL.to_vec(),
             reach: false,
             baselines_from: None,
+            draws: crate::eval::DrawPlan::default(),
         };
         let mut stages = 0;
         let ev = evaluate(&g, &c, CheckpointInfo::default(), &req, &dev, |_| stages += 1);
         let r = &ev.report;
         assert!(stages > 0);
         assert_eq!(r.scenarios.keys().cloned().collect::<Vec<_>>(), ["A001", "A005"]);
-        assert_eq!(r.baselines.len(), 3);
+        assert_eq!(r.baselines.len(), 4);
         assert_eq!(r.samples.len(), select(&req).len());
-        assert!(r.samples.iter().all(|s| s.split == "test" && s.baselines.len() == 3));
+        assert!(r.samples.iter().all(|s| s.split == "test" && s.baselines.len() == 4));
         let rows: Vec<&Summary> = r.scenarios.values().collect();
         assert!((r.overall.s1 - (rows[0].s1 + rows[1].s1) / 2.0).abs() < 1e-12);
         // Stand still scores S2 = S3 = 0 exactly where the ground truth does not move.
@@ -527,7 +633,7 @@ mod tests {
         write_csv(&mut csv, r).unwrap();
         let csv = String::from_utf8(csv).unwrap();
         // The header, the samples, then a mean row per method × (scenario, all) with intervals.
-        assert_eq!(csv.lines().count(), 1 + r.samples.len() + 4 * 3);
+        assert_eq!(csv.lines().count(), 1 + r.samples.len() + 5 * 3);
         let cols = csv.lines().next().unwrap().split(',').count();
         assert!(csv.lines().all(|l| l.split(',').count() == cols));
         // Every row's intervals hold its figure: the model's, each baseline's, per scenario.
@@ -540,5 +646,81 @@ mod tests {
             }
         }
         assert!(text.contains("S1 95 % CI") && text.contains("mean S3 95 % CI"), "{text}");
+    }
+
+    /// K draws of a sampling generator: the report's energy score and spread for the model and
+    /// every baseline (a deterministic one spreads 0 and scores its error; the mean-plus-noise
+    /// control spreads), draw 0 is what the main table scores, the same plan gives the same
+    /// report, and the JSON and the tables carry the figures.
+    #[test]
+    fn draws_are_scored_by_the_energy_score_beside_every_baseline() {
+        let dev = Device::flex();
+        let data = Dataset::synthetic(&SynthConfig::new(4, 4, vec![ScenarioId(1), ScenarioId(5)])).unwrap();
+        let c = ModelConfig::paper(Variant::Full).with_noise(4);
+        let g = Generator::new(&c, &dev);
+        let req = EvalRequest {
+            dataset: &data,
+            split: SplitChoice::All,
+            scenarios: vec![],
+            baselines: Baseline::ALL.to_vec(),
+            reach: false,
+            baselines_from: None,
+            draws: DrawPlan { seed: 3, samples: 3 },
+        };
+        let ev = evaluate(&g, &c, CheckpointInfo::default(), &req, &dev, |_| {});
+        let s = ev.report.sampling.as_ref().expect("a sampling report");
+        assert_eq!((s.seed, s.model.samples), (3, 3));
+        for r in &ev.results {
+            assert_eq!(r.draws.len(), 3);
+            assert_eq!(r.draws[0], r.generated, "draw 0 is the one the main table scores");
+            assert_ne!(r.draws[1], r.draws[2], "draws differ");
+            let control = &r.baseline_draws.iter().find(|(b, _)| *b == Baseline::MeanPlusNoise).expect("the control's draws").1;
+            assert_eq!(control.len(), 3);
+        }
+        assert!(s.model.spread.value > 0.0 && s.model.energy_score.value.is_finite());
+        assert!(s.baselines["mean-plus-noise"].spread.value > 0.0);
+        for b in ["stand-still", "mean-behaviour", "nearest-neighbour"] {
+            let m = &s.baselines[b];
+            assert_eq!((m.samples, m.spread.value), (1, 0.0), "{b}");
+            // One draw: the energy score is the mean over scenarios of its mean distance.
+            let by: Vec<f64> = ["A001", "A005"]
+                .iter()
+                .map(|k| {
+                    let rows: Vec<f64> = ev
+                        .results
+                        .iter()
+                        .filter(|r| data.samples[r.index].id.scenario.to_string() == *k)
+                        .map(|r| {
+                            let beh = &r.baselines.iter().find(|x| x.0.name() == b).unwrap().1;
+                            metrics::behaviour_distance(&beh.positions, &r.ground_truth.positions)
+                        })
+                        .collect();
+                    rows.iter().sum::<f64>() / rows.len() as f64
+                })
+                .collect();
+            assert!((m.energy_score.value - (by[0] + by[1]) / 2.0).abs() < 1e-9, "{b}");
+            assert!(m.energy_score.ci[0] <= m.energy_score.value && m.energy_score.value <= m.energy_score.ci[1]);
+        }
+        assert!(ev.report.samples.iter().all(|x| x.draws.is_some_and(|d| d.samples == 3 && d.spread > 0.0)));
+        let again = evaluate(&g, &c, CheckpointInfo::default(), &req, &dev, |_| {});
+        assert_eq!(again.report.sampling, ev.report.sampling, "the same plan, the same draws");
+        let json = serde_json::to_value(&ev.report).unwrap();
+        for key in ["energy_score", "spread", "samples"] {
+            assert!(!json["sampling"][key].is_null(), "{key}");
+        }
+        assert!(json["sampling"]["energy_score"]["ci"].is_array());
+        let mut text = Vec::new();
+        write_tables(&mut text, &ev.report, true).unwrap();
+        let text = String::from_utf8(text).unwrap();
+        assert!(
+            text.contains("energy score") && text.contains("mean-plus-noise (3 draws)") && text.contains("mean of the draws"),
+            "{text}"
+        );
+        // A deterministic generator under the same plan: one draw, the control still three.
+        let paper = ModelConfig::paper(Variant::Full);
+        let det = evaluate(&Generator::new(&paper, &dev), &paper, CheckpointInfo::default(), &req, &dev, |_| {});
+        let s = det.report.sampling.as_ref().unwrap();
+        assert_eq!((s.model.samples, s.model.spread.value, s.baselines["mean-plus-noise"].samples), (1, 0.0, 3));
+        assert!(det.results.iter().all(|r| r.draws.is_empty()));
     }
 }

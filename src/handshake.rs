@@ -237,27 +237,55 @@ pub fn user_hand_fit(report: &SweepReport) -> (AxisFit, AxisFit) {
     (fit(&col(|p| p.target_lateral_m), &col(|p| p.user_lateral_m)), fit(&col(|p| p.target_height_m), &col(|p| p.user_height_m)))
 }
 
-/// The sweep's three rows.
+/// The sweep's three rows (and, for a generator that samples, each draw's).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct SweepRows {
     pub recorded: SweepReport,
+    /// The learned handshake: for a generator that samples, the mean of its draws per target.
     pub learned: SweepReport,
     pub reach: SweepReport,
+    /// A generator that samples: every draw's own sweep (draw k of every target).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub draws: Vec<SweepReport>,
+}
+
+impl SweepRows {
+    /// The smallest r over the draws on each axis (lateral, vertical), where there are draws.
+    pub fn weakest_draw(&self) -> Option<(f64, f64)> {
+        let min = |f: fn(&SweepReport) -> f64| self.draws.iter().map(f).fold(f64::INFINITY, f64::min);
+        (!self.draws.is_empty()).then(|| (min(|r| r.lateral.r), min(|r| r.vertical.r)))
+    }
 }
 
 /// The sweep with a generator: closed-loop generation of every target's sample, alone and
-/// with reach, beside the recorded responders.
+/// with reach, beside the recorded responders. A generator that samples makes `draws.samples`
+/// draws a target (under `draws.seed`): the learned row is their mean, `draws` each one.
 pub fn sweep(
     g: &Generator,
     config: &ModelConfig,
     users: &[SweepUser],
     targets: &[HandshakeTarget],
+    draws: crate::eval::DrawPlan,
     device: &burn::tensor::Device,
 ) -> SweepRows {
     let refs: Vec<&Features> = users.iter().map(|u| &u.features).collect();
-    let learned = generate::generate(g, config, &refs, device, |_, _| {});
+    let k = draws.for_method(config.samples());
+    let by_draw: Vec<Vec<Behaviour>> = (0..k as u64)
+        .map(|index| generate::generate(g, config, &refs, generate::Draw { seed: draws.seed, index }, device, |_, _| {}))
+        .collect();
+    let learned: Vec<Behaviour> = if k > 1 {
+        (0..refs.len()).map(|i| crate::eval::sampling::draw_mean(&by_draw.iter().map(|d| &d[i]).collect::<Vec<_>>())).collect()
+    } else {
+        by_draw[0].clone()
+    };
     let reached: Vec<Behaviour> = learned.iter().zip(users).map(|(b, u)| reach::apply(b, &u.hands).0).collect();
-    SweepRows { recorded: ground_truth(users, targets), learned: report(targets, users, &learned), reach: report(targets, users, &reached) }
+    let per_draw = if k > 1 { by_draw.iter().map(|d| report(targets, users, d)).collect() } else { Vec::new() };
+    SweepRows {
+        recorded: ground_truth(users, targets),
+        learned: report(targets, users, &learned),
+        reach: report(targets, users, &reached),
+        draws: per_draw,
+    }
 }
 
 /// The same statistics for the recorded responders (what the data teaches: a ceiling).
@@ -339,7 +367,7 @@ impl LiveHandshake {
     ) -> Result<LiveHandshake, crate::data::extraction::ExtractError> {
         let (features, user) = live_features(seed, performer, target)?;
         let series = crate::data::windows::Series::new(&features, config.variant.user_encoding(), config.variant.robot_encoding());
-        let stepper = generate::Stepper::new(config, series.robot_at(0));
+        let stepper = generate::Stepper::new(config, series.robot_at(0), generate::Draw::nth(0).latent(config, features.id));
         let first = features.robot.first().map(|a| a.clamped()).unwrap_or_default();
         let mut reach = reach::Reach::new();
         let hand = user.first().copied().flatten().as_ref().and_then(UserHand::from_skeleton);

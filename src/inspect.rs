@@ -85,6 +85,11 @@ pub struct Shown<'a> {
     pub user: &'a [Option<UserSkeleton>],
     pub ground_truth: &'a Behaviour,
     pub generated: Option<&'a Behaviour>,
+    /// Every draw of a generator that samples (`generated` is one of them, drawn solid; the
+    /// others are faint ghosts); empty for a deterministic one.
+    pub draws: &'a [Behaviour],
+    /// Which of `draws` is `generated`.
+    pub solid: usize,
     pub key_gt: Option<usize>,
     pub key_gen: Option<usize>,
 }
@@ -105,6 +110,7 @@ impl<'a> Shown<'a> {
             ground_truth_key: self.key_gt == Some(frame),
             generated_key: self.key_gen == Some(frame),
             generated_base: self.generated.map(|g| g.base_at(frame).as_vec3()).unwrap_or_default(),
+            draws: scene::Ghosts { behaviours: self.draws, frame, solid: self.solid },
         }
     }
 

@@ -304,6 +304,48 @@ impl Summary {
     }
 }
 
+/// The distance between two behaviours of the same length (metres): the root of the mean over
+/// frames of the summed squared distances of the nine joints, i.e. the L2 norm of the whole
+/// trajectory's positions over √frames (an unsquared norm, so [`energy_score`] is strictly
+/// proper; the √frames keeps a long sample from weighing more than a short one).
+pub fn behaviour_distance(a: &[UpperBody], b: &[UpperBody]) -> f64 {
+    let frames = a.len().min(b.len());
+    if frames == 0 {
+        return 0.0;
+    }
+    let sum: f64 = a.iter().zip(b).map(|(x, y)| x.0.iter().zip(&y.0).map(|(p, q)| p.distance_squared(*q)).sum::<f64>()).sum();
+    (sum / frames as f64).sqrt()
+}
+
+/// The energy score (Gneiting & Raftery 2007) of draws of a behaviour against the recorded one,
+/// in metres ([`behaviour_distance`]): mean_k d(x_k, y) − ½ mean_{j≠k} d(x_j, x_k). Lower is
+/// better; its expectation is least when the draws come from the distribution the recording
+/// came from. One draw scores its distance (a deterministic method's error). NaN for no draws.
+pub fn energy_score(truth: &[UpperBody], draws: &[&[UpperBody]]) -> f64 {
+    if draws.is_empty() {
+        return f64::NAN;
+    }
+    let accuracy = draws.iter().map(|d| behaviour_distance(d, truth)).sum::<f64>() / draws.len() as f64;
+    accuracy - 0.5 * spread(draws)
+}
+
+/// The mean distance between two different draws ([`behaviour_distance`], metres): how much a
+/// method's behaviours for one input differ (InterGen's multimodality, in pose space); 0 for
+/// fewer than two draws.
+pub fn spread(draws: &[&[UpperBody]]) -> f64 {
+    let k = draws.len();
+    if k < 2 {
+        return 0.0;
+    }
+    let mut sum = 0.0;
+    for j in 0..k {
+        for l in j + 1..k {
+            sum += behaviour_distance(draws[j], draws[l]);
+        }
+    }
+    sum / (k * (k - 1) / 2) as f64
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -472,5 +514,32 @@ mod tests {
         assert!((rows.s1 - 0.2).abs() < 1e-12);
         assert_eq!(rows.samples, 3);
         assert_eq!(Summary::mean([]), Summary::default());
+    }
+
+    /// The behaviour distance is a metric on trajectories (zero on itself, symmetric, the
+    /// triangle inequality), and the energy score of one draw is that draw's distance; draws
+    /// that spread around the truth score below their own mean when the truth is one of two.
+    #[test]
+    fn the_energy_score_and_the_spread_over_behaviours() {
+        let shift = |frames: &[UpperBody], dy: f64| -> Vec<UpperBody> {
+            frames.iter().map(|u| UpperBody(u.0.map(|p| p + DVec3::new(0.0, dy, 0.0)))).collect()
+        };
+        let base: Vec<UpperBody> = bow(30, 12).iter().map(PepperAngles::forward_kinematics).collect();
+        let (up, down, far) = (shift(&base, 0.1), shift(&base, -0.1), shift(&base, 0.35));
+        assert_eq!(behaviour_distance(&base, &base), 0.0);
+        // Every joint moved 0.1 m: √9 · 0.1 per frame.
+        assert!((behaviour_distance(&base, &up) - 0.3).abs() < 1e-9);
+        assert_eq!(behaviour_distance(&up, &far), behaviour_distance(&far, &up));
+        assert!(behaviour_distance(&down, &far) <= behaviour_distance(&down, &up) + behaviour_distance(&up, &far) + 1e-12);
+        assert!((energy_score(&base, &[&up]) - 0.3).abs() < 1e-9);
+        assert!(energy_score(&base, &[]).is_nan());
+        assert_eq!(spread(&[&up]), 0.0);
+        assert!((spread(&[&up, &down]) - 0.6).abs() < 1e-9);
+        // The truth is `up` or `down` (one each): the sampler of those two scores
+        // (0 + 0.6) / 2 − ½ · 0.6 = 0 against either, the mean (`base`) 0.3, though the mean's
+        // squared error (0.09) is half the sampler's (0.18).
+        let sampler = (energy_score(&up, &[&up, &down]) + energy_score(&down, &[&up, &down])) / 2.0;
+        let mean = (energy_score(&up, &[&base, &base]) + energy_score(&down, &[&base, &base])) / 2.0;
+        assert!(sampler.abs() < 1e-9 && (mean - 0.3).abs() < 1e-9, "sampler {sampler}, mean {mean}");
     }
 }

@@ -66,6 +66,12 @@ impl Workbench {
             Command::SetSpeed(v) => s.playback.speed = v,
             Command::SetLooping(on) => s.playback.looping = on,
             Command::SetTab(t) => s.tab = t,
+            Command::Resample(seed) => {
+                if s.draw_seed != seed {
+                    s.draw_seed = seed;
+                    self.evaluate();
+                }
+            }
             Command::SetView(v) => s.view = v,
             Command::MarkRange(a, b) => {
                 self.panels.annotations.mark(a, b);

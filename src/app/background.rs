@@ -40,8 +40,10 @@ impl Workbench {
         });
     }
 
-    /// Evaluates the loaded model on the loaded dataset (when both are there).
-    fn evaluate(&mut self) {
+    /// Evaluates the loaded model on the loaded dataset (when both are there), with
+    /// [`crate::eval::sampling::DEFAULT_SAMPLES`] draws under the state's seed for a generator
+    /// that samples.
+    pub(super) fn evaluate(&mut self) {
         self.jobs.generation += 1;
         self.state.clear_evaluation();
         let s = &mut self.state;
@@ -50,7 +52,8 @@ impl Workbench {
             return;
         };
         s.loading.evaluation = Some(Stage::Generating { done: 0, total: data.samples.len() });
-        self.jobs.evaluate(model, data);
+        let samples = if model.checkpoint.header.model.samples() { crate::eval::sampling::DEFAULT_SAMPLES } else { 1 };
+        self.jobs.evaluate(model, data, crate::eval::DrawPlan { seed: s.draw_seed, samples });
     }
 
     /// Takes one report of background work into the state.

@@ -72,6 +72,8 @@ struct Row {
     /// Whether the loaded checkpoint was trained on this recording (None: not evaluated yet).
     seen: Option<bool>,
     s: Option<[f64; 3]>,
+    /// A generator that samples: S1–S3 are its draws' mean, and this their spread (m).
+    spread: Option<f64>,
     /// The recognised class of the generated behaviour, its probability, and whether it is
     /// another class than the sample's.
     recognised: Option<(String, f64, bool)>,
@@ -81,6 +83,7 @@ fn row(data: &Dataset, eval: Option<&Evaluation>, result_of: &[Option<usize>], s
     let s = &data.samples[i];
     let result = result_of.get(i).copied().flatten();
     let scores = result.and_then(|r| eval.map(|e| e.results[r].scores));
+    let draws = result.and_then(|r| eval.and_then(|e| e.report.samples.get(r))).and_then(|sample| sample.draws);
     let recognised = result.and_then(|r| eval.and_then(|e| e.report.samples.get(r))).and_then(|sample| {
         let class = sample.recognised.clone()?;
         let other = class != crate::recognition::class_of(s.id.scenario);
@@ -94,7 +97,8 @@ fn row(data: &Dataset, eval: Option<&Evaluation>, result_of: &[Option<usize>], s
         seconds: s.features.len() as f64 / crate::data::extraction::MODEL_HZ as f64,
         split: sides.get(i).map_or("", |x| x.name()),
         seen: result.and_then(|r| eval.and_then(|e| e.report.samples.get(r))).map(|sample| sample.seen_by_checkpoint),
-        s: scores.map(|x| [x.s1, x.s2, x.s3]),
+        s: draws.map(|d| d.s).or(scores.map(|x| [x.s1, x.s2, x.s3])),
+        spread: draws.map(|d| d.spread),
         recognised,
     }
 }
@@ -275,7 +279,12 @@ fn row_cells(ui: &mut egui::Ui, r: &Row, annotations: Option<&crate::annotate::S
     match r.s {
         Some(s) => {
             for v in s {
-                ui.monospace(format!("{v:.3}"));
+                let cell = ui.monospace(format!("{v:.3}"));
+                if let Some(spread) = r.spread {
+                    cell.on_hover_text(format!(
+                        "the mean over the generator's draws; they spread {spread:.3} m (mean distance between two)"
+                    ));
+                }
             }
         }
         None => {

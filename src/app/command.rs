@@ -102,6 +102,8 @@ pub enum Command {
     StartTraining(TrainRequest),
     CancelTraining,
     SetTrainingFolder(PathBuf),
+    /// Draws a sampling generator's behaviours again under this seed (the evaluation reruns).
+    Resample(u64),
     /// A line for the status bar.
     Report(Notice),
     /// Drops the newest status-bar line.

@@ -95,7 +95,7 @@ impl Jobs {
     }
 
     /// Generation, metrics and recognition for every sample, then again with the baselines.
-    pub(super) fn evaluate(&mut self, model: Arc<LoadedModel>, data: Arc<Dataset>) {
+    pub(super) fn evaluate(&mut self, model: Arc<LoadedModel>, data: Arc<Dataset>, draws: crate::eval::DrawPlan) {
         let generation = self.generation;
         let ctx = self.ctx.clone();
         let baselines = !self.skip_baselines;
@@ -108,6 +108,7 @@ impl Jobs {
                 baselines: Vec::new(),
                 reach: false,
                 baselines_from: None,
+                draws,
             };
             let ck = &model.checkpoint;
             let mut e = crate::eval::evaluate(&ck.generator, &ck.header.model, model.info(), &req, &device, |s| {

@@ -17,8 +17,23 @@ const GEN: egui::Color32 = egui::Color32::from_rgb(245, 120, 30);
 /// The intervals' whiskers: near white, so they read on the dark plot over the orange and the greys.
 const WHISKER: egui::Color32 = egui::Color32::from_rgb(235, 235, 240);
 
+/// The band of a sampling generator's draws: the generated orange, dimmed.
+const BAND: egui::Color32 = egui::Color32::from_rgb(130, 80, 40);
+
 fn seconds(i: usize) -> f64 {
     i as f64 / MODEL_HZ as f64
+}
+
+/// The lowest and highest of angle `k` over the draws at each step (None for fewer than two).
+fn draw_band(draws: &[crate::generate::Behaviour], k: usize) -> Option<(PlotPoints<'static>, PlotPoints<'static>)> {
+    if draws.len() < 2 {
+        return None;
+    }
+    let len = draws.iter().map(|b| b.len()).min().unwrap_or(0);
+    let at = |i: usize| draws.iter().map(move |b| b.angles[i].0[k]);
+    let low: PlotPoints = (0..len).map(|i| [seconds(i), at(i).fold(f64::INFINITY, f64::min)]).collect();
+    let high: PlotPoints = (0..len).map(|i| [seconds(i), at(i).fold(f64::NEG_INFINITY, f64::max)]).collect();
+    Some((low, high))
 }
 
 /// Per-joint error of head and wrists, and each angle of B_gt vs B_gen, over time; a click on
@@ -64,7 +79,11 @@ pub fn sample_curves(ui: &mut egui::Ui, current: Option<&Current>, playback: &Pl
             }
         });
         ui.vertical(|ui| {
-            ui.label("Angles (rad): ground truth grey, generated orange");
+            ui.label(if c.draws().len() > 1 {
+                "Angles (rad): ground truth grey, generated orange, the draws' range brown"
+            } else {
+                "Angles (rad): ground truth grey, generated orange"
+            });
             let joints = PepperJoint::ALL;
             let columns = 5;
             let small_h = ((height - 20.0) / 2.0 - 14.0).max(40.0);
@@ -87,6 +106,12 @@ pub fn sample_curves(ui: &mut egui::Ui, current: Option<&Current>, playback: &Pl
                             let series = |b: &crate::generate::Behaviour| -> PlotPoints {
                                 b.angles.iter().enumerate().map(|(i, a)| [seconds(i), a.0[k]]).collect()
                             };
+                            // A sampling generator's draws: their band (lowest to highest draw
+                            // at each step), faint, around the ground truth.
+                            if let Some((low, high)) = draw_band(c.draws(), k) {
+                                p.line(Line::new("draws (band)", low).color(BAND));
+                                p.line(Line::new("draws (band)", high).color(BAND));
+                            }
                             p.line(Line::new("ground truth", series(c.ground_truth())).color(GT));
                             if let Some(g) = c.generated() {
                                 p.line(Line::new("generated", series(g)).color(GEN));

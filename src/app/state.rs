@@ -99,6 +99,15 @@ impl Current {
         }
     }
 
+    /// Every draw of a generator that samples (the first is [`Current::generated`]); empty for
+    /// a deterministic one, a recording or the live views.
+    pub fn draws(&self) -> &[Behaviour] {
+        match &self.behaviours {
+            Behaviours::Evaluated { evaluation, result } => &evaluation.results[*result].draws,
+            _ => &[],
+        }
+    }
+
     pub fn generated(&self) -> Option<&Behaviour> {
         match &self.behaviours {
             Behaviours::Evaluated { evaluation, result } => Some(&evaluation.results[*result].generated),
@@ -152,6 +161,8 @@ pub struct State {
     pub training: TrainingRun,
     /// The status bar's lines (newest last).
     pub messages: Vec<Notice>,
+    /// The seed of a sampling generator's draws (the viewport's seed field and Resample).
+    pub draw_seed: u64,
 }
 
 impl State {
@@ -173,6 +184,7 @@ impl State {
             live: super::live::LiveSource::default(),
             training: TrainingRun::default(),
             messages: Vec::new(),
+            draw_seed: 0,
         }
     }
 

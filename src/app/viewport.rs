@@ -169,6 +169,18 @@ impl Viewport {
                 "Draw the generated behaviour with reach: while it reaches for a handshake, Pepper's arm is retargeted so that its hand meets the user's (velocity-limited, as on the robot). Off: the learned poses alone.",
             );
             ui.checkbox(&mut view.options.grid, "Floor");
+            if state.model.as_ref().is_some_and(|m| m.checkpoint.header.model.samples()) {
+                ui.separator();
+                let mut seed = state.draw_seed;
+                ui.label("Seed").on_hover_text("The seed of the generator's draws: each sample's draw k is named by it, k and the sample");
+                let field = ui.add(egui::DragValue::new(&mut seed).range(0..=u32::MAX as u64));
+                if ui.button("Resample").on_hover_text("Draw every sample's behaviours again under the next seed").clicked() {
+                    seed = state.draw_seed + 1;
+                }
+                if seed != state.draw_seed && !field.dragged() {
+                    cmds.push(Command::Resample(seed));
+                }
+            }
             let before = self.antialiasing;
             egui::ComboBox::from_id_salt("antialiasing")
                 .selected_text(format!("AA: {}", self.antialiasing.label()))
@@ -338,7 +350,9 @@ impl Viewport {
             }
             (g, _) => g,
         };
-        let shown = Shown { user, ground_truth: current.ground_truth(), generated, key_gt, key_gen };
+        // A sampling generator's other draws as ghosts (not with reach: it retargets one draw).
+        let draws = if reach { &[][..] } else { current.draws() };
+        let shown = Shown { user, ground_truth: current.ground_truth(), generated, draws, solid: 0, key_gt, key_gen };
         let mut scene = shown.scene(playback.frame(), &options, filmstrip);
         if let Some(t) = handle.as_ref() {
             scene.ball(super::handshake::handle_position(t), 0.045, [1.0, 0.85, 0.1, 1.0]);
@@ -406,6 +420,9 @@ impl Viewport {
         }
         if options.show_generated && current.generated().is_some() {
             entries.push((if reach { "generated + reach" } else { "generated" }, colors::GENERATED));
+            if draws.len() > 1 {
+                entries.push(("its other draws", colors::GENERATED_DRAW));
+            }
         }
         if options.show_ground_truth {
             entries.push((

@@ -34,6 +34,18 @@ pub(super) struct EvalArgs {
     pub(super) allow_seen: bool,
     pub(super) classifier: Option<PathBuf>,
     pub(super) no_recognition: bool,
+    /// Draws per sample (`--samples`; None: [`crate::eval::sampling::DEFAULT_SAMPLES`] for a
+    /// generator that samples, one for a deterministic one) and their seed.
+    pub(super) samples: Option<usize>,
+    pub(super) seed: u64,
+}
+
+impl EvalArgs {
+    /// The draws to make of `model`'s behaviours (and of the mean-plus-noise control).
+    fn draws(&self, model: &crate::model::ModelConfig) -> crate::eval::DrawPlan {
+        let default = if model.samples() { crate::eval::sampling::DEFAULT_SAMPLES } else { 1 };
+        crate::eval::DrawPlan { seed: self.seed, samples: self.samples.unwrap_or(default).max(1) }
+    }
 }
 
 /// The recordings a checkpoint was trained on, where they can be found here: the embedded set
@@ -145,6 +157,7 @@ pub(super) fn eval(a: EvalArgs) -> Result<()> {
         baselines: a.baselines.clone(),
         reach: a.reach,
         baselines_from: baseline_data.as_ref(),
+        draws: a.draws(&ck.header.model),
     };
     if crate::eval::select(&req).is_empty() {
         bail!(
@@ -256,8 +269,15 @@ pub(super) fn compare(a: CompareArgs) -> Result<()> {
             let present: Vec<ScenarioId> =
                 trained.iter().copied().filter(|s| dataset.samples.iter().any(|d| d.id.scenario == *s)).collect();
             let scenarios = if !present.is_empty() && present.len() == trained.len() { present } else { Vec::new() };
-            let req =
-                EvalRequest { dataset, split: a.split, scenarios, baselines: Baseline::ALL.to_vec(), reach: false, baselines_from: None };
+            let req = EvalRequest {
+                dataset,
+                split: a.split,
+                scenarios,
+                baselines: Baseline::ALL.to_vec(),
+                reach: false,
+                baselines_from: None,
+                draws: crate::eval::DrawPlan::default(),
+            };
             if !a.quiet {
                 eprintln!("evaluating {} …", input.display());
             }

@@ -14,14 +14,22 @@ use crate::model::Backend;
 
 use super::common::{checkpoint_info, load_checkpoint, output_kind, prefer_cpu_default, write_file};
 
-pub(super) fn generate(
-    checkpoint: Option<PathBuf>,
-    sample: Option<SampleId>,
-    data: Option<PathBuf>,
-    user: Option<PathBuf>,
-    out: &Path,
-    backend: Backend,
-) -> Result<()> {
+/// What `behave generate` is asked for.
+pub(super) struct GenerateArgs {
+    pub(super) checkpoint: Option<PathBuf>,
+    pub(super) sample: Option<SampleId>,
+    pub(super) data: Option<PathBuf>,
+    pub(super) user: Option<PathBuf>,
+    pub(super) out: PathBuf,
+    pub(super) backend: Backend,
+    /// Draws 0..samples under `seed` of a generator that samples.
+    pub(super) seed: u64,
+    pub(super) samples: usize,
+}
+
+pub(super) fn generate(a: GenerateArgs) -> Result<()> {
+    let GenerateArgs { checkpoint, sample, data, user, out, backend, seed, samples } = a;
+    let out = out.as_path();
     let kind = output_kind(out)?;
     prefer_cpu_default(backend);
     let device = backend.device().map_err(|e| anyhow::anyhow!(e))?;
@@ -47,15 +55,44 @@ pub(super) fn generate(
         };
         (dataset.samples[i].features.clone(), serde_json::json!({ "dataset": dataset.describe(), "sample": name.to_string() }), true)
     };
+    if samples > 1 && !model.samples() {
+        bail!(
+            "{}: a deterministic checkpoint has one behaviour per input (--samples {samples} would repeat it); train one that samples with `behave train --noise-dim`",
+            ck_path.display()
+        );
+    }
     let started = std::time::Instant::now();
-    let generated = crate::generate::generate(&ck.generator, &model, &[&features], &device, |_, _| {}).remove(0);
-    let seconds = started.elapsed().as_secs_f64();
+    let draws: Vec<Behaviour> = (0..samples.max(1) as u64)
+        .map(|index| {
+            let draw = crate::generate::Draw { seed, index };
+            crate::generate::generate(&ck.generator, &model, &[&features], draw, &device, |_, _| {}).remove(0)
+        })
+        .collect();
+    let generated = &draws[0];
+    let seconds = started.elapsed().as_secs_f64() / draws.len() as f64;
     let truth = with_truth.then(|| Behaviour::ground_truth(&features));
-    let scores = truth.as_ref().and_then(|t| crate::metrics::score(&t.trajectory(), &generated.trajectory()).ok());
+    let score = |b: &Behaviour| truth.as_ref().and_then(|t| crate::metrics::score(&t.trajectory(), &b.trajectory()).ok());
+    let scores = score(generated);
     match kind {
+        // Several draws: one block of rows per draw, a leading `draw` column.
+        "csv" if draws.len() > 1 => write_file(out, |w| {
+            for (k, b) in draws.iter().enumerate() {
+                let mut text = Vec::new();
+                b.write_csv(&mut text)?;
+                let text = String::from_utf8(text).map_err(std::io::Error::other)?;
+                for (i, line) in text.lines().enumerate() {
+                    match i {
+                        0 if k == 0 => writeln!(w, "draw,{line}")?,
+                        0 => {}
+                        _ => writeln!(w, "{k},{line}")?,
+                    }
+                }
+            }
+            Ok(())
+        })?,
         "csv" => write_file(out, |w| generated.write_csv(w))?,
         _ => {
-            let doc = serde_json::json!({
+            let mut doc = serde_json::json!({
                 "checkpoint": checkpoint_info(&ck_path, &ck),
                 "source": source,
                 "layout": crate::generate::layout_json(),
@@ -63,6 +100,19 @@ pub(super) fn generate(
                 "ground_truth": truth.as_ref().map(Behaviour::frames_json),
                 "scores": scores,
             });
+            if model.samples() {
+                // Every draw (the first is `frames`), and their spread.
+                let positions: Vec<&[crate::robot::kinematics::UpperBody]> = draws.iter().map(|b| b.positions.as_slice()).collect();
+                doc["seed"] = seed.into();
+                doc["samples"] = draws.len().into();
+                doc["spread"] = crate::metrics::spread(&positions).into();
+                doc["energy_score"] = truth.as_ref().map(|t| crate::metrics::energy_score(&t.positions, &positions)).into();
+                doc["draws"] = draws
+                    .iter()
+                    .enumerate()
+                    .map(|(k, b)| serde_json::json!({ "draw": k, "frames": b.frames_json(), "scores": score(b) }))
+                    .collect();
+            }
             write_file(out, |w| {
                 serde_json::to_writer(&mut *w, &doc).map_err(std::io::Error::other)?;
                 writeln!(w)
@@ -71,7 +121,8 @@ pub(super) fn generate(
     }
     let realtime = generated.len() as f64 / crate::data::extraction::MODEL_HZ as f64 / seconds.max(1e-9);
     eprintln!(
-        "{} steps ({:.1} s of interaction) generated in {:.3} s ({:.0}x real time){}; wrote {}",
+        "{}{} steps ({:.1} s of interaction) generated in {:.3} s ({:.0}x real time){}; wrote {}",
+        if draws.len() > 1 { format!("{} draws of ", draws.len()) } else { String::new() },
         generated.len(),
         Behaviour::seconds(generated.len()),
         seconds,

@@ -26,6 +26,13 @@ pub struct SweepArgs {
     /// Targets vs reached hand positions: recorded responders, learned, learned + reach.
     #[arg(long)]
     pub plot: Option<PathBuf>,
+    /// Draws a target of a checkpoint that samples (default 8): the learned row is their mean,
+    /// and the weakest draw's r is printed.
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u16).range(1..=64))]
+    pub samples: Option<u16>,
+    /// Seed of those draws.
+    #[arg(long, default_value_t = 0)]
+    pub draw_seed: u64,
 }
 
 fn parse_grid(s: &str) -> Result<(usize, usize)> {
@@ -44,7 +51,9 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
     let targets = handshake::grid(a.grid.0, a.grid.1);
     let users = handshake::samples(&targets, a.seed, a.performer)?;
     let ck = &model.checkpoint;
-    let rows = handshake::sweep(&ck.generator, &ck.header.model, &users, &targets, &device);
+    let default = if ck.header.model.samples() { crate::eval::sampling::DEFAULT_SAMPLES } else { 1 };
+    let draws = crate::eval::DrawPlan { seed: a.draw_seed, samples: a.samples.map_or(default, usize::from) };
+    let rows = handshake::sweep(&ck.generator, &ck.header.model, &users, &targets, draws, &device);
     let mut out = std::io::stdout().lock();
     writeln!(out, "handshake sweep, {} targets ({}×{}), {}", targets.len(), a.grid.0, a.grid.1, model.describe())?;
     writeln!(
@@ -57,6 +66,13 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
             out,
             "{name:<20} {:>14.3} {:>7.3} {:>15.3} {:>7.3} {:>11.3} {:>10.3}",
             r.lateral.slope, r.lateral.r, r.vertical.slope, r.vertical.r, r.gap_mean_m, r.gap_max_m
+        )?;
+    }
+    if let Some((lateral, vertical)) = rows.weakest_draw() {
+        writeln!(
+            out,
+            "(learned: the mean of {} draws a target; the weakest single draw: lateral r {lateral:.3}, vertical r {vertical:.3})",
+            rows.draws.len()
         )?;
     }
     let (ul, uv) = handshake::user_hand_fit(&rows.learned);

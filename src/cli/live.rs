@@ -52,6 +52,10 @@ pub struct LiveArgs {
     /// Seconds without a frame before the robot returns to rest.
     #[arg(long, default_value_t = 3.0)]
     pub rest_after: f64,
+    /// Seed of a sampling checkpoint's draws: episode k answers with draw k under it (one draw
+    /// a whole episode; a deterministic checkpoint ignores it).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
     /// Stop when the first TCP sender disconnects.
     #[arg(long)]
     pub exit_on_disconnect: bool,
@@ -160,6 +164,7 @@ pub fn live(a: LiveArgs) -> Result<()> {
             speed_fraction: a.speed_fraction,
             hold_s: a.hold_after,
             rest_after_s: a.rest_after.max(a.hold_after),
+            seed: a.seed,
         },
         record,
         link_log,

@@ -31,6 +31,12 @@ pub struct TrainArgs {
     /// paper's m = 15, 1.5 s; at most 100).
     #[arg(long, default_value_t = 15, value_name = "M")]
     user_window: usize,
+    /// Beyond the paper: a generator that samples, its decoder reading this many dimensions of
+    /// latent noise drawn once per episode (0: the paper's deterministic generator). Train it
+    /// with the energy score (`--set energy_weight=…`); with `--init` a deterministic
+    /// checkpoint starts it (docs/model.md, "A generator that samples").
+    #[arg(long, default_value_t = 0, value_name = "D")]
+    noise_dim: usize,
     /// Training settings to start from: the paper's, or a quick run for a CPU.
     #[arg(long, value_enum, default_value_t = Preset::Quick)]
     preset: Preset,
@@ -135,7 +141,10 @@ pub(super) fn train(args: TrainArgs, strict: Strictness) -> Result<()> {
     };
     let dataset = open_training_data(args.data.as_deref(), &args.scenarios, strict)?;
     let last = args.out.join(training::LAST_CHECKPOINT);
-    let model = crate::model::ModelConfig::paper(args.variant).with_seed_motion(args.seed_motion).with_user_window(args.user_window);
+    let model = crate::model::ModelConfig::paper(args.variant)
+        .with_seed_motion(args.seed_motion)
+        .with_user_window(args.user_window)
+        .with_noise(args.noise_dim);
     let job = TrainJob {
         dataset: &dataset,
         model,
@@ -202,6 +211,98 @@ pub(crate) fn open_training_data(data: Option<&Path>, scenarios: &[ScenarioId], 
         }
     }
     Ok(dataset)
+}
+
+/// Options of `behave discriminator-check`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct DiscriminatorArgs {
+    /// The generator to freeze (default: the bundled checkpoint).
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+    /// Training data (default: `embedded`); D trains on its training side and is measured on its
+    /// validation side.
+    #[arg(long)]
+    data: Option<PathBuf>,
+    #[arg(long, default_value_t = 4)]
+    epochs: usize,
+    /// Batches of 100 windows an epoch (0: every training window).
+    #[arg(long, default_value_t = 60)]
+    batches: usize,
+    /// D's learning rate.
+    #[arg(long, default_value_t = 2e-4)]
+    lr: f64,
+    /// D also reads each step's velocity.
+    #[arg(long)]
+    velocities: bool,
+    /// D also reads the user's poses (a conditional D).
+    #[arg(long)]
+    user: bool,
+    /// Instance noise: sd of Gaussian noise on both windows in training (scaled angles).
+    #[arg(long, default_value_t = 0.0)]
+    instance_noise: f64,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Also write the epochs as JSON.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+/// `behave discriminator-check`: the generator frozen, a fresh D trained alone on recorded vs
+/// generated future windows, its accuracy on the validation side's windows per epoch
+/// ([`crate::model::diagnose`]).
+pub fn discriminator_check(a: DiscriminatorArgs, strict: Strictness) -> Result<()> {
+    use crate::model::diagnose::{DiagnoseConfig, diagnose};
+    let device = burn::tensor::Device::flex();
+    let (path, ck) = super::common::load_checkpoint(a.checkpoint.as_deref(), &device)?;
+    let model = ck.header.model;
+    if !model.variant.has_discriminator() {
+        bail!("{}: a {} checkpoint has no future window for a discriminator to judge", path.display(), model.variant);
+    }
+    if !(a.lr.is_finite() && a.lr > 0.0 && a.instance_noise.is_finite() && a.instance_noise >= 0.0) || a.epochs == 0 {
+        bail!("--lr must be positive, --instance-noise zero or positive, --epochs at least 1");
+    }
+    let dataset = open_training_data(a.data.as_deref(), &[], strict)?;
+    let data = crate::model::job::TrainingData::new(&dataset, &model);
+    let c = DiagnoseConfig {
+        epochs: a.epochs,
+        batches: a.batches,
+        lr: a.lr,
+        velocities: a.velocities,
+        user: a.user,
+        instance_noise: a.instance_noise,
+        seed: a.seed,
+        ..DiagnoseConfig::default()
+    };
+    eprintln!(
+        "{}: frozen; a fresh D ({}) trained on {} windows of {}, measured on its {} validation windows",
+        path.display(),
+        [("poses", true), ("velocities", c.velocities), ("user", c.user)]
+            .iter()
+            .filter(|x| x.1)
+            .map(|x| x.0)
+            .collect::<Vec<_>>()
+            .join(" + "),
+        data.train.len(),
+        dataset.describe(),
+        data.validation.len()
+    );
+    let epochs = diagnose(&ck.generator, &model, &data.train, &data.validation, &c, &device, |e| {
+        println!(
+            "epoch {}: L_D {:.4}  right {:.1} % in training, {:.1} % on validation windows",
+            e.epoch,
+            e.loss,
+            100.0 * e.train_accuracy,
+            100.0 * e.validation_accuracy
+        );
+    });
+    if let Some(p) = &a.json {
+        let doc = serde_json::json!({ "checkpoint": path.display().to_string(), "config": c, "epochs": epochs });
+        super::common::write_file(p, |w| {
+            serde_json::to_writer_pretty(&mut *w, &doc).map_err(std::io::Error::other)?;
+            writeln!(w)
+        })?;
+    }
+    Ok(())
 }
 
 /// `behave average`: the mean of the checkpoints' weights, scored on the validation side of

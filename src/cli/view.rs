@@ -131,6 +131,8 @@ impl Prepared {
             user: &self.user,
             ground_truth: &self.ground_truth,
             generated: self.generated.as_ref(),
+            draws: &[],
+            solid: 0,
             key_gt: self.key_gt,
             key_gen: self.key_gen,
         }
@@ -151,7 +153,7 @@ pub fn prepare(data: Option<&Path>, checkpoint: Option<&Path>, no_model: bool, s
         let path = checkpoint.map(Path::to_path_buf).unwrap_or_else(crate::model::checkpoint::bundled_path);
         let model = inspect::LoadedModel::load(&path, &device)?;
         let ck = &model.checkpoint;
-        generate::generate(&ck.generator, &ck.header.model, &[features], &device, |_, _| {}).pop()
+        generate::generate(&ck.generator, &ck.header.model, &[features], generate::Draw::default(), &device, |_, _| {}).pop()
     };
     let key_gt = crate::metrics::key_pose(&ground_truth.positions).ok();
     let key_gen = generated.as_ref().and_then(|g| crate::metrics::key_pose(&g.positions).ok());

@@ -21,6 +21,14 @@ impl Ord for SampleId {
     }
 }
 
+impl SampleId {
+    /// The sample's name as one number (performer, scenario, setup), e.g. to name the latent
+    /// draw of its episode.
+    pub fn episode_key(self) -> u64 {
+        (u64::from(self.performer) << 32) | (u64::from(self.scenario.0) << 16) | u64::from(self.setup)
+    }
+}
+
 impl PartialOrd for SampleId {
     fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
         Some(self.cmp(other))

@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::data::scenario::ScenarioId;
+use crate::interval::Interval;
 use crate::metrics::{Scores, Summary};
 use crate::model::Variant;
 use crate::recognition::Recognition;
@@ -87,6 +88,9 @@ pub struct SampleReport {
     /// the classifier, not the model, is wrong about this sample).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ground_truth_recognised: Option<String>,
+    /// A generator that samples: its draws of this sample ([`SampleDraws`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub draws: Option<SampleDraws>,
 }
 
 /// Everything `behave eval` reports. The JSON keeps this shape for scripts.
@@ -122,4 +126,68 @@ pub struct Report {
     /// was never shown), and the report says so.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub unrecognisable_scenarios: Vec<String>,
+    /// K draws per sample judged by the energy score, their spread, S1–S3 per draw and of the
+    /// draws' mean, recognition over every draw (`behave eval --samples K`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sampling: Option<SamplingReport>,
+}
+
+/// A figure and its 95 % bootstrap interval (samples redrawn within their scenario).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Estimate {
+    pub value: f64,
+    pub ci: Interval,
+}
+
+/// One scenario's proper-score figures.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ScenarioSampling {
+    pub energy_score: Estimate,
+    pub spread: Estimate,
+    pub count: usize,
+}
+
+/// One method's proper-score figures: the overall value is the mean of the scenario rows, as
+/// the paper's overall row is.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MethodSampling {
+    /// Draws per sample this method made (1: it is deterministic).
+    pub samples: usize,
+    /// The energy score (m; lower is better): the headline of a method that samples.
+    pub energy_score: Estimate,
+    /// Mean distance between two of its draws for one input (m; 0 for one draw).
+    pub spread: Estimate,
+    pub scenarios: BTreeMap<String, ScenarioSampling>,
+    /// Recognition and FID over every draw of every sample ([`super::add_recognition`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recognition: Option<Recognition>,
+}
+
+/// What `behave eval --samples K` adds to a report.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SamplingReport {
+    pub seed: u64,
+    /// The model's figures (its `samples` is K for a generator that samples, 1 otherwise).
+    #[serde(flatten)]
+    pub model: MethodSampling,
+    /// The recorded responders' spread for one input, where the data knows it (several
+    /// responders to the same user's behaviour); absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub responder_spread: Option<Estimate>,
+    /// Each baseline's figures (the mean-plus-noise control draws K times).
+    pub baselines: BTreeMap<String, MethodSampling>,
+    /// S1–S3 of one draw, averaged over the K draws of each sample.
+    pub per_draw: MethodReport,
+    /// S1–S3 of the mean of each sample's K draws (its angles averaged frame by frame).
+    pub draw_mean: MethodReport,
+}
+
+/// One sample's draws: how many, S1–S3 averaged over them, their spread and energy score (m).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SampleDraws {
+    pub samples: usize,
+    #[serde(rename = "S")]
+    pub s: [f64; 3],
+    pub spread: f64,
+    pub energy_score: f64,
 }

@@ -179,12 +179,97 @@ pub fn write_tables(out: &mut dyn Write, r: &Report, markdown: bool) -> std::io:
         let header: Vec<&str> = classes.iter().map(|c| c.as_str()).collect();
         write_rows(out, &header, &rows, markdown)?;
     }
+    if let Some(sampling) = &r.sampling {
+        write_sampling(out, sampling, markdown)?;
+    }
     title(out, "other measures (mean of scenario rows)")?;
     let mut rows = vec![other_row("model", &r.overall)];
     rows.extend(r.baselines.iter().map(|(k, b)| other_row(k, &b.overall)));
     write_rows(out, &["angle RMSE", "limits %", "jerk", "jerk gt", "key ±0.5s"], &rows, markdown)?;
     for w in &r.warnings {
         writeln!(out, "warning: {w}")?;
+    }
+    Ok(())
+}
+
+/// A figure with its interval: `0.123 (0.110–0.135)`.
+fn estimate_cell(e: &super::report::Estimate) -> String {
+    format!("{} ({})", f3(e.value), interval_cell(e.ci))
+}
+
+/// `behave eval --samples K`: the energy score and spread of the model and each baseline,
+/// overall and per scenario; S1–S3 of one draw and of the draws' mean; recognition over every
+/// draw.
+fn write_sampling(out: &mut dyn Write, s: &super::report::SamplingReport, markdown: bool) -> std::io::Result<()> {
+    let title = |out: &mut dyn Write, t: &str| if markdown { writeln!(out, "\n**{t}**\n") } else { writeln!(out, "\n{t}") };
+    title(
+        out,
+        &format!(
+            "draws: energy score and spread (m, 95 % CI; lower energy is better; seed {}, {} draws a sample where a method samples)",
+            s.seed,
+            s.model.samples.max(s.baselines.values().map(|b| b.samples).max().unwrap_or(1))
+        ),
+    )?;
+    let methods: Vec<(&str, &super::report::MethodSampling)> =
+        std::iter::once(("model", &s.model)).chain(s.baselines.iter().map(|(k, b)| (k.as_str(), b))).collect();
+    let mut rows: Vec<(String, Vec<String>)> = methods
+        .iter()
+        .map(|(name, m)| {
+            (
+                format!("{name} ({} draw{})", m.samples, if m.samples == 1 { "" } else { "s" }),
+                vec![estimate_cell(&m.energy_score), estimate_cell(&m.spread)],
+            )
+        })
+        .collect();
+    if let Some(r) = &s.responder_spread {
+        rows.push(("recorded responders".into(), vec![String::new(), estimate_cell(r)]));
+    }
+    write_rows(out, &["energy score", "spread"], &rows, markdown)?;
+    title(out, "energy score / spread per scenario (m)")?;
+    let mut header: Vec<String> = Vec::new();
+    header.extend(methods.iter().map(|(n, _)| n.to_string()));
+    let rows: Vec<(String, Vec<String>)> = s
+        .model
+        .scenarios
+        .keys()
+        .map(|k| {
+            let cells = methods
+                .iter()
+                .map(|(_, m)| {
+                    m.scenarios.get(k).map(|x| format!("{} / {}", f3(x.energy_score.value), f3(x.spread.value))).unwrap_or_default()
+                })
+                .collect();
+            (scenario_label(k), cells)
+        })
+        .collect();
+    let header: Vec<&str> = header.iter().map(String::as_str).collect();
+    write_rows(out, &header, &rows, markdown)?;
+    title(out, "the model's S1 / S2 / S3: one draw (mean over draws) and the draws' mean")?;
+    let cell = |x: &Summary| {
+        let ci =
+            x.ci.map(|c| format!(" ({} / {} / {})", interval_cell(c.s1), interval_cell(c.s2), interval_cell(c.s3))).unwrap_or_default();
+        format!("{:.3} / {:.3} / {:.3}{ci}", x.s1, x.s2, x.s3)
+    };
+    let rows = vec![
+        ("one draw".to_string(), vec![cell(&s.per_draw.overall)]),
+        ("mean of the draws".to_string(), vec![cell(&s.draw_mean.overall)]),
+    ];
+    write_rows(out, &["S1 / S2 / S3 (95 % CI)"], &rows, markdown)?;
+    let recognised: Vec<(&str, &Recognition)> = methods.iter().filter_map(|(n, m)| m.recognition.as_ref().map(|x| (*n, x))).collect();
+    if !recognised.is_empty() {
+        title(out, "recognition over every draw")?;
+        let rows: Vec<(String, Vec<String>)> = recognised
+            .iter()
+            .map(|(n, x)| {
+                let per_class = x.per_class.iter().map(|(k, v)| format!("{k} {:.0}", 100.0 * v)).collect::<Vec<_>>().join(", ");
+                let (acc_ci, fid_ci) = match &x.ci {
+                    Some(c) => (percent_interval(c.accuracy), interval_cell(c.fid)),
+                    None => (String::new(), String::new()),
+                };
+                (n.to_string(), vec![format!("{:.1}", 100.0 * x.accuracy), acc_ci, f3(x.fid), fid_ci, x.count.to_string(), per_class])
+            })
+            .collect();
+        write_rows(out, &["accuracy %", "95 % CI", "FID", "95 % CI", "behaviours", "per class %"], &rows, markdown)?;
     }
     Ok(())
 }

@@ -6,6 +6,12 @@
 //!   normalised duration (each resampled onto 100 points of [0, 1] by linear interpolation,
 //!   averaged, then resampled to the test sample's length); a scenario without training
 //!   samples gets the mean over all training behaviours;
+//! - *mean plus noise*: the mean behaviour with Gaussian noise of the recorded spread added to
+//!   every angle, a control for a generator that samples (spread alone must not win a proper
+//!   score): per scenario and angle, the training responders' residuals about the mean
+//!   behaviour give a standard deviation σ and a lag-1 autocorrelation ρ, and each draw adds an
+//!   AR(1) series of that σ and ρ (as smooth frame to frame as the residuals are), named by a
+//!   seed, a draw index and the sample, as a model's draws are;
 //! - *nearest neighbour*: in closed loop like the model, at each step t find the training window
 //!   whose 15 user poses (the paper's 25-value encoding) are closest (Euclidean) to the user's
 //!   last 15, and play the robot pose that followed it (t + 1). The first pose is the ground
@@ -30,17 +36,24 @@ pub enum Baseline {
     StandStill,
     MeanBehaviour,
     NearestNeighbour,
+    MeanPlusNoise,
 }
 
 impl Baseline {
-    pub const ALL: [Baseline; 3] = [Baseline::StandStill, Baseline::MeanBehaviour, Baseline::NearestNeighbour];
+    pub const ALL: [Baseline; 4] = [Baseline::StandStill, Baseline::MeanBehaviour, Baseline::NearestNeighbour, Baseline::MeanPlusNoise];
 
     pub fn name(self) -> &'static str {
         match self {
             Baseline::StandStill => "stand-still",
             Baseline::MeanBehaviour => "mean-behaviour",
             Baseline::NearestNeighbour => "nearest-neighbour",
+            Baseline::MeanPlusNoise => "mean-plus-noise",
         }
+    }
+
+    /// Whether its behaviour for a sample is one draw of many (another draw, another behaviour).
+    pub fn samples(self) -> bool {
+        self == Baseline::MeanPlusNoise
     }
 }
 
@@ -53,27 +66,100 @@ impl std::fmt::Display for Baseline {
 /// Points of the time-normalised mean behaviour.
 const MEAN_POINTS: usize = 100;
 
+/// The recorded responders' spread about the mean behaviour, per angle: standard deviation
+/// (radians) and lag-1 autocorrelation of the residuals.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Residuals {
+    pub sd: [f64; ANGLES],
+    pub rho: [f64; ANGLES],
+}
+
+impl Residuals {
+    /// Of `samples` about `mean` (each resampled to its sample's length).
+    fn fit<'a>(samples: impl IntoIterator<Item = &'a Vec<PepperAngles>>, mean: &[PepperAngles]) -> Residuals {
+        let (mut sq, mut lag, mut n) = ([0.0; ANGLES], [0.0; ANGLES], 0usize);
+        for poses in samples {
+            let m = resample(mean, poses.len());
+            let res: Vec<[f64; ANGLES]> = poses.iter().zip(&m).map(|(p, q)| std::array::from_fn(|a| p.0[a] - q.0[a])).collect();
+            for (t, r) in res.iter().enumerate() {
+                for a in 0..ANGLES {
+                    sq[a] += r[a] * r[a];
+                    if t > 0 {
+                        lag[a] += r[a] * res[t - 1][a];
+                    }
+                }
+            }
+            n += res.len();
+        }
+        let sd = sq.map(|v| if n == 0 { 0.0 } else { (v / n as f64).sqrt() });
+        let rho = std::array::from_fn(|a| if sq[a] > 0.0 { (lag[a] / sq[a]).clamp(0.0, 0.999) } else { 0.0 });
+        Residuals { sd, rho }
+    }
+
+    /// One AR(1) series of `len` frames with these σ and ρ per angle (stationary from its first
+    /// frame).
+    pub fn draw(&self, len: usize, rng: &mut crate::rng::Rng) -> Vec<[f64; ANGLES]> {
+        let mut e: [f64; ANGLES] = std::array::from_fn(|a| self.sd[a] * rng.normal());
+        let mut out = Vec::with_capacity(len);
+        for t in 0..len {
+            if t > 0 {
+                e = std::array::from_fn(|a| self.rho[a] * e[a] + (1.0 - self.rho[a] * self.rho[a]).sqrt() * self.sd[a] * rng.normal());
+            }
+            out.push(e);
+        }
+        out
+    }
+}
+
+/// Labels the mean-plus-noise draws' streams.
+const NOISE_STREAM: u64 = 0x3EA7;
+
 /// The baselines fitted on a training set.
 pub struct Baselines {
     mean_by_scenario: BTreeMap<ScenarioId, Vec<PepperAngles>>,
     mean_overall: Vec<PepperAngles>,
+    residuals_by_scenario: BTreeMap<ScenarioId, Residuals>,
+    residuals_overall: Residuals,
     neighbours: NeighbourIndex,
 }
 
 impl Baselines {
     pub fn fit(train: &[&Features]) -> Baselines {
         let mut by_scenario: BTreeMap<ScenarioId, Vec<Vec<PepperAngles>>> = BTreeMap::new();
+        let mut recorded: BTreeMap<ScenarioId, Vec<Vec<PepperAngles>>> = BTreeMap::new();
         let mut all = Vec::new();
         for f in train {
-            let r = resample(&clamped(f), MEAN_POINTS);
+            let c = clamped(f);
+            let r = resample(&c, MEAN_POINTS);
             by_scenario.entry(f.id.scenario).or_default().push(r.clone());
+            recorded.entry(f.id.scenario).or_default().push(c);
             all.push(r);
         }
-        Baselines {
-            mean_by_scenario: by_scenario.into_iter().map(|(k, v)| (k, mean(&v))).collect(),
-            mean_overall: mean(&all),
-            neighbours: NeighbourIndex::new(train),
-        }
+        let mean_by_scenario: BTreeMap<ScenarioId, Vec<PepperAngles>> = by_scenario.into_iter().map(|(k, v)| (k, mean(&v))).collect();
+        let mean_overall = mean(&all);
+        let residuals_by_scenario = recorded.iter().map(|(k, v)| (*k, Residuals::fit(v, &mean_by_scenario[k]))).collect();
+        let residuals_overall = Residuals::fit(recorded.values().flatten(), &mean_overall);
+        Baselines { mean_by_scenario, mean_overall, residuals_by_scenario, residuals_overall, neighbours: NeighbourIndex::new(train) }
+    }
+
+    /// The recorded spread the mean-plus-noise control draws with for a scenario.
+    pub fn residuals(&self, scenario: ScenarioId) -> &Residuals {
+        self.residuals_by_scenario.get(&scenario).unwrap_or(&self.residuals_overall)
+    }
+
+    /// Draw `index` under `seed` of the mean-plus-noise control for a sample (named by the
+    /// sample, as a model's draws are).
+    pub fn mean_plus_noise(&self, f: &Features, seed: u64, index: u64) -> Behaviour {
+        let len = f.len();
+        let m = self.mean_by_scenario.get(&f.id.scenario).unwrap_or(&self.mean_overall);
+        let mut rng = crate::rng::Rng::derive(seed, &[NOISE_STREAM, index, f.id.episode_key()]);
+        let noise = self.residuals(f.id.scenario).draw(len, &mut rng);
+        Behaviour::from_raw_angles(resample(m, len).into_iter().zip(noise).map(|(mut p, e)| {
+            for (angle, offset) in p.0.iter_mut().zip(e) {
+                *angle += offset;
+            }
+            p
+        }))
     }
 
     /// The baseline's behaviour for a sample (as long as the sample).
@@ -88,6 +174,7 @@ impl Baselines {
                 Behaviour::from_raw_angles(resample(m, len))
             }
             Baseline::NearestNeighbour => Behaviour::from_raw_angles(self.neighbours.replay(&[f]).swap_remove(0)),
+            Baseline::MeanPlusNoise => self.mean_plus_noise(f, 0, 0),
         }
     }
 
@@ -337,6 +424,44 @@ mod tests {
         assert_eq!(resample(&[a], 3), vec![a; 3]);
         let back = resample(&resample(&[a, b, a], 101), 3);
         assert!((back[1].get(PepperJoint::HipPitch) + 1.0).abs() < 1e-12);
+    }
+
+    /// The control's noise has the recorded spread: over many draws its AR(1) series keeps σ
+    /// and ρ; a draw is named by its numbers; other draws give other behaviours.
+    #[test]
+    fn mean_plus_noise_draws_with_the_recorded_spread() {
+        let r = Residuals { sd: std::array::from_fn(|a| 0.02 + 0.01 * a as f64), rho: std::array::from_fn(|a| 0.05 * a as f64) };
+        let mut rng = crate::rng::Rng::new(9);
+        let series: Vec<Vec<[f64; ANGLES]>> = (0..400).map(|_| r.draw(50, &mut rng)).collect();
+        let fitted = {
+            let (mut sq, mut lag, mut n) = ([0.0; ANGLES], [0.0; ANGLES], 0.0);
+            for s in &series {
+                for t in 0..s.len() {
+                    for a in 0..ANGLES {
+                        sq[a] += s[t][a] * s[t][a];
+                        if t > 0 {
+                            lag[a] += s[t][a] * s[t - 1][a];
+                        }
+                    }
+                }
+                n += s.len() as f64;
+            }
+            (sq.map(|v| (v / n).sqrt()), std::array::from_fn::<f64, ANGLES, _>(|a| lag[a] / sq[a]))
+        };
+        for a in 0..ANGLES {
+            assert!((fitted.0[a] / r.sd[a] - 1.0).abs() < 0.05, "angle {a}: sd {} vs {}", fitted.0[a], r.sd[a]);
+            assert!((fitted.1[a] - r.rho[a]).abs() < 0.05, "angle {a}: rho {} vs {}", fitted.1[a], r.rho[a]);
+        }
+        let data = Dataset::synthetic(&SynthConfig::new(4, 1, vec![ScenarioId(1), ScenarioId(5)])).unwrap();
+        let train: Vec<&Features> = data.samples.iter().skip(1).map(|s| &s.features).collect();
+        let b = Baselines::fit(&train);
+        let f = &data.samples[0].features;
+        let fitted = b.residuals(f.id.scenario);
+        assert!(fitted.sd.iter().any(|&v| v > 1e-3) && fitted.rho.iter().all(|&v| (0.0..1.0).contains(&v)), "{fitted:?}");
+        assert_eq!(b.mean_plus_noise(f, 1, 2), b.mean_plus_noise(f, 1, 2));
+        assert_ne!(b.mean_plus_noise(f, 1, 2), b.mean_plus_noise(f, 1, 3));
+        assert_eq!(b.mean_plus_noise(f, 1, 2).len(), f.len());
+        assert!(Baseline::MeanPlusNoise.samples() && !Baseline::MeanBehaviour.samples());
     }
 
     #[test]

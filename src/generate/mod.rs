@@ -19,9 +19,9 @@ use burn::tensor::Device;
 use crate::data::extraction::{Features, MODEL_HZ};
 use crate::data::windows::{RobotEncoding, Series};
 use crate::metrics::Trajectory;
-use crate::model::ModelConfig;
 use crate::model::host::HostGenerator;
 use crate::model::network::Generator;
+use crate::model::{ModelConfig, latent};
 use crate::robot::kinematics::{BodyFrame, PaperJoint, UpperBody, positions_from_vectors};
 use crate::robot::{ANGLES, PepperAngles, PepperJoint};
 
@@ -176,14 +176,37 @@ pub fn decode_pose(encoding: RobotEncoding, out: &[f32]) -> PepperAngles {
     }
 }
 
+/// Which of a sampling generator's behaviours: draw `index` under `seed`. Each sample's latent
+/// is [`latent::for_episode`] of its name, so a sample keeps its draw whatever is generated with
+/// it, and draws 0..K of one seed are K independent behaviours. A deterministic generator has
+/// one behaviour per input and ignores the draw.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Draw {
+    pub seed: u64,
+    pub index: u64,
+}
+
+impl Draw {
+    /// Draw `index` of seed 0 (what `behave generate` and the window show without `--seed`).
+    pub fn nth(index: u64) -> Draw {
+        Draw { seed: 0, index }
+    }
+
+    /// The latent of this draw for `sample` (empty for a deterministic generator).
+    pub fn latent(self, config: &ModelConfig, sample: crate::data::SampleId) -> Vec<f32> {
+        latent::for_episode(config.noise_dim, self.seed, self.index, sample.episode_key())
+    }
+}
+
 /// Generates B_gen for every sample (in the given order) with a checkpoint's generator, by
 /// [`Generator::generate_series`]; `progress(done, total)` is called as groups of samples are
-/// done. Deterministic for a given generator and input. Samples of fewer than two frames come
-/// back as their first pose.
+/// done. Deterministic for a given generator, input and `draw`. Samples of fewer than two
+/// frames come back as their first pose.
 pub fn generate(
     g: &Generator,
     config: &ModelConfig,
     samples: &[&Features],
+    draw: Draw,
     device: &Device,
     mut progress: impl FnMut(usize, usize),
 ) -> Vec<Behaviour> {
@@ -199,7 +222,8 @@ pub fn generate(
     for chunk in order.chunks(CHUNK) {
         let series: Vec<Series> = chunk.iter().map(|&i| Series::new(samples[i], ue, re)).collect();
         let refs: Vec<&Series> = series.iter().collect();
-        for (&i, raw) in chunk.iter().zip(g.generate_series(config, &refs, device)) {
+        let noise: Vec<Vec<f32>> = chunk.iter().map(|&i| draw.latent(config, samples[i].id)).collect();
+        for (&i, raw) in chunk.iter().zip(g.generate_series(config, &refs, &noise, device)) {
             // Exactly the ground truth's first pose (its encoding is only the seed).
             let first = samples[i].robot.first().copied().unwrap_or_default();
             let generated = raw.chunks_exact(r).skip(1).map(|p| decode_pose(re, p));
@@ -212,8 +236,9 @@ pub fn generate(
 }
 
 /// Generation one step at a time, as on the robot: give it the newest user pose every 100 ms,
-/// get the next robot pose. Keeps the last m user poses (padded with the first) and the last
-/// generated poses the decoder's seed holds ([`ModelConfig::seed_depth`]). Owns no model: the generator (its host copy, [`HostGenerator`]: one
+/// get the next robot pose. Keeps the last m user poses (padded with the first), the last
+/// generated poses the decoder's seed holds ([`ModelConfig::seed_depth`]) and, for a sampling
+/// generator, the episode's latent (one draw for the whole interaction). Owns no model: the generator (its host copy, [`HostGenerator`]: one
 /// sequence is a vector–matrix product per layer) is passed to each step, so a window can keep
 /// a stepper beside a shared checkpoint.
 pub struct Stepper {
@@ -221,14 +246,17 @@ pub struct Stepper {
     users: std::collections::VecDeque<Vec<f32>>,
     /// The last poses fed back, oldest first (the start repeated until there are enough).
     recent: std::collections::VecDeque<Vec<f32>>,
+    /// The episode's latent noise (empty: deterministic).
+    latent: Vec<f32>,
 }
 
 impl Stepper {
     /// Starts from the robot's current pose `start` (in the variant's encoding, e.g.
-    /// `PepperAngles::scaled` for angles).
-    pub fn new(config: &ModelConfig, start: &[f32]) -> Stepper {
+    /// `PepperAngles::scaled` for angles), with the episode's latent `latent` (d values for a
+    /// sampling generator, e.g. [`latent::for_episode`]; empty for a deterministic one).
+    pub fn new(config: &ModelConfig, start: &[f32], latent: Vec<f32>) -> Stepper {
         let recent = std::iter::repeat_n(start.to_vec(), config.seed_depth()).collect();
-        Stepper { config: *config, users: std::collections::VecDeque::new(), recent }
+        Stepper { config: *config, users: std::collections::VecDeque::new(), recent, latent }
     }
 
     /// Feeds the user pose at the current step (in the variant's user encoding) and returns the
@@ -244,7 +272,7 @@ impl Stepper {
         }
         let window: Vec<f32> = self.users.iter().flatten().copied().collect();
         let seed: Vec<f32> = self.recent.iter().flatten().copied().collect();
-        let y = generator.step(&window, &seed);
+        let y = generator.step(&window, &seed, &self.latent);
         let re = self.config.variant.robot_encoding();
         let mut fed = y.clone();
         re.feed_back(&mut fed);
@@ -274,9 +302,9 @@ mod tests {
         for variant in [Variant::Full, Variant::Robot3d] {
             let c = ModelConfig::paper(variant);
             let g = Generator::new(&c, &dev);
-            let a = generate(&g, &c, &features, &dev, |_, _| {});
-            let b = generate(&g, &c, &features, &dev, |_, _| {});
-            assert_eq!(a, b, "{variant}");
+            let a = generate(&g, &c, &features, Draw::nth(0), &dev, |_, _| {});
+            let b = generate(&g, &c, &features, Draw::nth(1), &dev, |_, _| {});
+            assert_eq!(a, b, "{variant}: a deterministic generator ignores the draw");
             for (beh, f) in a.iter().zip(&features) {
                 assert_eq!(beh.len(), f.len());
                 assert!(beh.angles.iter().all(PepperAngles::in_limits));
@@ -293,9 +321,9 @@ mod tests {
         for k in [0, 2] {
             let c = ModelConfig::paper(Variant::Full).with_seed_motion(k);
             let g = Generator::new(&c, &dev);
-            let batched = &generate(&g, &c, &[f], &dev, |_, _| {})[0];
+            let batched = &generate(&g, &c, &[f], Draw::nth(0), &dev, |_, _| {})[0];
             let host = HostGenerator::new(&g);
-            let mut stepper = Stepper::new(&c, &f.robot[0].clamped().scaled());
+            let mut stepper = Stepper::new(&c, &f.robot[0].clamped().scaled(), Vec::new());
             for t in 0..6 {
                 let next = stepper.step(&host, &f.user[t]).clamped();
                 for (x, y) in next.0.iter().zip(&batched.angles[t + 1].0) {

@@ -58,6 +58,9 @@ pub struct LiveConfig {
     pub hold_s: f64,
     /// Wall-clock seconds without a frame after which the robot returns to rest.
     pub rest_after_s: f64,
+    /// The seed of a sampling generator's draws (`behave live --seed`): episode k answers with
+    /// the latent of draw k under it, one draw for the whole episode.
+    pub seed: u64,
 }
 
 impl Default for LiveConfig {
@@ -68,6 +71,7 @@ impl Default for LiveConfig {
             speed_fraction: crate::export::VELOCITY_SHARE,
             hold_s: 0.5,
             rest_after_s: 3.0,
+            seed: 0,
         }
     }
 }
@@ -390,7 +394,10 @@ impl LiveLoop {
         let mut reach = Reach::new();
         // The reach filter's first command is where the robot is.
         reach.step(&start, None);
-        self.episode = Some(Episode { stepper: Stepper::new(&self.model, &seed), reach, anchor_t: t, anchor_step: 0, next: 0, user, hand });
+        // One latent for the whole episode (none for a deterministic generator).
+        let latent = crate::model::latent::for_episode(self.model.noise_dim, self.config.seed, self.counters.episodes, 0);
+        let stepper = Stepper::new(&self.model, &seed, latent);
+        self.episode = Some(Episode { stepper, reach, anchor_t: t, anchor_step: 0, next: 0, user, hand });
         self.counters.episodes += 1;
         self.phase = Phase::Running;
         self.next_rest_step = None;
@@ -481,7 +488,8 @@ mod tests {
         )
         .unwrap();
         assert!(features.user_tracked[0], "the test wants a recording whose first frame is tracked");
-        let batch = &crate::generate::generate(&g, &c, &[&features], &burn::tensor::Device::flex(), |_, _| {})[0];
+        let batch =
+            &crate::generate::generate(&g, &c, &[&features], crate::generate::Draw::default(), &burn::tensor::Device::flex(), |_, _| {})[0];
         let mut l = LiveLoop::new(c, HostGenerator::new(&g), LiveConfig::default());
         let steps = feed(&mut l, &file, 1000.0, Instant::now());
         assert_eq!(steps.len(), features.len(), "one step per 10 Hz frame");

@@ -163,11 +163,12 @@ impl WindowSet {
     /// (SPEC §5) and as evaluation generates ([`Generator::generate_series`]): the first pose
     /// is the ground truth's, each next one the generator's step from the last m user poses
     /// and the previous pose as fed back (angles clamped into the limits); the poses are those
-    /// fed back. One flat [len · R] vector per sample, in the set's order.
-    pub fn rollouts(&self, g: &Generator, device: &Device) -> Vec<Vec<f32>> {
+    /// fed back. A sampling generator reads `noise[i]` all through sample i (one draw per
+    /// sample). One flat [len · R] vector per sample, in the set's order.
+    pub fn rollouts(&self, g: &Generator, noise: &[Vec<f32>], device: &Device) -> Vec<Vec<f32>> {
         let encoding = self.config.variant.robot_encoding();
         let series: Vec<&Series> = self.series.iter().collect();
-        let mut poses = g.generate_series(&self.config, &series, device);
+        let mut poses = g.generate_series(&self.config, &series, noise, device);
         for p in poses.iter_mut() {
             encoding.feed_back(p);
         }
@@ -285,8 +286,8 @@ mod tests {
         let features: Vec<&Features> = ds.samples.iter().map(|s| &s.features).collect();
         let set = WindowSet::new(features.iter().copied(), &model);
         let g = crate::model::network::Generator::new(&model, &device);
-        let rollouts = set.rollouts(&g, &device);
-        let generated = crate::generate::generate(&g, &model, &features, &device, |_, _| {});
+        let rollouts = set.rollouts(&g, &[], &device);
+        let generated = crate::generate::generate(&g, &model, &features, crate::generate::Draw::default(), &device, |_, _| {});
         let r = model.robot_dim;
         let mut moved = 0.0f32;
         for (poses, behaviour) in rollouts.iter().zip(&generated) {
@@ -306,7 +307,7 @@ mod tests {
         for t in 0..s.len - 1 {
             users.clear();
             s.push_user_window(t, m, &mut users);
-            let mut y = host.step(&users, &prev);
+            let mut y = host.step(&users, &prev, &[]);
             crate::data::windows::RobotEncoding::Angles.feed_back(&mut y);
             for (x, y) in rollouts[0][(t + 1) * r..(t + 2) * r].iter().zip(&y) {
                 assert!((x - y).abs() < 1e-4, "frame {}: batched {x} vs host step {y}", t + 1);

@@ -83,7 +83,7 @@ pub fn run(device: Device, backend: &str, iterations: usize) -> BenchReport {
         if k == WARM_UP {
             timed = Instant::now();
         }
-        pose = g.step(users.clone(), pose.unsqueeze_dim(1));
+        pose = g.step(users.clone(), pose.unsqueeze_dim(1), None);
         // A robot needs the pose every tick: reading it back is part of the step.
         let _ = pose.to_data();
     }
@@ -96,7 +96,7 @@ pub fn run(device: Device, backend: &str, iterations: usize) -> BenchReport {
         if k == WARM_UP {
             timed = Instant::now();
         }
-        pose = host.step(&host_users, &pose);
+        pose = host.step(&host_users, &pose, &[]);
     }
     let host_ms = timed.elapsed().as_secs_f64() * 1000.0 / STEPS as f64;
     BenchReport {

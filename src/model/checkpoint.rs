@@ -249,7 +249,10 @@ fn parse<'a>(path: &Path, bytes: &'a [u8]) -> Result<(CheckpointHeader, &'a [u8]
 pub fn load(path: &Path, device: &Device, expect: Option<&ModelConfig>) -> Result<Checkpoint, CheckpointError> {
     let bytes = read_file(path)?;
     let (header, body) = parse(path, &bytes)?;
-    let code = ModelConfig::paper(header.model.variant).with_seed_motion(header.model.seed_motion).with_user_window(header.model.windows.m);
+    let code = ModelConfig::paper(header.model.variant)
+        .with_seed_motion(header.model.seed_motion)
+        .with_user_window(header.model.windows.m)
+        .with_noise(header.model.noise_dim);
     let mut differences = header.model.differences(&code);
     differences.extend(header.model.validate().err().map(|e| e.to_string()));
     if let Some(want) = expect {

@@ -160,6 +160,8 @@ pub struct HostGenerator {
     decoder: HostLstm,
     from_z: HostLinear,
     out: HostLinear,
+    /// The latent noise's map onto z (a sampling generator).
+    from_noise: Option<HostLinear>,
 }
 
 impl HostGenerator {
@@ -172,7 +174,13 @@ impl HostGenerator {
             decoder: HostLstm::new(&g.decoder.lstm),
             from_z: HostLinear::new(&g.decoder.from_z),
             out: HostLinear::new(&g.decoder.out),
+            from_noise: g.decoder.from_noise.as_ref().map(HostLinear::new),
         }
+    }
+
+    /// The size of the latent noise the decoder reads (0: deterministic).
+    pub fn noise_dim(&self) -> usize {
+        self.from_noise.as_ref().map(|l| l.d_in).unwrap_or(0)
     }
 
     /// The user pose size the encoder reads.
@@ -193,8 +201,9 @@ impl HostGenerator {
 
     /// [`Generator::step`] for one sequence: the next pose after the last poses `recent`
     /// [(1 + k)·R] (oldest first; the previous pose alone for the paper's decoder) given the
-    /// last m user poses `users` [m·U], step-major.
-    pub fn step(&self, users: &[f32], recent: &[f32]) -> Vec<f32> {
+    /// last m user poses `users` [m·U], step-major, and the episode's latent noise `latent`
+    /// ([`HostGenerator::noise_dim`] values; empty reads as the latent's mean, 0).
+    pub fn step(&self, users: &[f32], recent: &[f32], latent: &[f32]) -> Vec<f32> {
         let (u, r) = (self.user_dim(), self.robot_dim());
         assert!(
             u > 0 && users.len().is_multiple_of(u),
@@ -222,6 +231,9 @@ impl HostGenerator {
         }
         let mut z = vec![0.0; self.to_z.d_out];
         self.to_z.apply(&state.h, &mut z);
+        if let Some(a) = self.from_noise.as_ref().filter(|_| !latent.is_empty()) {
+            a.accumulate(latent, &mut z);
+        }
         let mut pre = vec![0.0; 2 * dh];
         self.init.apply(&z, &mut pre);
         let mut hc = vec![0.0; 2 * dh];
@@ -246,8 +258,9 @@ mod tests {
     #[test]
     fn a_host_step_equals_the_burn_step_for_every_variant() {
         let dev = Device::flex();
-        // Every variant, and a decoder that reads its seed's motion over 3 steps.
-        for c in Variant::ALL.map(ModelConfig::paper).into_iter().chain([ModelConfig::paper(Variant::Full).with_seed_motion(3)]) {
+        // Every variant, a decoder that reads its seed's motion over 3 steps, and a sampling one.
+        let extra = [ModelConfig::paper(Variant::Full).with_seed_motion(3), ModelConfig::paper(Variant::Full).with_noise(8)];
+        for c in Variant::ALL.map(ModelConfig::paper).into_iter().chain(extra) {
             let v = format!("{} (seed motion {})", c.variant, c.seed_motion);
             let g = Generator::new(&c, &dev);
             let host = HostGenerator::new(&g);
@@ -255,13 +268,24 @@ mod tests {
             assert_eq!(host.reads_seed_motion(), c.seed_motion > 0);
             let users = Tensor::<3>::random([1, c.windows.m, c.user_dim], Distribution::Uniform(-1.0, 1.0), &dev);
             let recent = Tensor::<3>::random([1, c.seed_depth(), c.robot_dim], Distribution::Uniform(-1.0, 1.0), &dev);
-            let burn_y = host_values(g.step(users.clone(), recent.clone()));
-            let host_y = host.step(&host_values(users), &host_values(recent));
+            let burn_y = host_values(g.step(users.clone(), recent.clone(), None));
+            let host_y = host.step(&host_values(users.clone()), &host_values(recent.clone()), &[]);
             assert_eq!(host_y.len(), burn_y.len());
             let scale = burn_y.iter().fold(0f32, |a, v| a.max(v.abs()));
             assert!(scale > 1e-3, "{v}: outputs are not trivially zero");
             for (a, b) in host_y.iter().zip(&burn_y) {
                 assert!((a - b).abs() <= 1e-5 + 1e-4 * scale, "{v}: host {a} vs burn {b}");
+            }
+            if c.samples() {
+                // With a latent: the same as burn's step with it, and another output than without.
+                let e = Tensor::<2>::random([1, c.noise_dim], Distribution::Normal(0.0, 1.0), &dev);
+                let burn_e = host_values(g.step(users.clone(), recent.clone(), Some(&e)));
+                let host_e = host.step(&host_values(users), &host_values(recent), &host_values(e));
+                for (a, b) in host_e.iter().zip(&burn_e) {
+                    assert!((a - b).abs() <= 1e-5 + 1e-4 * scale, "{v} with a latent: host {a} vs burn {b}");
+                }
+                let moved = host_e.iter().zip(&host_y).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+                assert!(moved > 1e-4, "{v}: the latent changes the step ({moved})");
             }
         }
     }

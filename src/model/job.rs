@@ -132,7 +132,8 @@ impl<'a> Selector<'a> {
         });
         let handshake_r = self.handshake.as_ref().map(|(targets, users)| {
             let refs: Vec<&Features> = users.iter().map(|u| &u.features).collect();
-            let learned = crate::generate::generate(generator, &self.model, &refs, &self.device, |_, _| {});
+            let learned =
+                crate::generate::generate(generator, &self.model, &refs, crate::generate::Draw::default(), &self.device, |_, _| {});
             let r = crate::handshake::report(targets, users, &learned);
             r.lateral.r.min(r.vertical.r)
         });
@@ -246,6 +247,13 @@ pub fn run(job: TrainJob<'_>, stop: &AtomicBool, mut events: impl FnMut(JobEvent
         return Err(InvalidSetting(format!(
             "position_weight = {}: the {} variant's robot pose is bone vectors, not angles; the position term needs angles",
             trainer.config.position_weight, model.variant
+        ))
+        .into());
+    }
+    if trainer.config.energy_weight > 0.0 && !trainer.model.samples() {
+        return Err(InvalidSetting(format!(
+            "energy_weight = {}: a deterministic generator's K rollouts are one behaviour K times; give it latent noise (behave train --noise-dim D)",
+            trainer.config.energy_weight
         ))
         .into());
     }

@@ -11,15 +11,19 @@
 //! - [`host`]: generation one sequence at a time on the CPU without burn's per-operation
 //!   overhead (robots and the workbench);
 //! - [`checkpoint`]: backend-independent checkpoint files;
+//! - [`latent`]: the latent noise a sampling generator draws per episode;
+//! - [`diagnose`]: can a discriminator tell the generator's windows from the recordings at all?
 //! - [`bench`]: the training and generation benchmark of `behave bench`.
 
 pub mod batch;
 pub mod bench;
 pub mod checkpoint;
 mod cube_cell;
+pub mod diagnose;
 pub mod host;
 pub mod job;
 pub(crate) mod kernels;
+pub mod latent;
 pub mod lstm;
 pub mod lstm_op;
 pub mod network;
@@ -122,7 +126,16 @@ pub struct ModelConfig {
     /// way (a bow going down) is carried by the seed and not only by where the pose is.
     #[serde(default)]
     pub seed_motion: usize,
+    /// Size of the latent noise ε ~ N(0, I) a sampling generator draws once per interaction
+    /// episode (0: the paper's deterministic generator). ε enters the decoder through a map
+    /// onto z ([`network::Decoder::from_noise`]), so it shapes the decoder's first state and
+    /// every step's input alike; the same user then gets another behaviour with another ε.
+    #[serde(default)]
+    pub noise_dim: usize,
 }
+
+/// The largest latent noise accepted (a few to a few dozen dimensions is what samplers use).
+pub const MAX_NOISE_DIM: usize = 256;
 
 /// The most user poses one window may hold (10 s at 10 Hz).
 pub const MAX_USER_WINDOW: usize = 100;
@@ -134,6 +147,8 @@ pub enum InvalidModel {
     UserWindow(usize),
     #[error("seed motion over {k} steps: must be less than n = {n} (the poses of one window)")]
     SeedMotion { k: usize, n: usize },
+    #[error("latent noise of {0} dimensions: must be 0 (deterministic) to {MAX_NOISE_DIM}")]
+    Noise(usize),
 }
 
 impl ModelConfig {
@@ -149,7 +164,18 @@ impl ModelConfig {
             discriminator_hidden: 512,
             windows: WindowConfig::default(),
             seed_motion: 0,
+            noise_dim: 0,
         }
+    }
+
+    /// The same sizes, with a decoder that reads `d` dimensions of latent noise (0: none).
+    pub fn with_noise(self, d: usize) -> ModelConfig {
+        ModelConfig { noise_dim: d, ..self }
+    }
+
+    /// Whether the generator samples: its behaviours depend on a latent drawn per episode.
+    pub fn samples(&self) -> bool {
+        self.noise_dim > 0
     }
 
     /// The same sizes, with the decoder reading its seed's motion over `k` steps.
@@ -182,6 +208,9 @@ impl ModelConfig {
         if self.seed_motion >= self.windows.n {
             return Err(InvalidModel::SeedMotion { k: self.seed_motion, n: self.windows.n });
         }
+        if self.noise_dim > MAX_NOISE_DIM {
+            return Err(InvalidModel::Noise(self.noise_dim));
+        }
         Ok(())
     }
 
@@ -213,6 +242,7 @@ impl ModelConfig {
         check("discriminator hidden", self.discriminator_hidden.to_string(), other.discriminator_hidden.to_string());
         check("windows (m, n, l)", format!("{:?}", self.windows), format!("{:?}", other.windows));
         check("seed motion (steps)", self.seed_motion.to_string(), other.seed_motion.to_string());
+        check("latent noise size", self.noise_dim.to_string(), other.noise_dim.to_string());
         d
     }
 }

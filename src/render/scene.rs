@@ -78,6 +78,9 @@ pub mod colors {
     pub const USER: [f32; 4] = [0.18, 0.42, 0.92, 1.0];
     pub const GENERATED: [f32; 4] = [0.96, 0.45, 0.08, 1.0];
     pub const GENERATED_KEY: [f32; 4] = [1.0, 0.16, 0.05, 1.0];
+    /// The other draws of a generator that samples: the generated orange, dimmed toward the
+    /// background, drawn as thin sticks behind the one solid draw.
+    pub const GENERATED_DRAW: [f32; 4] = [0.52, 0.3, 0.14, 1.0];
     /// Teal: apart from the user's blue, the generated orange and Pepper's white at a glance.
     pub const GROUND_TRUTH: [f32; 4] = [0.08, 0.72, 0.62, 1.0];
     pub const GROUND_TRUTH_KEY: [f32; 4] = [0.0, 0.45, 0.38, 1.0];
@@ -189,6 +192,31 @@ pub struct Moment<'a> {
     /// Where the generated robot's base stands, relative to where it started (a reach may step
     /// toward the user's hand); zero for every learned behaviour.
     pub generated_base: Vec3,
+    /// The other draws' poses of a generator that samples (faint ghosts beside the solid one);
+    /// empty otherwise.
+    pub draws: Ghosts<'a>,
+}
+
+/// The poses of a sampling generator's other draws at one frame: `behaviours[k].angles[frame]`
+/// for every k but `solid`.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Ghosts<'a> {
+    pub behaviours: &'a [crate::generate::Behaviour],
+    pub frame: usize,
+    pub solid: usize,
+}
+
+impl<'a> Ghosts<'a> {
+    pub fn poses(&self) -> impl Iterator<Item = &'a PepperAngles> + '_ {
+        self.behaviours.iter().enumerate().filter(|(k, _)| *k != self.solid).filter_map(|(_, b)| b.angles.get(self.frame))
+    }
+}
+
+/// The other draws as thin sticks at `at`.
+fn draw_draws(scene: &mut Scene, ghosts: &Ghosts<'_>, at: Vec3) {
+    for a in ghosts.poses() {
+        draw_ghost(scene, a, at, colors::GENERATED_DRAW, false, BodyStyle::Stick);
+    }
 }
 
 /// The scene of one moment.
@@ -220,6 +248,7 @@ pub fn moment_scene(m: &Moment<'_>, opts: &ViewOptions) -> Scene {
     if opts.show_generated
         && let Some(a) = m.generated
     {
+        draw_draws(&mut scene, &m.draws, gen_at + m.generated_base);
         let color = if m.generated_key { colors::GENERATED_KEY } else { colors::GENERATED };
         draw_pepper(&mut scene, a, gen_at + m.generated_base, color, 1.0, m.generated_key, opts.style);
     }
@@ -289,6 +318,7 @@ pub fn filmstrip_scene(frames: &[FilmFrame<'_>], opts: &ViewOptions) -> Scene {
         if opts.show_generated
             && let Some(a) = m.generated
         {
+            draw_draws(&mut scene, &m.draws, at + m.generated_base);
             let color = if m.generated_key { colors::GENERATED_KEY } else { colors::GENERATED };
             draw_pepper(&mut scene, a, at + m.generated_base, color, 1.0, m.generated_key, BodyStyle::Stick);
         }

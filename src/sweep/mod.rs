@@ -470,6 +470,7 @@ fn train_and_evaluate(
         baselines: manifest.eval.baselines.clone(),
         reach: false,
         baselines_from: None,
+        draws: crate::eval::DrawPlan::default(),
     };
     if crate::eval::select(&req).is_empty() {
         return Err(invalid!("{}: no samples in the {} split to evaluate on", dataset.describe(), manifest.eval.split.name()));

@@ -98,7 +98,8 @@ fn reach_stays_out_of_bows_hugs_and_blocked_faces() {
         (0..ds.samples.len()).filter(|&i| sides[i] == SplitSide::Test && [1, 10, 6, 8].contains(&ds.samples[i].id.scenario.0)).collect();
     assert_eq!(picked.len(), 8, "two test samples of each of A001, A010, A006, A008");
     let features: Vec<&behave::data::extraction::Features> = picked.iter().map(|&i| &ds.samples[i].features).collect();
-    let generated = behave::generate::generate(&ck.generator, &ck.header.model, &features, &device, |_, _| {});
+    let generated =
+        behave::generate::generate(&ck.generator, &ck.header.model, &features, behave::generate::Draw::default(), &device, |_, _| {});
     for (k, &i) in picked.iter().enumerate() {
         let user = behave::render::scene::user_frames(&ds, i, features[k].len()).unwrap();
         let (with, weights) = reach::apply(&generated[k], &reach::user_hands(&user));

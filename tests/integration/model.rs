@@ -99,7 +99,7 @@ fn outputs(g: &behave::model::network::Generator, model: &ModelConfig, device: &
     let mut pose = Tensor::<2>::from_data(TensorData::new(r, [1, model.robot_dim]), device);
     let mut out = Vec::new();
     for _ in 0..5 {
-        pose = g.step(users.clone(), pose.unsqueeze_dim(1));
+        pose = g.step(users.clone(), pose.unsqueeze_dim(1), None);
         out.extend(pose.to_data().try_to_vec::<f32>().unwrap());
     }
     out
@@ -182,7 +182,7 @@ fn a_checkpoint_of_another_variant_or_size_is_refused_with_what_differs() {
         &Device::flex(),
     );
     let users = Tensor::<3>::zeros([1, moving.windows.m, moving.user_dim], &Device::flex());
-    let (a, b) = (trainer.generator.valid().step(users.clone(), recent.clone()), back.generator.step(users, recent.clone()));
+    let (a, b) = (trainer.generator.valid().step(users.clone(), recent.clone(), None), back.generator.step(users, recent.clone(), None));
     assert!((a - b).abs().max().into_scalar::<f32>() < 1e-6);
     let msg = checkpoint::load(&path, &Device::flex(), Some(&model)).err().unwrap().to_string();
     assert!(msg.contains("seed motion (steps): 0 vs 3"), "{msg}");
@@ -202,8 +202,8 @@ fn a_checkpoint_of_another_variant_or_size_is_refused_with_what_differs() {
         &Device::flex(),
     );
     let newest = recent.clone().slice([0..1, 3..4]);
-    let want = paper.generator.step(users.clone(), newest);
-    let got = widened.generator.valid().step(users, recent);
+    let want = paper.generator.step(users.clone(), newest, None);
+    let got = widened.generator.valid().step(users, recent, None);
     assert!((got - want).abs().max().into_scalar::<f32>() < 1e-6);
     // An encoder that reads 30 user poses (`--user-window 30`): saved and loaded as it was, a
     // run of the paper's window is told what differs, a window of 0 or over 100 poses is refused,

@@ -110,8 +110,15 @@ fn draw(r: &mut Renderer, shown: &Shown<'_>, frame: usize, opts: &ViewOptions, f
 fn viewport_snapshots_of_a_fixed_sample_and_frame() {
     let Some(mut r) = renderer() else { return };
     let fx = fixture();
-    let shown =
-        Shown { user: &fx.user, ground_truth: &fx.ground_truth, generated: Some(&fx.generated), key_gt: Some(fx.frame), key_gen: None };
+    let shown = Shown {
+        user: &fx.user,
+        ground_truth: &fx.ground_truth,
+        generated: Some(&fx.generated),
+        draws: &[],
+        solid: 0,
+        key_gt: Some(fx.frame),
+        key_gen: None,
+    };
     let cases = [
         ("viewport-overlay-pepper", ViewOptions::default(), false),
         ("viewport-side-by-side-stick", ViewOptions { layout: Layout::SideBySide, style: BodyStyle::Stick, ..Default::default() }, false),
@@ -131,8 +138,15 @@ fn viewport_snapshots_of_a_fixed_sample_and_frame() {
 fn the_snapshot_comparison_catches_a_missing_or_moved_figure() {
     let Some(mut r) = renderer() else { return };
     let fx = fixture();
-    let shown =
-        Shown { user: &fx.user, ground_truth: &fx.ground_truth, generated: Some(&fx.generated), key_gt: Some(fx.frame), key_gen: None };
+    let shown = Shown {
+        user: &fx.user,
+        ground_truth: &fx.ground_truth,
+        generated: Some(&fx.generated),
+        draws: &[],
+        solid: 0,
+        key_gt: Some(fx.frame),
+        key_gen: None,
+    };
     let opts = ViewOptions { layout: Layout::SideBySide, style: BodyStyle::Stick, ..Default::default() };
     let reference = draw(&mut r, &shown, fx.frame, &opts, false);
     // Each figure missing in turn.
@@ -198,8 +212,15 @@ fn fxaa_smooths_the_edges_only_and_keeps_the_figures() {
         (Antialiasing::Off, Antialiasing::Fxaa, Antialiasing::Msaa4)
     );
     let fx = fixture();
-    let shown =
-        Shown { user: &fx.user, ground_truth: &fx.ground_truth, generated: Some(&fx.generated), key_gt: Some(fx.frame), key_gen: None };
+    let shown = Shown {
+        user: &fx.user,
+        ground_truth: &fx.ground_truth,
+        generated: Some(&fx.generated),
+        draws: &[],
+        solid: 0,
+        key_gt: Some(fx.frame),
+        key_gen: None,
+    };
     let stick = ViewOptions { layout: Layout::SideBySide, style: BodyStyle::Stick, ..Default::default() };
     for (name, opts) in [("pepper", ViewOptions::default()), ("stick", stick)] {
         let (hard, soft, reference) = (
@@ -300,7 +321,8 @@ fn a_long_filmstrip_fits_the_view_with_the_users_above_the_robots() {
     let ground_truth = Behaviour::ground_truth(f);
     let user = scene::user_frames(&data, i, ground_truth.len()).unwrap();
     let key = behave::metrics::key_pose(&ground_truth.positions).ok();
-    let shown = Shown { user: &user, ground_truth: &ground_truth, generated: Some(&ground_truth), key_gt: key, key_gen: key };
+    let shown =
+        Shown { user: &user, ground_truth: &ground_truth, generated: Some(&ground_truth), draws: &[], solid: 0, key_gt: key, key_gen: key };
     assert!(shown.filmstrip_frames().len() >= 25);
     let opts = ViewOptions::default();
     let scene = shown.scene(0, &opts, true);

@@ -134,6 +134,9 @@ fn bad_training_options_are_one_line_errors() {
         (vec!["train", "--out", o, "--variant", "robot-3d", "--set", "position_weight=10"], "the position term needs angles"),
         (vec!["train", "--out", o, "--user-window", "0"], "model: user window of 0 poses: must be 1 to 100"),
         (vec!["train", "--out", o, "--seed-motion", "5"], "must be less than n = 5"),
+        (vec!["train", "--out", o, "--set", "energy_weight=5"], "energy_weight = 5: a deterministic generator"),
+        (vec!["train", "--out", o, "--noise-dim", "300"], "latent noise of 300 dimensions: must be 0 (deterministic) to 256"),
+        (vec!["train", "--out", o, "--noise-dim", "4", "--set", "energy_draws=1"], "energy_draws = 1: must be 2 to 16"),
     ] {
         let r = behave(&args);
         let stderr = String::from_utf8_lossy(&r.stderr);
@@ -162,4 +165,128 @@ fn counts_beyond_their_bound_are_refused_before_any_work() {
         assert!(stderr.contains("must be 1 to"), "{args:?}: {stderr}");
         assert!(!out.exists(), "{args:?}: nothing written");
     }
+}
+
+/// A generator that samples, end to end: trained a few batches with the energy score from the
+/// bundled (deterministic) checkpoint, it generates K different draws named by its seed,
+/// `behave eval --samples` scores them with the energy score beside the baselines and the
+/// mean-plus-noise control, and a deterministic checkpoint refuses `--samples`.
+#[test]
+fn a_sampling_generator_trains_generates_draws_and_is_scored_by_the_energy_score() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("energy");
+    let bundled = checkpoint::bundled_path();
+    let run = behave(&[
+        "train",
+        "--data",
+        "embedded:paper",
+        "--init",
+        bundled.to_str().unwrap(),
+        "--noise-dim",
+        "8",
+        "--epochs",
+        "1",
+        "--quiet",
+        "--set",
+        "max_batches=2",
+        "--set",
+        "batch_size=24",
+        "--set",
+        "mse_weight=0",
+        "--set",
+        "energy_weight=5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let log = std::fs::read_to_string(out.join("train.jsonl")).unwrap();
+    let line: serde_json::Value = serde_json::from_str(log.lines().next().unwrap()).unwrap();
+    assert!(line["energy"].as_f64().is_some_and(|e| e > 0.0) && line["validation_energy"].as_f64().is_some_and(f64::is_finite), "{line}");
+    let ck = out.join("best.ckpt");
+    assert_eq!(checkpoint::read_header(&ck).unwrap().model.noise_dim, 8, "the latent's size is in the header");
+    let draws_file = dir.path().join("draws.json");
+    let g = behave(&[
+        "generate",
+        "--checkpoint",
+        ck.to_str().unwrap(),
+        "--data",
+        "embedded:paper",
+        "--sample",
+        "P001A005S001",
+        "--seed",
+        "4",
+        "--samples",
+        "3",
+        "--out",
+        draws_file.to_str().unwrap(),
+    ]);
+    assert!(g.status.success(), "{}", String::from_utf8_lossy(&g.stderr));
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&draws_file).unwrap()).unwrap();
+    let draws = doc["draws"].as_array().unwrap();
+    assert_eq!((draws.len(), doc["samples"].as_u64(), doc["seed"].as_u64()), (3, Some(3), Some(4)));
+    assert_eq!(draws[0]["frames"], doc["frames"], "draw 0 is the one in `frames`");
+    assert_ne!(draws[1]["frames"], draws[2]["frames"]);
+    assert!(doc["spread"].as_f64().is_some_and(|s| s > 0.0) && doc["energy_score"].as_f64().is_some());
+    // The same seed, the same draws; another seed, others.
+    let again = dir.path().join("again.json");
+    let other = dir.path().join("other.json");
+    for (seed, path) in [("4", &again), ("5", &other)] {
+        let r = behave(&[
+            "generate",
+            "--checkpoint",
+            ck.to_str().unwrap(),
+            "--data",
+            "embedded:paper",
+            "--sample",
+            "P001A005S001",
+            "--seed",
+            seed,
+            "--samples",
+            "3",
+            "--out",
+            path.to_str().unwrap(),
+        ]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    }
+    let read = |p: &std::path::Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap() };
+    assert_eq!(read(&again)["draws"], doc["draws"]);
+    assert_ne!(read(&other)["draws"], doc["draws"]);
+    let report = dir.path().join("eval.json");
+    let ev = behave(&[
+        "eval",
+        "--checkpoint",
+        ck.to_str().unwrap(),
+        "--data",
+        "embedded:paper",
+        "--scenarios",
+        "A005,A006",
+        "--samples",
+        "3",
+        "--no-recognition",
+        "--quiet",
+        "--json",
+        report.to_str().unwrap(),
+    ]);
+    assert!(ev.status.success(), "{}", String::from_utf8_lossy(&ev.stderr));
+    let text = String::from_utf8_lossy(&ev.stdout);
+    assert!(text.contains("energy score") && text.contains("mean-plus-noise"), "{text}");
+    let r = read(&report);
+    assert_eq!(r["sampling"]["samples"], 3);
+    for key in ["energy_score", "spread"] {
+        assert!(r["sampling"][key]["value"].as_f64().is_some() && r["sampling"][key]["ci"].is_array(), "{key}");
+    }
+    assert!(r["sampling"]["baselines"]["mean-plus-noise"]["spread"]["value"].as_f64().unwrap() > 0.0);
+    let det = behave(&[
+        "generate",
+        "--data",
+        "embedded:paper",
+        "--sample",
+        "P001A005S001",
+        "--samples",
+        "2",
+        "--out",
+        draws_file.to_str().unwrap(),
+    ]);
+    assert_eq!(det.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&det.stderr).contains("a deterministic checkpoint has one behaviour per input"));
 }

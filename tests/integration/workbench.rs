@@ -636,3 +636,57 @@ fn the_live_source_shows_a_streamed_user_and_the_robots_answer() {
     assert!(matches!(&outcome, behave::app::live::Outcome::Stopped(o) if o.starts_with("recorded P900A000S001")), "{outcome:?}");
     assert!(rec.path().join("C002P900A000S001.joint").exists());
 }
+
+/// A checkpoint that samples: the window evaluates 8 draws of every sample, the viewport's
+/// toolbar gains Seed and Resample, and Resample draws every sample again under the next seed
+/// (other behaviours; draw 0 still the one drawn solid).
+#[test]
+fn a_sampling_checkpoint_shows_its_draws_and_resamples() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = dir.path().join("few");
+    let run = dir.path().join("run");
+    let behave = |args: &[&str]| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_behave")).args(args).output().unwrap();
+        assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    };
+    behave(&["synth", "--out", folder.to_str().unwrap(), "--per-scenario", "2", "--seed", "9", "--scenarios", "A005,A006"]);
+    behave(&[
+        "train",
+        "--data",
+        "embedded:paper",
+        "--preset",
+        "tiny",
+        "--epochs",
+        "1",
+        "--noise-dim",
+        "4",
+        "--set",
+        "energy_weight=5",
+        "--set",
+        "max_batches=1",
+        "--quiet",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    let ck = run.join("best.ckpt");
+    let (mut h, _notes) = harness(vec![(Pick::DataFolder, Some(folder.clone())), (Pick::Checkpoint, Some(ck.clone()))]);
+    assert_eq!(h.query_all_by_label("Resample").count(), 0, "the bundled checkpoint is deterministic");
+    h.get_by_label("Open data…").click();
+    wait_until(&mut h, "the folder, evaluated", |w| w.state.evaluation.as_ref().is_some_and(|e| e.report.samples.len() == 4));
+    h.get_by_label("Open checkpoint…").click();
+    wait_until(&mut h, "the sampling checkpoint, evaluated", |w| {
+        w.state.model.as_ref().is_some_and(|m| m.checkpoint.header.model.samples())
+            && w.state.evaluation.as_ref().is_some_and(|e| e.results.iter().all(|r| r.draws.len() == 8))
+    });
+    let draws = |w: &Workbench| w.state.evaluation.as_ref().unwrap().results[0].draws.clone();
+    let first = draws(h.state());
+    assert_eq!(first[0], h.state().state.evaluation.as_ref().unwrap().results[0].generated, "draw 0 is drawn solid");
+    assert!(first.windows(2).all(|p| p[0] != p[1]), "the draws differ");
+    assert!(h.state().state.evaluation.as_ref().unwrap().report.samples.iter().all(|s| s.draws.is_some()));
+    h.get_by_label("Seed");
+    h.get_by_label("Resample").click();
+    wait_until(&mut h, "the draws under seed 1", |w| {
+        w.state.draw_seed == 1 && w.state.evaluation.as_ref().is_some_and(|e| e.results.iter().all(|r| r.draws.len() == 8))
+    });
+    assert_ne!(draws(h.state()), first, "another seed, other draws");
+}

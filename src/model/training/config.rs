@@ -88,6 +88,16 @@ pub struct TrainConfig {
     /// has each once): `{A005 = 2}` gives the handshakes twice the weight; scenarios not named
     /// appear once. Weights what the MSE term asks of a behaviour without adding samples.
     pub scenario_repeats: BTreeMap<String, usize>,
+    /// Weight of a term of L_G beyond the paper (paper: 0): the energy score of K rollouts of
+    /// each window ([`TrainConfig::energy_draws`], each with its own latent) against the
+    /// recorded window, over the whole window's scaled angles with an unsquared norm:
+    /// mean_k ‖ŷ_k − y‖ − ½ mean_{j≠k} ‖ŷ_j − ŷ_k‖. Strictly proper: its optimum is the
+    /// responders' distribution itself, where the MSE's is their mean (docs/model.md). Needs a
+    /// generator that samples (`behave train --noise-dim`).
+    pub energy_weight: f64,
+    /// K, the rollouts of each window the energy score compares (2 to 16); each costs a
+    /// rollout, so an epoch takes about K times as long.
+    pub energy_draws: usize,
     /// Seed of parameter initialisation, shuffling and teacher forcing.
     pub seed: u64,
     /// Stop an epoch after this many batches (0 = all): for short runs and tests.
@@ -111,6 +121,9 @@ pub const MAX_EPOCHS: usize = 100_000;
 /// The largest `batch_size` accepted: about 12 GB of activations and gradients at the paper's
 /// sizes (the embedded set has about 7,800 training windows in all).
 pub const MAX_BATCH_SIZE: usize = 4096;
+
+/// The most rollouts of a window the energy score may compare (each costs a rollout).
+pub const MAX_ENERGY_DRAWS: usize = 16;
 
 /// The most times a scenario's windows may appear in an epoch.
 pub const MAX_REPEATS: usize = 10;
@@ -163,6 +176,8 @@ impl TrainConfig {
             position_scenarios: Vec::new(),
             position_joints: Vec::new(),
             scenario_repeats: BTreeMap::new(),
+            energy_weight: 0.0,
+            energy_draws: 2,
             seed: 1,
             max_batches: 0,
         }
@@ -175,6 +190,11 @@ impl TrainConfig {
     /// 0.05 and 24 epochs rather than 16 lowered S1 + S2 + S3 from 0.28 to 0.25; docs/model.md.)
     pub fn quick() -> TrainConfig {
         TrainConfig { epochs: 24, lr_generator: 1e-3, lr_discriminator: 2e-4, lr_decay_to: 0.01, seed_noise: 0.1, ..TrainConfig::paper() }
+    }
+
+    /// The rollouts of each window a training step makes: K when the energy score is on, else one.
+    pub fn draws_per_window(&self) -> usize {
+        if self.energy_weight > 0.0 { self.energy_draws } else { 1 }
     }
 
     /// Checks that every setting is in its valid range; the error names the first that is not
@@ -222,13 +242,21 @@ impl TrainConfig {
             ("adversarial_weight", self.adversarial_weight),
             ("discriminator_weight", self.discriminator_weight),
             ("position_weight", self.position_weight),
+            ("energy_weight", self.energy_weight),
         ] {
             finite_in(name, v, 0.0, f64::MAX, "zero or positive")?;
         }
-        if self.mse_weight == 0.0 && self.adversarial_weight == 0.0 && self.position_weight == 0.0 {
+        if self.mse_weight == 0.0 && self.adversarial_weight == 0.0 && self.position_weight == 0.0 && self.energy_weight == 0.0 {
             return Err(InvalidSetting(
-                "mse_weight = 0, adversarial_weight = 0 and position_weight = 0: the generator would learn nothing".into(),
+                "mse_weight = 0, adversarial_weight = 0, position_weight = 0 and energy_weight = 0: the generator would learn nothing"
+                    .into(),
             ));
+        }
+        if !(2..=MAX_ENERGY_DRAWS).contains(&self.energy_draws) {
+            return Err(InvalidSetting(format!(
+                "energy_draws = {}: must be 2 to {MAX_ENERGY_DRAWS} (the energy score compares draws with each other)",
+                self.energy_draws
+            )));
         }
         for scenario in &self.position_scenarios {
             if let Err(e) = scenario.parse::<crate::data::scenario::ScenarioId>() {
@@ -291,7 +319,7 @@ impl TrainConfig {
         self.position_scenarios.iter().filter_map(|s| s.parse().ok()).collect()
     }
 
-    pub(super) fn adam(&self) -> ModuleOptimizer {
+    pub fn adam(&self) -> ModuleOptimizer {
         AdamConfig::new().with_beta_1(self.adam_beta1).with_beta_2(self.adam_beta2).with_epsilon(self.adam_epsilon).init()
     }
 }

@@ -46,6 +46,13 @@ pub struct EpochRecord {
     /// The position term of L_G (m² per coordinate), when it is weighted.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub position: Option<f64>,
+    /// The energy score term of L_G, when it is weighted.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub energy: Option<f64>,
+    /// The energy score of 4 draws of each validation window (closed loop, network units), for
+    /// a generator that samples: the proper score's view of the held-out windows.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub validation_energy: Option<f64>,
     /// Mean share of real and generated futures D told apart (0.5: chance), with a D.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub discriminator_accuracy: Option<f64>,
@@ -75,14 +82,16 @@ impl EpochRecord {
     /// The epoch as `behave train` and the sweep tasks print it.
     pub fn line(&self) -> String {
         format!(
-            "epoch {:>3}: L_G {:.4}  L_D {:.4}{}  mse {:.5}{}  val mse {:.5}{}{}{}{}{}  {:.1} s",
+            "epoch {:>3}: L_G {:.4}  L_D {:.4}{}  mse {:.5}{}  val mse {:.5}{}{}{}{}{}{}  {:.1} s",
             self.epoch,
             self.loss_generator,
             self.loss_discriminator,
             self.discriminator_accuracy.map(|a| format!(" (D right {:.0} %)", 100.0 * a)).unwrap_or_default(),
             self.mse,
-            self.position.map(|p| format!("  position {p:.5}")).unwrap_or_default(),
+            self.position.map(|p| format!("  position {p:.5}")).unwrap_or_default()
+                + &self.energy.map(|e| format!("  energy {e:.4}")).unwrap_or_default(),
             self.validation_mse,
+            self.validation_energy.map(|e| format!("  val energy {e:.4}")).unwrap_or_default(),
             self.validation_s.map(|s| format!("  S1 {:.3} S2 {:.3} S3 {:.3}", s[0], s[1], s[2])).unwrap_or_default(),
             self.recognised.map(|r| format!("  recognised {:.1} %", 100.0 * r)).unwrap_or_default(),
             self.handshake_r.map(|r| format!("  handshake r {r:.2}")).unwrap_or_default(),
@@ -179,7 +188,7 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
             trainer.position = (trainer.epoch as f64 + i as f64 / batches.len().max(1) as f64) / epochs as f64;
             let losses = trainer.step(batch);
             if !losses.finite() {
-                let value = [losses.generator, losses.discriminator, losses.mse, losses.adversarial, losses.position]
+                let value = [losses.generator, losses.discriminator, losses.mse, losses.adversarial, losses.position, losses.energy]
                     .into_iter()
                     .find(|v| !v.is_finite())
                     .unwrap_or(f64::NAN);
@@ -190,6 +199,7 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
             sum.mse += losses.mse;
             sum.adversarial += losses.adversarial;
             sum.position += losses.position;
+            sum.energy += losses.energy;
             sum.discriminator_accuracy += losses.discriminator_accuracy;
             windows += idx.len();
             progress(Progress::Batch { epoch: trainer.epoch + 1, batch: i + 1, batches: batches.len(), losses });
@@ -204,6 +214,7 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
         trainer.epoch += 1;
         let k = batches.len().max(1) as f64;
         let validation_mse = trainer.validate(run.validation);
+        let validation_energy = trainer.model.samples().then(|| trainer.validate_energy(run.validation));
         let score = run.select.map(|f| f(&trainer.generator.valid()));
         let validation = match &score {
             Some(s) => s.value(),
@@ -218,6 +229,8 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
             mse: sum.mse / k,
             adversarial: sum.adversarial / k,
             position: (trainer.config.position_weight > 0.0).then_some(sum.position / k),
+            energy: (trainer.config.energy_weight > 0.0).then_some(sum.energy / k),
+            validation_energy,
             discriminator_accuracy: trainer.discriminator.is_some().then_some(sum.discriminator_accuracy / k),
             validation_mse,
             validation_s: score.map(|s| s.s),

@@ -167,7 +167,8 @@ fn a_step_in_shards_equals_a_step_on_the_whole_batch() {
     };
     assert_eq!(batch.clone().shards(2).iter().map(|(r, _)| *r).collect::<Vec<_>>(), vec![25, 25]);
     let probe = (Tensor::<3>::random([4, m, model.user_dim], u, &dev), Tensor::<3>::random([4, 1, model.robot_dim], u, &dev));
-    let out = |t: &Trainer| t.generator.valid().step(probe.0.clone(), probe.1.clone()).into_data().iter::<f32>().collect::<Vec<f32>>();
+    let out =
+        |t: &Trainer| t.generator.valid().step(probe.0.clone(), probe.1.clone(), None).into_data().iter::<f32>().collect::<Vec<f32>>();
     let before = out(&whole);
     let a = whole.step(batch.clone());
     let s = shards.step(batch);
@@ -335,7 +336,7 @@ fn rollout_seeds_come_from_the_generators_own_closed_loop() {
     assert_eq!(seeds(t.batch(&set, &indices)), truth, "no rollouts yet: the ground truth");
     t.refresh_rollouts(&set);
     let from_rollouts = seeds(t.batch(&set, &indices));
-    let expected = seeds(set.batch_with_seeds(&indices, &[Seed::Rollout; 4], Some(&set.rollouts(&t.generator.valid(), &dev)), &dev));
+    let expected = seeds(set.batch_with_seeds(&indices, &[Seed::Rollout; 4], Some(&set.rollouts(&t.generator.valid(), &[], &dev)), &dev));
     assert_eq!(from_rollouts, expected);
     let off = from_rollouts.iter().zip(&truth).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     assert!(off > 1e-3, "an untrained generator's rollout is not the ground truth ({off})");
@@ -430,4 +431,84 @@ fn seed_noise_perturbs_the_seed_repeatably() {
     assert!((noisy - clean).abs() > 1e-7, "the loss sees the noise: {clean} vs {noisy}");
     let after: Vec<f32> = batch.seed.into_data().iter::<f32>().collect();
     assert_eq!(after, seed_before);
+}
+
+/// The energy score as defined: mean distance to the target minus half the mean distance
+/// between draws, over whole windows with the unsquared norm; one draw repeated scores its
+/// error, and draws from the target's own distribution beat its mean (the score is proper).
+#[test]
+fn the_energy_score_matches_its_definition_and_prefers_the_true_spread() {
+    let dev = Device::flex();
+    let (k, b, n, r) = (3, 2, 2, 2);
+    let x: Vec<f32> = (0..k * b * n * r).map(|i| ((i * 37 % 11) as f32 - 5.0) / 4.0).collect();
+    let y: Vec<f32> = (0..b * n * r).map(|i| ((i * 13 % 7) as f32 - 3.0) / 3.0).collect();
+    let draws = Tensor::<3>::from_data(burn::tensor::TensorData::new(x.clone(), [k * b, n, r]), &dev);
+    let target = Tensor::<3>::from_data(burn::tensor::TensorData::new(y.clone(), [b, n, r]), &dev);
+    let got = energy_score(draws, target.clone(), k).into_scalar::<f32>() as f64;
+    let w = n * r;
+    let row = |j: usize, i: usize| &x[(j * b + i) * w..(j * b + i + 1) * w];
+    let dist = |a: &[f32], c: &[f32]| a.iter().zip(c).map(|(p, q)| ((p - q) as f64).powi(2)).sum::<f64>().sqrt();
+    let mut want = 0.0;
+    for i in 0..b {
+        let acc = (0..k).map(|j| dist(row(j, i), &y[i * w..(i + 1) * w])).sum::<f64>() / k as f64;
+        let mut spread = 0.0;
+        for j in 0..k {
+            for l in 0..k {
+                spread += dist(row(j, i), row(l, i));
+            }
+        }
+        want += acc - 0.5 * spread / (k * (k - 1)) as f64;
+    }
+    want /= b as f64;
+    assert!((got - want).abs() < 1e-5, "energy score {got}, by hand {want}");
+    // One draw repeated: the spread term is 0 and the score is the mean unsquared error.
+    let same = Tensor::<3>::from_data(burn::tensor::TensorData::new(x[..b * w].to_vec(), [b, n, r]), &dev).repeat_dim(0, 2);
+    let alone = energy_score(same, target.clone(), 2).into_scalar::<f32>() as f64;
+    let err = (0..b).map(|i| dist(row(0, i), &y[i * w..(i + 1) * w])).sum::<f64>() / b as f64;
+    assert!((alone - err).abs() < 1e-4, "{alone} vs {err}");
+    // Targets ±1 at random: draws of ±1 (the true distribution) score 0.5 in expectation, the
+    // mean (0) scores 1, though the mean has the lower squared error.
+    let mut rng = crate::rng::Rng::new(3);
+    let mut sign = || if rng.chance(0.5) { 1.0f32 } else { -1.0 };
+    let windows = 4000;
+    let targets: Vec<f32> = (0..windows).map(|_| sign()).collect();
+    let sampled: Vec<f32> = (0..2 * windows).map(|_| sign()).collect();
+    let target = Tensor::<3>::from_data(burn::tensor::TensorData::new(targets, [windows, 1, 1]), &dev);
+    let sampler = Tensor::<3>::from_data(burn::tensor::TensorData::new(sampled, [2 * windows, 1, 1]), &dev);
+    let es_sampler = energy_score(sampler, target.clone(), 2).into_scalar::<f32>() as f64;
+    let es_mean = energy_score(Tensor::zeros([2 * windows, 1, 1], &dev), target, 2).into_scalar::<f32>() as f64;
+    assert!((es_mean - 1.0).abs() < 1e-3, "{es_mean}");
+    assert!((es_sampler - 0.5).abs() < 0.05 && es_sampler < es_mean, "sampler {es_sampler}, mean {es_mean}");
+}
+
+/// A sampling generator's step with the energy score: K rollouts a window, the term in L_G as
+/// weighted, and its gradient reaching the latent's map; refused for a deterministic one.
+#[test]
+fn the_energy_term_trains_the_latent_map_of_a_sampling_generator() {
+    let dev = Device::flex();
+    let model = ModelConfig::paper(crate::model::Variant::NoGan).with_noise(4);
+    let c = TrainConfig { mse_weight: 0.0, energy_weight: 10.0, energy_draws: 3, teacher_forcing: 0.0, ..TrainConfig::quick() };
+    assert_eq!(c.draws_per_window(), 3);
+    let mut t = Trainer::new(model, c, dev.clone());
+    let ad = dev.autodiff();
+    let u = burn::tensor::Distribution::Uniform(-0.6, 0.6);
+    let (b, m, n, l) = (8, model.windows.m, model.windows.n, model.windows.l);
+    let batch = Batch {
+        users: Tensor::random([b, m + l, model.user_dim], u, &ad),
+        seed: Tensor::random([b, 1, model.robot_dim], u, &ad),
+        target: Tensor::random([b, n, model.robot_dim], u, &ad),
+        future: Tensor::random([b, n, model.robot_dim], u, &ad),
+        scenarios: vec![crate::data::scenario::ScenarioId(5); b],
+    };
+    let weights = |t: &Trainer| -> Vec<f32> {
+        t.generator.decoder.from_noise.as_ref().expect("a latent map").weight.val().into_data().iter::<f32>().collect()
+    };
+    let before = weights(&t);
+    let losses = t.step(batch);
+    assert!(losses.energy > 0.0 && losses.energy.is_finite(), "{losses:?}");
+    assert!((losses.generator - 10.0 * losses.energy).abs() < 1e-3 * losses.generator, "{losses:?}");
+    let moved = before.iter().zip(weights(&t)).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+    assert!(moved > 0.0, "the latent's map is trained");
+    assert!(TrainConfig { energy_draws: 1, ..TrainConfig::quick() }.validate().unwrap_err().0.contains("energy_draws = 1"));
+    assert!(TrainConfig { energy_draws: 17, ..TrainConfig::quick() }.validate().is_err());
 }

@@ -29,6 +29,10 @@ pub struct Losses {
     pub adversarial: f64,
     /// The position term of L_G (m² per coordinate, before weighting; 0 when its weight is 0).
     pub position: f64,
+    /// The energy score term of L_G (scaled angles over a window, before weighting; 0 when its
+    /// weight is 0).
+    #[serde(default)]
+    pub energy: f64,
     /// Share of the batch's real and generated futures that D tells apart (logit > 0 for the
     /// ground truth, < 0 for the generated), before its update; 0 without a discriminator.
     /// 0.5 is chance: a D that stays there gives G no signal.
@@ -37,7 +41,7 @@ pub struct Losses {
 
 impl Losses {
     pub(super) fn finite(&self) -> bool {
-        [self.generator, self.discriminator, self.mse, self.adversarial, self.position].iter().all(|v| v.is_finite())
+        [self.generator, self.discriminator, self.mse, self.adversarial, self.position, self.energy].iter().all(|v| v.is_finite())
     }
 }
 
@@ -56,7 +60,7 @@ pub enum TrainError {
 
 /// BCE of logits against an all-ones (`real`) or all-zeros target, numerically stable:
 /// softplus(∓x) = max(∓x, 0) + log(1 + e^−|x|).
-pub(super) fn bce_with_logits(logits: Tensor<2>, real: bool) -> Tensor<1> {
+pub fn bce_with_logits(logits: Tensor<2>, real: bool) -> Tensor<1> {
     let x = if real { logits.neg() } else { logits };
     let soft = x.clone().clamp_min(0.0) + x.abs().neg().exp().log1p();
     soft.mean()
@@ -64,6 +68,40 @@ pub(super) fn bce_with_logits(logits: Tensor<2>, real: bool) -> Tensor<1> {
 
 pub(super) fn mse(a: Tensor<3>, b: Tensor<3>) -> Tensor<1> {
     (a - b).square().mean()
+}
+
+/// Keeps the norm's gradient finite where two draws coincide (‖0‖).
+const NORM_EPS: f32 = 1e-8;
+
+/// The energy score (Gneiting & Raftery 2007) of `k` draws per window against the recorded
+/// windows, averaged over the windows: `draws` [k·B, n, R] draw-major (rows j·B .. j·B + B
+/// are draw j), `target` [B, n, R]. Each window is one vector of n·R values; per window
+/// ES = mean_j ‖x_j − y‖ − ½ · mean_{j≠l} ‖x_j − x_l‖ with the unsquared L2 norm (squared, it
+/// would not be strictly proper: any spread with the right mean would score alike).
+pub fn energy_score(draws: Tensor<3>, target: Tensor<3>, k: usize) -> Tensor<1> {
+    let [kb, n, r] = draws.dims();
+    let b = kb / k.max(1);
+    assert_eq!(b * k, kb, "energy score: {kb} rows are not {k} draws of whole batches");
+    let x = draws.reshape([k, b, n * r]);
+    let y = target.reshape([1, b, n * r]);
+    let norm = |d: Tensor<3>| d.square().sum_dim(2).add_scalar(NORM_EPS).sqrt();
+    let accuracy = norm(x.clone() - y).mean();
+    let mut spread: Option<Tensor<1>> = None;
+    let mut pairs = 0usize;
+    for j in 0..k {
+        for l in j + 1..k {
+            let d = norm(x.clone().narrow(0, j, 1) - x.clone().narrow(0, l, 1)).mean();
+            spread = Some(match spread.take() {
+                Some(s) => s + d,
+                None => d,
+            });
+            pairs += 1;
+        }
+    }
+    match spread {
+        Some(s) => accuracy - s.mul_scalar(0.5 / pairs as f64),
+        None => accuracy,
+    }
 }
 
 /// Sum of squared gradients of a module's parameters.
@@ -136,6 +174,12 @@ pub(super) fn default_shards(device: &Device) -> usize {
     std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).clamp(1, 4)
 }
 
+/// The latent map's weights, as a share of a fresh layer's, when a deterministic checkpoint
+/// starts a sampling generator ([`Trainer::init_from`]): small enough that its first draws stay
+/// close to what it generated, large enough that the draws differ and the energy score's spread
+/// term has a gradient to follow (at exactly 0 every draw is the same and it has none).
+pub const NOISE_INIT_SCALE: f64 = 0.1;
+
 /// What a shard's rollout leaves for the G step.
 pub(super) struct Rollout {
     generator: Generator,
@@ -144,6 +188,8 @@ pub(super) struct Rollout {
     target: Tensor<3>,
     /// Which windows the position term scores, [B, 1, 1] (None: all of them).
     position_windows: Option<Tensor<3>>,
+    /// Rollouts of each window (K, the first axis of `first` and `future` is K·B).
+    draws: usize,
     /// D's gradient on this shard, L_D's value and D's accuracy (with a D).
     d_part: Option<(GradientsParams, f64, f64)>,
 }
@@ -317,8 +363,15 @@ impl Trainer {
         }
         // The weights do not depend on how many user poses the encoder reads.
         expect.windows.m = header.windows.m;
+        // A deterministic generator may start a sampling one: its map from the latent is new and
+        // small ([`NOISE_INIT_SCALE`]), so the fine-tune starts from nearly what it generated.
+        let sample = self.model.noise_dim > 0 && header.noise_dim == 0;
+        if sample {
+            expect.noise_dim = 0;
+        }
         let ck = checkpoint::load(path, &self.train_device, Some(&expect))?;
-        self.generator = if widen { ck.generator.reading_seed_motion() } else { ck.generator };
+        let g = if widen { ck.generator.reading_seed_motion() } else { ck.generator };
+        self.generator = if sample { g.sampling(self.model.noise_dim, NOISE_INIT_SCALE) } else { g };
         if let (Some(d), true) = (ck.discriminator, self.discriminator.is_some()) {
             self.discriminator = Some(d);
         }
@@ -352,11 +405,24 @@ impl Trainer {
     }
 
     /// Generates every sample of `set` in closed loop with the current generator, for the
-    /// rollout seeds of the next batches (nothing when [`TrainConfig::rollout_seeds`] is 0).
+    /// rollout seeds of the next batches (nothing when [`TrainConfig::rollout_seeds`] is 0); a
+    /// sampling generator draws a new latent per sample each time.
     pub fn refresh_rollouts(&mut self, set: &WindowSet) {
         if self.config.rollout_seeds > 0.0 {
-            self.rollouts = Some(set.rollouts(&self.generator.valid(), &self.device));
+            let d = self.model.noise_dim;
+            let noise: Vec<Vec<f32>> = (0..set.samples()).map(|_| crate::model::latent::draw(d, &mut self.rng)).collect();
+            self.rollouts = Some(set.rollouts(&self.generator.valid(), &noise, &self.device));
         }
+    }
+
+    /// One latent per row for `rows` rollouts (None for a deterministic generator), drawn from
+    /// the trainer's seeded stream.
+    fn latents(&mut self, rows: usize) -> Option<Tensor<2>> {
+        let d = self.model.noise_dim;
+        (d > 0).then(|| {
+            let v: Vec<f32> = (0..rows).flat_map(|_| crate::model::latent::draw(d, &mut self.rng)).collect();
+            Tensor::<2>::from_data(burn::tensor::TensorData::new(v, [rows, d]), &self.train_device)
+        })
     }
 
     /// One iteration: rollout, D step, G step. Returns the losses (before the updates).
@@ -368,21 +434,31 @@ impl Trainer {
         let model = self.model;
         let batch = self.perturb_seed(batch);
         let parts = batch.shards(self.shards);
+        // K rollouts of each window, each with its own latent (one per rollout, drawn here so
+        // that runs repeat).
+        let draws = c.draws_per_window();
+        let latents: Vec<Option<Tensor<2>>> = parts.iter().map(|(rows, _)| self.latents(rows * draws)).collect();
         let total: usize = parts.iter().map(|(rows, _)| rows).sum();
         let weights: Vec<f64> = parts.iter().map(|(rows, _)| *rows as f64 / total as f64).collect();
         let mut losses = Losses::default();
 
         // Rollouts, and D's gradient on each shard's (ground truth, detached generated) future.
         let rollouts: Vec<Rollout> = on_threads(
-            parts.into_iter().map(|(_, b)| (b, leaf_copy(&self.generator), self.discriminator.as_ref().map(leaf_copy))),
-            |(b, g, d)| {
-                let position_windows = position_windows(&c, &b);
-                let (first, future) = g.rollout(&model, b.users, b.seed, &b.target, &force);
+            parts
+                .into_iter()
+                .zip(latents)
+                .map(|((_, b), e)| (b, e, leaf_copy(&self.generator), self.discriminator.as_ref().map(leaf_copy))),
+            |(b, e, g, d)| {
+                let position_windows = position_windows(&c, &b).map(|w| w.repeat_dim(0, draws));
+                // The batch tiled K times, draw-major, for K rollouts of every window.
+                let tile = |t: Tensor<3>| if draws > 1 { t.repeat_dim(0, draws) } else { t };
+                let (target, real) = (tile(b.target.clone()), tile(b.future));
+                let (first, future) = g.rollout(&model, tile(b.users), tile(b.seed), &target, &force, e.as_ref());
                 let d_part = d.map(|d| {
-                    let (loss, value, right) = discriminator_loss(&d, b.future, future.clone().detach(), c.discriminator_weight);
+                    let (loss, value, right) = discriminator_loss(&d, real, future.clone().detach(), c.discriminator_weight);
                     (GradientsParams::from_grads(loss.backward(), &d), value, right)
                 });
-                Rollout { generator: g, first, future, target: b.target, position_windows, d_part }
+                Rollout { generator: g, first, future, target: b.target, position_windows, draws, d_part }
             },
         );
         let mut rollouts = rollouts;
@@ -400,19 +476,25 @@ impl Trainer {
         }
 
         // G's loss on each shard, through the updated D.
-        let (mse_w, adv_w, pos_w) = (c.mse_weight, c.adversarial_weight, c.position_weight);
+        let (mse_w, adv_w, pos_w, energy_w) = (c.mse_weight, c.adversarial_weight, c.position_weight, c.energy_weight);
         let joints = c.position_joint_indices();
-        let parts: Vec<(GradientsParams, [f64; 4])> =
+        let parts: Vec<(GradientsParams, [f64; 5])> =
             on_threads(rollouts.into_iter().map(|r| (r, self.discriminator.as_ref().map(leaf_copy))), |(r, d)| {
-                let mut values = [0.0; 4];
+                let mut values = [0.0; 5];
+                let tiled = if r.draws > 1 { r.target.clone().repeat_dim(0, r.draws) } else { r.target.clone() };
                 let position = (pos_w > 0.0)
-                    .then(|| super::position::position_mse(r.first.clone(), r.target.clone(), &joints, r.position_windows.clone()));
-                let mse_term = mse(r.first, r.target);
+                    .then(|| super::position::position_mse(r.first.clone(), tiled.clone(), &joints, r.position_windows.clone()));
+                let energy = (energy_w > 0.0).then(|| energy_score(r.first.clone(), r.target.clone(), r.draws));
+                let mse_term = mse(r.first, tiled);
                 values[0] = mse_term.clone().into_scalar::<f32>() as f64;
                 let mut loss_g = mse_term.mul_scalar(mse_w);
                 if let Some(position) = position {
                     values[3] = position.clone().into_scalar::<f32>() as f64;
                     loss_g = loss_g + position.mul_scalar(pos_w);
+                }
+                if let Some(energy) = energy {
+                    values[4] = energy.clone().into_scalar::<f32>() as f64;
+                    loss_g = loss_g + energy.mul_scalar(energy_w);
                 }
                 if let Some(d) = d {
                     let adv = bce_with_logits(d.forward(r.future), true);
@@ -423,7 +505,8 @@ impl Trainer {
                 (GradientsParams::from_grads(loss_g.backward(), &r.generator), values)
             });
         let mut shards = Vec::new();
-        for ((grads, [m, a, g, p]), w) in parts.into_iter().zip(&weights) {
+        for ((grads, [m, a, g, p, e]), w) in parts.into_iter().zip(&weights) {
+            losses.energy += w * e;
             losses.mse += w * m;
             losses.adversarial += w * a;
             losses.generator += w * g;
@@ -479,6 +562,12 @@ impl Trainer {
     /// Closed-loop validation error of the current generator (see [`validation_mse`]).
     pub fn validate(&self, set: &WindowSet) -> f64 {
         validation_mse(&self.generator.valid(), &self.model, set, &self.device)
+    }
+
+    /// The closed-loop energy score of [`VALIDATION_DRAWS`] draws of every window of `set` (see
+    /// [`validation_energy`]).
+    pub fn validate_energy(&self, set: &WindowSet) -> f64 {
+        validation_energy(&self.generator.valid(), &self.model, set, &self.device, self.config.seed)
     }
 
     /// The header a checkpoint of this trainer carries.
@@ -544,6 +633,39 @@ pub fn validation_mse(g: &Generator, model: &ModelConfig, set: &WindowSet, devic
         let users = b.users.slice([0..bs, 0..m.min(frames), 0..u]);
         let out = g.decode(g.encode(users), b.seed, model.windows.n, None);
         sum += mse(out, b.target).into_scalar::<f32>() as f64 * chunk.len() as f64;
+        count += chunk.len();
+    }
+    sum / count as f64
+}
+
+/// Draws of each window in [`validation_energy`].
+pub const VALIDATION_DRAWS: usize = 4;
+
+/// The energy score of R̄_t generated without teacher forcing, [`VALIDATION_DRAWS`] draws of
+/// every window of `set` (latents from `seed`, the same each epoch), in the network's units;
+/// NaN for an empty set. A deterministic generator's draws coincide: its score is the mean
+/// unsquared error.
+pub fn validation_energy(g: &Generator, model: &ModelConfig, set: &WindowSet, device: &Device, seed: u64) -> f64 {
+    if set.is_empty() {
+        return f64::NAN;
+    }
+    let k = VALIDATION_DRAWS;
+    let mut rng = Rng::derive(seed, &[0xE5C0]);
+    let (mut sum, mut count) = (0.0, 0usize);
+    let indices: Vec<usize> = (0..set.len()).collect();
+    for chunk in indices.chunks(200) {
+        let b = set.batch(chunk, device);
+        let m = model.windows.m;
+        let [bs, frames, u] = b.users.dims();
+        let users = b.users.slice([0..bs, 0..m.min(frames), 0..u]).repeat_dim(0, k);
+        let d = model.noise_dim;
+        let noise = (d > 0).then(|| {
+            let v: Vec<f32> = (0..bs * k).flat_map(|_| crate::model::latent::draw(d, &mut rng)).collect();
+            Tensor::<2>::from_data(burn::tensor::TensorData::new(v, [bs * k, d]), device)
+        });
+        let z = g.encode(users);
+        let out = g.decode_with_noise(z, noise.as_ref(), b.seed.repeat_dim(0, k), model.windows.n);
+        sum += energy_score(out, b.target, k).into_scalar::<f32>() as f64 * chunk.len() as f64;
         count += chunk.len();
     }
     sum / count as f64

@@ -86,7 +86,7 @@ fn eval_writes_the_table_json_and_csv() {
             assert!(r["scenarios"][sc][k].as_f64().is_some_and(f64::is_finite), "{sc} {k}");
         }
     }
-    for b in ["stand-still", "mean-behaviour", "nearest-neighbour"] {
+    for b in ["stand-still", "mean-behaviour", "nearest-neighbour", "mean-plus-noise"] {
         assert!(r["baselines"][b]["overall"]["S2"].is_number(), "{b}");
         assert!(r["baselines"][b]["scenarios"]["A005"]["S1"].is_number(), "{b}");
     }
@@ -99,8 +99,9 @@ fn eval_writes_the_table_json_and_csv() {
         assert!(r["baselines"]["mean-behaviour"]["scenarios"]["A001"]["ci"][k].is_array(), "{k}");
     }
     let csv = std::fs::read_to_string(&csv).unwrap();
-    // A header, 14 samples, then each method's 7 scenario rows and overall row with intervals.
-    assert_eq!(csv.lines().count(), 1 + 14 + 4 * 8);
+    // A header, 14 samples, then each method's (the model's and four baselines') 7 scenario rows
+    // and overall row with intervals.
+    assert_eq!(csv.lines().count(), 1 + 14 + 5 * 8);
     assert!(csv.starts_with("name,scenario,performer,setup,split,frames,S1,"));
     let columns = csv.lines().next().unwrap().split(',').count();
     assert!(csv.lines().all(|l| l.split(',').count() == columns), "every row has every column");

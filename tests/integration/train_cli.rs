@@ -204,33 +204,9 @@ fn a_sampling_generator_trains_generates_draws_and_is_scored_by_the_energy_score
     assert!(line["energy"].as_f64().is_some_and(|e| e > 0.0) && line["validation_energy"].as_f64().is_some_and(f64::is_finite), "{line}");
     let ck = out.join("best.ckpt");
     assert_eq!(checkpoint::read_header(&ck).unwrap().model.noise_dim, 8, "the latent's size is in the header");
-    let draws_file = dir.path().join("draws.json");
-    let g = behave(&[
-        "generate",
-        "--checkpoint",
-        ck.to_str().unwrap(),
-        "--data",
-        "embedded:paper",
-        "--sample",
-        "P001A005S001",
-        "--seed",
-        "4",
-        "--samples",
-        "3",
-        "--out",
-        draws_file.to_str().unwrap(),
-    ]);
-    assert!(g.status.success(), "{}", String::from_utf8_lossy(&g.stderr));
-    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&draws_file).unwrap()).unwrap();
-    let draws = doc["draws"].as_array().unwrap();
-    assert_eq!((draws.len(), doc["samples"].as_u64(), doc["seed"].as_u64()), (3, Some(3), Some(4)));
-    assert_eq!(draws[0]["frames"], doc["frames"], "draw 0 is the one in `frames`");
-    assert_ne!(draws[1]["frames"], draws[2]["frames"]);
-    assert!(doc["spread"].as_f64().is_some_and(|s| s > 0.0) && doc["energy_score"].as_f64().is_some());
-    // The same seed, the same draws; another seed, others.
-    let again = dir.path().join("again.json");
-    let other = dir.path().join("other.json");
-    for (seed, path) in [("4", &again), ("5", &other)] {
+    // Three draws of one sample under a seed, as JSON.
+    let draws_of = |seed: &str, name: &str| -> serde_json::Value {
+        let path = dir.path().join(name);
         let r = behave(&[
             "generate",
             "--checkpoint",
@@ -247,10 +223,19 @@ fn a_sampling_generator_trains_generates_draws_and_is_scored_by_the_energy_score
             path.to_str().unwrap(),
         ]);
         assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-    }
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap()
+    };
+    let doc = draws_of("4", "draws.json");
+    let draws = doc["draws"].as_array().unwrap();
+    assert_eq!((draws.len(), doc["samples"].as_u64(), doc["seed"].as_u64()), (3, Some(3), Some(4)));
+    assert_eq!(draws[0]["frames"], doc["frames"], "draw 0 is the one in `frames`");
+    assert_ne!(draws[1]["frames"], draws[2]["frames"]);
+    assert!(doc["spread"].as_f64().is_some_and(|s| s > 0.0) && doc["energy_score"].as_f64().is_some());
+    // The same seed, the same draws; another seed, others.
+    assert_eq!(draws_of("4", "again.json")["draws"], doc["draws"]);
+    assert_ne!(draws_of("5", "other.json")["draws"], doc["draws"]);
+    let draws_file = dir.path().join("draws.json");
     let read = |p: &std::path::Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap() };
-    assert_eq!(read(&again)["draws"], doc["draws"]);
-    assert_ne!(read(&other)["draws"], doc["draws"]);
     let report = dir.path().join("eval.json");
     let ev = behave(&[
         "eval",

@@ -107,6 +107,12 @@ pub fn draw_mean(draws: &[&Behaviour]) -> Behaviour {
     }))
 }
 
+/// Each draw scored against `truth`, averaged ([`mean_scores`]); None where none can be scored.
+fn draw_scores(truth: &Behaviour, draws: &[&Behaviour]) -> Option<Scores> {
+    let scores: Vec<Scores> = draws.iter().filter_map(|b| metrics::score(&truth.trajectory(), &b.trajectory()).ok()).collect();
+    (!scores.is_empty()).then(|| mean_scores(&scores))
+}
+
 /// One sample's scores over its draws: the errors averaged, the first draw's key pose.
 fn mean_scores(all: &[Scores]) -> Scores {
     let first = all[0];
@@ -133,11 +139,7 @@ pub fn sample_draws(truth: &Behaviour, draws: &[&Behaviour]) -> Option<SampleDra
     if draws.len() < 2 {
         return None;
     }
-    let scores: Vec<Scores> = draws.iter().filter_map(|b| metrics::score(&truth.trajectory(), &b.trajectory()).ok()).collect();
-    if scores.is_empty() {
-        return None;
-    }
-    let m = mean_scores(&scores);
+    let m = draw_scores(truth, draws)?;
     let (energy_score, spread) = proper(truth, draws);
     Some(SampleDraws { samples: draws.len(), s: [m.s1, m.s2, m.s3], spread, energy_score })
 }
@@ -151,9 +153,8 @@ pub fn report(rows: &[Drawn<'_>], plan: DrawPlan, model_samples: usize, baseline
     for r in rows {
         let (es, sp) = proper(r.truth, &r.model);
         model_rows.push((r.scenario.to_string(), es, sp));
-        let scores: Vec<Scores> = r.model.iter().filter_map(|b| metrics::score(&r.truth.trajectory(), &b.trajectory()).ok()).collect();
-        if !scores.is_empty() {
-            per_draw.push((r.scenario, mean_scores(&scores)));
+        if let Some(s) = draw_scores(r.truth, &r.model) {
+            per_draw.push((r.scenario, s));
         }
         let mean = draw_mean(&r.model);
         if let Ok(s) = metrics::score(&r.truth.trajectory(), &mean.trajectory()) {

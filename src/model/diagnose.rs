@@ -86,12 +86,7 @@ fn features(c: &DiagnoseConfig, robot: Tensor<3>, users: &Tensor<3>) -> Tensor<3
 /// Generated future windows of a batch from the frozen generator (one latent per rollout for a
 /// generator that samples), on the plain device.
 fn generated(g: &Generator, model: &ModelConfig, b: &Batch, rng: &mut Rng, device: &Device) -> Tensor<3> {
-    let rows = b.len();
-    let d = model.noise_dim;
-    let noise = (d > 0).then(|| {
-        let v: Vec<f32> = (0..rows).flat_map(|_| super::latent::draw(d, rng)).collect();
-        Tensor::<2>::from_data(TensorData::new(v, [rows, d]), device)
-    });
+    let noise = super::latent::tensor(model.noise_dim, b.len(), rng, device);
     g.rollout(model, b.users.clone(), b.seed.clone(), &b.target, &[], noise.as_ref()).1
 }
 
@@ -208,7 +203,8 @@ mod tests {
         let (train, validation) = (WindowSet::new(f[..6].iter().copied(), &model), WindowSet::new(f[6..].iter().copied(), &model));
         let g = Generator::new(&model, &dev);
         for (velocities, user, instance_noise) in [(false, false, 0.0), (true, true, 0.05)] {
-            let c = DiagnoseConfig { epochs: 2, batches: 6, batch_size: 32, velocities, user, instance_noise, ..DiagnoseConfig::default() };
+            let c =
+                DiagnoseConfig { epochs: 2, batches: 12, batch_size: 32, velocities, user, instance_noise, ..DiagnoseConfig::default() };
             let mut heard = 0;
             let epochs = diagnose(&g, &model, &train, &validation, &c, &dev, |_| heard += 1);
             assert_eq!((epochs.len(), heard), (2, 2));

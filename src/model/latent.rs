@@ -7,6 +7,15 @@ use crate::rng::Rng;
 /// Labels the latent's streams apart from every other use of a seed.
 const LATENT: u64 = 0x001A_7E57;
 
+/// One latent per row for `rows` rollouts as a [rows, d] tensor on `device` (None for a
+/// deterministic generator, `d` = 0, and then nothing is drawn from `rng`).
+pub fn tensor(d: usize, rows: usize, rng: &mut Rng, device: &burn::tensor::Device) -> Option<burn::tensor::Tensor<2>> {
+    (d > 0).then(|| {
+        let v: Vec<f32> = (0..rows).flat_map(|_| draw(d, rng)).collect();
+        burn::tensor::Tensor::from_data(burn::tensor::TensorData::new(v, [rows, d]), device)
+    })
+}
+
 /// `d` standard normal values from `rng`.
 pub fn draw(d: usize, rng: &mut Rng) -> Vec<f32> {
     (0..d).map(|_| rng.normal() as f32).collect()

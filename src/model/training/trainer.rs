@@ -418,11 +418,7 @@ impl Trainer {
     /// One latent per row for `rows` rollouts (None for a deterministic generator), drawn from
     /// the trainer's seeded stream.
     fn latents(&mut self, rows: usize) -> Option<Tensor<2>> {
-        let d = self.model.noise_dim;
-        (d > 0).then(|| {
-            let v: Vec<f32> = (0..rows).flat_map(|_| crate::model::latent::draw(d, &mut self.rng)).collect();
-            Tensor::<2>::from_data(burn::tensor::TensorData::new(v, [rows, d]), &self.train_device)
-        })
+        crate::model::latent::tensor(self.model.noise_dim, rows, &mut self.rng, &self.train_device)
     }
 
     /// One iteration: rollout, D step, G step. Returns the losses (before the updates).
@@ -658,11 +654,7 @@ pub fn validation_energy(g: &Generator, model: &ModelConfig, set: &WindowSet, de
         let m = model.windows.m;
         let [bs, frames, u] = b.users.dims();
         let users = b.users.slice([0..bs, 0..m.min(frames), 0..u]).repeat_dim(0, k);
-        let d = model.noise_dim;
-        let noise = (d > 0).then(|| {
-            let v: Vec<f32> = (0..bs * k).flat_map(|_| crate::model::latent::draw(d, &mut rng)).collect();
-            Tensor::<2>::from_data(burn::tensor::TensorData::new(v, [bs * k, d]), device)
-        });
+        let noise = crate::model::latent::tensor(model.noise_dim, bs * k, &mut rng, device);
         let z = g.encode(users);
         let out = g.decode_with_noise(z, noise.as_ref(), b.seed.repeat_dim(0, k), model.windows.n);
         sum += energy_score(out, b.target, k).into_scalar::<f32>() as f64 * chunk.len() as f64;

@@ -17,6 +17,7 @@
 use serde::Serialize;
 
 use crate::data::extraction::Features;
+use crate::data::placement::UserSkeleton;
 use crate::data::synthetic::{self, scenes::HandshakeTarget};
 use crate::data::{SampleId, ScenarioId};
 use crate::generate::reach::{self, UserHand};
@@ -24,10 +25,9 @@ use crate::generate::{self, Behaviour};
 use crate::metrics::key_pose;
 use crate::model::ModelConfig;
 use crate::model::network::Generator;
-use crate::render::scene::UserSkeleton;
 
 /// The robot's torso above the floor (the viewport's floor sits this far below it).
-pub const TORSO_HEIGHT_M: f64 = -crate::render::scene::FLOOR_Y as f64;
+pub const TORSO_HEIGHT_M: f64 = -crate::data::placement::FLOOR_Y as f64;
 /// How far in front of the robot the user's hand goes (metres, fixed over the grid).
 pub const FORWARD_M: f64 = 0.40;
 /// The grid's span: to the robot's right (negative: its left) and above the floor.
@@ -141,7 +141,7 @@ fn user_of(
     let f = Features::extract(&sample)?;
     // World (responder at the origin facing +z, y up from the floor) → the robot's frame
     // (x right, y up from the hip pitch joint, z back).
-    let track = crate::render::scene::placed_track(&sample.c001, crate::data::USER_SLOT, |p| {
+    let track = crate::data::placement::placed_track(&sample.c001, crate::data::USER_SLOT, |p| {
         let w = camera.to_world(p);
         glam::Vec3::new(-w.x as f32, (w.y - TORSO_HEIGHT_M) as f32, -w.z as f32)
     });
@@ -451,7 +451,7 @@ impl LiveHandshake {
         (0..b.len())
             .map(|i| {
                 let w = b.right_hand(i).as_vec3();
-                match self.user.get(i).copied().flatten().and_then(|s| crate::inspect::right_hand(&s)) {
+                match self.user.get(i).copied().flatten().and_then(|s| crate::data::placement::right_hand(&s)) {
                     Some(h) => h.distance(w) as f64,
                     None => f64::NAN,
                 }
@@ -514,8 +514,8 @@ mod tests {
         live.set_target(preset("high").unwrap(), &c).unwrap();
         assert_eq!(live.user[..5], before[..5], "the past is kept");
         // The hand's highest point (the handshake itself).
-        let hand = |u: &[Option<crate::render::scene::UserSkeleton>]| {
-            u.iter().flatten().filter_map(crate::inspect::right_hand).map(|p| p.y).fold(f32::MIN, f32::max)
+        let hand = |u: &[Option<UserSkeleton>]| {
+            u.iter().flatten().filter_map(crate::data::placement::right_hand).map(|p| p.y).fold(f32::MIN, f32::max)
         };
         assert!(hand(&live.user) > hand(&before) + 0.2, "the user's hand now goes higher");
         while live.step(&g) {}

@@ -4,13 +4,13 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::data::format::KinectJoint;
+use crate::data::placement::UserSkeleton;
 use crate::eval::CheckpointInfo;
 use crate::generate::Behaviour;
 use crate::metrics::KEY_JOINTS;
 use crate::model::checkpoint::{self, Checkpoint, CheckpointError};
 use crate::model::host::HostGenerator;
-use crate::render::scene::{self, FilmFrame, Moment, Scene, UserSkeleton, ViewOptions};
+use crate::render::scene::{self, FilmFrame, Moment, Scene, ViewOptions};
 
 /// A checkpoint loaded for the workbench.
 pub struct LoadedModel {
@@ -70,12 +70,6 @@ pub fn filmstrip_frames(len: usize, every_s: f64, keys: &[usize]) -> Vec<usize> 
     f.sort_unstable();
     f.dedup();
     f
-}
-
-/// The height of the user's right hand above the floor in a skeleton (for the handshake and
-/// for tests that check the user moved).
-pub fn right_hand(s: &UserSkeleton) -> Option<glam::Vec3> {
-    s[KinectJoint::HandRight.index()].or(s[KinectJoint::WristRight.index()])
 }
 
 /// One sample's figures, as the viewport and `behave render` draw them.

@@ -3,8 +3,8 @@
 use super::Workbench;
 use super::command::{Command, Edit, KeyPose};
 use super::dialogs::Pick;
-use super::state::Tab;
-use super::state::{Current, Notice, Selection, State};
+use super::state::{Current, Selection, State};
+use super::view::{Notice, Tab};
 use std::path::{Path, PathBuf};
 
 impl Workbench {

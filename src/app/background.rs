@@ -7,7 +7,7 @@ use super::command::Command;
 use super::dialogs::Pick;
 use super::jobs::Msg;
 use super::settings::Settings;
-use super::state::Notice;
+use super::view::Notice;
 use crate::data::Dataset;
 use crate::eval::Stage;
 use crate::inspect::LoadedModel;

@@ -9,9 +9,9 @@ use eframe::egui;
 use super::command::{Command, KeyPose};
 use super::dialogs::Pick;
 use super::settings::Settings;
-use super::state::Tab;
-use super::state::{Level, Notice, State};
+use super::state::State;
 use super::timeline;
+use super::view::{Level, Notice, Tab};
 use crate::eval::Stage;
 
 pub fn top_bar(ui: &mut egui::Ui, state: &State, settings: &Settings, cmds: &mut Vec<Command>) {
@@ -21,7 +21,7 @@ pub fn top_bar(ui: &mut egui::Ui, state: &State, settings: &Settings, cmds: &mut
         if ui.button("Open data…").on_hover_text("An AIR-Act2Act folder (or any folder of .joint files in its layout)").clicked() {
             cmds.push(Command::Ask(Pick::DataFolder));
         }
-        if ui.button("Embedded data").on_hover_text("The synthetic interactions built into behave (the training set)").clicked() {
+        if ui.button("Training set").on_hover_text("The synthetic interactions the bundled model was trained on (embedded)").clicked() {
             cmds.push(Command::OpenData(None));
         }
         if ui
@@ -55,7 +55,13 @@ pub fn top_bar(ui: &mut egui::Ui, state: &State, settings: &Settings, cmds: &mut
         }
         ui.separator();
         match &state.dataset {
-            Some(d) => ui.label(format!("data: {} ({} samples)", short(&d.describe()), d.samples.len())),
+            // A named set by its name (its description ends in its seed and performers).
+            Some(d) => match d.named_set() {
+                Some(set) => ui
+                    .label(format!("data: {} ({} samples)", set.name(), d.samples.len()))
+                    .on_hover_text(format!("{}; {}", d.describe(), set.role())),
+                None => ui.label(format!("data: {} ({} samples)", short(&d.describe()), d.samples.len())),
+            },
             None if state.loading.data => ui.label("loading data…"),
             None => ui.label("no data"),
         };

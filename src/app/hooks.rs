@@ -8,7 +8,7 @@ use eframe::egui;
 
 use super::command::Command;
 use super::state::State;
-use super::state::Tab;
+use super::view::Tab;
 use crate::data::synthetic::scenes::HandshakeTarget;
 
 /// Set when `--screenshot` could not write its file (the process then exits non-zero).

@@ -11,10 +11,10 @@ use eframe::egui;
 
 use crate::data::Dataset;
 use crate::data::dataset::DataError;
+use crate::data::placement::{self, UserSkeleton};
 use crate::eval::{Evaluation, Stage};
 use crate::inspect::LoadedModel;
 use crate::model::checkpoint::CheckpointError;
-use crate::render::scene::{self, UserSkeleton};
 
 use super::dialogs::{Dialogs, Pick};
 use super::train::TrainMsg;
@@ -89,7 +89,7 @@ impl Jobs {
     pub fn user_frames(&self, data: Arc<Dataset>, index: usize, frames: usize) {
         let generation = self.generation;
         self.spawn(move |tx| {
-            let u = scene::user_frames(&data, index, frames);
+            let u = placement::user_frames(&data, index, frames);
             let _ = tx.send(Msg::User(generation, index, u));
         });
     }

@@ -8,11 +8,11 @@ use std::sync::atomic::Ordering;
 
 use eframe::egui;
 
+use crate::data::placement::UserSkeleton;
 use crate::inspect::LoadedModel;
 use crate::live::record::{Finished, SessionFiles};
 use crate::live::session::{LiveConfig, LiveLoop};
 use crate::live::{Endpoint, LiveHandle, LiveOptions, LiveStatus, RobotTarget};
-use crate::render::scene::UserSkeleton;
 use crate::robot::PepperAngles;
 
 use super::command::Command;

@@ -35,10 +35,10 @@ use dialogs::NativeDialogs;
 pub use hooks::SCREENSHOT_FAILED;
 use settings::Settings;
 pub use startup::Startup;
-pub use state::Tab;
-pub use state::{Current, Level, Notice, Selection, State, View};
+pub use state::{Current, Selection, State};
 use timeline::Playback;
-pub use viewport::Framing;
+pub use view::{Level, Notice, Tab, View};
+pub use viewport::{Framing, Label};
 
 /// Each panel's own state (what the user is typing, sorting, the camera and the GPU side of
 /// the view), none of it the domain's.

@@ -24,7 +24,7 @@ pub struct Settings {
     pub show_plots: bool,
     pub browser_width: f32,
     /// The tab under the timeline.
-    pub tab: super::state::Tab,
+    pub tab: super::view::Tab,
 }
 
 /// The camera, as stored.
@@ -70,7 +70,7 @@ impl Default for Settings {
             show_browser: true,
             show_plots: true,
             browser_width: 520.0,
-            tab: super::state::Tab::Sample,
+            tab: super::view::Tab::Sample,
         }
     }
 }

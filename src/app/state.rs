@@ -6,16 +6,16 @@
 use std::sync::Arc;
 
 use crate::data::Dataset;
+use crate::data::placement::UserSkeleton;
 use crate::eval::{Evaluation, Stage};
 use crate::generate::Behaviour;
 use crate::inspect::LoadedModel;
 use crate::metrics::Scores;
-use crate::render::scene::UserSkeleton;
 
 use super::handshake::Session;
 use super::timeline::Playback;
 use super::train::TrainingRun;
-pub use super::view::{Level, Notice, Tab, View};
+use super::view::{Notice, Tab, View};
 
 /// What the window shows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

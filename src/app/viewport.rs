@@ -9,10 +9,11 @@ use eframe::egui_wgpu::{self, wgpu};
 use super::command::Command;
 use super::dialogs::Pick;
 use super::settings::Settings;
-use super::state::{Selection, State, View};
+use super::state::{Selection, State};
+use super::view::View;
 use crate::data::synthetic::scenes::HandshakeTarget;
 use crate::inspect::Shown;
-use crate::render::scene::{BodyStyle, Layout, Scene, colors};
+use crate::render::scene::{BodyStyle, Layout, Scene, ViewOptions, colors};
 use crate::render::{Antialiasing, OrbitCamera, RenderError, Renderer};
 
 /// What the viewport's camera is framed for: the free camera of a recorded sample (the
@@ -80,6 +81,8 @@ pub struct Viewport {
     reached: Option<(usize, usize, crate::generate::Behaviour)>,
     /// The last scene drawn and its size (PNG export renders it again).
     last: Option<(Scene, [u32; 2])>,
+    /// The captions drawn over it.
+    labels: Vec<Label>,
     pub error: Option<String>,
     /// Median-able frame times of the offscreen render (ms, CPU side incl. submission).
     pub render_ms: std::collections::VecDeque<f64>,
@@ -113,6 +116,7 @@ impl Viewport {
             rig: CameraRig { camera: settings.camera.camera(), framing: Framing::Free, free_camera: settings.camera.camera() },
             reached: None,
             last: None,
+            labels: Vec::new(),
             error,
             render_ms: Default::default(),
         }
@@ -261,53 +265,109 @@ impl Viewport {
         false
     }
 
-    /// The captions drawn over the figures: each filmstrip pose's time (the key poses named),
-    /// or which side is which.
-    fn figure_labels(&self, ui: &egui::Ui, rect: egui::Rect, shown: &Shown<'_>, layout: Layout, filmstrip: bool) {
+    /// The captions drawn over the figures — in the filmstrip each row's name, each pose's time
+    /// under the bottom row and "key" under a key pose in its own row; side by side, which side
+    /// is which — placed so that none overlaps another ([`place_captions`]). Returns what it drew.
+    fn figure_labels(
+        &self,
+        ui: &egui::Ui,
+        rect: egui::Rect,
+        shown: &Shown<'_>,
+        opts: &ViewOptions,
+        filmstrip: bool,
+        taken: &[egui::Rect],
+    ) -> Vec<Label> {
         let (key_gt, key_gen) = (shown.key_gt, shown.key_gen);
+        let project = |p: glam::Vec3| self.rig.camera.project(p, rect.width(), rect.height()).map(|[u, v]| rect.min + egui::vec2(u, v));
+        let mut captions = Vec::new();
         if filmstrip {
-            // Each pose's time under it; the key poses say so.
+            use crate::data::placement::FLOOR_Y;
+            use crate::render::scene::{FILM_SPACING_M, FilmRows, filmstrip_slot};
             let frames = shown.filmstrip_frames();
+            let n = frames.len();
+            let rows = FilmRows::new(opts, shown.generated.is_some());
+            let grey = egui::Color32::from_gray(200);
+            let slot = |i: usize| filmstrip_slot(i, n, &rows);
+            // Each row's name above its first figure.
+            for (name, lift, top) in rows.named() {
+                if let Some(at) = project(slot(0) + glam::Vec3::new(FILM_SPACING_M * 0.45, FLOOR_Y + lift + top, 0.0)) {
+                    captions.push(Caption {
+                        text: name.to_string(),
+                        anchor: at,
+                        align: egui::Align2::LEFT_BOTTOM,
+                        color: grey,
+                        size: 12.0,
+                    });
+                }
+            }
+            // The key poses under their own figures, before the times, which give way to them.
+            for (key, lift, text, color) in [
+                (key_gt, rows.ground_truth, "key (ground truth)", colors::GROUND_TRUTH),
+                (key_gen, rows.generated, "key (generated)", colors::GENERATED_KEY),
+            ] {
+                if let (Some(k), Some(lift)) = (key, lift)
+                    && let Some(i) = frames.iter().position(|&f| f == k)
+                    && let Some(at) = project(slot(i) + glam::Vec3::new(0.0, FLOOR_Y + lift, 0.0))
+                {
+                    captions.push(Caption {
+                        text: text.to_string(),
+                        anchor: at + egui::vec2(0.0, 3.0),
+                        align: egui::Align2::CENTER_TOP,
+                        color: figure_color(color),
+                        size: 13.0,
+                    });
+                }
+            }
+            let bottom = rows.named().first().map_or(0.0, |&(_, lift, _)| lift);
             for (i, &f) in frames.iter().enumerate() {
-                let x = crate::render::scene::filmstrip_x(i, frames.len());
-                let Some([u, v]) =
-                    self.rig.camera.project(glam::Vec3::new(x, crate::render::scene::FLOOR_Y, 0.0), rect.width(), rect.height())
-                else {
-                    continue;
-                };
-                let mut text = format!("{:.1} s", f as f64 / 10.0);
-                let (mut color, mut size) = (egui::Color32::from_gray(200), 12.0);
-                if key_gen == Some(f) {
-                    text += "\nkey (generated)";
-                    (color, size) = (figure_color(colors::GENERATED_KEY), 13.0);
+                if let Some(at) = project(slot(i) + glam::Vec3::new(0.0, FLOOR_Y + bottom, 0.0)) {
+                    captions.push(Caption {
+                        text: format!("{:.1} s", f as f64 / 10.0),
+                        anchor: at + egui::vec2(0.0, 3.0),
+                        align: egui::Align2::CENTER_TOP,
+                        color: grey,
+                        size: 12.0,
+                    });
                 }
-                if key_gt == Some(f) {
-                    text += "\nkey (ground truth)";
-                    (color, size) = (figure_color(colors::GROUND_TRUTH), 13.0);
-                }
-                ui.painter().text(
-                    rect.min + egui::vec2(u, v + 4.0),
-                    egui::Align2::CENTER_TOP,
-                    text,
-                    egui::FontId::proportional(size),
-                    color,
-                );
             }
         }
-        if layout == Layout::SideBySide && !filmstrip {
+        if opts.layout == Layout::SideBySide && !filmstrip {
             for (x, text) in [(-crate::render::scene::SIDE_BY_SIDE_M, "generated"), (crate::render::scene::SIDE_BY_SIDE_M, "ground truth")]
             {
-                if let Some([u, v]) = self.rig.camera.project(glam::Vec3::new(x, 0.75, 0.0), rect.width(), rect.height()) {
-                    ui.painter().text(
-                        rect.min + egui::vec2(u, v),
-                        egui::Align2::CENTER_BOTTOM,
-                        text,
-                        egui::FontId::proportional(14.0),
-                        egui::Color32::from_gray(220),
-                    );
+                if let Some(at) = project(glam::Vec3::new(x, 0.75, 0.0)) {
+                    captions.push(Caption {
+                        text: text.to_string(),
+                        anchor: at,
+                        align: egui::Align2::CENTER_BOTTOM,
+                        color: egui::Color32::from_gray(220),
+                        size: 14.0,
+                    });
                 }
             }
         }
+        let painter = ui.painter();
+        let laid: Vec<_> = captions
+            .into_iter()
+            .map(|c| {
+                let galley = painter.layout_no_wrap(c.text.clone(), egui::FontId::proportional(c.size), c.color);
+                let rect = c.align.anchor_size(c.anchor, galley.size());
+                (c, galley, rect)
+            })
+            .collect();
+        let rects = place_captions(taken, &laid.iter().map(|(_, _, r)| *r).collect::<Vec<_>>());
+        laid.into_iter()
+            .zip(rects)
+            .map(|((c, galley, _), r)| {
+                painter.galley(r.min, galley, c.color);
+                Label { text: c.text, rect: r }
+            })
+            .collect()
+    }
+
+    /// The captions drawn over the view in the last frame, with where they went (tests read
+    /// them: no two may overlap).
+    pub fn labels(&self) -> &[Label] {
+        &self.labels
     }
 
     /// The toolbar and the view of the shown sample at the playback's time; view changes,
@@ -406,10 +466,10 @@ impl Viewport {
                 legend += "  · ground-truth key pose";
             }
         }
-        ui.painter().text(
+        let legend_rect = ui.painter().text(
             rect.left_top() + egui::vec2(10.0, 8.0),
             egui::Align2::LEFT_TOP,
-            legend,
+            &legend,
             egui::FontId::proportional(15.0),
             egui::Color32::from_gray(230),
         );
@@ -430,8 +490,11 @@ impl Viewport {
                 colors::GROUND_TRUTH,
             ));
         }
-        figure_legend(ui, rect, &entries);
-        self.figure_labels(ui, rect, &shown, options.layout, filmstrip);
+        let mut labels = vec![Label { text: legend, rect: legend_rect }];
+        labels.extend(figure_legend(ui, rect, &entries));
+        let taken: Vec<egui::Rect> = labels.iter().map(|l| l.rect).collect();
+        labels.extend(self.figure_labels(ui, rect, &shown, &options, filmstrip, &taken));
+        self.labels = labels;
         self.last = Some((scene, px));
     }
 }
@@ -442,16 +505,53 @@ fn figure_color(c: [f32; 4]) -> egui::Color32 {
     egui::Color32::from_rgb(byte(c[0]), byte(c[1]), byte(c[2]))
 }
 
+/// A caption drawn over the view: its text and where it went.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Label {
+    pub text: String,
+    pub rect: egui::Rect,
+}
+
+/// A caption to place: its text, the point it belongs to and how it sits there.
+struct Caption {
+    text: String,
+    anchor: egui::Pos2,
+    align: egui::Align2,
+    color: egui::Color32,
+    size: f32,
+}
+
+/// Where captions go so that none overlaps another nor what is `taken`: in order, each at its
+/// own place, or moved down below the earlier ones it would overlap (up to eight times) —
+/// earlier captions keep their places, so the important ones come first.
+fn place_captions(taken: &[egui::Rect], wanted: &[egui::Rect]) -> Vec<egui::Rect> {
+    let mut placed: Vec<egui::Rect> = taken.to_vec();
+    for &r in wanted {
+        let mut at = r;
+        for _ in 0..8 {
+            match placed.iter().filter(|p| p.intersects(at)).map(|p| p.bottom()).reduce(f32::max) {
+                Some(below) => at = at.translate(egui::vec2(0.0, below - at.top() + 1.0)),
+                None => break,
+            }
+        }
+        placed.push(at);
+    }
+    placed.split_off(taken.len())
+}
+
 /// Which figure is which, in the figures' own colours, down the view's top right corner.
-fn figure_legend(ui: &egui::Ui, rect: egui::Rect, entries: &[(&str, [f32; 4])]) {
+fn figure_legend(ui: &egui::Ui, rect: egui::Rect, entries: &[(&str, [f32; 4])]) -> Vec<Label> {
+    let mut labels = Vec::new();
     let mut y = 8.0;
     for &(text, c) in entries {
         let color = figure_color(c);
         let at = egui::pos2(rect.right() - 12.0, rect.top() + y);
         let galley = ui.painter().layout_no_wrap(text.to_string(), egui::FontId::proportional(14.0), egui::Color32::from_gray(225));
         let w = galley.size().x;
+        labels.push(Label { text: text.to_string(), rect: egui::Rect::from_min_size(at - egui::vec2(w, 0.0), galley.size()) });
         ui.painter().galley(at - egui::vec2(w, 0.0), galley, egui::Color32::from_gray(225));
         ui.painter().rect_filled(egui::Rect::from_min_size(at - egui::vec2(w + 16.0, -3.0), egui::vec2(10.0, 10.0)), 2.0, color);
         y += 18.0;
     }
+    labels
 }

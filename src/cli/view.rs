@@ -4,16 +4,18 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 
+use crate::data::synthetic::NamedSet;
 use crate::data::{Dataset, SampleId};
 use crate::generate::{self, Behaviour};
 use crate::inspect::{self, Shown};
-use crate::render::scene::{self, BodyStyle, Layout, ViewOptions};
+use crate::render::scene::{BodyStyle, Layout, ViewOptions};
 use crate::render::{Antialiasing, OrbitCamera, Renderer};
 
 /// Options of `behave view`.
 #[derive(clap::Args, Debug)]
 pub struct ViewArgs {
-    /// An AIR-Act2Act folder (default: the embedded synthetic set).
+    /// An AIR-Act2Act folder or a named set (default: `embedded:benchmark`, the held-out benchmark
+    /// `behave eval` scores, so the first figures seen are honest ones; `embedded`: the training set).
     pub data: Option<PathBuf>,
     /// A checkpoint (default: the bundled one).
     #[arg(long)]
@@ -39,13 +41,12 @@ pub struct ViewArgs {
 }
 
 pub fn view(a: ViewArgs) -> Result<()> {
-    if let Some(d) = &a.data
-        && !d.is_dir()
-    {
-        bail!("{}: not a folder", d.display());
+    let data = a.data.unwrap_or_else(|| PathBuf::from(NamedSet::Benchmark.name()));
+    if crate::data::dataset::named(&data).is_none() && !data.is_dir() {
+        bail!("{}: not a folder (nor `embedded`, `embedded:paper` or `embedded:benchmark`)", data.display());
     }
     crate::app::run(crate::app::Startup {
-        data: a.data,
+        data: Some(data),
         checkpoint: a.checkpoint,
         sample: a.sample,
         frame: a.frame,
@@ -108,7 +109,7 @@ fn parse_size(s: &str) -> Result<[u32; 2]> {
 /// A sample's figures for rendering: ground truth, generated (when a model is given), user.
 pub struct Prepared {
     pub name: String,
-    pub user: Vec<Option<crate::render::scene::UserSkeleton>>,
+    pub user: Vec<Option<crate::data::placement::UserSkeleton>>,
     pub ground_truth: Behaviour,
     pub generated: Option<Behaviour>,
     pub key_gt: Option<usize>,
@@ -157,7 +158,7 @@ pub fn prepare(data: Option<&Path>, checkpoint: Option<&Path>, no_model: bool, s
     };
     let key_gt = crate::metrics::key_pose(&ground_truth.positions).ok();
     let key_gen = generated.as_ref().and_then(|g| crate::metrics::key_pose(&g.positions).ok());
-    let user = scene::user_frames(&dataset, index, ground_truth.len())?;
+    let user = crate::data::placement::user_frames(&dataset, index, ground_truth.len())?;
     Ok(Prepared { name: id.to_string(), user, ground_truth, generated, key_gt, key_gen })
 }
 

@@ -8,6 +8,7 @@
 pub mod dataset;
 pub mod extraction;
 pub mod format;
+pub mod placement;
 pub mod sample;
 pub mod scenario;
 pub mod synthetic;

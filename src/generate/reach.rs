@@ -27,8 +27,8 @@
 use glam::DVec3;
 
 use crate::data::format::KinectJoint;
+use crate::data::placement::{FLOOR_Y, UserSkeleton};
 use crate::generate::Behaviour;
-use crate::render::scene::{FLOOR_Y, UserSkeleton};
 use crate::robot::arm::{self, ArmPoints};
 use crate::robot::base::{self, Base};
 use crate::robot::kinematics::Side;

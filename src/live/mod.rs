@@ -232,7 +232,7 @@ pub struct LiveStatus {
     pub robot_commands: u64,
     pub robot_errors: u64,
     /// The newest user frame and command, for the view.
-    pub user: Option<crate::render::scene::UserSkeleton>,
+    pub user: Option<crate::data::placement::UserSkeleton>,
     pub commanded: Option<PepperAngles>,
 }
 
@@ -333,7 +333,7 @@ fn take_line(
     if let Some(f) = &step.accepted
         && let Some(b) = f.frame.body(live.config().user_slot)
     {
-        tally.status.user = Some(crate::render::scene::scene_skeleton(b));
+        tally.status.user = Some(crate::data::placement::scene_skeleton(b));
     }
     for s in &step.steps {
         if let Some(r) = &mut out.robot {

@@ -26,12 +26,12 @@ use std::time::{Duration, Instant};
 use glam::DVec3;
 
 use super::wire::{BadLine, LiveFrame};
+use crate::data::placement::{FLOOR_Y, UserSkeleton, scene_skeleton};
 use crate::data::windows::RobotEncoding;
 use crate::generate::Stepper;
 use crate::generate::reach::{Reach, UserHand};
 use crate::model::ModelConfig;
 use crate::model::host::HostGenerator;
-use crate::render::scene::{FLOOR_Y, UserSkeleton, scene_skeleton};
 use crate::robot::PepperAngles;
 use crate::robot::kinematics::{BodyFrame, UpperBody, robot_vectors};
 

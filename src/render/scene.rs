@@ -5,18 +5,10 @@
 
 use glam::{DVec3, Vec3};
 
-use std::path::PathBuf;
-
-use crate::data::dataset::DataError;
-use crate::data::extraction::DOWNSAMPLE;
-use crate::data::format::{JOINTS, JointFile, KinectJoint};
-use crate::data::{Dataset, USER_SLOT};
+use crate::data::format::KinectJoint;
+use crate::data::placement::{FLOOR_Y, UserSkeleton};
 use crate::robot::PepperAngles;
 use crate::robot::kinematics::{Links, PaperJoint, UpperBody};
-
-/// Height of the robot's torso (the hip pitch joint) above the floor, metres: the frames of
-/// the scene put that torso at the origin (x right, y up, z back; the robot faces −z).
-pub const FLOOR_Y: f32 = -0.62;
 
 /// One drawn primitive: a frustum from `a` (radius `ra`) to `b` (radius `rb`), or an
 /// ellipsoid at `a` with radii `b`.
@@ -136,50 +128,6 @@ impl Default for ViewOptions {
 /// Lateral offset of each robot pose in the side-by-side layout (metres).
 pub const SIDE_BY_SIDE_M: f32 = 0.45;
 
-/// A user skeleton in the scene's frame: the 25 Kinect joints (None: not tracked).
-pub type UserSkeleton = [Option<Vec3>; JOINTS];
-
-/// The user (a body slot of a C001 file) in the scene's frame at every 30 Hz frame. C001
-/// stands beside the responder and films the user, so the camera's frame (x the sensor's left,
-/// y up, z away) turned half a turn about y is the robot's (x right, y up, z back, facing −z);
-/// the skeleton is then lifted so that its lowest tracked foot stands on the floor. A file
-/// from elsewhere is placed by the same rule: what a camera at the robot would see.
-pub fn user_track(file: &JointFile, slot: usize) -> Vec<Option<UserSkeleton>> {
-    let bodies = placed_track(file, slot, c001_to_scene);
-    // The floor under the user: the lowest foot over the recording (a foot of a person who
-    // sits or jumps is still near it most of the time).
-    let feet = bodies.iter().flatten().flat_map(|s| [s[KinectJoint::FootLeft.index()], s[KinectJoint::FootRight.index()]]).flatten();
-    let lowest = feet.map(|p| p.y).fold(f32::INFINITY, f32::min);
-    let lift = if lowest.is_finite() { FLOOR_Y - lowest } else { 0.0 };
-    bodies.into_iter().map(|b| b.map(|s| s.map(|p| p.map(|p| p + Vec3::Y * lift)))).collect()
-}
-
-/// A point of C001's camera space in the scene (half a turn about y; see [`user_track`]).
-fn c001_to_scene(p: DVec3) -> Vec3 {
-    Vec3::new(-p.x as f32, p.y as f32, -p.z as f32)
-}
-
-/// One body C001 sees, in the scene's frame, not yet stood on the floor (a live frame: the
-/// loop lifts it by the lowest foot seen so far).
-pub fn scene_skeleton(body: &crate::data::format::Body) -> UserSkeleton {
-    placed_body(body, c001_to_scene)
-}
-
-fn placed_body(b: &crate::data::format::Body, to_scene: impl Fn(DVec3) -> Vec3) -> UserSkeleton {
-    let mut s: UserSkeleton = [None; JOINTS];
-    for j in KinectJoint::ALL {
-        let joint = b.joint(j);
-        s[j.index()] = joint.is_tracked().then(|| to_scene(joint.position()));
-    }
-    s
-}
-
-/// A body slot of a file with every tracked joint placed in the scene by `to_scene` (camera
-/// space → scene), at every 30 Hz frame.
-pub fn placed_track(file: &JointFile, slot: usize, to_scene: impl Fn(DVec3) -> Vec3) -> Vec<Option<UserSkeleton>> {
-    file.frames.iter().map(|f| f.body(slot).map(|b| placed_body(b, &to_scene))).collect()
-}
-
 /// One moment of a sample: what each figure does then.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Moment<'a> {
@@ -261,66 +209,128 @@ pub struct FilmFrame<'a> {
     pub moment: Moment<'a>,
 }
 
-/// Spacing of filmstrip poses along x (metres).
-pub const FILM_SPACING_M: f32 = 0.75;
-/// How far the filmstrip's row of users is lifted above the robots' row (metres): the user's
-/// feet stand above the robots' heads, as the paper's Fig. 5 puts the human above the robot.
-pub const FILM_USER_ROW_LIFT: f32 = 1.3;
+/// Spacing of filmstrip poses along x (metres): Pepper's shoulders are 0.3 m apart and a hug's
+/// arms reach about 0.35 m to each side, so neighbours do not touch.
+pub const FILM_SPACING_M: f32 = 0.9;
+/// Vertical gap between the filmstrip's rows (metres), from the top of one row's tallest figure
+/// to the next row's floor.
+const FILM_ROW_GAP_M: f32 = 0.25;
+/// Pepper's height over the floor (1.21 m), rounded up: a robot row's height.
+const PEPPER_ROW_M: f32 = 1.25;
+/// A standing adult's row (the synthetic performers are 1.55–1.9 m tall).
+const USER_ROW_M: f32 = 1.95;
 
-/// Where pose `i` of `n` stands along x in a filmstrip (time runs along −x in the robot's
-/// frame: a viewer in front of the robot sees it run left to right).
-pub fn filmstrip_x(i: usize, n: usize) -> f32 {
-    let n = n.max(1) as f32;
-    -(i as f32 - (n - 1.0) * 0.5) * FILM_SPACING_M
+/// The rows of a filmstrip, bottom up, each figure at true scale on its own floor: the
+/// generated robot, the ground truth, the user (as the paper's Fig. 5 puts the human above the
+/// robot). Each value is how far that row is lifted above the scene's floor; `None`: not shown.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FilmRows {
+    pub generated: Option<f32>,
+    pub ground_truth: Option<f32>,
+    pub user: Option<f32>,
 }
 
-/// The paper's Fig. 5: poses every 0.5 s laid out left to right (along −x as the robot sees
-/// it, so time runs left to right for a camera in front), robots in a row, key poses drawn
-/// thick. The users form a second row above the robots ([`FILM_USER_ROW_LIFT`]), each above its
-/// robot and turned half a turn about its own vertical so that it faces the camera as it faced
-/// the robot (its right hand on the viewer's left, as with a person in front of you).
+impl FilmRows {
+    /// The rows `opts` shows (the generated row only where there is a generated behaviour).
+    pub fn new(opts: &ViewOptions, has_generated: bool) -> FilmRows {
+        let mut lift = 0.0;
+        let mut row = |shown: bool, height: f32| {
+            shown.then(|| {
+                let at = lift;
+                lift += height + FILM_ROW_GAP_M;
+                at
+            })
+        };
+        let generated = row(opts.show_generated && has_generated, PEPPER_ROW_M);
+        let ground_truth = row(opts.show_ground_truth, PEPPER_ROW_M);
+        let user = row(opts.show_user, USER_ROW_M);
+        FilmRows { generated, ground_truth, user }
+    }
+
+    /// The height of the rows together (metres), gaps included.
+    pub fn height(&self) -> f32 {
+        self.named().last().map_or(0.0, |&(_, lift, h)| lift + h)
+    }
+
+    /// Each shown row's name, lift and height, bottom up.
+    pub fn named(&self) -> Vec<(&'static str, f32, f32)> {
+        [("generated", self.generated, PEPPER_ROW_M), ("ground truth", self.ground_truth, PEPPER_ROW_M), ("user", self.user, USER_ROW_M)]
+            .into_iter()
+            .filter_map(|(n, l, h)| l.map(|l| (n, l, h)))
+            .collect()
+    }
+}
+
+/// At most this many poses side by side: a longer strip wraps into bands, one under the other
+/// as lines of text are, so that a 13-s sample's 29 poses are drawn half again as large in a
+/// window of the default shape (16:10) as in one long band.
+pub const FILM_BAND_POSES: usize = 16;
+/// The gap between two bands (metres).
+const FILM_BAND_GAP_M: f32 = 0.6;
+
+/// Where pose `i` of `n` stands in a filmstrip: its column's foot on the scene's floor, before
+/// any row's lift. Time runs along −x in the robot's frame (a viewer in front of the robot sees
+/// it run left to right), and a strip of more than [`FILM_BAND_POSES`] wraps into bands of
+/// equal length, the first on top.
+pub fn filmstrip_slot(i: usize, n: usize, rows: &FilmRows) -> Vec3 {
+    let n = n.max(1);
+    let bands = n.div_ceil(FILM_BAND_POSES);
+    let per_band = n.div_ceil(bands);
+    let (band, j) = (i / per_band, i % per_band);
+    let x = -(j as f32 - (per_band as f32 - 1.0) * 0.5) * FILM_SPACING_M;
+    let y = (bands - 1 - band.min(bands - 1)) as f32 * (rows.height() + FILM_BAND_GAP_M);
+    Vec3::new(x, y, 0.0)
+}
+
+/// The paper's Fig. 5 at true scale: poses every 0.5 s laid out left to right (along −x as the
+/// robot sees it, so time runs left to right for a camera in front; a long strip in bands,
+/// [`filmstrip_slot`]), in rows ([`FilmRows`]): the
+/// generated Pepper, the ground truth's above it, the user above both — every figure at its real
+/// size (Pepper 1.2 m on its base, the user as recorded), key poses drawn thick. Robots are drawn
+/// with Pepper's body whatever the style, so that their height is the robot's. Each user is
+/// turned half a turn about its own vertical so that it faces the camera as it faced the robot
+/// (its right hand on the viewer's left, as with a person in front of you).
 pub fn filmstrip_scene(frames: &[FilmFrame<'_>], opts: &ViewOptions) -> Scene {
     let mut scene = Scene::default();
-    let n = frames.len().max(1) as f32;
-    let width = FILM_SPACING_M * n;
+    let n = frames.len();
+    let rows = FilmRows::new(opts, frames.iter().any(|f| f.moment.generated.is_some()));
     if opts.grid {
-        let half = width * 0.5 + 0.5;
-        for i in 0..=((half * 2.0 / 0.5) as i32) {
-            let x = -half + i as f32 * 0.5;
-            scene.bone(Vec3::new(x, FLOOR_Y, -0.6), Vec3::new(x, FLOOR_Y, 1.1), 0.003, colors::GRID);
-        }
-        for z in [-0.5_f32, 0.0, 0.5, 1.0] {
-            scene.bone(Vec3::new(-half, FLOOR_Y, z), Vec3::new(half, FLOOR_Y, z), 0.003, colors::GRID);
+        // Each row's floor under each pose, with a short tick toward the camera.
+        for i in 0..n {
+            let slot = filmstrip_slot(i, n, &rows);
+            for (_, lift, _) in rows.named() {
+                let at = slot + Vec3::new(0.0, FLOOR_Y + lift, 0.0);
+                let half = Vec3::X * FILM_SPACING_M * 0.5;
+                scene.bone(at - half, at + half, 0.004, colors::GRID);
+                scene.bone(at - Vec3::Z * 0.3, at + Vec3::Z * 0.3, 0.003, colors::GRID);
+            }
         }
     }
     for (i, f) in frames.iter().enumerate() {
-        let at = Vec3::new(filmstrip_x(i, frames.len()), 0.0, 0.0);
+        let slot = filmstrip_slot(i, n, &rows);
+        let (x, base) = (slot.x, slot.y);
         let m = &f.moment;
-        if opts.show_user
+        if let Some(lift) = rows.user
             && let Some(user) = m.user
             && let Some(torso) = user[KinectJoint::SpineBase.index()]
         {
             let turned: UserSkeleton = user.map(|p| p.map(|p| Vec3::new(2.0 * torso.x - p.x, p.y, 2.0 * torso.z - p.z)));
-            let shift = Vec3::new(at.x - torso.x, FILM_USER_ROW_LIFT, -torso.z);
+            let shift = Vec3::new(x - torso.x, base + lift, -torso.z);
             draw_user(&mut scene, &turned, shift);
         }
-        let both = opts.show_generated && m.generated.is_some();
-        if opts.show_ground_truth
+        if let Some(lift) = rows.ground_truth
             && let Some(a) = m.ground_truth
         {
             let color = if m.ground_truth_key { colors::GROUND_TRUTH_KEY } else { colors::GROUND_TRUTH };
-            if both {
-                draw_ghost(&mut scene, a, at, color, m.ground_truth_key, BodyStyle::Stick);
-            } else {
-                draw_pepper(&mut scene, a, at, color, 1.0, m.ground_truth_key, BodyStyle::Stick);
-            }
+            draw_pepper(&mut scene, a, Vec3::new(x, base + lift, 0.0), color, 1.0, m.ground_truth_key, BodyStyle::Pepper);
         }
-        if opts.show_generated
+        if let Some(lift) = rows.generated
             && let Some(a) = m.generated
         {
-            draw_draws(&mut scene, &m.draws, at + m.generated_base);
+            let at = Vec3::new(x, base + lift, 0.0) + m.generated_base;
+            draw_draws(&mut scene, &m.draws, at);
             let color = if m.generated_key { colors::GENERATED_KEY } else { colors::GENERATED };
-            draw_pepper(&mut scene, a, at + m.generated_base, color, 1.0, m.generated_key, BodyStyle::Stick);
+            draw_pepper(&mut scene, a, at, color, 1.0, m.generated_key, BodyStyle::Pepper);
         }
     }
     scene
@@ -411,7 +421,7 @@ fn draw_pepper_body(scene: &mut Scene, angles: &PepperAngles, at: Vec3, tint: [f
     // Translucent shells would hide the stick figure inside; keep them lighter still.
     let shell = if alpha < 1.0 { with_alpha(shell, 0.5) } else { shell };
     let p = |j: PaperJoint| v(body.get(j)) + at;
-    let floor = Vec3::new(at.x, FLOOR_Y, at.z);
+    let floor = Vec3::new(at.x, at.y + FLOOR_Y, at.z);
     // Base: a wide skirt on the floor narrowing to the hip.
     scene.frustum(floor, 0.24, at + Vec3::new(0.0, -0.08, 0.0), 0.09, shell);
     scene.ellipsoid(at, Vec3::new(0.11, 0.07, 0.1), shell);
@@ -443,22 +453,6 @@ fn draw_pepper_body(scene: &mut Scene, angles: &PepperAngles, at: Vec3, tint: [f
 pub fn placed_joints(angles: &PepperAngles, at: Vec3) -> [Vec3; 9] {
     let ub: UpperBody = angles.forward_kinematics();
     ub.0.map(|p| v(p) + at)
-}
-
-/// The user of sample `index` at the model's 10 Hz (every third Kinect frame, as the poses are
-/// extracted), `frames` long; an untracked frame shows the last tracked skeleton.
-pub fn user_frames(dataset: &Dataset, index: usize, frames: usize) -> Result<Vec<Option<UserSkeleton>>, DataError> {
-    let raw = dataset.raw_sample(index).ok_or_else(|| DataError::Empty { path: PathBuf::from(dataset.describe()) })??;
-    let track = user_track(&raw.c001, USER_SLOT);
-    let mut last = None;
-    let mut out = Vec::with_capacity(frames);
-    for i in 0..frames {
-        if let Some(Some(s)) = track.get(i * DOWNSAMPLE) {
-            last = Some(*s);
-        }
-        out.push(last);
-    }
-    Ok(out)
 }
 
 #[cfg(test)]
@@ -516,23 +510,6 @@ mod tests {
     }
 
     #[test]
-    fn the_synthetic_user_stands_on_the_floor_in_front_of_the_robot() {
-        let id = SampleId { performer: 1, scenario: ScenarioId(5), setup: 1 };
-        let sample = synthetic::generate(7, id).unwrap();
-        let track = user_track(&sample.c001, USER_SLOT);
-        let last = track.iter().rev().flatten().next().expect("the user is tracked");
-        let torso = last[KinectJoint::SpineBase.index()].unwrap();
-        let head = last[KinectJoint::Head.index()].unwrap();
-        // A handshake happens at arm's length in front of the robot (−z), upright.
-        assert!((-2.0..-0.5).contains(&torso.z), "torso at {torso}");
-        assert!(torso.x.abs() < 0.6, "torso at {torso}");
-        assert!(head.y > torso.y + 0.4);
-        let feet = [last[KinectJoint::FootLeft.index()], last[KinectJoint::FootRight.index()]];
-        let low = feet.iter().flatten().map(|p| p.y).fold(f32::INFINITY, f32::min);
-        assert!((low - FLOOR_Y).abs() < 0.1, "feet at {low}");
-    }
-
-    #[test]
     fn the_pepper_body_follows_the_angles() {
         let mut raised = PepperAngles::REST;
         raised.set(crate::robot::PepperJoint::RShoulderPitch, -1.2);
@@ -546,12 +523,49 @@ mod tests {
         assert!(j[PaperJoint::RWrist as usize].y > j[PaperJoint::RShoulder as usize].y);
     }
 
+    /// The filmstrip at true scale: every robot (ground truth and generated, each in its own
+    /// row) at least 0.6 of the user's height (Pepper 1.2 m against a 1.55–1.9 m adult), the
+    /// rows apart, the user's row on top.
     #[test]
-    fn user_frames_follow_the_features_length() {
-        let data = Dataset::synthetic(&crate::data::synthetic::SynthConfig::new(2, 1, vec![crate::data::ScenarioId(5)])).unwrap();
-        let n = data.samples[0].features.len();
-        let u = user_frames(&data, 0, n).unwrap();
-        assert_eq!(u.len(), n);
-        assert!(u.iter().filter(|s| s.is_some()).count() > n / 2);
+    fn the_filmstrip_draws_robot_and_user_at_the_same_scale_in_rows() {
+        let id = SampleId { performer: 2, scenario: ScenarioId(1), setup: 1 };
+        let sample = synthetic::generate(7, id).unwrap();
+        let track = crate::data::placement::user_track(&sample.c001, USER_SLOT);
+        let users: Vec<UserSkeleton> = track.iter().flatten().step_by(15).take(6).copied().collect();
+        let mut bow = PepperAngles::REST;
+        bow.set(crate::robot::PepperJoint::HipPitch, -0.5);
+        let frames: Vec<FilmFrame<'_>> = users
+            .iter()
+            .map(|u| FilmFrame {
+                moment: Moment { user: Some(u), ground_truth: Some(&PepperAngles::REST), generated: Some(&bow), ..Default::default() },
+            })
+            .collect();
+        let opts = ViewOptions { grid: false, style: BodyStyle::Stick, ..Default::default() };
+        let rows = FilmRows::new(&opts, true);
+        let (g, t, u) = (rows.generated.unwrap(), rows.ground_truth.unwrap(), rows.user.unwrap());
+        assert!(g < t && t < u, "{rows:?}");
+        let scene = filmstrip_scene(&frames, &opts);
+        // Each row's vertical extent, from the primitives standing on its floor.
+        let extent = |lift: f32, height: f32| {
+            let (lo, hi) = (FLOOR_Y + lift - 0.05, FLOOR_Y + lift + height + 0.1);
+            let ys = scene
+                .frustums
+                .iter()
+                .flat_map(|p| [p.a.y, p.b.y])
+                .chain(scene.ellipsoids.iter().flat_map(|p| [p.a.y - p.b.y, p.a.y + p.b.y]))
+                .filter(|y| (lo..hi).contains(y));
+            ys.fold((f32::MAX, f32::MIN), |(a, b), y| (a.min(y), b.max(y)))
+        };
+        let user = extent(u, 2.0);
+        let truth = extent(t, 1.3);
+        let generated = extent(g, 1.3);
+        let user_h = user.1 - user.0;
+        assert!((1.4..2.0).contains(&user_h), "the user is {user_h} m tall");
+        for (name, (lo, hi)) in [("ground truth", truth), ("generated", generated)] {
+            assert!((hi - lo) >= 0.6 * user_h, "{name}: {} m against the user's {user_h} m", hi - lo);
+            assert!((hi - lo) < 1.3, "{name}: {} m is taller than Pepper", hi - lo);
+        }
+        // The rows do not run into each other.
+        assert!(generated.1 < FLOOR_Y + t && truth.1 < FLOOR_Y + u, "{generated:?} {truth:?} {rows:?}");
     }
 }

@@ -74,8 +74,8 @@ fn truncated_file_names_file_and_frame() {
     let text = valid_c002();
     let cut = frame_offset(&text, 40) + 500;
     let err = features_robot(&text[..cut]);
-    assert!(err.contains("frame 40"), "{err}");
-    assert!(err.contains("EOF"), "{err}");
+    assert!(err.contains("ends inside frame 40"), "{err}");
+    assert!(err.contains(&format!("(byte {cut}): the file is cut short")), "{err}");
 }
 
 #[test]

@@ -101,7 +101,7 @@ fn reach_stays_out_of_bows_hugs_and_blocked_faces() {
     let generated =
         behave::generate::generate(&ck.generator, &ck.header.model, &features, behave::generate::Draw::default(), &device, |_, _| {});
     for (k, &i) in picked.iter().enumerate() {
-        let user = behave::render::scene::user_frames(&ds, i, features[k].len()).unwrap();
+        let user = behave::data::placement::user_frames(&ds, i, features[k].len()).unwrap();
         let (with, weights) = reach::apply(&generated[k], &reach::user_hands(&user));
         assert!(weights.iter().all(|&w| w == 0.0), "{}: weights {weights:?}", ds.samples[i].id);
         assert_eq!(with.angles, generated[k].angles, "{}", ds.samples[i].id);

@@ -19,6 +19,7 @@ mod checkpoint_integrity;
 mod eval_cli;
 mod export_cli;
 mod handshake;
+mod import_check;
 mod installed;
 mod live;
 mod lstm_op;

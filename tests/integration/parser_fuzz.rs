@@ -80,10 +80,24 @@ fn mutated_valid_files_never_panic() {
     }
 }
 
+/// A file cut short anywhere (a copy or a download that stopped) says so, with the frame and
+/// the byte where it ends — not what the parser expected next, which reads like another fault.
 #[test]
-fn every_truncation_of_a_valid_file_is_an_error() {
-    let base = valid_text(2);
-    for cut in (0..base.len() - 2).step_by(37) {
-        assert!(JointFile::parse(&base[..cut]).is_err(), "cut at {cut}");
+fn every_truncation_of_a_valid_file_says_where_it_is_cut() {
+    let base = valid_text(3);
+    let mut rng = Rng::new(20);
+    let random = (0..20).map(|_| 1 + rng.below(base.len() - 3));
+    for cut in (1..base.len() - 2).step_by(37).chain(random) {
+        let err = JointFile::parse(&base[..cut]).expect_err("a cut file is an error");
+        assert_eq!(err.cut_short_at, Some(cut), "cut at {cut}: {err}");
+        let text = err.to_string();
+        assert!(text.contains(&format!("(byte {cut}): the file is cut short")), "cut at {cut}: {text}");
+        assert!(text.contains("frame ") || text.contains("before the first frame"), "cut at {cut}: {text}");
     }
+    // Damage that is not a cut keeps naming the place and the field.
+    let broken = String::from_utf8(base.clone()).unwrap().replacen("\"y\":", "\"y\":\"up\",\"w\":", 1);
+    let err = JointFile::parse(broken.as_bytes()).unwrap_err();
+    assert_eq!(err.cut_short_at, None, "{err}");
+    let text = err.to_string();
+    assert!(text.starts_with("frame 0, body ") && text.contains("joint 0 (SpineBase), field `y`: invalid type"), "{text}");
 }

@@ -12,7 +12,7 @@ use std::process::Command;
 use behave::data::Dataset;
 use behave::generate::Behaviour;
 use behave::inspect::Shown;
-use behave::render::scene::{self, BodyStyle, Layout, ViewOptions};
+use behave::render::scene::{BodyStyle, Layout, ViewOptions};
 use behave::render::{Antialiasing, OrbitCamera, Renderer};
 use behave::robot::PepperAngles;
 
@@ -69,7 +69,7 @@ fn check_snapshot(name: &str, rgba: &[u8], size: [u32; 2]) {
 }
 
 struct Fixture {
-    user: Vec<Option<behave::render::scene::UserSkeleton>>,
+    user: Vec<Option<behave::data::placement::UserSkeleton>>,
     ground_truth: Behaviour,
     generated: Behaviour,
     frame: usize,
@@ -88,7 +88,7 @@ fn fixture() -> Fixture {
         a
     }));
     let frame = behave::metrics::key_pose(&ground_truth.positions).unwrap();
-    Fixture { user: scene::user_frames(&data, i, ground_truth.len()).unwrap(), ground_truth, generated, frame }
+    Fixture { user: behave::data::placement::user_frames(&data, i, ground_truth.len()).unwrap(), ground_truth, generated, frame }
 }
 
 fn draw(r: &mut Renderer, shown: &Shown<'_>, frame: usize, opts: &ViewOptions, filmstrip: bool) -> Vec<u8> {
@@ -319,7 +319,7 @@ fn a_long_filmstrip_fits_the_view_with_the_users_above_the_robots() {
     let i = data.find("P001A001S001".parse().unwrap()).unwrap();
     let f = &data.samples[i].features;
     let ground_truth = Behaviour::ground_truth(f);
-    let user = scene::user_frames(&data, i, ground_truth.len()).unwrap();
+    let user = behave::data::placement::user_frames(&data, i, ground_truth.len()).unwrap();
     let key = behave::metrics::key_pose(&ground_truth.positions).ok();
     let shown =
         Shown { user: &user, ground_truth: &ground_truth, generated: Some(&ground_truth), draws: &[], solid: 0, key_gt: key, key_gen: key };
@@ -337,9 +337,18 @@ fn a_long_filmstrip_fits_the_view_with_the_users_above_the_robots() {
     let user_color = behave::render::scene::colors::USER;
     let is_user = |p: &&behave::render::scene::Prim| p.color[..3] == user_color[..3];
     let is_robot = |p: &&behave::render::scene::Prim| p.color[..3] != user_color[..3] && p.color != behave::render::scene::colors::GRID;
-    let user_low = scene.ellipsoids.iter().filter(is_user).map(|p| p.a.y).fold(f32::MAX, f32::min);
-    let robot_high = scene.ellipsoids.iter().filter(is_robot).map(|p| p.a.y).fold(f32::MIN, f32::max);
-    assert!(user_low > robot_high, "the users' row ({user_low}) stands above the robots' ({robot_high})");
+    // 27 poses wrap into two bands; in each, the users' row stands above the robots' rows.
+    let n = shown.filmstrip_frames().len();
+    let rows = behave::render::scene::FilmRows::new(&opts, true);
+    let slot = |i: usize| behave::render::scene::filmstrip_slot(i, n, &rows);
+    assert!(slot(n - 1).y < slot(0).y, "the strip wraps: {} then {}", slot(0), slot(n - 1));
+    for band in [slot(0).y, slot(n - 1).y] {
+        let floor = band + behave::data::placement::FLOOR_Y - 0.1;
+        let in_band = |p: &&behave::render::scene::Prim| p.a.y > floor && p.a.y < floor + rows.height() + 0.3;
+        let user_low = scene.ellipsoids.iter().filter(is_user).filter(in_band).map(|p| p.a.y).fold(f32::MAX, f32::min);
+        let robot_high = scene.ellipsoids.iter().filter(is_robot).filter(in_band).map(|p| p.a.y).fold(f32::MIN, f32::max);
+        assert!(user_low > robot_high, "the users' row ({user_low}) stands above the robots' ({robot_high})");
+    }
     let Some(mut r) = renderer() else { return };
     let camera = OrbitCamera::filmstrip(lo, hi, SIZE[0] as f32 / SIZE[1] as f32);
     r.render(&scene, &camera, SIZE);

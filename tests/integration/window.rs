@@ -1,6 +1,7 @@
 //! `behave view --screenshot` in a real window under Xvfb: the image is written, is not blank,
 //! and shows the three figures (the user in blue, the generated pose in orange, the ground
-//! truth in teal). Needs `xvfb-run`; with `BEHAVE_REQUIRE_DISPLAY=1` (the default in
+//! truth in teal) of a benchmark sample — P102 is a benchmark performer, so the window opened
+//! on `embedded:benchmark` with no data given. Needs `xvfb-run`; with `BEHAVE_REQUIRE_DISPLAY=1` (the default in
 //! `.cargo/config.toml`) its absence fails.
 
 use std::process::Command;
@@ -16,7 +17,7 @@ fn view_screenshot_under_xvfb_shows_the_three_figures() {
     let dir = tempfile::tempdir().unwrap();
     let shot = dir.path().join("window.png");
     let o = Command::new("xvfb-run")
-        .args(["-a", "-s", "-screen 0 1600x1000x24", env!("CARGO_BIN_EXE_behave"), "view", "--sample", "P003A005S001", "--screenshot"])
+        .args(["-a", "-s", "-screen 0 1600x1000x24", env!("CARGO_BIN_EXE_behave"), "view", "--sample", "P102A005S001", "--screenshot"])
         .arg(&shot)
         .env("BEHAVE_CONFIG_DIR", dir.path().join("config"))
         .output()

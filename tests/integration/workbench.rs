@@ -227,9 +227,9 @@ fn live_handshake(h: &mut Harness<'static, Workbench>, preset: &str) -> (f32, f3
     let b = live.behaviour(w.state.handshake.reach);
     let k = live.handshake_frame().unwrap();
     let robot = b.right_hand(k).y as f32;
-    let user_then = live.user[k].as_ref().and_then(behave::inspect::right_hand).unwrap().y;
+    let user_then = live.user[k].as_ref().and_then(behave::data::placement::right_hand).unwrap().y;
     // Where the user's hand went: its highest point (the handshake), not its end (arm down).
-    let user = live.user.iter().flatten().filter_map(behave::inspect::right_hand).map(|p| p.y).fold(f32::MIN, f32::max);
+    let user = live.user.iter().flatten().filter_map(behave::data::placement::right_hand).map(|p| p.y).fold(f32::MIN, f32::max);
     assert_eq!(w.state.current.as_ref().unwrap().name, "live handshake", "the viewport shows it");
     (robot, user_then, user)
 }
@@ -402,7 +402,7 @@ fn the_misrecognised_filter_lists_the_failure_candidates_and_one_click_tags_one(
 }
 
 /// The Benchmark button opens the held-out benchmark (210 samples of performers P101–P130)
-/// beside the embedded data, and Embedded data goes back.
+/// beside the embedded data, and Training set goes back.
 #[test]
 fn the_benchmark_is_one_click() {
     let (mut h, _notes) = harness(Vec::new());
@@ -410,7 +410,7 @@ fn the_benchmark_is_one_click() {
     wait_until(&mut h, "the benchmark", |w| w.state.sample_names().len() == 210);
     assert!(h.state().state.sample_names().iter().all(|n| n[1..4].parse::<u16>().unwrap() >= 101), "no training performer");
     assert!(h.state().state.dataset.as_ref().unwrap().describe().starts_with("embedded benchmark"));
-    h.get_by_label("Embedded data").click();
+    h.get_by_label("Training set").click();
     wait_until(&mut h, "the embedded data again", |w| w.state.sample_names().len() == 420);
 }
 
@@ -543,6 +543,61 @@ fn inside(camera: &behave::render::OrbitCamera, (lo, hi): (glam::Vec3, glam::Vec
     Ok(())
 }
 
+/// How tall the filmstrip's user and generated robot are drawn, in pixels: in each column (a
+/// pose), the vertical extent on screen of the user and of the generated robot; the medians
+/// over the columns (a raised arm or a bow moves one column's figure, not the median).
+fn drawn_heights(h: &Harness<'static, Workbench>) -> (f32, f32) {
+    use behave::data::placement::FLOOR_Y;
+    use behave::render::scene::{FILM_SPACING_M, FilmRows, colors, filmstrip_slot};
+    let vp = h.state().viewport();
+    let (scene, camera, [w, hh]) = (vp.last_scene().unwrap(), vp.camera(), vp.size().unwrap());
+    let rows = FilmRows::new(&h.state().state.view.options, true);
+    let points = scene
+        .frustums
+        .iter()
+        .flat_map(|p| [(p.a, p.color), (p.b, p.color)])
+        .chain(scene.ellipsoids.iter().flat_map(|p| [(p.a - glam::Vec3::Y * p.b.y, p.color), (p.a + glam::Vec3::Y * p.b.y, p.color)]));
+    // One time caption a pose: the number of poses; each pose's slot, its user's row and its
+    // generated robot's row.
+    let n = vp.labels().iter().filter(|l| l.text.strip_suffix(" s").is_some_and(|t| t.parse::<f64>().is_ok())).count();
+    let (generated, truth, user) = (rows.generated.unwrap(), rows.ground_truth.unwrap(), rows.user.unwrap());
+    let figure_at = |p: glam::Vec3, figure: usize| {
+        (0..n).find(|&i| {
+            let slot = filmstrip_slot(i, n, &rows);
+            let (lo, hi) = if figure == 0 { (user, user + 2.1) } else { (generated, truth) };
+            (slot.x - p.x).abs() < FILM_SPACING_M * 0.5 && p.y > slot.y + FLOOR_Y + lo - 0.05 && p.y < slot.y + FLOOR_Y + hi - 0.05
+        })
+    };
+    // Column → (user's top and bottom on screen, robot's).
+    let mut columns: std::collections::BTreeMap<usize, [(f32, f32); 2]> = Default::default();
+    for (p, color) in points {
+        let Some([_, v]) = camera.project(p, w as f32, hh as f32) else { continue };
+        let figure = match color {
+            c if c[..3] == colors::USER[..3] => 0,
+            c if c == colors::GRID => continue,
+            _ => 1,
+        };
+        let Some(column) = figure_at(p, figure) else { continue };
+        let e = &mut columns.entry(column).or_insert([(f32::MAX, f32::MIN); 2])[figure];
+        *e = (e.0.min(v), e.1.max(v));
+    }
+    let median = |figure: usize| {
+        let mut v: Vec<f32> = columns.values().map(|c| c[figure].1 - c[figure].0).filter(|d| *d > 0.0).collect();
+        v.sort_by(f32::total_cmp);
+        v[v.len() / 2]
+    };
+    (median(0), median(1))
+}
+
+/// No two captions over the view overlap.
+fn no_label_overlaps(labels: &[behave::app::Label]) {
+    for (i, a) in labels.iter().enumerate() {
+        for b in &labels[i + 1..] {
+            assert!(!a.rect.intersects(b.rect), "{:?} at {:?} overlaps {:?} at {:?}", a.text, a.rect, b.text, b.rect);
+        }
+    }
+}
+
 /// The filmstrip opens framed on its whole strip — the longest sample's, users' row included —
 /// without "Reset camera"; the live handshake opens on its side view, where the two hands and
 /// the target are seen apart; leaving either gives back the camera the sample had. Snapshots
@@ -568,6 +623,12 @@ fn the_filmstrip_and_the_live_handshake_open_framed_and_give_the_camera_back() {
     assert_eq!(vp.framing(), Framing::Filmstrip(Selection::Sample(longest)));
     let bounds = vp.last_scene().and_then(|s| s.bounds()).expect("a strip was drawn");
     inside(&vp.camera(), bounds, vp.size().unwrap()).unwrap_or_else(|e| panic!("the first view of the strip cuts it: {e}"));
+    // Readable: the robot drawn at its real height beside the user's (Pepper 1.2 m), and no
+    // caption over another.
+    let (user_px, robot_px) = drawn_heights(&h);
+    assert!(robot_px >= 0.6 * user_px, "the robot is drawn {robot_px:.0} px tall against the user's {user_px:.0} px");
+    no_label_overlaps(h.state().viewport().labels());
+    assert!(h.state().viewport().labels().iter().any(|l| l.text.starts_with("key (")), "the key poses are named");
     h.snapshot("workbench-filmstrip");
     h.get_by_label("Filmstrip").click();
     h.run_steps(2);

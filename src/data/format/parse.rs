@@ -71,7 +71,19 @@ impl<'a> Parser<'a> {
         let upto = &self.bytes[..self.pos.min(self.bytes.len())];
         let line = upto.iter().filter(|&&b| b == b'\n').count() + 1;
         let column = upto.iter().rev().take_while(|&&b| b != b'\n').count() + 1;
-        Malformed { place: self.place, message: format!("{message} (line {line}, column {column})") }
+        Malformed {
+            place: self.place,
+            message: format!("{message} (line {line}, column {column})"),
+            cut_short_at: self.cut_short().then_some(self.bytes.len()),
+        }
+    }
+
+    /// Whether the error is the file ending inside a value: nothing after the position but
+    /// whitespace, a lone `-` or the start of `null`, `true` or `false` (a number or string cut
+    /// short already leaves the position at the end). Any other text there is a different fault.
+    fn cut_short(&self) -> bool {
+        let rest = self.bytes[self.pos.min(self.bytes.len())..].trim_ascii_end();
+        rest.is_empty() || rest == b"-" || [&b"null"[..], b"true", b"false"].iter().any(|w| w.len() > rest.len() && w.starts_with(rest))
     }
 
     fn ws(&mut self) {
@@ -533,13 +545,13 @@ impl JointFile {
     /// Reads and parses a `.joint` file.
     pub fn read(path: &Path) -> Result<JointFile, FormatError> {
         let bytes = std::fs::read(path).map_err(|source| FormatError::Io { path: path.to_path_buf(), source })?;
-        Self::parse(&bytes).map_err(|Malformed { place, message }| FormatError::Invalid { path: path.to_path_buf(), place, message })
+        Self::parse(&bytes).map_err(|error| FormatError::Invalid { path: path.to_path_buf(), error: Box::new(error) })
     }
 
     /// Parses the bytes of a `.joint` file. The error names the place and the cause.
     pub fn parse(bytes: &[u8]) -> Result<JointFile, Malformed> {
         if bytes.iter().all(|b| b.is_ascii_whitespace()) {
-            return Err(Malformed { place: Place::default(), message: "file is empty".into() });
+            return Err(Malformed { place: Place::default(), message: "file is empty".into(), cut_short_at: None });
         }
         let mut parser = Parser::new(bytes);
         parser.file().map_err(|message| parser.located(message))

@@ -61,6 +61,15 @@ impl NamedSet {
         }
     }
 
+    /// What the set is for, in a few words (the window says it beside the name).
+    pub fn role(self) -> &'static str {
+        match self {
+            NamedSet::Embedded => "the training set the bundled model was fitted on",
+            NamedSet::Paper => "the first 20 performers of the training set",
+            NamedSet::Benchmark => "held out: nothing was trained or selected on it (what behave eval scores)",
+        }
+    }
+
     /// The set a data option names, if it names one (`embedded`, `embedded:paper`,
     /// `embedded:benchmark`); anything else is a folder.
     pub fn parse(text: &str) -> Option<NamedSet> {

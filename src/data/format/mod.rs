@@ -244,28 +244,39 @@ impl fmt::Display for Place {
 pub enum FormatError {
     #[error("{path}: cannot read: {source}")]
     Io { path: PathBuf, source: std::io::Error },
-    #[error("{path}: {}{message}", place_prefix(.place))]
-    Invalid { path: PathBuf, place: Place, message: String },
+    #[error("{path}: {error}")]
+    Invalid { path: PathBuf, error: Box<Malformed> },
 }
 
 /// Bytes that are not a `.joint` file: where (frame, body, joint, field) and why.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-#[error("{}{message}", place_prefix(.place))]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Malformed {
     pub place: Place,
     pub message: String,
+    /// The file's length when it ends inside a value (a copy or a download cut short): the
+    /// message is then that, rather than what the parser expected next.
+    pub cut_short_at: Option<usize>,
 }
 
-fn place_prefix(place: &Place) -> String {
-    let p = place.to_string();
-    if p.is_empty() { p } else { format!("{p}: ") }
+impl std::error::Error for Malformed {}
+
+impl fmt::Display for Malformed {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let place = self.place.to_string();
+        match (self.cut_short_at, place.is_empty()) {
+            (Some(byte), true) => write!(f, "ends before the first frame (byte {byte}): the file is cut short"),
+            (Some(byte), false) => write!(f, "ends inside {place} (byte {byte}): the file is cut short"),
+            (None, true) => f.write_str(&self.message),
+            (None, false) => write!(f, "{place}: {}", self.message),
+        }
+    }
 }
 
 impl FormatError {
     pub fn place(&self) -> Option<Place> {
         match self {
             FormatError::Io { .. } => None,
-            FormatError::Invalid { place, .. } => Some(*place),
+            FormatError::Invalid { error, .. } => Some(error.place),
         }
     }
 }
@@ -390,7 +401,7 @@ mod tests {
     #[test]
     fn five_slots_name_the_frame() {
         let text = format!("[{},[null,null,null,null,null]]", frame_json(true));
-        let Malformed { place, message: msg } = JointFile::parse(text.as_bytes()).unwrap_err();
+        let Malformed { place, message: msg, .. } = JointFile::parse(text.as_bytes()).unwrap_err();
         assert_eq!(place.frame, Some(1));
         assert!(msg.contains("5 body slots"), "{msg}");
     }
@@ -399,7 +410,7 @@ mod tests {
     fn wrong_type_names_frame_body_joint_and_field() {
         let bad = frame_json(true).replacen("\"y\":0.5", "\"y\":\"high\"", 4);
         let text = format!("[{},{bad}]", frame_json(true));
-        let Malformed { place, message: msg } = JointFile::parse(text.as_bytes()).unwrap_err();
+        let Malformed { place, message: msg, .. } = JointFile::parse(text.as_bytes()).unwrap_err();
         assert_eq!((place.frame, place.body, place.joint, place.field), (Some(1), Some(1), Some(0), Some("y")));
         assert!(msg.contains("invalid type"), "{msg}");
     }

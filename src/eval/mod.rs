@@ -214,7 +214,7 @@ pub fn evaluate(
         .collect();
     if req.reach {
         for ((&(index, _), f), s) in scorable.iter().zip(&features).zip(0..) {
-            match crate::render::scene::user_frames(req.dataset, index, f.len()) {
+            match crate::data::placement::user_frames(req.dataset, index, f.len()) {
                 Ok(user) => {
                     let hands = generate::reach::user_hands(&user);
                     for draw in by_draw.iter_mut() {

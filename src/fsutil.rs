@@ -28,6 +28,18 @@ pub fn write_atomically(path: &Path, fill: impl FnOnce(&mut BufWriter<std::fs::F
     result
 }
 
+/// behave's own configuration folder: `$BEHAVE_CONFIG_DIR`, else `$XDG_CONFIG_HOME/behave`, else
+/// `~/.config/behave` (None without a home).
+pub fn config_dir() -> Option<std::path::PathBuf> {
+    if let Some(d) = std::env::var_os("BEHAVE_CONFIG_DIR") {
+        return Some(std::path::PathBuf::from(d));
+    }
+    let base = std::env::var_os("XDG_CONFIG_HOME")
+        .map(std::path::PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| std::path::PathBuf::from(h).join(".config")))?;
+    Some(base.join("behave"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -57,9 +57,11 @@ pub fn top_bar(ui: &mut egui::Ui, state: &State, settings: &Settings, cmds: &mut
         match &state.dataset {
             // A named set by its name (its description ends in its seed and performers).
             Some(d) => match d.named_set() {
-                Some(set) => ui
-                    .label(format!("data: {} ({} samples)", set.name(), d.samples.len()))
-                    .on_hover_text(format!("{}; {}", d.describe(), set.role())),
+                Some(set) => ui.label(format!("data: {} ({} samples)", set.name(), d.samples.len())).on_hover_text(format!(
+                    "{}; {}",
+                    d.describe(),
+                    set.role()
+                )),
                 None => ui.label(format!("data: {} ({} samples)", short(&d.describe()), d.samples.len())),
             },
             None if state.loading.data => ui.label("loading data…"),

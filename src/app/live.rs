@@ -90,7 +90,17 @@ impl LiveSource {
         };
         let session = LiveConfig { reach: self.reach, ..LiveConfig::default() };
         let link_log = record.as_ref().map(SessionFiles::link_log);
-        let opts = LiveOptions { from, to, session, record, link_log, exit_on_disconnect: false, max_seconds: None };
+        let opts = LiveOptions {
+            from,
+            to,
+            session,
+            record,
+            link_log,
+            exit_on_disconnect: false,
+            max_seconds: None,
+            arms_protection: true,
+            fixed_share: false,
+        };
         let ck = &model.checkpoint;
         let live = LiveLoop::new(ck.header.model, crate::model::host::HostGenerator::new(&ck.generator), session);
         let handle = LiveHandle::default();

@@ -78,13 +78,7 @@ impl Default for Settings {
 impl Settings {
     /// `$BEHAVE_CONFIG_DIR`, else `$XDG_CONFIG_HOME/behave`, else `~/.config/behave`.
     pub fn default_path() -> Option<PathBuf> {
-        if let Some(d) = std::env::var_os("BEHAVE_CONFIG_DIR") {
-            return Some(PathBuf::from(d).join("workbench.json"));
-        }
-        let base = std::env::var_os("XDG_CONFIG_HOME")
-            .map(PathBuf::from)
-            .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".config")))?;
-        Some(base.join("behave").join("workbench.json"))
+        crate::fsutil::config_dir().map(|d| d.join("workbench.json"))
     }
 
     /// Reads the settings; a missing file gives the defaults, a bad one the defaults and a

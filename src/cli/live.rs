@@ -43,9 +43,19 @@ pub struct LiveArgs {
     /// The user's body slot in the stream (the recordings' C001: 1).
     #[arg(long, default_value_t = crate::data::USER_SLOT, value_parser = super::common::whole_in::<0, 5>)]
     pub user_slot: usize,
-    /// Share of each joint's velocity limit a command may use (and setAngles' speed).
+    /// Share of each joint's velocity limit a command may use; each joint's setAngles speed is
+    /// the share that covers its step in 100 ms, at most this (docs/live.md, "Smooth motion").
     #[arg(long, default_value_t = crate::export::VELOCITY_SHARE)]
     pub speed_fraction: f64,
+    /// The arms' external collision protection while streaming: `on` (NAOqi's default) slows or
+    /// stops the arms near a person, which a handshake always is (the status says when the robot
+    /// reports it); `off` for a supervised demonstration. Restored to what it was on exit.
+    #[arg(long, default_value = "on", value_parser = ["on", "off"])]
+    pub arms_protection: String,
+    /// Every joint at --speed-fraction instead of the share matched to its step: the
+    /// stop-and-go of one share for all, for comparison (docs/live.md, "Smooth motion").
+    #[arg(long)]
+    pub fixed_share: bool,
     /// Seconds without a frame before the robot holds.
     #[arg(long, default_value_t = 0.5)]
     pub hold_after: f64,
@@ -170,6 +180,8 @@ pub fn live(a: LiveArgs) -> Result<()> {
         link_log,
         exit_on_disconnect: a.exit_on_disconnect,
         max_seconds: a.seconds,
+        arms_protection: a.arms_protection == "on",
+        fixed_share: a.fixed_share,
     };
     let ck = &model.checkpoint;
     let live = LiveLoop::new(ck.header.model, crate::model::host::HostGenerator::new(&ck.generator), opts.session);

@@ -212,6 +212,12 @@ pub struct LiveOptions {
     pub exit_on_disconnect: bool,
     /// Stop after this many seconds.
     pub max_seconds: Option<f64>,
+    /// The arms' external collision protection while the session runs (on: NAOqi's default;
+    /// it slows or stops the arms near a person, i.e. at every handshake).
+    pub arms_protection: bool,
+    /// Every joint's setAngles at the speed fraction, instead of the share matched to its step
+    /// (the stop-and-go of one share for all: for measuring, docs/live.md).
+    pub fixed_share: bool,
 }
 
 /// What the loop shows while it runs (the window's Live source reads it).
@@ -231,9 +237,18 @@ pub struct LiveStatus {
     pub robot: String,
     pub robot_commands: u64,
     pub robot_errors: u64,
-    /// The newest user frame and command, for the view.
+    /// Commands the bridge skipped because the robot had three still in flight (it answers slowly).
+    pub robot_skipped: u64,
+    /// Times the robot reported the arms' speed clipped near an obstacle (external collision
+    /// protection), and the chains it named last.
+    pub robot_clipped: u64,
+    pub robot_clipped_chains: String,
+    /// A killed session's robot state was restored before this session prepared the robot.
+    pub robot_restored_previous: bool,
+    /// The newest user frame and command, for the view, and the robot's own angles read back.
     pub user: Option<crate::data::placement::UserSkeleton>,
     pub commanded: Option<PepperAngles>,
+    pub sensed: Option<PepperAngles>,
 }
 
 /// A running loop's handle: its status, and a flag that stops it.
@@ -251,8 +266,11 @@ impl LiveHandle {
 
 /// The one-line summary of a status (the command line prints it every second).
 pub fn status_line(s: &LiveStatus) -> String {
+    let clipped =
+        if s.robot_clipped > 0 { format!(", arms clipped {} times ({})", s.robot_clipped, s.robot_clipped_chains) } else { String::new() };
+    let skipped = if s.robot_skipped > 0 { format!(", {} skipped (robot slow)", s.robot_skipped) } else { String::new() };
     format!(
-        "{:?}: {:.1} frames/s, {:.1} steps/s, lag {:.1} ms (max {:.1}), frames {}, bad {}, out of order {}, no user {}, robot {} ({} sent)",
+        "{:?}: {:.1} frames/s, {:.1} steps/s, lag {:.1} ms (max {:.1}), frames {}, bad {}, out of order {}, no user {}, robot {} ({} sent{skipped}){clipped}",
         s.phase.unwrap_or(Phase::Waiting),
         s.frame_hz,
         s.step_hz,
@@ -270,6 +288,8 @@ pub fn status_line(s: &LiveStatus) -> String {
 /// Where a run's frames, steps, commands and events go: the recording, the link log, the robot.
 struct Outputs {
     started: Instant,
+    /// The same moment on the wall clock (the bridge stamps what it reads back in Unix time).
+    started_unix: f64,
     recorder: Option<record::Recorder>,
     log: Option<record::LineLog>,
     robot: Option<naoqi::Bridge>,
@@ -286,6 +306,18 @@ impl Outputs {
         if let Some(l) = &mut self.log {
             let _ = l.line(&serde_json::json!({ "wall": (wall * 1e4).round() / 1e4, "event": what, "detail": detail }).to_string());
         }
+    }
+
+    /// The robot's own angles read back since the last call, into the recording and the status.
+    fn sensed(&mut self, status: &mut LiveStatus) -> Result<(), LiveError> {
+        let Some(r) = &mut self.robot else { return Ok(()) };
+        for (unix, a) in r.take_sensed() {
+            status.sensed = Some(a);
+            if let Some(rec) = &mut self.recorder {
+                rec.sensed(unix - self.started_unix, &a)?;
+            }
+        }
+        Ok(())
     }
 
     fn health(&mut self, at: Instant, status: &LiveStatus) {
@@ -312,6 +344,9 @@ impl Outputs {
 struct Tally {
     status: LiveStatus,
     second: Window,
+    /// The robot's clip reports and restore already written to the link log.
+    logged_clipped: u64,
+    logged_restored: bool,
 }
 
 /// One line from the sender through the loop: its frame recorded, its steps to the robot and the
@@ -357,6 +392,7 @@ fn take_line(
     {
         shared.user = tally.status.user;
         shared.commanded = tally.status.commanded;
+        shared.sensed = tally.status.sensed;
         shared.counters = live.counters.clone();
         shared.phase = Some(live.phase());
     }
@@ -384,11 +420,19 @@ pub fn run(
         log: opts.link_log.as_deref().map(record::LineLog::create).transpose()?,
         robot: match &opts.to {
             RobotTarget::None => None,
-            RobotTarget::Naoqi(url) => Some(naoqi::Bridge::new(url.clone(), live.config().speed_fraction)),
+            RobotTarget::Naoqi(url) => {
+                Some(naoqi::Bridge::new(url.clone(), live.config().speed_fraction, opts.arms_protection, opts.fixed_share))
+            }
         },
+        started_unix: unix_now(),
     };
     out.event(started, "listening", serde_json::json!(listening));
-    let mut tally = Tally { status: LiveStatus { listening, robot: "none".into(), ..LiveStatus::default() }, second: Window::default() };
+    let mut tally = Tally {
+        status: LiveStatus { listening, robot: "none".into(), ..LiveStatus::default() },
+        second: Window::default(),
+        logged_clipped: 0,
+        logged_restored: false,
+    };
     if let Ok(mut s) = handle.status.lock() {
         *s = tally.status.clone();
     }
@@ -432,10 +476,23 @@ pub fn run(
         for n in &notices {
             note(&mut out, now, n);
         }
+        out.sensed(&mut tally.status)?;
         if now >= next_report {
             next_report += Duration::from_secs(1);
             tally.second.report(&mut tally.status);
             refresh(&mut tally.status, &live, out.robot.as_ref());
+            if tally.status.robot_clipped > tally.logged_clipped {
+                tally.logged_clipped = tally.status.robot_clipped;
+                out.event(
+                    now,
+                    "arms_clipped",
+                    serde_json::json!({ "chains": tally.status.robot_clipped_chains, "times": tally.status.robot_clipped }),
+                );
+            }
+            if tally.status.robot_restored_previous && !tally.logged_restored {
+                tally.logged_restored = true;
+                out.event(now, "robot_restored_previous", serde_json::json!("a killed session's robot state was restored first"));
+            }
             out.health(now, &tally.status);
             if let Ok(mut s) = handle.status.lock() {
                 *s = tally.status.clone();
@@ -443,13 +500,18 @@ pub fn run(
             on_status(&tally.status);
         }
     }
-    // Back to rest before the link closes, at the same limits and 10 Hz.
+    // Back to rest before the link closes, at the same limits and 10 Hz; then the bridge gives
+    // the robot back (what it changed, restored).
     for c in &live.to_rest() {
         out.command(Instant::now(), c)?;
         if out.robot.is_some() {
             std::thread::sleep(Duration::from_secs_f64(session::STEP_S));
         }
     }
+    if let Some(r) = &mut out.robot {
+        r.bye();
+    }
+    out.sensed(&mut tally.status)?;
     let mut status = tally.status;
     refresh(&mut status, &live, out.robot.as_ref());
     out.health(Instant::now(), &status);
@@ -470,6 +532,9 @@ fn refresh(status: &mut LiveStatus, live: &LiveLoop, robot: Option<&naoqi::Bridg
         status.robot = r.state();
         status.robot_commands = r.sent;
         status.robot_errors = r.errors;
+        let (skipped, _, clipped, chains, restored) = r.counts();
+        (status.robot_skipped, status.robot_clipped, status.robot_clipped_chains, status.robot_restored_previous) =
+            (skipped, clipped, chains, restored);
     }
 }
 
@@ -489,6 +554,11 @@ fn note(out: &mut Outputs, at: Instant, n: &Notice) {
     out.event(at, what, detail);
 }
 
+/// Seconds since the Unix epoch.
+fn unix_now() -> f64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
+}
+
 fn health_json(wall_s: f64, s: &LiveStatus) -> serde_json::Value {
     serde_json::json!({
         "wall": (wall_s * 1e4).round() / 1e4,
@@ -498,6 +568,8 @@ fn health_json(wall_s: f64, s: &LiveStatus) -> serde_json::Value {
             "lag_ms_p50": s.lag_ms_p50, "lag_ms_max": s.lag_ms_max,
             "counters": s.counters,
             "robot": s.robot, "robot_commands": s.robot_commands, "robot_errors": s.robot_errors,
+            "robot_skipped": s.robot_skipped, "robot_clipped": s.robot_clipped, "robot_clipped_chains": s.robot_clipped_chains,
+            "robot_restored_previous": s.robot_restored_previous,
         }
     })
 }

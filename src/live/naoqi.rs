@@ -1,8 +1,13 @@
 //! The robot end of the live loop: a bridge process speaking NAOqi's own protocol through libqi
 //! (PyPI `qi`, Python 3; `assets/naoqi/bridge.py`, built into the binary). The loop writes each
-//! command as a JSON line to its standard input; the bridge calls `ALMotion.setAngles`. A robot
-//! that goes away ends the bridge: the loop counts it, drops commands while it is down (they are
-//! still recorded) and starts the bridge again every [`RETRY_S`] seconds.
+//! command as a JSON line to its standard input; the bridge calls `ALMotion.setAngles` joint by
+//! joint, asynchronously, each joint at the speed share that takes it from where the robot says
+//! it is to its target a little after the next step arrives (no stop-and-go: the bridge's doc and
+//! docs/live.md, "Smooth motion"), and reads the robot's own angles back. It
+//! also prepares the robot and gives it back (Autonomous Life, breathing, the arms' collision
+//! protection: saved to a state file first, restored on every exit, and by the next bridge after
+//! a kill -9). A robot that goes away ends the bridge: the loop counts it, drops commands while it
+//! is down (they are still recorded) and starts the bridge again every [`RETRY_S`] seconds.
 
 use std::io::{BufRead, Write};
 use std::process::{Child, ChildStdin, Command, Stdio};
@@ -16,6 +21,34 @@ use crate::robot::{PepperAngles, PepperJoint};
 pub const BRIDGE_PY: &str = include_str!("../../assets/naoqi/bridge.py");
 /// Seconds between attempts to bring a lost robot back.
 pub const RETRY_S: f64 = 2.0;
+/// How long the bridge may take to give the robot back when the loop ends (a slow return to
+/// rest if the loop could not send its own, then the saved state restored).
+const GIVE_BACK_S: f64 = 6.0;
+
+/// What the bridge reports besides `ready`.
+#[derive(Debug, Default)]
+struct Reports {
+    /// The robot's own angles read back, with the (Unix) time they were read.
+    sensed: Vec<(f64, PepperAngles)>,
+    /// Commands the bridge skipped because three were still in flight (a slow robot).
+    skipped: u64,
+    /// Commands the robot completed.
+    completed: u64,
+    /// Times the robot reported the arms' speed clipped near an obstacle, and the last chains.
+    clipped: u64,
+    clipped_chains: String,
+    /// A previous session's saved state was restored before this one started.
+    restored_previous: bool,
+}
+
+/// Where a robot's saved state is kept while a session runs: `$BEHAVE_CONFIG_DIR` (else the
+/// user's config folder) `/robots/HOST_PORT.json`, so the next session to the same robot finds
+/// what a killed one left.
+pub fn state_file(url: &str) -> std::path::PathBuf {
+    let name: String =
+        url.trim_start_matches("tcp://").chars().map(|c| if c.is_ascii_alphanumeric() || c == '.' { c } else { '_' }).collect();
+    crate::fsutil::config_dir().unwrap_or_else(std::env::temp_dir).join("robots").join(format!("{name}.json"))
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum BridgeError {
@@ -40,6 +73,11 @@ pub fn check(url: &str) -> Result<(), BridgeError> {
 pub struct Bridge {
     url: String,
     speed: f64,
+    arms_protection: bool,
+    fixed_share: bool,
+    state_file: std::path::PathBuf,
+    reports: Arc<Mutex<Reports>>,
+
     child: Option<Child>,
     stdin: Option<ChildStdin>,
     ready: Arc<AtomicBool>,
@@ -55,11 +93,18 @@ pub struct Bridge {
 }
 
 impl Bridge {
-    /// Starts the bridge to `url` (`tcp://IP:PORT`); `speed` is setAngles' fraction of top speed.
-    pub fn new(url: String, speed: f64) -> Bridge {
+    /// Starts the bridge to `url` (`tcp://IP:PORT`); `speed` is the largest share of a joint's
+    /// top speed a command asks for; `arms_protection` is the arms' external collision
+    /// protection during the session; `fixed_share`: every joint at `speed` (for comparison).
+    pub fn new(url: String, speed: f64, arms_protection: bool, fixed_share: bool) -> Bridge {
+        let state_file = state_file(&url);
         let mut b = Bridge {
             url,
             speed,
+            arms_protection,
+            fixed_share,
+            state_file,
+            reports: Arc::new(Mutex::new(Reports::default())),
             child: None,
             stdin: None,
             ready: Arc::new(AtomicBool::new(false)),
@@ -76,8 +121,17 @@ impl Bridge {
 
     fn start(&mut self) {
         self.ready.store(false, Ordering::Relaxed);
+        if let Some(dir) = self.state_file.parent() {
+            let _ = std::fs::create_dir_all(dir);
+        }
+        let rest = serde_json::json!(PepperAngles::REST.0).to_string();
+        let vmax = serde_json::json!(PepperJoint::ALL.map(|j| j.max_velocity())).to_string();
         let spawned = Command::new("python3")
             .args(["-c", BRIDGE_PY, &self.url])
+            .arg(&self.state_file)
+            .arg(if self.arms_protection { "on" } else { "off" })
+            .arg(rest)
+            .arg(vmax)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -89,12 +143,14 @@ impl Bridge {
                 return;
             }
         };
-        let (ready, last_error) = (self.ready.clone(), self.last_error.clone());
+        let (ready, last_error, reports) = (self.ready.clone(), self.last_error.clone(), self.reports.clone());
         if let Some(out) = child.stdout.take() {
             std::thread::spawn(move || {
                 for line in std::io::BufReader::new(out).lines().map_while(Result::ok) {
                     if line == "ready" {
                         ready.store(true, Ordering::Relaxed);
+                    } else if let Ok(mut r) = reports.lock() {
+                        take_report(&mut r, &line);
                     }
                 }
                 ready.store(false, Ordering::Relaxed);
@@ -154,7 +210,8 @@ impl Bridge {
             "seq": self.seq,
             "names": PepperJoint::ALL.iter().map(|j| j.name()).collect::<Vec<_>>(),
             "angles": a.clamped().0,
-            "speed": self.speed,
+            "max_share": self.speed,
+            "fixed": self.fixed_share,
         });
         let result = writeln!(stdin, "{line}").and_then(|_| stdin.flush());
         match result {
@@ -164,6 +221,25 @@ impl Bridge {
                 self.down(format!("the bridge stopped reading: {e}"));
             }
         }
+    }
+
+    /// Tells the bridge the loop's own way back to rest is sent (it then gives the robot back
+    /// without a slow return of its own).
+    pub fn bye(&mut self) {
+        if let Some(stdin) = &mut self.stdin {
+            let _ = writeln!(stdin, "{{\"bye\": true}}").and_then(|_| stdin.flush());
+        }
+    }
+
+    /// The robot's own angles read back since the last call, with the Unix time of each.
+    pub fn take_sensed(&mut self) -> Vec<(f64, PepperAngles)> {
+        self.reports.lock().map(|mut r| std::mem::take(&mut r.sensed)).unwrap_or_default()
+    }
+
+    /// (skipped, completed, clipped) so far, the chains last clipped, and whether a killed
+    /// session's state was restored first.
+    pub fn counts(&self) -> (u64, u64, u64, String, bool) {
+        self.reports.lock().map(|r| (r.skipped, r.completed, r.clipped, r.clipped_chains.clone(), r.restored_previous)).unwrap_or_default()
     }
 
     /// `ready`, `connecting`, or `down: WHY`.
@@ -179,12 +255,39 @@ impl Bridge {
     }
 }
 
+/// One line of the bridge's output other than `ready`.
+fn take_report(r: &mut Reports, line: &str) {
+    let mut words = line.split_whitespace();
+    match words.next() {
+        Some("sensed") => {
+            let numbers: Vec<f64> = words.filter_map(|w| w.parse().ok()).collect();
+            if numbers.len() == 1 + crate::robot::ANGLES && numbers.iter().all(|x| x.is_finite()) {
+                let mut a = [0.0; crate::robot::ANGLES];
+                a.copy_from_slice(&numbers[1..]);
+                // Keep at most a minute's worth if nobody takes them.
+                if r.sensed.len() < 1200 {
+                    r.sensed.push((numbers[0], PepperAngles(a)));
+                }
+            }
+        }
+        Some("ok") => r.completed += 1,
+        Some("skip") => r.skipped += 1,
+        Some("clipped") => {
+            r.clipped += 1;
+            r.clipped_chains = words.collect::<Vec<_>>().join(" ");
+        }
+        Some("restored") if words.next() == Some("previous") => r.restored_previous = true,
+        _ => {}
+    }
+}
+
 impl Drop for Bridge {
     fn drop(&mut self) {
-        // Closing its input ends the bridge's loop; it is killed if it does not end at once.
+        // Closing its input ends the bridge's loop, which gives the robot back; it is killed if
+        // it does not end in time.
         self.stdin = None;
         if let Some(mut c) = self.child.take() {
-            let deadline = Instant::now() + Duration::from_millis(500);
+            let deadline = Instant::now() + Duration::from_secs_f64(GIVE_BACK_S);
             while Instant::now() < deadline {
                 if let Ok(Some(_)) = c.try_wait() {
                     return;

@@ -137,6 +137,11 @@ impl Recorder {
         self.journal.line(&serde_json::json!({ "wall": (wall_s * 1e4).round() / 1e4, "command": a.0 }).to_string())
     }
 
+    /// The robot's own angles read back (`wall_s`: when they were read).
+    pub fn sensed(&mut self, wall_s: f64, a: &PepperAngles) -> Result<(), RecordError> {
+        self.journal.line(&serde_json::json!({ "wall": (wall_s * 1e4).round() / 1e4, "sensed": a.0 }).to_string())
+    }
+
     /// Writes the views and the behaviour; the journal stays beside them.
     pub fn finish(self) -> Result<Finished, RecordError> {
         drop(self.journal);
@@ -158,8 +163,9 @@ pub struct Finished {
 /// One journal line.
 enum Entry {
     Frame(wire::LiveFrame),
-    Step { episode: usize, generated: PepperAngles, commanded: PepperAngles, base: DVec3 },
-    Command(PepperAngles),
+    Step { wall: f64, episode: usize, generated: PepperAngles, commanded: PepperAngles, base: DVec3 },
+    Command(f64, PepperAngles),
+    Sensed(f64, PepperAngles),
 }
 
 fn angles(v: &serde_json::Value) -> Option<PepperAngles> {
@@ -195,6 +201,7 @@ fn read_journal(path: &Path) -> Result<(Vec<Entry>, bool), RecordError> {
             }
             Err(e) => return Err(bad(e.to_string())),
         };
+        let wall = v["wall"].as_f64().unwrap_or(0.0);
         if let Some(f) = v.get("frame") {
             let frame = wire::parse_line(f.to_string().as_bytes()).map_err(|e| bad(e.to_string()))?;
             out.push(Entry::Frame(frame));
@@ -204,11 +211,13 @@ fn read_journal(path: &Path) -> Result<(Vec<Entry>, bool), RecordError> {
             };
             let base = s["base"].as_array().map(|b| DVec3::new(b[0].as_f64().unwrap_or(0.0), 0.0, b[1].as_f64().unwrap_or(0.0)));
             let episode = s["episode"].as_u64().unwrap_or(0) as usize;
-            out.push(Entry::Step { episode, generated, commanded, base: base.unwrap_or_default() });
+            out.push(Entry::Step { wall, episode, generated, commanded, base: base.unwrap_or_default() });
         } else if let Some(c) = v.get("command") {
-            out.push(Entry::Command(angles(c).ok_or_else(|| bad("a command without its ten angles".into()))?));
+            out.push(Entry::Command(wall, angles(c).ok_or_else(|| bad("a command without its ten angles".into()))?));
+        } else if let Some(c) = v.get("sensed") {
+            out.push(Entry::Sensed(wall, angles(c).ok_or_else(|| bad("sensed angles without all ten".into()))?));
         } else {
-            return Err(bad("neither a frame, a step nor a command".into()));
+            return Err(bad("neither a frame, a step, a command nor sensed angles".into()));
         }
     }
     Ok((out, torn))
@@ -251,6 +260,8 @@ pub fn finish(files: &SessionFiles) -> Result<Finished, RecordError> {
     let mut episodes: Vec<(Vec<PepperAngles>, Vec<PepperAngles>)> = Vec::new();
     let mut steps = 0;
     let mut any_user = false;
+    // What the robot was told and what it did, on the session's clock.
+    let (mut told, mut sensed): (Vec<serde_json::Value>, Vec<serde_json::Value>) = (Vec::new(), Vec::new());
     for e in &entries {
         match e {
             Entry::Frame(f) => {
@@ -277,7 +288,8 @@ pub fn finish(files: &SessionFiles) -> Result<Finished, RecordError> {
                 }
                 c003.frames.push(side);
             }
-            Entry::Step { episode, generated, commanded, base: b } => {
+            Entry::Step { wall, episode, generated, commanded, base: b } => {
+                told.push(serde_json::json!({ "wall": wall, "angles": commanded.0 }));
                 if *episode >= episodes.len() {
                     // The episode starts where the robot is.
                     episodes.resize_with(episode + 1, || (vec![robot], vec![robot]));
@@ -288,7 +300,11 @@ pub fn finish(files: &SessionFiles) -> Result<Finished, RecordError> {
                 base = *b;
                 steps += 1;
             }
-            Entry::Command(a) => robot = *a,
+            Entry::Command(wall, a) => {
+                told.push(serde_json::json!({ "wall": wall, "angles": a.0 }));
+                robot = *a;
+            }
+            Entry::Sensed(wall, a) => sensed.push(serde_json::json!({ "wall": wall, "angles": a.0 })),
         }
     }
     if !any_user {
@@ -306,6 +322,11 @@ pub fn finish(files: &SessionFiles) -> Result<Finished, RecordError> {
             "generated": Behaviour::from_raw_angles(g.iter().copied()).frames_json(),
             "commanded": Behaviour::from_raw_angles(c.iter().copied()).frames_json(),
         })).collect::<Vec<_>>(),
+        "robot": {
+            "note": "every command the robot was told (steps and the way back to rest) and its own angles as read back (getAngles with sensors, every 50 ms), each at `wall` seconds since the session started; `sensed` is empty without a robot",
+            "commanded": told,
+            "sensed": sensed,
+        },
     });
     let path = files.behaviour();
     crate::fsutil::write_atomically(&path, |w| {

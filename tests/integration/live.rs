@@ -1,7 +1,9 @@
-//! `behave stream` → `behave live` over loopback: the same angles as `behave generate`, a fake
-//! `ALMotion` served over a real libqi session receiving the loop's commands (and the offline
-//! export's call), fuzzed input counted without a stop, silence and reconnection, a kill −9
-//! that loses nothing recorded, and Ctrl-C that finishes the recording.
+//! `behave stream` → `behave live` over loopback: the same angles as `behave generate`, a
+//! simulated Pepper served over a real libqi session (`tests/naoqi/sim_pepper.py`: it moves as
+//! setAngles moves a robot) receiving the loop's commands (and the offline export's call), the
+//! robot prepared and given back on every exit, its motion smooth, a slow robot, fuzzed input
+//! counted without a stop, silence and reconnection, a kill −9 that loses nothing recorded, and
+//! Ctrl-C that finishes the recording.
 
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
@@ -42,16 +44,44 @@ fn a_user_file(dir: &Path, scenario: &str) -> PathBuf {
     panic!("no sample with a tracked first frame");
 }
 
+/// A synthetic C001 file of `scenario`, copied alone into `dir`.
+fn any_user_file(dir: &Path, scenario: &str) -> PathBuf {
+    let data = dir.join("data");
+    let o = bin().args(["synth", "--per-scenario", "1", "--seed", "11", "--scenarios", scenario, "--out"]).arg(&data).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let p = std::fs::read_dir(&data)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.file_name().unwrap().to_str().unwrap().starts_with("C001"))
+        .unwrap();
+    let out = dir.join(p.file_name().unwrap());
+    std::fs::copy(&p, &out).unwrap();
+    out
+}
+
 /// A running `behave live` and the address it listens on.
 struct Live {
     child: Child,
     url: String,
     stderr: std::sync::mpsc::Receiver<String>,
+    _config: Option<tempfile::TempDir>,
 }
 
 impl Live {
+    /// `behave live ARGS` with a configuration folder of its own (where the robot's saved
+    /// state goes while it runs).
     fn start(args: &[&str]) -> Live {
-        let mut child = bin().arg("live").args(args).stderr(Stdio::piped()).stdout(Stdio::null()).spawn().unwrap();
+        let config = tempfile::tempdir().unwrap();
+        let mut live = Live::start_with(config.path(), args);
+        live._config = Some(config);
+        live
+    }
+
+    /// `behave live ARGS` with `config` as its configuration folder.
+    fn start_with(config: &Path, args: &[&str]) -> Live {
+        let mut child =
+            bin().arg("live").args(args).env("BEHAVE_CONFIG_DIR", config).stderr(Stdio::piped()).stdout(Stdio::null()).spawn().unwrap();
         let (tx, rx) = std::sync::mpsc::channel();
         let err = child.stderr.take().unwrap();
         std::thread::spawn(move || {
@@ -70,7 +100,7 @@ impl Live {
                 break url.to_string();
             }
         };
-        Live { child, url, stderr: rx }
+        Live { child, url, stderr: rx, _config: None }
     }
 
     fn wait(mut self) -> Vec<String> {
@@ -315,27 +345,39 @@ fn a_killed_session_loses_nothing_it_recorded() {
     assert!(rec2.join("P900A000S001.behaviour.json").exists());
 }
 
-/// The fake ALMotion, serving until dropped.
-struct FakeRobot {
+/// The simulated Pepper (`tests/naoqi/sim_pepper.py`), serving until dropped.
+struct SimPepper {
     child: Child,
     url: String,
     calls: PathBuf,
 }
 
-impl FakeRobot {
-    /// A fake named `name` (its calls in `name.jsonl`) on `port` (0: a free one).
-    fn start(dir: &Path, name: &str, port: u16) -> Option<FakeRobot> {
+/// behave's joint table as the simulator reads it: `{"HipPitch": [lo, hi, vmax], …}`.
+fn limits_json() -> String {
+    let m: serde_json::Map<String, serde_json::Value> = PepperJoint::ALL
+        .iter()
+        .map(|j| (j.name().to_string(), serde_json::json!([j.limits().0, j.limits().1, j.max_velocity()])))
+        .collect();
+    serde_json::Value::Object(m).to_string()
+}
+
+impl SimPepper {
+    /// A simulated robot named `name` (its calls in `name.jsonl`) on `port` (0: a free one),
+    /// with the simulator's `extra` options (`--delay S`, `--clipped CHAIN`).
+    fn start(dir: &Path, name: &str, port: u16, extra: &[&str]) -> Option<SimPepper> {
         let have_qi = Command::new("python3").args(["-c", "import qi"]).output().is_ok_and(|o| o.status.success());
         if !have_qi {
             crate::support::skip_without("BEHAVE_REQUIRE_PYTHON", "no python3 with libqi (python3 -m pip install qi)");
             return None;
         }
         let calls = dir.join(format!("{name}.jsonl"));
-        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/naoqi/fake_almotion.py");
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/naoqi/sim_pepper.py");
         let mut child = Command::new("python3")
             .arg(script)
             .arg(&calls)
             .arg(port.to_string())
+            .args(["--limits", &limits_json()])
+            .args(extra)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
@@ -343,30 +385,166 @@ impl FakeRobot {
             .unwrap();
         // libqi logs to standard output too: the endpoint is the line that is one.
         let mut lines = BufReader::new(child.stdout.take().unwrap()).lines().map_while(Result::ok);
-        let line = lines.find(|l| l.starts_with("tcp://")).expect("the fake's endpoint");
+        let line = lines.find(|l| l.starts_with("tcp://")).expect("the simulator's endpoint");
         // Whatever it logs later is read (a closed pipe would end it).
         std::thread::spawn(move || lines.for_each(drop));
         let url = line.trim().strip_prefix("tcp://").expect("an endpoint").to_string();
-        Some(FakeRobot { child, url, calls })
+        Some(SimPepper { child, url, calls })
+    }
+
+    fn all(&self) -> Vec<serde_json::Value> {
+        let text = std::fs::read_to_string(&self.calls).unwrap_or_default();
+        // The last line may be being written.
+        text.lines().filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()).collect()
     }
 
     fn calls(&self, method: &str) -> Vec<serde_json::Value> {
-        let text = std::fs::read_to_string(&self.calls).unwrap_or_default();
-        text.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()).filter(|c| c["method"] == method).collect()
+        self.all().into_iter().filter(|c| c["method"] == method).collect()
+    }
+
+    /// Waits until the bridge has prepared the robot (its arms' protection set, the last step).
+    fn wait_prepared(&self, n: usize) {
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while self.calls("setExternalCollisionProtectionEnabled").len() < n {
+            assert!(Instant::now() < deadline, "the bridge never prepared the simulated robot");
+            std::thread::sleep(Duration::from_millis(50));
+        }
     }
 }
 
-impl Drop for FakeRobot {
+impl Drop for SimPepper {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
 }
 
+/// The state changes of a robot's calls, in order: (method, what).
+fn state_changes(calls: &[serde_json::Value]) -> Vec<(String, String)> {
+    calls
+        .iter()
+        .filter_map(|c| {
+            let m = c["method"].as_str()?;
+            let what = match m {
+                "setState" => c["state"].as_str()?.to_string(),
+                "setAutonomousAbilityEnabled" => format!("{} {}", c["ability"].as_str()?, c["on"]),
+                "setBreathEnabled" | "setExternalCollisionProtectionEnabled" | "setFallManagerEnabled" => c["on"].to_string(),
+                "wakeUp" => String::new(),
+                "setAngles" => "…".into(),
+                _ => return None,
+            };
+            Some((m.to_string(), what))
+        })
+        .fold(Vec::new(), |mut v: Vec<(String, String)>, c| {
+            // Runs of commands read as one.
+            if !(c.0 == "setAngles" && v.last().is_some_and(|l| l.0 == "setAngles")) {
+                v.push(c);
+            }
+            v
+        })
+}
+
+/// What the bridge must do to a robot over one session: the abilities off, Autonomous Life
+/// disabled, wakeUp, breathing off and the arms' protection set *before* the first command;
+/// after the last, everything back as it was (breathing, protection, abilities, life's state);
+/// the fall manager never touched.
+fn assert_prepared_and_given_back(calls: &[serde_json::Value], protection: bool) {
+    // The session's own calls: from the first ability switched off (an export's calls before it
+    // are not the session's).
+    let mut changes = state_changes(calls);
+    let start = changes.iter().position(|c| c.0 == "setAutonomousAbilityEnabled").expect("the robot was prepared");
+    changes.drain(..start);
+    let first_command = changes.iter().position(|c| c.0 == "setAngles").expect("commands reached the robot");
+    let last_command = changes.iter().rposition(|c| c.0 == "setAngles").unwrap();
+    let before: Vec<&(String, String)> = changes[..first_command].iter().collect();
+    let after: Vec<&(String, String)> = changes[last_command + 1..].iter().collect();
+    let abilities = ["BasicAwareness", "BackgroundMovement", "ListeningMovement", "SpeakingMovement"];
+    let want_before: Vec<(String, String)> = abilities
+        .iter()
+        .map(|a| ("setAutonomousAbilityEnabled".to_string(), format!("{a} false")))
+        .chain([
+            ("setState".into(), "disabled".into()),
+            ("wakeUp".into(), String::new()),
+            ("setBreathEnabled".into(), "false".into()),
+            ("setExternalCollisionProtectionEnabled".into(), protection.to_string()),
+        ])
+        .collect();
+    assert_eq!(before.iter().map(|c| (*c).clone()).collect::<Vec<_>>(), want_before, "prepared before the first command: {changes:?}");
+    let want_after: Vec<(String, String)> =
+        [("setExternalCollisionProtectionEnabled".to_string(), "true".to_string()), ("setBreathEnabled".into(), "true".into())]
+            .into_iter()
+            .chain(abilities.iter().map(|a| ("setAutonomousAbilityEnabled".to_string(), format!("{a} true"))))
+            .chain([("setState".into(), "solitary".into())])
+            .collect();
+    assert_eq!(after.iter().map(|c| (*c).clone()).collect::<Vec<_>>(), want_after, "given back after the last command: {changes:?}");
+    assert!(!changes.iter().any(|c| c.0 == "setFallManagerEnabled"), "the fall manager was touched: {changes:?}");
+}
+
+/// Each joint's commands: (arrival time, target, speed share), in order.
+fn joint_commands(calls: &[serde_json::Value]) -> Vec<Vec<(f64, f64, f64)>> {
+    let mut out = vec![Vec::new(); PepperJoint::ALL.len()];
+    for c in calls.iter().filter(|c| c["method"] == "setAngles") {
+        let names = c["names"].as_array().unwrap();
+        let angles = c["angles"].as_array().unwrap();
+        for (n, a) in names.iter().zip(angles) {
+            let j = PepperJoint::ALL.iter().position(|j| j.name() == n.as_str().unwrap()).expect("a Pepper joint");
+            out[j].push((c["t"].as_f64().unwrap(), a.as_f64().unwrap(), c["speed"].as_f64().unwrap()));
+        }
+    }
+    out
+}
+
+/// The robot's own motion, 50 Hz: (time, the ten angles).
+fn states(calls: &[serde_json::Value]) -> Vec<(f64, Vec<f64>)> {
+    calls
+        .iter()
+        .filter(|c| c["method"] == "state")
+        .map(|c| (c["t"].as_f64().unwrap(), c["angles"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect()))
+        .collect()
+}
+
+/// How smoothly the robot moved on the way the loop commanded, and how late: for every joint
+/// and every command whose target is somewhere else than the joint was when it arrived, followed
+/// by a command to somewhere else again (the commanded motion goes on), the 50 Hz ticks between
+/// the two arrivals at which the joint stood still, over all such ticks; and each such command's
+/// lag, from its arrival until the joint is within 2 mrad of its target or has passed it (within
+/// a second; a target left behind by a turn is not counted), in seconds.
+fn smoothness(calls: &[serde_json::Value]) -> (f64, Vec<f64>) {
+    let states = states(calls);
+    let (mut still, mut ticks, mut lags) = (0usize, 0usize, Vec::new());
+    for (j, cmds) in joint_commands(calls).iter().enumerate() {
+        for w in cmds.windows(2) {
+            let ((t0, a0, _), (t1, a1, _)) = (w[0], w[1]);
+            let Some(at) = states.iter().rev().find(|(t, _)| *t <= t0).map(|(_, s)| s[j]) else { continue };
+            if (a0 - at).abs() < 1e-3 || (a1 - a0).abs() < 1e-3 {
+                continue;
+            }
+            let inside: Vec<&(f64, Vec<f64>)> = states.iter().filter(|(t, _)| *t > t0 + 0.021 && *t < t1 - 0.001).collect();
+            for pair in inside.windows(2) {
+                ticks += 1;
+                if (pair[1].1[j] - pair[0].1[j]).abs() < 1e-6 {
+                    still += 1;
+                }
+            }
+            let there = |s: f64| (s - a0).abs() < 2e-3 || (s - a0) * (at - a0) < 0.0;
+            if let Some((t, _)) = states.iter().find(|(t, s)| *t >= t0 && *t <= t0 + 1.0 && there(s[j])) {
+                lags.push(t - t0);
+            }
+        }
+    }
+    assert!(ticks > 100, "too few moving ticks to judge: {ticks}");
+    (still as f64 / ticks as f64, lags)
+}
+
+fn p95(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[(v.len() * 95 / 100).min(v.len() - 1)]
+}
+
 #[test]
-fn a_fake_almotion_over_libqi_receives_the_live_commands_at_10_hz_and_the_exports_call() {
+fn a_simulated_pepper_over_libqi_receives_the_live_commands_at_10_hz_and_the_exports_call() {
     let dir = tempfile::tempdir().unwrap();
-    let Some(robot) = FakeRobot::start(dir.path(), "robot", 0) else { return };
+    let Some(robot) = SimPepper::start(dir.path(), "robot", 0, &[]) else { return };
     let to = format!("naoqi://{}", robot.url);
 
     // The offline export plays through the same library.
@@ -394,44 +572,196 @@ fn a_fake_almotion_over_libqi_receives_the_live_commands_at_10_hz_and_the_export
     assert_eq!(robot.calls("move").len(), keys - 1, "one velocity per key");
     assert!(!robot.calls("stopMove").is_empty());
 
-    // The live loop: 62 s of a recording at its own speed.
+    // The live loop: 32 s of a recording at its own speed, recorded.
     let user = a_user_file(dir.path(), "A010");
     let file = JointFile::read(&user).unwrap();
-    let repeat = (62.0 * 30.0 / file.frames.len() as f64).ceil() as usize;
-    let live = Live::start(&["--from", "tcp://127.0.0.1:0", "--to", &to, "--exit-on-disconnect", "--quiet"]);
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while robot.calls("wakeUp").len() < 3 {
-        assert!(Instant::now() < deadline, "the bridge never woke the fake robot");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let repeat = (32.0 * 30.0 / file.frames.len() as f64).ceil() as usize;
+    let rec = dir.path().join("rec");
+    let live =
+        Live::start(&["--from", "tcp://127.0.0.1:0", "--to", &to, "--record", rec.to_str().unwrap(), "--exit-on-disconnect", "--quiet"]);
+    robot.wait_prepared(1);
     stream(&user, &live.url, &["--repeat", &repeat.to_string()]);
     live.wait();
-    let calls = robot.calls("setAngles");
-    let names: Vec<&str> = PepperJoint::ALL.iter().map(|j| j.name()).collect();
-    let mut last: Option<Vec<f64>> = None;
-    let times: Vec<f64> = calls.iter().map(|c| c["t"].as_f64().unwrap()).collect();
-    assert!(times.windows(2).all(|w| w[1] >= w[0]), "in order");
-    for c in &calls {
-        assert_eq!(c["names"].as_array().unwrap().iter().map(|n| n.as_str().unwrap()).collect::<Vec<_>>(), names);
-        assert!((c["speed"].as_f64().unwrap() - 0.8).abs() < 1e-9);
-        let a: Vec<f64> = c["angles"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
-        for (j, v) in PepperJoint::ALL.iter().zip(&a) {
-            let (lo, hi) = j.limits();
-            assert!(*v >= lo - 1e-9 && *v <= hi + 1e-9, "{j:?} {v}");
-            if let Some(l) = &last {
-                let d = (v - l[j.index()]).abs();
-                assert!(d <= j.max_velocity() * 0.8 * 0.1 + 1e-9, "{j:?} moved {d} rad in one step");
-            }
+    let all = robot.all();
+    assert_prepared_and_given_back(&all, true);
+    // Each joint its own call, every 100 ms, inside its limits, each step inside its velocity
+    // limit, at a share of at most the speed fraction.
+    for (j, cmds) in PepperJoint::ALL.iter().zip(joint_commands(&all)) {
+        let times: Vec<f64> = cmds.iter().map(|c| c.0).collect();
+        assert!(times.windows(2).all(|w| w[1] >= w[0]), "in order");
+        let (lo, hi) = j.limits();
+        for w in cmds.windows(2) {
+            let ((_, a0, _), (_, a1, share)) = (w[0], w[1]);
+            assert!(a1 >= lo - 1e-9 && a1 <= hi + 1e-9, "{j:?} {a1}");
+            let d = (a1 - a0).abs();
+            assert!(d <= j.max_velocity() * 0.8 * 0.1 + 1e-9, "{j:?} moved {d} rad in one step");
+            assert!(share > 0.0 && share <= 0.8 + 1e-9, "{j:?} share {share}");
         }
-        last = Some(a);
+        // 10 Hz ± 10 % over the 30 s the stream lasted (the way back to rest at the end excluded).
+        let t0 = times[0];
+        let in_30 = times.iter().filter(|t| **t - t0 < 30.0).count();
+        assert!((270..=330).contains(&in_30), "{j:?}: {in_30} commands in the first 30 s");
+        let gaps: Vec<f64> = times.windows(2).take(in_30 - 1).map(|w| w[1] - w[0]).collect();
+        let mean = gaps.iter().sum::<f64>() / gaps.len() as f64;
+        assert!((0.09..=0.11).contains(&mean), "{j:?}: mean interval {mean:.4} s");
     }
-    // 10 Hz ± 10 % over the 60 s the stream lasted (the way back to rest at the end excluded).
-    let t0 = times[0];
-    let in_minute = times.iter().filter(|t| **t - t0 < 60.0).count();
-    assert!((540..=660).contains(&in_minute), "{in_minute} commands in the first 60 s");
-    let gaps: Vec<f64> = times.windows(2).take(in_minute - 1).map(|w| w[1] - w[0]).collect();
-    let mean = gaps.iter().sum::<f64>() / gaps.len() as f64;
-    assert!((0.09..=0.11).contains(&mean), "mean interval {mean:.4} s");
+    // The recording holds the robot's own angles beside the commands.
+    let behaviour: serde_json::Value = serde_json::from_slice(&std::fs::read(rec.join("P900A000S001.behaviour.json")).unwrap()).unwrap();
+    let sensed = behaviour["robot"]["sensed"].as_array().unwrap();
+    let told = behaviour["robot"]["commanded"].as_array().unwrap();
+    assert!(sensed.len() >= 500, "{} sensed readings in 32 s (every 50 ms)", sensed.len());
+    assert!(told.len() >= 300, "{} commands", told.len());
+}
+
+/// The robot is prepared before the first command and given back on every way a session ends:
+/// the stream's end, Ctrl-C, and a kill −9 of behave and its bridge together (then the next
+/// session restores what the killed one left before it prepares the robot again); `--arms-protection
+/// off` turns the protection off for the session; the robot's clip reports reach the status.
+#[test]
+fn the_robot_is_prepared_and_given_back_on_every_exit() {
+    let dir = tempfile::tempdir().unwrap();
+    let Some(robot) = SimPepper::start(dir.path(), "robot", 0, &["--clipped", "RArm"]) else { return };
+    let to = format!("naoqi://{}", robot.url);
+    let config = dir.path().join("config");
+    let state_file = config.join("robots").join(format!("{}.json", robot.url.replace(':', "_")));
+    let user = a_user_file(dir.path(), "A005");
+    let since = |n: usize| robot.all().split_off(n);
+
+    // The stream ends.
+    let log = dir.path().join("link.jsonl");
+    let live = Live::start_with(
+        &config,
+        &["--from", "tcp://127.0.0.1:0", "--to", &to, "--log", log.to_str().unwrap(), "--exit-on-disconnect", "--quiet"],
+    );
+    robot.wait_prepared(1);
+    assert!(state_file.exists(), "the state is saved while the session runs: {}", state_file.display());
+    stream(&user, &live.url, &[]);
+    live.wait();
+    assert_prepared_and_given_back(&robot.all(), true);
+    assert!(!state_file.exists(), "the saved state is removed once restored");
+    let log = link_log(&log);
+    assert!(last_health(&log)["robot_clipped"].as_u64().unwrap() >= 1, "the robot's clip report reaches the status");
+    assert!(log.iter().any(|l| l["event"] == "arms_clipped"), "and the link log");
+
+    // Ctrl-C, with the arms' protection off for the session.
+    let n = robot.all().len();
+    let live = Live::start_with(&config, &["--from", "tcp://127.0.0.1:0", "--to", &to, "--arms-protection", "off", "--quiet"]);
+    robot.wait_prepared(3);
+    let url = live.url.clone();
+    let u = user.clone();
+    let sender = std::thread::spawn(move || stream(&u, &url, &[]));
+    std::thread::sleep(Duration::from_secs(3));
+    assert_eq!(unsafe { libc::kill(live.child.id() as i32, libc::SIGINT) }, 0);
+    live.wait();
+    let _ = sender.join();
+    assert_prepared_and_given_back(&since(n), false);
+    assert!(!state_file.exists());
+
+    // kill −9 of behave and its bridge: nothing is given back then …
+    let n = robot.all().len();
+    let mut live = Live::start_with(&config, &["--from", "tcp://127.0.0.1:0", "--to", &to, "--quiet"]);
+    robot.wait_prepared(5);
+    let pid = live.child.id() as i32;
+    let children = std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).unwrap_or_default();
+    for child in children.split_whitespace() {
+        unsafe { libc::kill(child.parse().unwrap(), libc::SIGKILL) };
+    }
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    let _ = live.child.wait();
+    std::thread::sleep(Duration::from_millis(500));
+    let killed = state_changes(&since(n));
+    assert_eq!(killed.last().map(|c| c.0.as_str()), Some("setExternalCollisionProtectionEnabled"), "left prepared: {killed:?}");
+    assert!(state_file.exists(), "the killed session's saved state is left for the next one");
+    // … and the next session restores it first, then prepares the robot anew.
+    let n = robot.all().len();
+    let live = Live::start_with(
+        &config,
+        &[
+            "--from",
+            "tcp://127.0.0.1:0",
+            "--to",
+            &to,
+            "--log",
+            dir.path().join("next.jsonl").to_str().unwrap(),
+            "--exit-on-disconnect",
+            "--quiet",
+        ],
+    );
+    robot.wait_prepared(7);
+    stream(&user, &live.url, &[]);
+    live.wait();
+    let next = state_changes(&since(n));
+    let restored: Vec<(String, String)> = next.iter().take(7).cloned().collect();
+    assert_eq!(restored.last(), Some(&("setState".to_string(), "solitary".to_string())), "restored first: {next:?}");
+    assert!(restored.contains(&("setBreathEnabled".to_string(), "true".to_string())), "{next:?}");
+    let log = link_log(&dir.path().join("next.jsonl"));
+    assert!(log.iter().any(|l| l["event"] == "robot_restored_previous"), "the link log says so");
+    assert!(!state_file.exists());
+    assert!(!robot.all().iter().any(|c| c["method"] == "setFallManagerEnabled"));
+}
+
+/// Over a recorded handshake and a bow the simulated robot moves continuously: between
+/// consecutive steps of a commanded motion its joints stand still at no more than one 50 Hz tick
+/// in 500 (0–0.06 % measured; one share for all stands still at 99 % of them: docs/live.md,
+/// "Smooth motion"), and it is where it was told within 150 ms of the command (p95).
+#[test]
+fn the_robot_moves_smoothly_and_keeps_up_with_the_commands() {
+    let dir = tempfile::tempdir().unwrap();
+    let Some(robot) = SimPepper::start(dir.path(), "robot", 0, &[]) else { return };
+    let to = format!("naoqi://{}", robot.url);
+    for (k, scenario) in ["A005", "A001"].iter().enumerate() {
+        let sub = dir.path().join(scenario);
+        std::fs::create_dir_all(&sub).unwrap();
+        let user = any_user_file(&sub, scenario);
+        let n = robot.all().len();
+        let live = Live::start(&["--from", "tcp://127.0.0.1:0", "--to", &to, "--exit-on-disconnect", "--quiet"]);
+        robot.wait_prepared(k + 1);
+        stream(&user, &live.url, &[]);
+        live.wait();
+        let calls: Vec<serde_json::Value> = robot.all().split_off(n);
+        let (still, lags) = smoothness(&calls);
+        let lag = p95(lags);
+        eprintln!("{scenario}: still {:.2} % of moving ticks, lag p95 {:.0} ms", still * 100.0, lag * 1e3);
+        assert!(still <= 0.002, "{scenario}: the joints stood still at {:.1} % of the ticks of a continuing motion", still * 100.0);
+        assert!(lag <= 0.150, "{scenario}: the robot reached its targets {:.0} ms after the command (p95)", lag * 1e3);
+    }
+}
+
+/// A robot that answers slowly (200 ms a call, one at a time): every step still runs on time
+/// (the calls are asynchronous; while three commands are still in flight the next is skipped and
+/// counted), and the robot is commanded all along.
+#[test]
+fn a_slow_robot_does_not_slow_the_loop() {
+    let dir = tempfile::tempdir().unwrap();
+    let Some(robot) = SimPepper::start(dir.path(), "slow", 0, &["--delay", "0.2"]) else { return };
+    let to = format!("naoqi://{}", robot.url);
+    let user = a_user_file(dir.path(), "A005");
+    let file = JointFile::read(&user).unwrap();
+    let repeat = (12.0 * 30.0 / file.frames.len() as f64).ceil() as usize;
+    let log = dir.path().join("link.jsonl");
+    let live =
+        Live::start(&["--from", "tcp://127.0.0.1:0", "--to", &to, "--log", log.to_str().unwrap(), "--exit-on-disconnect", "--quiet"]);
+    robot.wait_prepared(1);
+    stream(&user, &live.url, &["--repeat", &repeat.to_string()]);
+    live.wait();
+    let log = link_log(&log);
+    let h = last_health(&log);
+    let steps = h["counters"]["steps"].as_u64().unwrap() as usize;
+    assert_eq!(steps, (file.frames.len() * repeat).div_ceil(3), "every step ran: {h}");
+    let rates: Vec<f64> = log.iter().filter_map(|l| l.get("health")).filter_map(|h| h["step_hz"].as_f64()).filter(|r| *r > 0.0).collect();
+    let inner = &rates[1..rates.len().saturating_sub(1)];
+    assert!(inner.iter().all(|r| (9.0..=11.0).contains(r)), "10 steps a second throughout: {rates:?}");
+    // The slow robot got the commands (answered concurrently, or skipped and counted when
+    // three are still in flight).
+    let sent = h["robot_commands"].as_u64().unwrap() as usize;
+    assert!(sent + h["robot_skipped"].as_u64().unwrap() as usize >= steps, "{h}");
+    // A robot that serves one call at a time at 200 ms takes 2 s for a command's ten joint calls:
+    // it gets what it can take (measured: 10 commands of 146), the rest are skipped and counted.
+    let calls = robot.calls("setAngles");
+    eprintln!("slow robot: {steps} steps, {sent} commands sent, {} skipped, {} joint calls arrived", h["robot_skipped"], calls.len());
+    assert!(h["robot_skipped"].as_u64().unwrap() > 0, "{h}");
+    let times: Vec<f64> = calls.iter().map(|c| c["t"].as_f64().unwrap()).collect();
+    assert!(times.windows(2).all(|w| w[1] - w[0] < 1.5), "the robot was commanded all along, not only at the start");
 }
 
 /// The robot goes away mid-session and comes back on the same address: the loop goes on
@@ -439,7 +769,7 @@ fn a_fake_almotion_over_libqi_receives_the_live_commands_at_10_hz_and_the_export
 #[test]
 fn a_robot_that_goes_away_and_comes_back_is_shown_and_the_loop_goes_on() {
     let dir = tempfile::tempdir().unwrap();
-    let Some(first) = FakeRobot::start(dir.path(), "first", 0) else { return };
+    let Some(first) = SimPepper::start(dir.path(), "first", 0, &[]) else { return };
     let port: u16 = first.url.rsplit_once(':').unwrap().1.parse().unwrap();
     let user = a_user_file(dir.path(), "A005");
     let file = JointFile::read(&user).unwrap();
@@ -448,24 +778,20 @@ fn a_robot_that_goes_away_and_comes_back_is_shown_and_the_loop_goes_on() {
     let to = format!("naoqi://127.0.0.1:{port}");
     let live =
         Live::start(&["--from", "tcp://127.0.0.1:0", "--to", &to, "--log", log.to_str().unwrap(), "--exit-on-disconnect", "--quiet"]);
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while first.calls("wakeUp").is_empty() {
-        assert!(Instant::now() < deadline, "the bridge never woke the fake robot");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    first.wait_prepared(1);
     let url = live.url.clone();
     let user_path = user.clone();
     let sender = std::thread::spawn(move || stream(&user_path, &url, &["--repeat", &repeat.to_string()]));
     std::thread::sleep(Duration::from_secs(3));
     let before = first.calls("setAngles").len();
-    assert!(before >= 20, "{before} commands before the robot went away");
+    assert!(before >= 200, "{before} joint commands before the robot went away");
     drop(first);
     std::thread::sleep(Duration::from_secs(3));
-    let second = FakeRobot::start(dir.path(), "second", port).expect("libqi is here");
+    let second = SimPepper::start(dir.path(), "second", port, &[]).expect("libqi is here");
     sender.join().unwrap();
     live.wait();
     let after = second.calls("setAngles").len();
-    assert!(after >= 20, "{after} commands to the robot that came back");
+    assert!(after >= 200, "{after} joint commands to the robot that came back");
     let log = link_log(&log);
     let h = last_health(&log);
     assert!(h["robot_errors"].as_u64().unwrap() >= 1, "{h}");

@@ -42,6 +42,8 @@ pub struct LiveSource {
     /// Per step shown: the user and the command.
     pub user: Vec<Option<UserSkeleton>>,
     pub commanded: Vec<PepperAngles>,
+    /// The robot's own angles read back at each step (None: none read yet, or no robot).
+    pub sensed: Vec<Option<PepperAngles>>,
     seen_steps: u64,
     /// The last run's end: where it was recorded, or why it stopped.
     pub outcome: Option<Outcome>,
@@ -59,6 +61,7 @@ impl Default for LiveSource {
             status: LiveStatus::default(),
             user: Vec::new(),
             commanded: Vec::new(),
+            sensed: Vec::new(),
             seen_steps: 0,
             outcome: None,
         }
@@ -113,6 +116,7 @@ impl LiveSource {
         self.thread = Some(thread);
         self.user.clear();
         self.commanded.clear();
+        self.sensed.clear();
         self.seen_steps = 0;
         self.outcome = None;
         self.status = LiveStatus::default();
@@ -137,9 +141,11 @@ impl LiveSource {
             self.seen_steps = self.status.counters.steps;
             self.user.push(self.status.user);
             self.commanded.push(c);
+            self.sensed.push(self.status.sensed);
             if self.commanded.len() > KEPT_STEPS {
                 self.user.remove(0);
                 self.commanded.remove(0);
+                self.sensed.remove(0);
             }
             stepped = true;
         }

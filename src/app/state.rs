@@ -25,7 +25,8 @@ pub enum Selection {
     /// The live handshake; leaving it shows `back_to` again.
     LiveHandshake { back_to: Option<usize> },
     /// The live loop (`behave live` in the window): the incoming user and the robot's commands.
-    LiveStream { back_to: Option<usize> },
+    /// The live loop's steps; `sensed`: the robot reads its angles back, drawn beside the commands.
+    LiveStream { back_to: Option<usize>, sensed: bool },
 }
 
 /// Where the shown behaviours live: borrowed from the evaluation when it has the sample.
@@ -72,13 +73,19 @@ impl Current {
         }
     }
 
-    /// The live loop's steps so far: the user and the commands (no ground truth: a live
-    /// person has no recorded responder; the view draws the commands alone).
-    pub fn live_stream(back_to: Option<usize>, commanded: Behaviour, user: Vec<Option<UserSkeleton>>) -> Current {
+    /// The live loop's steps so far: the user, the commands, and the robot's own angles as it
+    /// read them back, where a robot is there (no ground truth: a live person has no recorded
+    /// responder; the sensed robot takes its place in the view).
+    pub fn live_stream(
+        back_to: Option<usize>,
+        commanded: Behaviour,
+        sensed: Option<Behaviour>,
+        user: Vec<Option<UserSkeleton>>,
+    ) -> Current {
         Current {
-            selection: Selection::LiveStream { back_to },
+            selection: Selection::LiveStream { back_to, sensed: sensed.is_some() },
             name: "live".into(),
-            behaviours: Behaviours::Live { ground_truth: commanded.clone(), generated: commanded },
+            behaviours: Behaviours::Live { ground_truth: sensed.unwrap_or_else(|| commanded.clone()), generated: commanded },
             user: Some(user),
         }
     }
@@ -200,7 +207,7 @@ impl State {
     pub fn selected_sample(&self) -> Option<usize> {
         match self.current.as_ref()?.selection {
             Selection::Sample(i) => Some(i),
-            Selection::LiveHandshake { back_to } | Selection::LiveStream { back_to } => back_to,
+            Selection::LiveHandshake { back_to } | Selection::LiveStream { back_to, .. } => back_to,
         }
     }
 
@@ -259,8 +266,12 @@ impl State {
     pub fn show_live_stream(&mut self) {
         let back_to = self.selected_sample();
         let commanded = Behaviour::from_raw_angles(self.live.commanded.iter().copied());
+        let sensed = self.live.sensed.iter().any(Option::is_some).then(|| {
+            // A step before the first reading shows the command.
+            Behaviour::from_raw_angles(self.live.sensed.iter().zip(&self.live.commanded).map(|(s, c)| s.unwrap_or(*c)))
+        });
         let now = commanded.len().saturating_sub(1);
-        self.current = Some(Current::live_stream(back_to, commanded, self.live.user.clone()));
+        self.current = Some(Current::live_stream(back_to, commanded, sensed, self.live.user.clone()));
         self.playback.frames = now + 1;
         self.playback.playing = false;
         self.playback.seek(now);

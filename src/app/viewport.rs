@@ -392,8 +392,10 @@ impl Viewport {
             return;
         };
         let View { mut options, filmstrip, .. } = state.view;
-        // A live person has no recorded responder: the robot's commands alone.
-        if matches!(current.selection, Selection::LiveStream { .. }) {
+        // A live person has no recorded responder: the robot's commands, and in the ground
+        // truth's place the robot's own angles where it reads them back.
+        let sensed_robot = matches!(current.selection, Selection::LiveStream { sensed: true, .. });
+        if matches!(current.selection, Selection::LiveStream { sensed: false, .. }) {
             options.show_ground_truth = false;
         }
         let user = current.user.as_deref().unwrap_or(&[]);
@@ -486,7 +488,11 @@ impl Viewport {
         }
         if options.show_ground_truth {
             entries.push((
-                if options.layout == Layout::Overlay && !filmstrip { "ground truth (thin)" } else { "ground truth" },
+                match (sensed_robot, options.layout == Layout::Overlay && !filmstrip) {
+                    (true, _) => "the robot as it reads itself",
+                    (false, true) => "ground truth (thin)",
+                    (false, false) => "ground truth",
+                },
                 colors::GROUND_TRUTH,
             ));
         }

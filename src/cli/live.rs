@@ -15,8 +15,9 @@ use crate::live::{Endpoint, LiveHandle, LiveOptions, RobotTarget};
 
 #[derive(clap::Args, Debug)]
 pub struct LiveArgs {
-    /// Where the skeleton stream comes in: tcp://HOST:PORT (one JSON frame a line) or
-    /// udp://HOST:PORT (one a datagram); port 0 picks a free one (printed). Not needed with --finish.
+    /// Where the skeleton stream comes in: tcp://HOST:PORT (one JSON frame a line),
+    /// udp://HOST:PORT (one a datagram; port 0 picks a free one, printed), or lsl://NAME (a Lab
+    /// Streaming Layer outlet of that name, 450 channels: docs/live.md). Not needed with --finish.
     #[arg(long, required_unless_present = "finish")]
     pub from: Option<String>,
     /// Where the commands go: naoqi://IP[:PORT] (ALMotion.setAngles over libqi; port 9559 by
@@ -84,7 +85,8 @@ pub struct LiveArgs {
 pub struct StreamArgs {
     /// A .joint file (C001: the user in slot 1).
     pub file: PathBuf,
-    /// tcp://HOST:PORT or udp://HOST:PORT.
+    /// tcp://HOST:PORT, udp://HOST:PORT, or lsl://NAME (an LSL outlet of that name, which
+    /// starts sending once a consumer is there).
     #[arg(long)]
     pub to: String,
     /// Faster (2) or slower (0.5) than the recording's 30 Hz.

@@ -41,7 +41,7 @@ pub fn latency(
     steps: usize,
 ) -> Result<LatencyReport, LiveError> {
     let (tx, rx) = std::sync::mpsc::channel();
-    let addr = super::listen(&Endpoint::Tcp("127.0.0.1:0".parse().expect("address")), tx)?;
+    let addr = super::bind(&Endpoint::Tcp("127.0.0.1:0".parse().expect("address")), tx)?;
     let frames = steps * 3;
     let mut live = LiveLoop::new(model, generator, LiveConfig { reach, ..LiveConfig::default() });
     let file = file.clone();

@@ -5,6 +5,7 @@
 //! ([`record`]). `behave stream` sends a recording the same way, for demos and tests.
 
 pub mod bench;
+pub mod lsl;
 pub mod naoqi;
 pub mod record;
 pub mod session;
@@ -40,13 +41,22 @@ pub enum LiveError {
 pub enum Endpoint {
     Tcp(SocketAddr),
     Udp(SocketAddr),
+    /// A Lab Streaming Layer stream by name ([`lsl`]).
+    Lsl(String),
 }
 
 impl Endpoint {
-    /// `tcp://HOST:PORT` or `udp://HOST:PORT`.
+    /// `tcp://HOST:PORT`, `udp://HOST:PORT` or `lsl://NAME`.
     pub fn parse(url: &str) -> Result<Endpoint, LiveError> {
         let bad = |why: &str| LiveError::Url { url: url.to_string(), why: why.to_string() };
-        let (scheme, rest) = url.split_once("://").ok_or_else(|| bad("expected tcp://HOST:PORT or udp://HOST:PORT"))?;
+        if let Some(name) = url.strip_prefix("lsl://") {
+            return if lsl::valid_name(name) {
+                Ok(Endpoint::Lsl(name.to_string()))
+            } else {
+                Err(bad("an LSL stream's name is letters, digits, `_`, `.` and `-`"))
+            };
+        }
+        let (scheme, rest) = url.split_once("://").ok_or_else(|| bad("expected tcp://HOST:PORT, udp://HOST:PORT or lsl://NAME"))?;
         let addr = rest
             .to_socket_addrs()
             .map_err(|e| bad(&format!("not HOST:PORT ({e})")))?
@@ -55,7 +65,7 @@ impl Endpoint {
         match scheme {
             "tcp" => Ok(Endpoint::Tcp(addr)),
             "udp" => Ok(Endpoint::Udp(addr)),
-            _ => Err(bad("the scheme is tcp or udp")),
+            _ => Err(bad("the scheme is tcp, udp or lsl")),
         }
     }
 
@@ -63,6 +73,7 @@ impl Endpoint {
         match self {
             Endpoint::Tcp(a) => format!("tcp://{a}"),
             Endpoint::Udp(a) => format!("udp://{a}"),
+            Endpoint::Lsl(name) => format!("lsl://{name}"),
         }
     }
 }
@@ -76,11 +87,62 @@ pub enum Incoming {
     Disconnected(String),
 }
 
-/// Binds `ep` and reads it on a thread of its own; returns the address bound (port 0 gives a
-/// free one).
-pub fn listen(ep: &Endpoint, tx: Sender<Incoming>) -> Result<SocketAddr, LiveError> {
+/// What a loop listens on: the address bound, or an LSL inlet's bridge (stopped when dropped).
+pub struct Listening {
+    pub url: String,
+    bridge: Option<std::process::Child>,
+}
+
+impl Drop for Listening {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.bridge.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Binds `ep` and reads it on a thread of its own; returns what it listens on (port 0 gives a
+/// free one; an LSL stream is read through its bridge, whose lines arrive as a TCP sender's do:
+/// connected at the first, disconnected when the outlet goes away).
+pub fn listen(ep: &Endpoint, tx: Sender<Incoming>) -> Result<Listening, LiveError> {
+    match ep {
+        Endpoint::Lsl(name) => {
+            let (child, out) = lsl::inlet(name)?;
+            let url = ep.url();
+            let peer = url.clone();
+            std::thread::Builder::new()
+                .name("live-lsl".into())
+                .spawn(move || {
+                    // The bridge prints nothing until the stream is found: connected then.
+                    let mut out = std::io::BufReader::new(out);
+                    if matches!(std::io::BufRead::fill_buf(&mut out), Ok(b) if !b.is_empty())
+                        && tx.send(Incoming::Connected(peer.clone())).is_ok()
+                    {
+                        read_lines(out, &tx);
+                        let _ = tx.send(Incoming::Disconnected(peer));
+                    }
+                })
+                .map_err(|source| LiveError::Listen { url: url.clone(), source })?;
+            Ok(Listening { url, bridge: Some(child) })
+        }
+        _ => {
+            let bound = bind(ep, tx)?;
+            let url = match ep {
+                Endpoint::Udp(_) => Endpoint::Udp(bound),
+                _ => Endpoint::Tcp(bound),
+            }
+            .url();
+            Ok(Listening { url, bridge: None })
+        }
+    }
+}
+
+/// Binds a TCP or UDP endpoint and reads it on a thread of its own; returns the address bound.
+pub fn bind(ep: &Endpoint, tx: Sender<Incoming>) -> Result<SocketAddr, LiveError> {
     let err = |source| LiveError::Listen { url: ep.url(), source };
     match ep {
+        Endpoint::Lsl(_) => unreachable!("an LSL stream is not bound"),
         Endpoint::Tcp(addr) => {
             let listener = TcpListener::bind(addr).map_err(err)?;
             let bound = listener.local_addr().map_err(err)?;
@@ -132,7 +194,7 @@ fn trim(b: &[u8]) -> &[u8] {
 
 /// Splits a TCP stream into lines, never holding more than [`wire::MAX_LINE`] of one: a longer
 /// line is skipped to its end and reported once.
-fn read_lines(mut conn: TcpStream, tx: &Sender<Incoming>) {
+fn read_lines(mut conn: impl Read, tx: &Sender<Incoming>) {
     let mut line: Vec<u8> = Vec::with_capacity(16 * 1024);
     let mut skipping: Option<usize> = None;
     let mut buf = vec![0u8; 64 * 1024];
@@ -408,12 +470,8 @@ pub fn run(
 ) -> Result<Option<record::Finished>, LiveError> {
     let started = Instant::now();
     let (tx, rx) = std::sync::mpsc::channel();
-    let bound = listen(&opts.from, tx)?;
-    let listening = match opts.from {
-        Endpoint::Tcp(_) => Endpoint::Tcp(bound),
-        Endpoint::Udp(_) => Endpoint::Udp(bound),
-    }
-    .url();
+    let listener = listen(&opts.from, tx)?;
+    let listening = listener.url.clone();
     let mut out = Outputs {
         started,
         recorder: opts.record.clone().map(record::Recorder::create).transpose()?,
@@ -601,8 +659,10 @@ pub fn stream(file: &crate::data::format::JointFile, to: &Endpoint, speed: f64, 
     enum Out {
         Tcp(TcpStream),
         Udp(UdpSocket, SocketAddr),
+        Lsl(lsl::Outlet),
     }
     let mut out = match to {
+        Endpoint::Lsl(name) => Out::Lsl(lsl::Outlet::open(name)?),
         Endpoint::Tcp(addr) => {
             let deadline = Instant::now() + Duration::from_secs(5);
             let conn = loop {
@@ -635,6 +695,7 @@ pub fn stream(file: &crate::data::format::JointFile, to: &Endpoint, speed: f64, 
                 line.push('\n');
                 c.write_all(line.as_bytes()).map_err(send_err)?;
             }
+            Out::Lsl(o) => o.send(&line).map_err(send_err)?,
             Out::Udp(s, addr) => {
                 s.send_to(line.as_bytes(), *addr).map_err(send_err)?;
             }

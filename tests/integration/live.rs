@@ -1,4 +1,5 @@
-//! `behave stream` → `behave live` over loopback: the same angles as `behave generate`, a
+//! `behave stream` → `behave live` over loopback (TCP, UDP, an LSL outlet): the same angles as
+//! `behave generate`, a
 //! simulated Pepper served over a real libqi session (`tests/naoqi/sim_pepper.py`: it moves as
 //! setAngles moves a robot) receiving the loop's commands (and the offline export's call), the
 //! robot prepared and given back on every exit, its motion smooth, a slow robot, fuzzed input
@@ -148,13 +149,19 @@ fn a_streamed_recording_gives_the_angles_generate_gives_and_is_recorded_as_a_sam
         .map(|f| f["angles"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect())
         .collect();
 
-    for scheme in ["tcp", "udp"] {
+    let have_lsl = Command::new("python3").args(["-c", "import pylsl"]).output().is_ok_and(|o| o.status.success());
+    if !have_lsl {
+        crate::support::skip_without("BEHAVE_REQUIRE_PYTHON", "no python3 with pylsl (python3 -m pip install pylsl)");
+    }
+    let schemes: &[&str] = if have_lsl { &["tcp", "udp", "lsl"] } else { &["tcp", "udp"] };
+    for &scheme in schemes {
         let rec = dir.path().join(format!("rec-{scheme}"));
         let rec_s = rec.to_str().unwrap().to_string();
-        let from = format!("{scheme}://127.0.0.1:0");
+        // An LSL stream is found by its name on the network: one of this test run's own.
+        let from = if scheme == "lsl" { format!("lsl://behave-test-{}", std::process::id()) } else { format!("{scheme}://127.0.0.1:0") };
         let mut args = vec!["--from", from.as_str(), "--record", rec_s.as_str(), "--quiet"];
         // UDP has no disconnect: the loop stops once it has rested after the stream.
-        if scheme == "tcp" {
+        if scheme != "udp" {
             args.push("--exit-on-disconnect");
         } else {
             args.extend(["--seconds", "6"]);

@@ -9,8 +9,15 @@ use std::io::{BufRead, BufReader, Write};
 use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use super::LiveError;
 use crate::data::format::KinectJoint;
+
+/// Why an LSL stream could not be opened (one line: the stream and the cause).
+#[derive(Debug, thiserror::Error)]
+#[error("{url}: {why}")]
+pub struct LslError {
+    pub url: String,
+    pub why: String,
+}
 
 /// The bridge's source.
 pub const BRIDGE_PY: &str = include_str!("../../assets/lsl/bridge.py");
@@ -24,18 +31,18 @@ pub fn valid_name(name: &str) -> bool {
 }
 
 /// Whether `python3` here can import pylsl (`Err` says why not).
-pub fn check(url: &str) -> Result<(), LiveError> {
+pub fn check(url: &str) -> Result<(), LslError> {
     let o = Command::new("python3").args(["-c", "import pylsl"]).output();
     let why = match o {
         Ok(o) if o.status.success() => return Ok(()),
         Ok(o) => String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("import failed").to_string(),
         Err(e) => format!("python3: {e}"),
     };
-    Err(LiveError::Url { url: url.to_string(), why: format!("LSL needs python3 with pylsl (`python3 -m pip install pylsl`): {why}") })
+    Err(LslError { url: url.to_string(), why: format!("LSL needs python3 with pylsl (`python3 -m pip install pylsl`): {why}") })
 }
 
 /// The `in` bridge for the stream `name`: its lines come out of the returned stdout.
-pub fn inlet(name: &str) -> Result<(Child, ChildStdout), LiveError> {
+pub fn inlet(name: &str) -> Result<(Child, ChildStdout), LslError> {
     let url = format!("lsl://{name}");
     check(&url)?;
     let mut child = Command::new("python3")
@@ -44,8 +51,8 @@ pub fn inlet(name: &str) -> Result<(Child, ChildStdout), LiveError> {
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
-        .map_err(|e| LiveError::Url { url: url.clone(), why: format!("python3: {e}") })?;
-    let out = child.stdout.take().ok_or_else(|| LiveError::Url { url, why: "the LSL bridge has no output".into() })?;
+        .map_err(|e| LslError { url: url.clone(), why: format!("python3: {e}") })?;
+    let out = child.stdout.take().ok_or_else(|| LslError { url, why: "the LSL bridge has no output".into() })?;
     Ok((child, out))
 }
 
@@ -56,7 +63,7 @@ pub struct Outlet {
 }
 
 impl Outlet {
-    pub fn open(name: &str) -> Result<Outlet, LiveError> {
+    pub fn open(name: &str) -> Result<Outlet, LslError> {
         let url = format!("lsl://{name}");
         check(&url)?;
         let joints = serde_json::json!(KinectJoint::ALL.map(|j| j.name())).to_string();
@@ -66,7 +73,7 @@ impl Outlet {
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()
-            .map_err(|e| LiveError::Url { url: url.clone(), why: format!("python3: {e}") })?;
+            .map_err(|e| LslError { url: url.clone(), why: format!("python3: {e}") })?;
         let stdout = child.stdout.take();
         let (tx, rx) = std::sync::mpsc::channel();
         std::thread::spawn(move || {
@@ -80,7 +87,7 @@ impl Outlet {
         if rx.recv_timeout(deadline.saturating_duration_since(Instant::now())).is_err() {
             let _ = child.kill();
             let _ = child.wait();
-            return Err(LiveError::Url { url, why: "the LSL outlet did not start".into() });
+            return Err(LslError { url, why: "the LSL outlet did not start".into() });
         }
         let stdin = child.stdin.take();
         Ok(Outlet { child, stdin })

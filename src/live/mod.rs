@@ -34,6 +34,8 @@ pub enum LiveError {
     Record(#[from] record::RecordError),
     #[error(transparent)]
     Robot(#[from] naoqi::BridgeError),
+    #[error(transparent)]
+    Lsl(#[from] lsl::LslError),
 }
 
 /// Where a stream comes from or goes to.

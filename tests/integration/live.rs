@@ -708,29 +708,41 @@ fn the_robot_is_prepared_and_given_back_on_every_exit() {
 }
 
 /// Over a recorded handshake and a bow the simulated robot moves continuously: between
-/// consecutive steps of a commanded motion its joints stand still at no more than one 50 Hz tick
-/// in 500 (0–0.06 % measured; one share for all stands still at 99 % of them: docs/live.md,
-/// "Smooth motion"), and it is where it was told within 150 ms of the command (p95).
+/// consecutive steps of a commanded motion its joints stand still at almost no 50 Hz tick (0–0.06 %
+/// measured on an idle machine, 2 % beside the whole test suite; the bar here leaves room for a
+/// loaded CI machine), where one share for all joints (`--fixed-share`, the old way) stands them
+/// still at nearly every tick; and it is where it was told within 150 ms of the command (p95).
+/// docs/live.md, "Smooth motion", has the figures.
 #[test]
 fn the_robot_moves_smoothly_and_keeps_up_with_the_commands() {
     let dir = tempfile::tempdir().unwrap();
     let Some(robot) = SimPepper::start(dir.path(), "robot", 0, &[]) else { return };
     let to = format!("naoqi://{}", robot.url);
-    for (k, scenario) in ["A005", "A001"].iter().enumerate() {
-        let sub = dir.path().join(scenario);
+    let mut prepared = 0;
+    let mut run = |scenario: &str, extra: &[&str]| {
+        let sub = dir.path().join(format!("{scenario}{}", extra.len()));
         std::fs::create_dir_all(&sub).unwrap();
         let user = any_user_file(&sub, scenario);
         let n = robot.all().len();
-        let live = Live::start(&["--from", "tcp://127.0.0.1:0", "--to", &to, "--exit-on-disconnect", "--quiet"]);
-        robot.wait_prepared(k + 1);
+        let mut args = vec!["--from", "tcp://127.0.0.1:0", "--to", &to, "--exit-on-disconnect", "--quiet"];
+        args.extend(extra);
+        let live = Live::start(&args);
+        prepared += 1;
+        robot.wait_prepared(prepared);
         stream(&user, &live.url, &[]);
         live.wait();
-        let calls: Vec<serde_json::Value> = robot.all().split_off(n);
-        let (still, lags) = smoothness(&calls);
+        smoothness(&robot.all().split_off(n))
+    };
+    let (fixed, _) = run("A005", &["--fixed-share"]);
+    eprintln!("A005, one share for all: still {:.2} % of moving ticks", fixed * 100.0);
+    assert!(fixed > 0.5, "one share for all should stop and go: still {:.1} %", fixed * 100.0);
+    for scenario in ["A005", "A001"] {
+        let (still, lags) = run(scenario, &[]);
         let lag = p95(lags);
         eprintln!("{scenario}: still {:.2} % of moving ticks, lag p95 {:.0} ms", still * 100.0, lag * 1e3);
-        assert!(still <= 0.002, "{scenario}: the joints stood still at {:.1} % of the ticks of a continuing motion", still * 100.0);
-        assert!(lag <= 0.150, "{scenario}: the robot reached its targets {:.0} ms after the command (p95)", lag * 1e3);
+        assert!(still <= 0.05, "{scenario}: the joints stood still at {:.1} % of the ticks of a continuing motion", still * 100.0);
+        assert!(still < fixed / 10.0, "{scenario}: {:.1} % still against one share's {:.1} %", still * 100.0, fixed * 100.0);
+        assert!(lag <= 0.150, "{scenario}: the robot was where it was told {:.0} ms after the command (p95)", lag * 1e3);
     }
 }
 

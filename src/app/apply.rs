@@ -106,6 +106,7 @@ impl Workbench {
             | Command::SetHandshakeReach(_)
             | Command::LeaveHandshake
             | Command::SetLiveForm { .. }
+            | Command::SetLiveSource(_)
             | Command::StartLive
             | Command::StopLive
             | Command::ShowLive
@@ -152,6 +153,7 @@ impl Workbench {
                 let l = &mut s.live;
                 (l.from, l.to, l.reach, l.record) = (from, to, reach, record);
             }
+            Command::SetLiveSource(url) => s.live.from = url,
             Command::StartLive => {
                 if let Some(m) = s.model.clone() {
                     s.handshake.leave();

@@ -133,6 +133,7 @@ impl Workbench {
                 Pick::SavePng => Command::SavePng(path),
                 Pick::TrainingFolder => Command::SetTrainingFolder(path),
                 Pick::Export => Command::Export(path),
+                Pick::CameraFile => Command::SetLiveSource(crate::live::camera::CameraSource::of_file(path).url()),
             }),
             Msg::Train(m) => {
                 if let Some(best) = s.training.handle(m) {

@@ -87,6 +87,8 @@ pub enum Command {
     SetHandshakeReach(bool),
     LeaveHandshake,
     /// The Live tab's form.
+    /// The Live tab's stream address set to a camera source (`camera://N`, `video://…`, `image://…`).
+    SetLiveSource(String),
     SetLiveForm {
         from: String,
         to: String,

@@ -13,6 +13,8 @@ pub enum Pick {
     TrainingFolder,
     /// Export the shown behaviour: `.py` (NAOqi), `.csv` or `.json`.
     Export,
+    /// A video or a photograph of a person for the Live tab's camera source.
+    CameraFile,
 }
 
 /// Shows dialogs. Runs on a worker thread: it may block.
@@ -33,6 +35,12 @@ impl Dialogs for NativeDialogs {
             match what {
                 Pick::DataFolder => d.set_title("Open an AIR-Act2Act folder").pick_folder().await,
                 Pick::TrainingFolder => d.set_title("Folder for the training run").pick_folder().await,
+                Pick::CameraFile => {
+                    d.set_title("A video or a photograph of a person")
+                        .add_filter("video or photograph", &["mp4", "avi", "mov", "mkv", "webm", "png", "jpg", "jpeg", "bmp"])
+                        .pick_file()
+                        .await
+                }
                 Pick::Checkpoint => d.set_title("Open a checkpoint").add_filter("behave checkpoint", &["ckpt"]).pick_file().await,
                 Pick::SavePng => {
                     d.set_title("Save the viewport as PNG").add_filter("PNG", &["png"]).set_file_name("viewport.png").save_file().await

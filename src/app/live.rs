@@ -187,8 +187,34 @@ pub fn ui(ui: &mut egui::Ui, live: &LiveSource, has_model: bool, cmds: &mut Vec<
         ui.label("Skeleton stream");
         changed |= ui
             .add_enabled(!running, egui::TextEdit::singleline(&mut form.0).desired_width(260.0))
-            .on_hover_text("tcp://HOST:PORT (one JSON frame a line) or udp://HOST:PORT (one a datagram); docs/workflows.md shows a sender")
+            .on_hover_text("tcp://HOST:PORT (one JSON frame a line), udp://HOST:PORT (one a datagram), lsl://NAME, or a camera: camera://N, video://FILE, image://FILE")
             .changed();
+        ui.end_row();
+        ui.label("Camera");
+        ui.horizontal(|ui| {
+            let current = match crate::live::camera::CameraSource::parse(form.0.trim()) {
+                Some(Ok(crate::live::camera::CameraSource::Camera(n))) => n,
+                _ => 0,
+            };
+            let mut index = current;
+            ui.add_enabled(!running, egui::DragValue::new(&mut index).range(0..=9).prefix("camera "))
+                .on_hover_text("OpenCV's camera number: 0 is the laptop's own");
+            if ui
+                .add_enabled(!running, egui::Button::new("Use camera"))
+                .on_hover_text("The person in front of this camera is the user (MediaPipe Pose; docs/live.md, \"A laptop camera\")")
+                .clicked()
+                || index != current
+            {
+                cmds.push(Command::SetLiveSource(crate::live::camera::CameraSource::Camera(index).url()));
+            }
+            if ui
+                .add_enabled(!running, egui::Button::new("Video or photo…"))
+                .on_hover_text("A recorded person instead of a camera: a video file, or a photograph shown again and again")
+                .clicked()
+            {
+                cmds.push(Command::Ask(super::dialogs::Pick::CameraFile));
+            }
+        });
         ui.end_row();
         ui.label("Robot");
         changed |= ui
@@ -268,5 +294,10 @@ pub fn ui(ui: &mut egui::Ui, live: &LiveSource, has_model: bool, cmds: &mut Vec<
             s.counters.held_steps
         ));
         ui.end_row();
+        if let Some(c) = &s.camera {
+            ui.label("Camera");
+            ui.label(crate::live::camera_summary(c));
+            ui.end_row();
+        }
     });
 }

@@ -90,6 +90,8 @@ pub struct Viewport {
     pub renders: u64,
     /// The window's adapter is a CPU (a software rasterizer such as lavapipe).
     pub software_gpu: bool,
+    /// The live camera's small image, uploaded once per new image.
+    camera_image: Option<(std::sync::Arc<crate::live::camera::Thumb>, egui::TextureHandle)>,
 }
 
 impl Viewport {
@@ -119,6 +121,7 @@ impl Viewport {
             labels: Vec::new(),
             error,
             render_ms: Default::default(),
+            camera_image: None,
         }
     }
 
@@ -498,11 +501,68 @@ impl Viewport {
         }
         let mut labels = vec![Label { text: legend, rect: legend_rect }];
         labels.extend(figure_legend(ui, rect, &entries));
+        if matches!(current.selection, Selection::LiveStream { .. })
+            && let Some(c) = &state.live.status.camera
+            && let Some(l) = camera_corner(&mut self.camera_image, ui, rect, c)
+        {
+            labels.push(l);
+        }
         let taken: Vec<egui::Rect> = labels.iter().map(|l| l.rect).collect();
         labels.extend(self.figure_labels(ui, rect, &shown, &options, filmstrip, &taken));
         self.labels = labels;
         self.last = Some((scene, px));
     }
+}
+
+/// The camera's view in the bottom-left corner, the user's joints on it (what MediaPipe
+/// found, as the model gets it), and who the camera sees; returns its caption.
+fn camera_corner(
+    cache: &mut Option<(std::sync::Arc<crate::live::camera::Thumb>, egui::TextureHandle)>,
+    ui: &egui::Ui,
+    rect: egui::Rect,
+    c: &crate::live::camera::CameraStatus,
+) -> Option<Label> {
+    let thumb = c.thumb.as_ref()?;
+    let fresh = cache.as_ref().is_some_and(|(t, _)| std::sync::Arc::ptr_eq(t, thumb));
+    if !fresh {
+        let image = egui::ColorImage::from_rgb([thumb.width, thumb.height], &thumb.rgb);
+        let texture = ui.ctx().load_texture("live camera", image, egui::TextureOptions::LINEAR);
+        *cache = Some((thumb.clone(), texture));
+    }
+    let (_, texture) = cache.as_ref()?;
+
+    let width = (rect.width() * 0.28).clamp(120.0, 360.0);
+    let size = egui::vec2(width, width * thumb.height as f32 / thumb.width.max(1) as f32);
+    let at = egui::Rect::from_min_size(rect.left_bottom() + egui::vec2(10.0, -10.0 - size.y), size);
+    let painter = ui.painter();
+    painter.image(texture.id(), at, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
+    painter.rect_stroke(at, 2.0, egui::Stroke::new(1.0, egui::Color32::from_gray(200)), egui::StrokeKind::Outside);
+    if let Some(pixels) = &c.user_pixels
+        && c.frame_size[0] > 0
+        && c.frame_size[1] > 0
+    {
+        let scale = egui::vec2(size.x / c.frame_size[0] as f32, size.y / c.frame_size[1] as f32);
+        let color = figure_color(colors::USER);
+        for p in pixels.iter().filter(|p| p[0] != 0.0 || p[1] != 0.0) {
+            let q = at.min + egui::vec2(p[0] * scale.x, p[1] * scale.y);
+            if at.contains(q) {
+                painter.circle_filled(q, 2.5, color);
+            }
+        }
+    }
+    let text = match c.people {
+        0 => "camera: nobody in view".to_string(),
+        1 => c.distance_m.map_or("camera: 1 person".to_string(), |d| format!("camera: the user at {d:.1} m")),
+        _ => format!("camera: 2 people, the {} is the user", c.chosen),
+    };
+    let r = painter.text(
+        at.left_top() - egui::vec2(0.0, 4.0),
+        egui::Align2::LEFT_BOTTOM,
+        &text,
+        egui::FontId::proportional(13.0),
+        egui::Color32::from_gray(230),
+    );
+    Some(Label { text, rect: r })
 }
 
 /// A figure's colour as egui draws it (the renderer writes the scene's colours as they are).

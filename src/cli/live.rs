@@ -16,10 +16,14 @@ use crate::live::{Endpoint, LiveHandle, LiveOptions, RobotTarget};
 #[derive(clap::Args, Debug)]
 pub struct LiveArgs {
     /// Where the skeleton stream comes in: tcp://HOST:PORT (one JSON frame a line),
-    /// udp://HOST:PORT (one a datagram; port 0 picks a free one, printed), or lsl://NAME (a Lab
-    /// Streaming Layer outlet of that name, 450 channels: docs/live.md). Not needed with --finish.
+    /// udp://HOST:PORT (one a datagram; port 0 picks a free one, printed), lsl://NAME (a Lab
+    /// Streaming Layer outlet of that name, 450 channels: docs/live.md), or a person at a
+    /// camera through MediaPipe: camera://N (0: the laptop's own), video://FILE, image://FILE.
+    /// Not needed with --finish.
     #[arg(long, required_unless_present = "finish")]
     pub from: Option<String>,
+    #[command(flatten)]
+    pub camera: CameraArgs,
     /// Where the commands go: naoqi://IP[:PORT] (ALMotion.setAngles over libqi; port 9559 by
     /// default). Without it the loop runs, shows and records only.
     #[arg(long)]
@@ -81,10 +85,57 @@ pub struct LiveArgs {
     pub quiet: bool,
 }
 
+/// How a camera source is read (camera://, video://, image:// and `behave stream --camera`).
+#[derive(clap::Args, Debug)]
+pub struct CameraArgs {
+    /// The camera's horizontal field of view in degrees: the user's distance is estimated from
+    /// their size in the image with it (docs/live.md, "A laptop camera").
+    #[arg(long, default_value_t = crate::live::camera::landmarks::DEFAULT_FOV_DEG)]
+    pub fov: f64,
+    /// Which of two people in view is the user: the nearest or the most central.
+    #[arg(long, default_value = "nearest", value_parser = ["nearest", "central"])]
+    pub choose: String,
+    /// A photograph: frames a second it is sent at (default 30); a video: instead of its own rate.
+    #[arg(long)]
+    pub fps: Option<f64>,
+}
+
+impl CameraArgs {
+    /// The camera input for `source`, with these settings and `repeat`.
+    pub fn input(&self, source: crate::live::camera::CameraSource, repeat: usize) -> Result<crate::live::camera::CameraInput> {
+        if !(self.fov.is_finite() && (10.0..=170.0).contains(&self.fov)) {
+            bail!("--fov {}: a field of view in degrees, 10 to 170", self.fov);
+        }
+        if let Some(f) = self.fps
+            && !(f.is_finite() && (0.1..=240.0).contains(&f))
+        {
+            bail!("--fps {f}: 0.1 to 240 frames a second");
+        }
+        let mut input = crate::live::camera::CameraInput::new(source);
+        input.fov_deg = self.fov;
+        input.choose = if self.choose == "central" { crate::live::camera::Choose::Central } else { crate::live::camera::Choose::Nearest };
+        input.fps = self.fps;
+        input.repeat = repeat;
+        Ok(input)
+    }
+}
+
 #[derive(clap::Args, Debug)]
 pub struct StreamArgs {
-    /// A .joint file (C001: the user in slot 1).
-    pub file: PathBuf,
+    /// A .joint file (C001: the user in slot 1); or --camera, --video, --image.
+    #[arg(required_unless_present_any = ["camera_index", "video", "image"])]
+    pub file: Option<PathBuf>,
+    /// A camera by number (0: the laptop's own): the person in front of it, through MediaPipe.
+    #[arg(long = "camera", conflicts_with_all = ["file", "video", "image"])]
+    pub camera_index: Option<u32>,
+    /// A video file of a person, played at its own rate (as a camera would give it).
+    #[arg(long, conflicts_with_all = ["file", "image"])]
+    pub video: Option<PathBuf>,
+    /// A photograph of a person, sent --repeat times at --fps.
+    #[arg(long, conflicts_with = "file")]
+    pub image: Option<PathBuf>,
+    #[command(flatten)]
+    pub camera: CameraArgs,
     /// tcp://HOST:PORT, udp://HOST:PORT, or lsl://NAME (an LSL outlet of that name, which
     /// starts sending once a consumer is there).
     #[arg(long)]
@@ -92,7 +143,8 @@ pub struct StreamArgs {
     /// Faster (2) or slower (0.5) than the recording's 30 Hz.
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
-    /// Send the recording this many times over, its clock running on.
+    /// Send the recording (or play the video, or the photograph's frames) this many times over,
+    /// its clock running on.
     #[arg(long, default_value_t = 1, value_parser = super::common::whole_in::<1, 100_000>)]
     pub repeat: usize,
 }
@@ -101,10 +153,35 @@ pub fn stream(a: StreamArgs) -> Result<()> {
     if !(a.speed.is_finite() && a.speed > 0.0 && a.speed <= 1000.0) {
         bail!("--speed {}: must be above 0 and at most 1000", a.speed);
     }
-    let file = JointFile::read(&a.file)?;
     let to = Endpoint::parse(&a.to)?;
+    use crate::live::camera::CameraSource;
+    let source = match (&a.camera_index, &a.video, &a.image) {
+        (Some(n), _, _) => Some(CameraSource::Camera(*n)),
+        (_, Some(v), _) => Some(CameraSource::Video(v.clone())),
+        (_, _, Some(i)) => Some(CameraSource::Image(i.clone())),
+        _ => None,
+    };
+    if let Some(source) = source {
+        let input = a.camera.input(source, a.repeat)?;
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let flag = stop.clone();
+        let _ = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed));
+        let mut last = std::time::Instant::now();
+        let mut summary = String::new();
+        let sent = crate::live::stream_camera(&input, &to, &stop, |s| {
+            summary = crate::live::camera_summary(s);
+            if last.elapsed().as_secs_f64() >= 1.0 {
+                last = std::time::Instant::now();
+                eprintln!("{summary}");
+            }
+        })?;
+        eprintln!("sent {sent} frames of {} to {} ({summary})", input.source.url(), to.url());
+        return Ok(());
+    }
+    let path = a.file.as_ref().expect("clap requires a file without a camera");
+    let file = JointFile::read(path)?;
     let sent = crate::live::stream(&file, &to, a.speed, a.repeat)?;
-    eprintln!("sent {sent} frames of {} to {}", a.file.display(), to.url());
+    eprintln!("sent {sent} frames of {} to {}", path.display(), to.url());
     Ok(())
 }
 
@@ -146,7 +223,14 @@ pub fn live(a: LiveArgs) -> Result<()> {
     if !(a.speed_fraction.is_finite() && a.speed_fraction > 0.0 && a.speed_fraction <= 1.0) {
         bail!("--speed-fraction {}: must be above 0 and at most 1", a.speed_fraction);
     }
-    let from = Endpoint::parse(a.from.as_deref().unwrap_or_default())?;
+    let from = match Endpoint::parse(a.from.as_deref().unwrap_or_default())? {
+        Endpoint::Camera(c) => {
+            let input = a.camera.input(c.source, c.repeat)?;
+            crate::live::camera::check(&input.source.url())?;
+            Endpoint::Camera(input)
+        }
+        ep => ep,
+    };
     let to = match &a.to {
         Some(url) => RobotTarget::parse(url)?,
         None => RobotTarget::None,

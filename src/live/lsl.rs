@@ -32,13 +32,10 @@ pub fn valid_name(name: &str) -> bool {
 
 /// Whether `python3` here can import pylsl (`Err` says why not).
 pub fn check(url: &str) -> Result<(), LslError> {
-    let o = Command::new("python3").args(["-c", "import pylsl"]).output();
-    let why = match o {
-        Ok(o) if o.status.success() => return Ok(()),
-        Ok(o) => String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("import failed").to_string(),
-        Err(e) => format!("python3: {e}"),
-    };
-    Err(LslError { url: url.to_string(), why: format!("LSL needs python3 with pylsl (`python3 -m pip install pylsl`): {why}") })
+    super::python_has("pylsl").map_err(|why| LslError {
+        url: url.to_string(),
+        why: format!("LSL needs python3 with pylsl (`python3 -m pip install pylsl`): {why}"),
+    })
 }
 
 /// The `in` bridge for the stream `name`: its lines come out of the returned stdout.

@@ -2,9 +2,11 @@
 //! frame a line or datagram, [`wire`]), the checkpoint's generator answers at 10 Hz in closed
 //! loop ([`session`]), the commands go to Pepper's `ALMotion` over NAOqi's own protocol through a
 //! small libqi bridge ([`naoqi`]), and the whole session is recorded as a dataset sample
-//! ([`record`]). `behave stream` sends a recording the same way, for demos and tests.
+//! ([`record`]). The user may also be a person at a camera ([`camera`]: MediaPipe's landmarks
+//! made Kinect joints). `behave stream` sends a recording, or a camera, the same way.
 
 pub mod bench;
+pub mod camera;
 pub mod lsl;
 pub mod naoqi;
 pub mod record;
@@ -36,21 +38,40 @@ pub enum LiveError {
     Robot(#[from] naoqi::BridgeError),
     #[error(transparent)]
     Lsl(#[from] lsl::LslError),
+    #[error(transparent)]
+    Camera(#[from] camera::CameraError),
+}
+
+/// Whether `python3` here can import `modules` (`Err`: the import's last line, or why python3
+/// did not run).
+pub fn python_has(modules: &str) -> Result<(), String> {
+    let o = std::process::Command::new("python3").args(["-c", &format!("import {modules}")]).output();
+    match o {
+        Ok(o) if o.status.success() => Ok(()),
+        Ok(o) => Err(String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("import failed").to_string()),
+        Err(e) => Err(format!("python3: {e}")),
+    }
 }
 
 /// Where a stream comes from or goes to.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq)]
 pub enum Endpoint {
     Tcp(SocketAddr),
     Udp(SocketAddr),
     /// A Lab Streaming Layer stream by name ([`lsl`]).
     Lsl(String),
+    /// A camera, video or photograph through MediaPipe ([`camera`]): only ever a source.
+    Camera(camera::CameraInput),
 }
 
 impl Endpoint {
-    /// `tcp://HOST:PORT`, `udp://HOST:PORT` or `lsl://NAME`.
+    /// `tcp://HOST:PORT`, `udp://HOST:PORT`, `lsl://NAME`, or `camera://N`, `video://FILE`,
+    /// `image://FILE` (a source only).
     pub fn parse(url: &str) -> Result<Endpoint, LiveError> {
         let bad = |why: &str| LiveError::Url { url: url.to_string(), why: why.to_string() };
+        if let Some(source) = camera::CameraSource::parse(url) {
+            return source.map(|s| Endpoint::Camera(camera::CameraInput::new(s))).map_err(|why| bad(&why));
+        }
         if let Some(name) = url.strip_prefix("lsl://") {
             return if lsl::valid_name(name) {
                 Ok(Endpoint::Lsl(name.to_string()))
@@ -67,7 +88,7 @@ impl Endpoint {
         match scheme {
             "tcp" => Ok(Endpoint::Tcp(addr)),
             "udp" => Ok(Endpoint::Udp(addr)),
-            _ => Err(bad("the scheme is tcp, udp or lsl")),
+            _ => Err(bad("the scheme is tcp, udp, lsl, camera, video or image")),
         }
     }
 
@@ -76,6 +97,7 @@ impl Endpoint {
             Endpoint::Tcp(a) => format!("tcp://{a}"),
             Endpoint::Udp(a) => format!("udp://{a}"),
             Endpoint::Lsl(name) => format!("lsl://{name}"),
+            Endpoint::Camera(c) => c.source.url(),
         }
     }
 }
@@ -87,6 +109,10 @@ pub enum Incoming {
     TooLong(usize),
     Connected(String),
     Disconnected(String),
+    /// The camera's state after a line of its bridge (camera sources only).
+    Camera(Box<camera::CameraStatus>),
+    /// The camera bridge printed a line behave does not understand.
+    CameraLine(String),
 }
 
 /// What a loop listens on: the address bound, or an LSL inlet's bridge (stopped when dropped).
@@ -128,6 +154,16 @@ pub fn listen(ep: &Endpoint, tx: Sender<Incoming>) -> Result<Listening, LiveErro
                 .map_err(|source| LiveError::Listen { url: url.clone(), source })?;
             Ok(Listening { url, bridge: Some(child) })
         }
+        Endpoint::Camera(input) => {
+            let (child, out) = camera::spawn(input)?;
+            let url = ep.url();
+            let mut reader = camera::CameraReader::new(input.clone());
+            std::thread::Builder::new()
+                .name("live-camera".into())
+                .spawn(move || read_camera(&mut reader, out, &tx))
+                .map_err(|source| LiveError::Listen { url: url.clone(), source })?;
+            Ok(Listening { url, bridge: Some(child) })
+        }
         _ => {
             let bound = bind(ep, tx)?;
             let url = match ep {
@@ -140,11 +176,49 @@ pub fn listen(ep: &Endpoint, tx: Sender<Incoming>) -> Result<Listening, LiveErro
     }
 }
 
+/// The camera bridge's lines as the loop's: connected when the source opens, each frame a line
+/// of the live format stamped when it was captured (so the lag the loop measures starts at the
+/// camera), the camera's status after each, disconnected at the end.
+fn read_camera(reader: &mut camera::CameraReader, out: std::process::ChildStdout, tx: &Sender<Incoming>) {
+    let source = reader.status.source.clone();
+    let mut first: Option<f64> = None;
+    let mut connected = false;
+    for line in camera::lines(out) {
+        let msg = match reader.line(&line) {
+            Ok(camera::CameraItem::Event) => {
+                if !connected && reader.status.state.starts_with("opened") {
+                    connected = true;
+                    if tx.send(Incoming::Connected(source.clone())).is_err() {
+                        return;
+                    }
+                }
+                None
+            }
+            Ok(camera::CameraItem::Frame { captured, frame, .. }) => {
+                let t0 = *first.get_or_insert(captured);
+                let age = Duration::from_secs_f64((unix_now() - captured).clamp(0.0, 10.0));
+                let at = Instant::now().checked_sub(age).unwrap_or_else(Instant::now);
+                Some(Incoming::Line(wire::write_line(captured - t0, &frame).into_bytes(), at))
+            }
+            Err(why) => Some(Incoming::CameraLine(why)),
+        };
+        if let Some(m) = msg
+            && tx.send(m).is_err()
+        {
+            return;
+        }
+        if tx.send(Incoming::Camera(Box::new(reader.status.clone()))).is_err() {
+            return;
+        }
+    }
+    let _ = tx.send(Incoming::Disconnected(source));
+}
+
 /// Binds a TCP or UDP endpoint and reads it on a thread of its own; returns the address bound.
 pub fn bind(ep: &Endpoint, tx: Sender<Incoming>) -> Result<SocketAddr, LiveError> {
     let err = |source| LiveError::Listen { url: ep.url(), source };
     match ep {
-        Endpoint::Lsl(_) => unreachable!("an LSL stream is not bound"),
+        Endpoint::Lsl(_) | Endpoint::Camera(_) => unreachable!("an LSL stream or a camera is not bound"),
         Endpoint::Tcp(addr) => {
             let listener = TcpListener::bind(addr).map_err(err)?;
             let bound = listener.local_addr().map_err(err)?;
@@ -313,6 +387,8 @@ pub struct LiveStatus {
     pub user: Option<crate::data::placement::UserSkeleton>,
     pub commanded: Option<PepperAngles>,
     pub sensed: Option<PepperAngles>,
+    /// A camera source's state: what it sees and what it has given (camera sources only).
+    pub camera: Option<camera::CameraStatus>,
 }
 
 /// A running loop's handle: its status, and a flag that stops it.
@@ -333,8 +409,9 @@ pub fn status_line(s: &LiveStatus) -> String {
     let clipped =
         if s.robot_clipped > 0 { format!(", arms clipped {} times ({})", s.robot_clipped, s.robot_clipped_chains) } else { String::new() };
     let skipped = if s.robot_skipped > 0 { format!(", {} skipped (robot slow)", s.robot_skipped) } else { String::new() };
+    let camera = s.camera.as_ref().map(|c| format!(", camera: {}", camera_summary(c))).unwrap_or_default();
     format!(
-        "{:?}: {:.1} frames/s, {:.1} steps/s, lag {:.1} ms (max {:.1}), frames {}, bad {}, out of order {}, no user {}, robot {} ({} sent{skipped}){clipped}",
+        "{:?}: {:.1} frames/s, {:.1} steps/s, lag {:.1} ms (max {:.1}), frames {}, bad {}, out of order {}, no user {}, robot {} ({} sent{skipped}){clipped}{camera}",
         s.phase.unwrap_or(Phase::Waiting),
         s.frame_hz,
         s.step_hz,
@@ -346,6 +423,21 @@ pub fn status_line(s: &LiveStatus) -> String {
         s.counters.no_user,
         s.robot,
         s.robot_commands
+    )
+}
+
+/// A camera's state in one line: who is in view and what it has given.
+pub fn camera_summary(c: &camera::CameraStatus) -> String {
+    let n = &c.counts;
+    let people = match c.people {
+        0 => "nobody in view".to_string(),
+        1 => "1 person".to_string(),
+        _ => format!("2 people, the {} is the user", c.chosen),
+    };
+    let at = c.distance_m.map(|d| format!(" at {d:.1} m")).unwrap_or_default();
+    format!(
+        "{}; {people}{at}; {} frames: {} without a person, {} with two, {} partly out of view, {} dark, lost {} times",
+        c.state, n.frames, n.no_person, n.two_people, n.partial, n.dark, n.lost
     )
 }
 
@@ -457,6 +549,7 @@ fn take_line(
         shared.user = tally.status.user;
         shared.commanded = tally.status.commanded;
         shared.sensed = tally.status.sensed;
+        shared.camera.clone_from(&tally.status.camera);
         shared.counters = live.counters.clone();
         shared.phase = Some(live.phase());
     }
@@ -519,6 +612,11 @@ pub fn run(
                 out.event(now, "connected", serde_json::json!(peer));
                 tally.status.sender = Some(peer);
             }
+            Ok(Incoming::Camera(c)) => {
+                camera_events(&mut out, now, tally.status.camera.as_ref(), &c);
+                tally.status.camera = Some(*c);
+            }
+            Ok(Incoming::CameraLine(why)) => out.event(now, "camera_bad_line", serde_json::json!(why)),
             Ok(Incoming::Disconnected(peer)) => {
                 out.event(now, "disconnected", serde_json::json!(peer));
                 tally.status.sender = None;
@@ -584,6 +682,21 @@ pub fn run(
     Ok(finished)
 }
 
+/// What changed at the camera, into the link log: its state (opened, lost, ended), a second
+/// person coming into view or going, the first dark frame of a run of them.
+fn camera_events(out: &mut Outputs, at: Instant, before: Option<&camera::CameraStatus>, now: &camera::CameraStatus) {
+    if before.is_none_or(|b| b.state != now.state) {
+        out.event(at, "camera", serde_json::json!(now.state));
+    }
+    let people_before = before.map_or(0, |b| b.people);
+    if (people_before >= 2) != (now.people >= 2) {
+        out.event(at, "camera_people", serde_json::json!({ "people": now.people, "user": now.chosen }));
+    }
+    if now.dark && !before.is_some_and(|b| b.dark) {
+        out.event(at, "camera_dark", serde_json::json!({ "frames": now.counts.dark }));
+    }
+}
+
 /// The loop's and the robot link's state into the status (once a second, and at the end).
 fn refresh(status: &mut LiveStatus, live: &LiveLoop, robot: Option<&naoqi::Bridge>) {
     status.phase = Some(live.phase());
@@ -607,6 +720,7 @@ fn note(out: &mut Outputs, at: Instant, n: &Notice) {
         Notice::ClockReset { t, last } => ("clock_reset", serde_json::json!({ "t": t, "last": last })),
         Notice::Reanchored { t, missed } => ("reanchored", serde_json::json!({ "t": t, "missed_steps": missed })),
         Notice::Silent => ("silent", serde_json::Value::Null),
+        Notice::UserGone => ("user_gone", serde_json::Value::Null),
         Notice::Resumed { after_s } => ("resumed", serde_json::json!({ "after_s": after_s })),
         Notice::Resting => ("resting", serde_json::Value::Null),
         Notice::AtRest => ("at_rest", serde_json::Value::Null),
@@ -630,6 +744,7 @@ fn health_json(wall_s: f64, s: &LiveStatus) -> serde_json::Value {
             "robot": s.robot, "robot_commands": s.robot_commands, "robot_errors": s.robot_errors,
             "robot_skipped": s.robot_skipped, "robot_clipped": s.robot_clipped, "robot_clipped_chains": s.robot_clipped_chains,
             "robot_restored_previous": s.robot_restored_previous,
+            "camera": s.camera.as_ref().map(|c| serde_json::json!({ "state": c.state, "people": c.people, "counts": c.counts })),
         }
     })
 }
@@ -653,35 +768,57 @@ impl Window {
     }
 }
 
-/// Sends `file` to `to` at its own 30 Hz (× `speed`), `repeat` times over (the sender's clock
-/// running on), each frame one line or datagram stamped with its time. A TCP listener not up
-/// yet is waited for (5 s).
-pub fn stream(file: &crate::data::format::JointFile, to: &Endpoint, speed: f64, repeat: usize) -> Result<usize, LiveError> {
-    let send_err = |source| LiveError::Send { url: to.url(), source };
-    enum Out {
-        Tcp(TcpStream),
-        Udp(UdpSocket, SocketAddr),
-        Lsl(lsl::Outlet),
+/// Where `behave stream` sends lines: a TCP connection (a listener not up yet is waited for,
+/// 5 s), a UDP address, or an LSL outlet.
+enum LineSender {
+    Tcp(TcpStream),
+    Udp(UdpSocket, SocketAddr),
+    Lsl(lsl::Outlet),
+}
+
+impl LineSender {
+    fn open(to: &Endpoint) -> Result<LineSender, LiveError> {
+        let send_err = |source| LiveError::Send { url: to.url(), source };
+        Ok(match to {
+            Endpoint::Lsl(name) => LineSender::Lsl(lsl::Outlet::open(name)?),
+            Endpoint::Tcp(addr) => {
+                let deadline = Instant::now() + Duration::from_secs(5);
+                let conn = loop {
+                    match TcpStream::connect(addr) {
+                        Ok(c) => break c,
+                        Err(e) if Instant::now() >= deadline => return Err(send_err(e)),
+                        Err(_) => std::thread::sleep(Duration::from_millis(50)),
+                    }
+                };
+                conn.set_nodelay(true).map_err(send_err)?;
+                LineSender::Tcp(conn)
+            }
+            Endpoint::Udp(addr) => {
+                let bind: SocketAddr = if addr.is_ipv4() { "0.0.0.0:0".parse().expect("v4") } else { "[::]:0".parse().expect("v6") };
+                LineSender::Udp(UdpSocket::bind(bind).map_err(send_err)?, *addr)
+            }
+            Endpoint::Camera(_) => {
+                return Err(LiveError::Url { url: to.url(), why: "a camera is a source: send to tcp://, udp:// or lsl://".into() });
+            }
+        })
     }
-    let mut out = match to {
-        Endpoint::Lsl(name) => Out::Lsl(lsl::Outlet::open(name)?),
-        Endpoint::Tcp(addr) => {
-            let deadline = Instant::now() + Duration::from_secs(5);
-            let conn = loop {
-                match TcpStream::connect(addr) {
-                    Ok(c) => break c,
-                    Err(e) if Instant::now() >= deadline => return Err(send_err(e)),
-                    Err(_) => std::thread::sleep(Duration::from_millis(50)),
-                }
-            };
-            conn.set_nodelay(true).map_err(send_err)?;
-            Out::Tcp(conn)
+
+    fn send(&mut self, mut line: String) -> std::io::Result<()> {
+        match self {
+            LineSender::Tcp(c) => {
+                line.push('\n');
+                c.write_all(line.as_bytes())
+            }
+            LineSender::Lsl(o) => o.send(&line),
+            LineSender::Udp(s, addr) => s.send_to(line.as_bytes(), *addr).map(|_| ()),
         }
-        Endpoint::Udp(addr) => {
-            let bind: SocketAddr = if addr.is_ipv4() { "0.0.0.0:0".parse().expect("v4") } else { "[::]:0".parse().expect("v6") };
-            Out::Udp(UdpSocket::bind(bind).map_err(send_err)?, *addr)
-        }
-    };
+    }
+}
+
+/// Sends `file` to `to` at its own 30 Hz (× `speed`), `repeat` times over (the sender's clock
+/// running on), each frame one line or datagram stamped with its time.
+pub fn stream(file: &crate::data::format::JointFile, to: &Endpoint, speed: f64, repeat: usize) -> Result<usize, LiveError> {
+    let mut out = LineSender::open(to)?;
     let started = Instant::now();
     let period = 1.0 / crate::data::extraction::SOURCE_HZ as f64;
     let mut sent = 0;
@@ -691,18 +828,54 @@ pub fn stream(file: &crate::data::format::JointFile, to: &Endpoint, speed: f64, 
         if let Some(wait) = due.checked_duration_since(Instant::now()) {
             std::thread::sleep(wait);
         }
-        let mut line = wire::write_line(t, frame);
-        match &mut out {
-            Out::Tcp(c) => {
-                line.push('\n');
-                c.write_all(line.as_bytes()).map_err(send_err)?;
-            }
-            Out::Lsl(o) => o.send(&line).map_err(send_err)?,
-            Out::Udp(s, addr) => {
-                s.send_to(line.as_bytes(), *addr).map_err(send_err)?;
-            }
-        }
+        out.send(wire::write_line(t, frame)).map_err(|source| LiveError::Send { url: to.url(), source })?;
         sent += 1;
     }
     Ok(sent)
+}
+
+/// Sends a camera's user to `to` as it comes (each frame stamped with when it was captured,
+/// from 0), until the source ends or `stop` is set; `on_status` sees the camera's state after
+/// every frame. Returns the frames sent.
+pub fn stream_camera(
+    input: &camera::CameraInput,
+    to: &Endpoint,
+    stop: &AtomicBool,
+    mut on_status: impl FnMut(&camera::CameraStatus),
+) -> Result<usize, LiveError> {
+    let mut out = LineSender::open(to)?;
+    let (mut child, lines) = camera::spawn(input)?;
+    let mut reader = camera::CameraReader::new(input.clone());
+    let mut first = None;
+    let mut sent = 0;
+    let mut result = Ok(());
+    for line in camera::lines(lines) {
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        match reader.line(&line) {
+            Ok(camera::CameraItem::Frame { captured, frame, .. }) => {
+                let t0 = *first.get_or_insert(captured);
+                if let Err(source) = out.send(wire::write_line(captured - t0, &frame)) {
+                    result = Err(LiveError::Send { url: to.url(), source });
+                    break;
+                }
+                sent += 1;
+            }
+            Ok(camera::CameraItem::Event) => {}
+            Err(why) => eprintln!("{}: {why}", input.source.url()),
+        }
+        on_status(&reader.status);
+    }
+    let _ = child.kill();
+    let status = child.wait();
+    result?;
+    // The bridge's own refusal (a file it cannot read) is an error, not an empty stream.
+    match status {
+        Ok(s) if !s.success() && sent == 0 && !stop.load(Ordering::Relaxed) => Err(LiveError::Camera(camera::CameraError {
+            source_name: input.source.url(),
+            why: "the camera bridge stopped before the first frame (its error is above)".into(),
+        })),
+        _ => Ok(sent),
+    }
 }

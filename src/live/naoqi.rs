@@ -58,15 +58,7 @@ pub enum BridgeError {
 
 /// Whether `python3` here can import libqi (`Err` says why not).
 pub fn check(url: &str) -> Result<(), BridgeError> {
-    let o = Command::new("python3").args(["-c", "import qi"]).output();
-    match o {
-        Ok(o) if o.status.success() => Ok(()),
-        Ok(o) => Err(BridgeError::Missing {
-            url: url.to_string(),
-            why: String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("import failed").to_string(),
-        }),
-        Err(e) => Err(BridgeError::Missing { url: url.to_string(), why: format!("python3: {e}") }),
-    }
+    super::python_has("qi").map_err(|why| BridgeError::Missing { url: url.to_string(), why })
 }
 
 /// One bridge process to one robot, restarted when it ends.

@@ -98,13 +98,29 @@ pub struct Step {
 /// Something the loop noticed, for the link log and the window.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Notice {
-    EpisodeStarted { episode: usize, t: f64 },
+    EpisodeStarted {
+        episode: usize,
+        t: f64,
+    },
     BadLine(BadLine),
-    OutOfOrder { t: f64, last: f64 },
-    ClockReset { t: f64, last: f64 },
-    Reanchored { t: f64, missed: usize },
+    OutOfOrder {
+        t: f64,
+        last: f64,
+    },
+    ClockReset {
+        t: f64,
+        last: f64,
+    },
+    Reanchored {
+        t: f64,
+        missed: usize,
+    },
     Silent,
-    Resumed { after_s: f64 },
+    /// Frames come, but without the user (a camera that sees nobody): holding as for silence.
+    UserGone,
+    Resumed {
+        after_s: f64,
+    },
     Resting,
     AtRest,
 }
@@ -138,6 +154,8 @@ pub struct Counters {
     pub held_steps: u64,
     pub reanchors: u64,
     pub silences: u64,
+    /// Times frames kept coming without the user for the hold time (the robot held).
+    pub user_gone: u64,
     pub rests: u64,
     pub episodes: u64,
 }
@@ -182,6 +200,9 @@ pub struct LiveLoop {
     commanded: PepperAngles,
     last_t: Option<f64>,
     last_frame_at: Option<Instant>,
+    /// The last frame with the user in it: frames without one (a camera that sees nobody) hold
+    /// and then rest the robot as silence does.
+    last_user_at: Option<Instant>,
     /// The lowest foot seen (scene frame), to stand the user on the floor as the workbench does.
     lowest_foot: f32,
     next_rest_step: Option<Instant>,
@@ -199,6 +220,7 @@ impl LiveLoop {
             commanded: PepperAngles::REST,
             last_t: None,
             last_frame_at: None,
+            last_user_at: None,
             lowest_foot: f32::INFINITY,
             next_rest_step: None,
             counters: Counters::default(),
@@ -265,12 +287,6 @@ impl LiveLoop {
         }
         self.last_t = Some(t);
         self.counters.frames += 1;
-        if let Some(at) = self.last_frame_at
-            && matches!(self.phase, Phase::Holding)
-        {
-            out.notices.push(Notice::Resumed { after_s: now.duration_since(at).as_secs_f64() });
-            self.phase = if self.episode.is_some() { Phase::Running } else { Phase::Waiting };
-        }
         self.last_frame_at = Some(now);
         let bodies = frame.frame.bodies.iter().filter(|b| b.is_some()).count();
         let user_body = frame.frame.body(self.config.user_slot);
@@ -280,6 +296,19 @@ impl LiveLoop {
         let upper = user_body.and_then(UpperBody::from_body);
         if upper.is_none() {
             self.counters.no_user += 1;
+            if self.phase == Phase::Holding {
+                // Frames without the user keep the robot holding, as no frames do.
+                out.accepted = Some(frame);
+                return out;
+            }
+        } else {
+            if let Some(at) = self.last_user_at
+                && matches!(self.phase, Phase::Holding)
+            {
+                out.notices.push(Notice::Resumed { after_s: now.duration_since(at).as_secs_f64() });
+                self.phase = if self.episode.is_some() { Phase::Running } else { Phase::Waiting };
+            }
+            self.last_user_at = Some(now);
         }
         // The user's hand in the robot's frame is only needed by reach.
         let skeleton = user_body.filter(|_| self.config.reach).map(scene_skeleton);
@@ -341,12 +370,19 @@ impl LiveLoop {
     /// every step); returns the rest steps' commands.
     pub fn on_idle(&mut self, now: Instant) -> (Vec<PepperAngles>, Vec<Notice>) {
         let mut notices = Vec::new();
-        let Some(at) = self.last_frame_at else { return (Vec::new(), notices) };
+        let Some(at) = self.last_user_at else { return (Vec::new(), notices) };
         let quiet = now.duration_since(at).as_secs_f64();
         if self.phase == Phase::Running && quiet >= self.config.hold_s {
             self.phase = Phase::Holding;
-            self.counters.silences += 1;
-            notices.push(Notice::Silent);
+            // Frames still coming, but none with the user: the user went (or the camera lost them).
+            let frames_coming = self.last_frame_at.is_some_and(|f| now.duration_since(f).as_secs_f64() < self.config.hold_s);
+            if frames_coming {
+                self.counters.user_gone += 1;
+                notices.push(Notice::UserGone);
+            } else {
+                self.counters.silences += 1;
+                notices.push(Notice::Silent);
+            }
         }
         if self.phase == Phase::Holding && quiet >= self.config.rest_after_s {
             self.phase = Phase::Resting;
@@ -582,5 +618,46 @@ mod tests {
         assert_eq!(again[0].episode, 1);
         assert_eq!(again[0].index, 0);
         assert_eq!(l.counters.episodes, 2);
+    }
+
+    #[test]
+    fn frames_without_the_user_hold_then_rest_the_robot_as_silence_does() {
+        let (c, g) = model();
+        let file = recording();
+        let config = LiveConfig::default();
+        let mut l = LiveLoop::new(c, HostGenerator::new(&g), config);
+        let t0 = Instant::now();
+        assert!(!feed(&mut l, &file, 0.0, t0).is_empty());
+        let end = file.frames.len() as f64 / 30.0;
+        // A camera that sees nobody: frames keep coming, empty.
+        let nobody = |l: &mut LiveLoop, k: usize, at: Instant| {
+            let line = super::super::wire::write_line(end + k as f64 / 30.0, &crate::data::format::Frame::default());
+            l.on_line(line.as_bytes(), at)
+        };
+        let after = |s: f64| t0 + Duration::from_secs_f64(s);
+        let (mut notes, mut rest) = (Vec::new(), Vec::new());
+        let mut held = 0;
+        for k in 0..150 {
+            let at = after(k as f64 / 30.0);
+            let out = nobody(&mut l, k, at);
+            if l.phase() == Phase::Holding {
+                held += out.steps.len();
+            }
+            let (cmds, n) = l.on_idle(at);
+            rest.extend(cmds);
+            notes.extend(n);
+        }
+        assert!(notes.contains(&Notice::UserGone) && !notes.contains(&Notice::Silent), "{notes:?}");
+        assert_eq!(held, 0, "no steps while holding");
+        assert_eq!((l.counters.user_gone, l.counters.silences), (1, 0));
+        assert!(notes.contains(&Notice::Resting), "{notes:?}");
+        for k in 0..200 {
+            rest.extend(l.on_idle(after(5.0 + k as f64 * STEP_S)).0);
+        }
+        assert_eq!(rest.last(), Some(&PepperAngles::REST));
+        assert_eq!(l.phase(), Phase::Waiting);
+        // The user steps in again: a new episode.
+        let again = feed(&mut l, &file, 100.0, after(30.0));
+        assert_eq!(again[0].episode, 1);
     }
 }

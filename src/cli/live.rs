@@ -338,3 +338,41 @@ pub fn bench(steps: usize, json: bool) -> Result<()> {
     }
     Ok(())
 }
+
+/// `behave bench --live --camera-video FILE`: frame captured → angles out through the camera
+/// bridge and the loop, on this machine's CPU.
+pub fn bench_camera(video: &std::path::Path, json: bool) -> Result<()> {
+    let device = burn::tensor::Device::flex();
+    let model = crate::inspect::LoadedModel::load(&crate::model::checkpoint::bundled_path(), &device)?;
+    let ck = &model.checkpoint;
+    let source = crate::live::camera::CameraSource::of_file(video.to_path_buf());
+    let mut input = crate::live::camera::CameraInput::new(source);
+    // A photograph: ten seconds of it (its jitter is all there is to see).
+    if matches!(input.source, crate::live::camera::CameraSource::Image(_)) {
+        input.repeat = 300;
+    }
+    let host = crate::model::host::HostGenerator::new(&ck.generator);
+    let r = crate::live::bench::camera_latency(ck.header.model, host, &input)?;
+    let mut out = std::io::stdout().lock();
+    if json {
+        serde_json::to_writer(&mut out, &r)?;
+        writeln!(out)?;
+    } else {
+        writeln!(
+            out,
+            "camera: frame captured -> angles out p50 {:.1} ms, p99 {:.1} ms over {} steps; captured -> landmarks read p50 {:.1} ms, p99 {:.1} ms; {:.1} frames/s of {} ({} frames, {} without a person); joints' frame-to-frame motion {:.1} mm as given, {:.1} mm filtered",
+            r.p50_ms,
+            r.p99_ms,
+            r.steps,
+            r.landmarks_p50_ms,
+            r.landmarks_p99_ms,
+            r.frame_hz,
+            video.display(),
+            r.frames,
+            r.no_person,
+            r.raw_motion_mm,
+            r.filtered_motion_mm
+        )?;
+    }
+    Ok(())
+}

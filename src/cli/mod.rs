@@ -269,6 +269,10 @@ in grey) and, when training logs exist (the train.jsonl beside each checkpoint, 
         /// and without reach (ITERS steps each, at least 100: ITERS / 10 seconds).
         #[arg(long, conflicts_with = "render")]
         live: bool,
+        /// With --live: a person on video through the camera path instead (MediaPipe on this
+        /// machine's CPU): frame captured → angles out, p50/p99 (`scripts/astronaut-video` makes one).
+        #[arg(long, requires = "live")]
+        camera_video: Option<std::path::PathBuf>,
     },
     /// Open the workbench window: samples, 3D viewport, timeline, plots, training.
     #[command(long_about = "Open the workbench window on a dataset folder (default: the embedded synthetic set) with a \
@@ -462,6 +466,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Train(args) => train(args, strict),
         Command::Average { checkpoints, out, data } => average(&checkpoints, &out, data.as_deref(), strict),
         Command::DiscriminatorCheck(a) => train::discriminator_check(a, strict),
+        Command::Bench { live: true, camera_video: Some(video), json, .. } => live::bench_camera(&video, json),
         Command::Bench { live: true, iters, json, .. } => live::bench(iters.max(100), json),
         Command::Bench { render: true, iters, json, .. } => view::bench_render(iters.max(10), [1280, 720], json),
         Command::Bench { backend, iters, json, .. } => bench(backend, iters, json),

@@ -96,3 +96,69 @@ pub fn latency(
         step_p50_ms: percentile(&work, 0.5),
     })
 }
+
+/// The camera path's latency (milliseconds): frame captured → angles out, and the part of it
+/// before behave has the frame (capture, MediaPipe, the pipe).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct CameraLatencyReport {
+    pub steps: usize,
+    pub p50_ms: f64,
+    pub p99_ms: f64,
+    pub landmarks_p50_ms: f64,
+    pub landmarks_p99_ms: f64,
+    pub frames: u64,
+    pub no_person: u64,
+    pub frame_hz: f64,
+    /// The joints' frame-to-frame motion as MediaPipe gives them and filtered (mm).
+    pub raw_motion_mm: f64,
+    pub filtered_motion_mm: f64,
+}
+
+/// Plays `input` through the camera bridge into the loop until it ends.
+pub fn camera_latency(
+    model: ModelConfig,
+    generator: HostGenerator,
+    input: &super::camera::CameraInput,
+) -> Result<CameraLatencyReport, LiveError> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let _listening = super::listen(&Endpoint::Camera(input.clone()), tx)?;
+    let mut live = LiveLoop::new(model, generator, LiveConfig::default());
+    let (mut lat, mut read) = (Vec::new(), Vec::new());
+    let mut status = None;
+    let (mut first, mut last) = (None, None);
+    loop {
+        match rx.recv_timeout(Duration::from_secs(30)) {
+            Ok(Incoming::Line(bytes, at)) => {
+                read.push(at.elapsed().as_secs_f64() * 1e3);
+                first.get_or_insert(at);
+                last = Some(at);
+                for _ in live.on_line(&bytes, at).steps {
+                    lat.push(at.elapsed().as_secs_f64() * 1e3);
+                }
+            }
+            Ok(Incoming::Camera(c)) => status = Some(*c),
+            Ok(Incoming::Disconnected(_)) => break,
+            Ok(_) => {}
+            Err(RecvTimeoutError::Timeout | RecvTimeoutError::Disconnected) => break,
+        }
+    }
+    let status = status.unwrap_or_default();
+    lat.sort_by(f64::total_cmp);
+    read.sort_by(f64::total_cmp);
+    let span = match (first, last) {
+        (Some(a), Some(b)) => b.duration_since(a).as_secs_f64(),
+        _ => 0.0,
+    };
+    Ok(CameraLatencyReport {
+        steps: lat.len(),
+        p50_ms: percentile(&lat, 0.5),
+        p99_ms: percentile(&lat, 0.99),
+        landmarks_p50_ms: percentile(&read, 0.5),
+        landmarks_p99_ms: percentile(&read, 0.99),
+        frames: status.counts.frames,
+        no_person: status.counts.no_person,
+        raw_motion_mm: status.counts.raw_motion_mm,
+        filtered_motion_mm: status.counts.filtered_motion_mm,
+        frame_hz: if span > 0.0 { (read.len().saturating_sub(1)) as f64 / span } else { 0.0 },
+    })
+}

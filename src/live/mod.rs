@@ -843,8 +843,10 @@ pub fn stream_camera(
     stop: &AtomicBool,
     mut on_status: impl FnMut(&camera::CameraStatus),
 ) -> Result<usize, LiveError> {
-    let mut out = LineSender::open(to)?;
+    // The bridge first, the receiver once the source has opened: a file the bridge cannot read
+    // is said as such, not as a receiver that is not there.
     let (mut child, lines) = camera::spawn(input)?;
+    let mut out: Option<LineSender> = None;
     let mut reader = camera::CameraReader::new(input.clone());
     let mut first = None;
     let mut sent = 0;
@@ -853,10 +855,20 @@ pub fn stream_camera(
         if stop.load(Ordering::Relaxed) {
             break;
         }
+        if out.is_none() {
+            match LineSender::open(to) {
+                Ok(o) => out = Some(o),
+                Err(e) => {
+                    result = Err(e);
+                    break;
+                }
+            }
+        }
         match reader.line(&line) {
             Ok(camera::CameraItem::Frame { captured, frame, .. }) => {
                 let t0 = *first.get_or_insert(captured);
-                if let Err(source) = out.send(wire::write_line(captured - t0, &frame)) {
+                let Some(o) = out.as_mut() else { break };
+                if let Err(source) = o.send(wire::write_line(captured - t0, &frame)) {
                     result = Err(LiveError::Send { url: to.url(), source });
                     break;
                 }

@@ -15,7 +15,7 @@ use behave::data::format::JointFile;
 use behave::robot::PepperJoint;
 use behave::robot::kinematics::UpperBody;
 
-fn bin() -> Command {
+pub(crate) fn bin() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_behave"));
     c.env("BURN_DEVICE", "flex");
     c
@@ -62,9 +62,9 @@ fn any_user_file(dir: &Path, scenario: &str) -> PathBuf {
 }
 
 /// A running `behave live` and the address it listens on.
-struct Live {
+pub(crate) struct Live {
     child: Child,
-    url: String,
+    pub(crate) url: String,
     stderr: std::sync::mpsc::Receiver<String>,
     _config: Option<tempfile::TempDir>,
 }
@@ -72,7 +72,7 @@ struct Live {
 impl Live {
     /// `behave live ARGS` with a configuration folder of its own (where the robot's saved
     /// state goes while it runs).
-    fn start(args: &[&str]) -> Live {
+    pub(crate) fn start(args: &[&str]) -> Live {
         let config = tempfile::tempdir().unwrap();
         let mut live = Live::start_with(config.path(), args);
         live._config = Some(config);
@@ -104,7 +104,7 @@ impl Live {
         Live { child, url, stderr: rx, _config: None }
     }
 
-    fn wait(mut self) -> Vec<String> {
+    pub(crate) fn wait(mut self) -> Vec<String> {
         let status = self.child.wait().unwrap();
         let lines: Vec<String> = self.stderr.iter().collect();
         assert!(status.success(), "behave live: {status}\n{}", lines.join("\n"));
@@ -126,11 +126,11 @@ fn generated_angles(behaviour: &serde_json::Value, episode: usize, key: &str) ->
         .collect()
 }
 
-fn link_log(path: &Path) -> Vec<serde_json::Value> {
+pub(crate) fn link_log(path: &Path) -> Vec<serde_json::Value> {
     std::fs::read_to_string(path).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
 }
 
-fn last_health(log: &[serde_json::Value]) -> &serde_json::Value {
+pub(crate) fn last_health(log: &[serde_json::Value]) -> &serde_json::Value {
     &log.iter().rev().find(|l| l.get("health").is_some()).expect("a health line")["health"]
 }
 

@@ -15,6 +15,7 @@ mod support;
 mod bad_input;
 mod bundled_checkpoint;
 mod bundled_eval;
+mod camera;
 mod checkpoint_integrity;
 mod eval_cli;
 mod export_cli;

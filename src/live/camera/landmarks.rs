@@ -244,8 +244,9 @@ pub struct OneEuro {
 }
 
 impl Default for OneEuro {
-    /// Set on the astronaut photograph sent again and again (docs/live.md): jitter down to a
-    /// third; a hand moving at 1 m/s lags by about a frame.
+    /// MediaPipe's tracker already smooths; this takes what is left (the astronaut photograph
+    /// sent again and again: joints' frame-to-frame motion 1.5 → 1.0 mm, docs/live.md) and lets
+    /// a hand moving at 1 m/s lag less than two frames.
     fn default() -> Self {
         OneEuro { min_cutoff: 1.0, beta: 2.0, d_cutoff: 1.0 }
     }

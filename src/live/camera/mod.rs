@@ -153,6 +153,12 @@ pub struct CameraCounts {
     pub dark: u64,
     /// Times the camera stopped giving frames.
     pub lost: u64,
+    /// Frame-to-frame motion of the user's joints, mean over joints and frames (mm), as
+    /// MediaPipe gives them and after the one-euro filter: on a still person, the jitter.
+    pub raw_motion_mm: f64,
+    pub filtered_motion_mm: f64,
+    #[serde(skip)]
+    motion_frames: u64,
 }
 
 /// The camera's state for the window.
@@ -226,13 +232,21 @@ pub enum CameraItem {
 pub struct CameraReader {
     input: CameraInput,
     filter: BodyFilter,
+    /// The last frame's joints, as given and filtered (for the motion figures).
+    last: Option<([Option<glam::DVec3>; crate::data::format::JOINTS], [Option<glam::DVec3>; crate::data::format::JOINTS])>,
     pub status: CameraStatus,
+}
+
+/// Mean distance (mm) between the joints tracked in both.
+fn mean_motion(a: &[Option<glam::DVec3>], b: &[Option<glam::DVec3>]) -> Option<f64> {
+    let d: Vec<f64> = a.iter().zip(b).filter_map(|(a, b)| Some((a.as_ref()? - b.as_ref()?).length() * 1e3)).collect();
+    (!d.is_empty()).then(|| d.iter().sum::<f64>() / d.len() as f64)
 }
 
 impl CameraReader {
     pub fn new(input: CameraInput) -> CameraReader {
         let status = CameraStatus { source: input.source.url(), chosen: input.choose.name(), ..CameraStatus::default() };
-        CameraReader { filter: BodyFilter::new(input.filter), input, status }
+        CameraReader { filter: BodyFilter::new(input.filter), input, last: None, status }
     }
 
     /// One line of the bridge; `Err` says why the line is not one (the bridge and behave disagree).
@@ -244,6 +258,7 @@ impl CameraReader {
                 "lost" => {
                     self.status.counts.lost += 1;
                     self.filter.reset();
+                    self.last = None;
                     format!("lost: {}", l.why.as_deref().unwrap_or("no frames"))
                 }
                 "end" => "ended".to_string(),
@@ -271,7 +286,18 @@ impl CameraReader {
         let mut frame = Frame::default();
         let user = match user {
             Some(mut body) => {
+                let raw = body.joints;
                 self.filter.apply(l.t, &mut body.joints);
+                if let Some((raw_before, before)) = &self.last
+                    && let (Some(r), Some(f)) = (mean_motion(&raw, raw_before), mean_motion(&body.joints, before))
+                {
+                    let c = &mut s.counts;
+                    c.motion_frames += 1;
+                    let n = c.motion_frames as f64;
+                    c.raw_motion_mm += (r - c.raw_motion_mm) / n;
+                    c.filtered_motion_mm += (f - c.filtered_motion_mm) / n;
+                }
+                self.last = Some((raw, body.joints));
                 s.counts.partial += u64::from(body.partial());
                 s.counts.torso_inferred += u64::from(body.torso_inferred);
                 s.distance_m = Some(body.distance_m);
@@ -284,6 +310,7 @@ impl CameraReader {
                 s.distance_m = None;
                 s.user_pixels = None;
                 self.filter.reset();
+                self.last = None;
                 None
             }
         };

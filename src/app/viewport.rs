@@ -543,10 +543,20 @@ fn camera_corner(
     {
         let scale = egui::vec2(size.x / c.frame_size[0] as f32, size.y / c.frame_size[1] as f32);
         let color = figure_color(colors::USER);
-        for p in pixels.iter().filter(|p| p[0] != 0.0 || p[1] != 0.0) {
-            let q = at.min + egui::vec2(p[0] * scale.x, p[1] * scale.y);
-            if at.contains(q) {
-                painter.circle_filled(q, 2.5, color);
+        // Untracked joints have no pixel (0, 0); the rest are drawn as the skeleton the model gets.
+        let point = |j: crate::data::format::KinectJoint| {
+            let p = pixels.get(j.index())?;
+            (p[0] != 0.0 || p[1] != 0.0).then(|| at.min + egui::vec2(p[0] * scale.x, p[1] * scale.y))
+        };
+        let clip = painter.with_clip_rect(at);
+        for (a, b) in crate::data::format::KinectJoint::BONES {
+            if let (Some(p), Some(q)) = (point(a), point(b)) {
+                clip.line_segment([p, q], egui::Stroke::new(2.0, color));
+            }
+        }
+        for j in crate::data::format::KinectJoint::ALL {
+            if let Some(p) = point(j) {
+                clip.circle_filled(p, 2.5, color);
             }
         }
     }

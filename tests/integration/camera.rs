@@ -12,7 +12,7 @@ use crate::live::{Live, bin, last_health, link_log};
 
 /// scikit-image's bundled photographs, or `None` (a skip, or a failure where python is required)
 /// when python3 lacks MediaPipe or scikit-image.
-fn photos() -> Option<PathBuf> {
+pub(crate) fn photos() -> Option<PathBuf> {
     let o = Command::new("python3")
         .args(["-c", "import cv2, mediapipe, skimage, os; print(os.path.join(os.path.dirname(skimage.__file__), 'data'))"])
         .output();

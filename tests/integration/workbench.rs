@@ -751,3 +751,38 @@ fn a_sampling_checkpoint_shows_its_draws_and_resamples() {
     });
     assert_ne!(draws(h.state()), first, "another seed, other draws");
 }
+
+/// The Live tab's camera source: "Video or photo…" picks a photograph of a person, the loop
+/// answers her, and the view shows the camera's image in its corner with her joints on it and
+/// who the camera sees. The robot's last pose and the legend's time differ by a step or two
+/// between runs; the snapshot allows for that many pixels. With `BEHAVE_DOCS_SCREENSHOT=1` it
+/// also writes docs/live-camera.png (taken while running, the link's health in the tab).
+#[test]
+fn the_live_tab_takes_a_person_from_a_photograph() {
+    use behave::app::Tab;
+    let Some(photos) = crate::camera::photos() else { return };
+    let (mut h, _notes) = harness(vec![(Pick::CameraFile, Some(photos.join("astronaut.png")))]);
+    h.state_mut().command(Command::SetTab(Tab::Live));
+    h.run_steps(2);
+    h.get_by_label("Video or photo…").click();
+    wait_until(&mut h, "the photograph as the source", |w| w.state.live.from.starts_with("image://"));
+    h.get_by_label("Start live").click();
+    wait_until(&mut h, "15 steps answering the photographed person", |w| {
+        w.state.live.commanded.len() >= 15 && w.state.live.status.camera.as_ref().is_some_and(|c| c.thumb.is_some())
+    });
+    h.run_steps(3);
+    let labels: Vec<String> = h.state().viewport().labels().iter().map(|l| l.text.clone()).collect();
+    assert!(labels.iter().any(|l| l.starts_with("camera: the user at")), "{labels:?}");
+    let camera = h.state().state.live.status.camera.clone().unwrap();
+    assert_eq!((camera.people, camera.counts.no_person), (1, 0));
+    assert!(h.query_by_label_contains("1 person at").is_some(), "the tab says who the camera sees");
+    if std::env::var("BEHAVE_DOCS_SCREENSHOT").as_deref() == Ok("1") {
+        let image = h.render().expect("a render");
+        image.save(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/live-camera.png")).unwrap();
+    }
+    h.get_by_label("Stop live").click();
+    wait_until(&mut h, "the loop to stop", |w| !w.state.live.running());
+    h.run_steps(3);
+    let options = egui_kittest::SnapshotOptions::new().max_failed_pixels(25_000usize);
+    h.snapshot_options("workbench-live-camera", &options);
+}

@@ -106,3 +106,38 @@ fn a_file_that_is_no_photograph_is_one_line_naming_it() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("not a photo.png"), "{err}");
 }
+
+#[test]
+fn of_two_people_the_nearest_or_the_most_central_is_the_user() {
+    let Some(photos) = photos() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    // The astronaut large on the left (near), and small just right of the centre (far).
+    let two = dir.path().join("two.png");
+    let o = Command::new("python3")
+        .args([
+            "-c",
+            "import sys, cv2, numpy as np\n\
+             p = cv2.imread(sys.argv[1]); c = np.full((512, 1024, 3), 90, np.uint8)\n\
+             c[:, :512] = p; c[230:486, 470:726] = cv2.resize(p, (256, 256))[:, ::-1]\n\
+             cv2.imwrite(sys.argv[2], c)",
+        ])
+        .arg(photos.join("astronaut.png"))
+        .arg(&two)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for (rule, left_half) in [("nearest", true), ("central", false)] {
+        let rec = dir.path().join(rule);
+        let live = Live::start(&["--from", "tcp://127.0.0.1:0", "--exit-on-disconnect", "--quiet", "--record", rec.to_str().unwrap()]);
+        let o = bin().args(["stream", "--image"]).arg(&two).args(["--repeat", "12", "--choose", rule, "--to", &live.url]).output().unwrap();
+        let said = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{said}");
+        assert!(said.contains(&format!("2 people, the {rule} is the user")), "{rule}: {said}");
+        live.wait();
+        let f = c001(&rec);
+        let body = f.frames.last().unwrap().body(1).expect("a user");
+        // The shoulders' place in the image (colour pixels) says which one was taken.
+        let x = (body.joint(KinectJoint::ShoulderLeft).color_x + body.joint(KinectJoint::ShoulderRight).color_x) / 2.0;
+        assert_eq!(x < 512.0, left_half, "{rule}: the user's shoulders at x = {x}");
+    }
+}

@@ -340,8 +340,8 @@ mod tests {
         let side = (j(K::ShoulderLeft) - j(K::ShoulderRight)).normalize();
         let head = j(K::Head);
         world[0] = head + DVec3::new(0.0, -0.03, -0.09);
-        for i in 1..=6 {
-            world[i] = head + side * if i <= 3 { 0.03 } else { -0.03 } + DVec3::new(0.0, 0.01, -0.08);
+        for (i, eye) in world.iter_mut().enumerate().take(7).skip(1) {
+            *eye = head + side * if i <= 3 { 0.03 } else { -0.03 } + DVec3::new(0.0, 0.01, -0.08);
         }
         world[7] = head + side * 0.075;
         world[8] = head - side * 0.075;
@@ -455,8 +455,8 @@ mod tests {
         let kinect = person(arm(1.5, 0.1, -1.2, -0.4), arm(1.5, -0.1, 1.2, 0.4));
         let mut lm = landmarks_of(&kinect, &CAMERA);
         // The legs below the image, the left wrist occluded, the right elbow unsure.
-        for i in 25..=32 {
-            lm[i].image[1] = 1.3;
+        for leg in &mut lm[25..=32] {
+            leg.image[1] = 1.3;
         }
         lm[15].visibility = 0.05;
         lm[14].visibility = 0.3;

@@ -223,7 +223,7 @@ struct BridgeThumb {
 #[derive(Clone, Debug, PartialEq)]
 pub enum CameraItem {
     /// A frame captured at `captured` (Unix seconds): the user in slot 1, or no body.
-    Frame { captured: f64, frame: Frame, user: Option<KinectBody> },
+    Frame { captured: f64, frame: Box<Frame>, user: Option<Box<KinectBody>> },
     /// The source opened, was lost, or ended (the status says which).
     Event,
 }
@@ -233,9 +233,12 @@ pub struct CameraReader {
     input: CameraInput,
     filter: BodyFilter,
     /// The last frame's joints, as given and filtered (for the motion figures).
-    last: Option<([Option<glam::DVec3>; crate::data::format::JOINTS], [Option<glam::DVec3>; crate::data::format::JOINTS])>,
+    last: Option<(Joints, Joints)>,
     pub status: CameraStatus,
 }
+
+/// A body's joints, Kinect camera space (`None`: untracked).
+type Joints = [Option<glam::DVec3>; crate::data::format::JOINTS];
 
 /// Mean distance (mm) between the joints tracked in both.
 fn mean_motion(a: &[Option<glam::DVec3>], b: &[Option<glam::DVec3>]) -> Option<f64> {
@@ -282,7 +285,7 @@ impl CameraReader {
             s.thumb = Some(Arc::new(Thumb { width: t.w, height: t.h, rgb }));
         }
         let camera = PinholeCamera { width: l.w.max(1), height: l.h.max(1), fov_deg: self.input.fov_deg };
-        let user = l.pose.as_ref().and_then(|p| landmarks_of(p)).and_then(|lm| landmarks::to_kinect(&lm, &camera));
+        let user = l.pose.as_ref().and_then(landmarks_of).and_then(|lm| landmarks::to_kinect(&lm, &camera));
         let mut frame = Frame::default();
         let user = match user {
             Some(mut body) => {
@@ -303,7 +306,7 @@ impl CameraReader {
                 s.distance_m = Some(body.distance_m);
                 s.user_pixels = Some(body.pixels.to_vec());
                 frame.bodies[crate::data::USER_SLOT] = Some(Box::new(body.to_body()));
-                Some(body)
+                Some(Box::new(body))
             }
             None => {
                 s.counts.no_person += 1;
@@ -314,7 +317,7 @@ impl CameraReader {
                 None
             }
         };
-        Ok(CameraItem::Frame { captured: l.t, frame, user })
+        Ok(CameraItem::Frame { captured: l.t, frame: Box::new(frame), user })
     }
 }
 
@@ -402,8 +405,8 @@ pub fn spawn(input: &CameraInput) -> Result<(Child, ChildStdout), CameraError> {
     if let Some(err) = child.stderr.take() {
         std::thread::spawn(move || {
             for line in BufReader::new(err).lines().map_while(Result::ok) {
-                if line.starts_with("error: ") {
-                    eprintln!("camera bridge: {}", &line[7..]);
+                if let Some(why) = line.strip_prefix("error: ") {
+                    eprintln!("camera bridge: {why}");
                 }
             }
         });

@@ -40,6 +40,22 @@ pub struct Annotation {
     pub modified_unix: u64,
     #[serde(default)]
     pub modified: String,
+    /// The rule that proposed it (`behave annotations suggest`: a [`crate::suggest::FailureKind`]
+    /// name), kept when it is accepted, rejected or retagged; `None` for one made by hand.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub suggestion: Option<String>,
+}
+
+impl Annotation {
+    /// Proposed by a rule and neither accepted nor rejected yet (tag `suggested:<kind>`).
+    pub fn is_suggested(&self) -> bool {
+        self.tag.starts_with(crate::suggest::SUGGESTED)
+    }
+
+    /// A rejected suggestion (tag `rejected:<kind>`): kept so it is not proposed again.
+    pub fn is_rejected(&self) -> bool {
+        self.tag.starts_with(crate::suggest::REJECTED)
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -78,6 +94,8 @@ pub enum AnnotateError {
 enum Change {
     Put(Annotation),
     Delete(u64),
+    PutMany(Vec<Annotation>),
+    DeleteMany(Vec<u64>),
 }
 
 /// How a store writes its file (tests inject failures).
@@ -279,6 +297,15 @@ impl Store {
                 None => file.annotations.push(a.clone()),
             },
             Change::Delete(id) => file.annotations.retain(|x| x.id != *id),
+            Change::PutMany(all) => {
+                for a in all {
+                    match file.annotations.iter_mut().find(|x| x.id == a.id) {
+                        Some(x) => *x = a.clone(),
+                        None => file.annotations.push(a.clone()),
+                    }
+                }
+            }
+            Change::DeleteMany(ids) => file.annotations.retain(|x| !ids.contains(&x.id)),
         }
         file.annotations.sort_by(|a, b| a.sample.cmp(&b.sample).then(a.start_frame.cmp(&b.start_frame)).then(a.id.cmp(&b.id)));
         let mut bytes = serde_json::to_vec_pretty(&file).map_err(|e| AnnotateError::Invalid(e.to_string()))?;
@@ -320,12 +347,75 @@ impl Store {
             created_unix: now,
             modified_unix: now,
             modified: utc_text(now),
+            suggestion: None,
         };
         self.check(&a)?;
         let id = a.id;
         self.apply(Change::Put(a))?;
         self.undo.push(Change::Delete(id));
         Ok(id)
+    }
+
+    /// Adds the suggestions not made already for `checkpoint` (any annotation of the same
+    /// sample and rule with that checkpoint and an overlapping range: proposed, accepted or
+    /// rejected), in one save and one undo step. Returns how many were added and left out.
+    pub fn add_suggestions(&mut self, found: &[crate::suggest::Suggestion], checkpoint: &str) -> Result<(usize, usize), AnnotateError> {
+        let now = now_unix();
+        let mut new: Vec<Annotation> = Vec::new();
+        let mut skipped = 0;
+        for s in found {
+            let known = self.file.annotations.iter().chain(new.iter()).any(|a| {
+                a.sample == s.sample
+                    && a.suggestion.as_deref() == Some(s.kind.name())
+                    && a.checkpoint.as_deref() == Some(checkpoint)
+                    && a.start_frame <= s.end_frame
+                    && s.start_frame <= a.end_frame
+            });
+            if known {
+                skipped += 1;
+                continue;
+            }
+            let mut taken: Vec<Annotation> = self.file.annotations.clone();
+            taken.extend(new.iter().cloned());
+            let a = Annotation {
+                id: fresh_id(&taken),
+                sample: s.sample.clone(),
+                start_frame: s.start_frame,
+                end_frame: s.end_frame,
+                tag: s.kind.tag(),
+                note: s.note.clone(),
+                checkpoint: Some(checkpoint.to_string()),
+                created_unix: now,
+                modified_unix: now,
+                modified: utc_text(now),
+                suggestion: Some(s.kind.name().to_string()),
+            };
+            self.check(&a)?;
+            new.push(a);
+        }
+        if new.is_empty() {
+            return Ok((0, skipped));
+        }
+        let ids: Vec<u64> = new.iter().map(|a| a.id).collect();
+        let added = new.len();
+        self.apply(Change::PutMany(new))?;
+        self.undo.push(Change::DeleteMany(ids));
+        Ok((added, skipped))
+    }
+
+    /// Accepts a suggestion: a normal annotation tagged `tag` (its rule's name when `None`).
+    pub fn accept(&mut self, id: u64, tag: Option<&str>) -> Result<(), AnnotateError> {
+        let a = self.get(id).ok_or(AnnotateError::NoSuchAnnotation(id))?;
+        let rule = a.suggestion.clone().unwrap_or_else(|| a.tag.trim_start_matches(crate::suggest::SUGGESTED).to_string());
+        let tag = tag.map(str::to_string).unwrap_or(rule);
+        self.edit(id, |a| a.tag = tag)
+    }
+
+    /// Rejects a suggestion: kept as `rejected:<rule>`, so it is not proposed again.
+    pub fn reject(&mut self, id: u64) -> Result<(), AnnotateError> {
+        let a = self.get(id).ok_or(AnnotateError::NoSuchAnnotation(id))?;
+        let rule = a.suggestion.clone().unwrap_or_else(|| a.tag.trim_start_matches(crate::suggest::SUGGESTED).to_string());
+        self.edit(id, |a| a.tag = format!("{}{rule}", crate::suggest::REJECTED))
     }
 
     /// Changes an annotation through `edit` and saves.
@@ -519,6 +609,7 @@ mod tests {
             created_unix: 0,
             modified_unix: 0,
             modified: utc_text(0),
+            suggestion: None,
         };
         let mut out = Vec::new();
         write_csv(&mut out, &[a]).unwrap();
@@ -536,5 +627,43 @@ mod tests {
         assert_eq!(utc_text(0), "1970-01-01T00:00:00Z");
         assert_eq!(utc_text(1_781_308_800), "2026-06-13T00:00:00Z");
         assert_eq!(utc_text(951_782_400), "2000-02-29T00:00:00Z");
+    }
+
+    #[test]
+    fn suggestions_are_added_once_accepted_rejected_and_undone() {
+        use crate::suggest::{FailureKind, Suggestion};
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(FILE_NAME);
+        let mut store = Store::open(&path).unwrap();
+        let s = |sample: &str, kind, range: (usize, usize)| Suggestion {
+            sample: sample.into(),
+            kind,
+            start_frame: range.0,
+            end_frame: range.1,
+            note: "measured".into(),
+        };
+        let found = [s("P001A001S001", FailureKind::StareForBow, (0, 40)), s("P002A005S001", FailureKind::HandsApart, (20, 26))];
+        assert_eq!(store.add_suggestions(&found, "a.ckpt").unwrap(), (2, 0));
+        assert!(store.all().iter().all(Annotation::is_suggested));
+        // The same again: nothing new; for another checkpoint: all new.
+        assert_eq!(store.add_suggestions(&found, "a.ckpt").unwrap(), (0, 2));
+        let ids: Vec<u64> = store.all().iter().map(|a| a.id).collect();
+        store.accept(ids[0], None).unwrap();
+        store.reject(ids[1]).unwrap();
+        let tags: Vec<&str> = store.all().iter().map(|a| a.tag.as_str()).collect();
+        assert_eq!(tags, ["stare-for-bow", "rejected:hands-apart"]);
+        // A rejected one is not proposed again for its checkpoint, even when its range moved a little.
+        assert_eq!(store.add_suggestions(&[s("P002A005S001", FailureKind::HandsApart, (22, 28))], "a.ckpt").unwrap(), (0, 1));
+        // Undo: the rejection, then the acceptance, then the whole batch at once.
+        store.undo().unwrap();
+        assert!(store.get(ids[1]).unwrap().is_suggested());
+        store.undo().unwrap();
+        assert!(store.get(ids[0]).unwrap().is_suggested());
+        store.undo().unwrap();
+        assert!(store.all().is_empty());
+        // On disk as in memory; a file without the field (an older behave's) still reads.
+        assert!(Store::open(&path).unwrap().all().is_empty());
+        std::fs::write(&path, r#"{"schema_version":1,"tags":["other"],"annotations":[{"id":3,"sample":"P001A001S001","start_frame":0,"end_frame":1,"tag":"other","created_unix":0,"modified_unix":0}]}"#).unwrap();
+        assert_eq!(Store::open(&path).unwrap().all()[0].suggestion, None);
     }
 }

@@ -13,6 +13,7 @@
 //! - [`handshake`]: the handshake sweep (robot wrist vs user hand, the paper's Fig. 6);
 //! - [`eval`]: a checkpoint evaluated on a dataset (the paper's Table 3, with baselines);
 //! - [`annotate`]: failure-case annotations, stored safely beside the dataset;
+//! - [`suggest`]: suggested failures, where a generated behaviour fails by a measured rule;
 //! - [`export`]: a behaviour as a NAOqi `angleInterpolation` script for a real Pepper;
 //! - [`live`]: the loop on a robot: a skeleton stream in, the generator at 10 Hz, Pepper over
 //!   NAOqi out, the session recorded as a sample;
@@ -44,4 +45,5 @@ pub mod recognition;
 pub mod render;
 pub mod rng;
 pub mod robot;
+pub mod suggest;
 pub mod sweep;

@@ -1,5 +1,6 @@
 //! The annotations panel: mark a time range of the shown sample with a tag and a note, list
-//! and filter all annotations, jump to one, delete, undo. Storage is [`crate::annotate::Store`]
+//! and filter all annotations, jump to one, delete, undo; review suggested failures (accept,
+//! reject). Storage is [`crate::annotate::Store`]
 //! (every change saved atomically, concurrent windows merged).
 
 use eframe::egui;
@@ -7,6 +8,9 @@ use eframe::egui;
 use crate::annotate::{Annotation, Store};
 
 use super::command::{Command, Edit};
+
+/// The list filter that shows the suggestions not reviewed yet.
+pub const TO_REVIEW: &str = "suggested (to review)";
 
 #[derive(Default)]
 pub struct AnnotationPanel {
@@ -92,19 +96,29 @@ impl AnnotationPanel {
                 ui,
                 |ui| {
                     ui.selectable_value(&mut self.filter_tag, None, "all");
+                    ui.selectable_value(&mut self.filter_tag, Some(TO_REVIEW.to_string()), TO_REVIEW);
                     for t in store.tags() {
                         ui.selectable_value(&mut self.filter_tag, Some(t.clone()), t.as_str());
                     }
                 },
             );
             ui.add(egui::TextEdit::singleline(&mut self.filter_text).hint_text("sample or note contains").desired_width(160.0));
-            ui.weak(format!("{} in {}", store.all().len(), store.path().display()));
+            let open = store.all().iter().filter(|a| a.is_suggested()).count();
+            // The file's name (the whole path on hover: a temporary folder's would make every
+            // screenshot differ).
+            let name = store.path().file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            ui.weak(format!("{} in {name} ({open} suggested, to review)", store.all().len()))
+                .on_hover_text(store.path().display().to_string());
         });
         let needle = self.filter_text.to_lowercase();
         let shown: Vec<Annotation> = store
             .all()
             .iter()
-            .filter(|a| self.filter_tag.as_ref().is_none_or(|t| &a.tag == t))
+            .filter(|a| match self.filter_tag.as_deref() {
+                None => true,
+                Some(TO_REVIEW) => a.is_suggested(),
+                Some(t) => a.tag == t,
+            })
             .filter(|a| needle.is_empty() || a.sample.to_lowercase().contains(&needle) || a.note.to_lowercase().contains(&needle))
             .cloned()
             .collect();
@@ -116,7 +130,11 @@ impl AnnotationPanel {
                     }
                     ui.label(&a.sample);
                     ui.label(format!("{:.1}-{:.1} s", a.start_frame as f64 / 10.0, a.end_frame as f64 / 10.0));
-                    ui.label(&a.tag);
+                    if a.is_suggested() {
+                        ui.colored_label(egui::Color32::from_rgb(240, 180, 30), &a.tag);
+                    } else {
+                        ui.label(&a.tag);
+                    }
                     match &mut self.editing {
                         Some((id, text)) if *id == a.id => {
                             let r = ui.text_edit_singleline(text);
@@ -132,9 +150,23 @@ impl AnnotationPanel {
                             }
                         }
                     }
-                    if ui.button("Delete").clicked() {
-                        cmds.push(Command::Annotate(Edit::Delete(a.id)));
-                    }
+                    ui.horizontal(|ui| {
+                        if a.is_suggested() {
+                            if ui
+                                .button("Accept")
+                                .on_hover_text("A normal annotation, tagged with the rule's name (A: the one at the playhead)")
+                                .clicked()
+                            {
+                                cmds.push(Command::Annotate(Edit::Accept(a.id)));
+                            }
+                            if ui.button("Reject").on_hover_text("Kept as rejected: not proposed again for this checkpoint (R)").clicked() {
+                                cmds.push(Command::Annotate(Edit::Reject(a.id)));
+                            }
+                        }
+                        if ui.button("Delete").clicked() {
+                            cmds.push(Command::Annotate(Edit::Delete(a.id)));
+                        }
+                    });
                     ui.end_row();
                 }
             });

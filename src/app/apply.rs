@@ -203,6 +203,13 @@ impl Workbench {
     }
 }
 
+/// The sample's suggestion whose range holds `frame`, else its first one.
+fn suggestion_at(store: &crate::annotate::Store, sample: &str, frame: usize) -> Option<u64> {
+    let mut open = store.for_sample(sample).filter(|a| a.is_suggested()).peekable();
+    let first = open.peek().map(|a| a.id);
+    open.find(|a| (a.start_frame..=a.end_frame).contains(&frame)).map(|a| a.id).or(first)
+}
+
 fn annotate(s: &mut State, edit: Edit) {
     let Some(store) = s.annotations.as_mut() else { return };
     let checkpoint = s.model.as_ref().map(|m| m.path.display().to_string());
@@ -215,6 +222,17 @@ fn annotate(s: &mut State, edit: Edit) {
         Edit::Note { id, note } => store.edit(id, |a| a.note = note),
         Edit::Delete(id) => store.delete(id),
         Edit::Undo => store.undo().map(drop),
+        Edit::Accept(id) => store.accept(id, None),
+        Edit::Reject(id) => store.reject(id),
+        Edit::AcceptHere | Edit::RejectHere => {
+            let accept = matches!(edit, Edit::AcceptHere);
+            let here = s.current.as_ref().and_then(|c| suggestion_at(store, &c.name, s.playback.frame()));
+            match (here, accept) {
+                (Some(id), true) => store.accept(id, None),
+                (Some(id), false) => store.reject(id),
+                (None, _) => Ok(()),
+            }
+        }
     };
     if let Err(e) = done {
         s.messages.push(Notice::error(e));

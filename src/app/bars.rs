@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use eframe::egui;
 
-use super::command::{Command, KeyPose};
+use super::command::{Command, Edit, KeyPose};
 use super::dialogs::Pick;
 use super::settings::Settings;
 use super::state::State;
@@ -147,7 +147,8 @@ pub fn transport(ui: &mut egui::Ui, state: &State, cmds: &mut Vec<Command>) {
     let ranges = match (&state.annotations, &state.current) {
         (Some(store), Some(c)) => store
             .for_sample(&c.name)
-            .map(|a| (a.start_frame, a.end_frame, egui::Color32::from_rgba_unmultiplied(200, 60, 200, 110)))
+            .filter(|a| !a.is_rejected())
+            .map(|a| (a.start_frame, a.end_frame, if a.is_suggested() { timeline::SUGGESTED } else { timeline::ANNOTATED }))
             .collect(),
         _ => Vec::new(),
     };
@@ -186,10 +187,15 @@ pub fn keyboard(ui: &egui::Ui, cmds: &mut Vec<Command>) {
         (Key::ArrowRight, Command::Step(1)),
         (Key::Home, Command::Home),
         (Key::End, Command::End),
+        (Key::A, Command::Annotate(Edit::AcceptHere)),
+        (Key::R, Command::Annotate(Edit::RejectHere)),
     ] {
-        if ui.input(|i| i.key_pressed(key)) {
+        if ui.input(|i| i.key_pressed(key) && !i.modifiers.any()) {
             cmds.push(c);
         }
+    }
+    if ui.input(|i| i.modifiers.command && i.key_pressed(Key::Z)) {
+        cmds.push(Command::Annotate(Edit::Undo));
     }
 }
 

@@ -38,6 +38,13 @@ pub enum Edit {
     },
     Delete(u64),
     Undo,
+    /// A suggested failure accepted (a normal annotation with its rule's name as the tag) or
+    /// rejected (kept as `rejected:<rule>`, not proposed again for this checkpoint).
+    Accept(u64),
+    Reject(u64),
+    /// The shown sample's suggestion at the playhead (or its first), accepted or rejected: keys A, R.
+    AcceptHere,
+    RejectHere,
 }
 
 /// A training run the window starts: what the Training tab's form says.

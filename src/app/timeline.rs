@@ -148,9 +148,13 @@ pub fn scrub_bar(ui: &mut egui::Ui, p: &Playback, markers: &Markers) -> (Option<
     {
         seek = Some(frame_at(pos.x));
     }
-    response.on_hover_text("Drag to scrub, shift-drag to mark a range for an annotation. Markers: key pose of the ground truth (below, grey) and of the generated behaviour (above, orange); annotated ranges in purple.");
+    response.on_hover_text("Drag to scrub, shift-drag to mark a range for an annotation. Markers: key pose of the ground truth (below, grey) and of the generated behaviour (above, orange); annotated ranges in purple, suggested failures in amber (A accepts the one at the playhead, R rejects it, Ctrl+Z undoes).");
     (seek, range)
 }
+
+/// An annotated range, and one a rule suggested that is not reviewed yet.
+pub const ANNOTATED: egui::Color32 = egui::Color32::from_rgba_unmultiplied_const(200, 60, 200, 110);
+pub const SUGGESTED: egui::Color32 = egui::Color32::from_rgba_unmultiplied_const(240, 180, 30, 150);
 
 pub const GT_MARKER: egui::Color32 = egui::Color32::from_rgb(150, 152, 160);
 pub const GEN_MARKER: egui::Color32 = egui::Color32::from_rgb(245, 115, 20);

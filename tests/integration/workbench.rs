@@ -29,8 +29,12 @@ fn startup(dialogs: Arc<ScriptedDialogs>, notes_file: PathBuf, skip_baselines: b
 
 /// The app with scripted dialogs, its annotations in a temporary folder (returned: keep it).
 fn harness(answers: Vec<(Pick, Option<PathBuf>)>) -> (Harness<'static, Workbench>, tempfile::TempDir) {
+    harness_with_notes(answers, tempfile::tempdir().unwrap())
+}
+
+/// The same, its annotations in `notes` (`annotations.json` there, maybe written already).
+fn harness_with_notes(answers: Vec<(Pick, Option<PathBuf>)>, notes: tempfile::TempDir) -> (Harness<'static, Workbench>, tempfile::TempDir) {
     let dialogs = Arc::new(ScriptedDialogs(Mutex::new(answers)));
-    let notes = tempfile::tempdir().unwrap();
     let notes_file = notes.path().join("annotations.json");
     let mut h = Harness::builder()
         .with_size(egui::vec2(1500.0, 950.0))
@@ -785,4 +789,63 @@ fn the_live_tab_takes_a_person_from_a_photograph() {
     h.run_steps(3);
     let options = egui_kittest::SnapshotOptions::new().max_failed_pixels(25_000usize);
     h.snapshot_options("workbench-live-camera", &options);
+}
+
+/// Suggested failures in the window: amber on the timeline, listed to review; A accepts the one
+/// at the playhead, R rejects it, Ctrl+Z and the Undo button take either back, the row's
+/// buttons do the same; the file holds what was decided.
+#[test]
+fn suggested_failures_are_reviewed_with_one_key_each_and_undone() {
+    use behave::app::Tab;
+    use behave::suggest::{FailureKind, Suggestion};
+    let notes = tempfile::tempdir().unwrap();
+    let file = notes.path().join("annotations.json");
+    let found = |kind, range: (usize, usize), note: &str| Suggestion {
+        sample: "P001A001S001".into(),
+        kind,
+        start_frame: range.0,
+        end_frame: range.1,
+        note: note.into(),
+    };
+    behave::annotate::Store::open(&file)
+        .unwrap()
+        .add_suggestions(
+            &[
+                found(FailureKind::StareForBow, (0, 20), "recognised as stare (97 %), a bow is due"),
+                found(FailureKind::JointLimit, (30, 40), "RShoulderRoll held at its limit -1.562 rad for 1.1 s"),
+            ],
+            "earlier.ckpt",
+        )
+        .unwrap();
+    let (mut h, _notes) = harness_with_notes(Vec::new(), notes);
+    let tags = |h: &Harness<'static, Workbench>| -> Vec<String> {
+        h.state().state.annotations.as_ref().unwrap().all().iter().map(|a| a.tag.clone()).collect()
+    };
+    let on_disk = || -> Vec<String> { behave::annotate::Store::open(&file).unwrap().all().iter().map(|a| a.tag.clone()).collect() };
+    assert_eq!(tags(&h), ["suggested:stare-for-bow", "suggested:joint-limit"]);
+    h.state_mut().command(Command::SelectByName("P001A001S001".into()));
+    h.state_mut().command(Command::SetTab(Tab::Annotations));
+    h.state_mut().command(Command::Seek(5));
+    h.run_steps(3);
+    h.key_press(egui::Key::A);
+    h.run_steps(2);
+    assert_eq!(tags(&h), ["stare-for-bow", "suggested:joint-limit"], "A accepts the one at the playhead");
+    h.state_mut().command(Command::Seek(35));
+    h.run_steps(2);
+    h.key_press(egui::Key::R);
+    h.run_steps(2);
+    assert_eq!(tags(&h), ["stare-for-bow", "rejected:joint-limit"]);
+    assert_eq!(on_disk(), tags(&h), "saved at once");
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run_steps(2);
+    assert_eq!(tags(&h), ["stare-for-bow", "suggested:joint-limit"], "Ctrl+Z takes the rejection back");
+    h.get_by_label("Reject").click();
+    h.run_steps(2);
+    assert_eq!(tags(&h), ["stare-for-bow", "rejected:joint-limit"], "the row's Reject");
+    h.get_by_label("Undo").click();
+    h.run_steps(2);
+    assert_eq!(tags(&h), ["stare-for-bow", "suggested:joint-limit"], "the Undo button");
+    assert_eq!(on_disk(), tags(&h));
+    h.run_steps(2);
+    h.snapshot("workbench-suggestions");
 }

@@ -32,7 +32,7 @@ pub fn valid_name(name: &str) -> bool {
 
 /// Whether `python3` here can import pylsl (`Err` says why not).
 pub fn check(url: &str) -> Result<(), LslError> {
-    super::python_has("pylsl").map_err(|why| LslError {
+    super::python::python_has("pylsl").map_err(|why| LslError {
         url: url.to_string(),
         why: format!("LSL needs python3 with pylsl (`python3 -m pip install pylsl`): {why}"),
     })

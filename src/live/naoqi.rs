@@ -58,7 +58,7 @@ pub enum BridgeError {
 
 /// Whether `python3` here can import libqi (`Err` says why not).
 pub fn check(url: &str) -> Result<(), BridgeError> {
-    super::python_has("qi").map_err(|why| BridgeError::Missing { url: url.to_string(), why })
+    super::python::python_has("qi").map_err(|why| BridgeError::Missing { url: url.to_string(), why })
 }
 
 /// One bridge process to one robot, restarted when it ends.

@@ -463,3 +463,35 @@ fn recognition_says_which_scenarios_the_classifier_does_not_know() {
     // The ground truth of the one known sample is recognised as a handshake: 1 of 1.
     assert_eq!(r["ground_truth_recognition"]["per_class"]["handshake"].as_f64(), Some(1.0), "{}", r["ground_truth_recognition"]);
 }
+
+/// `behave annotations suggest` on a dataset folder: suggestions written beside it once (a
+/// second run for the same checkpoint adds none), each with its rule's tag and a measured note;
+/// an annotations file it cannot read is refused in one line naming it, and left as it is.
+#[test]
+fn annotations_suggest_proposes_failures_once_and_refuses_a_bad_store() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("few");
+    ok(&behave(&["synth", "--out", data.to_str().unwrap(), "--per-scenario", "2", "--seed", "4", "--scenarios", "A001,A002,A005"]));
+    let first = ok(&behave(&["annotations", "suggest", "--data", data.to_str().unwrap()]));
+    let added: usize = first.lines().last().unwrap().split(": ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
+    let store = data.join("behave-annotations.json");
+    let file: serde_json::Value = serde_json::from_slice(&std::fs::read(&store).unwrap()).unwrap();
+    let notes = file["annotations"].as_array().unwrap();
+    assert!(added >= 1, "a bow recognised as a stare among them: {first}");
+    assert_eq!(notes.len(), added, "{first}");
+    for a in notes {
+        let tag = a["tag"].as_str().unwrap();
+        let rule = tag.strip_prefix("suggested:").expect("a suggestion's tag");
+        assert!(behave::suggest::FailureKind::from_name(rule).is_some(), "{tag}");
+        assert_eq!(a["suggestion"].as_str(), Some(rule));
+        assert!(!a["note"].as_str().unwrap().is_empty());
+    }
+    let again = ok(&behave(&["annotations", "suggest", "--data", data.to_str().unwrap()]));
+    assert!(again.contains(&format!(": 0 added, {added} already there")), "{again}");
+    std::fs::write(&store, b"{ not json").unwrap();
+    let o = behave(&["annotations", "suggest", "--data", data.to_str().unwrap()]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("behave-annotations.json") && err.trim().lines().count() == 1, "{err}");
+    assert_eq!(std::fs::read(&store).unwrap(), b"{ not json");
+}

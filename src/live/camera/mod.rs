@@ -367,7 +367,7 @@ fn base64_decode(s: &str) -> Option<Vec<u8>> {
 
 /// Whether `python3` here has what the camera needs (`Err` says why not).
 pub fn check(source: &str) -> Result<(), CameraError> {
-    super::python_has("cv2, mediapipe").map_err(|why| CameraError {
+    super::python::python_has("cv2, mediapipe").map_err(|why| CameraError {
         source_name: source.to_string(),
         why: format!("the camera needs python3 with mediapipe==0.10.14 (bash scripts/setup): {why}"),
     })

@@ -14,6 +14,7 @@
 //! - [`eval`]: a checkpoint evaluated on a dataset (the paper's Table 3, with baselines);
 //! - [`annotate`]: failure-case annotations, stored safely beside the dataset;
 //! - [`suggest`]: suggested failures, where a generated behaviour fails by a measured rule;
+//! - [`targeted`]: the figures on annotated ranges only, beside the rest (`eval --annotated`);
 //! - [`export`]: a behaviour as a NAOqi `angleInterpolation` script for a real Pepper;
 //! - [`live`]: the loop on a robot: a skeleton stream in, the generator at 10 Hz, Pepper over
 //!   NAOqi out, the session recorded as a sample;
@@ -47,3 +48,4 @@ pub mod rng;
 pub mod robot;
 pub mod suggest;
 pub mod sweep;
+pub mod targeted;

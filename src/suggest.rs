@@ -44,7 +44,8 @@ pub enum FailureKind {
     Misrecognised,
     /// A bow is due and the classifier sees a stare (the earlier bundled model's failure).
     StareForBow,
-    /// S1 (the key pose's distance) above the scenario's 90th percentile.
+    /// S2 (the key pose's error: head and wrists apart at the two key poses) above the
+    /// scenario's 90th percentile.
     KeyPoseOff,
     /// A joint held at its position limit.
     JointLimit,
@@ -119,7 +120,7 @@ pub struct Suggestion {
 /// What the rules compare with, estimated from all the cases at once.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Thresholds {
-    /// Per scenario: S1 at its 90th percentile.
+    /// Per scenario: S2 (the key pose's error) at its 90th percentile.
     pub key_pose: BTreeMap<ScenarioId, f64>,
     /// Per-frame jerk (m/s³) of the recorded behaviours at their 99th percentile.
     pub recorded_jerk_p99: Option<f64>,
@@ -151,7 +152,7 @@ impl Thresholds {
     pub fn estimate(cases: &[Case<'_>]) -> Thresholds {
         let mut by_scenario: BTreeMap<ScenarioId, Vec<f64>> = BTreeMap::new();
         for c in cases {
-            by_scenario.entry(c.scenario).or_default().push(c.scores.s1);
+            by_scenario.entry(c.scenario).or_default().push(c.scores.s2);
         }
         let key_pose = by_scenario
             .into_iter()
@@ -203,15 +204,15 @@ pub fn suggest(case: &Case<'_>, th: &Thresholds) -> Vec<Suggestion> {
         push(kind, (0, last), format!("recognised as {class} ({:.0} %), a {due} is due", confidence * 100.0));
     }
     if let Some(&limit) = th.key_pose.get(&case.scenario)
-        && case.scores.s1 > limit
+        && case.scores.s2 > limit
     {
         let k = case.scores.key_gt;
         push(
             FailureKind::KeyPoseOff,
             (k.saturating_sub(3), k + 3),
             format!(
-                "key pose off by S1 = {:.3} m (the scenario's 90th percentile: {limit:.3}); generated key pose at {:.1} s, recorded at {:.1} s",
-                case.scores.s1,
+                "key pose off by S2 = {:.3} m (head and wrists; the scenario's 90th percentile: {limit:.3}); generated key pose at {:.1} s, recorded at {:.1} s",
+                case.scores.s2,
                 seconds(case.scores.key_gen),
                 seconds(k)
             ),
@@ -343,22 +344,22 @@ mod tests {
             .collect()
     }
 
-    fn scores(s1: f64, key: usize) -> Scores {
+    fn scores(s2: f64, key: usize) -> Scores {
         let mut s = Scores { errors: Default::default(), key_gt: key, key_gen: key, jerk_gen: None, jerk_gt: None };
-        s.errors.s1 = s1;
+        s.errors.s2 = s2;
         s
     }
 
     /// The kinds suggested for one generated behaviour beside the smooth recorded one.
-    fn kinds(generated: Vec<PepperAngles>, scenario: u16, recognised: &str, s1: f64, hand: Option<DVec3>) -> Vec<FailureKind> {
-        kinds_with(generated, scenario, recognised, s1, hand, false)
+    fn kinds(generated: Vec<PepperAngles>, scenario: u16, recognised: &str, s2: f64, hand: Option<DVec3>) -> Vec<FailureKind> {
+        kinds_with(generated, scenario, recognised, s2, hand, false)
     }
 
     fn kinds_with(
         generated: Vec<PepperAngles>,
         scenario: u16,
         recognised: &str,
-        s1: f64,
+        s2: f64,
         hand: Option<DVec3>,
         reached: bool,
     ) -> Vec<FailureKind> {
@@ -371,7 +372,7 @@ mod tests {
             a
         }));
         let generated = Behaviour::from_raw_angles(generated);
-        let s = scores(s1, 25);
+        let s = scores(s2, 25);
         let hands: Vec<Option<DVec3>> = vec![hand; 50];
         let case = Case {
             sample: "P001A001S001",
@@ -383,7 +384,7 @@ mod tests {
             user_hand: &hands,
             reached,
         };
-        // Others of the scenario set its key-pose threshold: S1 0.01..0.10.
+        // Others of the scenario set its key-pose threshold: S2 0.01..0.10.
         let others: Vec<Scores> = (1..=10).map(|k| scores(k as f64 / 100.0, 25)).collect();
         let mut cases: Vec<Case<'_>> = others
             .iter()

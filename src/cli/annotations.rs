@@ -111,7 +111,7 @@ pub fn run(c: AnnotationsCommand) -> Result<()> {
 
 /// The annotations' file of a dataset as the window finds it: beside a folder, or the embedded
 /// sets' own.
-fn store_path(dataset: &crate::data::Dataset) -> PathBuf {
+pub(super) fn store_path(dataset: &crate::data::Dataset) -> PathBuf {
     match &dataset.origin {
         crate::data::dataset::Origin::Folder(dir) => annotate::path_for(Some(dir)),
         crate::data::dataset::Origin::Synthetic(_) => annotate::path_for(None),

@@ -38,6 +38,8 @@ pub(super) struct EvalArgs {
     /// generator that samples, one for a deterministic one) and their seed.
     pub(super) samples: Option<usize>,
     pub(super) seed: u64,
+    /// `--annotated [--tag T]`: the annotated ranges (of tag T) beside the rest, only.
+    pub(super) annotated: Option<Option<String>>,
 }
 
 impl EvalArgs {
@@ -129,6 +131,18 @@ pub(super) fn eval(a: EvalArgs) -> Result<()> {
         eprintln!("warning: {w}");
     }
     // Everything that can refuse the command comes before any note: an error is one line.
+    let annotations = match &a.annotated {
+        None => None,
+        Some(tag) => {
+            let path = super::annotations::store_path(&dataset);
+            let store = crate::annotate::Store::open(&path)?;
+            // A store that cannot be scored is refused before minutes of generation.
+            let names: Vec<String> = dataset.samples.iter().map(|s| s.id.to_string()).collect();
+            let names: Vec<&str> = names.iter().map(String::as_str).collect();
+            crate::targeted::check(&names, store.all(), tag.as_deref(), &path.display().to_string(), &dataset.describe())?;
+            Some((path, store.all().to_vec()))
+        }
+    };
     let classifier = match (a.no_recognition, &a.classifier) {
         (true, _) => None,
         (false, Some(p)) => Some(crate::recognition::classifier::Classifier::load(p, &burn::tensor::Device::flex())?),
@@ -202,6 +216,9 @@ pub(super) fn eval(a: EvalArgs) -> Result<()> {
     if let Some(classifier) = &classifier {
         crate::eval::add_recognition(&mut evaluation, &dataset, classifier);
     }
+    if let Some((path, all)) = &annotations {
+        return annotated_report(&a, &evaluation, &dataset, path, all);
+    }
     // The report names what loading skipped, as well as what could not be scored.
     let mut report = evaluation.report;
     report.warnings.splice(0..0, dataset.skipped.iter().map(|w| format!("warning: {w}")));
@@ -225,6 +242,44 @@ pub(super) fn eval(a: EvalArgs) -> Result<()> {
             dataset.skipped.len()
         )?;
     }
+    Ok(())
+}
+
+/// `behave eval --annotated`: the targeted report, as a table (and JSON with --json).
+fn annotated_report(
+    a: &EvalArgs,
+    ev: &crate::eval::Evaluation,
+    dataset: &Dataset,
+    path: &Path,
+    all: &[crate::annotate::Annotation],
+) -> Result<()> {
+    let names: Vec<String> = ev.results.iter().map(|r| dataset.samples[r.index].id.to_string()).collect();
+    let scored: Vec<crate::targeted::Scored<'_>> = ev
+        .results
+        .iter()
+        .zip(&names)
+        .map(|(r, name)| {
+            let due = crate::recognition::class_of(dataset.samples[r.index].id.scenario);
+            let row = ev.report.samples.iter().find(|s| &s.name == name);
+            crate::targeted::Scored {
+                name,
+                ground_truth: &r.ground_truth,
+                generated: &r.generated,
+                recognised: row.and_then(|s| s.recognised.as_ref()).map(|c| *c == due),
+            }
+        })
+        .collect();
+    let tag = a.annotated.as_ref().and_then(|t| t.as_deref());
+    let reports = crate::targeted::report(&scored, all, tag, &path.display().to_string(), &dataset.describe(), a.seed)?;
+    if let Some(p) = &a.json {
+        write_file(p, |w| {
+            serde_json::to_writer_pretty(&mut *w, &reports).map_err(std::io::Error::other)?;
+            writeln!(w)
+        })?;
+    }
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{} on {} ({}), annotations of {}:\n", ev.report.checkpoint.path, dataset.describe(), a.split.name(), path.display())?;
+    write!(out, "{}", crate::targeted::markdown(&reports))?;
     Ok(())
 }
 

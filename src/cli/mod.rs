@@ -223,6 +223,14 @@ scores the benchmark (embedded:benchmark, 210 samples held out from training and
         /// Seed of the draws (draw k of a sample is named by seed, k and the sample).
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Score only the annotated ranges (the dataset's annotations file, accepted and hand-made
+        /// ones), per tag, beside the rest of the data: S1, angle RMSE, limit share on the ranges'
+        /// own frames, their samples' recognition, with intervals (--json writes this report).
+        #[arg(long)]
+        annotated: bool,
+        /// With --annotated: only this tag.
+        #[arg(long, requires = "annotated")]
+        tag: Option<String>,
     },
     /// Compare checkpoints: the paper's variant comparison (Fig. 7) and single- vs multi-behaviour
     /// training (Table 3), as markdown tables and PNG charts.
@@ -492,6 +500,8 @@ pub fn run(cli: Cli) -> Result<()> {
             no_recognition,
             samples,
             seed,
+            annotated,
+            tag,
         } => {
             let baselines = if no_baselines {
                 Vec::new()
@@ -519,6 +529,7 @@ pub fn run(cli: Cli) -> Result<()> {
                 no_recognition,
                 samples: samples.map(usize::from),
                 seed,
+                annotated: annotated.then_some(tag),
             };
             eval(opts)
         }

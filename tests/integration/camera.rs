@@ -80,18 +80,18 @@ fn a_coffee_cup_and_a_cat_are_nobody_and_the_loop_holds() {
     let dir = tempfile::tempdir().unwrap();
     for photo in ["coffee.png", "chelsea.png"] {
         let log = dir.path().join(format!("{photo}.jsonl"));
-        let from = format!("image://{}", photos.join(photo).display());
-        let live = Live::start(&["--from", &from, "--seconds", "6", "--quiet", "--log", log.to_str().unwrap()]);
+        let live = Live::start(&["--from", "tcp://127.0.0.1:0", "--exit-on-disconnect", "--quiet", "--log", log.to_str().unwrap()]);
+        let o = bin().args(["stream", "--image"]).arg(photos.join(photo)).args(["--repeat", "10", "--to", &live.url]).output().unwrap();
+        let said = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{photo}: {said}");
+        assert!(said.contains("nobody in view; 10 frames: 10 without a person"), "{photo}: {said}");
         live.wait();
         let lines = link_log(&log);
         let h = last_health(&lines);
-        let frames = h["counters"]["frames"].as_u64().unwrap();
-        assert!(frames >= 5, "{photo}: {frames} frames");
-        assert_eq!(h["counters"]["no_user"].as_u64(), Some(frames), "{photo}");
+        assert_eq!(h["counters"]["frames"].as_u64(), Some(10), "{photo}");
+        assert_eq!(h["counters"]["no_user"].as_u64(), Some(10), "{photo}");
         assert_eq!(h["counters"]["steps"].as_u64(), Some(0), "{photo}: the robot holds at rest");
-        assert_eq!(h["camera"]["counts"]["no_person"].as_u64(), Some(frames), "{photo}");
-        assert_eq!(h["camera"]["people"].as_u64(), Some(0), "{photo}");
-        assert!(lines.iter().any(|l| l["event"] == "camera" && l["detail"].as_str().unwrap().starts_with("opened")), "{photo}");
+        assert_eq!(h["phase"].as_str(), Some("Waiting"), "{photo}");
     }
 }
 

@@ -495,3 +495,52 @@ fn annotations_suggest_proposes_failures_once_and_refuses_a_bad_store() {
     assert!(err.contains("behave-annotations.json") && err.trim().lines().count() == 1, "{err}");
     assert_eq!(std::fs::read(&store).unwrap(), b"{ not json");
 }
+
+/// `behave eval --annotated`: the annotated ranges per tag beside the rest (the hand computation
+/// is `targeted::tests`); a tag none has and another dataset's annotations are one line each.
+#[test]
+fn eval_annotated_scores_the_ranges_beside_the_rest_and_refuses_what_does_not_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("few");
+    ok(&behave(&["synth", "--out", data.to_str().unwrap(), "--per-scenario", "2", "--seed", "4", "--scenarios", "A001,A005"]));
+    let mut store = behave::annotate::Store::open(&data.join("behave-annotations.json")).unwrap();
+    store.add("P001A001S001", (5, 15), "too late", "bows after the user", None).unwrap();
+    store.add("P002A005S001", (0, 9), "too late", "", None).unwrap();
+    store.add("P002A005S001", (20, 25), "jitter", "", None).unwrap();
+    let json = dir.path().join("targeted.json");
+    let d = data.to_str().unwrap();
+    let out = ok(&behave(&["eval", "--data", d, "--split", "all", "--no-baselines", "--annotated", "--json", json.to_str().unwrap()]));
+    assert!(out.contains("| too late | annotated ranges | 2 | 2 |"), "{out}");
+    assert!(out.contains("| jitter | annotated ranges | 1 | 1 |"), "{out}");
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let late = r.as_array().unwrap().iter().find(|t| t["tag"] == "too late").unwrap();
+    assert_eq!(late["rest"]["samples"], 2, "the two samples without a `too late` annotation, whole");
+    for g in ["annotated", "rest"] {
+        let s1 = &late[g]["S1"];
+        let (m, lo, hi) = (s1["mean"].as_f64().unwrap(), s1["ci"][0].as_f64().unwrap(), s1["ci"][1].as_f64().unwrap());
+        assert!(lo <= m && m <= hi && m > 0.0, "{g}: {s1}");
+    }
+    let only = ok(&behave(&["eval", "--data", d, "--split", "all", "--no-baselines", "--annotated", "--tag", "jitter"]));
+    assert!(only.contains("| jitter |") && !only.contains("| too late |"), "{only}");
+    fails_with(
+        &["eval", "--data", d, "--split", "all", "--annotated", "--tag", "wrong behaviour"],
+        "no annotation is tagged `wrong behaviour`",
+    );
+    // Another dataset's annotations (the samples it names are not here).
+    let other = dir.path().join("other");
+    ok(&behave(&[
+        "synth",
+        "--out",
+        other.to_str().unwrap(),
+        "--per-scenario",
+        "1",
+        "--seed",
+        "5",
+        "--first-performer",
+        "50",
+        "--scenarios",
+        "A001",
+    ]));
+    std::fs::copy(data.join("behave-annotations.json"), other.join("behave-annotations.json")).unwrap();
+    fails_with(&["eval", "--data", other.to_str().unwrap(), "--split", "all", "--annotated"], "the annotations of another dataset?");
+}

@@ -169,6 +169,35 @@ pub fn report(
         .collect())
 }
 
+/// [`report`] for an evaluation of `dataset` (its first draws; recognition where the evaluation
+/// has it).
+pub fn report_for(
+    ev: &crate::eval::Evaluation,
+    dataset: &crate::data::Dataset,
+    annotations: &[Annotation],
+    tag: Option<&str>,
+    store: &str,
+    seed: u64,
+) -> Result<Vec<TagReport>, TargetError> {
+    let names: Vec<String> = ev.results.iter().map(|r| dataset.samples[r.index].id.to_string()).collect();
+    let scored: Vec<Scored<'_>> = ev
+        .results
+        .iter()
+        .zip(&names)
+        .map(|(r, name)| {
+            let due = crate::recognition::class_of(dataset.samples[r.index].id.scenario);
+            let row = ev.report.samples.iter().find(|s| &s.name == name);
+            Scored {
+                name,
+                ground_truth: &r.ground_truth,
+                generated: &r.generated,
+                recognised: row.and_then(|s| s.recognised.as_ref()).map(|c| *c == due),
+            }
+        })
+        .collect();
+    report(&scored, annotations, tag, store, &dataset.describe(), seed)
+}
+
 /// The report as a markdown table.
 pub fn markdown(reports: &[TagReport]) -> String {
     let f = |x: &Figure, digits: usize| {

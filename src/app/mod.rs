@@ -46,6 +46,7 @@ struct Panels {
     browser: browser::Browser,
     viewport: viewport::Viewport,
     annotations: annotations::AnnotationPanel,
+    scores: plots::ScoresPanel,
     training: train::TrainForm,
 }
 
@@ -87,6 +88,7 @@ impl Workbench {
                 training: train::TrainForm::for_window(viewport.software_gpu),
                 viewport,
                 annotations: annotations::AnnotationPanel::default(),
+                scores: plots::ScoresPanel::default(),
             },
             jobs: jobs::Jobs::new(cc.egui_ctx.clone(), dialogs, startup.skip_baselines),
             hooks: hooks::Hooks::new(&startup),
@@ -169,7 +171,9 @@ impl Workbench {
         let s = &self.state;
         match s.tab {
             Tab::Sample => plots::sample_curves(ui, s.current.as_ref(), &s.playback, cmds),
-            Tab::Scenarios => plots::scenario_bars(ui, s.evaluation.as_deref(), s.baselines.as_deref()),
+            Tab::Scenarios => {
+                self.panels.scores.ui(ui, s.evaluation.as_ref(), s.baselines.as_deref(), s.dataset.as_deref(), s.annotations.as_ref())
+            }
             Tab::Annotations => {
                 let (key_gt, key_gen) = s.key_poses();
                 let sample = s.current.as_ref().map(|c| (c.name.as_str(), c.ground_truth().len()));

@@ -138,6 +138,86 @@ pub fn sample_curves(ui: &mut egui::Ui, current: Option<&Current>, playback: &Pl
 /// S1, S2, S3 per scenario: the model in colour, each baseline in grey beside it, one legend
 /// of the methods above the three charts, values on hover. The charts keep a readable height
 /// (the panel scrolls when it is shorter).
+/// The Scenario scores tab's own state: whether it shows the annotated ranges only, and that
+/// report, computed once per evaluation and version of the annotations.
+#[derive(Default)]
+pub struct ScoresPanel {
+    pub annotated_only: bool,
+    cache: Option<(ScoresKey, Result<Vec<crate::targeted::TagReport>, String>)>,
+}
+
+/// What the annotated report was computed from.
+type ScoresKey = (usize, usize, u64, String);
+
+impl ScoresPanel {
+    /// The tab: the switch, then the bars per scenario or the annotated ranges per tag.
+    pub fn ui(
+        &mut self,
+        ui: &mut egui::Ui,
+        eval: Option<&std::sync::Arc<Evaluation>>,
+        baselines: Option<&Evaluation>,
+        dataset: Option<&crate::data::Dataset>,
+        store: Option<&crate::annotate::Store>,
+    ) {
+        ui.horizontal(|ui| {
+            ui.checkbox(&mut self.annotated_only, "Annotated only").on_hover_text(
+                "The annotated ranges per tag, scored on their own frames, beside the rest of the data (behave eval --annotated)",
+            );
+        });
+        if !self.annotated_only {
+            scenario_bars(ui, eval.map(|e| e.as_ref()), baselines);
+            return;
+        }
+        let (Some(e), Some(d), Some(store)) = (eval, dataset, store) else {
+            ui.label("The annotated ranges need an evaluation and the dataset's annotations.");
+            return;
+        };
+        let newest = store.all().iter().map(|a| a.modified_unix).max().unwrap_or(0);
+        let tags: String = store.all().iter().map(|a| a.tag.as_str()).collect::<Vec<_>>().join("\u{1}");
+        let key: ScoresKey = (std::sync::Arc::as_ptr(e) as usize, store.all().len(), newest, tags);
+        if self.cache.as_ref().is_none_or(|(k, _)| *k != key) {
+            let r = crate::targeted::report_for(e, d, store.all(), None, &store.path().display().to_string(), 0).map_err(|x| x.to_string());
+            self.cache = Some((key, r));
+        }
+        match &self.cache.as_ref().expect("computed").1 {
+            Err(why) => {
+                ui.label(why);
+            }
+            Ok(reports) => annotated_table(ui, reports),
+        }
+    }
+}
+
+/// The annotated ranges per tag beside the rest, with their intervals.
+fn annotated_table(ui: &mut egui::Ui, reports: &[crate::targeted::TagReport]) {
+    use crate::targeted::Figure;
+    let f = |x: &Figure| if x.mean.is_nan() { "—".to_string() } else { format!("{:.3}  [{:.3}, {:.3}]", x.mean, x.ci[0], x.ci[1]) };
+    let pct = |x: &Option<Figure>| {
+        x.as_ref().map_or("—".to_string(), |x| format!("{:.0} %  [{:.0}, {:.0}]", 100.0 * x.mean, 100.0 * x.ci[0], 100.0 * x.ci[1]))
+    };
+    ui.weak("Each annotated range scored on its own frames, its sample's recognition once; the rest: every sample without that tag, whole. 95 % intervals over the items.");
+    egui::ScrollArea::vertical().id_salt("annotated scores").show(ui, |ui| {
+        egui::Grid::new("annotated scores grid").striped(true).num_columns(7).show(ui, |ui| {
+            for h in ["tag", "scored on", "items", "S1 (m)", "angle RMSE (rad)", "outside limits", "recognised"] {
+                ui.strong(h);
+            }
+            ui.end_row();
+            for r in reports {
+                for (on, g) in [("annotated ranges", &r.annotated), ("the rest", &r.rest)] {
+                    ui.label(&r.tag);
+                    ui.label(on);
+                    ui.label(g.items.to_string());
+                    ui.monospace(f(&g.s1));
+                    ui.monospace(f(&g.angle_rmse));
+                    ui.monospace(f(&g.limit_share));
+                    ui.monospace(pct(&g.recognised));
+                    ui.end_row();
+                }
+            }
+        });
+    });
+}
+
 pub fn scenario_bars(ui: &mut egui::Ui, eval: Option<&Evaluation>, baselines: Option<&Evaluation>) {
     let Some(e) = eval else {
         ui.label("No evaluation yet: open a checkpoint (generation and metrics run in the background).");

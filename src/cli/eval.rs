@@ -253,24 +253,8 @@ fn annotated_report(
     path: &Path,
     all: &[crate::annotate::Annotation],
 ) -> Result<()> {
-    let names: Vec<String> = ev.results.iter().map(|r| dataset.samples[r.index].id.to_string()).collect();
-    let scored: Vec<crate::targeted::Scored<'_>> = ev
-        .results
-        .iter()
-        .zip(&names)
-        .map(|(r, name)| {
-            let due = crate::recognition::class_of(dataset.samples[r.index].id.scenario);
-            let row = ev.report.samples.iter().find(|s| &s.name == name);
-            crate::targeted::Scored {
-                name,
-                ground_truth: &r.ground_truth,
-                generated: &r.generated,
-                recognised: row.and_then(|s| s.recognised.as_ref()).map(|c| *c == due),
-            }
-        })
-        .collect();
     let tag = a.annotated.as_ref().and_then(|t| t.as_deref());
-    let reports = crate::targeted::report(&scored, all, tag, &path.display().to_string(), &dataset.describe(), a.seed)?;
+    let reports = crate::targeted::report_for(ev, dataset, all, tag, &path.display().to_string(), a.seed)?;
     if let Some(p) = &a.json {
         write_file(p, |w| {
             serde_json::to_writer_pretty(&mut *w, &reports).map_err(std::io::Error::other)?;

@@ -849,3 +849,32 @@ fn suggested_failures_are_reviewed_with_one_key_each_and_undone() {
     h.run_steps(2);
     h.snapshot("workbench-suggestions");
 }
+
+/// Scenario scores, "Annotated only": the annotated ranges per tag beside the rest (the same
+/// report as `behave eval --annotated`), refreshed when an annotation is added.
+#[test]
+fn scenario_scores_switch_to_the_annotated_ranges() {
+    use behave::app::Tab;
+    let notes = tempfile::tempdir().unwrap();
+    let file = notes.path().join("annotations.json");
+    behave::annotate::Store::open(&file).unwrap().add("P001A001S001", (10, 30), "too late", "", None).unwrap();
+    let (mut h, _notes) = harness_with_notes(Vec::new(), notes);
+    h.state_mut().command(Command::SetTab(Tab::Scenarios));
+    h.run_steps(2);
+    assert!(h.query_by_label("annotated ranges").is_none());
+    h.get_by_label("Annotated only").click();
+    h.run_steps(3);
+    assert_eq!(h.query_all_by_label("too late").count(), 2, "its ranges and the rest");
+    h.get_by_label("annotated ranges");
+    h.state_mut().command(Command::Annotate(behave::app::Edit::Add {
+        sample: "P002A001S001".into(),
+        range: (0, 5),
+        tag: "jitter".into(),
+        note: String::new(),
+    }));
+    h.run_steps(3);
+    assert_eq!(h.query_all_by_label("jitter").count(), 2, "a new tag appears");
+    h.get_by_label("Annotated only").click();
+    h.run_steps(2);
+    assert!(h.query_by_label("annotated ranges").is_none(), "back to the bars");
+}

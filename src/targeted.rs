@@ -82,18 +82,23 @@ pub fn score_range(s: &Scored<'_>, frames: (usize, usize)) -> Option<Item> {
     Some(Item { s1, angle_rmse, limit_share: outside as f64 / (b - a + 1) as f64, recognised: s.recognised })
 }
 
+/// The share of `true`, with its interval (None for none).
+fn share(flags: &[bool], seed: u64) -> Option<Figure> {
+    let known: Vec<f64> = flags.iter().map(|&r| if r { 1.0 } else { 0.0 }).collect();
+    (!known.is_empty()).then(|| {
+        let m = |idx: &[usize]| idx.iter().map(|&i| known[i]).sum::<f64>() / idx.len().max(1) as f64;
+        let [ci] = stratified::<1>(&[known.len()], seed, |p| [m(&p[0])]);
+        Figure { mean: known.iter().sum::<f64>() / known.len() as f64, ci }
+    })
+}
+
 fn figures(items: &[Item], samples: usize, seed: u64) -> Figures {
     let mean = |idx: &[usize], f: &dyn Fn(&Item) -> f64| idx.iter().map(|&i| f(&items[i])).sum::<f64>() / idx.len().max(1) as f64;
     let all: Vec<usize> = (0..items.len()).collect();
     let fields: [&dyn Fn(&Item) -> f64; 3] = [&|i| i.s1, &|i| i.angle_rmse, &|i| i.limit_share];
     let ci = stratified::<3>(&[items.len()], seed, |p| std::array::from_fn(|k| mean(&p[0], fields[k])));
     let fig = |k: usize| Figure { mean: if items.is_empty() { f64::NAN } else { mean(&all, fields[k]) }, ci: ci[k] };
-    let known: Vec<f64> = items.iter().filter_map(|i| i.recognised).map(|r| if r { 1.0 } else { 0.0 }).collect();
-    let recognised = (!known.is_empty()).then(|| {
-        let m = |idx: &[usize]| idx.iter().map(|&i| known[i]).sum::<f64>() / idx.len().max(1) as f64;
-        let [ci] = stratified::<1>(&[known.len()], seed, |p| [m(&p[0])]);
-        Figure { mean: known.iter().sum::<f64>() / known.len() as f64, ci }
-    });
+    let recognised = share(&items.iter().filter_map(|i| i.recognised).collect::<Vec<_>>(), seed);
     Figures { items: items.len(), samples, s1: fig(0), angle_rmse: fig(1), limit_share: fig(2), recognised }
 }
 
@@ -156,11 +161,8 @@ pub fn report(
             names.dedup();
             // Recognition counts each annotated sample once.
             let mut annotated = figures(&items, names.len(), seed);
-            let once: Vec<Item> = names
-                .iter()
-                .filter_map(|n| by_name[n].recognised.map(|r| Item { s1: 0.0, angle_rmse: 0.0, limit_share: 0.0, recognised: Some(r) }))
-                .collect();
-            annotated.recognised = figures(&once, names.len(), seed).recognised;
+            let once: Vec<bool> = names.iter().filter_map(|n| by_name[n].recognised).collect();
+            annotated.recognised = share(&once, seed);
             let rest: Vec<Item> =
                 samples.iter().filter(|s| !names.contains(&s.name)).filter_map(|s| score_range(s, (0, usize::MAX))).collect();
             let rest_samples = rest.len();

@@ -405,17 +405,40 @@ impl Store {
 
     /// Accepts a suggestion: a normal annotation tagged `tag` (its rule's name when `None`).
     pub fn accept(&mut self, id: u64, tag: Option<&str>) -> Result<(), AnnotateError> {
-        let a = self.get(id).ok_or(AnnotateError::NoSuchAnnotation(id))?;
-        let rule = a.suggestion.clone().unwrap_or_else(|| a.tag.trim_start_matches(crate::suggest::SUGGESTED).to_string());
-        let tag = tag.map(str::to_string).unwrap_or(rule);
-        self.edit(id, |a| a.tag = tag)
+        self.review(&[id], Some(tag))
     }
 
     /// Rejects a suggestion: kept as `rejected:<rule>`, so it is not proposed again.
     pub fn reject(&mut self, id: u64) -> Result<(), AnnotateError> {
-        let a = self.get(id).ok_or(AnnotateError::NoSuchAnnotation(id))?;
-        let rule = a.suggestion.clone().unwrap_or_else(|| a.tag.trim_start_matches(crate::suggest::SUGGESTED).to_string());
-        self.edit(id, |a| a.tag = format!("{}{rule}", crate::suggest::REJECTED))
+        self.review(&[id], None)
+    }
+
+    /// Accepts (`Some(tag)`, the rule's name for `Some(None)`) or rejects (`None`) the
+    /// suggestions `ids`, in one save and one undo step.
+    pub fn review(&mut self, ids: &[u64], accept: Option<Option<&str>>) -> Result<(), AnnotateError> {
+        let now = now_unix();
+        let mut before = Vec::with_capacity(ids.len());
+        let mut after = Vec::with_capacity(ids.len());
+        for &id in ids {
+            let a = self.get(id).cloned().ok_or(AnnotateError::NoSuchAnnotation(id))?;
+            let rule = a.suggestion.clone().unwrap_or_else(|| a.tag.trim_start_matches(crate::suggest::SUGGESTED).to_string());
+            let mut b = a.clone();
+            b.tag = match accept {
+                Some(tag) => tag.map(str::to_string).unwrap_or(rule),
+                None => format!("{}{rule}", crate::suggest::REJECTED),
+            };
+            b.modified_unix = now;
+            b.modified = utc_text(now);
+            self.check(&b)?;
+            before.push(a);
+            after.push(b);
+        }
+        if after.is_empty() {
+            return Ok(());
+        }
+        self.apply(Change::PutMany(after))?;
+        self.undo.push(Change::PutMany(before));
+        Ok(())
     }
 
     /// Changes an annotation through `edit` and saves.

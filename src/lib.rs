@@ -15,6 +15,7 @@
 //! - [`annotate`]: failure-case annotations, stored safely beside the dataset;
 //! - [`suggest`]: suggested failures, where a generated behaviour fails by a measured rule;
 //! - [`targeted`]: the figures on annotated ranges only, beside the rest (`eval --annotated`);
+//! - [`ab`]: two checkpoints on the same annotated failures: fixed, still and newly failing;
 //! - [`export`]: a behaviour as a NAOqi `angleInterpolation` script for a real Pepper;
 //! - [`live`]: the loop on a robot: a skeleton stream in, the generator at 10 Hz, Pepper over
 //!   NAOqi out, the session recorded as a sample;
@@ -26,6 +27,7 @@
 //! - [`app`]: the workbench window (egui), which only shows and asks;
 //! - [`cli`]: the `behave` command line.
 
+pub mod ab;
 pub mod annotate;
 pub mod app;
 pub mod cli;

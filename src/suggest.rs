@@ -280,9 +280,10 @@ pub fn suggest(case: &Case<'_>, th: &Thresholds) -> Vec<Suggestion> {
     out
 }
 
-/// Every rule on every case, the thresholds estimated from them all.
-pub fn suggest_all(cases: &[Case<'_>]) -> (Thresholds, Vec<Suggestion>) {
-    let th = Thresholds::estimate(cases);
+/// Every rule on every case, against `given` thresholds or, without them, those estimated
+/// from all the cases (a comparison judges a second checkpoint by the first's).
+pub fn suggest_all(cases: &[Case<'_>], given: Option<&Thresholds>) -> (Thresholds, Vec<Suggestion>) {
+    let th = given.cloned().unwrap_or_else(|| Thresholds::estimate(cases));
     let all = cases.iter().flat_map(|c| suggest(c, &th)).collect();
     (th, all)
 }
@@ -290,7 +291,12 @@ pub fn suggest_all(cases: &[Case<'_>]) -> (Thresholds, Vec<Suggestion>) {
 /// The suggestions for an evaluation of `dataset` (its first draws; recognition, when the
 /// evaluation has it, for the recognition rules; the users' hands from the samples' C001 for the
 /// handshake's). Samples whose user cannot be read are judged without the hands' rule.
-pub fn from_evaluation(ev: &crate::eval::Evaluation, dataset: &crate::data::Dataset, reached: bool) -> (Thresholds, Vec<Suggestion>) {
+pub fn from_evaluation(
+    ev: &crate::eval::Evaluation,
+    dataset: &crate::data::Dataset,
+    reached: bool,
+    given: Option<&Thresholds>,
+) -> (Thresholds, Vec<Suggestion>) {
     let names: Vec<String> = ev.results.iter().map(|r| dataset.samples[r.index].id.to_string()).collect();
     let hands: Vec<Vec<Option<DVec3>>> = ev
         .results
@@ -323,7 +329,7 @@ pub fn from_evaluation(ev: &crate::eval::Evaluation, dataset: &crate::data::Data
             }
         })
         .collect();
-    suggest_all(&cases)
+    suggest_all(&cases, given)
 }
 
 #[cfg(test)]

@@ -16,7 +16,7 @@ pub enum TargetError {
     OtherDataset { store: String, count: usize, dataset: String },
     #[error("{store}: no annotation is tagged `{tag}` (its tags: {tags})")]
     NoSuchTag { store: String, tag: String, tags: String },
-    #[error("{store}: no annotations to score (rejected and unreviewed suggestions are left out)")]
+    #[error("{store}: no reviewed annotations (rejected and unreviewed suggestions are left out)")]
     Empty { store: String },
 }
 
@@ -83,7 +83,7 @@ pub fn score_range(s: &Scored<'_>, frames: (usize, usize)) -> Option<Item> {
 }
 
 /// The share of `true`, with its interval (None for none).
-fn share(flags: &[bool], seed: u64) -> Option<Figure> {
+pub(crate) fn share(flags: &[bool], seed: u64) -> Option<Figure> {
     let known: Vec<f64> = flags.iter().map(|&r| if r { 1.0 } else { 0.0 }).collect();
     (!known.is_empty()).then(|| {
         let m = |idx: &[usize]| idx.iter().map(|&i| known[i]).sum::<f64>() / idx.len().max(1) as f64;
@@ -103,7 +103,7 @@ fn figures(items: &[Item], samples: usize, seed: u64) -> Figures {
 }
 
 /// Rejected and unreviewed suggestions are not annotations yet.
-fn counts(a: &Annotation) -> bool {
+pub(crate) fn counts(a: &Annotation) -> bool {
     !a.is_suggested() && !a.is_rejected()
 }
 
@@ -134,6 +134,19 @@ pub fn check<'a>(
         Some(t) => Ok(tags.into_iter().filter(|x| *x == t).collect()),
         None => Ok(tags),
     }
+}
+
+/// The reviewed annotations of the samples `names` (of tag `tag`, if given), for a fine-tune
+/// from them; refused as [`check`] refuses.
+pub fn chosen<'a>(
+    names: &[&str],
+    annotations: &'a [Annotation],
+    tag: Option<&str>,
+    store: &str,
+    dataset: &str,
+) -> Result<Vec<&'a Annotation>, TargetError> {
+    let tags = check(names, annotations, tag, store, dataset)?;
+    Ok(annotations.iter().filter(|a| counts(a) && names.contains(&a.sample.as_str()) && tags.contains(&a.tag.as_str())).collect())
 }
 
 /// Per tag (only `tag`, if given): its ranges' figures beside the rest's; `store` names the

@@ -219,7 +219,7 @@ impl TrainingRun {
                         model: crate::model::ModelConfig::paper(variant),
                         backend,
                         out: out.clone(),
-                        start: crate::model::job::Start::Fresh { config, init: None },
+                        start: crate::model::job::Start::Fresh { config, init: None, fine_tune: None },
                         command: vec!["behave view".into(), "(Training tab)".into()],
                         keep_epochs: false,
                     };

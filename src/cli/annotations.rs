@@ -43,6 +43,21 @@ pub enum AnnotationsCommand {
         #[arg(long)]
         dry_run: bool,
     },
+    /// Accept suggestions: each becomes a normal annotation tagged with its rule's name (or
+    /// `--as TAG`), as the window's Accept does; undo in the window (Ctrl+Z) or reject later.
+    Accept {
+        #[command(flatten)]
+        pick: Pick,
+        /// The tag the accepted annotations get (default: the rule's name, e.g. `stare-for-bow`).
+        #[arg(long = "as", value_name = "TAG")]
+        tag: Option<String>,
+    },
+    /// Reject suggestions: kept as `rejected:<rule>`, so they are not proposed again for the
+    /// same checkpoint.
+    Reject {
+        #[command(flatten)]
+        pick: Pick,
+    },
     /// Write the annotations as CSV and/or JSON files.
     Export {
         data: Option<PathBuf>,
@@ -53,10 +68,69 @@ pub enum AnnotationsCommand {
     },
 }
 
+/// Which suggestions `accept` and `reject` take: the unreviewed ones matching every filter given.
+#[derive(clap::Args, Debug)]
+pub struct Pick {
+    /// The dataset folder or named set whose annotations these are (default: the embedded sets').
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Only suggestions of this rule (`stare-for-bow`, `misrecognised`, `key-pose-off`, …).
+    #[arg(long)]
+    kind: Option<String>,
+    /// Only samples whose name contains this.
+    #[arg(long)]
+    sample: Option<String>,
+    /// Only these annotations (ids, as `list --json` prints them; repeatable).
+    #[arg(long = "id")]
+    ids: Vec<u64>,
+    /// Every unreviewed suggestion (needed when no other filter is given).
+    #[arg(long)]
+    all: bool,
+}
+
+/// The annotations' file of a dataset given on the command line: a folder's own, or the
+/// embedded sets' (for no argument or a named set).
+fn store_of(data: Option<&std::path::Path>) -> PathBuf {
+    match data {
+        Some(d) if crate::data::synthetic::NamedSet::parse(&d.to_string_lossy()).is_none() => annotate::path_for(Some(d)),
+        _ => annotate::path_for(None),
+    }
+}
+
+/// Accepts (`Some(tag)`: with that tag; `Some(None)`: the rule's) or rejects (`None`) the picked suggestions.
+fn review(pick: Pick, accept: Option<Option<String>>) -> Result<()> {
+    if pick.kind.is_none() && pick.sample.is_none() && pick.ids.is_empty() && !pick.all {
+        anyhow::bail!("say which suggestions: --kind RULE, --sample NAME, --id N, or --all");
+    }
+    if let Some(k) = &pick.kind
+        && crate::suggest::FailureKind::from_name(k).is_none()
+    {
+        let names: Vec<&str> = crate::suggest::FailureKind::ALL.iter().map(|k| k.name()).collect();
+        anyhow::bail!("--kind {k}: no such rule (the rules: {})", names.join(", "));
+    }
+    let mut store = Store::open(&store_of(pick.data.as_deref()))?;
+    let picked: Vec<u64> = store
+        .all()
+        .iter()
+        .filter(|a| a.is_suggested())
+        .filter(|a| pick.kind.as_ref().is_none_or(|k| a.suggestion.as_deref() == Some(k.as_str())))
+        .filter(|a| pick.sample.as_ref().is_none_or(|s| a.sample.contains(s.as_str())))
+        .filter(|a| pick.ids.is_empty() || pick.ids.contains(&a.id))
+        .map(|a| a.id)
+        .collect();
+    if picked.is_empty() {
+        anyhow::bail!("{}: no unreviewed suggestion matches", store.path().display());
+    }
+    store.review(&picked, accept.as_ref().map(|t| t.as_deref()))?;
+    let verb = if accept.is_some() { "accepted" } else { "rejected" };
+    println!("{}: {verb} {} suggestion{}", store.path().display(), picked.len(), if picked.len() == 1 { "" } else { "s" });
+    Ok(())
+}
+
 pub fn run(c: AnnotationsCommand) -> Result<()> {
     match c {
         AnnotationsCommand::List { data, tag, sample, json } => {
-            let store = Store::open(&annotate::path_for(data.as_deref()))?;
+            let store = Store::open(&store_of(data.as_deref()))?;
             let picked: Vec<&annotate::Annotation> = store
                 .all()
                 .iter()
@@ -86,8 +160,10 @@ pub fn run(c: AnnotationsCommand) -> Result<()> {
             Ok(())
         }
         AnnotationsCommand::Suggest { data, checkpoint, reach, dry_run } => suggest(data, checkpoint, reach, dry_run),
+        AnnotationsCommand::Accept { pick, tag } => review(pick, Some(tag)),
+        AnnotationsCommand::Reject { pick } => review(pick, None),
         AnnotationsCommand::Export { data, csv, json } => {
-            let store = Store::open(&annotate::path_for(data.as_deref()))?;
+            let store = Store::open(&store_of(data.as_deref()))?;
             if csv.is_none() && json.is_none() {
                 anyhow::bail!("give --csv FILE and/or --json FILE");
             }
@@ -118,6 +194,31 @@ pub(super) fn store_path(dataset: &crate::data::Dataset) -> PathBuf {
     }
 }
 
+/// A checkpoint's behaviours on `split` of `dataset` (first draws, no baselines) with their
+/// recognition: what the failure rules read.
+pub(super) fn judged(
+    ck_path: &std::path::Path,
+    ck: &crate::model::checkpoint::Checkpoint,
+    dataset: &crate::data::Dataset,
+    split: crate::eval::SplitChoice,
+    reach: bool,
+    device: &burn::tensor::Device,
+) -> Result<crate::eval::Evaluation> {
+    let classifier = crate::recognition::classifier::Classifier::bundled(&burn::tensor::Device::flex())?;
+    let req = crate::eval::EvalRequest {
+        dataset,
+        split,
+        scenarios: Vec::new(),
+        baselines: Vec::new(),
+        reach,
+        baselines_from: None,
+        draws: crate::eval::DrawPlan { seed: 0, samples: 1 },
+    };
+    let mut ev = crate::eval::evaluate(&ck.generator, &ck.header.model, super::common::checkpoint_info(ck_path, ck), &req, device, |_| {});
+    crate::eval::add_recognition(&mut ev, dataset, &classifier);
+    Ok(ev)
+}
+
 fn suggest(data: Option<PathBuf>, checkpoint: Option<PathBuf>, reach: bool, dry_run: bool) -> Result<()> {
     let device = burn::tensor::Device::flex();
     let (ck_path, ck) = super::common::load_checkpoint(checkpoint.as_deref(), &device)?;
@@ -126,20 +227,8 @@ fn suggest(data: Option<PathBuf>, checkpoint: Option<PathBuf>, reach: bool, dry_
     // The store first: a file that cannot be read is refused before minutes of generation.
     let path = store_path(&dataset);
     let mut store = Store::open(&path)?;
-    let classifier = crate::recognition::classifier::Classifier::bundled(&device)?;
-    let req = crate::eval::EvalRequest {
-        dataset: &dataset,
-        split: crate::eval::SplitChoice::All,
-        scenarios: Vec::new(),
-        baselines: Vec::new(),
-        reach,
-        baselines_from: None,
-        draws: crate::eval::DrawPlan { seed: 0, samples: 1 },
-    };
-    let mut ev =
-        crate::eval::evaluate(&ck.generator, &ck.header.model, super::common::checkpoint_info(&ck_path, &ck), &req, &device, |_| {});
-    crate::eval::add_recognition(&mut ev, &dataset, &classifier);
-    let (th, found) = crate::suggest::from_evaluation(&ev, &dataset, reach);
+    let ev = judged(&ck_path, &ck, &dataset, crate::eval::SplitChoice::All, reach, &device)?;
+    let (th, found) = crate::suggest::from_evaluation(&ev, &dataset, reach, None);
     let name = ck_path.display().to_string();
     let mut per_kind: std::collections::BTreeMap<&str, usize> = Default::default();
     for s in &found {

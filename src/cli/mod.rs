@@ -16,6 +16,7 @@ use crate::eval::SplitChoice;
 use crate::generate::baselines::Baseline;
 use crate::model::Backend;
 
+mod ab;
 mod annotations;
 mod bench;
 mod common;
@@ -247,8 +248,25 @@ in grey) and, when training logs exist (the train.jsonl beside each checkpoint, 
         /// An AIR-Act2Act folder (default: the embedded synthetic set).
         #[arg(long)]
         data: Option<PathBuf>,
-        #[arg(long, value_enum, default_value_t = SplitChoice::Test)]
-        split: SplitChoice,
+        /// The samples compared (default: test; with --annotated or --failures, all).
+        #[arg(long, value_enum)]
+        split: Option<SplitChoice>,
+        /// Two checkpoints, A then B, on the dataset's annotated failures: each fixed, still
+        /// failing or not failing under B by the rule that names it (B judged by A's
+        /// thresholds), the failures only B shows, each rule's rate under both with intervals,
+        /// every sample's S1–S3 side by side; OUT/annotated.md and OUT/annotated.csv.
+        #[arg(long, conflicts_with = "failures")]
+        annotated: bool,
+        /// With --annotated: only the annotations of this tag.
+        #[arg(long, requires = "annotated")]
+        tag: Option<String>,
+        /// As --annotated without annotations (e.g. on the benchmark, which nobody annotates):
+        /// each rule's rate under A and B and the failures only B shows.
+        #[arg(long)]
+        failures: bool,
+        /// With --annotated or --failures: judge the behaviours retargeted to the user's hand.
+        #[arg(long)]
+        reach: bool,
         /// Output folder.
         #[arg(long, default_value = "runs/compare")]
         out: PathBuf,
@@ -533,8 +551,21 @@ pub fn run(cli: Cli) -> Result<()> {
             };
             eval(opts)
         }
-        Command::Compare { inputs, data, split, out, logs, backend, quiet } => {
-            compare(CompareArgs { inputs, data, split, out, logs, backend, quiet })
+        Command::Compare { inputs, data, split, annotated, tag, failures, reach, out, logs, backend, quiet } => {
+            if annotated || failures {
+                ab::compare_failures(ab::AbArgs {
+                    inputs,
+                    data,
+                    split: split.unwrap_or(SplitChoice::All),
+                    annotated: annotated.then_some(tag),
+                    reach,
+                    out,
+                    backend,
+                    quiet,
+                })
+            } else {
+                compare(CompareArgs { inputs, data, split: split.unwrap_or(SplitChoice::Test), out, logs, backend, quiet })
+            }
         }
         Command::View(a) => view::view(a),
         Command::Render(a) => view::render(a),

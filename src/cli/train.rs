@@ -9,7 +9,7 @@ use crate::data::Dataset;
 use crate::data::dataset::Strictness;
 use crate::data::scenario::ScenarioId;
 use crate::data::synthetic::{self};
-use crate::model::training::{self, Preset, Progress, TrainConfig};
+use crate::model::training::{self, AnnotatedRange, FineTune, Preset, Progress, TrainConfig};
 use crate::model::{Backend, Variant};
 
 use super::common::prefer_cpu_default;
@@ -37,6 +37,10 @@ pub struct TrainArgs {
     /// checkpoint starts it (docs/model.md, "A generator that samples").
     #[arg(long, default_value_t = 0, value_name = "D")]
     noise_dim: usize,
+    /// Beyond the paper: D reads each pose's velocity beside it (what gives a generated window
+    /// away: `behave discriminator-check --velocities`); a D of a checkpoint that did not starts fresh.
+    #[arg(long)]
+    discriminator_velocities: bool,
     /// Training settings to start from: the paper's, or a quick run for a CPU.
     #[arg(long, value_enum, default_value_t = Preset::Quick)]
     preset: Preset,
@@ -63,8 +67,18 @@ pub struct TrainArgs {
     keep_epochs: bool,
     /// Start from the weights of this checkpoint (fresh optimizers, epoch 0): fine-tuning, e.g. a
     /// multi-behaviour model on one scenario.
-    #[arg(long, conflicts_with = "resume")]
+    #[arg(long, visible_alias = "from", conflicts_with = "resume")]
     init: Option<PathBuf>,
+    /// Fine-tune from annotated failures (with --init): the training windows that overlap the
+    /// reviewed annotations of this store (default: the dataset's own, as the window keeps it)
+    /// appear `annotation_repeats` times as often (`--set annotation_repeats=N`, default 4); the
+    /// rest of the data stays in every epoch. The new checkpoint records the store, the ranges
+    /// and the checkpoint it came from.
+    #[arg(long, value_name = "STORE", num_args = 0..=1, default_missing_value = "", requires = "init")]
+    annotations: Option<PathBuf>,
+    /// With --annotations: only the annotations of this tag.
+    #[arg(long, requires = "annotations")]
+    tag: Option<String>,
     /// Number of epochs (overrides the preset).
     #[arg(long)]
     epochs: Option<usize>,
@@ -137,14 +151,19 @@ pub(super) fn train(args: TrainArgs, strict: Strictness) -> Result<()> {
         let overrides = TrainArgs { data: None, scenarios: Vec::new(), out: PathBuf::new(), init: None, ..args.clone() };
         Start::Resume { configure: Box::new(move |base| train_config(&overrides, base).map_err(|e| format!("{e:#}").into())) }
     } else {
-        Start::Fresh { config: train_config(&args, TrainConfig::preset(args.preset))?, init: args.init.clone() }
+        Start::Fresh { config: train_config(&args, TrainConfig::preset(args.preset))?, init: args.init.clone(), fine_tune: None }
     };
     let dataset = open_training_data(args.data.as_deref(), &args.scenarios, strict)?;
+    let mut start = start;
+    if let (Some(store), Some(init), Start::Fresh { fine_tune, .. }) = (&args.annotations, &args.init, &mut start) {
+        *fine_tune = Some(annotated_ranges(store, args.tag.as_deref(), init, args.variant, &dataset)?);
+    }
     let last = args.out.join(training::LAST_CHECKPOINT);
     let model = crate::model::ModelConfig::paper(args.variant)
         .with_seed_motion(args.seed_motion)
         .with_user_window(args.user_window)
-        .with_noise(args.noise_dim);
+        .with_noise(args.noise_dim)
+        .with_discriminator_velocities(args.discriminator_velocities);
     let job = TrainJob {
         dataset: &dataset,
         model,
@@ -189,6 +208,42 @@ pub(super) fn train(args: TrainArgs, strict: Strictness) -> Result<()> {
 
 /// A dataset for training, cut to `scenarios` when any are given (the paper's
 /// single-behaviour runs); its loading warnings are printed.
+/// The reviewed annotations of `store` (empty: the dataset's own) a fine-tune from `init`
+/// weights; refused in one line when the store is another dataset's, no annotation has `tag`,
+/// or the checkpoint is of another variant than the run's.
+fn annotated_ranges(store: &Path, tag: Option<&str>, init: &Path, variant: Variant, dataset: &Dataset) -> Result<FineTune> {
+    let path = if store.as_os_str().is_empty() { super::annotations::store_path(dataset) } else { store.to_path_buf() };
+    let header = crate::model::checkpoint::read_header(init)?;
+    if header.model.variant != variant {
+        bail!(
+            "{}: a {} checkpoint, and this fine-tune trains {variant} (pass --variant {})",
+            init.display(),
+            header.model.variant,
+            header.model.variant
+        );
+    }
+    let opened = crate::annotate::Store::open(&path)?;
+    let names: Vec<String> = dataset.samples.iter().map(|s| s.id.to_string()).collect();
+    let names: Vec<&str> = names.iter().map(String::as_str).collect();
+    let chosen = crate::targeted::chosen(&names, opened.all(), tag, &path.display().to_string(), &dataset.describe())?;
+    Ok(FineTune {
+        checkpoint: init.display().to_string(),
+        checkpoint_epoch: header.epoch,
+        store: path.display().to_string(),
+        tag: tag.map(str::to_string),
+        ranges: chosen
+            .iter()
+            .map(|a| AnnotatedRange {
+                id: a.id,
+                sample: a.sample.clone(),
+                start_frame: a.start_frame,
+                end_frame: a.end_frame,
+                tag: a.tag.clone(),
+            })
+            .collect(),
+    })
+}
+
 pub(crate) fn open_training_data(data: Option<&Path>, scenarios: &[ScenarioId], strict: Strictness) -> Result<Dataset> {
     let mut dataset = Dataset::open_with(data, strict)?;
     for w in &dataset.skipped {

@@ -98,14 +98,49 @@ impl WindowSet {
     }
 
     /// The windows of an epoch before shuffling: every window once, those of a scenario in
-    /// `repeats` (`A005` → 2) that many times, in order.
-    pub fn epoch_windows(&self, repeats: &std::collections::BTreeMap<String, usize>) -> Vec<usize> {
+    /// `repeats` (`A005` → 2) that many times, and those overlapping an annotated range of
+    /// `focus` that many times more again (`focus.1` times), in order.
+    pub fn epoch_windows(
+        &self,
+        repeats: &std::collections::BTreeMap<String, usize>,
+        focus: Option<(&crate::model::training::FineTune, usize)>,
+    ) -> Vec<usize> {
         let times: Vec<usize> = self.series.iter().map(|s| repeats.get(&s.id.scenario.to_string()).copied().unwrap_or(1)).collect();
+        let names: Vec<String> = if focus.is_some() { self.series.iter().map(|s| s.id.to_string()).collect() } else { Vec::new() };
         let mut out = Vec::with_capacity(self.windows.len());
-        for (i, &(series, _)) in self.windows.iter().enumerate() {
-            out.extend(std::iter::repeat_n(i, times[series as usize]));
+        for (i, &(series, t)) in self.windows.iter().enumerate() {
+            let mut n = times[series as usize];
+            if let Some((f, more)) = focus
+                && self.overlaps(f, &names[series as usize], t as usize)
+            {
+                n *= more;
+            }
+            out.extend(std::iter::repeat_n(i, n));
         }
         out
+    }
+
+    /// How many windows overlap `focus`'s ranges, and how many of its ranges no window of this
+    /// set overlaps (ranges of samples it does not hold).
+    pub fn overlapping(&self, focus: &crate::model::training::FineTune) -> (usize, usize) {
+        let names: Vec<String> = self.series.iter().map(|s| s.id.to_string()).collect();
+        let windows = self.windows.iter().filter(|&&(s, t)| self.overlaps(focus, &names[s as usize], t as usize)).count();
+        let unmatched = focus
+            .ranges
+            .iter()
+            .filter(|r| {
+                let one = crate::model::training::FineTune { ranges: vec![(*r).clone()], ..focus.clone() };
+                !self.windows.iter().any(|&(s, t)| self.overlaps(&one, &names[s as usize], t as usize))
+            })
+            .count();
+        (windows, unmatched)
+    }
+
+    /// Whether the window at `t` of `sample` overlaps a range: its loss reads robot frames
+    /// t+1 ..= t+l+n (the current window's targets to the future window D judges).
+    fn overlaps(&self, focus: &crate::model::training::FineTune, sample: &str, t: usize) -> bool {
+        let reach = self.config.variant.future_offset(&self.config.windows) + self.config.windows.n;
+        focus.overlaps(sample, t + 1, t + reach)
     }
 
     /// The windows at `indices` (positions in this set) as tensors on `device`.
@@ -203,10 +238,10 @@ mod tests {
         let set = WindowSet::new(ds.samples.iter().map(|s| &s.features), &ModelConfig::paper(Variant::Full));
         let handshakes: usize = ds.samples.iter().filter(|s| s.id.scenario == ScenarioId(5)).map(|s| s.features.len() - 1).sum();
         assert!(handshakes > 0 && handshakes < set.len());
-        let once = set.epoch_windows(&Default::default());
+        let once = set.epoch_windows(&Default::default(), None);
         assert_eq!(once, (0..set.len()).collect::<Vec<_>>());
         for times in [1, 3] {
-            let epoch = set.epoch_windows(&[("A005".to_string(), times), ("A099".to_string(), 4)].into());
+            let epoch = set.epoch_windows(&[("A005".to_string(), times), ("A099".to_string(), 4)].into(), None);
             assert_eq!(epoch.len(), set.len() + (times - 1) * handshakes);
             let mut count = vec![0; set.len()];
             for &w in &epoch {

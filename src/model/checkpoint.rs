@@ -90,6 +90,10 @@ pub struct CheckpointHeader {
     /// The checkpoints whose weights this one averages ([`average`]; empty for a trained one).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub averaged_from: Vec<AveragedFrom>,
+    /// The checkpoint and annotated ranges a fine-tune from annotations started from (absent
+    /// for other runs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fine_tuned_from: Option<super::training::FineTune>,
     pub sections: Sections,
 }
 

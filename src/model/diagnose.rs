@@ -69,13 +69,8 @@ struct Probe {
 /// D's input for a batch's robot windows [B, n, R] (and users [B, m + l, U]): the poses, then
 /// their velocities and the user's last n poses where asked.
 fn features(c: &DiagnoseConfig, robot: Tensor<3>, users: &Tensor<3>) -> Tensor<3> {
-    let [b, n, r] = robot.dims();
-    let mut parts = vec![robot.clone()];
-    if c.velocities {
-        // The first step's velocity is 0 (no pose before the window in it).
-        let before = Tensor::cat(vec![robot.clone().slice([0..b, 0..1, 0..r]), robot.clone().slice([0..b, 0..n - 1, 0..r])], 1);
-        parts.push((robot - before).mul_scalar(10.0));
-    }
+    let [b, n, _] = robot.dims();
+    let mut parts = vec![if c.velocities { super::network::with_velocities(robot) } else { robot }];
     if c.user {
         let [_, frames, u] = users.dims();
         parts.push(users.clone().slice([0..b, frames - n..frames, 0..u]));

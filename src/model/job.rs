@@ -15,7 +15,7 @@ use crate::model::batch::WindowSet;
 use crate::model::checkpoint::{self, DataSummary};
 use crate::model::network::Generator;
 use crate::model::training::{self, LAST_CHECKPOINT, PREVIOUS_CHECKPOINT, Progress, Run, SelectionScore, TrainConfig, Trainer};
-use crate::model::training::{InvalidSetting, TrainError};
+use crate::model::training::{FineTune, InvalidSetting, TrainError};
 use crate::model::{Backend, InvalidModel, ModelConfig, NoDevice};
 
 /// Why a training run could not start or stopped with an error (one line each).
@@ -42,6 +42,10 @@ pub enum JobError {
     Checkpoint(#[from] checkpoint::CheckpointError),
     #[error(transparent)]
     Train(#[from] TrainError),
+    #[error(
+        "{store}: none of its {ranges} chosen annotated ranges is in a training sample of {dataset} (annotations of the validation side, or of another dataset?)"
+    )]
+    NoAnnotatedWindows { store: String, ranges: usize, dataset: String },
 }
 
 /// Turns a resumed checkpoint's settings into the run's (e.g. with more epochs); its error is
@@ -145,7 +149,7 @@ impl<'a> Selector<'a> {
 pub enum Start {
     /// A new run; refused when `out` already holds one. Optionally from another checkpoint's
     /// weights (fine-tuning).
-    Fresh { config: TrainConfig, init: Option<PathBuf> },
+    Fresh { config: TrainConfig, init: Option<PathBuf>, fine_tune: Option<FineTune> },
     /// Continues the run in `out`; `configure` turns the checkpoint's settings into the run's
     /// (e.g. more epochs).
     Resume { configure: Configure },
@@ -233,10 +237,27 @@ pub fn run(job: TrainJob<'_>, stop: &AtomicBool, mut events: impl FnMut(JobEvent
             (t, true, None)
         }
         Start::Fresh { .. } if has_run => return Err(JobError::AlreadyRun { path: out.join(LAST_CHECKPOINT) }),
-        Start::Fresh { config, init } => {
+        Start::Fresh { config, init, fine_tune } => {
             let mut t = Trainer::new(model, config, device.clone());
             if let Some(p) = &init {
                 t.init_from(p)?;
+            }
+            if let Some(f) = fine_tune {
+                let (windows, unmatched) = prepared.train.overlapping(&f);
+                if windows == 0 {
+                    return Err(JobError::NoAnnotatedWindows {
+                        store: f.store.clone(),
+                        ranges: f.ranges.len(),
+                        dataset: prepared.summary.dataset.clone(),
+                    });
+                }
+                events(JobEvent::Note(format!(
+                    "{}: {windows} training windows overlap them, each {}× as often{}",
+                    f.describe(),
+                    t.config.annotation_repeats,
+                    if unmatched > 0 { format!("; {unmatched} ranges not in a training sample, left out") } else { String::new() }
+                )));
+                t.fine_tune = Some(f);
             }
             (t, false, init)
         }
@@ -268,6 +289,7 @@ pub fn run(job: TrainJob<'_>, stop: &AtomicBool, mut events: impl FnMut(JobEvent
         "data": data,
         "resumed_at_epoch": resumed.then_some(trainer.epoch),
         "initialised_from": init.as_ref().map(|p| p.display().to_string()),
+        "fine_tuned_from": trainer.fine_tune,
     });
     crate::fsutil::write_atomically(&out.join("run.json"), |w| {
         serde_json::to_writer_pretty(&mut *w, &run_info).map_err(std::io::Error::other)?;
@@ -275,8 +297,10 @@ pub fn run(job: TrainJob<'_>, stop: &AtomicBool, mut events: impl FnMut(JobEvent
     })
     .map_err(|source| JobError::RunInfo { path: out.clone(), source })?;
     // Repeated scenarios make an epoch longer than the training windows: say by how much.
-    let per_epoch = prepared.train.epoch_windows(&trainer.config.scenario_repeats).len();
-    let repeats = trainer.config.scenario_repeats.iter().map(|(s, n)| format!("{s} ×{n}")).collect::<Vec<_>>();
+    let focus = trainer.fine_tune.as_ref().map(|f| (f, trainer.config.annotation_repeats));
+    let per_epoch = prepared.train.epoch_windows(&trainer.config.scenario_repeats, focus).len();
+    let mut repeats = trainer.config.scenario_repeats.iter().map(|(s, n)| format!("{s} ×{n}")).collect::<Vec<_>>();
+    repeats.extend(focus.map(|(_, n)| format!("annotated ×{n}")));
     events(JobEvent::Note(format!(
         "training {} on {} ({} train{} / {} {} windows), {} backend, {} epochs{}, out {}",
         model.variant,

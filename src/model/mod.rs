@@ -132,6 +132,11 @@ pub struct ModelConfig {
     /// every step's input alike; the same user then gets another behaviour with another ε.
     #[serde(default)]
     pub noise_dim: usize,
+    /// Beyond the paper: D reads each pose's velocity beside it ([r, ṙ], ṙ per second), which
+    /// is what gives a generated window away (`behave discriminator-check --velocities`: 96 %
+    /// against 77 % from the poses alone).
+    #[serde(default)]
+    pub discriminator_velocities: bool,
 }
 
 /// The largest latent noise accepted (a few to a few dozen dimensions is what samplers use).
@@ -165,12 +170,23 @@ impl ModelConfig {
             windows: WindowConfig::default(),
             seed_motion: 0,
             noise_dim: 0,
+            discriminator_velocities: false,
         }
     }
 
     /// The same sizes, with a decoder that reads `d` dimensions of latent noise (0: none).
     pub fn with_noise(self, d: usize) -> ModelConfig {
         ModelConfig { noise_dim: d, ..self }
+    }
+
+    /// The same sizes, with D reading the poses' velocities beside them (or not).
+    pub fn with_discriminator_velocities(self, on: bool) -> ModelConfig {
+        ModelConfig { discriminator_velocities: on, ..self }
+    }
+
+    /// Width of D's input per step: the pose, and its velocity where D reads it.
+    pub fn discriminator_input(&self) -> usize {
+        if self.discriminator_velocities { 2 * self.robot_dim } else { self.robot_dim }
     }
 
     /// Whether the generator samples: its behaviours depend on a latent drawn per episode.
@@ -243,6 +259,7 @@ impl ModelConfig {
         check("windows (m, n, l)", format!("{:?}", self.windows), format!("{:?}", other.windows));
         check("seed motion (steps)", self.seed_motion.to_string(), other.seed_motion.to_string());
         check("latent noise size", self.noise_dim.to_string(), other.noise_dim.to_string());
+        check("D reads velocities", self.discriminator_velocities.to_string(), other.discriminator_velocities.to_string());
         d
     }
 }

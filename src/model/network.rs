@@ -375,15 +375,28 @@ fn latent_or_zero(noise: Option<&Vec<f32>>, d: usize) -> Vec<f32> {
 impl Discriminator {
     pub fn new(config: &ModelConfig, device: &Device) -> Discriminator {
         Discriminator {
-            lstm: FusedLstmConfig { d_input: config.robot_dim, d_hidden: config.discriminator_hidden }.init(device),
+            lstm: FusedLstmConfig { d_input: config.discriminator_input(), d_hidden: config.discriminator_hidden }.init(device),
             fc: LinearConfig::new(config.discriminator_hidden, 1).init(device),
         }
     }
 
-    /// The logit that a window of robot poses [B, n, R] is real.
+    /// The logit that a window of robot poses [B, n, R] is real (a D built to read velocities,
+    /// [`ModelConfig::discriminator_velocities`], computes them here from the window).
     pub fn forward(&self, poses: Tensor<3>) -> Tensor<2> {
-        self.fc.forward(self.lstm.last_hidden(poses))
+        let [_, _, r] = poses.dims();
+        let reads_velocities = self.lstm.input.weight.dims()[0] == 2 * r;
+        let input = if reads_velocities { with_velocities(poses) } else { poses };
+        self.fc.forward(self.lstm.last_hidden(input))
     }
+}
+
+/// A window of poses [B, n, R] with each pose's velocity per second (10 Hz) beside it:
+/// [B, n, 2R]; the first step's velocity is 0 (no pose before the window in it).
+pub fn with_velocities(poses: Tensor<3>) -> Tensor<3> {
+    let [b, n, r] = poses.dims();
+    let before = Tensor::cat(vec![poses.clone().slice([0..b, 0..1, 0..r]), poses.clone().slice([0..b, 0..n - 1, 0..r])], 1);
+    let velocities = (poses.clone() - before).mul_scalar(10.0);
+    Tensor::cat(vec![poses, velocities], 2)
 }
 
 #[cfg(test)]

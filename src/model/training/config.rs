@@ -98,6 +98,14 @@ pub struct TrainConfig {
     /// K, the rollouts of each window the energy score compares (2 to 16); each costs a
     /// rollout, so an epoch takes about K times as long.
     pub energy_draws: usize,
+    /// How many times as often as otherwise a window overlapping an annotated range appears in
+    /// an epoch of a fine-tune from annotations (`behave train --annotations`; 1 to 10). The
+    /// rest of the data stays in every epoch, so that what was right is not forgotten.
+    pub annotation_repeats: usize,
+    /// Share of the run (0 to 0.5; paper: 0) at its start in which only D is trained, G held:
+    /// a fresh D needs a hundred batches or more to tell the generator's windows apart
+    /// (`behave discriminator-check`), and against a G that moves every step it never does.
+    pub discriminator_warmup: f64,
     /// Seed of parameter initialisation, shuffling and teacher forcing.
     pub seed: u64,
     /// Stop an epoch after this many batches (0 = all): for short runs and tests.
@@ -178,6 +186,8 @@ impl TrainConfig {
             scenario_repeats: BTreeMap::new(),
             energy_weight: 0.0,
             energy_draws: 2,
+            discriminator_warmup: 0.0,
+            annotation_repeats: 4,
             seed: 1,
             max_batches: 0,
         }
@@ -252,6 +262,10 @@ impl TrainConfig {
                     .into(),
             ));
         }
+        if !(1..=MAX_REPEATS).contains(&self.annotation_repeats) {
+            return Err(InvalidSetting(format!("annotation_repeats = {}: must be 1 to {MAX_REPEATS}", self.annotation_repeats)));
+        }
+        finite_in("discriminator_warmup", self.discriminator_warmup, 0.0, 0.5, "0 to 0.5 (a share of the run)")?;
         if !(2..=MAX_ENERGY_DRAWS).contains(&self.energy_draws) {
             return Err(InvalidSetting(format!(
                 "energy_draws = {}: must be 2 to {MAX_ENERGY_DRAWS} (the energy score compares draws with each other)",

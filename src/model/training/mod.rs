@@ -25,10 +25,12 @@
 //! batch would give it, up to float rounding. It exists because burn's CPU backend runs its
 //! elementwise ops on one thread: one graph keeps only the matmuls parallel.
 
+mod annotated;
 mod config;
 mod position;
 mod run;
 mod trainer;
+pub use annotated::*;
 pub use config::*;
 pub use run::*;
 pub use trainer::*;

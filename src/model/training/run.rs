@@ -167,7 +167,9 @@ pub fn train(trainer: &mut Trainer, run: Run<'_>, mut progress: impl FnMut(Progr
     // and the best so far is the best of those.
     let mut best = keep_log_until(&log_path, trainer.epoch)?;
     // The same windows every epoch (the settings do not change within a run); only their order does.
-    let epoch_windows = run.train.epoch_windows(&trainer.config.scenario_repeats);
+    let focus = trainer.fine_tune.clone();
+    let epoch_windows =
+        run.train.epoch_windows(&trainer.config.scenario_repeats, focus.as_ref().map(|f| (f, trainer.config.annotation_repeats)));
     let batches_per_epoch = {
         let n = epoch_windows.len().div_ceil(trainer.config.batch_size.max(1));
         if trainer.config.max_batches > 0 { n.min(trainer.config.max_batches) } else { n }

@@ -14,6 +14,7 @@ use crate::model::checkpoint::{self, CheckpointHeader, DataSummary, Parts, ROBOT
 use crate::model::network::{Discriminator, Generator};
 use crate::rng::Rng;
 
+use super::annotated::FineTune;
 use super::config::*;
 
 /// Losses of one iteration (or their mean over an epoch).
@@ -301,6 +302,9 @@ pub struct Trainer {
     /// The training samples generated in closed loop at the start of the epoch, when
     /// [`TrainConfig::rollout_seeds`] asks for them.
     pub(super) rollouts: Option<Vec<Vec<f32>>>,
+    /// The annotated ranges a fine-tune weights, and where it started (recorded in every
+    /// checkpoint it writes); None for other runs.
+    pub fine_tune: Option<FineTune>,
 }
 
 impl Trainer {
@@ -325,6 +329,7 @@ impl Trainer {
             shards,
             position: 0.0,
             rollouts: None,
+            fine_tune: None,
         }
     }
 
@@ -341,6 +346,7 @@ impl Trainer {
         t.opt_g = og;
         t.opt_d = od;
         t.epoch = ck.header.epoch;
+        t.fine_tune = ck.header.fine_tuned_from.clone();
         // A different stream per epoch, so a resumed run does not repeat the first epochs' draws.
         t.rng = epoch_rng(t.config.seed, t.epoch);
         Ok(t)
@@ -369,10 +375,14 @@ impl Trainer {
         if sample {
             expect.noise_dim = 0;
         }
+        // A D that reads velocities where the checkpoint's did not (or the other way round)
+        // starts fresh: its input layer has another width.
+        let same_d = header.discriminator_velocities == self.model.discriminator_velocities;
+        expect.discriminator_velocities = header.discriminator_velocities;
         let ck = checkpoint::load(path, &self.train_device, Some(&expect))?;
         let g = if widen { ck.generator.reading_seed_motion() } else { ck.generator };
         self.generator = if sample { g.sampling(self.model.noise_dim, NOISE_INIT_SCALE) } else { g };
-        if let (Some(d), true) = (ck.discriminator, self.discriminator.is_some()) {
+        if let (Some(d), true) = (ck.discriminator, self.discriminator.is_some() && same_d) {
             self.discriminator = Some(d);
         }
         Ok(())
@@ -469,6 +479,10 @@ impl Trainer {
             let grads = merge_grads(&d, shards);
             let (grads, _) = clip_global_norm(&d, grads, c.clip_norm);
             self.discriminator = Some(opt_d.step(c.lr_discriminator * lr_factor, d, grads));
+            if self.position < c.discriminator_warmup {
+                // D's warm-up: G is held (its losses stay 0 in the log).
+                return losses;
+            }
         }
 
         // G's loss on each shard, through the updated D.
@@ -578,6 +592,7 @@ impl Trainer {
             created_by: format!("behave {}", env!("CARGO_PKG_VERSION")),
             engine: Some(self.engine()),
             averaged_from: Vec::new(),
+            fine_tuned_from: self.fine_tune.clone(),
             sections: Default::default(),
         }
     }

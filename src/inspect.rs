@@ -86,6 +86,8 @@ pub struct Shown<'a> {
     pub solid: usize,
     pub key_gt: Option<usize>,
     pub key_gen: Option<usize>,
+    /// Checkpoint B's behaviour on the same sample (the A/B view), drawn thin beside A's.
+    pub checkpoint_b: Option<&'a Behaviour>,
 }
 
 /// Seconds between filmstrip poses (the paper's Fig. 5).
@@ -105,6 +107,7 @@ impl<'a> Shown<'a> {
             generated_key: self.key_gen == Some(frame),
             generated_base: self.generated.map(|g| g.base_at(frame).as_vec3()).unwrap_or_default(),
             draws: scene::Ghosts { behaviours: self.draws, frame, solid: self.solid },
+            checkpoint_b: self.checkpoint_b.and_then(|b| b.angles.get(frame)),
         }
     }
 

@@ -29,10 +29,17 @@ impl Workbench {
         match c {
             Command::OpenData(dir) => self.open_data(dir),
             Command::OpenCheckpoint(path) => self.open_checkpoint(path),
+            Command::OpenCheckpointB(path) => self.open_checkpoint_b(path),
+            Command::CloseCheckpointB => {
+                s.versus = None;
+                self.panels.browser.invalidate();
+            }
             Command::Ask(what) => {
                 let start = match what {
                     Pick::DataFolder => self.settings.recent_data.first().cloned(),
-                    Pick::Checkpoint => self.settings.recent_checkpoints.first().and_then(|p| p.parent().map(Path::to_path_buf)),
+                    Pick::Checkpoint | Pick::CheckpointB => {
+                        self.settings.recent_checkpoints.first().and_then(|p| p.parent().map(Path::to_path_buf))
+                    }
                     _ => None,
                 };
                 self.jobs.ask(what, start);

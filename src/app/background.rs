@@ -53,7 +53,36 @@ impl Workbench {
         };
         s.loading.evaluation = Some(Stage::Generating { done: 0, total: data.samples.len() });
         let samples = if model.checkpoint.header.model.samples() { crate::eval::sampling::DEFAULT_SAMPLES } else { 1 };
-        self.jobs.evaluate(model, data, crate::eval::DrawPlan { seed: s.draw_seed, samples });
+        self.jobs.evaluate(model, data, crate::eval::DrawPlan { seed: s.draw_seed, samples }, false);
+        self.evaluate_b();
+    }
+
+    /// Loads checkpoint B of the A/B view in the background.
+    pub(super) fn open_checkpoint_b(&mut self, path: PathBuf) {
+        self.state.loading.model = true;
+        self.jobs.spawn(move |tx| {
+            let _ = tx.send(Msg::ModelB(LoadedModel::load(&path, &burn::tensor::Device::flex()).map(Arc::new)));
+        });
+    }
+
+    /// Evaluates checkpoint B on the loaded dataset (its first draws: what the comparison scores).
+    fn evaluate_b(&mut self) {
+        let s = &mut self.state;
+        let (Some(v), Some(data)) = (s.versus.as_mut(), s.dataset.clone()) else { return };
+        v.evaluation = None;
+        v.findings = None;
+        v.report = None;
+        self.jobs.evaluate(v.model.clone(), data, crate::eval::DrawPlan { seed: s.draw_seed, samples: 1 }, true);
+    }
+
+    /// Both evaluations in: what the failure rules find under each.
+    fn judge(&mut self) {
+        let s = &self.state;
+        if let (Some(a), Some(b), Some(data)) =
+            (s.evaluation.clone(), s.versus.as_ref().and_then(|v| v.evaluation.clone()), s.dataset.clone())
+        {
+            self.jobs.judge(a, b, data);
+        }
     }
 
     /// Takes one report of background work into the state.
@@ -106,6 +135,29 @@ impl Workbench {
                     Err(e) => s.messages.push(Notice::error(e)),
                 }
             }
+            Msg::ModelB(r) => {
+                s.loading.model = false;
+                match r {
+                    Ok(m) => {
+                        s.versus = Some(crate::app::state::Versus::new(m));
+                        self.evaluate_b();
+                    }
+                    Err(e) => s.messages.push(Notice::error(e)),
+                }
+            }
+            Msg::EvaluatedB(g, e) if g == current => {
+                let n = s.dataset.as_ref().map_or(0, |d| d.samples.len());
+                if let Some(v) = s.versus.as_mut().filter(|v| v.model.path.display().to_string() == e.report.checkpoint.path) {
+                    v.set_evaluation(e, n);
+                    self.judge();
+                }
+            }
+            Msg::Judged(g, found) if g == current => {
+                if let Some(v) = s.versus.as_mut() {
+                    v.findings = Some(found);
+                    self.panels.browser.invalidate();
+                }
+            }
             Msg::Progress(g, stage) if g == current => s.loading.evaluation = Some(stage),
             Msg::Evaluated(g, e) if g == current => {
                 s.loading.evaluation = None;
@@ -115,6 +167,7 @@ impl Workbench {
                 if let Some(i) = s.current.as_ref().and_then(|c| c.index()) {
                     self.select(i);
                 }
+                self.judge();
                 self.hooks.evaluated(&mut self.queue, &self.state);
             }
             Msg::Baselines(g, e) if g == current => s.baselines = Some(e),
@@ -130,6 +183,7 @@ impl Workbench {
             Msg::Picked(what, Some(path)) => self.queue.push(match what {
                 Pick::DataFolder => Command::OpenData(Some(path)),
                 Pick::Checkpoint => Command::OpenCheckpoint(path),
+                Pick::CheckpointB => Command::OpenCheckpointB(path),
                 Pick::SavePng => Command::SavePng(path),
                 Pick::TrainingFolder => Command::SetTrainingFolder(path),
                 Pick::Export => Command::Export(path),

@@ -68,10 +68,38 @@ pub fn top_bar(ui: &mut egui::Ui, state: &State, settings: &Settings, cmds: &mut
             None => ui.label("no data"),
         };
         match &state.model {
-            Some(m) => ui.label(format!("model: {}", m.describe())),
+            Some(m) => {
+                let label = ui.label(format!("model: {}", m.describe()));
+                match m.checkpoint.header.fine_tuned_from.as_ref() {
+                    Some(f) => label.on_hover_text(f.describe()),
+                    None => label,
+                }
+            }
             None if state.loading.model => ui.label("loading checkpoint…"),
             None => ui.label("no model"),
         };
+        match &state.versus {
+            Some(v) => {
+                let text = egui::RichText::new(format!("B: {}", v.model.describe())).color(super::viewport::figure_color(crate::render::scene::colors::CHECKPOINT_B));
+                let hover = v.model.checkpoint.header.fine_tuned_from.as_ref().map(|f| f.describe()).unwrap_or_else(|| v.model.path.display().to_string());
+                ui.label(text).on_hover_text(hover);
+                if v.report.is_none() {
+                    ui.spinner();
+                }
+                if ui.small_button("Close B").on_hover_text("Stop comparing: the loaded checkpoint alone again").clicked() {
+                    cmds.push(Command::CloseCheckpointB);
+                }
+            }
+            None => {
+                if ui
+                    .add_enabled(state.model.is_some(), egui::Button::new("Compare with…"))
+                    .on_hover_text("Checkpoint B beside the loaded one (A): both behaviours drawn, both rows' figures and their difference, the annotated failures fixed, still or newly failing under B")
+                    .clicked()
+                {
+                    cmds.push(Command::Ask(Pick::CheckpointB));
+                }
+            }
+        }
         if let Some(stage) = state.loading.evaluation {
             let (what, done, total) = match stage {
                 Stage::Generating { done, total } => ("generating", done, total),

@@ -2,7 +2,9 @@
 //! classifier recognises in the generated behaviour, whether the loaded checkpoint was trained
 //! on it, length, performer, setup and
 //! annotation count, sortable by any column and filtered by scenario, text and "misrecognised"
-//! (the failure candidates), with one click to tag the selected one.
+//! (the failure candidates), with one click to tag the selected one. With a checkpoint B (the
+//! A/B view) each row also has B's S1–S3 and B − A, and a filter lists the samples whose
+//! annotated failures B fixed, still fails, or where B fails newly.
 
 use eframe::egui;
 
@@ -31,13 +33,64 @@ pub struct Browser {
     pub ascending: bool,
     /// Only the samples whose generated behaviour is recognised as another class.
     pub misrecognised_only: bool,
+    /// With a checkpoint B: only the samples with an annotated failure of this outcome under
+    /// B (or a failure only B shows).
+    pub versus: Option<VersusFilter>,
     /// Bring the selected row into view on the next frame (set when the selection changes).
     pub scroll_to_selection: bool,
     /// Rows in display order (dataset indices), rebuilt when something changes.
     rows: Option<Vec<usize>>,
     /// Each sample's side of the folder's own split (computed with the rows).
     sides: Vec<crate::data::windows::SplitSide>,
-    key: (String, Option<ScenarioId>, Column, bool, bool),
+    key: (String, Option<ScenarioId>, Column, bool, bool, Option<VersusFilter>),
+}
+
+/// A checkpoint's file name from its description or path.
+fn short_name(text: &str) -> &str {
+    text.rsplit('/').next().unwrap_or(text)
+}
+
+/// The A/B view's filter of the browser.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VersusFilter {
+    Fixed,
+    StillFailing,
+    NewlyFailing,
+}
+
+impl VersusFilter {
+    pub const ALL: [VersusFilter; 3] = [VersusFilter::Fixed, VersusFilter::StillFailing, VersusFilter::NewlyFailing];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            VersusFilter::Fixed => "fixed",
+            VersusFilter::StillFailing => "still failing",
+            VersusFilter::NewlyFailing => "newly failing",
+        }
+    }
+
+    /// Whether `sample` is listed under this filter by `report`.
+    pub fn admits(self, report: &crate::ab::AbReport, sample: &str) -> bool {
+        use crate::ab::Outcome;
+        match self {
+            VersusFilter::Fixed => report.annotated.iter().any(|r| r.sample == sample && r.outcome == Outcome::Fixed),
+            VersusFilter::StillFailing => report.annotated.iter().any(|r| r.sample == sample && r.outcome == Outcome::StillFailing),
+            VersusFilter::NewlyFailing => report.newly_failing.iter().any(|f| f.sample == sample),
+        }
+    }
+
+    /// How many samples `report` lists under this filter.
+    pub fn count(self, report: &crate::ab::AbReport) -> usize {
+        let mut names: Vec<&str> = match self {
+            VersusFilter::Fixed | VersusFilter::StillFailing => {
+                report.annotated.iter().filter(|r| self.admits(report, &r.sample)).map(|r| r.sample.as_str()).collect()
+            }
+            VersusFilter::NewlyFailing => report.newly_failing.iter().map(|f| f.sample.as_str()).collect(),
+        };
+        names.sort_unstable();
+        names.dedup();
+        names.len()
+    }
 }
 
 impl Default for Browser {
@@ -48,10 +101,11 @@ impl Default for Browser {
             sort: Column::Name,
             ascending: true,
             misrecognised_only: false,
+            versus: None,
             scroll_to_selection: false,
             rows: None,
             sides: Vec::new(),
-            key: (String::new(), None, Column::Name, true, false),
+            key: (String::new(), None, Column::Name, true, false, None),
         }
     }
 }
@@ -77,9 +131,18 @@ struct Row {
     /// The recognised class of the generated behaviour, its probability, and whether it is
     /// another class than the sample's.
     recognised: Option<(String, f64, bool)>,
+    /// Checkpoint B's S1–S3 of the same sample (the A/B view).
+    b: Option<[f64; 3]>,
 }
 
-fn row(data: &Dataset, eval: Option<&Evaluation>, result_of: &[Option<usize>], sides: &[crate::data::windows::SplitSide], i: usize) -> Row {
+fn row(
+    data: &Dataset,
+    eval: Option<&Evaluation>,
+    result_of: &[Option<usize>],
+    sides: &[crate::data::windows::SplitSide],
+    versus: Option<&crate::ab::AbReport>,
+    i: usize,
+) -> Row {
     let s = &data.samples[i];
     let result = result_of.get(i).copied().flatten();
     let scores = result.and_then(|r| eval.map(|e| e.results[r].scores));
@@ -100,6 +163,7 @@ fn row(data: &Dataset, eval: Option<&Evaluation>, result_of: &[Option<usize>], s
         s: draws.map(|d| d.s).or(scores.map(|x| [x.s1, x.s2, x.s3])),
         spread: draws.map(|d| d.spread),
         recognised,
+        b: versus.and_then(|r| r.samples.iter().find(|x| x.sample == s.id.to_string())).map(|x| x.b.s),
     }
 }
 
@@ -117,6 +181,10 @@ impl Browser {
             return;
         };
         let (eval, result_of, annotations) = (state.evaluation.as_deref(), state.results_by_sample(), state.annotations.as_ref());
+        let versus = state.versus.as_ref().and_then(|v| v.report.as_deref());
+        if versus.is_none() {
+            self.versus = None;
+        }
         let selected = state.selected_sample();
         // Samples that could not be read were skipped: say so where the samples are listed.
         if !data.skipped.is_empty() {
@@ -144,7 +212,7 @@ impl Browser {
             if self.rows.is_none() || self.sides.len() != data.samples.len() {
                 self.sides = data.splits();
             }
-            let current = selected.filter(|&i| i < data.samples.len()).map(|i| (i, row(data, eval, result_of, &self.sides, i)));
+            let current = selected.filter(|&i| i < data.samples.len()).map(|i| (i, row(data, eval, result_of, &self.sides, versus, i)));
             let wrong = current.as_ref().and_then(|(i, r)| r.recognised.as_ref().filter(|x| x.2).map(|x| (*i, x.0.clone())));
             let label =
                 wrong.as_ref().map_or_else(|| "Tag as misrecognised".to_string(), |(_, c)| format!("Tag as {}", misrecognised_tag(c)));
@@ -156,6 +224,22 @@ impl Browser {
                 cmds.extend(wrong.map(|(index, c)| Command::Annotate(Edit::TagWholeSample { index, tag: misrecognised_tag(&c) })));
             }
         });
+        if let Some(report) = versus {
+            ui.horizontal(|ui| {
+                let text = self.versus.map_or("every sample".to_string(), |f| format!("{} under B", f.name()));
+                egui::ComboBox::from_label(format!("A/B (B: {})", short_name(&report.b))).selected_text(text).show_ui(ui, |ui| {
+                    ui.selectable_value(&mut self.versus, None, "every sample");
+                    for f in VersusFilter::ALL {
+                        ui.selectable_value(&mut self.versus, Some(f), format!("{} under B ({})", f.name(), f.count(report)));
+                    }
+                })
+                .response
+                .on_hover_text("Annotated failures (reviewed annotations whose tag or suggestion names a rule) that B fixed or still fails, judged by A's thresholds; or samples where B fails by a rule where A did not");
+                if let Some(share) = report.fixed_share() {
+                    ui.label(format!("{:.0} % of A's annotated failures fixed", 100.0 * share));
+                }
+            });
+        }
         ui.horizontal(|ui| {
             ui.label("Find");
             ui.add(egui::TextEdit::singleline(&mut self.filter).hint_text("e.g. P003 or A005").desired_width(150.0));
@@ -164,7 +248,7 @@ impl Browser {
             }
         });
         let sides = std::mem::take(&mut self.sides);
-        self.refresh_rows(data, eval, result_of, &sides);
+        self.refresh_rows(data, eval, result_of, &sides, versus);
         let rows = self.rows.clone().unwrap_or_default();
         ui.label(format!("{} of {} samples", rows.len(), data.samples.len()));
         // Only the rows in view are laid out (the real dataset has 5,250 samples): one row
@@ -178,19 +262,24 @@ impl Browser {
             area = area.vertical_scroll_offset(y.max(0.0));
         }
         area.show_rows(ui, row_height, rows.len() + 1, |ui, range| {
-            egui::Grid::new("samples").striped(true).num_columns(11).spacing(spacing).min_row_height(row_height).show(ui, |ui| {
-                if range.start == 0 {
-                    self.columns(ui);
-                }
-                for &i in &rows[range.start.saturating_sub(1)..range.end.saturating_sub(1)] {
-                    let r = row(data, eval, result_of, &sides, i);
-                    if ui.selectable_label(selected == Some(i), r.name.as_str()).on_hover_text(r.scenario.label()).clicked() {
-                        cmds.push(Command::Select(i));
+            egui::Grid::new("samples")
+                .striped(true)
+                .num_columns(if versus.is_some() { 13 } else { 11 })
+                .spacing(spacing)
+                .min_row_height(row_height)
+                .show(ui, |ui| {
+                    if range.start == 0 {
+                        self.columns(ui, versus.is_some());
                     }
-                    row_cells(ui, &r, annotations);
-                    ui.end_row();
-                }
-            });
+                    for &i in &rows[range.start.saturating_sub(1)..range.end.saturating_sub(1)] {
+                        let r = row(data, eval, result_of, &sides, versus, i);
+                        if ui.selectable_label(selected == Some(i), r.name.as_str()).on_hover_text(r.scenario.label()).clicked() {
+                            cmds.push(Command::Select(i));
+                        }
+                        row_cells(ui, &r, annotations, versus.is_some());
+                        ui.end_row();
+                    }
+                });
         });
         self.sides = sides;
     }
@@ -203,14 +292,19 @@ impl Browser {
         eval: Option<&Evaluation>,
         result_of: &[Option<usize>],
         sides: &[crate::data::windows::SplitSide],
+        versus: Option<&crate::ab::AbReport>,
     ) {
-        let key = (self.filter.clone(), self.scenario, self.sort, self.ascending, self.misrecognised_only);
+        let key = (self.filter.clone(), self.scenario, self.sort, self.ascending, self.misrecognised_only, self.versus);
         if self.rows.is_none() || key != self.key {
             self.key = key;
             let needle = self.filter.to_ascii_lowercase();
             let mut rows: Vec<(usize, Row)> = (0..data.samples.len())
-                .map(|i| (i, row(data, eval, result_of, sides, i)))
+                .map(|i| (i, row(data, eval, result_of, sides, versus, i)))
                 .filter(|(_, r)| self.scenario.is_none_or(|s| s == r.scenario))
+                .filter(|(_, r)| match (self.versus, versus) {
+                    (Some(f), Some(report)) => f.admits(report, &r.name),
+                    _ => true,
+                })
                 .filter(|(_, r)| !self.misrecognised_only || r.recognised.as_ref().is_some_and(|x| x.2))
                 .filter(|(_, r)| {
                     needle.is_empty()
@@ -240,11 +334,15 @@ impl Browser {
 
     /// The header row: the scores next to the name, so that they are in view at the default
     /// width; the rest (also in the name) after them.
-    fn columns(&mut self, ui: &mut egui::Ui) {
+    fn columns(&mut self, ui: &mut egui::Ui, versus: bool) {
         for (col, title) in
             [(Column::Name, "Sample"), (Column::Scenario, "Scen."), (Column::S1, "S1"), (Column::S2, "S2"), (Column::S3, "S3")]
         {
             self.header(ui, col, title);
+        }
+        if versus {
+            ui.strong("B: S1 / S2 / S3").on_hover_text("Checkpoint B's scores of the same sample (its first draw)");
+            ui.strong("B − A").on_hover_text("B's S1 + S2 + S3 less A's: negative (green) where B is closer to the recording");
         }
         ui.strong("Recognised").on_hover_text("The class the behaviour classifier recognises in the generated behaviour (docs/metrics.md)");
         ui.strong("Model").on_hover_text("Whether the loaded checkpoint was trained on the sample (\"trained\") or not (\"held out\"); hover a row for the folder's own split");
@@ -274,7 +372,7 @@ impl Browser {
 
 /// A sample's cells after its name: scenario, S1–S3, what it was recognised as, its split,
 /// length, performer, setup and annotations.
-fn row_cells(ui: &mut egui::Ui, r: &Row, annotations: Option<&crate::annotate::Store>) {
+fn row_cells(ui: &mut egui::Ui, r: &Row, annotations: Option<&crate::annotate::Store>, versus: bool) {
     ui.label(r.scenario.to_string());
     match r.s {
         Some(s) => {
@@ -289,6 +387,23 @@ fn row_cells(ui: &mut egui::Ui, r: &Row, annotations: Option<&crate::annotate::S
         }
         None => {
             for _ in 0..3 {
+                ui.weak("–");
+            }
+        }
+    }
+    if versus && r.b.is_none() {
+        ui.weak("–");
+        ui.weak("–");
+    }
+    if let Some(b) = r.b.filter(|_| versus) {
+        ui.monospace(format!("{:.3} / {:.3} / {:.3}", b[0], b[1], b[2]));
+        match r.s {
+            Some(a) => {
+                let d = b.iter().sum::<f64>() - a.iter().sum::<f64>();
+                let color = if d < 0.0 { egui::Color32::from_rgb(90, 190, 110) } else { ui.visuals().warn_fg_color };
+                ui.colored_label(color, egui::RichText::new(format!("{d:+.3}")).monospace());
+            }
+            None => {
                 ui.weak("–");
             }
         }

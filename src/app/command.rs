@@ -65,6 +65,9 @@ pub enum Command {
     /// A dataset folder; None: the embedded set.
     OpenData(Option<PathBuf>),
     OpenCheckpoint(PathBuf),
+    /// Checkpoint B, drawn and scored beside the loaded one (the A/B view).
+    OpenCheckpointB(PathBuf),
+    CloseCheckpointB,
     /// A file dialog (on its own thread); its answer comes back as the command it is for.
     Ask(Pick),
     Select(usize),

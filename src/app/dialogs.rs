@@ -9,6 +9,8 @@ use std::path::PathBuf;
 pub enum Pick {
     DataFolder,
     Checkpoint,
+    /// Checkpoint B of the A/B view.
+    CheckpointB,
     SavePng,
     TrainingFolder,
     /// Export the shown behaviour: `.py` (NAOqi), `.csv` or `.json`.
@@ -42,6 +44,9 @@ impl Dialogs for NativeDialogs {
                         .await
                 }
                 Pick::Checkpoint => d.set_title("Open a checkpoint").add_filter("behave checkpoint", &["ckpt"]).pick_file().await,
+                Pick::CheckpointB => {
+                    d.set_title("Checkpoint B, to compare with the loaded one").add_filter("behave checkpoint", &["ckpt"]).pick_file().await
+                }
                 Pick::SavePng => {
                     d.set_title("Save the viewport as PNG").add_filter("PNG", &["png"]).set_file_name("viewport.png").save_file().await
                 }

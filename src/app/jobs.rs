@@ -23,6 +23,10 @@ use super::train::TrainMsg;
 pub enum Msg {
     Dataset(Result<Arc<Dataset>, DataError>),
     Model(Result<Arc<LoadedModel>, CheckpointError>),
+    /// Checkpoint B of the A/B view, its evaluation, and the rules' findings under A and B.
+    ModelB(Result<Arc<LoadedModel>, CheckpointError>),
+    EvaluatedB(u64, Arc<Evaluation>),
+    Judged(u64, Arc<(Vec<crate::suggest::Suggestion>, Vec<crate::suggest::Suggestion>)>),
     Progress(u64, Stage),
     Evaluated(u64, Arc<Evaluation>),
     Baselines(u64, Arc<Evaluation>),
@@ -94,11 +98,12 @@ impl Jobs {
         });
     }
 
-    /// Generation, metrics and recognition for every sample, then again with the baselines.
-    pub(super) fn evaluate(&mut self, model: Arc<LoadedModel>, data: Arc<Dataset>, draws: crate::eval::DrawPlan) {
+    /// Generation, metrics and recognition for every sample, then again with the baselines
+    /// (checkpoint B of the A/B view: without them, reported as B's).
+    pub(super) fn evaluate(&mut self, model: Arc<LoadedModel>, data: Arc<Dataset>, draws: crate::eval::DrawPlan, b: bool) {
         let generation = self.generation;
         let ctx = self.ctx.clone();
-        let baselines = !self.skip_baselines;
+        let baselines = !self.skip_baselines && !b;
         self.spawn(move |tx| {
             let device = burn::tensor::Device::flex();
             let req = crate::eval::EvalRequest {
@@ -112,8 +117,10 @@ impl Jobs {
             };
             let ck = &model.checkpoint;
             let mut e = crate::eval::evaluate(&ck.generator, &ck.header.model, model.info(), &req, &device, |s| {
-                let _ = tx.send(Msg::Progress(generation, s));
-                ctx.request_repaint();
+                if !b {
+                    let _ = tx.send(Msg::Progress(generation, s));
+                    ctx.request_repaint();
+                }
             });
             // Which samples this checkpoint was trained on (the browser's "Model" column).
             let trained_on = crate::eval::seen_by_checkpoint(&ck.header.data, &req);
@@ -127,6 +134,10 @@ impl Jobs {
                 crate::eval::add_recognition(&mut e, &data, c);
             }
             let e = Arc::new(e);
+            if b {
+                let _ = tx.send(Msg::EvaluatedB(generation, e));
+                return;
+            }
             let _ = tx.send(Msg::Evaluated(generation, e.clone()));
             ctx.request_repaint();
             if !baselines {
@@ -139,6 +150,16 @@ impl Jobs {
                 crate::eval::add_recognition(&mut with, &data, c);
             }
             let _ = tx.send(Msg::Baselines(generation, Arc::new(with)));
+        });
+    }
+
+    /// What the failure rules find in A's and B's behaviours (B by A's thresholds), for the A/B view.
+    pub(super) fn judge(&self, a: Arc<Evaluation>, b: Arc<Evaluation>, data: Arc<Dataset>) {
+        let generation = self.generation;
+        self.spawn(move |tx| {
+            let (th, found_a) = crate::suggest::from_evaluation(&a, &data, false, None);
+            let (_, found_b) = crate::suggest::from_evaluation(&b, &data, false, Some(&th));
+            let _ = tx.send(Msg::Judged(generation, Arc::new((found_a, found_b))));
         });
     }
 }

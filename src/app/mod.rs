@@ -30,6 +30,7 @@ use std::sync::Arc;
 
 use eframe::egui;
 
+pub use browser::VersusFilter;
 pub use command::{Command, Edit, KeyPose};
 use dialogs::NativeDialogs;
 pub use hooks::SCREENSHOT_FAILED;
@@ -99,6 +100,9 @@ impl Workbench {
         };
         app.queue.push(Command::OpenData(startup.data.clone()));
         app.queue.push(Command::OpenCheckpoint(startup.checkpoint.clone().unwrap_or_else(crate::model::checkpoint::bundled_path)));
+        if let Some(b) = &startup.checkpoint_b {
+            app.queue.push(Command::OpenCheckpointB(b.clone()));
+        }
         app
     }
 
@@ -203,6 +207,12 @@ impl eframe::App for Workbench {
             }
             self.advance(ui);
             self.check_annotations_on_disk();
+            let s = &mut self.state;
+            if let Some(v) = s.versus.as_mut()
+                && v.refresh(s.evaluation.as_deref(), s.annotations.as_ref())
+            {
+                self.panels.browser.invalidate();
+            }
         }
 
         let mut cmds = std::mem::take(&mut self.queue);

@@ -12,6 +12,8 @@ pub struct Startup {
     pub data: Option<PathBuf>,
     /// A checkpoint; `None`: the bundled one.
     pub checkpoint: Option<PathBuf>,
+    /// Checkpoint B, compared with the first (the A/B view).
+    pub checkpoint_b: Option<PathBuf>,
     /// Select this sample once loaded (its name, e.g. `P001A005S001`).
     pub sample: Option<String>,
     /// Then go to this frame (10 Hz); `None`: the generated key pose.

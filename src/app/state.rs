@@ -136,6 +136,68 @@ impl Current {
     }
 }
 
+/// Checkpoint B beside the loaded one (the A/B view): its evaluation on the same dataset, what
+/// the failure rules find under A and under B (B judged by A's thresholds), and the comparison
+/// of the two on the dataset's annotations.
+pub struct Versus {
+    pub model: Arc<LoadedModel>,
+    pub evaluation: Option<Arc<Evaluation>>,
+    /// Dataset sample index → index into B's results.
+    result_of: Vec<Option<usize>>,
+    /// The rules' findings under A and B, once both evaluations are in.
+    pub findings: Option<Arc<(Vec<crate::suggest::Suggestion>, Vec<crate::suggest::Suggestion>)>>,
+    /// The comparison, and the annotations it was made with (remade when they change).
+    pub report: Option<Arc<crate::ab::AbReport>>,
+    report_key: Option<Vec<(u64, String)>>,
+}
+
+impl Versus {
+    pub fn new(model: Arc<LoadedModel>) -> Versus {
+        Versus { model, evaluation: None, result_of: Vec::new(), findings: None, report: None, report_key: None }
+    }
+
+    /// B's evaluation of a dataset of `samples` samples.
+    pub fn set_evaluation(&mut self, e: Arc<Evaluation>, samples: usize) {
+        self.result_of = vec![None; samples];
+        for (k, r) in e.results.iter().enumerate() {
+            if r.index < samples {
+                self.result_of[r.index] = Some(k);
+            }
+        }
+        self.evaluation = Some(e);
+        self.findings = None;
+        self.report = None;
+        self.report_key = None;
+    }
+
+    /// B's generated behaviour (its first draw) of dataset sample `index`.
+    pub fn generated(&self, index: usize) -> Option<&Behaviour> {
+        let r = self.result_of.get(index).copied().flatten()?;
+        self.evaluation.as_ref().map(|e| &e.results[r].generated)
+    }
+
+    /// Makes the comparison again when the findings are in and the annotations changed since;
+    /// says whether it did.
+    pub fn refresh(&mut self, a: Option<&Evaluation>, annotations: Option<&crate::annotate::Store>) -> bool {
+        let (Some(findings), Some(a), Some(b)) = (&self.findings, a, &self.evaluation) else { return false };
+        let all = annotations.map(|s| s.all()).unwrap_or(&[]);
+        let key: Vec<(u64, String)> = all.iter().map(|x| (x.id, x.tag.clone())).collect();
+        if self.report.is_some() && self.report_key.as_ref() == Some(&key) {
+            return false;
+        }
+        let (label_a, label_b) = (a.report.checkpoint.path.clone(), self.model.describe());
+        let report = crate::ab::compare(
+            &crate::ab::Side { label: &label_a, findings: &findings.0, samples: &a.report.samples },
+            &crate::ab::Side { label: &label_b, findings: &findings.1, samples: &b.report.samples },
+            all,
+            1,
+        );
+        self.report = Some(Arc::new(report));
+        self.report_key = Some(key);
+        true
+    }
+}
+
 /// What is still loading.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Loading {
@@ -170,6 +232,8 @@ pub struct State {
     pub messages: Vec<Notice>,
     /// The seed of a sampling generator's draws (the viewport's seed field and Resample).
     pub draw_seed: u64,
+    /// Checkpoint B, when one is compared with the loaded one.
+    pub versus: Option<Versus>,
 }
 
 impl State {
@@ -192,6 +256,7 @@ impl State {
             training: TrainingRun::default(),
             messages: Vec::new(),
             draw_seed: 0,
+            versus: None,
         }
     }
 
@@ -258,6 +323,7 @@ impl State {
             && self.loading.evaluation.is_none()
             && self.current.as_ref().is_none_or(|c| c.user.is_some())
             && (self.model.is_none() || self.evaluation.is_some())
+            && self.versus.as_ref().is_none_or(|v| v.report.is_some())
     }
 
     /// The live handshake as the current "sample": the user reaching for the target, the

@@ -417,7 +417,10 @@ impl Viewport {
         };
         // A sampling generator's other draws as ghosts (not with reach: it retargets one draw).
         let draws = if reach { &[][..] } else { current.draws() };
-        let shown = Shown { user, ground_truth: current.ground_truth(), generated, draws, solid: 0, key_gt, key_gen };
+        // Checkpoint B's behaviour of the same sample (the A/B view; not with reach, which
+        // retargets A's alone).
+        let checkpoint_b = state.versus.as_ref().zip(current.index()).filter(|_| !reach).and_then(|(v, i)| v.generated(i));
+        let shown = Shown { user, ground_truth: current.ground_truth(), generated, draws, solid: 0, key_gt, key_gen, checkpoint_b };
         let mut scene = shown.scene(playback.frame(), &options, filmstrip);
         if let Some(t) = handle.as_ref() {
             scene.ball(super::handshake::handle_position(t), 0.045, [1.0, 0.85, 0.1, 1.0]);
@@ -484,9 +487,21 @@ impl Viewport {
             entries.push(("user", colors::USER));
         }
         if options.show_generated && current.generated().is_some() {
-            entries.push((if reach { "generated + reach" } else { "generated" }, colors::GENERATED));
+            entries.push((
+                if reach {
+                    "generated + reach"
+                } else if checkpoint_b.is_some() {
+                    "A (generated)"
+                } else {
+                    "generated"
+                },
+                colors::GENERATED,
+            ));
             if draws.len() > 1 {
                 entries.push(("its other draws", colors::GENERATED_DRAW));
+            }
+            if checkpoint_b.is_some() {
+                entries.push(("B (thin)", colors::CHECKPOINT_B));
             }
         }
         if options.show_ground_truth {
@@ -576,7 +591,7 @@ fn camera_corner(
 }
 
 /// A figure's colour as egui draws it (the renderer writes the scene's colours as they are).
-fn figure_color(c: [f32; 4]) -> egui::Color32 {
+pub(super) fn figure_color(c: [f32; 4]) -> egui::Color32 {
     let byte = |v: f32| (v * 255.0).round().clamp(0.0, 255.0) as u8;
     egui::Color32::from_rgb(byte(c[0]), byte(c[1]), byte(c[2]))
 }

@@ -20,6 +20,10 @@ pub struct ViewArgs {
     /// A checkpoint (default: the bundled one).
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
+    /// Checkpoint B, drawn and scored beside the first (the A/B view: both behaviours, both
+    /// rows' figures and their difference, annotated failures fixed / still / newly failing).
+    #[arg(long, value_name = "B")]
+    pub compare: Option<PathBuf>,
     /// Select this sample at start (e.g. P001A005S001).
     #[arg(long)]
     pub sample: Option<String>,
@@ -48,6 +52,7 @@ pub fn view(a: ViewArgs) -> Result<()> {
     crate::app::run(crate::app::Startup {
         data: Some(data),
         checkpoint: a.checkpoint,
+        checkpoint_b: a.compare,
         sample: a.sample,
         frame: a.frame,
         screenshot: a.screenshot,
@@ -136,6 +141,7 @@ impl Prepared {
             solid: 0,
             key_gt: self.key_gt,
             key_gen: self.key_gen,
+            checkpoint_b: None,
         }
     }
 }

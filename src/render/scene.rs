@@ -73,6 +73,8 @@ pub mod colors {
     /// The other draws of a generator that samples: the generated orange, dimmed toward the
     /// background, drawn as thin sticks behind the one solid draw.
     pub const GENERATED_DRAW: [f32; 4] = [0.52, 0.3, 0.14, 1.0];
+    /// Violet: checkpoint B's behaviour beside A's orange (the A/B view), as a thin figure.
+    pub const CHECKPOINT_B: [f32; 4] = [0.62, 0.36, 0.95, 1.0];
     /// Teal: apart from the user's blue, the generated orange and Pepper's white at a glance.
     pub const GROUND_TRUTH: [f32; 4] = [0.08, 0.72, 0.62, 1.0];
     pub const GROUND_TRUTH_KEY: [f32; 4] = [0.0, 0.45, 0.38, 1.0];
@@ -143,6 +145,8 @@ pub struct Moment<'a> {
     /// The other draws' poses of a generator that samples (faint ghosts beside the solid one);
     /// empty otherwise.
     pub draws: Ghosts<'a>,
+    /// Checkpoint B's pose (the A/B view): a thin violet figure where the generated stands.
+    pub checkpoint_b: Option<&'a PepperAngles>,
 }
 
 /// The poses of a sampling generator's other draws at one frame: `behaviours[k].angles[frame]`
@@ -199,6 +203,9 @@ pub fn moment_scene(m: &Moment<'_>, opts: &ViewOptions) -> Scene {
         draw_draws(&mut scene, &m.draws, gen_at + m.generated_base);
         let color = if m.generated_key { colors::GENERATED_KEY } else { colors::GENERATED };
         draw_pepper(&mut scene, a, gen_at + m.generated_base, color, 1.0, m.generated_key, opts.style);
+        if let Some(b) = m.checkpoint_b {
+            draw_ghost(&mut scene, b, gen_at, colors::CHECKPOINT_B, false, BodyStyle::Stick);
+        }
     }
     scene
 }
@@ -331,6 +338,9 @@ pub fn filmstrip_scene(frames: &[FilmFrame<'_>], opts: &ViewOptions) -> Scene {
             draw_draws(&mut scene, &m.draws, at);
             let color = if m.generated_key { colors::GENERATED_KEY } else { colors::GENERATED };
             draw_pepper(&mut scene, a, at, color, 1.0, m.generated_key, BodyStyle::Pepper);
+            if let Some(b) = m.checkpoint_b {
+                draw_ghost(&mut scene, b, at - m.generated_base, colors::CHECKPOINT_B, false, BodyStyle::Stick);
+            }
         }
     }
     scene

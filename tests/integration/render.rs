@@ -118,6 +118,7 @@ fn viewport_snapshots_of_a_fixed_sample_and_frame() {
         solid: 0,
         key_gt: Some(fx.frame),
         key_gen: None,
+        checkpoint_b: None,
     };
     let cases = [
         ("viewport-overlay-pepper", ViewOptions::default(), false),
@@ -146,6 +147,7 @@ fn the_snapshot_comparison_catches_a_missing_or_moved_figure() {
         solid: 0,
         key_gt: Some(fx.frame),
         key_gen: None,
+        checkpoint_b: None,
     };
     let opts = ViewOptions { layout: Layout::SideBySide, style: BodyStyle::Stick, ..Default::default() };
     let reference = draw(&mut r, &shown, fx.frame, &opts, false);
@@ -220,6 +222,7 @@ fn fxaa_smooths_the_edges_only_and_keeps_the_figures() {
         solid: 0,
         key_gt: Some(fx.frame),
         key_gen: None,
+        checkpoint_b: None,
     };
     let stick = ViewOptions { layout: Layout::SideBySide, style: BodyStyle::Stick, ..Default::default() };
     for (name, opts) in [("pepper", ViewOptions::default()), ("stick", stick)] {
@@ -321,8 +324,16 @@ fn a_long_filmstrip_fits_the_view_with_the_users_above_the_robots() {
     let ground_truth = Behaviour::ground_truth(f);
     let user = behave::data::placement::user_frames(&data, i, ground_truth.len()).unwrap();
     let key = behave::metrics::key_pose(&ground_truth.positions).ok();
-    let shown =
-        Shown { user: &user, ground_truth: &ground_truth, generated: Some(&ground_truth), draws: &[], solid: 0, key_gt: key, key_gen: key };
+    let shown = Shown {
+        user: &user,
+        ground_truth: &ground_truth,
+        generated: Some(&ground_truth),
+        draws: &[],
+        solid: 0,
+        key_gt: key,
+        key_gen: key,
+        checkpoint_b: None,
+    };
     assert!(shown.filmstrip_frames().len() >= 25);
     let opts = ViewOptions::default();
     let scene = shown.scene(0, &opts, true);

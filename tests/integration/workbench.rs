@@ -878,3 +878,71 @@ fn scenario_scores_switch_to_the_annotated_ranges() {
     h.run_steps(2);
     assert!(h.query_by_label("annotated ranges").is_none(), "back to the bars");
 }
+
+/// The A/B view: "Compare with…" opens checkpoint B beside the bundled A; both behaviours are
+/// drawn (B thin, in its own colour, in the legend), the browser has B's S1–S3 and B − A, an
+/// annotated failure is judged fixed or still failing under B as its rule says, the filter lists
+/// the samples B fixed, still fails or fails newly, and Close B goes back to A alone.
+#[test]
+fn two_checkpoints_side_by_side_judge_the_annotated_failures() {
+    use behave::app::VersusFilter;
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_behave"))
+        .args(["train", "--data", "embedded:paper", "--preset", "tiny", "--epochs", "1", "--set", "max_batches=1", "--quiet", "--out"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (mut h, _notes) = harness(vec![(Pick::CheckpointB, Some(run.join("best.ckpt")))]);
+    assert!(h.query_by_label("B − A").is_none());
+    h.get_by_label("Compare with…").click();
+    wait_until(&mut h, "checkpoint B evaluated and judged", |w| w.state.versus.as_ref().is_some_and(|v| v.report.is_some()));
+    let findings = h.state().state.versus.as_ref().unwrap().findings.clone().unwrap();
+    // An annotation on A's first failure, tagged with its rule: fixed or still failing under B,
+    // as B's findings on that range say.
+    let f = findings.0.first().expect("the bundled checkpoint fails somewhere on the paper-sized set").clone();
+    h.state_mut().command(Command::Annotate(behave::app::Edit::Add {
+        sample: f.sample.clone(),
+        range: (f.start_frame, f.end_frame),
+        tag: f.kind.name().into(),
+        note: String::new(),
+    }));
+    h.run_steps(3);
+    let report = h.state().state.versus.as_ref().unwrap().report.clone().unwrap();
+    assert_eq!(report.annotated.len(), 1, "the new annotation is compared at once");
+    let still =
+        findings.1.iter().any(|g| g.sample == f.sample && g.kind == f.kind && g.start_frame <= f.end_frame && f.start_frame <= g.end_frame);
+    let expected = if still { behave::ab::Outcome::StillFailing } else { behave::ab::Outcome::Fixed };
+    assert_eq!(report.annotated[0].outcome, expected);
+    h.get_by_label("B − A");
+    h.get_by_label("B: S1 / S2 / S3");
+    h.state_mut().command(Command::SelectByName(f.sample.clone()));
+    h.run_steps(3);
+    let legend: Vec<String> = h.state().viewport().labels().iter().map(|l| l.text.clone()).collect();
+    assert!(legend.iter().any(|t| t == "B (thin)") && legend.iter().any(|t| t == "A (generated)"), "{legend:?}");
+    no_label_overlaps(h.state().viewport().labels());
+    // The filter (the browser's A/B menu) lists exactly the samples the report names.
+    let total = h.state().state.dataset.as_ref().unwrap().samples.len();
+    for filter in VersusFilter::ALL {
+        let n = filter.count(&report);
+        h.get_by_label_contains("A/B (B:").click();
+        h.run_steps(2);
+        let option = format!("{} under B ({n})", filter.name());
+        h.get_by_label(&option).click();
+        h.run_steps(3);
+        h.get_by_label(&format!("{n} of {total} samples"));
+    }
+    h.get_by_label_contains("A/B (B:").click();
+    h.run_steps(2);
+    let annotated = if still { VersusFilter::StillFailing } else { VersusFilter::Fixed };
+    h.get_by_label(&format!("{} under B (1)", annotated.name())).click();
+    h.run_steps(3);
+    h.get_by_label(&format!("1 of {total} samples"));
+    h.state_mut().command(Command::JumpTo(behave::app::KeyPose::Generated));
+    h.run_steps(3);
+    h.snapshot("workbench-ab");
+    h.get_by_label("Close B").click();
+    h.run_steps(3);
+    assert!(h.state().state.versus.is_none() && h.query_by_label("B − A").is_none(), "A alone again");
+}

@@ -275,3 +275,90 @@ fn a_sampling_generator_trains_generates_draws_and_is_scored_by_the_energy_score
     assert_eq!(det.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&det.stderr).contains("a deterministic checkpoint has one behaviour per input"));
 }
+
+/// A fine-tune from annotated failures: the windows overlapping the reviewed annotations are
+/// weighted, the checkpoint records where it came from; another dataset's store, a tag nothing
+/// has and a checkpoint of another variant are one-line errors with nothing written.
+#[test]
+fn a_fine_tune_learns_from_the_annotations_and_records_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let store_path = dir.path().join("notes.json");
+    let store_s = store_path.to_str().unwrap();
+    let data = behave::data::Dataset::open(Some(std::path::Path::new("embedded:paper"))).unwrap();
+    let sides = data.splits();
+    let trained: Vec<String> = data
+        .samples
+        .iter()
+        .zip(&sides)
+        .filter(|(s, side)| **side == behave::data::windows::SplitSide::Train && s.id.scenario.0 == 1)
+        .map(|(s, _)| s.id.to_string())
+        .take(2)
+        .collect();
+    let mut store = behave::annotate::Store::open(&store_path).unwrap();
+    let first = store.add(&trained[0], (10, 30), "stare-for-bow", "a stare", None).unwrap();
+    store.add(&trained[1], (0, 20), "jitter", "", None).unwrap();
+    let base = ["train", "--data", "embedded:paper", "--preset", "tiny", "--epochs", "1", "--set", "max_batches=1", "--quiet"];
+    let bundled = behave::model::checkpoint::bundled_path();
+    let bundled_s = bundled.to_str().unwrap();
+
+    // Refused, nothing written: a tag nothing has, a checkpoint of another variant, no --init,
+    // another dataset's annotations.
+    let refused = |extra: &[&str], says: &str| {
+        let out = dir.path().join("refused");
+        let o = behave(&[&base[..], extra, &["--out", out.to_str().unwrap()]].concat());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(says), "{extra:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(!out.exists(), "{extra:?} wrote {}", out.display());
+    };
+    refused(
+        &["--init", bundled_s, "--annotations", store_s, "--tag", "too late"],
+        "no annotation is tagged `too late` (its tags: jitter, stare-for-bow)",
+    );
+    refused(&["--from", bundled_s, "--annotations", store_s, "--variant", "no-gan"], "a full checkpoint, and this fine-tune trains no-gan");
+    let o = behave(&[&base[..], &["--annotations", store_s, "--out", dir.path().join("refused").to_str().unwrap()]].concat());
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--init"), "a fine-tune needs its checkpoint");
+    let other = dir.path().join("other.json");
+    behave::annotate::Store::open(&other).unwrap().add("P101A001S001", (0, 5), "jitter", "", None).unwrap();
+    refused(&["--init", bundled_s, "--annotations", other.to_str().unwrap()], "(the annotations of another dataset?)");
+
+    let out = dir.path().join("run");
+    let o = behave(
+        &[
+            &base[..],
+            &[
+                "--from",
+                bundled_s,
+                "--annotations",
+                store_s,
+                "--tag",
+                "stare-for-bow",
+                "--set",
+                "annotation_repeats=3",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+        ]
+        .concat(),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("on 1 annotated range of 1 sample tagged `stare-for-bow`")
+            && err.contains("training windows overlap them, each 3× as often"),
+        "{err}"
+    );
+    // Frames 10–30 of a window reaching 5 + 15 frames ahead: windows t = 0..=29 read them.
+    assert!(err.contains(": 30 training windows overlap them"), "{err}");
+    let header = checkpoint::read_header(&out.join("best.ckpt")).unwrap();
+    let from = header.fine_tuned_from.expect("the header records the fine-tune");
+    assert_eq!(from.checkpoint, bundled_s);
+    assert_eq!(from.store, store_s);
+    assert_eq!(from.tag.as_deref(), Some("stare-for-bow"));
+    assert_eq!(
+        from.ranges.iter().map(|r| (r.id, r.sample.as_str(), r.start_frame, r.end_frame)).collect::<Vec<_>>(),
+        [(first, trained[0].as_str(), 10, 30)]
+    );
+    let run: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["fine_tuned_from"]["ranges"][0]["id"], first);
+}

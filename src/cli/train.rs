@@ -74,8 +74,8 @@ pub struct TrainArgs {
     /// appear `annotation_repeats` times as often (`--set annotation_repeats=N`, default 4); the
     /// rest of the data stays in every epoch. The new checkpoint records the store, the ranges
     /// and the checkpoint it came from.
-    #[arg(long, value_name = "STORE", num_args = 0..=1, default_missing_value = "", requires = "init")]
-    annotations: Option<PathBuf>,
+    #[arg(long, value_name = "STORE", num_args = 0..=1, requires = "init")]
+    annotations: Option<Option<PathBuf>>,
     /// With --annotations: only the annotations of this tag.
     #[arg(long, requires = "annotations")]
     tag: Option<String>,
@@ -156,7 +156,7 @@ pub(super) fn train(args: TrainArgs, strict: Strictness) -> Result<()> {
     let dataset = open_training_data(args.data.as_deref(), &args.scenarios, strict)?;
     let mut start = start;
     if let (Some(store), Some(init), Start::Fresh { fine_tune, .. }) = (&args.annotations, &args.init, &mut start) {
-        *fine_tune = Some(annotated_ranges(store, args.tag.as_deref(), init, args.variant, &dataset)?);
+        *fine_tune = Some(annotated_ranges(store.as_deref(), args.tag.as_deref(), init, args.variant, &dataset)?);
     }
     let last = args.out.join(training::LAST_CHECKPOINT);
     let model = crate::model::ModelConfig::paper(args.variant)
@@ -208,11 +208,11 @@ pub(super) fn train(args: TrainArgs, strict: Strictness) -> Result<()> {
 
 /// A dataset for training, cut to `scenarios` when any are given (the paper's
 /// single-behaviour runs); its loading warnings are printed.
-/// The reviewed annotations of `store` (empty: the dataset's own) a fine-tune from `init`
+/// The reviewed annotations of `store` (None: the dataset's own) a fine-tune from `init`
 /// weights; refused in one line when the store is another dataset's, no annotation has `tag`,
 /// or the checkpoint is of another variant than the run's.
-fn annotated_ranges(store: &Path, tag: Option<&str>, init: &Path, variant: Variant, dataset: &Dataset) -> Result<FineTune> {
-    let path = if store.as_os_str().is_empty() { super::annotations::store_path(dataset) } else { store.to_path_buf() };
+fn annotated_ranges(store: Option<&Path>, tag: Option<&str>, init: &Path, variant: Variant, dataset: &Dataset) -> Result<FineTune> {
+    let path = store.map(Path::to_path_buf).unwrap_or_else(|| super::annotations::store_path(dataset));
     let header = crate::model::checkpoint::read_header(init)?;
     if header.model.variant != variant {
         bail!(

@@ -350,6 +350,17 @@ fn a_fine_tune_learns_from_the_annotations_and_records_them() {
     );
     // Frames 10–30 of a window reaching 5 + 15 frames ahead: windows t = 0..=29 read them.
     assert!(err.contains(": 30 training windows overlap them"), "{err}");
+    // Without a file, the dataset's own store: the embedded sets' in $BEHAVE_DATA_DIR.
+    let own = dir.path().join("own");
+    std::fs::create_dir_all(&own).unwrap();
+    std::fs::copy(&store_path, own.join("embedded-annotations.json")).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_behave"))
+        .args([&base[..], &["--init", bundled_s, "--annotations", "--out", dir.path().join("own-run").to_str().unwrap()]].concat())
+        .env("BEHAVE_DATA_DIR", &own)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success() && err.contains("on 2 annotated ranges of 2 samples in"), "{err}");
     let header = checkpoint::read_header(&out.join("best.ckpt")).unwrap();
     let from = header.fine_tuned_from.expect("the header records the fine-tune");
     assert_eq!(from.checkpoint, bundled_s);

@@ -512,3 +512,63 @@ fn the_energy_term_trains_the_latent_map_of_a_sampling_generator() {
     assert!(TrainConfig { energy_draws: 1, ..TrainConfig::quick() }.validate().unwrap_err().0.contains("energy_draws = 1"));
     assert!(TrainConfig { energy_draws: 17, ..TrainConfig::quick() }.validate().is_err());
 }
+
+/// A D that reads velocities is told apart by them alone: two kinds of window with the same
+/// poses, one still and one shaking, are separated by it and not by a D of poses alone.
+/// During the warm-up G is held and D trained; after it both are.
+#[test]
+fn a_discriminator_that_reads_velocities_and_its_warm_up() {
+    let dev = Device::flex().autodiff();
+    dev.seed(5);
+    let model = ModelConfig::paper(crate::model::Variant::Full).with_discriminator_velocities(true);
+    assert_eq!(model.discriminator_input(), 2 * model.robot_dim);
+    let (b, n, r) = (16, model.windows.n, model.robot_dim);
+    // The same set of poses in both; the "fake" windows alternate between two of them.
+    let still = |v: f32| Tensor::<3>::full([b, n, r], v, &dev);
+    let shaking = || {
+        let rows: Vec<f32> = (0..b * n * r).map(|i| if (i / r) % 2 == 0 { 0.3 } else { -0.3 }).collect();
+        Tensor::<3>::from_data(burn::tensor::TensorData::new(rows, [b, n, r]), &dev)
+    };
+    let c = TrainConfig::quick();
+    let accuracy = |model: ModelConfig| {
+        let mut d = Discriminator::new(&model, &dev);
+        let mut opt = c.adam();
+        for _ in 0..40 {
+            let real = Tensor::cat(vec![still(0.3).slice([0..b / 2, 0..n, 0..r]), still(-0.3).slice([0..b / 2, 0..n, 0..r])], 0);
+            d = discriminator_step(d, &mut opt, real, shaking(), &c).0;
+        }
+        let real = Tensor::cat(vec![still(0.3).slice([0..b / 2, 0..n, 0..r]), still(-0.3).slice([0..b / 2, 0..n, 0..r])], 0);
+        discriminator_loss(&d, real, shaking(), 0.5).2
+    };
+    let with = accuracy(model);
+    assert!(with >= 0.95, "a D reading velocities tells still from shaking windows: {with}");
+    let without = accuracy(model.with_discriminator_velocities(false));
+    assert!(without < 0.9, "a D of poses alone hardly can (the same poses, in another order): {without}");
+
+    // The warm-up: G's parameters unchanged, D's changed, before it ends; G trained after.
+    let plain = Device::flex();
+    let config = TrainConfig { discriminator_warmup: 0.5, ..TrainConfig::quick() };
+    let mut t = Trainer::new(model, config, plain.clone());
+    let u = burn::tensor::Distribution::Uniform(-0.6, 0.6);
+    let (m, l) = (model.windows.m, model.windows.l);
+    let batch = || Batch {
+        users: Tensor::random([8, m + l, model.user_dim], u, &dev),
+        seed: Tensor::random([8, 1, r], u, &dev),
+        target: Tensor::random([8, n, r], u, &dev),
+        future: Tensor::random([8, n, r], u, &dev),
+        scenarios: vec![crate::data::scenario::ScenarioId(5); 8],
+    };
+    let (g0, d0) = (parameter_values(&t.generator), parameter_values(t.discriminator.as_ref().unwrap()));
+    t.position = 0.2;
+    let losses = t.step(batch());
+    assert_eq!((losses.generator, losses.mse), (0.0, 0.0), "G's loss is not computed in the warm-up");
+    assert_eq!(parameter_values(&t.generator), g0, "G is held");
+    assert_ne!(parameter_values(t.discriminator.as_ref().unwrap()), d0, "D is trained");
+    t.position = 0.6;
+    let losses = t.step(batch());
+    assert!(losses.generator > 0.0);
+    assert_ne!(parameter_values(&t.generator), g0, "after the warm-up G is trained");
+    assert!(
+        TrainConfig { discriminator_warmup: 0.6, ..TrainConfig::quick() }.validate().unwrap_err().0.contains("discriminator_warmup = 0.6")
+    );
+}

@@ -38,19 +38,58 @@ pub fn check(url: &str) -> Result<(), LslError> {
     })
 }
 
-/// The `in` bridge for the stream `name`: its lines come out of the returned stdout.
-pub fn inlet(name: &str) -> Result<(Child, ChildStdout), LslError> {
+/// What a bridge wrote to its standard error: passed on to ours as it comes, the last line kept
+/// (the cause, when the bridge gives up).
+#[derive(Clone, Default)]
+pub struct BridgeErrors(std::sync::Arc<std::sync::Mutex<Option<String>>>);
+
+impl BridgeErrors {
+    fn follow(&self, from: std::process::ChildStderr) {
+        let last = self.0.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(from).lines().map_while(Result::ok) {
+                // A bridge's own error becomes behave's (one line); anything else passes.
+                if !line.starts_with("error: ") {
+                    eprintln!("{line}");
+                }
+                if let Ok(mut l) = last.lock() {
+                    *l = Some(line);
+                }
+            }
+        });
+    }
+
+    /// The last line, waiting a moment for it (the bridge writes it just before it exits).
+    pub fn last_line(&self) -> Option<String> {
+        let deadline = Instant::now() + Duration::from_millis(500);
+        loop {
+            let line = self.0.lock().ok().and_then(|l| l.clone());
+            if line.is_some() || Instant::now() >= deadline {
+                return line;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+/// The `in` bridge for the stream `name`: its lines come out of the returned stdout, its
+/// errors are followed in the returned [`BridgeErrors`].
+pub fn inlet(name: &str) -> Result<(Child, ChildStdout, BridgeErrors), LslError> {
     let url = format!("lsl://{name}");
     check(&url)?;
     let mut child = Command::new("python3")
         .args(["-c", BRIDGE_PY, "in", name])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
+        .stderr(Stdio::piped())
         .spawn()
         .map_err(|e| LslError { url: url.clone(), why: format!("python3: {e}") })?;
+    let said = BridgeErrors::default();
+    if let Some(e) = child.stderr.take() {
+        said.follow(e);
+    }
     let out = child.stdout.take().ok_or_else(|| LslError { url, why: "the LSL bridge has no output".into() })?;
-    Ok((child, out))
+    Ok((child, out, said))
 }
 
 /// An LSL outlet named `name` that lines written to it are pushed to, once a consumer is there.

@@ -41,6 +41,8 @@ pub enum LiveError {
     Lsl(#[from] lsl::LslError),
     #[error(transparent)]
     Camera(#[from] camera::CameraError),
+    #[error("{0}")]
+    Source(String),
 }
 
 /// Where a stream comes from or goes to.
@@ -103,6 +105,9 @@ pub enum Incoming {
     Camera(Box<camera::CameraStatus>),
     /// The camera bridge printed a line behave does not understand.
     CameraLine(String),
+    /// The source cannot be read at all (an LSL stream of another layout): the loop ends with
+    /// this error rather than wait for frames that cannot come.
+    Failed(String),
 }
 
 /// What a loop listens on: the address bound, or an LSL inlet's bridge (stopped when dropped).
@@ -126,17 +131,21 @@ impl Drop for Listening {
 pub fn listen(ep: &Endpoint, tx: Sender<Incoming>) -> Result<Listening, LiveError> {
     match ep {
         Endpoint::Lsl(name) => {
-            let (child, out) = lsl::inlet(name)?;
+            let (child, out, said) = lsl::inlet(name)?;
             let url = ep.url();
             let peer = url.clone();
             std::thread::Builder::new()
                 .name("live-lsl".into())
                 .spawn(move || {
                     // The bridge prints nothing until the stream is found: connected then.
+                    // Its output ending before that is the stream refused (its error said).
                     let mut out = std::io::BufReader::new(out);
-                    if matches!(std::io::BufRead::fill_buf(&mut out), Ok(b) if !b.is_empty())
-                        && tx.send(Incoming::Connected(peer.clone())).is_ok()
-                    {
+                    if !matches!(std::io::BufRead::fill_buf(&mut out), Ok(b) if !b.is_empty()) {
+                        let why = said.last_line().unwrap_or_else(|| "the LSL bridge ended".into());
+                        let _ = tx.send(Incoming::Failed(format!("{peer}: {}", why.trim_start_matches("error: "))));
+                        return;
+                    }
+                    if tx.send(Incoming::Connected(peer.clone())).is_ok() {
                         read_lines(out, &tx);
                         let _ = tx.send(Incoming::Disconnected(peer));
                     }
@@ -607,6 +616,10 @@ pub fn run(
                 tally.status.camera = Some(*c);
             }
             Ok(Incoming::CameraLine(why)) => out.event(now, "camera_bad_line", serde_json::json!(why)),
+            Ok(Incoming::Failed(why)) => {
+                out.event(now, "source_failed", serde_json::json!(why));
+                return Err(LiveError::Source(why));
+            }
             Ok(Incoming::Disconnected(peer)) => {
                 out.event(now, "disconnected", serde_json::json!(peer));
                 tally.status.sender = None;

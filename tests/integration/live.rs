@@ -820,3 +820,31 @@ fn a_robot_that_goes_away_and_comes_back_is_shown_and_the_loop_goes_on() {
     let steps = h["counters"]["steps"].as_u64().unwrap() as usize;
     assert_eq!(steps, (file.frames.len() * repeat).div_ceil(3), "every step ran while the robot was away: {h}");
 }
+
+/// An LSL stream of another layout (3 channels, not 450) ends `behave live` at once with one
+/// line naming the stream and the cause, rather than a loop waiting for frames that cannot come.
+#[test]
+fn an_lsl_stream_of_another_layout_is_refused_in_one_line() {
+    let have_lsl = Command::new("python3").args(["-c", "import pylsl"]).output().is_ok_and(|o| o.status.success());
+    if !have_lsl {
+        crate::support::skip_without("BEHAVE_REQUIRE_PYTHON", "no python3 with pylsl (python3 -m pip install pylsl)");
+        return;
+    }
+    let name = format!("behave-test-narrow-{}", std::process::id());
+    let outlet = "import pylsl, sys, time\n\
+        o = pylsl.StreamOutlet(pylsl.StreamInfo(sys.argv[1], 'Mocap', 3, 30, 'float32', sys.argv[1]))\n\
+        end = time.time() + 40\n\
+        while time.time() < end:\n    o.push_sample([0.0, 1.0, 2.0]); time.sleep(1 / 30)\n";
+    let mut outlet = Command::new("python3").args(["-c", outlet, &name]).spawn().unwrap();
+    let started = std::time::Instant::now();
+    let o = bin().args(["live", "--from", &format!("lsl://{name}"), "--seconds", "30", "--quiet"]).output().unwrap();
+    let _ = outlet.kill();
+    let _ = outlet.wait();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(err.contains(&format!("lsl://{name}: LSL stream '{name}' has 3 channels, expected 450")), "{err}");
+    // (Beside behave's "listening on" and liblsl's own log line.)
+    assert_eq!(err.lines().filter(|l| l.starts_with("error")).count(), 1, "one error line: {err}");
+    assert!(err.trim().lines().last().is_some_and(|l| l.starts_with("error: lsl://")), "{err}");
+    assert!(started.elapsed() < std::time::Duration::from_secs(20), "refused in {:?}, not after --seconds", started.elapsed());
+}

@@ -315,8 +315,9 @@ pub fn from_evaluation(
         .iter()
         .zip(&names)
         .zip(&hands)
-        .map(|((r, name), hands)| {
-            let row = ev.report.samples.iter().find(|s| &s.name == name);
+        .enumerate()
+        .map(|(k, ((r, name), hands))| {
+            let row = ev.row(k, name);
             Case {
                 sample: name,
                 scenario: dataset.samples[r.index].id.scenario,

@@ -199,9 +199,10 @@ pub fn report_for(
         .results
         .iter()
         .zip(&names)
-        .map(|(r, name)| {
+        .enumerate()
+        .map(|(k, (r, name))| {
             let due = crate::recognition::class_of(dataset.samples[r.index].id.scenario);
-            let row = ev.report.samples.iter().find(|s| &s.name == name);
+            let row = ev.row(k, name);
             Scored {
                 name,
                 ground_truth: &r.ground_truth,

@@ -111,6 +111,14 @@ pub struct Evaluation {
     pub results: Vec<SampleResult>,
 }
 
+impl Evaluation {
+    /// The report's row of result `k`, sample `name` (the rows follow the results; a report
+    /// put together otherwise is searched).
+    pub fn row(&self, k: usize, name: &str) -> Option<&SampleReport> {
+        self.report.samples.get(k).filter(|s| s.name == name).or_else(|| self.report.samples.iter().find(|s| s.name == name))
+    }
+}
+
 /// The indices of the dataset's samples that the request selects, with their split side.
 pub fn select(req: &EvalRequest<'_>) -> Vec<(usize, SplitSide)> {
     let sides = req.dataset.splits();

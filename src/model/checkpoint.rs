@@ -256,7 +256,8 @@ pub fn load(path: &Path, device: &Device, expect: Option<&ModelConfig>) -> Resul
     let code = ModelConfig::paper(header.model.variant)
         .with_seed_motion(header.model.seed_motion)
         .with_user_window(header.model.windows.m)
-        .with_noise(header.model.noise_dim);
+        .with_noise(header.model.noise_dim)
+        .with_discriminator_velocities(header.model.discriminator_velocities);
     let mut differences = header.model.differences(&code);
     differences.extend(header.model.validate().err().map(|e| e.to_string()));
     if let Some(want) = expect {
@@ -592,5 +593,40 @@ mod tests {
         let e = average(std::slice::from_ref(&missing), &Device::flex()).err().expect("refused").to_string();
         assert!(e.starts_with(&missing.display().to_string()), "{e}");
         assert_eq!(average(&[], &Device::flex()).err().expect("refused").to_string(), "no checkpoints to average");
+    }
+
+    /// A run whose D reads velocities, or that fine-tuned from annotations, writes checkpoints
+    /// that load again (as a training state and as a generator) with what they record.
+    #[test]
+    fn a_velocity_reading_d_and_a_fine_tunes_ranges_survive_a_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let model = ModelConfig::paper(Variant::Full).with_noise(4).with_discriminator_velocities(true);
+        let mut trainer = Trainer::new(model, TrainConfig::quick(), Device::flex());
+        let ranges = vec![crate::model::training::AnnotatedRange {
+            id: 7,
+            sample: "P001A001S001".into(),
+            start_frame: 3,
+            end_frame: 9,
+            tag: "stare-for-bow".into(),
+        }];
+        trainer.fine_tune = Some(crate::model::training::FineTune {
+            checkpoint: "a.ckpt".into(),
+            checkpoint_epoch: 6,
+            store: "notes.json".into(),
+            tag: None,
+            ranges,
+        });
+        let (full, generator) = (dir.path().join("last.ckpt"), dir.path().join("best.ckpt"));
+        trainer.save(&full, &DataSummary::default(), None).unwrap();
+        trainer.save_generator(&generator, &DataSummary::default(), None).unwrap();
+        for path in [&full, &generator] {
+            let ck = load(path, &Device::flex(), None).unwrap_or_else(|e| panic!("{e}"));
+            assert!(ck.header.model.discriminator_velocities);
+            assert_eq!(ck.header.fine_tuned_from, trainer.fine_tune);
+        }
+        let resumed = Trainer::resume(&full, TrainConfig::quick(), Device::flex(), &model).unwrap();
+        assert_eq!(resumed.fine_tune, trainer.fine_tune, "a resumed fine-tune keeps its ranges");
+        let d = resumed.discriminator.as_ref().expect("a D");
+        assert_eq!(d.lstm.input.weight.dims()[0], 2 * model.robot_dim, "D's input is poses and velocities");
     }
 }

@@ -4,7 +4,8 @@
 
     python3 -c <this file> tcp://IP:PORT STATE_FILE ARMS_PROTECTION REST_ANGLES_JSON VMAX_JSON
 
-and writes one JSON object a line to its standard input:
+(`--to naoqis://IP:PORT`, NAOqi 2.8/2.9: `tcps://IP:PORT`, with the user and the password in the
+environment, BEHAVE_NAOQI_USER and BEHAVE_NAOQI_PASSWORD, never on a command line), and writes one JSON object a line to its standard input:
 
     {"seq": 12, "names": ["HipPitch", ...], "angles": [0.1, ...], "max_share": 0.8, "fixed": false}
 
@@ -35,16 +36,27 @@ It looks after the robot as people who stream to a Pepper do:
   Ctrl-C in a terminal reaches both), which ends the session and closes the input. A bridge killed with -9 leaves STATE_FILE behind; the next bridge started with it
   restores that first (`restored`), then saves and prepares anew.
 
+- **NAOqi 2.8/2.9.** Over `tcps://` it authenticates as libqi's clients do (a client
+  authenticator whose first data is `{"user": …, "token": password}`). When the connection fails,
+  libqi says only "disconnected"; the bridge then finds the cause itself, step by step: nothing
+  listening (refused: the loop tries again, a robot may be starting), no TLS (`fatal`: a 2.5
+  robot speaks plain `naoqi://`), or the robot's own answer to the credentials (`fatal`: the
+  error text it sends). The password is never printed.
+
 It prints `ready` once prepared, `ok SEQ` as each command completes, `sensed T A0 … A9` (the
 robot's own joint angles, `getAngles(names, True)`, every 50 ms), `clipped CHAINS` when the robot
 reports the arms' speed clipped near an obstacle, `restored previous` when a killed session's
 state was put back first, `restored` once the robot is given back, and exits
-non-zero on any error (the loop restarts it). Only numbers and joint names from behave reach the
+non-zero on any error (the loop restarts it), with `fatal CAUSE` and exit 3 when trying again
+cannot help (wrong credentials, no TLS). Only numbers and joint names from behave reach the
 robot; nothing read from the input is evaluated.
 """
 import json
 import os
 import signal
+import socket
+import ssl
+import struct
 import sys
 import threading
 import time
@@ -183,9 +195,116 @@ def shares(motion, angles, previous, vmax, max_share, fixed):
     return [min(max_share, max(MIN_SHARE, abs(a - n) / (v * HORIZON_S))) for a, n, v in zip(angles, now, vmax)]
 
 
-def main(url, state_file, arms_protection, rest, vmax):
+class Fatal(Exception):
+    """A cause that trying again cannot mend."""
+
+
+class Authenticator:
+    def __init__(self, user, password):
+        self.user, self.password = user, password
+
+    def initialAuthData(self):
+        return {"user": self.user, "token": self.password}
+
+
+class AuthenticatorFactory:
+    def __init__(self, user, password):
+        self.user, self.password = user, password
+
+    def newAuthenticator(self):
+        return Authenticator(self.user, self.password)
+
+
+def _qi_string(text):
+    enc = text.encode("utf-8")
+    return struct.pack("<I", len(enc)) + enc
+
+
+def _dynamic_string(body):
+    """The text of a libqi dynamic value that holds a string (signature "s"), else None."""
+    try:
+        n = struct.unpack_from("<I", body, 0)[0]
+        if body[4:4 + n] != b"s":
+            return None
+        m = struct.unpack_from("<I", body, 4 + n)[0]
+        return body[8 + n:8 + n + m].decode("utf-8", "replace")
+    except struct.error:
+        return None
+
+
+def why_not_connected(url, user, password, qi_error):
+    """What stopped a `tcps://` connection, found with the protocol's own first steps: a TCP
+    connection, the TLS handshake, then libqi's authentication call (service 0, action 8, a
+    capability map with auth_user and auth_token) and the robot's answer to it."""
+    host, port = url[len("tcps://"):].rsplit(":", 1)
+    host = host.strip("[]")
+    try:
+        raw = socket.create_connection((host, int(port)), timeout=5)
+    except ConnectionRefusedError:
+        return RuntimeError("%s: refused (nothing listens there; NAOqi 2.8/2.9 listens on 9503, 2.5 on plain naoqi://IP:9559)" % url)
+    except OSError as e:
+        return RuntimeError("%s: cannot reach the robot: %s" % (url, e))
+    tls = ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
+    tls.check_hostname = False  # as libqi: a robot's certificate is its own, self-signed
+    tls.verify_mode = ssl.CERT_NONE
+    try:
+        conn = tls.wrap_socket(raw, server_hostname=host)
+    except (ssl.SSLError, OSError) as e:
+        raw.close()
+        return Fatal("%s: TLS handshake failed (%s): not a NAOqi 2.8/2.9 TLS port; a 2.5 robot speaks plain naoqi://" % (url, e))
+    with conn:
+        caps = {"auth_user": user, "auth_token": password}
+        payload = struct.pack("<I", len(caps)) + b"".join(
+            _qi_string(k) + _qi_string("s") + _qi_string(v) for k, v in sorted(caps.items()))
+        header = struct.pack("<IIIHBBIII", 0x42ADDE42, 1, len(payload), 0, 1, 0, 0, 0, 8)
+        try:
+            conn.settimeout(5)
+            conn.sendall(header + payload)
+            head = b""
+            while len(head) < 28:
+                chunk = conn.recv(28 - len(head))
+                if not chunk:
+                    return Fatal("%s: the robot closed the connection at authentication (user %r): wrong user or password?" % (url, user))
+                head += chunk
+            magic, _, size, _, kind = struct.unpack_from("<IIIHB", head)
+            body = b""
+            while len(body) < size:
+                chunk = conn.recv(size - len(body))
+                if not chunk:
+                    break
+                body += chunk
+        except OSError as e:
+            return RuntimeError("%s: the robot did not answer the authentication: %s" % (url, e))
+    if magic != 0x42ADDE42:
+        return Fatal("%s: not a libqi endpoint (it answered something else)" % url)
+    if kind == 3:  # libqi's error reply: the reason as a dynamic string
+        reason = _dynamic_string(body) or "no reason given"
+        if password:
+            reason = reason.replace(password, "***")
+        return Fatal("%s: the robot refused the user %r: %s" % (url, user, reason))
+    return RuntimeError("%s: authenticated, then libqi failed: %s" % (url, qi_error))
+
+
+def connect(url):
+    """A session to the robot; over tcps:// authenticated with the environment's credentials."""
     session = qi.Session()
-    session.connect(url)
+    user, password = os.environ.get("BEHAVE_NAOQI_USER"), os.environ.get("BEHAVE_NAOQI_PASSWORD")
+    secure = url.startswith("tcps://")
+    if secure:
+        if not user or password is None:
+            raise Fatal("%s: NAOqi 2.8/2.9 wants a user and a password, none given" % url)
+        session.setClientAuthenticatorFactory(AuthenticatorFactory(user, password))
+    try:
+        session.connect(url)
+    except Exception as e:
+        if not secure:
+            raise
+        raise why_not_connected(url, user, password, str(e))
+    return session
+
+
+def main(url, state_file, arms_protection, rest, vmax):
+    session = connect(url)
     motion = session.service("ALMotion")
     if os.path.exists(state_file):
         with open(state_file) as f:
@@ -249,6 +368,9 @@ if __name__ == "__main__":
         main(sys.argv[1], sys.argv[2], sys.argv[3] == "on", floats(sys.argv[4]), floats(sys.argv[5]))
     except Stop:
         sys.exit(0)
+    except Fatal as e:
+        print("fatal %s" % str(e).replace("\n", " "), file=sys.stderr, flush=True)
+        sys.exit(3)
     except Exception as e:  # one line for the loop's log, then a non-zero exit
         print("error %s: %s" % (type(e).__name__, str(e).replace("\n", " ")), file=sys.stderr, flush=True)
         sys.exit(1)

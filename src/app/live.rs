@@ -79,9 +79,9 @@ impl LiveSource {
             return Ok(());
         }
         let from = Endpoint::parse(self.from.trim())?;
-        let to = if self.to.trim().is_empty() { RobotTarget::None } else { RobotTarget::parse(self.to.trim())? };
-        if let RobotTarget::Naoqi(url) = &to {
-            crate::live::naoqi::check(url)?;
+        let to = if self.to.trim().is_empty() { RobotTarget::None } else { RobotTarget::parse(self.to.trim(), None)? };
+        if let RobotTarget::Naoqi(link) = &to {
+            crate::live::naoqi::check(&link.url)?;
         }
         let record = match self.record.trim() {
             "" => None,

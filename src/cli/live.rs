@@ -24,10 +24,16 @@ pub struct LiveArgs {
     pub from: Option<String>,
     #[command(flatten)]
     pub camera: CameraArgs,
-    /// Where the commands go: naoqi://IP[:PORT] (ALMotion.setAngles over libqi; port 9559 by
-    /// default). Without it the loop runs, shows and records only.
+    /// Where the commands go: naoqi://IP[:PORT] (NAOqi 2.5: ALMotion.setAngles over libqi, port
+    /// 9559 by default) or naoqis://IP[:PORT] (NAOqi 2.8/2.9: TLS with a user and a password,
+    /// port 9503 by default). Without it the loop runs, shows and records only.
     #[arg(long)]
     pub to: Option<String>,
+    /// The user and password for --to naoqis://: a file with the user on its first line and the
+    /// password on its second, readable by you only. Without it: $BEHAVE_NAOQI_CREDENTIALS (such
+    /// a file), or $BEHAVE_NAOQI_USER and $BEHAVE_NAOQI_PASSWORD. Never the password itself.
+    #[arg(long, value_name = "FILE")]
+    pub credentials: Option<PathBuf>,
     /// A checkpoint (default: the bundled one).
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
@@ -232,11 +238,11 @@ pub fn live(a: LiveArgs) -> Result<()> {
         ep => ep,
     };
     let to = match &a.to {
-        Some(url) => RobotTarget::parse(url)?,
+        Some(url) => RobotTarget::parse(url, a.credentials.as_deref())?,
         None => RobotTarget::None,
     };
-    if let RobotTarget::Naoqi(url) = &to {
-        crate::live::naoqi::check(url)?;
+    if let RobotTarget::Naoqi(link) = &to {
+        crate::live::naoqi::check(&link.url)?;
     }
     let device = burn::tensor::Device::flex();
     let path = a.checkpoint.clone().unwrap_or_else(crate::model::checkpoint::bundled_path);

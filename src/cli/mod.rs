@@ -328,8 +328,8 @@ gap_max_m, points:[...]}.")]
 skeleton stream come in on --from tcp://HOST:PORT or udp://HOST:PORT (one JSON object a line or datagram: {\"t\": seconds, \
 \"bodies\": [six body slots in the AIR-Act2Act schema]}, the user in slot 1); every 100 ms of the sender's clock the \
 generator answers in closed loop, as `behave generate` does; the command (clamped into Pepper's limits, velocity-limited, \
-with --reach retargeted to the user's hand) goes to --to naoqi://IP[:PORT] through a libqi bridge (python3 -m pip install \
-qi). Silence: the robot holds after --hold-after s and returns to rest after --rest-after s. --record DIR saves the session \
+with --reach retargeted to the user's hand) goes to --to naoqi://IP[:PORT] (NAOqi 2.5) or naoqis://IP[:PORT] (2.8/2.9: TLS, the user and password from \
+--credentials FILE or the environment) through a libqi bridge (python3 -m pip install qi). Silence: the robot holds after --hold-after s and returns to rest after --rest-after s. --record DIR saves the session \
 as a sample of a dataset folder. Bad lines are counted, logged and skipped; Ctrl-C returns the robot to rest and finishes \
 the recording.")]
     Live(live::LiveArgs),

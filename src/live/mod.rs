@@ -7,6 +7,7 @@
 
 pub mod bench;
 pub mod camera;
+pub mod credentials;
 pub mod lsl;
 pub mod naoqi;
 pub mod python;
@@ -22,6 +23,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use crate::robot::PepperAngles;
+pub use naoqi::NaoqiLink;
 use session::{Counters, LiveLoop, Notice, Phase};
 
 /// Why the live loop or the stream could not start or went wrong (one line each).
@@ -41,8 +43,13 @@ pub enum LiveError {
     Lsl(#[from] lsl::LslError),
     #[error(transparent)]
     Camera(#[from] camera::CameraError),
+    #[error(transparent)]
+    Credentials(#[from] credentials::CredentialsError),
     #[error("{0}")]
     Source(String),
+    /// The robot link failed in a way trying again cannot mend (wrong credentials, no TLS).
+    #[error("{0}")]
+    RobotLink(String),
 }
 
 /// Where a stream comes from or goes to.
@@ -316,22 +323,62 @@ fn read_lines(mut conn: impl Read, tx: &Sender<Incoming>) {
 pub enum RobotTarget {
     /// Nowhere (the loop still runs, shows and records).
     None,
-    /// `naoqi://IP[:PORT]`: a robot's (or a simulated one's) NAOqi, port 9559 by default.
-    Naoqi(String),
+    /// A robot's (or a simulated one's) NAOqi.
+    Naoqi(NaoqiLink),
 }
 
 impl RobotTarget {
-    pub fn parse(url: &str) -> Result<RobotTarget, LiveError> {
+    /// `naoqi://HOST[:PORT]` (NAOqi 2.5, plain TCP, port 9559 by default) or
+    /// `naoqis://HOST[:PORT]` (2.8/2.9: TLS and a user and a password, port 9503 by default),
+    /// the credentials from `credentials_file` or else the environment
+    /// ([`credentials::Credentials::from_env`]).
+    pub fn parse(url: &str, credentials_file: Option<&std::path::Path>) -> Result<RobotTarget, LiveError> {
         let bad = |why: &str| LiveError::Url { url: url.to_string(), why: why.to_string() };
-        let rest = url.strip_prefix("naoqi://").ok_or_else(|| bad("expected naoqi://IP[:PORT]"))?;
+        let (secure, rest) = match (url.strip_prefix("naoqis://"), url.strip_prefix("naoqi://")) {
+            (Some(rest), _) => (true, rest),
+            (None, Some(rest)) => (false, rest),
+            _ => return Err(bad("expected naoqi://IP[:PORT] (NAOqi 2.5) or naoqis://IP[:PORT] (2.8/2.9)")),
+        };
+        if let Some((_, host)) = rest.rsplit_once('@') {
+            // The URL is not echoed back: it holds the password.
+            let shown = format!("{}***@{host}", if secure { "naoqis://" } else { "naoqi://" });
+            return Err(LiveError::Url {
+                url: shown,
+                why: format!(
+                    "a user or password does not go in the URL (the process list and the shell's history would show it): \
+                 --credentials FILE, or {} and {}",
+                    credentials::USER_ENV,
+                    credentials::PASSWORD_ENV
+                ),
+            });
+        }
         let (host, port) = match rest.rsplit_once(':') {
             Some((h, p)) => (h, p.parse::<u16>().map_err(|_| bad("the port is a number"))?),
-            None => (rest, 9559),
+            None => (rest, if secure { 9503 } else { 9559 }),
         };
         if host.is_empty() || !host.chars().all(|c| c.is_ascii_alphanumeric() || ".-_[]:".contains(c)) {
             return Err(bad("the host is a name or an IP address"));
         }
-        Ok(RobotTarget::Naoqi(format!("tcp://{host}:{port}")))
+        if !secure {
+            if credentials_file.is_some() {
+                return Err(bad(
+                    "--credentials is for naoqis:// (NAOqi 2.8/2.9): naoqi:// is plain TCP and would carry the password unencrypted",
+                ));
+            }
+            return Ok(RobotTarget::Naoqi(NaoqiLink { url: format!("tcp://{host}:{port}"), credentials: None }));
+        }
+        let credentials = match credentials_file {
+            Some(file) => credentials::Credentials::from_file(file)?,
+            None => credentials::Credentials::from_env()?.ok_or_else(|| {
+                bad(&format!(
+                    "NAOqi 2.8/2.9 wants a user and a password: --credentials FILE (the user on its first line, the password on \
+                     its second), or {} and {} (the robot's default user is `nao`)",
+                    credentials::USER_ENV,
+                    credentials::PASSWORD_ENV
+                ))
+            })?,
+        };
+        Ok(RobotTarget::Naoqi(NaoqiLink { url: format!("tcps://{host}:{port}"), credentials: Some(credentials) }))
     }
 }
 
@@ -572,8 +619,8 @@ pub fn run(
         log: opts.link_log.as_deref().map(record::LineLog::create).transpose()?,
         robot: match &opts.to {
             RobotTarget::None => None,
-            RobotTarget::Naoqi(url) => {
-                Some(naoqi::Bridge::new(url.clone(), live.config().speed_fraction, opts.arms_protection, opts.fixed_share))
+            RobotTarget::Naoqi(link) => {
+                Some(naoqi::Bridge::new(link.clone(), live.config().speed_fraction, opts.arms_protection, opts.fixed_share))
             }
         },
         started_unix: unix_now(),
@@ -598,6 +645,10 @@ pub fn run(
         }
         if let Some(r) = &mut out.robot {
             r.poll(now);
+            if let Some(why) = r.fatal() {
+                out.event(now, "robot_failed", serde_json::json!(why));
+                return Err(LiveError::RobotLink(why));
+            }
         }
         match rx.recv_timeout(Duration::from_millis(20)) {
             Ok(Incoming::Line(bytes, at)) => take_line(&mut live, &mut out, &mut tally, handle, &bytes, at)?,
@@ -892,5 +943,45 @@ pub fn stream_camera(
             why: "the camera bridge stopped before the first frame (its error is above)".into(),
         })),
         _ => Ok(sent),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn url_of(t: &RobotTarget) -> &str {
+        match t {
+            RobotTarget::Naoqi(link) => &link.url,
+            RobotTarget::None => "",
+        }
+    }
+
+    #[test]
+    fn naoqi_urls_take_each_versions_port_and_never_a_password() {
+        assert_eq!(url_of(&RobotTarget::parse("naoqi://10.0.0.5", None).unwrap()), "tcp://10.0.0.5:9559");
+        assert_eq!(url_of(&RobotTarget::parse("naoqi://pepper.local:9600", None).unwrap()), "tcp://pepper.local:9600");
+        let creds = tempfile::NamedTempFile::new().unwrap();
+        std::fs::write(creds.path(), "nao\nsecret\n").unwrap();
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(creds.path(), std::fs::Permissions::from_mode(0o600)).unwrap();
+        }
+        let t = RobotTarget::parse("naoqis://10.0.0.5", Some(creds.path())).unwrap();
+        assert_eq!(url_of(&t), "tcps://10.0.0.5:9503");
+        assert!(matches!(&t, RobotTarget::Naoqi(NaoqiLink { credentials: Some(c), .. }) if c.user == "nao"));
+        assert!(!format!("{t:?}").contains("secret"));
+        assert_eq!(url_of(&RobotTarget::parse("naoqis://10.0.0.5:9600", Some(creds.path())).unwrap()), "tcps://10.0.0.5:9600");
+        for (url, file, want) in [
+            ("naoqis://nao:secret@10.0.0.5", Some(creds.path()), "naoqis://***@10.0.0.5: a user or password does not go in the URL"),
+            ("naoqi://nao@10.0.0.5", None, "naoqi://***@10.0.0.5: a user or password does not go in the URL"),
+            ("naoqi://10.0.0.5", Some(creds.path()), "would carry the password unencrypted"),
+            ("tcps://10.0.0.5:9503", None, "expected naoqi://"),
+            ("naoqis://10.0.0.5:x", Some(creds.path()), "the port is a number"),
+        ] {
+            let e = RobotTarget::parse(url, file).unwrap_err().to_string();
+            assert!((url.contains('@') || e.starts_with(url)) && e.contains(want) && !e.contains("secret"), "{url}: {e}");
+        }
     }
 }

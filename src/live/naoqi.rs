@@ -7,7 +7,10 @@
 //! also prepares the robot and gives it back (Autonomous Life, breathing, the arms' collision
 //! protection: saved to a state file first, restored on every exit, and by the next bridge after
 //! a kill -9). A robot that goes away ends the bridge: the loop counts it, drops commands while it
-//! is down (they are still recorded) and starts the bridge again every [`RETRY_S`] seconds.
+//! is down (they are still recorded) and starts the bridge again every [`RETRY_S`] seconds —
+//! unless the bridge says trying again cannot help (`fatal`, exit 3: a NAOqi 2.9 robot refused
+//! the credentials, or its port speaks no TLS), which ends the loop with that line. A 2.9 robot's
+//! user and password reach the bridge in its environment, never its command line.
 
 use std::io::{BufRead, Write};
 use std::process::{Child, ChildStdin, Command, Stdio};
@@ -24,6 +27,16 @@ pub const RETRY_S: f64 = 2.0;
 /// How long the bridge may take to give the robot back when the loop ends (a slow return to
 /// rest if the loop could not send its own, then the saved state restored).
 const GIVE_BACK_S: f64 = 6.0;
+/// The bridge's exit status when trying again cannot help (its `fatal` line says why).
+const FATAL_EXIT: i32 = 3;
+
+/// A NAOqi endpoint: `tcp://HOST:PORT` (NAOqi 2.5), or `tcps://HOST:PORT` with the user and
+/// password NAOqi 2.8/2.9 asks for.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct NaoqiLink {
+    pub url: String,
+    pub credentials: Option<super::credentials::Credentials>,
+}
 
 /// What the bridge reports besides `ready`.
 #[derive(Debug, Default)]
@@ -45,8 +58,12 @@ struct Reports {
 /// user's config folder) `/robots/HOST_PORT.json`, so the next session to the same robot finds
 /// what a killed one left.
 pub fn state_file(url: &str) -> std::path::PathBuf {
-    let name: String =
-        url.trim_start_matches("tcp://").chars().map(|c| if c.is_ascii_alphanumeric() || c == '.' { c } else { '_' }).collect();
+    let name: String = url
+        .trim_start_matches("tcps://")
+        .trim_start_matches("tcp://")
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '.' { c } else { '_' })
+        .collect();
     crate::fsutil::config_dir().unwrap_or_else(std::env::temp_dir).join("robots").join(format!("{name}.json"))
 }
 
@@ -64,6 +81,7 @@ pub fn check(url: &str) -> Result<(), BridgeError> {
 /// One bridge process to one robot, restarted when it ends.
 pub struct Bridge {
     url: String,
+    credentials: Option<super::credentials::Credentials>,
     speed: f64,
     arms_protection: bool,
     fixed_share: bool,
@@ -74,6 +92,11 @@ pub struct Bridge {
     stdin: Option<ChildStdin>,
     ready: Arc<AtomicBool>,
     last_error: Arc<Mutex<Option<String>>>,
+    /// The bridge's standard error, read until it closes (joined when the bridge exits, so its
+    /// last line is in `last_error` before the exit is judged).
+    stderr_reader: Option<std::thread::JoinHandle<()>>,
+    /// Why the link cannot work (the bridge's `fatal` line): no retry.
+    fatal: Option<String>,
     retry_at: Option<Instant>,
     seq: u64,
     /// Commands handed to the bridge.
@@ -85,13 +108,14 @@ pub struct Bridge {
 }
 
 impl Bridge {
-    /// Starts the bridge to `url` (`tcp://IP:PORT`); `speed` is the largest share of a joint's
+    /// Starts the bridge to `link` (`tcp://IP:PORT`, or `tcps://` with credentials); `speed` is the largest share of a joint's
     /// top speed a command asks for; `arms_protection` is the arms' external collision
     /// protection during the session; `fixed_share`: every joint at `speed` (for comparison).
-    pub fn new(url: String, speed: f64, arms_protection: bool, fixed_share: bool) -> Bridge {
-        let state_file = state_file(&url);
+    pub fn new(link: NaoqiLink, speed: f64, arms_protection: bool, fixed_share: bool) -> Bridge {
+        let state_file = state_file(&link.url);
         let mut b = Bridge {
-            url,
+            url: link.url,
+            credentials: link.credentials,
             speed,
             arms_protection,
             fixed_share,
@@ -101,6 +125,8 @@ impl Bridge {
             stdin: None,
             ready: Arc::new(AtomicBool::new(false)),
             last_error: Arc::new(Mutex::new(None)),
+            stderr_reader: None,
+            fatal: None,
             retry_at: None,
             seq: 0,
             sent: 0,
@@ -118,7 +144,13 @@ impl Bridge {
         }
         let rest = serde_json::json!(PepperAngles::REST.0).to_string();
         let vmax = serde_json::json!(PepperJoint::ALL.map(|j| j.max_velocity())).to_string();
-        let spawned = Command::new("python3")
+        let mut command = Command::new("python3");
+        use super::credentials::{PASSWORD_ENV, USER_ENV};
+        match &self.credentials {
+            Some(c) => command.env(USER_ENV, &c.user).env(PASSWORD_ENV, c.password()),
+            None => command.env_remove(USER_ENV).env_remove(PASSWORD_ENV),
+        };
+        let spawned = command
             .args(["-c", BRIDGE_PY, &self.url])
             .arg(&self.state_file)
             .arg(if self.arms_protection { "on" } else { "off" })
@@ -149,13 +181,13 @@ impl Bridge {
             });
         }
         if let Some(err) = child.stderr.take() {
-            std::thread::spawn(move || {
+            self.stderr_reader = Some(std::thread::spawn(move || {
                 for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
-                    if line.starts_with("error") {
+                    if line.starts_with("error") || line.starts_with("fatal ") {
                         *last_error.lock().unwrap_or_else(|e| e.into_inner()) = Some(line);
                     }
                 }
-            });
+            }));
         }
         self.stdin = child.stdin.take();
         self.child = Some(child);
@@ -178,13 +210,29 @@ impl Bridge {
         if let Some(c) = &mut self.child
             && let Ok(Some(status)) = c.try_wait()
         {
-            let why = self.last_error.lock().ok().and_then(|e| e.clone()).unwrap_or_else(|| format!("the bridge exited ({status})"));
+            // Its standard error closed with it: what it said last is read in full first.
+            if let Some(reader) = self.stderr_reader.take() {
+                let _ = reader.join();
+            }
+            let said = self.last_error.lock().ok().and_then(|e| e.clone());
+            let why = said.clone().unwrap_or_else(|| format!("the bridge exited ({status})"));
+            if status.code() == Some(FATAL_EXIT) {
+                self.fatal = Some(said.map_or(why.clone(), |s| s.trim_start_matches("fatal ").to_string()));
+            }
             self.down(why);
+            if self.fatal.is_some() {
+                self.retry_at = None;
+            }
         }
         if self.child.is_none() && self.retry_at.is_some_and(|t| now >= t) {
             self.retry_at = None;
             self.start();
         }
+    }
+
+    /// Why the link cannot work, once the bridge has said so (then it is not started again).
+    pub fn fatal(&self) -> Option<String> {
+        self.fatal.clone()
     }
 
     /// Sends one command (dropped, and counted, while the robot is not there).

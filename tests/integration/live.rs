@@ -3,8 +3,8 @@
 //! simulated Pepper served over a real libqi session (`tests/naoqi/sim_pepper.py`: it moves as
 //! setAngles moves a robot) receiving the loop's commands (and the offline export's call), the
 //! robot prepared and given back on every exit, its motion smooth, a slow robot, fuzzed input
-//! counted without a stop, silence and reconnection, a kill −9 that loses nothing recorded, and
-//! Ctrl-C that finishes the recording.
+//! counted without a stop, silence and reconnection, a kill −9 that loses nothing recorded,
+//! Ctrl-C that finishes the recording, and a NAOqi 2.9 robot's TLS port with its credentials.
 
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
@@ -390,12 +390,13 @@ impl SimPepper {
             .stderr(Stdio::null())
             .spawn()
             .unwrap();
-        // libqi logs to standard output too: the endpoint is the line that is one.
+        // libqi logs to standard output too: the endpoint is the line that is one (tcps://
+        // for a 2.9 robot, `--auth`).
         let mut lines = BufReader::new(child.stdout.take().unwrap()).lines().map_while(Result::ok);
-        let line = lines.find(|l| l.starts_with("tcp://")).expect("the simulator's endpoint");
+        let line = lines.find(|l| l.starts_with("tcp://") || l.starts_with("tcps://")).expect("the simulator's endpoint");
         // Whatever it logs later is read (a closed pipe would end it).
         std::thread::spawn(move || lines.for_each(drop));
-        let url = line.trim().strip_prefix("tcp://").expect("an endpoint").to_string();
+        let url = line.trim().split_once("://").expect("an endpoint").1.to_string();
         Some(SimPepper { child, url, calls })
     }
 
@@ -847,4 +848,126 @@ fn an_lsl_stream_of_another_layout_is_refused_in_one_line() {
     assert_eq!(err.lines().filter(|l| l.starts_with("error")).count(), 1, "one error line: {err}");
     assert!(err.trim().lines().last().is_some_and(|l| l.starts_with("error: lsl://")), "{err}");
     assert!(started.elapsed() < std::time::Duration::from_secs(20), "refused in {:?}, not after --seconds", started.elapsed());
+}
+
+/// A file only its owner reads, holding `text`.
+fn private_file(path: &Path, text: &str) -> PathBuf {
+    std::fs::write(path, text).unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600)).unwrap();
+    }
+    path.to_path_buf()
+}
+
+/// NAOqi 2.9: the simulated robot behind a TLS front that authenticates as a 2.9 robot's port
+/// does (`tests/naoqi/naoqi29.py`). The right credentials, from a file or the environment, give
+/// a session like 2.5's (prepared, commanded, given back); wrong ones end `behave live` at once
+/// with one line saying the robot refused them (no retry); none, or a file others can read, are
+/// refused before anything starts; the password is in no output, log or recording.
+#[test]
+fn a_naoqi_2_9_robot_takes_the_right_credentials_and_refuses_wrong_ones_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let secret = "pepper-S3cret-29";
+    let right = private_file(&dir.path().join("right"), &format!("nao\n{secret}\n"));
+    let wrong = private_file(&dir.path().join("wrong"), "nao\nnot-it\n");
+    let Some(robot) = SimPepper::start(dir.path(), "robot29", 0, &["--auth", right.to_str().unwrap()]) else { return };
+    let to = format!("naoqis://{}", robot.url);
+    let live_cmd = |config: &Path| {
+        let mut c = bin();
+        c.arg("live").env("BEHAVE_CONFIG_DIR", config);
+        for v in ["BEHAVE_NAOQI_CREDENTIALS", "BEHAVE_NAOQI_USER", "BEHAVE_NAOQI_PASSWORD"] {
+            c.env_remove(v);
+        }
+        c
+    };
+    let mut said = String::new();
+
+    // The right ones from a file: a whole session, recorded.
+    let user = a_user_file(dir.path(), "A005");
+    let rec = dir.path().join("rec");
+    let live = Live::start(&[
+        "--from",
+        "tcp://127.0.0.1:0",
+        "--to",
+        &to,
+        "--credentials",
+        right.to_str().unwrap(),
+        "--record",
+        rec.to_str().unwrap(),
+        "--exit-on-disconnect",
+        "--quiet",
+    ]);
+    robot.wait_prepared(1);
+    stream(&user, &live.url, &["--speed", "4"]);
+    said.push_str(&live.wait().join("\n"));
+    assert_prepared_and_given_back(&robot.all(), true);
+    let accepted = |robot: &SimPepper| robot.calls("authenticate").iter().filter(|c| c["accepted"] == true).count();
+    assert_eq!(accepted(&robot), 1);
+
+    // From the environment.
+    let config = tempfile::tempdir().unwrap();
+    let o = live_cmd(config.path())
+        .args(["--from", "tcp://127.0.0.1:0", "--to", &to, "--seconds", "3", "--quiet"])
+        .env("BEHAVE_NAOQI_USER", "nao")
+        .env("BEHAVE_NAOQI_PASSWORD", secret)
+        .output()
+        .unwrap();
+    said.push_str(&String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("robot ready"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(accepted(&robot), 2);
+
+    // Wrong ones: one line with the robot's answer, at once, and no second try.
+    let attempts = robot.calls("authenticate").len();
+    let started = Instant::now();
+    let o = live_cmd(config.path())
+        .args(["--from", "tcp://127.0.0.1:0", "--to", &to, "--credentials", wrong.to_str().unwrap(), "--seconds", "30"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(!o.status.success(), "{err}");
+    assert!(started.elapsed() < Duration::from_secs(15), "refused after {:?}, not at once", started.elapsed());
+    let errors: Vec<&str> = err.lines().filter(|l| l.starts_with("error")).collect();
+    assert_eq!(errors.len(), 1, "{err}");
+    assert!(
+        errors[0].starts_with(&format!("error: tcps://{}: the robot refused the user 'nao': Authentication failed", robot.url)),
+        "{err}"
+    );
+    // libqi's own attempt and the bridge's look at the robot's answer: one start, no retry.
+    assert_eq!(robot.calls("authenticate").len() - attempts, 2, "tried again");
+    assert_eq!(accepted(&robot), 2);
+
+    // None, or a file others can read: refused before anything starts.
+    let o = live_cmd(config.path()).args(["--from", "tcp://127.0.0.1:0", "--to", &to, "--seconds", "3"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains(&format!("{to}: NAOqi 2.8/2.9 wants a user and a password")), "{err}");
+    let open = dir.path().join("open");
+    std::fs::copy(&right, &open).unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&open, std::fs::Permissions::from_mode(0o644)).unwrap();
+    }
+    let o = live_cmd(config.path())
+        .args(["--from", "tcp://127.0.0.1:0", "--to", &to, "--seconds", "3", "--credentials", open.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(!o.status.success() && err.contains("readable by others (mode 644)"), "{err}");
+    said.push_str(&err);
+    assert_eq!(robot.calls("authenticate").len() - attempts, 2, "refused before connecting");
+
+    // The password nowhere: what behave said, the recording (its link log included), the
+    // robot's own record.
+    let mut written = vec![said];
+    for f in std::fs::read_dir(&rec).unwrap().flatten() {
+        written.push(String::from_utf8_lossy(&std::fs::read(f.path()).unwrap()).to_string());
+    }
+    written.push(std::fs::read_to_string(&robot.calls).unwrap());
+    assert!(written.len() >= 4);
+    for w in &written {
+        assert!(!w.contains(secret), "the password was written: {}", &w[..w.len().min(300)]);
+    }
 }

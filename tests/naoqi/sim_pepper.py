@@ -17,9 +17,13 @@ file given (flushed per line).
   `angleInterpolation`, `move` and `stopMove` are recorded.
 - `--delay S`: every `setAngles` takes S seconds to answer (a robot on a slow network).
 - `--clipped CHAIN`: ALMemory's `ALMotion/Safety/ChainVelocityClipped` reports CHAIN clipped.
+- `--auth FILE`: a NAOqi 2.9 robot: its endpoint is `tcps://` with libqi's authentication, the
+  user on FILE's first line and the password on its second (`naoqi29.py`; the plain session
+  behind it keeps a free port of its own); every attempt is recorded as an `authenticate` line
+  (the user and whether it was accepted, never the password).
 
-Prints its endpoint (tcp://127.0.0.1:PORT) on the first line of standard output, then serves
-until its standard input closes.
+Prints its endpoint (tcp://127.0.0.1:PORT, or tcps://… with --auth) on the first line of
+standard output, then serves until its standard input closes.
 """
 import json
 import sys
@@ -179,11 +183,19 @@ def main():
     port = int(positional[1]) if len(positional) > 1 else 0
     limits = {k: tuple(v) for k, v in json.loads(opt("--limits", "{}")).items()}
     session = qi.Session()
-    session.listenStandalone("tcp://127.0.0.1:%d" % port)
+    # Behind a 2.9 front (--auth) the plain session takes a free port and the front `port`.
+    session.listenStandalone("tcp://127.0.0.1:%d" % (0 if "--auth" in args else port))
     session.registerService("ALMotion", Motion(log, limits, float(opt("--delay", "0"))))
     session.registerService("ALAutonomousLife", AutonomousLife(log))
     session.registerService("ALMemory", Memory(opt("--clipped", "")))
     endpoint = [e for e in session.endpoints() if e.startswith("tcp://127.0.0.1")][0]
+    if "--auth" in args:
+        import naoqi29
+        with open(opt("--auth", "")) as f:
+            user, password = f.readline().strip(), f.readline().strip()
+        front = naoqi29.Front(int(endpoint.rsplit(":", 1)[1]), user, password,
+                              lambda who, ok: log.write("authenticate", user=who, accepted=ok), port)
+        endpoint = front.url
     print(endpoint, flush=True)
     sys.stdin.read()
 

@@ -363,19 +363,7 @@ mod tests {
     }
 
     fn note(id: u64, sample: &str, range: (usize, usize), tag: &str, suggestion: Option<&str>) -> Annotation {
-        Annotation {
-            id,
-            sample: sample.into(),
-            start_frame: range.0,
-            end_frame: range.1,
-            tag: tag.into(),
-            note: String::new(),
-            checkpoint: None,
-            created_unix: 0,
-            modified_unix: 0,
-            modified: String::new(),
-            suggestion: suggestion.map(str::to_string),
-        }
+        Annotation { suggestion: suggestion.map(str::to_string), ..Annotation::new(id, sample, range, tag, 0) }
     }
 
     #[test]

@@ -47,6 +47,24 @@ pub struct Annotation {
 }
 
 impl Annotation {
+    /// A new annotation of `sample`'s frames `range` (inclusive), made at `now` (Unix seconds),
+    /// with no note, checkpoint or rule.
+    pub fn new(id: u64, sample: &str, range: (usize, usize), tag: &str, now: u64) -> Annotation {
+        Annotation {
+            id,
+            sample: sample.to_string(),
+            start_frame: range.0,
+            end_frame: range.1,
+            tag: tag.to_string(),
+            note: String::new(),
+            checkpoint: None,
+            created_unix: now,
+            modified_unix: now,
+            modified: utc_text(now),
+            suggestion: None,
+        }
+    }
+
     /// Proposed by a rule and neither accepted nor rejected yet (tag `suggested:<kind>`).
     pub fn is_suggested(&self) -> bool {
         self.tag.starts_with(crate::suggest::SUGGESTED)
@@ -336,19 +354,8 @@ impl Store {
         checkpoint: Option<String>,
     ) -> Result<u64, AnnotateError> {
         let now = now_unix();
-        let a = Annotation {
-            id: fresh_id(&self.file.annotations),
-            sample: sample.to_string(),
-            start_frame: range.0,
-            end_frame: range.1,
-            tag: tag.to_string(),
-            note: note.to_string(),
-            checkpoint,
-            created_unix: now,
-            modified_unix: now,
-            modified: utc_text(now),
-            suggestion: None,
-        };
+        let a =
+            Annotation { note: note.to_string(), checkpoint, ..Annotation::new(fresh_id(&self.file.annotations), sample, range, tag, now) };
         self.check(&a)?;
         let id = a.id;
         self.apply(Change::Put(a))?;
@@ -378,17 +385,10 @@ impl Store {
             let mut taken: Vec<Annotation> = self.file.annotations.clone();
             taken.extend(new.iter().cloned());
             let a = Annotation {
-                id: fresh_id(&taken),
-                sample: s.sample.clone(),
-                start_frame: s.start_frame,
-                end_frame: s.end_frame,
-                tag: s.kind.tag(),
                 note: s.note.clone(),
                 checkpoint: Some(checkpoint.to_string()),
-                created_unix: now,
-                modified_unix: now,
-                modified: utc_text(now),
                 suggestion: Some(s.kind.name().to_string()),
+                ..Annotation::new(fresh_id(&taken), &s.sample, (s.start_frame, s.end_frame), &s.kind.tag(), now)
             };
             self.check(&a)?;
             new.push(a);
@@ -621,19 +621,7 @@ mod tests {
             assert!(cell.starts_with("\"'"), "{bad:?} -> {cell}");
         }
         assert_eq!(csv_text("fine, \"quoted\""), "\"fine, \"\"quoted\"\"\"");
-        let a = Annotation {
-            id: 1,
-            sample: "P001A005S001".into(),
-            start_frame: 0,
-            end_frame: 1,
-            tag: "other".into(),
-            note: "=cmd|' /C calc'!A0".into(),
-            checkpoint: None,
-            created_unix: 0,
-            modified_unix: 0,
-            modified: utc_text(0),
-            suggestion: None,
-        };
+        let a = Annotation { note: "=cmd|' /C calc'!A0".into(), ..Annotation::new(1, "P001A005S001", (0, 1), "other", 0) };
         let mut out = Vec::new();
         write_csv(&mut out, &[a]).unwrap();
         let text = String::from_utf8(out).unwrap();

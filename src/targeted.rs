@@ -257,19 +257,7 @@ mod tests {
     }
 
     fn note(sample: &str, range: (usize, usize), tag: &str) -> Annotation {
-        Annotation {
-            id: range.0 as u64 + 1,
-            sample: sample.into(),
-            start_frame: range.0,
-            end_frame: range.1,
-            tag: tag.into(),
-            note: String::new(),
-            checkpoint: None,
-            created_unix: 0,
-            modified_unix: 0,
-            modified: String::new(),
-            suggestion: None,
-        }
+        Annotation::new(range.0 as u64 + 1, sample, range, tag, 0)
     }
 
     #[test]

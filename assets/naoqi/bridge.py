@@ -2,12 +2,14 @@
 
 `behave live --to naoqi://IP:PORT` starts it as
 
-    python3 -c <this file> tcp://IP:PORT STATE_FILE ARMS_PROTECTION REST_ANGLES_JSON VMAX_JSON
+    python3 -c <this file> tcp://IP:PORT STATE_FILE ARMS_PROTECTION REST_ANGLES_JSON JOINTS_JSON
+
+(JOINTS_JSON: each joint's `[lower, upper, velocity limit]`, radians and rad/s, in NAMES' order)
 
 (`--to naoqis://IP:PORT`, NAOqi 2.8/2.9: `tcps://IP:PORT`, with the user and the password in the
 environment, BEHAVE_NAOQI_USER and BEHAVE_NAOQI_PASSWORD, never on a command line), and writes one JSON object a line to its standard input:
 
-    {"seq": 12, "names": ["HipPitch", ...], "angles": [0.1, ...], "max_share": 0.8, "fixed": false}
+    {"seq": 12, "names": ["HipPitch", ...], "angles": [0.1, ...], "max_share": 0.8, "motion": "per-joint"}
 
 and `{"bye": true}` once its own way back to rest has been sent.
 
@@ -21,14 +23,19 @@ It looks after the robot as people who stream to a Pepper do:
   The fall manager is never touched.
 - **Commands that do not stop and go.** `setAngles` holds a reached target, so one share for all
   joints (fast enough for the largest step) makes every other joint arrive early and wait. Each
-  joint gets its own call instead, at the share of its velocity limit (VMAX_JSON, rad/s) that
-  takes it from where the robot says it is now (`getAngles(names, True)`) to the new target in
-  HORIZON_S, a little more than the 100 ms until the next command: it is still moving when the
-  next target comes, and being short of a target is made up at the next step (docs/live.md,
-  "Smooth motion", measures the horizon). At most `max_share`; `fixed`: every joint at
-  `max_share` (the stop-and-go, for comparison). Every call is asynchronous: a slow robot never
-  blocks the reading of the next command; while three commands are still in flight a new one is
-  skipped (`skip SEQ`).
+  joint gets its own call instead, at the share of its velocity limit (JOINTS_JSON) that takes it
+  from where the robot says it is now (`getAngles(names, True)`) to the new target in HORIZON_S,
+  the 100 ms until the next command — and aimed LEAD (half) a step beyond that target, inside
+  the joint's limits, so a next command that comes late finds the joint still moving, not
+  standing at the target, and one on time retargets it from where it should be (a
+  robot whose commands stop overshoots the last target by at most half a step). Being short of
+  a target is made up at the next step (docs/live.md, "Smooth motion", measures the horizon
+  and the lead). At most `max_share`. `motion` "one-share": every joint
+  at `max_share` (the stop-and-go, for comparison); "interpolated": setpoints at 50 Hz along the
+  way instead (`Pacer`; measured against the shares in docs/live.md). Every call is
+  asynchronous: a slow robot never blocks the reading of the next command; while three commands
+  are still in flight a new one is skipped (`skip SEQ`; interpolated: a step replaced before a
+  setpoint of it went out).
 - **Given back on every exit.** When its input closes (the loop ended, or behave was killed: the
   pipe closes with it), on SIGTERM, or on an error, what was saved is restored and STATE_FILE
   removed; unless behave said `bye` (its own way back to rest sent), the bridge first takes the
@@ -69,7 +76,11 @@ NAMES = [
     "LElbowRoll", "RShoulderPitch", "RShoulderRoll", "RElbowYaw", "RElbowRoll",
 ]
 MAX_IN_FLIGHT = 3
-HORIZON_S = float(os.environ.get("BEHAVE_SHARE_HORIZON_S", "0.11"))
+HORIZON_S = float(os.environ.get("BEHAVE_SHARE_HORIZON_S", "0.1"))
+LEAD = float(os.environ.get("BEHAVE_SHARE_LEAD", "0.5"))
+INTERPOLATE_HZ = 50.0  # ALMotion's own loop
+STEP_S = 0.1  # behave's step
+REACH_TICKS = float(os.environ.get("BEHAVE_BRIDGE_REACH_TICKS", "1.0"))
 MIN_SHARE = 0.001
 SENSE_WAIT_MS = 30
 SLOW_SHARE = 0.2
@@ -182,17 +193,88 @@ def slow_return(motion, rest):
         time.sleep(0.05)
 
 
-def shares(motion, angles, previous, vmax, max_share, fixed):
+def shares(motion, angles, previous, joints, max_share, one_share):
     """Each joint's speed share for the step to `angles` (see the module's doc): from where the
     robot says it is, or — when it does not answer within SENSE_WAIT_MS (a slow robot must not
     hold the bridge up) — from the previous targets, as if they were reached."""
-    if fixed:
-        return [max_share] * len(angles)
+    if one_share:
+        return angles, [max_share] * len(angles)
     try:
         now = [float(a) for a in motion.getAngles(NAMES, True, _async=True).value(SENSE_WAIT_MS)]
     except Exception:
         now = previous or angles
-    return [min(max_share, max(MIN_SHARE, abs(a - n) / (v * HORIZON_S))) for a, n, v in zip(angles, now, vmax)]
+    speeds = [min(max_share, max(MIN_SHARE, abs(a - n) / (j[2] * HORIZON_S))) for a, n, j in zip(angles, now, joints)]
+    led = [min(j[1], max(j[0], a + LEAD * (a - n))) for a, n, j in zip(angles, now, joints)]
+    return led, speeds
+
+
+class Pacer:
+    """The interpolated way, for comparison: each of behave's 10 Hz targets cut into
+    INTERPOLATE_HZ setpoints along the line from where the interpolation stood when the target
+    came to the target, which it reaches STEP_S later. One call a tick for all ten joints, at the
+    share that takes the joint farthest from its setpoint (where the robot says it is) there in a
+    tick; a tick whose previous
+    call has not been answered is left out (a slow robot). The first target is approached from
+    where the robot says it is."""
+
+    def __init__(self, motion, joints, session_over):
+        self.motion, self.vmax, self.session_over = motion, [j[2] for j in joints], session_over
+        self.stopped = threading.Event()
+        self.lock = threading.Lock()
+        self.plan = None  # (arrived, start, goal, max_share, seq)
+        self.sent = None
+        self.carried = -1  # the last step a call carried
+        self.error = None
+        threading.Thread(target=self.run, daemon=True).start()
+
+    def _at(self, plan, t):
+        arrived, start, goal = plan[0], plan[1], plan[2]
+        f = min(1.0, max(0.0, (t - arrived) / STEP_S))
+        return [s + (g - s) * f for s, g in zip(start, goal)]
+
+    def stop(self):
+        """No setpoint after this (the way back to rest comes next)."""
+        self.stopped.set()
+        time.sleep(2.0 / INTERPOLATE_HZ)
+
+    def command(self, seq, angles, max_share):
+        now = time.time()
+        if self.plan is None:
+            self.sent = [float(a) for a in self.motion.getAngles(NAMES, True)]
+        with self.lock:
+            if self.plan is not None and self.plan[4] > self.carried:
+                say("skip %d" % self.plan[4])  # replaced before the robot took a setpoint of it
+            start = self._at(self.plan, now) if self.plan else self.sent
+            self.plan = (now, start, angles, max_share, seq)
+
+    def run(self):
+        dt = 1.0 / INTERPOLATE_HZ
+        next_t = time.time()
+        call = None
+        while not (self.stopped.is_set() or self.session_over.is_set()):
+            next_t += dt
+            time.sleep(max(0.0, next_t - time.time()))
+            with self.lock:
+                plan = self.plan
+            if plan is None or (call is not None and not call.isFinished()):
+                continue
+            if call is not None and call.hasError():
+                self.error = call.error()
+                return
+            point = self._at(plan, time.time() + dt)
+            if point == self.sent:
+                continue
+            try:  # from where the robot says it is: a joint behind its setpoints catches up
+                before = [float(a) for a in self.motion.getAngles(NAMES, True, _async=True).value(SENSE_WAIT_MS // 3)]
+            except Exception:
+                before = self.sent or point
+            share = max(abs(p - b) / (v * REACH_TICKS * dt) for p, b, v in zip(point, before, self.vmax))
+            call = self.motion.setAngles(NAMES, point, min(plan[3], max(MIN_SHARE, share)), _async=True)
+            with self.lock:
+                self.sent = point
+                if plan[4] > self.carried:
+                    self.carried = plan[4]
+                    call.addCallback(lambda f, seq=plan[4]: say("ok %d" % seq) if not f.hasError() else None)
 
 
 class Fatal(Exception):
@@ -303,7 +385,7 @@ def connect(url):
     return session
 
 
-def main(url, state_file, arms_protection, rest, vmax):
+def main(url, state_file, arms_protection, rest, joints):
     session = connect(url)
     motion = session.service("ALMotion")
     if os.path.exists(state_file):
@@ -324,6 +406,7 @@ def main(url, state_file, arms_protection, rest, vmax):
         say("ready")
         in_flight = []
         previous = None
+        pacer = None
         bye = False
         for line in sys.stdin:
             cmd = json.loads(line)
@@ -345,12 +428,21 @@ def main(url, state_file, arms_protection, rest, vmax):
             names = [str(n) for n in cmd["names"]]
             angles = [float(a) for a in cmd["angles"]]
             max_share = min(1.0, max(MIN_SHARE, float(cmd["max_share"])))
-            speeds = shares(motion, angles, previous, vmax, max_share, bool(cmd.get("fixed", False)))
+            way = str(cmd.get("motion", "per-joint"))
+            if way == "interpolated":
+                pacer = pacer or Pacer(motion, joints, stopped)
+                if pacer.error:
+                    raise RuntimeError(pacer.error)
+                pacer.command(seq, angles, max_share)
+                continue
+            targets, speeds = shares(motion, angles, previous, joints, max_share, way == "one-share")
             previous = angles
-            calls = [motion.setAngles(n, a, s, _async=True) for n, a, s in zip(names, angles, speeds)]
+            calls = [motion.setAngles(n, a, s, _async=True) for n, a, s in zip(names, targets, speeds)]
             last = calls[-1]
             last.addCallback(lambda f, seq=seq: say("ok %d" % seq) if not f.hasError() else None)
             in_flight.append(last)
+        if pacer is not None:
+            pacer.stop()
         if not bye:
             slow_return(motion, rest)
     finally:
@@ -365,7 +457,8 @@ if __name__ == "__main__":
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         floats = lambda arg: [float(a) for a in json.loads(arg)]
-        main(sys.argv[1], sys.argv[2], sys.argv[3] == "on", floats(sys.argv[4]), floats(sys.argv[5]))
+        joints = [[float(x) for x in j] for j in json.loads(sys.argv[5])]
+        main(sys.argv[1], sys.argv[2], sys.argv[3] == "on", floats(sys.argv[4]), joints)
     except Stop:
         sys.exit(0)
     except Fatal as e:

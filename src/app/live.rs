@@ -102,7 +102,7 @@ impl LiveSource {
             exit_on_disconnect: false,
             max_seconds: None,
             arms_protection: true,
-            fixed_share: false,
+            motion: crate::live::MotionMode::default(),
         };
         let ck = &model.checkpoint;
         let live = LiveLoop::new(ck.header.model, crate::model::host::HostGenerator::new(&ck.generator), session);

@@ -63,10 +63,12 @@ pub struct LiveArgs {
     /// reports it); `off` for a supervised demonstration. Restored to what it was on exit.
     #[arg(long, default_value = "on", value_parser = ["on", "off"])]
     pub arms_protection: String,
-    /// Every joint at --speed-fraction instead of the share matched to its step: the
-    /// stop-and-go of one share for all, for comparison (docs/live.md, "Smooth motion").
-    #[arg(long)]
-    pub fixed_share: bool,
+    /// How each 10 Hz step reaches ALMotion: `per-joint` (each joint at the share that keeps it
+    /// moving until the next step), `interpolated` (50 Hz setpoints between steps) or
+    /// `one-share` (every joint at --speed-fraction: the stop-and-go, for comparison); measured
+    /// in docs/live.md, "Smooth motion".
+    #[arg(long, value_enum, default_value_t = crate::live::MotionMode::PerJoint)]
+    pub motion: crate::live::MotionMode,
     /// Seconds without a frame before the robot holds.
     #[arg(long, default_value_t = 0.5)]
     pub hold_after: f64,
@@ -273,7 +275,7 @@ pub fn live(a: LiveArgs) -> Result<()> {
         exit_on_disconnect: a.exit_on_disconnect,
         max_seconds: a.seconds,
         arms_protection: a.arms_protection == "on",
-        fixed_share: a.fixed_share,
+        motion: a.motion,
     };
     let ck = &model.checkpoint;
     let live = LiveLoop::new(ck.header.model, crate::model::host::HostGenerator::new(&ck.generator), opts.session);

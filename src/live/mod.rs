@@ -23,7 +23,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use crate::robot::PepperAngles;
-pub use naoqi::NaoqiLink;
+pub use naoqi::{MotionMode, NaoqiLink};
 use session::{Counters, LiveLoop, Notice, Phase};
 
 /// Why the live loop or the stream could not start or went wrong (one line each).
@@ -399,9 +399,8 @@ pub struct LiveOptions {
     /// The arms' external collision protection while the session runs (on: NAOqi's default;
     /// it slows or stops the arms near a person, i.e. at every handshake).
     pub arms_protection: bool,
-    /// Every joint's setAngles at the speed fraction, instead of the share matched to its step
-    /// (the stop-and-go of one share for all: for measuring, docs/live.md).
-    pub fixed_share: bool,
+    /// How each step reaches ALMotion (per joint, the default; interpolated; one share for all).
+    pub motion: naoqi::MotionMode,
 }
 
 /// What the loop shows while it runs (the window's Live source reads it).
@@ -620,7 +619,7 @@ pub fn run(
         robot: match &opts.to {
             RobotTarget::None => None,
             RobotTarget::Naoqi(link) => {
-                Some(naoqi::Bridge::new(link.clone(), live.config().speed_fraction, opts.arms_protection, opts.fixed_share))
+                Some(naoqi::Bridge::new(link.clone(), live.config().speed_fraction, opts.arms_protection, opts.motion))
             }
         },
         started_unix: unix_now(),

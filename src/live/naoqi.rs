@@ -30,6 +30,34 @@ const GIVE_BACK_S: f64 = 6.0;
 /// The bridge's exit status when trying again cannot help (its `fatal` line says why).
 const FATAL_EXIT: i32 = 3;
 
+/// How the bridge passes each 10 Hz step on to `ALMotion.setAngles` (docs/live.md, "Smooth
+/// motion", measures the three against the simulated robot).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum MotionMode {
+    /// Each joint its own call a step, at the share of its velocity limit that takes it from
+    /// where the robot says it is to the target in 110 ms: still moving when the next step
+    /// comes.
+    #[default]
+    PerJoint,
+    /// Setpoints at ALMotion's 50 Hz along the way from one step to the next, one call a tick
+    /// for all joints (what people who interpolate on their side do; measured to stop now and
+    /// then where its 50 Hz meets the robot's out of phase).
+    Interpolated,
+    /// Every joint at `--speed-fraction`: the stop-and-go of one share for all, for comparison.
+    OneShare,
+}
+
+impl MotionMode {
+    /// The name the bridge reads in each command's `motion`.
+    pub fn name(self) -> &'static str {
+        match self {
+            MotionMode::PerJoint => "per-joint",
+            MotionMode::Interpolated => "interpolated",
+            MotionMode::OneShare => "one-share",
+        }
+    }
+}
+
 /// A NAOqi endpoint: `tcp://HOST:PORT` (NAOqi 2.5), or `tcps://HOST:PORT` with the user and
 /// password NAOqi 2.8/2.9 asks for.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -84,7 +112,7 @@ pub struct Bridge {
     credentials: Option<super::credentials::Credentials>,
     speed: f64,
     arms_protection: bool,
-    fixed_share: bool,
+    motion: MotionMode,
     state_file: std::path::PathBuf,
     reports: Arc<Mutex<Reports>>,
 
@@ -110,15 +138,15 @@ pub struct Bridge {
 impl Bridge {
     /// Starts the bridge to `link` (`tcp://IP:PORT`, or `tcps://` with credentials); `speed` is the largest share of a joint's
     /// top speed a command asks for; `arms_protection` is the arms' external collision
-    /// protection during the session; `fixed_share`: every joint at `speed` (for comparison).
-    pub fn new(link: NaoqiLink, speed: f64, arms_protection: bool, fixed_share: bool) -> Bridge {
+    /// protection during the session; `motion`: how each step reaches ALMotion.
+    pub fn new(link: NaoqiLink, speed: f64, arms_protection: bool, motion: MotionMode) -> Bridge {
         let state_file = state_file(&link.url);
         let mut b = Bridge {
             url: link.url,
             credentials: link.credentials,
             speed,
             arms_protection,
-            fixed_share,
+            motion,
             state_file,
             reports: Arc::new(Mutex::new(Reports::default())),
             child: None,
@@ -143,7 +171,8 @@ impl Bridge {
             let _ = std::fs::create_dir_all(dir);
         }
         let rest = serde_json::json!(PepperAngles::REST.0).to_string();
-        let vmax = serde_json::json!(PepperJoint::ALL.map(|j| j.max_velocity())).to_string();
+        // Each joint's limits and velocity limit: the bridge keeps a led target inside them.
+        let joints = serde_json::json!(PepperJoint::ALL.map(|j| [j.limits().0, j.limits().1, j.max_velocity()])).to_string();
         let mut command = Command::new("python3");
         use super::credentials::{PASSWORD_ENV, USER_ENV};
         match &self.credentials {
@@ -155,7 +184,7 @@ impl Bridge {
             .arg(&self.state_file)
             .arg(if self.arms_protection { "on" } else { "off" })
             .arg(rest)
-            .arg(vmax)
+            .arg(joints)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -251,7 +280,7 @@ impl Bridge {
             "names": PepperJoint::ALL.iter().map(|j| j.name()).collect::<Vec<_>>(),
             "angles": a.clamped().0,
             "max_share": self.speed,
-            "fixed": self.fixed_share,
+            "motion": self.motion.name(),
         });
         let result = writeln!(stdin, "{line}").and_then(|_| stdin.flush());
         match result {

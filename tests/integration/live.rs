@@ -511,18 +511,56 @@ fn states(calls: &[serde_json::Value]) -> Vec<(f64, Vec<f64>)> {
         .collect()
 }
 
-/// How smoothly the robot moved on the way the loop commanded, and how late: for every joint
-/// and every command whose target is somewhere else than the joint was when it arrived, followed
-/// by a command to somewhere else again (the commanded motion goes on), the 50 Hz ticks between
-/// the two arrivals at which the joint stood still, over all such ticks; and each such command's
-/// lag, from its arrival until the joint is within 2 mrad of its target or has passed it (within
-/// a second; a target left behind by a turn is not counted), in seconds.
-fn smoothness(calls: &[serde_json::Value]) -> (f64, Vec<f64>) {
+/// When the session of a recorded `behaviour.json` started, on the simulator's clock. Each of its
+/// sensed readings (`wall` seconds since the start) holds the simulator's angles of the ticks
+/// from some k to some m (one tick while the robot moves, a run of them while it stands), so it
+/// was read between tick k and tick m + 1: the start lies in [t_k − wall, t_m+1 − wall). Over
+/// all readings the latest lower bound is within a few milliseconds of it (checked against the
+/// earliest upper one).
+fn session_start(states: &[(f64, Vec<f64>)], behaviour: &serde_json::Value) -> f64 {
+    let (mut lower, mut upper, mut placed) = (f64::MIN, f64::MAX, 0);
+    for r in behaviour["robot"]["sensed"].as_array().unwrap() {
+        let wall = r["wall"].as_f64().unwrap();
+        let read: Vec<f64> = r["angles"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let same: Vec<usize> = (0..states.len()).filter(|&i| states[i].1.iter().zip(&read).all(|(a, b)| (a - b).abs() < 2e-6)).collect();
+        let (Some(&k), Some(&m)) = (same.first(), same.last()) else { continue };
+        if m - k + 1 != same.len() || m + 1 >= states.len() {
+            continue; // the same angles at two moments: no place on the clock
+        }
+        lower = lower.max(states[k].0 - wall);
+        upper = upper.min(states[m + 1].0 - wall);
+        placed += 1;
+    }
+    assert!(placed >= 20, "only {placed} sensed readings place the session on the robot's clock");
+    assert!(lower <= upper + 0.005, "the readings disagree on the clock: {lower} … {upper}");
+    lower
+}
+
+/// How smoothly the robot moved on the way the loop commanded, and how late — against behave's
+/// own commands (the recording's, placed on the simulator's clock by [`session_start`]), so any
+/// way of passing them on is judged alike: for every joint and every command whose target is
+/// somewhere else than the joint was when it was given, followed by a command to somewhere else
+/// again (the commanded motion goes on), the 50 Hz ticks between the two at which the joint stood
+/// still, over all such ticks; and each such command's lag, from when the loop gave it until the
+/// joint is within 2 mrad of its target or has passed it (within a second; a target left behind
+/// by a turn is not counted), in seconds.
+fn smoothness(calls: &[serde_json::Value], behaviour: &serde_json::Value) -> (f64, Vec<f64>) {
     let states = states(calls);
+    let start = session_start(&states, behaviour);
+    let commands: Vec<(f64, Vec<f64>)> = behaviour["robot"]["commanded"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| (start + c["wall"].as_f64().unwrap(), c["angles"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect()))
+        .collect();
+    // The loop drops (and counts) what it steps before the bridge says it is ready: judged from
+    // the first command the robot got.
+    let first = calls.iter().find(|c| c["method"] == "setAngles").expect("the robot was commanded")["t"].as_f64().unwrap();
+    let commands: Vec<(f64, Vec<f64>)> = commands.into_iter().filter(|(t, _)| *t > first - 0.05).collect();
     let (mut still, mut ticks, mut lags) = (0usize, 0usize, Vec::new());
-    for (j, cmds) in joint_commands(calls).iter().enumerate() {
-        for w in cmds.windows(2) {
-            let ((t0, a0, _), (t1, a1, _)) = (w[0], w[1]);
+    for j in 0..PepperJoint::ALL.len() {
+        for w in commands.windows(2) {
+            let ((t0, a0), (t1, a1)) = ((w[0].0, w[0].1[j]), (w[1].0, w[1].1[j]));
             let Some(at) = states.iter().rev().find(|(t, _)| *t <= t0).map(|(_, s)| s[j]) else { continue };
             if (a0 - at).abs() < 1e-3 || (a1 - a0).abs() < 1e-3 {
                 continue;
@@ -592,17 +630,22 @@ fn a_simulated_pepper_over_libqi_receives_the_live_commands_at_10_hz_and_the_exp
     live.wait();
     let all = robot.all();
     assert_prepared_and_given_back(&all, true);
-    // Each joint its own call, every 100 ms, inside its limits, each step inside its velocity
-    // limit, at a share of at most the speed fraction.
+    // Each joint its own call, every 100 ms, inside its limits (a target led beyond the step
+    // too), at a share of at most the speed fraction: the robot's own motion never faster than
+    // that share of each joint's velocity limit, at any 50 Hz tick.
+    let states = states(&all);
+    for (k, j) in PepperJoint::ALL.iter().enumerate() {
+        for w in states.windows(2) {
+            let d = (w[1].1[k] - w[0].1[k]).abs();
+            assert!(d <= j.max_velocity() * 0.8 * 0.02 + 1e-9, "{j:?} moved {d} rad in one tick");
+        }
+    }
     for (j, cmds) in PepperJoint::ALL.iter().zip(joint_commands(&all)) {
         let times: Vec<f64> = cmds.iter().map(|c| c.0).collect();
         assert!(times.windows(2).all(|w| w[1] >= w[0]), "in order");
         let (lo, hi) = j.limits();
-        for w in cmds.windows(2) {
-            let ((_, a0, _), (_, a1, share)) = (w[0], w[1]);
-            assert!(a1 >= lo - 1e-9 && a1 <= hi + 1e-9, "{j:?} {a1}");
-            let d = (a1 - a0).abs();
-            assert!(d <= j.max_velocity() * 0.8 * 0.1 + 1e-9, "{j:?} moved {d} rad in one step");
+        for &(_, a, share) in &cmds {
+            assert!(a >= lo - 1e-9 && a <= hi + 1e-9, "{j:?} {a}");
             assert!(share > 0.0 && share <= 0.8 + 1e-9, "{j:?} share {share}");
         }
         // 10 Hz ± 10 % over the 30 s the stream lasted (the way back to rest at the end excluded).
@@ -711,7 +754,7 @@ fn the_robot_is_prepared_and_given_back_on_every_exit() {
 /// Over a recorded handshake and a bow the simulated robot moves continuously: between
 /// consecutive steps of a commanded motion its joints stand still at almost no 50 Hz tick (0–0.06 %
 /// measured on an idle machine, 2 % beside the whole test suite; the bar here leaves room for a
-/// loaded CI machine), where one share for all joints (`--fixed-share`, the old way) stands them
+/// loaded CI machine), where one share for all joints (`--motion one-share`, the old way) stands them
 /// still at nearly every tick; and it is where it was told within 150 ms of the command (p95).
 /// docs/live.md, "Smooth motion", has the figures.
 #[test]
@@ -721,29 +764,68 @@ fn the_robot_moves_smoothly_and_keeps_up_with_the_commands() {
     let to = format!("naoqi://{}", robot.url);
     let mut prepared = 0;
     let mut run = |scenario: &str, extra: &[&str]| {
-        let sub = dir.path().join(format!("{scenario}{}", extra.len()));
+        let sub = dir.path().join(format!("{scenario}{}", extra.join("")));
         std::fs::create_dir_all(&sub).unwrap();
         let user = any_user_file(&sub, scenario);
+        let rec = sub.join("rec");
         let n = robot.all().len();
-        let mut args = vec!["--from", "tcp://127.0.0.1:0", "--to", &to, "--exit-on-disconnect", "--quiet"];
+        let mut args =
+            vec!["--from", "tcp://127.0.0.1:0", "--to", &to, "--record", rec.to_str().unwrap(), "--exit-on-disconnect", "--quiet"];
         args.extend(extra);
         let live = Live::start(&args);
         prepared += 1;
         robot.wait_prepared(prepared);
         stream(&user, &live.url, &[]);
         live.wait();
-        smoothness(&robot.all().split_off(n))
+        let behaviour: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(rec.join("P900A000S001.behaviour.json")).unwrap()).unwrap();
+        (robot.all().split_off(n), behaviour)
     };
-    let (fixed, _) = run("A005", &["--fixed-share"]);
+    let (calls, behaviour) = run("A005", &["--motion", "one-share"]);
+    let (fixed, _) = smoothness(&calls, &behaviour);
     eprintln!("A005, one share for all: still {:.2} % of moving ticks", fixed * 100.0);
     assert!(fixed > 0.5, "one share for all should stop and go: still {:.1} %", fixed * 100.0);
     for scenario in ["A005", "A001"] {
-        let (still, lags) = run(scenario, &[]);
+        let (calls, behaviour) = run(scenario, &[]);
+        let (still, lags) = smoothness(&calls, &behaviour);
         let lag = p95(lags);
         eprintln!("{scenario}: still {:.2} % of moving ticks, lag p95 {:.0} ms", still * 100.0, lag * 1e3);
         assert!(still <= 0.05, "{scenario}: the joints stood still at {:.1} % of the ticks of a continuing motion", still * 100.0);
         assert!(still < fixed / 10.0, "{scenario}: {:.1} % still against one share's {:.1} %", still * 100.0, fixed * 100.0);
         assert!(lag <= 0.150, "{scenario}: the robot was where it was told {:.0} ms after the command (p95)", lag * 1e3);
+    }
+    // Interpolated: one call for all ten joints every 20 ms (ALMotion's rate), each setpoint a
+    // short way along from the one before (in the joints' limits; a tick's share of a step's
+    // rate limit, never more than a step's — with room for a late tick on a loaded machine), and
+    // the robot, fed so, ends where the last setpoint put it.
+    let (calls, behaviour) = run("A005", &["--motion", "interpolated"]);
+    let (still, lags) = smoothness(&calls, &behaviour);
+    let lag = p95(lags);
+    eprintln!("A005 interpolated: still {:.2} % of moving ticks, lag p95 {:.0} ms", still * 100.0, lag * 1e3);
+    assert!(lag <= 0.150, "interpolated: the robot was where it was told {:.0} ms after the command (p95)", lag * 1e3);
+    let setpoints: Vec<&serde_json::Value> =
+        calls.iter().filter(|c| c["method"] == "setAngles" && c["names"].as_array().is_some_and(|n| n.len() == 10)).collect();
+    assert!(setpoints.len() > 100, "{} setpoints", setpoints.len());
+    let mut gaps: Vec<f64> = setpoints.windows(2).map(|w| w[1]["t"].as_f64().unwrap() - w[0]["t"].as_f64().unwrap()).collect();
+    let gap = p95(gaps.clone());
+    gaps.sort_by(f64::total_cmp);
+    let median = gaps[gaps.len() / 2];
+    eprintln!("A005 interpolated: {} setpoints, every {:.1} ms (median), p95 {:.1} ms", setpoints.len(), median * 1e3, gap * 1e3);
+    assert!((0.015..=0.025).contains(&median), "setpoints every {:.1} ms", median * 1e3);
+    for w in setpoints.windows(2) {
+        for (j, joint) in PepperJoint::ALL.iter().enumerate() {
+            let (a, b) = (w[0]["angles"][j].as_f64().unwrap(), w[1]["angles"][j].as_f64().unwrap());
+            let (lo, hi) = joint.limits();
+            assert!((lo - 1e-9..=hi + 1e-9).contains(&b), "{joint} at {b}");
+            assert!((b - a).abs() <= 0.8 * joint.max_velocity() * 0.1 + 1e-6, "{joint}: {a} → {b} in one setpoint");
+        }
+    }
+    let last = setpoints.last().unwrap();
+    let (end_t, end) = states(&calls).into_iter().rfind(|(t, _)| *t < last["t"].as_f64().unwrap() + 0.3).unwrap();
+    assert!(end_t > last["t"].as_f64().unwrap(), "the robot ticked after the last setpoint");
+    for (j, joint) in PepperJoint::ALL.iter().enumerate() {
+        let told = last["angles"][j].as_f64().unwrap();
+        assert!((end[j] - told).abs() < 0.02, "{joint}: at {} 0.3 s after the last setpoint {told}", end[j]);
     }
 }
 

@@ -2,8 +2,9 @@
 //! (PyPI `qi`, Python 3; `assets/naoqi/bridge.py`, built into the binary). The loop writes each
 //! command as a JSON line to its standard input; the bridge calls `ALMotion.setAngles` joint by
 //! joint, asynchronously, each joint at the speed share that takes it from where the robot says
-//! it is to its target a little after the next step arrives (no stop-and-go: the bridge's doc and
-//! docs/live.md, "Smooth motion"), and reads the robot's own angles back. It
+//! it is to its target by the next step, aimed half a step beyond it (no stop-and-go; or 50 Hz
+//! setpoints, [`MotionMode`]: the bridge's doc and docs/live.md, "Smooth motion"), and reads the
+//! robot's own angles back. It
 //! also prepares the robot and gives it back (Autonomous Life, breathing, the arms' collision
 //! protection: saved to a state file first, restored on every exit, and by the next bridge after
 //! a kill -9). A robot that goes away ends the bridge: the loop counts it, drops commands while it

@@ -512,11 +512,12 @@ fn states(calls: &[serde_json::Value]) -> Vec<(f64, Vec<f64>)> {
 }
 
 /// When the session of a recorded `behaviour.json` started, on the simulator's clock. Each of its
-/// sensed readings (`wall` seconds since the start) holds the simulator's angles of the ticks
-/// from some k to some m (one tick while the robot moves, a run of them while it stands), so it
-/// was read between tick k and tick m + 1: the start lies in [t_k − wall, t_m+1 − wall). Over
-/// all readings the latest lower bound is within a few milliseconds of it (checked against the
-/// earliest upper one).
+/// sensed readings (`wall` seconds since the start, stamped by the bridge just before it asks)
+/// holds the simulator's angles of the ticks from some k to some m (one tick while the robot
+/// moves, a run of them while it stands), so it was answered before tick m + 1: the start is no
+/// later than t_m+1 − wall, and over a hundred readings the earliest such bound is within a
+/// fraction of a tick of it. (Tick k gives a lower bound only less the call's own latency, which
+/// a loaded machine stretches: it checks the two agree within 50 ms.)
 fn session_start(states: &[(f64, Vec<f64>)], behaviour: &serde_json::Value) -> f64 {
     let (mut lower, mut upper, mut placed) = (f64::MIN, f64::MAX, 0);
     for r in behaviour["robot"]["sensed"].as_array().unwrap() {
@@ -532,8 +533,8 @@ fn session_start(states: &[(f64, Vec<f64>)], behaviour: &serde_json::Value) -> f
         placed += 1;
     }
     assert!(placed >= 20, "only {placed} sensed readings place the session on the robot's clock");
-    assert!(lower <= upper + 0.005, "the readings disagree on the clock: {lower} … {upper}");
-    lower
+    assert!(lower <= upper + 0.05, "the readings disagree on the clock: {lower} … {upper}");
+    upper
 }
 
 /// How smoothly the robot moved on the way the loop commanded, and how late — against behave's
